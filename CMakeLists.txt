@@ -1,0 +1,153 @@
+cmake_minimum_required(VERSION 3.25)
+project(dynem VERSION 0.1.0 LANGUAGES C CXX)
+
+# ---------------------------------------------------------------------------
+# Build layout: build/bin (CLI, tests), build/lib (libdynem.so).
+# Sources are globbed by convention so each pipeline stage is one file:
+#   plugin/*.c, plugin/*.cpp   -> libdynem (C11; C++17 only for the glTF import shim)
+#   shaders/*.glsl             -> embedded into the library (generated dynem_shaders.c)
+#   tools/*.c, bench/*.c       -> the `dynem` CLI (commands and benchmarks register
+#                                 themselves, see tools/cli.h and bench/bench.h)
+#   tests/test_*.c|cpp         -> one cmocka executable each, registered with ctest
+#   tests/test_*.sh            -> shell tests, registered with ctest
+# ---------------------------------------------------------------------------
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_C_VISIBILITY_PRESET hidden)
+set(CMAKE_CXX_VISIBILITY_PRESET hidden)
+set(CMAKE_VISIBILITY_INLINES_HIDDEN ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+option(DYNEM_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+add_compile_options(-Wall -Wextra -D_GNU_SOURCE)
+if(DYNEM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+include(GNUInstallDirs)
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
+pkg_check_modules(GLES REQUIRED IMPORTED_TARGET glesv2)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
+pkg_check_modules(CGLM REQUIRED IMPORTED_TARGET cglm)
+pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
+find_package(OpenEXR 3 REQUIRED CONFIG)
+find_package(embree 3 REQUIRED CONFIG)
+find_package(draco REQUIRED CONFIG)
+find_package(nlohmann_json 3 REQUIRED CONFIG)
+find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
+find_path(STB_INCLUDE_DIR stb_image.h PATH_SUFFIXES stb REQUIRED)
+
+set(DYNEM_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Third-party test data (read-only)")
+
+# --- shaders embedded at build time ----------------------------------------
+file(GLOB DYNEM_SHADERS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/shaders/*.glsl)
+set(DYNEM_SHADERS_C ${CMAKE_BINARY_DIR}/generated/dynem_shaders.c)
+add_custom_command(
+  OUTPUT ${DYNEM_SHADERS_C}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${DYNEM_SHADERS_C} "-DSHADERS=${DYNEM_SHADERS}"
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed_shaders.cmake
+  DEPENDS ${DYNEM_SHADERS} ${CMAKE_SOURCE_DIR}/cmake/embed_shaders.cmake
+  COMMENT "Embedding GLSL ES shaders")
+
+# --- the library -------------------------------------------------------------
+file(GLOB DYNEM_PLUGIN_SOURCES CONFIGURE_DEPENDS plugin/*.c plugin/*.cpp)
+add_library(dynem_objects OBJECT ${DYNEM_PLUGIN_SOURCES} ${DYNEM_SHADERS_C})
+target_include_directories(dynem_objects
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include>
+  PRIVATE ${CMAKE_SOURCE_DIR}/plugin ${TINYGLTF_INCLUDE_DIR} ${STB_INCLUDE_DIR})
+target_link_libraries(dynem_objects PUBLIC
+  PkgConfig::CGLM PkgConfig::PNG OpenEXR::OpenEXRCore embree draco::draco
+  nlohmann_json::nlohmann_json Threads::Threads m)
+target_compile_definitions(dynem_objects PRIVATE DYNEM_BUILDING_LIBRARY=1)
+
+add_library(dynem SHARED $<TARGET_OBJECTS:dynem_objects>)
+target_link_libraries(dynem PRIVATE dynem_objects)
+target_include_directories(dynem INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+set_target_properties(dynem PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
+  LINK_DEPENDS ${CMAKE_SOURCE_DIR}/plugin/dynem.map)
+target_link_options(dynem PRIVATE -Wl,--version-script=${CMAKE_SOURCE_DIR}/plugin/dynem.map -Wl,--no-undefined)
+
+# Static twin: tools, benchmarks and tests link the same objects, internals included.
+add_library(dynem_static STATIC $<TARGET_OBJECTS:dynem_objects>)
+target_link_libraries(dynem_static PUBLIC dynem_objects)
+
+# --- the CLI -------------------------------------------------------------------
+file(GLOB DYNEM_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.c bench/*.c)
+list(FILTER DYNEM_TOOL_SOURCES EXCLUDE REGEX ".*/tools/osmesa_[^/]*\\.c$")
+add_executable(dynem_cli ${DYNEM_TOOL_SOURCES})
+set_target_properties(dynem_cli PROPERTIES OUTPUT_NAME dynem)
+target_include_directories(dynem_cli PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench
+  ${CMAKE_SOURCE_DIR}/plugin ${STB_INCLUDE_DIR})
+target_link_libraries(dynem_cli PRIVATE dynem_static PkgConfig::CJSON PkgConfig::EGL PkgConfig::GLES)
+target_compile_definitions(dynem_cli PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
+  DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+# Optional per-area CMake fragments (cmake/parts/*.cmake): extra binaries such as the
+# OSMesa renderer, kept out of this file so stages can be added independently.
+file(GLOB DYNEM_CMAKE_PARTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/cmake/parts/*.cmake)
+foreach(part ${DYNEM_CMAKE_PARTS})
+  include(${part})
+endforeach()
+
+# --- tests ---------------------------------------------------------------------
+enable_testing()
+set(DYNEM_TEST_ENV
+  "DYNEM_BIN=${CMAKE_BINARY_DIR}/bin"
+  "DYNEM_BUILD_DIR=${CMAKE_BINARY_DIR}"
+  "DYNEM_SOURCE_DIR=${CMAKE_SOURCE_DIR}"
+  "DYNEM_DATA_DIR=${DYNEM_DATA_DIR}"
+  "DYNEM_SANITIZE=$<BOOL:${DYNEM_SANITIZE}>"
+  "LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
+  "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+file(GLOB DYNEM_C_TESTS CONFIGURE_DEPENDS tests/test_*.c tests/test_*.cpp)
+foreach(src ${DYNEM_C_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/plugin ${CMAKE_SOURCE_DIR}/tests)
+  target_link_libraries(${name} PRIVATE dynem_static PkgConfig::CMOCKA PkgConfig::CJSON)
+  target_compile_definitions(${name} PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
+    DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DYNEM_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "${DYNEM_TEST_ENV}")
+  set(part_file ${CMAKE_SOURCE_DIR}/tests/${name}.cmake)
+  if(EXISTS ${part_file})
+    include(${part_file}) # extra libraries for this test (e.g. EGL, OSMesa)
+  endif()
+endforeach()
+file(GLOB DYNEM_SH_TESTS CONFIGURE_DEPENDS tests/test_*.sh)
+foreach(src ${DYNEM_SH_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_test(NAME ${name} COMMAND bash ${src})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "${DYNEM_TEST_ENV}" SKIP_RETURN_CODE 77)
+endforeach()
+
+# --- install -------------------------------------------------------------------
+install(TARGETS dynem EXPORT dynemTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/dynem DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT dynemTargets NAMESPACE dynem:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/dynemConfig.cmake.in ${CMAKE_BINARY_DIR}/dynemConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/dynemConfig.cmake ${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+configure_file(cmake/dynem.pc.in ${CMAKE_BINARY_DIR}/dynem.pc @ONLY)
+install(FILES ${CMAKE_BINARY_DIR}/dynem.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(minimal_host C)
+find_package(dynem REQUIRED)
+add_executable(minimal-host main.c)
+target_link_libraries(minimal-host PRIVATE dynem::dynem)

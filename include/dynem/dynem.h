@@ -1,0 +1,112 @@
+/*
+ * dynem.h — the core of the dynem C ABI: context, status codes, logging, version.
+ *
+ * dynem builds an RGB-D environment map (EM) from depth + colour frames and device
+ * poses, computes spherical-harmonic (SH) lighting from it, and renders virtual objects
+ * lit by it (Monroy, Hudon & Smolic, VMV 2018). This header is the root: the stage
+ * headers (included at the bottom) add objects created from a context.
+ *
+ * CONTRACT
+ * - Every struct passed in is a "desc": zero-initialise it ({0}); a zero field means the
+ *   documented default (the paper's value). Structs that may grow start with a
+ *   `uint32_t struct_size` field; set it to sizeof(the struct) or leave it 0 (= the size
+ *   this header declares). A size larger than the library knows is rejected.
+ * - Every fallible call returns dynem_status. On failure the library's state is
+ *   unchanged, a message is available from dynem_last_error() (per thread) and is
+ *   sent to the context's log callback (level DYNEM_LOG_ERROR).
+ * - Lifetimes are explicit: what dynem_X_create() makes, dynem_X_destroy() frees.
+ *   destroy(NULL) is a no-op. Objects created from a context must be destroyed before it.
+ * - Threads: a context and the objects made from it may be used from any thread, but by
+ *   one thread at a time (the host serialises calls). Distinct contexts are fully
+ *   independent. Functions without a context argument (maths, file readers) are
+ *   reentrant. The log callback runs on the thread that made the failing call and must
+ *   not call back into the same context. (Planned: a library-owned acquisition worker
+ *   thread that publishes lighting atomically, and engine render-thread callbacks; those
+ *   entry points will document their own threads.)
+ * - Conventions (units, frames, matrix layout, equirect mapping, SH ordering) are in
+ *   docs/ARCHITECTURE.md: metres, right-handed world with +Y up, column-major 4x4
+ *   float matrices, poses map sensor to world.
+ */
+#ifndef DYNEM_DYNEM_H
+#define DYNEM_DYNEM_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#if defined(_WIN32)
+#  define DYNEM_API __declspec(dllexport)
+#else
+#  define DYNEM_API __attribute__((visibility("default")))
+#endif
+
+#define DYNEM_VERSION_MAJOR 0
+#define DYNEM_VERSION_MINOR 1
+#define DYNEM_VERSION_PATCH 0
+/* Packed as (major << 16) | (minor << 8) | patch. */
+#define DYNEM_VERSION ((DYNEM_VERSION_MAJOR << 16) | (DYNEM_VERSION_MINOR << 8) | DYNEM_VERSION_PATCH)
+
+typedef enum dynem_status {
+    DYNEM_OK = 0,
+    DYNEM_ERROR_INVALID_ARGUMENT,  /* NULL, NaN/Inf, out-of-range or inconsistent input */
+    DYNEM_ERROR_OUT_OF_MEMORY,
+    DYNEM_ERROR_IO,                /* file could not be opened, read or written */
+    DYNEM_ERROR_FORMAT,            /* corrupt or malformed file or buffer */
+    DYNEM_ERROR_UNSUPPORTED,       /* valid input this build cannot handle */
+    DYNEM_ERROR_STATE,             /* API called in the wrong order */
+    DYNEM_ERROR_NO_DATA,           /* nothing to work on yet (e.g. empty EM) */
+    DYNEM_ERROR_OVERFLOW,          /* sizes or counts that would overflow */
+    DYNEM_ERROR_GL,                /* GL context, shader or draw failure */
+    DYNEM_ERROR_INTERNAL,
+    DYNEM_STATUS_COUNT
+} dynem_status;
+
+typedef enum dynem_log_level {
+    DYNEM_LOG_DEBUG = 0,
+    DYNEM_LOG_INFO,
+    DYNEM_LOG_WARN,
+    DYNEM_LOG_ERROR
+} dynem_log_level;
+
+typedef void (*dynem_log_fn)(dynem_log_level level, const char* message, void* user_data);
+
+typedef struct dynem_logger {
+    dynem_log_fn func;          /* NULL: no logging */
+    void* user_data;
+    dynem_log_level min_level;  /* messages below this level are dropped; 0 = DEBUG */
+} dynem_logger;
+
+typedef struct dynem_context_desc {
+    uint32_t struct_size;       /* 0 or sizeof(dynem_context_desc) */
+    dynem_logger logger;
+} dynem_context_desc;
+
+typedef struct dynem_context dynem_context;
+
+/* Library version, DYNEM_VERSION packing; and as "major.minor.patch". */
+DYNEM_API uint32_t dynem_version(void);
+DYNEM_API const char* dynem_version_string(void);
+
+/* Static English text for a status; "unknown status" for values out of range. */
+DYNEM_API const char* dynem_status_string(dynem_status status);
+
+/* The message of the last failure on the calling thread ("" if none). The pointer
+ * stays valid until the next failing dynem call on this thread. */
+DYNEM_API const char* dynem_last_error(void);
+
+/* desc may be NULL (all defaults). */
+DYNEM_API dynem_status dynem_context_create(const dynem_context_desc* desc, dynem_context** out_ctx);
+DYNEM_API void dynem_context_destroy(dynem_context* ctx);
+
+/* Sends a message through the context's logger (NULL ctx: dropped). For hosts and
+ * tools that want one log stream. */
+DYNEM_API void dynem_log(dynem_context* ctx, dynem_log_level level, const char* message);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* DYNEM_DYNEM_H */

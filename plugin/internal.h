@@ -1,0 +1,30 @@
+/* internal.h — shared internals of libdynem (not installed). */
+#ifndef DYNEM_INTERNAL_H
+#define DYNEM_INTERNAL_H
+
+#include "dynem/dynem.h"
+#include <stdarg.h>
+
+#if defined(__GNUC__)
+#  define DYNEM_PRINTF(fmt_index, args_index) __attribute__((format(printf, fmt_index, args_index)))
+#else
+#  define DYNEM_PRINTF(fmt_index, args_index)
+#endif
+
+struct dynem_context {
+    dynem_logger logger;
+};
+
+/* Records a failure: formats the message into the thread's last-error buffer, logs it
+ * through ctx's logger (ctx may be NULL) and returns status, so callers can write
+ * `return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "...", ...);`. */
+dynem_status dynem__fail(dynem_context* ctx, dynem_status status, const char* fmt, ...) DYNEM_PRINTF(3, 4);
+
+/* printf-style logging through ctx's logger (ctx may be NULL). */
+void dynem__logf(dynem_context* ctx, dynem_log_level level, const char* fmt, ...) DYNEM_PRINTF(3, 4);
+
+/* Checks a desc's struct_size: 0 or <= known size is accepted (smaller = older caller
+ * whose missing tail is treated as zero). Returns DYNEM_OK or a failure. */
+dynem_status dynem__check_struct_size(dynem_context* ctx, uint32_t given, size_t known, const char* what);
+
+#endif
