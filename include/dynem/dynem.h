@@ -3,8 +3,8 @@
  *
  * dynem builds an RGB-D environment map (EM) from depth + colour frames and device
  * poses, computes spherical-harmonic (SH) lighting from it, and renders virtual objects
- * lit by it (Monroy, Hudon & Smolic, VMV 2018). This header is the root: the stage
- * headers (included at the bottom) add objects created from a context.
+ * lit by it (Monroy, Hudon & Smolic, VMV 2018). This header is the root; each stage
+ * has its own header beside it (dynem/sh.h, dynem/acquire.h, ...) that includes this one.
  *
  * CONTRACT
  * - Every struct passed in is a "desc": zero-initialise it ({0}); a zero field means the

@@ -1,0 +1,95 @@
+/* test_sh_basis.c — basis vs closed forms (l ≤ 2) and orthonormality by quadrature. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <math.h>
+#include <stdlib.h>
+
+#include "dynem/sh.h"
+
+static void closed_forms(const double d[3], double* y)
+{
+    const double pi = 3.14159265358979323846;
+    double x = d[0], up = d[1], z = d[2];
+    y[0] = 0.5 * sqrt(1 / pi);
+    double c1 = sqrt(3 / (4 * pi));
+    y[1] = c1 * x, y[2] = c1 * up, y[3] = c1 * z;
+    /* l = 2 in the SH frame (X, Y, Z) = (z, x, y): Y_2,-2 ∝ XY, Y_2,-1 ∝ YZ, Y_2,0 ∝ 3Z²-1,
+     * Y_2,1 ∝ XZ, Y_2,2 ∝ X²-Y². */
+    double X = z, Y = x, Z = up;
+    y[4] = 0.5 * sqrt(15 / pi) * X * Y;
+    y[5] = 0.5 * sqrt(15 / pi) * Y * Z;
+    y[6] = 0.25 * sqrt(5 / pi) * (3 * Z * Z - 1);
+    y[7] = 0.5 * sqrt(15 / pi) * X * Z;
+    y[8] = 0.25 * sqrt(15 / pi) * (X * X - Y * Y);
+}
+
+static void test_matches_closed_forms(void** state)
+{
+    (void)state;
+    srand(7);
+    double dirs[64][3] = {{0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {1e-12, 1, 0}, {0, 0, -1}};
+    for (int i = 5; i < 64; ++i)
+        for (int k = 0; k < 3; ++k) dirs[i][k] = 2.0 * rand() / RAND_MAX - 1.0;
+    for (int i = 0; i < 64; ++i) {
+        double n = sqrt(dirs[i][0] * dirs[i][0] + dirs[i][1] * dirs[i][1] + dirs[i][2] * dirs[i][2]);
+        double u[3] = {dirs[i][0] / n, dirs[i][1] / n, dirs[i][2] / n};
+        double ref[9], got[9];
+        closed_forms(u, ref);
+        assert_int_equal(dynem_sh_eval_basis_d(3, dirs[i], got), DYNEM_OK);
+        for (int k = 0; k < 9; ++k) assert_true(fabs(got[k] - ref[k]) < 1e-12);
+    }
+}
+
+static void test_orthonormal_16_bands(void** state)
+{
+    (void)state;
+    /* Gauss-Legendre would be exact; a fine midpoint grid in (cos θ, φ) converges fast
+     * enough for a 1e-6 bound at l ≤ 15. */
+    enum { B = 16, N = B * B, NT = 400, NP = 64 };
+    static double gram[N][N];
+    double basis[N];
+    const double pi = 3.14159265358979323846;
+    for (int i = 0; i < NT; ++i) {
+        /* Gauss-Chebyshev would need weights; use midpoint in θ with sin θ weight. */
+        double theta = pi * (i + 0.5) / NT;
+        double w = sin(theta) * (pi / NT) * (2 * pi / NP);
+        for (int j = 0; j < NP; ++j) {
+            double phi = 2 * pi * (j + 0.5) / NP;
+            double d[3] = {sin(theta) * sin(phi), cos(theta), sin(theta) * cos(phi)};
+            assert_int_equal(dynem_sh_eval_basis_d(B, d, basis), DYNEM_OK);
+            for (int a = 0; a < N; ++a)
+                for (int b = 0; b <= a; ++b) gram[a][b] += w * basis[a] * basis[b];
+        }
+    }
+    double worst = 0;
+    for (int a = 0; a < N; ++a)
+        for (int b = 0; b <= a; ++b) worst = fmax(worst, fabs(gram[a][b] - (a == b)));
+    assert_true(worst < 1e-4); /* midpoint θ rule: O(1/NT²) ≈ 1e-5 at l = 15 */
+}
+
+static void test_bad_input(void** state)
+{
+    (void)state;
+    float out[DYNEM_SH_MAX_COEFFS];
+    float zero[3] = {0, 0, 0}, nan3[3] = {NAN, 0, 1}, ok[3] = {0, 1, 0};
+    assert_int_equal(dynem_sh_eval_basis(3, zero, out), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_eval_basis(3, nan3, out), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_eval_basis(0, ok, out), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_eval_basis(17, ok, out), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_eval_basis(3, NULL, out), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_eval_basis(16, ok, out), DYNEM_OK);
+    for (int i = 0; i < 256; ++i) assert_true(isfinite(out[i]));
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_matches_closed_forms),
+        cmocka_unit_test(test_orthonormal_16_bands),
+        cmocka_unit_test(test_bad_input),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
