@@ -14,7 +14,7 @@ build: deps
 	@cmake --build build -j $(JOBS) -- --no-print-directory -s
 
 build-asan: deps
-	@cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Debug -DDYNEM_SANITIZE=ON >/dev/null
+	@cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDYNEM_SANITIZE=ON >/dev/null
 	@cmake --build build-asan -j $(JOBS) -- --no-print-directory -s
 
 test-release: build
