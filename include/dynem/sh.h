@@ -1,11 +1,33 @@
 /*
- * dynem/sh.h — real spherical harmonics (SH): basis evaluation. Pure maths: no
- * context, no I/O, reentrant.
+ * dynem/sh.h — real spherical harmonics (SH): basis, projection of a lat-long
+ * environment map (EM) with incremental update, irradiance, deringing windows,
+ * rotation, adaptive band count, engine-ready output. Pure maths: no context, no I/O.
+ * Functions without an object are reentrant; a projector is used by one thread at a time.
  *
  * Convention (docs/ARCHITECTURE.md): real orthonormal SH, coefficient index
  * l(l+1)+m, polar axis = world +Y, azimuth φ = atan2(x, z), no Condon–Shortley phase:
  *   Y_0,0 = 1/(2√π),  Y_1,-1 = c·x,  Y_1,0 = c·y,  Y_1,1 = c·z,  c = √(3/(4π)).
  * A "band count" B covers l = 0 … B-1 and has B² coefficients; 1 ≤ B ≤ DYNEM_SH_MAX_BANDS.
+ * Coefficients are `float coeffs[B*B][3]` (linear RGB), of *radiance* unless a function
+ * says irradiance. Irradiance E(n) = ∫ L(ω) max(0, n·ω) dω (so constant radiance 1 gives
+ * E = π; divide by π for the outgoing radiance of a white Lambertian surface).
+ *
+ * EM input (shared with the acquisition stage): `const float* rgb` (W*H*3 floats, linear,
+ * row-major, row 0 = top = +Y, texel (u, v) centred at φ = 2π(u+½)/W, θ = π(v+½)/H) and
+ * `const uint8_t* known` (W*H bytes, nonzero = the texel has data; NULL = all known).
+ * Texel weight = its exact solid angle (2π/W)(cos θ0 − cos θ1), basis at its centre.
+ *
+ * Missing data (paper §7.1): a texel is a *source* when it is known and its colour is
+ * finite and non-negative in all three channels (a known texel with NaN/Inf/negative
+ * colour is counted as `invalid` and treated as missing: it never enters any sum). A
+ * non-source texel takes the colour of the nearest source in the 4-connected image grid
+ * (distance |Δv| + min(|Δu|, W−|Δu|): columns wrap across the seam, rows do not wrap over
+ * the poles) when that distance is ≤ fill_radius (default 50 px); ties go to the smallest
+ * texel index v*W+u. Texels with no source within the radius are *skipped*: they
+ * contribute zero radiance (the coefficients integrate over the covered part of the
+ * sphere only, they are NOT renormalised to 4π). `dynem_sh_stats.covered_solid_angle`
+ * reports the solid angle that did contribute, so a caller who prefers "mean of the
+ * seen part" can scale by 4π / covered_solid_angle.
  */
 #ifndef DYNEM_SH_H
 #define DYNEM_SH_H
@@ -19,11 +41,157 @@ extern "C" {
 #define DYNEM_SH_MAX_BANDS 16
 #define DYNEM_SH_MAX_COEFFS (DYNEM_SH_MAX_BANDS * DYNEM_SH_MAX_BANDS)
 
+/* ---- basis --------------------------------------------------------------------- */
+
 /* Evaluates all B² basis functions at the direction dir (any non-zero finite length;
  * it is normalised). Stable recurrence on x, y, z: no trigonometry, no division by
  * sin θ, exact at the poles. out must hold bands*bands values. */
 DYNEM_API dynem_status dynem_sh_eval_basis(int bands, const float dir[3], float* out);
 DYNEM_API dynem_status dynem_sh_eval_basis_d(int bands, const double dir[3], double* out);
+
+/* Evaluates the SH function with coefficients coeffs (B² RGB triples) at dir. */
+DYNEM_API dynem_status dynem_sh_eval(int bands, const float (*coeffs)[3], const float dir[3], float out_rgb[3]);
+
+/* ---- projection of a lat-long EM ---------------------------------------------- */
+
+typedef struct dynem_sh_projector dynem_sh_projector;
+
+typedef struct dynem_sh_projector_desc {
+    uint32_t struct_size;   /* 0 or sizeof(dynem_sh_projector_desc) */
+    int width, height;      /* EM size, each in [1, 65536], width*height ≤ 2^28 */
+    int bands;              /* 1 … DYNEM_SH_MAX_BANDS; 0 = 5 */
+    int fill_radius;        /* missing-texel fill radius in px; 0 = 50; < 0 = no fill */
+    int incremental;        /* nonzero: keep per-texel state so dynem_sh_projector_update()
+                               works (costs 12 bytes + 1 per texel and a copy per full
+                               projection); zero: project_full only (fastest) */
+    int resync_interval;    /* incremental: exact re-projection every N updates; 0 = 1000 */
+    double resync_drift;    /* incremental: re-project when the rounding-drift bound,
+                               relative to the largest coefficient, exceeds this; 0 = 1e-9 */
+} dynem_sh_projector_desc;
+
+typedef struct dynem_sh_stats {
+    uint64_t sources;       /* texels used with their own colour */
+    uint64_t filled;        /* non-source texels given a neighbour's colour */
+    uint64_t skipped;       /* non-source texels with no source within the radius */
+    uint64_t invalid;       /* known texels with NaN/Inf/negative colour (not sources) */
+    double covered_solid_angle; /* sr that contributed (4π when nothing was skipped) */
+    uint64_t updates_since_resync;
+    uint64_t resyncs;       /* exact re-projections done by update() so far */
+    uint64_t touched;       /* last update: texels whose used colour changed */
+} dynem_sh_stats;
+
+DYNEM_API dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out);
+DYNEM_API void dynem_sh_projector_destroy(dynem_sh_projector* p);
+
+/* Full projection of the EM (see the contract above for rgb/known). Separable: per-row
+ * sums of colour × cos mφ / sin mφ (float within blocks of 64 texels, double across
+ * blocks), then per-row normalised Legendre weights in double. With `incremental`, also
+ * (re)initialises the state that update() continues from. Writes bands² RGB triples. */
+DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                                  float (*coeffs)[3]);
+
+/* Incremental update (needs desc.incremental): the caller changed the texels listed in
+ * `changed` (n indices v*W+u, duplicates allowed) in its rgb/known arrays — every other
+ * texel must be unchanged since the last project/update call. Removes the old
+ * contribution of every texel whose used colour changes (the changed texels and the
+ * non-source texels whose fill source moved or changed colour, found by a local
+ * nearest-source search within 2·fill_radius of the changes) and adds the new one, in
+ * double. Cost O(k + area within 2·radius of the changes). Re-projects exactly every
+ * resync_interval updates or when the drift bound exceeds resync_drift. */
+DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                                 const uint32_t* changed, size_t n, float (*coeffs)[3]);
+
+/* Counters of the last project/update call (and cumulative resyncs). */
+DYNEM_API dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out);
+
+/* Reference projection in double by direct per-texel basis evaluation (slow; for tests and
+ * the bench's error figures). Same missing-texel rules; fill_radius as in the desc (0 = 50,
+ * < 0 = none). coeffs: bands² RGB triples of double. stats may be NULL. */
+DYNEM_API dynem_status dynem_sh_project_reference(int width, int height, int bands, int fill_radius, const float* rgb,
+                                                  const uint8_t* known, double (*coeffs)[3], dynem_sh_stats* stats);
+
+/* ---- irradiance ----------------------------------------------------------------- */
+
+/* Â_l: the clamped-cosine kernel's SH coefficient (× √(4π/(2l+1))), any l ≥ 0:
+ * π, 2π/3, π/4, 0, −π/24, 0, π/64, … (closed form; NaN for l < 0). */
+DYNEM_API double dynem_sh_cosine_lobe(int l);
+
+/* Radiance coefficients → irradiance coefficients (in may equal out). */
+DYNEM_API dynem_status dynem_sh_to_irradiance(int bands, const float (*radiance)[3], float (*irradiance)[3]);
+
+/* Irradiance at a unit-or-not normal from *radiance* coefficients. */
+DYNEM_API dynem_status dynem_sh_irradiance(int bands, const float (*radiance)[3], const float normal[3],
+                                           float out_rgb[3]);
+/* Batch: n normals (n×3 floats) → n RGB irradiances. Normals that are zero or not
+ * finite give an error before anything is written. */
+DYNEM_API dynem_status dynem_sh_irradiance_batch(int bands, const float (*radiance)[3], size_t n,
+                                                 const float* normals, float* out_rgb);
+
+/* ---- deringing windows ---------------------------------------------------------- */
+
+typedef enum dynem_sh_window_kind {
+    DYNEM_SH_WINDOW_NONE = 0,
+    DYNEM_SH_WINDOW_LANCZOS, /* σ_l = sinc(π l / width)         (l < width, else 0) */
+    DYNEM_SH_WINDOW_HANN,    /* w_l = ½ (1 + cos(π l / width))  (l < width, else 0) */
+    DYNEM_SH_WINDOW_AUTO     /* the mildest Lanczos (largest width) whose windowed
+                                irradiance is ≥ 0 over the whole sphere; none if already */
+} dynem_sh_window_kind;
+
+typedef struct dynem_sh_window_result {
+    double width;            /* width used (INFINITY = no window) */
+    double min_irradiance;   /* min over the sphere of the windowed irradiance, per the
+                                channel that is lowest (after windowing) */
+    double min_irradiance_before;
+} dynem_sh_window_result;
+
+/* Applies a window to radiance coefficients in place. width ≤ 0 = bands (LANCZOS/HANN;
+ * ignored by NONE/AUTO). result may be NULL. */
+DYNEM_API dynem_status dynem_sh_window(int bands, float (*coeffs)[3], dynem_sh_window_kind kind, double width,
+                                       dynem_sh_window_result* result);
+/* Minimum over the sphere of the irradiance of radiance coefficients (all channels):
+ * dense grid, then local refinement of the lowest cells. out_dir may be NULL. */
+DYNEM_API dynem_status dynem_sh_min_irradiance(int bands, const float (*radiance)[3], double* out_min,
+                                               float out_dir[3]);
+
+/* ---- rotation -------------------------------------------------------------------- */
+
+/* Rotates coefficient vectors by the world rotation rot (3×3 column-major float[9],
+ * orthonormal with det +1 within 1e-4): out describes the environment L'(d) = L(rotᵀ d).
+ * Ivanic–Ruedenberg recurrence (band 1 = rot itself in this basis). in may equal out. */
+DYNEM_API dynem_status dynem_sh_rotate(int bands, const float rot[9], const float (*in)[3], float (*out)[3]);
+/* The block-diagonal SH rotation matrix: band l's (2l+1)×(2l+1) block, row-major, at
+ * offset Σ_{k<l} (2k+1)² in out (Σ_{l<B} (2l+1)² doubles in all). */
+DYNEM_API dynem_status dynem_sh_rotation_blocks(int bands, const float rot[9], double* out);
+
+/* ---- adaptive band count --------------------------------------------------------- */
+
+/* Smallest band count B ≤ bands whose irradiance truncation error bound is ≤ tolerance.
+ * The bound is the relative RMS over the sphere: sqrt(Σ_{l≥B} Â_l² Σ_m c_lm²) /
+ * sqrt(Σ_l Â_l² Σ_m c_lm²), from the given (higher-band) radiance coefficients, the
+ * largest over the three channels; bands beyond the given ones are neglected (Â_l
+ * decays like l^-2.5). out_bound (may be NULL) gets the bound for the chosen B. */
+DYNEM_API dynem_status dynem_sh_bands_for_tolerance(int bands, const float (*radiance)[3], double tolerance,
+                                                    int* out_bands, double* out_bound);
+
+/* ---- engine-independent output ------------------------------------------------------ */
+
+/* Unity's SphericalHarmonicsL2 layout sh[channel][9] in Unity's frame (left-handed, +Y up:
+ * x_unity = x, y_unity = y, z_unity = −z of the dynem world), in the convention Unity's
+ * shader packing assumes (unity_SHAr = (sh[3], sh[1], sh[2], sh[0] − sh[6]),
+ * unity_SHBr = (sh[4], sh[5], 3·sh[6], sh[7]), unity_SHC = sh[8]), i.e.
+ *   E(n)/π = sh0 + sh1·y + sh2·z + sh3·x + sh4·xy + sh5·yz + sh6·(3z²−1) + sh7·xz + sh8·(x²−y²)
+ * is the irradiance over π (ShadeSH9's value) of the first 3 bands of `radiance`
+ * (bands ≥ 1; missing bands count as zero). shader (may be NULL): the 7 float4 shader
+ * constants unity_SHAr, SHAg, SHAb, SHBr, SHBg, SHBb, SHC. */
+DYNEM_API dynem_status dynem_sh_to_unity_l2(int bands, const float (*radiance)[3], float sh[3][9],
+                                            float shader[7][4]);
+
+/* Dominant directional light from band 1 (bands ≥ 2): direction = normalised luminance-
+ * weighted band-1 vector (c_1,-1, c_1,0, c_1,1) (world frame; points *towards* the light),
+ * colour = the intensity C (per channel, irradiance at normal incidence) of the single
+ * directional light whose band-1 projection best matches: C = (c_1 · d) / √(3/(4π)).
+ * DYNEM_ERROR_NO_DATA if band 1 is zero. */
+DYNEM_API dynem_status dynem_sh_dominant_light(int bands, const float (*radiance)[3], float dir[3], float rgb[3]);
 
 #ifdef __cplusplus
 }

@@ -1,0 +1,626 @@
+/* sh_project.c — SH projection of a lat-long EM: separable fast path, missing-texel fill,
+ * incremental update, and a direct double-precision reference.
+ *
+ * Why separable: the EM's rows are latitude circles of the SH polar axis (+Y), so every
+ * basis function factors into a row weight (normalised Legendre × sin^m θ × solid angle,
+ * precomputed in double) and a column factor (cos mφ or sin mφ, precomputed). A full
+ * projection is then 2B−1 dot products per row plus B² multiply-adds per row.
+ *
+ * Accuracy: the per-row dot products run in float over blocks of 64 texels (24 float
+ * lanes, 8 per channel) and are added to double accumulators per block, so the rounding
+ * error is O(64 ε_f) per block instead of O(W·H ε_f) for one float sum. */
+#include "dynem/sh.h"
+#include "internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define PI_D 3.14159265358979323846
+#define BLOCK_FLOATS 192 /* 64 texels × 3 channels, a multiple of 24 */
+#define UNREACHED 255
+
+enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4, ST_PENDING = 8 };
+
+struct dynem_sh_projector {
+    int W, H, B, nf, radius, incremental, resync_interval;
+    double resync_drift;
+    float* trig3;     /* nf × 3W: trig3[f*3W + 3u + ch] = column factor f at u */
+    double* trig;     /* W × nf: f = 0: 1; 2m−1: cos mφ; 2m: sin mφ */
+    double* roww;     /* H × B²: solid angle × basis at (θ_v, φ = 0), slots m ≥ 0 */
+    double* solid;    /* H: texel solid angle of row v */
+    double wmax;      /* max |roww × trig|, for the drift bound */
+    /* fill scratch (W*H each), lazily allocated */
+    uint8_t* dist;
+    int32_t* label;
+    uint32_t *qa, *qb;
+    uint8_t* state;   /* per texel: ST_* */
+    uint8_t* row_ok;  /* H */
+    uint8_t* cols;    /* W: column marks for update() */
+    float* scratch;   /* 3W */
+    /* incremental state */
+    float* used;      /* W*H*3: the colour each texel contributed */
+    int has_state;
+    double acc[DYNEM_SH_MAX_COEFFS][3];
+    double drift_bound;
+    dynem_sh_stats stats;
+};
+
+typedef struct region {
+    int u0, len, v0, rows, wrap;
+} region;
+
+static int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
+
+static int texel_valid(const float* c)
+{
+    /* NaN fails both comparisons; +Inf fails the second. */
+    return c[0] >= 0.0f && c[0] <= FLT_MAX && c[1] >= 0.0f && c[1] <= FLT_MAX && c[2] >= 0.0f && c[2] <= FLT_MAX;
+}
+
+static int row_all_valid(const float* r, int n3)
+{
+    int ok = 1;
+    for (int i = 0; i < n3; ++i) ok &= (r[i] >= 0.0f) & (r[i] <= FLT_MAX);
+    return ok;
+}
+
+static int row_all_known(const uint8_t* k, int w)
+{
+    int ok = 1;
+    for (int i = 0; i < w; ++i) ok &= k[i] != 0;
+    return ok;
+}
+
+/* ---- geometry tables ---------------------------------------------------------------- */
+
+static double row_solid_angle(int W, int H, int v)
+{
+    /* cos θ0 − cos θ1 = 2 sin θc sin(Δθ/2): no cancellation near the poles. */
+    double tc = PI_D * (v + 0.5) / H;
+    return (2.0 * PI_D / W) * 2.0 * sin(tc) * sin(PI_D / (2.0 * H));
+}
+
+static void row_weights(int B, int W, int H, int v, double* out)
+{
+    double tc = PI_D * (v + 0.5) / H;
+    double dir[3] = {0.0, cos(tc), sin(tc)};
+    dynem_sh_eval_basis_d(B, dir, out);
+    double w = row_solid_angle(W, H, v);
+    for (int i = 0; i < B * B; ++i) out[i] *= w;
+}
+
+static void column_factors(int nf, int W, int u, double* out)
+{
+    double phi = 2.0 * PI_D * (u + 0.5) / W;
+    out[0] = 1.0;
+    for (int f = 1; f < nf; f += 2) {
+        int m = (f + 1) / 2;
+        out[f] = cos(m * phi);
+        out[f + 1] = sin(m * phi);
+    }
+}
+
+/* ---- missing-texel fill --------------------------------------------------------------- */
+
+/* Layer-synchronous multi-source BFS over the region, labels = global index of the
+ * nearest source with ties to the smallest index (the min over the previous layer's
+ * labels is exactly the min over all sources at the current distance). */
+static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* dist, int32_t* label, uint32_t* qa,
+                        uint32_t* qb)
+{
+    size_t n = 0;
+    for (int lv = 0; lv < rg.rows; ++lv)
+        for (int lu = 0; lu < rg.len; ++lu) {
+            int u = (rg.u0 + lu) % W, v = rg.v0 + lv;
+            size_t li = (size_t)lv * rg.len + lu, g = (size_t)v * W + u;
+            int src = (state[g] & ST_MASK) == ST_SOURCE;
+            dist[li] = src ? 0 : UNREACHED;
+            label[li] = src ? (int32_t)g : -1;
+        }
+    /* seeds: sources with a non-source neighbour in the region */
+    for (int lv = 0; lv < rg.rows; ++lv)
+        for (int lu = 0; lu < rg.len; ++lu) {
+            size_t li = (size_t)lv * rg.len + lu;
+            if (dist[li]) continue;
+            int border = 0;
+            if (lv > 0 && dist[li - rg.len]) border = 1;
+            if (lv + 1 < rg.rows && dist[li + rg.len]) border = 1;
+            if (lu > 0 ? dist[li - 1] != 0 : (rg.wrap && dist[li + rg.len - 1] != 0)) border = 1;
+            if (lu + 1 < rg.len ? dist[li + 1] != 0 : (rg.wrap && dist[li - lu] != 0)) border = 1;
+            if (border) qa[n++] = (uint32_t)li;
+        }
+    for (int d = 1; d <= R && n; ++d) {
+        size_t m = 0;
+        for (size_t k = 0; k < n; ++k) {
+            uint32_t c = qa[k];
+            int lv = (int)(c / rg.len), lu = (int)(c % rg.len);
+            uint32_t nb[4];
+            int nn = 0;
+            if (lv > 0) nb[nn++] = c - rg.len;
+            if (lv + 1 < rg.rows) nb[nn++] = c + rg.len;
+            if (lu > 0) nb[nn++] = c - 1;
+            else if (rg.wrap) nb[nn++] = c + rg.len - 1;
+            if (lu + 1 < rg.len) nb[nn++] = c + 1;
+            else if (rg.wrap) nb[nn++] = c - lu;
+            for (int j = 0; j < nn; ++j) {
+                uint32_t t = nb[j];
+                if (dist[t] == UNREACHED) {
+                    dist[t] = (uint8_t)d;
+                    label[t] = label[c];
+                    qb[m++] = t;
+                } else if (dist[t] == d && label[c] < label[t]) {
+                    label[t] = label[c];
+                }
+            }
+        }
+        uint32_t* tmp = qa;
+        qa = qb, qb = tmp, n = m;
+    }
+}
+
+static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
+{
+    if (p->dist) return DYNEM_OK;
+    size_t n = (size_t)p->W * p->H;
+    p->dist = malloc(n);
+    p->label = malloc(n * sizeof *p->label);
+    p->qa = malloc(n * sizeof *p->qa);
+    p->qb = malloc(n * sizeof *p->qb);
+    if (!p->dist || !p->label || !p->qa || !p->qb) {
+        free(p->dist), free(p->label), free(p->qa), free(p->qb);
+        p->dist = NULL, p->label = NULL, p->qa = p->qb = NULL;
+        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_sh_projector: out of memory (fill scratch)");
+    }
+    return DYNEM_OK;
+}
+
+/* ---- the separable kernel ------------------------------------------------------------ */
+
+/* S[f][ch] = Σ_u r[3u+ch] · factor_f(u), float within 64-texel blocks, double across. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default")))
+#endif
+static void row_sums(const float* restrict r, const float* restrict trig3, int n3, int nf, double (*restrict S)[3])
+{
+    for (int f = 0; f < nf; ++f) {
+        const float* restrict t = trig3 + (size_t)f * n3;
+        double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+        for (int i0 = 0; i0 < n3; i0 += BLOCK_FLOATS) {
+            int end = i0 + BLOCK_FLOATS < n3 ? i0 + BLOCK_FLOATS : n3;
+            float acc[24] = {0};
+            int i = i0;
+            for (; i + 24 <= end; i += 24)
+                for (int j = 0; j < 24; ++j) acc[j] += r[i + j] * t[i + j];
+            for (; i < end; i += 3)
+                for (int ch = 0; ch < 3; ++ch) acc[ch] += r[i + ch] * t[i + ch];
+            for (int j = 0; j < 24; j += 3) s0 += acc[j], s1 += acc[j + 1], s2 += acc[j + 2];
+        }
+        S[f][0] = s0, S[f][1] = s1, S[f][2] = s2;
+    }
+}
+
+static void add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3])
+{
+    double S[2 * DYNEM_SH_MAX_BANDS][3];
+    row_sums(r, p->trig3, 3 * p->W, p->nf, S);
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)];
+            const double* s = S[trig_index(m)];
+            acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
+        }
+}
+
+/* ---- create / destroy ----------------------------------------------------------------- */
+
+dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out)
+{
+    const char* fn = "dynem_sh_projector_create";
+    if (!out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: out is NULL", fn);
+    *out = NULL;
+    if (!desc) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc is NULL", fn);
+    dynem_status st = dynem__check_struct_size(NULL, desc->struct_size, sizeof *desc, "dynem_sh_projector_desc");
+    if (st) return st;
+    dynem_sh_projector_desc d = {0};
+    memcpy(&d, desc, desc->struct_size ? desc->struct_size : sizeof d);
+    if (d.width < 1 || d.height < 1 || d.width > 65536 || d.height > 65536 ||
+        (uint64_t)d.width * (uint64_t)d.height > (1u << 28))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: EM size %dx%d outside [1, 65536]² / 2^28 texels", fn,
+                           d.width, d.height);
+    int B = d.bands ? d.bands : 5;
+    if (B < 1 || B > DYNEM_SH_MAX_BANDS)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: bands %d outside [1, %d]", fn, d.bands,
+                           DYNEM_SH_MAX_BANDS);
+    if (d.fill_radius > 254)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: fill_radius %d > 254", fn, d.fill_radius);
+    if (d.resync_interval < 0 || !(d.resync_drift >= 0.0))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: negative or NaN resync settings", fn);
+
+    dynem_sh_projector* p = calloc(1, sizeof *p);
+    if (!p) return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    p->W = d.width, p->H = d.height, p->B = B, p->nf = 2 * B - 1;
+    p->radius = d.fill_radius == 0 ? 50 : d.fill_radius;
+    p->incremental = d.incremental != 0;
+    p->resync_interval = d.resync_interval ? d.resync_interval : 1000;
+    p->resync_drift = d.resync_drift > 0 ? d.resync_drift : 1e-9;
+    size_t W = (size_t)p->W, H = (size_t)p->H, n = W * H;
+    p->trig3 = malloc((size_t)p->nf * 3 * W * sizeof(float));
+    p->trig = malloc((size_t)p->nf * W * sizeof(double));
+    p->roww = malloc(H * B * B * sizeof(double));
+    p->solid = malloc(H * sizeof(double));
+    p->row_ok = malloc(H);
+    p->cols = malloc(W);
+    p->scratch = malloc(3 * W * sizeof(float));
+    p->state = malloc(n);
+    int bad = !p->trig3 || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
+    if (!bad && p->incremental) {
+        p->used = malloc(3 * n * sizeof(float));
+        bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
+    }
+    if (bad) {
+        dynem_sh_projector_destroy(p);
+        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM", fn, p->W, p->H);
+    }
+    for (int u = 0; u < p->W; ++u) {
+        double* t = p->trig + (size_t)u * p->nf;
+        column_factors(p->nf, p->W, u, t);
+        for (int f = 0; f < p->nf; ++f)
+            for (int ch = 0; ch < 3; ++ch) p->trig3[(size_t)f * 3 * W + 3 * u + ch] = (float)t[f];
+    }
+    for (int v = 0; v < p->H; ++v) {
+        double* w = p->roww + (size_t)v * B * B;
+        row_weights(B, p->W, p->H, v, w);
+        p->solid[v] = row_solid_angle(p->W, p->H, v);
+        for (int i = 0; i < B * B; ++i) p->wmax = fmax(p->wmax, fabs(w[i]));
+    }
+    *out = p;
+    return DYNEM_OK;
+}
+
+void dynem_sh_projector_destroy(dynem_sh_projector* p)
+{
+    if (!p) return;
+    free(p->trig3), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->cols);
+    free(p->scratch), free(p->state), free(p->used), free(p->dist), free(p->label), free(p->qa), free(p->qb);
+    free(p);
+}
+
+/* ---- full projection ------------------------------------------------------------------ */
+
+static int is_source(const float* rgb, const uint8_t* known, size_t i, int* invalid)
+{
+    if (known && !known[i]) return *invalid = 0, 0;
+    int ok = texel_valid(rgb + 3 * i);
+    *invalid = !ok;
+    return ok;
+}
+
+/* Writes the used colour of every texel of row v into out (3W floats) from the fill
+ * labels, and counts. */
+static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out, dynem_sh_stats* s)
+{
+    size_t W = (size_t)p->W;
+    for (size_t u = 0; u < W; ++u) {
+        size_t g = v * W + u;
+        const float* c = NULL;
+        uint8_t st = p->state[g];
+        if ((st & ST_MASK) == ST_SOURCE) {
+            c = rgb + 3 * g;
+            s->sources++;
+        } else if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
+            c = rgb + 3 * (size_t)p->label[g];
+            st = (st & ST_INVALID) | ST_FILLED;
+            s->filled++;
+        } else {
+            st = st & ST_INVALID;
+            s->skipped++;
+        }
+        if (st & ST_INVALID) s->invalid++;
+        p->state[g] = st;
+        if (c) {
+            out[3 * u] = c[0], out[3 * u + 1] = c[1], out[3 * u + 2] = c[2];
+            s->covered_solid_angle += p->solid[v];
+        } else {
+            out[3 * u] = out[3 * u + 1] = out[3 * u + 2] = 0.0f;
+        }
+    }
+}
+
+static void write_coeffs(int B, const double (*acc)[3], float (*coeffs)[3])
+{
+    for (int i = 0; i < B * B; ++i)
+        for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)acc[i][ch];
+}
+
+/* Row flags, per-texel states and the global fill (only where something is missing). */
+static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8_t* known)
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    int all_ok = 1;
+    for (size_t v = 0; v < H; ++v) {
+        p->row_ok[v] = (!known || row_all_known(known + v * W, (int)W)) && row_all_valid(rgb + 3 * v * W, (int)(3 * W));
+        all_ok &= p->row_ok[v];
+    }
+    if (!all_ok || p->incremental) {
+        if (p->radius >= 0 && !all_ok) {
+            dynem_status st = ensure_fill_scratch(p);
+            if (st) return st;
+        }
+        for (size_t v = 0; v < H; ++v) {
+            if (p->row_ok[v]) {
+                memset(p->state + v * W, ST_SOURCE, W);
+                continue;
+            }
+            for (size_t u = 0; u < W; ++u) {
+                int inv;
+                int src = is_source(rgb, known, v * W + u, &inv);
+                p->state[v * W + u] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0));
+            }
+        }
+        if (p->radius >= 0 && !all_ok)
+            fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb);
+    }
+    return DYNEM_OK;
+}
+
+static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3])
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    dynem_status st = prepare(p, rgb, known);
+    if (st) return st;
+    dynem_sh_stats s = {0};
+    s.resyncs = p->stats.resyncs;
+    double acc[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+    for (size_t v = 0; v < H; ++v) {
+        const float* r = rgb + 3 * v * W;
+        float* dst = p->incremental ? p->used + 3 * v * W : p->scratch;
+        if (p->row_ok[v]) {
+            s.sources += W;
+            s.covered_solid_angle += p->solid[v] * (double)W;
+            if (p->incremental) memcpy(dst, r, 3 * W * sizeof(float));
+        } else {
+            build_row(p, rgb, (int)v, dst, &s);
+            r = dst;
+        }
+        add_row(p, (int)v, r, acc);
+    }
+    memcpy(p->acc, acc, sizeof acc);
+    p->drift_bound = 0.0;
+    p->has_state = p->incremental;
+    p->stats = s;
+    write_coeffs(p->B, (const double (*)[3])acc, coeffs);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                        float (*coeffs)[3])
+{
+    if (!p || !rgb || !coeffs)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_project: NULL argument");
+    return project_full(p, rgb, known, coeffs);
+}
+
+/* ---- incremental update ------------------------------------------------------------------ */
+
+/* The smallest circular arc of columns holding every marked column: start and length. */
+static void column_arc(const uint8_t* cols, int W, int* start, int* len)
+{
+    int best_gap = 0, best_end = 0, gap = 0, first_mark = -1, last_mark = -1;
+    for (int u = 0; u < W; ++u) {
+        if (cols[u]) {
+            if (first_mark < 0) first_mark = u;
+            if (last_mark >= 0 && gap > best_gap) best_gap = gap, best_end = u;
+            last_mark = u, gap = 0;
+        } else {
+            gap++;
+        }
+    }
+    int wrap_gap = (W - 1 - last_mark) + first_mark; /* gap across the seam */
+    if (wrap_gap >= best_gap) {
+        *start = first_mark, *len = last_mark - first_mark + 1;
+    } else {
+        *start = best_end, *len = W - best_gap;
+    }
+}
+
+static void apply_delta(dynem_sh_projector* p, size_t g, const float* oldc, const float* newc)
+{
+    int u = (int)(g % (size_t)p->W), v = (int)(g / (size_t)p->W);
+    double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    const double* t = p->trig + (size_t)u * p->nf;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)] * t[trig_index(m)];
+            p->acc[c + m][0] += wl * d[0], p->acc[c + m][1] += wl * d[1], p->acc[c + m][2] += wl * d[2];
+        }
+    double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
+    p->drift_bound += DBL_EPSILON * dm * p->wmax;
+}
+
+static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
+{
+    uint64_t d = sign > 0 ? 1u : (uint64_t)-1; /* unsigned wrap-around subtracts */
+    switch (st & ST_MASK) {
+    case ST_SOURCE: s->sources += d, s->covered_solid_angle += sign * solid; break;
+    case ST_FILLED: s->filled += d, s->covered_solid_angle += sign * solid; break;
+    default: s->skipped += d; break;
+    }
+    if (st & ST_INVALID) s->invalid += d;
+}
+
+/* Re-evaluates texel g's used colour and status from the fill labels (local index li)
+ * and applies the change of contribution. */
+static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int have_fill, size_t li)
+{
+    static const float zero[3] = {0, 0, 0};
+    uint8_t st = p->state[g];
+    const float* c;
+    uint8_t ns;
+    if ((st & ST_MASK) == ST_SOURCE) {
+        c = rgb + 3 * g, ns = ST_SOURCE;
+    } else if (have_fill && p->dist[li] != UNREACHED && p->dist[li] <= p->radius) {
+        c = rgb + 3 * (size_t)p->label[li], ns = ST_FILLED;
+    } else {
+        c = zero, ns = ST_SKIPPED;
+    }
+    ns |= st & ST_INVALID;
+    double solid = p->solid[g / (size_t)p->W];
+    if (!(st & ST_PENDING)) count_status(&p->stats, st, solid, -1);
+    count_status(&p->stats, ns, solid, +1);
+    float* old = p->used + 3 * g;
+    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
+        apply_delta(p, g, old, c);
+        old[0] = c[0], old[1] = c[1], old[2] = c[2];
+        p->stats.touched++;
+    }
+    p->state[g] = ns;
+}
+
+static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t* known, uint32_t g)
+{
+    uint8_t st = p->state[g];
+    if (st & ST_PENDING) return;
+    count_status(&p->stats, st, p->solid[g / (uint32_t)p->W], -1);
+    int inv;
+    int src = is_source(rgb, known, g, &inv);
+    p->state[g] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0) | ST_PENDING);
+}
+
+static void update_with_fill(dynem_sh_projector* p, const float* rgb, const uint32_t* changed, size_t n)
+{
+    int W = p->W, H = p->H, R = p->radius;
+    int vmin = H, vmax = -1;
+    memset(p->cols, 0, (size_t)W);
+    for (size_t i = 0; i < n; ++i) {
+        int v = (int)(changed[i] / (uint32_t)W);
+        p->cols[changed[i] % (uint32_t)W] = 1;
+        if (v < vmin) vmin = v;
+        if (v > vmax) vmax = v;
+    }
+    int start, len;
+    column_arc(p->cols, W, &start, &len);
+    /* Sources that can fill a texel within R of a change lie within 2R of it. */
+    region S = {0, W, vmin - 2 * R > 0 ? vmin - 2 * R : 0, 0, 1};
+    S.rows = (vmax + 2 * R < H - 1 ? vmax + 2 * R : H - 1) - S.v0 + 1;
+    if ((long)len + 6L * R + 2 < W) {
+        S.u0 = ((start - 2 * R) % W + W) % W, S.len = len + 4 * R, S.wrap = 0;
+    }
+    fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb);
+    int a_v0 = vmin - R > 0 ? vmin - R : 0, a_v1 = vmax + R < H - 1 ? vmax + R : H - 1;
+    int a_u0 = S.wrap ? 0 : ((start - R) % W + W) % W, a_len = S.wrap ? W : len + 2 * R;
+    for (int v = a_v0; v <= a_v1; ++v)
+        for (int k = 0; k < a_len; ++k) {
+            int u = (a_u0 + k) % W;
+            size_t g = (size_t)v * W + u;
+            size_t li = (size_t)(v - S.v0) * S.len + (size_t)(((u - S.u0) % W + W) % W);
+            refresh_texel(p, rgb, g, 1, li);
+        }
+}
+
+static double max_abs_acc(const dynem_sh_projector* p)
+{
+    double m = 0.0;
+    for (int i = 0; i < p->B * p->B; ++i)
+        for (int ch = 0; ch < 3; ++ch) m = fmax(m, fabs(p->acc[i][ch]));
+    return m;
+}
+
+dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                       const uint32_t* changed, size_t n, float (*coeffs)[3])
+{
+    const char* fn = "dynem_sh_projector_update";
+    if (!p || !rgb || !coeffs || (n && !changed))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if (!p->incremental)
+        return dynem__fail(NULL, DYNEM_ERROR_STATE, "%s: projector was created without desc.incremental", fn);
+    if (!p->has_state)
+        return dynem__fail(NULL, DYNEM_ERROR_STATE, "%s: call dynem_sh_projector_project() first", fn);
+    uint64_t total = (uint64_t)p->W * p->H;
+    for (size_t i = 0; i < n; ++i)
+        if (changed[i] >= total)
+            return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: changed[%zu] = %u is outside the %dx%d EM", fn,
+                               i, changed[i], p->W, p->H);
+    if (p->stats.updates_since_resync + 1 >= (uint64_t)p->resync_interval) {
+        uint64_t resyncs = p->stats.resyncs + 1;
+        dynem_status st = project_full(p, rgb, known, coeffs);
+        p->stats.resyncs = resyncs;
+        return st;
+    }
+    p->stats.updates_since_resync++;
+    p->stats.touched = 0;
+    for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
+    if (n && p->radius >= 0) {
+        update_with_fill(p, rgb, changed, n);
+    } else {
+        for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0);
+    }
+    if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
+        uint64_t resyncs = p->stats.resyncs + 1;
+        dynem_status st = project_full(p, rgb, known, coeffs);
+        p->stats.resyncs = resyncs;
+        return st;
+    }
+    write_coeffs(p->B, (const double (*)[3])p->acc, coeffs);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out)
+{
+    if (!p || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_stats: NULL argument");
+    *out = p->stats;
+    return DYNEM_OK;
+}
+
+/* ---- reference ------------------------------------------------------------------------- */
+
+dynem_status dynem_sh_project_reference(int width, int height, int bands, int fill_radius, const float* rgb,
+                                        const uint8_t* known, double (*coeffs)[3], dynem_sh_stats* stats)
+{
+    const char* fn = "dynem_sh_project_reference";
+    if (!rgb || !coeffs) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    dynem_sh_projector* p = NULL;
+    dynem_sh_projector_desc d = {.width = width, .height = height, .bands = bands, .fill_radius = fill_radius};
+    if (bands == 0) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: bands 0", fn);
+    dynem_status st = dynem_sh_projector_create(&d, &p);
+    if (st) return st;
+    if ((st = prepare(p, rgb, known))) {
+        dynem_sh_projector_destroy(p);
+        return st;
+    }
+    int B = p->B;
+    size_t W = (size_t)width;
+    dynem_sh_stats s = {0};
+    double acc[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+    double y[DYNEM_SH_MAX_COEFFS];
+    for (int v = 0; v < height; ++v) {
+        const float* r = rgb + 3 * (size_t)v * W;
+        if (p->row_ok[v]) {
+            s.sources += W;
+            s.covered_solid_angle += p->solid[v] * (double)W;
+        } else {
+            build_row(p, rgb, v, p->scratch, &s);
+            r = p->scratch;
+        }
+        double row[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+        double theta = PI_D * (v + 0.5) / height, dw = p->solid[v];
+        for (size_t u = 0; u < W; ++u) {
+            double phi = 2.0 * PI_D * (u + 0.5) / width;
+            double dir[3] = {sin(theta) * sin(phi), cos(theta), sin(theta) * cos(phi)};
+            dynem_sh_eval_basis_d(B, dir, y);
+            for (int i = 0; i < B * B; ++i)
+                for (int ch = 0; ch < 3; ++ch) row[i][ch] += r[3 * u + ch] * y[i];
+        }
+        for (int i = 0; i < B * B; ++i)
+            for (int ch = 0; ch < 3; ++ch) acc[i][ch] += row[i][ch] * dw;
+    }
+    memcpy(coeffs, acc, (size_t)B * B * sizeof acc[0]);
+    if (stats) *stats = s;
+    dynem_sh_projector_destroy(p);
+    return DYNEM_OK;
+}
