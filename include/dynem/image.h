@@ -1,0 +1,50 @@
+/*
+ * dynem/image.h — HDR image readers: Radiance .hdr (RLE and flat scanlines), PFM
+ * (colour "PF" and grey "Pf"), OpenEXR (via OpenEXRCore; scanline or tiled, any
+ * compression the library supports, half/float/uint channels R,G,B or Y, optional layer
+ * prefix). Reentrant; no context.
+ *
+ * Output: linear RGB floats, W*H*3, row-major, row 0 = the top of the image (for a
+ * lat-long EM: +Y, see docs/ARCHITECTURE.md). Grey images are replicated to RGB. Radiance
+ * EXPOSURE headers are undone (pixels are divided by their product). Sizes are limited
+ * to 65536 per side and 2^28 pixels. Zero-size, truncated or corrupt files fail with
+ * DYNEM_ERROR_FORMAT (DYNEM_ERROR_IO when the file cannot be read, DYNEM_ERROR_UNSUPPORTED
+ * for valid variants not handled: XYZE .hdr, rotated .hdr orientations, deep EXR).
+ */
+#ifndef DYNEM_IMAGE_H
+#define DYNEM_IMAGE_H
+
+#include "dynem/dynem.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct dynem_image {
+    int width, height;
+    float* rgb; /* width*height*3; free with dynem_image_free() */
+} dynem_image;
+
+typedef enum dynem_image_format {
+    DYNEM_IMAGE_UNKNOWN = 0,
+    DYNEM_IMAGE_RADIANCE,
+    DYNEM_IMAGE_PFM,
+    DYNEM_IMAGE_EXR
+} dynem_image_format;
+
+/* Format from the first bytes ("#?", "PF"/"Pf", the EXR magic 76 2f 31 01). */
+DYNEM_API dynem_image_format dynem_image_sniff(const void* data, size_t size);
+
+/* Reads a file / decodes a buffer of any of the formats above (by content, not name).
+ * On failure *out is zeroed. */
+DYNEM_API dynem_status dynem_image_load(const char* path, dynem_image* out);
+DYNEM_API dynem_status dynem_image_decode(const void* data, size_t size, dynem_image* out);
+
+/* Frees the pixels and zeroes the struct; NULL or an empty image is a no-op. */
+DYNEM_API void dynem_image_free(dynem_image* img);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

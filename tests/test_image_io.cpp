@@ -1,0 +1,293 @@
+// test_image_io.cpp — HDR readers against independent encoders/decoders: stb_image
+// (Radiance, on the real probes and on files stb_image_write makes), the OpenEXR C++ API
+// (scanline, tiled, luminance-only files), hand-made PFM and flat-RGBE files; bad input.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-function"
+#pragma GCC diagnostic ignored "-Wmissing-field-initializers"
+#pragma GCC diagnostic ignored "-Wsign-compare"
+#pragma GCC diagnostic ignored "-Wunused-but-set-variable"
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#define STB_IMAGE_IMPLEMENTATION
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#define STBI_ONLY_HDR
+#include <stb_image.h>
+#include <stb_image_write.h>
+#pragma GCC diagnostic pop
+
+#include <ImfRgbaFile.h>
+#include <ImfTiledRgbaFile.h>
+#include <ImfArray.h>
+#include <ImfRgbaFile.h>
+
+#include "dynem/image.h"
+
+#include <unistd.h>
+// cmocka last: its skip()/fail() macros would clash with OpenEXR and iostream names.
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+extern "C" {
+#include <cmocka.h>
+}
+
+static std::string tmp_path(const char* name)
+{
+    const char* dir = getenv("TMPDIR");
+    return std::string(dir ? dir : "/tmp") + "/dynem_test_" + std::to_string(getpid()) + "_" + name;
+}
+
+static std::vector<unsigned char> read_file(const std::string& p)
+{
+    std::vector<unsigned char> b;
+    FILE* f = fopen(p.c_str(), "rb");
+    if (!f) return b;
+    int c;
+    while ((c = fgetc(f)) != EOF) b.push_back((unsigned char)c);
+    fclose(f);
+    return b;
+}
+
+static void write_file(const std::string& p, const void* d, size_t n)
+{
+    FILE* f = fopen(p.c_str(), "wb");
+    assert_non_null(f);
+    assert_int_equal(fwrite(d, 1, n, f), n);
+    fclose(f);
+}
+
+static void compare_with_stb(const std::string& path)
+{
+    int w, h, c;
+    float* ref = stbi_loadf(path.c_str(), &w, &h, &c, 3);
+    assert_non_null(ref);
+    dynem_image img;
+    assert_int_equal(dynem_image_load(path.c_str(), &img), DYNEM_OK);
+    assert_int_equal(img.width, w);
+    assert_int_equal(img.height, h);
+    for (size_t i = 0; i < (size_t)w * h * 3; ++i) assert_true(img.rgb[i] == ref[i]);
+    dynem_image_free(&img);
+    stbi_image_free(ref);
+}
+
+static void test_probes_match_stb(void**)
+{
+    const char* names[] = {"ennis", "pisa", "uffizi", "wells"};
+    int found = 0;
+    for (const char* n : names) {
+        std::string p = std::string(DYNEM_DATA_DIR) + "/probes/" + n + ".hdr";
+        if (read_file(p).empty()) continue;
+        compare_with_stb(p);
+        found++;
+    }
+    if (!found) {
+        printf("skipped: no probes in %s/probes (../shared/data absent)\n", DYNEM_DATA_DIR);
+        skip();
+    }
+}
+
+static std::vector<float> pattern(int w, int h, int seed)
+{
+    std::vector<float> v((size_t)w * h * 3);
+    for (size_t i = 0; i < v.size(); ++i) v[i] = (float)(std::pow(2.0, (int)((i * 7 + seed) % 23) - 11) * (1 + (i % 5)));
+    return v;
+}
+
+static void test_radiance_rle_and_flat(void**)
+{
+    /* stb_image_write: RLE scanlines for width ≥ 8, flat for narrower images */
+    for (int w : {3, 8, 97, 300}) {
+        int h = 5 + w % 7;
+        std::vector<float> px = pattern(w, h, w);
+        for (int i = 0; i < w; ++i) px[3 * i] = px[3 * i + 1] = px[3 * i + 2] = 1.5f; /* long runs */
+        std::string p = tmp_path(("rle" + std::to_string(w) + ".hdr").c_str());
+        assert_true(stbi_write_hdr(p.c_str(), w, h, 3, px.data()) != 0);
+        compare_with_stb(p);
+        remove(p.c_str());
+    }
+    /* a flat (uncompressed) file of width ≥ 8, written by hand, with a (1,1,1,n) run and +Y order */
+    int w = 10, h = 2;
+    std::string hdr = "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\nEXPOSURE=2\n\n+Y 2 +X 10\n";
+    std::vector<unsigned char> b(hdr.begin(), hdr.end());
+    for (int y = 0; y < h; ++y) {
+        unsigned char pix[4] = {(unsigned char)(64 + y), 128, 200, 130};
+        b.insert(b.end(), pix, pix + 4);
+        unsigned char run[4] = {1, 1, 1, (unsigned char)(w - 1)};
+        b.insert(b.end(), run, run + 4);
+    }
+    dynem_image img;
+    assert_int_equal(dynem_image_decode(b.data(), b.size(), &img), DYNEM_OK);
+    assert_int_equal(img.width, w);
+    double f = std::ldexp(1.0, 130 - 136) / 2.0; /* EXPOSURE=2 undone */
+    for (int x = 0; x < w; ++x) {
+        assert_true(img.rgb[3 * x] == (float)(65 * f));           /* top row = file's last (+Y) */
+        assert_true(img.rgb[3 * (w + x)] == (float)(64 * f));
+        assert_true(img.rgb[3 * x + 2] == (float)(200 * f));
+    }
+    dynem_image_free(&img);
+}
+
+static std::vector<unsigned char> make_pfm(int w, int h, int ch, bool little, const std::vector<float>& rows_bottom_up)
+{
+    std::string head = std::string(ch == 3 ? "PF" : "Pf") + "\n" + std::to_string(w) + " " + std::to_string(h) + "\n" +
+                       (little ? "-1.0" : "1.0") + "\n";
+    std::vector<unsigned char> b(head.begin(), head.end());
+    for (float f : rows_bottom_up) {
+        uint32_t u;
+        memcpy(&u, &f, 4);
+        for (int k = 0; k < 4; ++k) b.push_back((unsigned char)(little ? u >> (8 * k) : u >> (8 * (3 - k))));
+    }
+    return b;
+}
+
+static void test_pfm(void**)
+{
+    int w = 7, h = 4;
+    for (int ch : {1, 3})
+        for (bool little : {true, false}) {
+            std::vector<float> data((size_t)w * h * ch);
+            for (size_t i = 0; i < data.size(); ++i) data[i] = (float)i * 0.25f - 1.0f;
+            std::vector<unsigned char> b = make_pfm(w, h, ch, little, data);
+            dynem_image img;
+            assert_int_equal(dynem_image_decode(b.data(), b.size(), &img), DYNEM_OK);
+            for (int y = 0; y < h; ++y)
+                for (int x = 0; x < w; ++x)
+                    for (int c = 0; c < 3; ++c) {
+                        size_t src = ((size_t)(h - 1 - y) * w + x) * ch + (ch == 3 ? c : 0);
+                        assert_true(img.rgb[((size_t)y * w + x) * 3 + c] == data[src]);
+                    }
+            dynem_image_free(&img);
+        }
+}
+
+static void check_exr(const std::string& p, int w, int h, const Imf::Array2D<Imf::Rgba>& px, bool grey)
+{
+    dynem_image img;
+    assert_int_equal(dynem_image_load(p.c_str(), &img), DYNEM_OK);
+    assert_int_equal(img.width, w);
+    assert_int_equal(img.height, h);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const Imf::Rgba& q = px[y][x];
+            float* o = img.rgb + ((size_t)y * w + x) * 3;
+            if (grey) {
+                /* WRITE_Y stores luminance; all three outputs equal it (px = Imf's read-back) */
+                assert_true(o[0] == o[1] && o[1] == o[2]);
+                assert_true(o[0] == (float)q.g);
+            } else {
+                assert_true(o[0] == (float)q.r && o[1] == (float)q.g && o[2] == (float)q.b);
+            }
+        }
+    dynem_image_free(&img);
+}
+
+static void test_exr_scanline_tiled_grey(void**)
+{
+    int w = 37, h = 21;
+    Imf::Array2D<Imf::Rgba> px(h, w);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) px[y][x] = Imf::Rgba(0.5f + x, 0.25f * y, (float)(x * y) / 64.0f, 1.0f);
+    for (Imf::Compression comp : {Imf::NO_COMPRESSION, Imf::ZIP_COMPRESSION, Imf::PIZ_COMPRESSION}) {
+        std::string p = tmp_path("scan.exr");
+        {
+            Imf::RgbaOutputFile f(p.c_str(), w, h, Imf::WRITE_RGB, 1, Imath::V2f(0, 0), 1, Imf::INCREASING_Y, comp);
+            f.setFrameBuffer(&px[0][0], 1, w);
+            f.writePixels(h);
+        }
+        check_exr(p, w, h, px, false);
+        remove(p.c_str());
+    }
+    std::string p = tmp_path("tiled.exr");
+    {
+        Imf::TiledRgbaOutputFile f(p.c_str(), w, h, 16, 8, Imf::ONE_LEVEL, Imf::ROUND_DOWN, Imf::WRITE_RGBA);
+        f.setFrameBuffer(&px[0][0], 1, w);
+        f.writeTiles(0, f.numXTiles() - 1, 0, f.numYTiles() - 1);
+    }
+    check_exr(p, w, h, px, false);
+    remove(p.c_str());
+    p = tmp_path("grey.exr");
+    {
+        Imf::RgbaOutputFile f(p.c_str(), w, h, Imf::WRITE_Y);
+        f.setFrameBuffer(&px[0][0], 1, w);
+        f.writePixels(h);
+    }
+    Imf::Array2D<Imf::Rgba> back(h, w);
+    {
+        Imf::RgbaInputFile f(p.c_str());
+        f.setFrameBuffer(&back[0][0], 1, w);
+        f.readPixels(0, h - 1);
+    }
+    check_exr(p, w, h, back, true);
+    /* truncated EXR: clear error, no crash */
+    std::vector<unsigned char> b = read_file(p);
+    dynem_image img;
+    for (size_t cut : {b.size() / 2, (size_t)40, (size_t)4}) {
+        assert_int_equal(dynem_image_decode(b.data(), cut, &img), DYNEM_ERROR_FORMAT);
+        assert_null(img.rgb);
+    }
+    remove(p.c_str());
+}
+
+static void test_bad_input(void**)
+{
+    dynem_image img;
+    assert_int_equal(dynem_image_decode("", 0, &img), DYNEM_ERROR_FORMAT);
+    assert_int_equal(dynem_image_decode("GIF89a", 6, &img), DYNEM_ERROR_FORMAT);
+    assert_int_equal(dynem_image_load("/nonexistent/x.hdr", &img), DYNEM_ERROR_IO);
+    assert_int_equal(dynem_image_decode(NULL, 0, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
+    std::string p = tmp_path("empty.hdr");
+    write_file(p, "", 0);
+    assert_int_equal(dynem_image_load(p.c_str(), &img), DYNEM_ERROR_FORMAT);
+    assert_true(strstr(dynem_last_error(), "empty") != NULL);
+    remove(p.c_str());
+    const char* headers[] = {
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 0 +X 16\n",         /* zero size */
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 4 X 16\n",          /* corrupt resolution */
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n",                       /* no resolution line */
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 99999999 +X 99999999\n", /* absurd size */
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2 +X 16\n\x02\x02\x00\x10\x85", /* truncated RLE */
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 16\n\x02\x02\x00\x11",     /* RLE width mismatch */
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 16\n\x02\x02\x00\x10\xff\x01", /* run overflows */
+        "#?RADIANCE\n\n-Y 1 +X 2\n\x01\x01\x01\x05",                 /* repeat without pixel */
+        "PF\n0 0\n-1\n",
+        "PF\n4 4\n-1\n\x01\x02",                                      /* truncated raster */
+        "PF\n4 4\n0\n",                                               /* zero scale */
+        "PF\n-3 4\n-1\n",
+    };
+    for (const char* h : headers) {
+        assert_int_not_equal(dynem_image_decode(h, strlen(h) + (h[strlen(h) - 1] == '\x10' ? 0 : 0), &img), DYNEM_OK);
+        assert_null(img.rgb);
+        assert_true(strlen(dynem_last_error()) > 0);
+    }
+    const char* xyze = "#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 1 +X 1\n\x80\x80\x80\x80";
+    assert_int_equal(dynem_image_decode(xyze, strlen(xyze), &img), DYNEM_ERROR_UNSUPPORTED);
+    /* truncated real probe */
+    std::string probe = std::string(DYNEM_DATA_DIR) + "/probes/pisa.hdr";
+    std::vector<unsigned char> b = read_file(probe);
+    if (!b.empty()) {
+        assert_int_equal(dynem_image_decode(b.data(), b.size() - 100, &img), DYNEM_ERROR_FORMAT);
+        assert_true(strstr(dynem_last_error(), "truncated") != NULL);
+        b[200] ^= 0x7f; /* corrupt a run byte somewhere in the raster */
+        dynem_status st = dynem_image_decode(b.data(), b.size(), &img);
+        if (st == DYNEM_OK) dynem_image_free(&img); /* a flipped byte may stay valid */
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_probes_match_stb),
+        cmocka_unit_test(test_radiance_rle_and_flat),
+        cmocka_unit_test(test_pfm),
+        cmocka_unit_test(test_exr_scanline_tiled_grey),
+        cmocka_unit_test(test_bad_input),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
