@@ -5,6 +5,7 @@
 #include <stdint.h>
 #include <cmocka.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 
 #include "dynem/sh.h"
@@ -46,28 +47,44 @@ static void test_matches_closed_forms(void** state)
 static void test_orthonormal_16_bands(void** state)
 {
     (void)state;
-    /* Gauss-Legendre would be exact; a fine midpoint grid in (cos θ, φ) converges fast
-     * enough for a 1e-6 bound at l ≤ 15. */
-    enum { B = 16, N = B * B, NT = 400, NP = 64 };
+    /* Gauss–Legendre in cos θ (exact for the degree ≤ 30 polynomials in cos θ that products
+     * of l ≤ 15 functions give) × uniform φ (exact for |m1 ± m2| < NP): the Gram matrix is
+     * then computed exactly up to rounding, so any deviation is the basis's. */
+    enum { B = 16, N = B * B, NT = 24, NP = 48 };
     static double gram[N][N];
-    double basis[N];
+    double basis[N], x[NT], w[NT];
     const double pi = 3.14159265358979323846;
+    for (int i = 0; i < NT; ++i) { /* Newton on the Legendre recurrence */
+        double z = cos(pi * (i + 0.75) / (NT + 0.5)), pp = 1;
+        for (int it = 0; it < 100; ++it) {
+            double p1 = 1, p2 = 0;
+            for (int j = 1; j <= NT; ++j) {
+                double p3 = p2;
+                p2 = p1, p1 = ((2.0 * j - 1) * z * p2 - (j - 1.0) * p3) / j;
+            }
+            pp = NT * (z * p1 - p2) / (z * z - 1);
+            double z1 = z;
+            z = z1 - p1 / pp;
+            if (fabs(z - z1) < 1e-16) break;
+        }
+        x[i] = z, w[i] = 2 / ((1 - z * z) * pp * pp);
+    }
     for (int i = 0; i < NT; ++i) {
-        /* Gauss-Chebyshev would need weights; use midpoint in θ with sin θ weight. */
-        double theta = pi * (i + 0.5) / NT;
-        double w = sin(theta) * (pi / NT) * (2 * pi / NP);
+        double st = sqrt(1 - x[i] * x[i]);
         for (int j = 0; j < NP; ++j) {
-            double phi = 2 * pi * (j + 0.5) / NP;
-            double d[3] = {sin(theta) * sin(phi), cos(theta), sin(theta) * cos(phi)};
+            double phi = 2 * pi * (j + 0.5) / NP, wt = w[i] * 2 * pi / NP;
+            double d[3] = {st * sin(phi), x[i], st * cos(phi)};
             assert_int_equal(dynem_sh_eval_basis_d(B, d, basis), DYNEM_OK);
             for (int a = 0; a < N; ++a)
-                for (int b = 0; b <= a; ++b) gram[a][b] += w * basis[a] * basis[b];
+                for (int b = 0; b <= a; ++b) gram[a][b] += wt * basis[a] * basis[b];
         }
     }
     double worst = 0;
     for (int a = 0; a < N; ++a)
         for (int b = 0; b <= a; ++b) worst = fmax(worst, fabs(gram[a][b] - (a == b)));
-    assert_true(worst < 1e-4); /* midpoint θ rule: O(1/NT²) ≈ 1e-5 at l = 15 */
+    printf("16-band Gram matrix: max |G - I| = %.3g\n", worst);
+    assert_true(worst < 1e-6);
+    assert_true(worst < 1e-12); /* in fact exact to rounding */
 }
 
 static void test_bad_input(void** state)
