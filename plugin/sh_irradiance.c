@@ -200,36 +200,63 @@ dynem_status dynem_sh_min_irradiance(int bands, const float (*radiance)[3], doub
 
 /* ---- windows ------------------------------------------------------------------------ */
 
-static double window_weight(dynem_sh_window_kind kind, int l, double width)
+static double window_weight(dynem_sh_window_kind kind, int l, double width, double power)
 {
     if (kind == DYNEM_SH_WINDOW_NONE || l == 0 || isinf(width)) return 1.0;
     if (l >= width) return 0.0;
     double x = PI_D * l / width;
     if (kind == DYNEM_SH_WINDOW_HANN) return 0.5 * (1.0 + cos(x));
-    return sin(x) / x; /* Lanczos σ factor */
+    return pow(sin(x) / x, power); /* Lanczos σ factor (power 1 = plain σ) */
 }
 
-static double windowed_min(int bands, const float (*c)[3], dynem_sh_window_kind kind, double width)
+static double windowed_min(int bands, const float (*c)[3], dynem_sh_window_kind kind, double width, double power)
 {
     double wl[DYNEM_SH_MAX_BANDS] = {0}, d[3];
-    for (int l = 0; l < bands; ++l) wl[l] = dynem_sh_cosine_lobe(l) * window_weight(kind, l, width);
+    for (int l = 0; l < bands; ++l) wl[l] = dynem_sh_cosine_lobe(l) * window_weight(kind, l, width, power);
     return sphere_min(bands, c, wl, d);
 }
 
-/* Largest Lanczos width whose windowed irradiance is ≥ 0 (bisection on 1/width: the
- * window gets milder as width grows; width ≤ 1 keeps only l = 0, non-negative for any
- * non-negative mean radiance). */
-static double auto_width(int bands, const float (*c)[3])
+/* The automatic family, by strength s: s ≤ 1 → Lanczos σ with width bands/s (s → 0 is
+ * no window); s > 1 → σ^s at width = bands. Every band's weight falls monotonically
+ * with s and no band is cut abruptly (an abrupt cut would ring again), and s → ∞ keeps
+ * only l = 0, non-negative for non-negative mean radiance. */
+static void strength_params(int bands, double s, double* width, double* power)
 {
-    double lo = 0.0, hi = 1.0; /* in s = 1/width: s = 1 is width 1 (feasible) */
-    if (windowed_min(bands, c, DYNEM_SH_WINDOW_LANCZOS, 1.0) < 0.0) return 1.0;
-    for (int it = 0; it < 40; ++it) {
-        double s = 0.5 * (lo + hi);
-        if (windowed_min(bands, c, DYNEM_SH_WINDOW_LANCZOS, 1.0 / s) >= 0.0) hi = s;
-        else lo = s;
-        if (hi - lo < 1e-6 * hi) break;
+    if (s <= 0.0) *width = INFINITY, *power = 1.0;
+    else if (s <= 1.0) *width = bands / s, *power = 1.0;
+    else *width = bands, *power = s;
+}
+
+static int feasible(int bands, const float (*c)[3], double s)
+{
+    double w, p;
+    strength_params(bands, s, &w, &p);
+    return windowed_min(bands, c, DYNEM_SH_WINDOW_LANCZOS, w, p) >= 0.0;
+}
+
+/* Smallest strength whose windowed irradiance is ≥ 0: grow until feasible, then bisect. */
+static double auto_strength(int bands, const float (*c)[3])
+{
+    double lo = 0.0, hi = 1.0;
+    while (!feasible(bands, c, hi)) {
+        lo = hi, hi *= 2.0;
+        if (hi > 1e6) return hi; /* mean radiance ≤ 0: nothing works; strongest */
     }
-    return 1.0 / hi;
+    for (int it = 0; it < 40 && hi - lo > 1e-4 * hi; ++it) {
+        double m = 0.5 * (lo + hi);
+        if (feasible(bands, c, m)) hi = m;
+        else lo = m;
+    }
+    return hi;
+}
+
+static void apply_weights(int bands, float (*coeffs)[3], dynem_sh_window_kind kind, double width, double power)
+{
+    for (int l = 0; l < bands; ++l) {
+        double w = window_weight(kind, l, width, power);
+        for (int i = l * l; i < (l + 1) * (l + 1); ++i)
+            for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)(w * coeffs[i][ch]);
+    }
 }
 
 dynem_status dynem_sh_window(int bands, float (*coeffs)[3], dynem_sh_window_kind kind, double width,
@@ -243,26 +270,38 @@ dynem_status dynem_sh_window(int bands, float (*coeffs)[3], dynem_sh_window_kind
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: unknown window kind %d", fn, (int)kind);
     if (isnan(width)) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: width is NaN", fn);
     const float (*cc)[3] = (const float (*)[3])coeffs;
-    double before = result ? windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY) : 0.0;
+    double before = NAN, power = 1.0, strength = 0.0;
+    if (result || kind == DYNEM_SH_WINDOW_AUTO) before = windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY, 1.0);
     dynem_sh_window_kind apply = kind;
-    if (kind == DYNEM_SH_WINDOW_NONE) width = INFINITY;
-    else if (kind == DYNEM_SH_WINDOW_AUTO) {
-        double m0 = result ? before : windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY);
-        width = m0 >= 0.0 ? INFINITY : auto_width(bands, cc);
+    if (kind == DYNEM_SH_WINDOW_NONE) {
+        width = INFINITY;
+    } else if (kind == DYNEM_SH_WINDOW_AUTO) {
+        strength = before >= 0.0 ? 0.0 : auto_strength(bands, cc);
+        strength_params(bands, strength, &width, &power);
         apply = DYNEM_SH_WINDOW_LANCZOS;
     } else if (!(width > 0.0)) {
         width = bands;
     }
-    for (int l = 0; l < bands; ++l) {
-        double w = window_weight(apply, l, width);
-        for (int i = l * l; i < (l + 1) * (l + 1); ++i)
-            for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)(w * coeffs[i][ch]);
-    }
+    apply_weights(bands, coeffs, apply, width, power);
     if (result) {
         result->width = width;
+        result->power = power;
+        result->strength = strength;
         result->min_irradiance_before = before;
-        result->min_irradiance = windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY);
+        result->min_irradiance = windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY, 1.0);
     }
+    return DYNEM_OK;
+}
+
+dynem_status dynem_sh_window_lanczos(int bands, float (*coeffs)[3], double width, double power)
+{
+    const char* fn = "dynem_sh_window_lanczos";
+    dynem_status st = check_bands(bands, 1, fn);
+    if (st) return st;
+    if ((st = check_coeffs(bands, (const float (*)[3])coeffs, fn))) return st;
+    if (!(width > 0.0) || !(power > 0.0) || isinf(power))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: width %g and power %g must be > 0", fn, width, power);
+    apply_weights(bands, coeffs, DYNEM_SH_WINDOW_LANCZOS, width, power);
     return DYNEM_OK;
 }
 

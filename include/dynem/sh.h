@@ -133,12 +133,18 @@ typedef enum dynem_sh_window_kind {
     DYNEM_SH_WINDOW_NONE = 0,
     DYNEM_SH_WINDOW_LANCZOS, /* σ_l = sinc(π l / width)         (l < width, else 0) */
     DYNEM_SH_WINDOW_HANN,    /* w_l = ½ (1 + cos(π l / width))  (l < width, else 0) */
-    DYNEM_SH_WINDOW_AUTO     /* the mildest Lanczos (largest width) whose windowed
-                                irradiance is ≥ 0 over the whole sphere; none if already */
+    DYNEM_SH_WINDOW_AUTO     /* the mildest window of the Lanczos family below whose
+                                irradiance is ≥ 0 over the whole sphere; none if already.
+                                Family by strength s: s ≤ 1 → σ at width bands/s; s > 1 →
+                                σ^s at width bands (every weight falls monotonically with
+                                s, no band is cut abruptly; s → ∞ leaves only l = 0).
+                                Bisection on s, any band count. */
 } dynem_sh_window_kind;
 
 typedef struct dynem_sh_window_result {
     double width;            /* width used (INFINITY = no window) */
+    double power;            /* exponent of the σ factors (1 except strong AUTO windows) */
+    double strength;         /* AUTO: the strength s found (0 = no window needed) */
     double min_irradiance;   /* min over the sphere of the windowed irradiance, per the
                                 channel that is lowest (after windowing) */
     double min_irradiance_before;
@@ -148,6 +154,8 @@ typedef struct dynem_sh_window_result {
  * ignored by NONE/AUTO). result may be NULL. */
 DYNEM_API dynem_status dynem_sh_window(int bands, float (*coeffs)[3], dynem_sh_window_kind kind, double width,
                                        dynem_sh_window_result* result);
+/* σ_l^power with σ_l = sinc(π l / width) (l < width, else 0), in place. */
+DYNEM_API dynem_status dynem_sh_window_lanczos(int bands, float (*coeffs)[3], double width, double power);
 /* Minimum over the sphere of the irradiance of radiance coefficients (all channels):
  * dense grid, then local refinement of the lowest cells. out_dir may be NULL. */
 DYNEM_API dynem_status dynem_sh_min_irradiance(int bands, const float (*radiance)[3], double* out_min,
