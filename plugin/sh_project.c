@@ -18,7 +18,6 @@
 #include <string.h>
 
 #define PI_D 3.14159265358979323846
-#define BLOCK_FLOATS 192 /* 64 texels × 3 channels, a multiple of 24 */
 #define UNREACHED 255
 
 enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4, ST_PENDING = 8 };
@@ -26,7 +25,9 @@ enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4
 struct dynem_sh_projector {
     int W, H, B, nf, radius, incremental, resync_interval;
     double resync_drift;
-    float* trig3;     /* nf × 3W: trig3[f*3W + 3u + ch] = column factor f at u */
+    int nf3;          /* nf rounded up to a multiple of 3 (padding factors are zero) */
+    float* trigp;     /* nf3 × W: trigp[f*W + u] = column factor f at u */
+    float* planes;    /* 3W: the current row de-interleaved (R, G, B) */
     double* trig;     /* W × nf: f = 0: 1; 2m−1: cos mφ; 2m: sin mφ */
     double* roww;     /* H × B²: solid angle × basis at (θ_v, φ = 0), slots m ≥ 0 */
     double* solid;    /* H: texel solid angle of row v */
@@ -178,33 +179,71 @@ static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
 
 /* ---- the separable kernel ------------------------------------------------------------ */
 
-/* S[f][ch] = Σ_u r[3u+ch] · factor_f(u), float within 64-texel blocks, double across. */
+/* S[f][ch] = Σ_u plane_ch[u] · factor_f(u): three factors at a time (9 float8
+ * accumulators + 3 data + 1 factor vector fit the 16 AVX registers), float within
+ * 128-texel blocks, double across blocks. */
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-__attribute__((target_clones("arch=x86-64-v3", "default")))
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
 #endif
-static void row_sums(const float* restrict r, const float* restrict trig3, int n3, int nf, double (*restrict S)[3])
+static void row_sums(const float* restrict planes, const float* restrict trig, int W, int nf3, double (*restrict S)[3])
 {
-    for (int f = 0; f < nf; ++f) {
-        const float* restrict t = trig3 + (size_t)f * n3;
-        double s0 = 0.0, s1 = 0.0, s2 = 0.0;
-        for (int i0 = 0; i0 < n3; i0 += BLOCK_FLOATS) {
-            int end = i0 + BLOCK_FLOATS < n3 ? i0 + BLOCK_FLOATS : n3;
-            float acc[24] = {0};
-            int i = i0;
-            for (; i + 24 <= end; i += 24)
-                for (int j = 0; j < 24; ++j) acc[j] += r[i + j] * t[i + j];
-            for (; i < end; i += 3)
-                for (int ch = 0; ch < 3; ++ch) acc[ch] += r[i + ch] * t[i + ch];
-            for (int j = 0; j < 24; j += 3) s0 += acc[j], s1 += acc[j + 1], s2 += acc[j + 2];
+    const float* restrict R = planes;
+    const float* restrict G = planes + W;
+    const float* restrict Bl = planes + 2 * W;
+    for (int g = 0; g < nf3; g += 3) {
+        const float* restrict t0 = trig + (size_t)g * W;
+        const float* restrict t1 = t0 + W;
+        const float* restrict t2 = t1 + W;
+        double d[9][8] = {{0}}; /* per-lane double sums across blocks (vector adds) */
+        for (int i0 = 0; i0 < W; i0 += 128) {
+            int end = i0 + 128 < W ? i0 + 128 : W;
+            float a[9][8] = {{0}};
+            int u = i0;
+            for (; u + 8 <= end; u += 8)
+                for (int j = 0; j < 8; ++j) {
+                    float r = R[u + j], gg = G[u + j], b = Bl[u + j];
+                    float c0 = t0[u + j], c1 = t1[u + j], c2 = t2[u + j];
+                    a[0][j] += r * c0, a[1][j] += gg * c0, a[2][j] += b * c0;
+                    a[3][j] += r * c1, a[4][j] += gg * c1, a[5][j] += b * c1;
+                    a[6][j] += r * c2, a[7][j] += gg * c2, a[8][j] += b * c2;
+                }
+            for (; u < end; ++u) {
+                a[0][0] += R[u] * t0[u], a[1][0] += G[u] * t0[u], a[2][0] += Bl[u] * t0[u];
+                a[3][0] += R[u] * t1[u], a[4][0] += G[u] * t1[u], a[5][0] += Bl[u] * t1[u];
+                a[6][0] += R[u] * t2[u], a[7][0] += G[u] * t2[u], a[8][0] += Bl[u] * t2[u];
+            }
+            for (int k = 0; k < 9; ++k)
+                for (int j = 0; j < 8; ++j) d[k][j] += a[k][j];
         }
-        S[f][0] = s0, S[f][1] = s1, S[f][2] = s2;
+        for (int k = 0; k < 9; ++k) {
+            double s = 0.0;
+            for (int j = 0; j < 8; ++j) s += d[k][j];
+            S[g + k / 3][k % 3] = s;
+        }
     }
 }
 
-static void add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3])
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
+#endif
+static int deinterleave(const float* restrict r, int W, float* restrict planes)
 {
-    double S[2 * DYNEM_SH_MAX_BANDS][3];
-    row_sums(r, p->trig3, 3 * p->W, p->nf, S);
+    int ok = 1; /* every value finite and >= 0 (NaN fails both tests) */
+    for (int u = 0; u < W; ++u) {
+        float a = r[3 * u], b = r[3 * u + 1], c = r[3 * u + 2];
+        planes[u] = a, planes[W + u] = b, planes[2 * W + u] = c;
+        ok &= (a >= 0.0f) & (a <= FLT_MAX) & (b >= 0.0f) & (b <= FLT_MAX) & (c >= 0.0f) & (c <= FLT_MAX);
+    }
+    return ok;
+}
+
+/* Adds row v (3W interleaved floats) to acc unless require_valid and some value is
+ * negative or not finite; returns whether it was added. */
+static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
+{
+    double S[2 * DYNEM_SH_MAX_BANDS + 2][3];
+    if (!deinterleave(r, p->W, p->planes) && require_valid) return 0;
+    row_sums(p->planes, p->trigp, p->W, p->nf3, S);
     const double* w = p->roww + (size_t)v * p->B * p->B;
     for (int l = 0; l < p->B; ++l)
         for (int m = -l; m <= l; ++m) {
@@ -213,6 +252,7 @@ static void add_row(const dynem_sh_projector* p, int v, const float* r, double (
             const double* s = S[trig_index(m)];
             acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
         }
+    return 1;
 }
 
 /* ---- create / destroy ----------------------------------------------------------------- */
@@ -248,7 +288,9 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->resync_interval = d.resync_interval ? d.resync_interval : 1000;
     p->resync_drift = d.resync_drift > 0 ? d.resync_drift : 1e-9;
     size_t W = (size_t)p->W, H = (size_t)p->H, n = W * H;
-    p->trig3 = malloc((size_t)p->nf * 3 * W * sizeof(float));
+    p->nf3 = (p->nf + 2) / 3 * 3;
+    p->trigp = calloc((size_t)p->nf3 * W, sizeof(float));
+    p->planes = malloc(3 * W * sizeof(float));
     p->trig = malloc((size_t)p->nf * W * sizeof(double));
     p->roww = malloc(H * B * B * sizeof(double));
     p->solid = malloc(H * sizeof(double));
@@ -256,7 +298,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->cols = malloc(W);
     p->scratch = malloc(3 * W * sizeof(float));
     p->state = malloc(n);
-    int bad = !p->trig3 || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
+    int bad = !p->trigp || !p->planes || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
         bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
@@ -269,7 +311,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
         double* t = p->trig + (size_t)u * p->nf;
         column_factors(p->nf, p->W, u, t);
         for (int f = 0; f < p->nf; ++f)
-            for (int ch = 0; ch < 3; ++ch) p->trig3[(size_t)f * 3 * W + 3 * u + ch] = (float)t[f];
+            p->trigp[(size_t)f * W + u] = (float)t[f];
     }
     for (int v = 0; v < p->H; ++v) {
         double* w = p->roww + (size_t)v * B * B;
@@ -284,7 +326,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
 void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
-    free(p->trig3), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->cols);
+    free(p->trigp), free(p->planes), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->cols);
     free(p->scratch), free(p->state), free(p->used), free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
@@ -336,7 +378,33 @@ static void write_coeffs(int B, const double (*acc)[3], float (*coeffs)[3])
         for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)acc[i][ch];
 }
 
-/* Row flags, per-texel states and the global fill (only where something is missing). */
+/* Per-texel states and the global fill, for the rows not flagged ok (row_ok must be set:
+ * 1 = every texel known and valid). */
+static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int all_ok)
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    if (all_ok && !p->incremental) return DYNEM_OK;
+    if (p->radius >= 0 && !all_ok) {
+        dynem_status st = ensure_fill_scratch(p);
+        if (st) return st;
+    }
+    for (size_t v = 0; v < H; ++v) {
+        if (p->row_ok[v]) {
+            memset(p->state + v * W, ST_SOURCE, W);
+            continue;
+        }
+        for (size_t u = 0; u < W; ++u) {
+            int inv;
+            int src = is_source(rgb, known, v * W + u, &inv);
+            p->state[v * W + u] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0));
+        }
+    }
+    if (p->radius >= 0 && !all_ok)
+        fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb);
+    return DYNEM_OK;
+}
+
+/* For the reference: row flags from a full scan, then states and fill. */
 static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8_t* known)
 {
     size_t W = (size_t)p->W, H = (size_t)p->H;
@@ -345,49 +413,48 @@ static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8
         p->row_ok[v] = (!known || row_all_known(known + v * W, (int)W)) && row_all_valid(rgb + 3 * v * W, (int)(3 * W));
         all_ok &= p->row_ok[v];
     }
-    if (!all_ok || p->incremental) {
-        if (p->radius >= 0 && !all_ok) {
-            dynem_status st = ensure_fill_scratch(p);
-            if (st) return st;
-        }
-        for (size_t v = 0; v < H; ++v) {
-            if (p->row_ok[v]) {
-                memset(p->state + v * W, ST_SOURCE, W);
-                continue;
-            }
-            for (size_t u = 0; u < W; ++u) {
-                int inv;
-                int src = is_source(rgb, known, v * W + u, &inv);
-                p->state[v * W + u] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0));
-            }
-        }
-        if (p->radius >= 0 && !all_ok)
-            fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb);
-    }
-    return DYNEM_OK;
+    return prepare_missing(p, rgb, known, all_ok);
 }
 
+/* One pass over the EM for the complete rows (de-interleave, validate and sum while the
+ * row is in cache); the fill machinery only runs when some row is incomplete. */
 static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3])
 {
     size_t W = (size_t)p->W, H = (size_t)p->H;
-    dynem_status st = prepare(p, rgb, known);
-    if (st) return st;
+    if (p->radius >= 0 && known && !p->dist) { /* fail before any work if the fill cannot run */
+        for (size_t v = 0; v < H; ++v)
+            if (!row_all_known(known + v * W, (int)W)) {
+                dynem_status st = ensure_fill_scratch(p);
+                if (st) return st;
+                break;
+            }
+    }
     dynem_sh_stats s = {0};
     s.resyncs = p->stats.resyncs;
     double acc[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+    int all_ok = 1;
     for (size_t v = 0; v < H; ++v) {
         const float* r = rgb + 3 * v * W;
-        float* dst = p->incremental ? p->used + 3 * v * W : p->scratch;
-        if (p->row_ok[v]) {
+        if (v + 1 < H) /* overlap the next row's memory traffic with this row's arithmetic */
+            for (size_t k = 0; k < 3 * W; k += 16) __builtin_prefetch(r + 3 * W + k, 0, 0);
+        int ok = (!known || row_all_known(known + v * W, (int)W)) && add_row(p, (int)v, r, acc, 1);
+        p->row_ok[v] = (uint8_t)ok;
+        all_ok &= ok;
+        if (ok) {
             s.sources += W;
             s.covered_solid_angle += p->solid[v] * (double)W;
-            if (p->incremental) memcpy(dst, r, 3 * W * sizeof(float));
-        } else {
-            build_row(p, rgb, (int)v, dst, &s);
-            r = dst;
+            if (p->incremental) memcpy(p->used + 3 * v * W, r, 3 * W * sizeof(float));
         }
-        add_row(p, (int)v, r, acc);
     }
+    dynem_status st = prepare_missing(p, rgb, known, all_ok);
+    if (st) return st; /* cannot happen: the scratch was allocated above */
+    if (!all_ok)
+        for (size_t v = 0; v < H; ++v) {
+            if (p->row_ok[v]) continue;
+            float* dst = p->incremental ? p->used + 3 * v * W : p->scratch;
+            build_row(p, rgb, (int)v, dst, &s);
+            add_row(p, (int)v, dst, acc, 0);
+        }
     memcpy(p->acc, acc, sizeof acc);
     p->drift_bound = 0.0;
     p->has_state = p->incremental;
