@@ -38,6 +38,7 @@ struct dynem_sh_projector {
     uint32_t *qa, *qb;
     uint8_t* state;   /* per texel: ST_* */
     uint8_t* row_ok;  /* H */
+    uint8_t* rowflag; /* H: fill scratch */
     uint8_t* cols;    /* W: column marks for update() */
     float* scratch;   /* 3W */
     /* incremental state */
@@ -109,19 +110,32 @@ static void column_factors(int nf, int W, int u, double* out)
  * nearest source with ties to the smallest index (the min over the previous layer's
  * labels is exactly the min over all sources at the current distance). */
 static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* dist, int32_t* label, uint32_t* qa,
-                        uint32_t* qb)
+                        uint32_t* qb, uint8_t* rowflag)
 {
     size_t n = 0;
-    for (int lv = 0; lv < rg.rows; ++lv)
-        for (int lu = 0; lu < rg.len; ++lu) {
-            int u = (rg.u0 + lu) % W, v = rg.v0 + lv;
-            size_t li = (size_t)lv * rg.len + lu, g = (size_t)v * W + u;
-            int src = (state[g] & ST_MASK) == ST_SOURCE;
-            dist[li] = src ? 0 : UNREACHED;
-            label[li] = src ? (int32_t)g : -1;
+    /* dist = 0 for sources, UNREACHED otherwise (labels are written only where read:
+     * seeds and reached texels); rowflag = the row holds a non-source */
+    for (int lv = 0; lv < rg.rows; ++lv) {
+        uint8_t* d = dist + (size_t)lv * rg.len;
+        const uint8_t* st = state + (size_t)(rg.v0 + lv) * W;
+        uint8_t any = 0;
+        if (rg.u0 + rg.len <= W) {
+            st += rg.u0;
+            for (int lu = 0; lu < rg.len; ++lu) {
+                uint8_t x = (st[lu] & ST_MASK) == ST_SOURCE ? 0 : UNREACHED;
+                d[lu] = x, any |= x;
+            }
+        } else {
+            for (int lu = 0; lu < rg.len; ++lu) {
+                uint8_t x = (st[(rg.u0 + lu) % W] & ST_MASK) == ST_SOURCE ? 0 : UNREACHED;
+                d[lu] = x, any |= x;
+            }
         }
-    /* seeds: sources with a non-source neighbour in the region */
-    for (int lv = 0; lv < rg.rows; ++lv)
+        rowflag[lv] = any;
+    }
+    /* seeds: sources with a non-source neighbour in the region (only rows next to one) */
+    for (int lv = 0; lv < rg.rows; ++lv) {
+        if (!rowflag[lv] && !(lv > 0 && rowflag[lv - 1]) && !(lv + 1 < rg.rows && rowflag[lv + 1])) continue;
         for (int lu = 0; lu < rg.len; ++lu) {
             size_t li = (size_t)lv * rg.len + lu;
             if (dist[li]) continue;
@@ -130,8 +144,12 @@ static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* 
             if (lv + 1 < rg.rows && dist[li + rg.len]) border = 1;
             if (lu > 0 ? dist[li - 1] != 0 : (rg.wrap && dist[li + rg.len - 1] != 0)) border = 1;
             if (lu + 1 < rg.len ? dist[li + 1] != 0 : (rg.wrap && dist[li - lu] != 0)) border = 1;
-            if (border) qa[n++] = (uint32_t)li;
+            if (border) {
+                label[li] = (int32_t)((size_t)(rg.v0 + lv) * W + (size_t)((rg.u0 + lu) % W));
+                qa[n++] = (uint32_t)li;
+            }
         }
+    }
     for (int d = 1; d <= R && n; ++d) {
         size_t m = 0;
         for (size_t k = 0; k < n; ++k) {
@@ -295,10 +313,11 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->roww = malloc(H * B * B * sizeof(double));
     p->solid = malloc(H * sizeof(double));
     p->row_ok = malloc(H);
+    p->rowflag = malloc(H);
     p->cols = malloc(W);
     p->scratch = malloc(3 * W * sizeof(float));
     p->state = malloc(n);
-    int bad = !p->trigp || !p->planes || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
+    int bad = !p->trigp || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
         bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
@@ -326,7 +345,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
 void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
-    free(p->trigp), free(p->planes), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->cols);
+    free(p->trigp), free(p->planes), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->rowflag), free(p->cols);
     free(p->scratch), free(p->state), free(p->used), free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
@@ -346,30 +365,29 @@ static int is_source(const float* rgb, const uint8_t* known, size_t i, int* inva
 static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out, dynem_sh_stats* s)
 {
     size_t W = (size_t)p->W;
+    memcpy(out, rgb + 3 * (size_t)v * W, 3 * W * sizeof(float)); /* sources keep their colour */
+    uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
     for (size_t u = 0; u < W; ++u) {
         size_t g = v * W + u;
-        const float* c = NULL;
         uint8_t st = p->state[g];
+        invalid += (st & ST_INVALID) != 0;
         if ((st & ST_MASK) == ST_SOURCE) {
-            c = rgb + 3 * g;
-            s->sources++;
-        } else if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
-            c = rgb + 3 * (size_t)p->label[g];
-            st = (st & ST_INVALID) | ST_FILLED;
-            s->filled++;
-        } else {
-            st = st & ST_INVALID;
-            s->skipped++;
+            sources++;
+            continue;
         }
-        if (st & ST_INVALID) s->invalid++;
-        p->state[g] = st;
-        if (c) {
+        if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
+            const float* c = rgb + 3 * (size_t)p->label[g];
             out[3 * u] = c[0], out[3 * u + 1] = c[1], out[3 * u + 2] = c[2];
-            s->covered_solid_angle += p->solid[v];
+            p->state[g] = (st & ST_INVALID) | ST_FILLED;
+            filled++;
         } else {
             out[3 * u] = out[3 * u + 1] = out[3 * u + 2] = 0.0f;
+            p->state[g] = st & ST_INVALID;
+            skipped++;
         }
     }
+    s->sources += sources, s->filled += filled, s->skipped += skipped, s->invalid += invalid;
+    s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
 }
 
 static void write_coeffs(int B, const double (*acc)[3], float (*coeffs)[3])
@@ -393,14 +411,19 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
             memset(p->state + v * W, ST_SOURCE, W);
             continue;
         }
-        for (size_t u = 0; u < W; ++u) {
-            int inv;
-            int src = is_source(rgb, known, v * W + u, &inv);
-            p->state[v * W + u] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0));
+        const float* c = rgb + 3 * v * W;
+        const uint8_t* k = known ? known + v * W : NULL;
+        uint8_t* st = p->state + v * W;
+        for (size_t u = 0; u < W; ++u) { /* branch-free: known ? (valid ? source : invalid) : skipped */
+            int ok = (c[3 * u] >= 0.0f) & (c[3 * u] <= FLT_MAX) & (c[3 * u + 1] >= 0.0f) & (c[3 * u + 1] <= FLT_MAX) &
+                     (c[3 * u + 2] >= 0.0f) & (c[3 * u + 2] <= FLT_MAX);
+            int kn = k ? k[u] != 0 : 1;
+            st[u] = (uint8_t)(kn * (ok ? ST_SOURCE : ST_INVALID));
         }
     }
     if (p->radius >= 0 && !all_ok)
-        fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb);
+        fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb,
+                    p->rowflag);
     return DYNEM_OK;
 }
 
@@ -578,7 +601,7 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, const uint
     if ((long)len + 6L * R + 2 < W) {
         S.u0 = ((start - 2 * R) % W + W) % W, S.len = len + 4 * R, S.wrap = 0;
     }
-    fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb);
+    fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb, p->rowflag);
     int a_v0 = vmin - R > 0 ? vmin - R : 0, a_v1 = vmax + R < H - 1 ? vmax + R : H - 1;
     int a_u0 = S.wrap ? 0 : ((start - R) % W + W) % W, a_len = S.wrap ? W : len + 2 * R;
     for (int v = a_v0; v <= a_v1; ++v)
