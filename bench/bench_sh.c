@@ -124,10 +124,10 @@ static size_t footprint(int W, int H, int f, uint64_t* s, uint32_t* idx)
 {
     int cu = (int)(W * 0.5 + 0.45 * W * sin(f * 0.05)) % W, cv = (int)(H * (0.5 + 0.2 * sin(f * 0.031)));
     size_t n = 0;
-    for (int v = cv - 70; v < cv + 70; ++v) {
+    for (int v = cv - 80; v < cv + 80; ++v) { /* an ellipse of 160 × 200 texels, 80 % hit */
         if (v < 0 || v >= H) continue;
-        double rr = 1 - pow((v - cv) / 70.0, 2);
-        int half = (int)(90 * sqrt(rr > 0 ? rr : 0));
+        double rr = 1 - pow((v - cv) / 80.0, 2);
+        int half = (int)(100 * sqrt(rr > 0 ? rr : 0));
         for (int du = -half; du < half; ++du)
             if (uni(s) < 0.8) idx[n++] = (uint32_t)((size_t)v * W + ((cu + du) % W + W) % W);
     }

@@ -517,20 +517,40 @@ static void column_arc(const uint8_t* cols, int W, int* start, int* len)
     }
 }
 
-static void apply_delta(dynem_sh_projector* p, size_t g, const float* oldc, const float* newc)
+/* Adds row sums S[f][ch] (Σ over the row's changed texels of Δcolour × factor f) to the
+ * accumulators through row v's Legendre weights. */
+static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
+{
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)];
+            const double* sf = S[trig_index(m)];
+            p->acc[c + m][0] += wl * sf[0], p->acc[c + m][1] += wl * sf[1], p->acc[c + m][2] += wl * sf[2];
+        }
+    memset(S, 0, sizeof(double) * 3 * (size_t)p->nf);
+}
+
+/* Δ of texel g into its row's sums S (S non-NULL), or straight into the accumulators. */
+static void apply_delta(dynem_sh_projector* p, size_t g, const float* oldc, const float* newc, double (*S)[3])
 {
     int u = (int)(g % (size_t)p->W), v = (int)(g / (size_t)p->W);
     double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
-    const double* w = p->roww + (size_t)v * p->B * p->B;
+    double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
+    p->drift_bound += DBL_EPSILON * dm * p->wmax;
     const double* t = p->trig + (size_t)u * p->nf;
+    if (S) {
+        for (int f = 0; f < p->nf; ++f) S[f][0] += d[0] * t[f], S[f][1] += d[1] * t[f], S[f][2] += d[2] * t[f];
+        return;
+    }
+    const double* w = p->roww + (size_t)v * p->B * p->B;
     for (int l = 0; l < p->B; ++l)
         for (int m = -l; m <= l; ++m) {
             int c = l * (l + 1);
             double wl = w[c + abs(m)] * t[trig_index(m)];
             p->acc[c + m][0] += wl * d[0], p->acc[c + m][1] += wl * d[1], p->acc[c + m][2] += wl * d[2];
         }
-    double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
-    p->drift_bound += DBL_EPSILON * dm * p->wmax;
 }
 
 static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
@@ -546,10 +566,11 @@ static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
 
 /* Re-evaluates texel g's used colour and status from the fill labels (local index li)
  * and applies the change of contribution. */
-static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int have_fill, size_t li)
+static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int have_fill, size_t li, double (*S)[3])
 {
     static const float zero[3] = {0, 0, 0};
     uint8_t st = p->state[g];
+    if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
     const float* c;
     uint8_t ns;
     if ((st & ST_MASK) == ST_SOURCE) {
@@ -565,7 +586,7 @@ static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int
     count_status(&p->stats, ns, solid, +1);
     float* old = p->used + 3 * g;
     if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, g, old, c);
+        apply_delta(p, g, old, c, S);
         old[0] = c[0], old[1] = c[1], old[2] = c[2];
         p->stats.touched++;
     }
@@ -604,13 +625,17 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, const uint
     fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb, p->rowflag);
     int a_v0 = vmin - R > 0 ? vmin - R : 0, a_v1 = vmax + R < H - 1 ? vmax + R : H - 1;
     int a_u0 = S.wrap ? 0 : ((start - R) % W + W) % W, a_len = S.wrap ? W : len + 2 * R;
-    for (int v = a_v0; v <= a_v1; ++v)
+    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
+    for (int v = a_v0; v <= a_v1; ++v) {
+        uint64_t before = p->stats.touched;
         for (int k = 0; k < a_len; ++k) {
             int u = (a_u0 + k) % W;
             size_t g = (size_t)v * W + u;
             size_t li = (size_t)(v - S.v0) * S.len + (size_t)(((u - S.u0) % W + W) % W);
-            refresh_texel(p, rgb, g, 1, li);
+            refresh_texel(p, rgb, g, 1, li, sums);
         }
+        if (p->stats.touched != before) flush_row(p, v, sums);
+    }
 }
 
 static double max_abs_acc(const dynem_sh_projector* p)
@@ -648,7 +673,7 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, 
     if (n && p->radius >= 0) {
         update_with_fill(p, rgb, changed, n);
     } else {
-        for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0);
+        for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0, NULL);
     }
     if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
         uint64_t resyncs = p->stats.resyncs + 1;

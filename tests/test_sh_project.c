@@ -314,6 +314,35 @@ static void test_incremental_wide_changes_and_resync(void** state)
     free(rgb), free(known);
 }
 
+static void test_incremental_without_fill(void** state)
+{
+    (void)state;
+    enum { W = 50, H = 30, B = 6 };
+    float* rgb = random_em(W, H, 31);
+    uint8_t* known = malloc(W * H);
+    memset(known, 1, W * H);
+    uint32_t* idx = malloc(sizeof(uint32_t) * W * H * 2);
+    dynem_sh_projector* p = make(W, H, B, -1, 1);
+    dynem_sh_projector* full = make(W, H, B, -1, 0);
+    float inc[B * B][3], ref[B * B][3];
+    assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+    uint64_t s = 77;
+    for (int f = 0; f < 2000; ++f) {
+        size_t n = frame_changes(W, H, rgb, known, idx, &s, 5);
+        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
+    }
+    assert_int_equal(dynem_sh_projector_project(full, rgb, known, ref), DYNEM_OK);
+    for (int i = 0; i < B * B; ++i)
+        for (int c = 0; c < 3; ++c) assert_true(fabs(inc[i][c] - ref[i][c]) <= 1e-6 * fabs(ref[0][0]));
+    dynem_sh_stats a, b;
+    dynem_sh_projector_stats(p, &a), dynem_sh_projector_stats(full, &b);
+    assert_int_equal(a.skipped, b.skipped);
+    assert_int_equal(a.filled, 0);
+    dynem_sh_projector_destroy(p);
+    dynem_sh_projector_destroy(full);
+    free(rgb), free(known), free(idx);
+}
+
 static void test_bad_input(void** state)
 {
     (void)state;
@@ -364,6 +393,7 @@ int main(void)
         cmocka_unit_test(test_float_accumulation_4000x2000),
         cmocka_unit_test(test_incremental_drift_10000_frames),
         cmocka_unit_test(test_incremental_wide_changes_and_resync),
+        cmocka_unit_test(test_incremental_without_fill),
         cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
