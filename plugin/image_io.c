@@ -38,8 +38,8 @@ static dynem_status alloc_image(int w, int h, dynem_image* out, const char* what
 void dynem_image_free(dynem_image* img)
 {
     if (!img) return;
-    free(img->rgb);
-    img->rgb = NULL, img->width = img->height = 0;
+    free(img->rgb), free(img->known);
+    img->rgb = NULL, img->known = NULL, img->width = img->height = 0;
 }
 
 dynem_image_format dynem_image_sniff(const void* data, size_t size)
@@ -294,7 +294,7 @@ static dynem_status exr_fail(exr_mem* m, exr_result_t rv, const char* step)
                        m->msg[0] ? m->msg : exr_get_default_error_message(rv));
 }
 
-/* Channel slot: 0,1,2 = R,G,B; 3 = Y; -1 = ignored. Accepts "R" or "layer.R". */
+/* Channel slot: 0,1,2 = R,G,B; 3 = Y; 4 = A; -1 = ignored. Accepts "R" or "layer.R". */
 static int exr_slot(const char* name)
 {
     const char* dot = strrchr(name, '.');
@@ -303,10 +303,11 @@ static int exr_slot(const char* name)
     if (!strcmp(base, "G")) return 1;
     if (!strcmp(base, "B")) return 2;
     if (!strcmp(base, "Y")) return 3;
+    if (!strcmp(base, "A")) return 4;
     return -1;
 }
 
-/* Decodes one chunk into planes (5 float planes of W*H: R, G, B, Y, scratch) at (x0, y0). */
+/* Decodes one chunk into planes (6 float planes of W*H: R, G, B, Y, A, scratch) at (x0, y0). */
 static exr_result_t exr_chunk(exr_context_t ctx, const exr_chunk_info_t* ci, int x0, int y0, int W, int H, float* planes,
                               unsigned* seen)
 {
@@ -322,7 +323,7 @@ static exr_result_t exr_chunk(exr_context_t ctx, const exr_chunk_info_t* ci, int
         }
         /* Unwanted channels go to a scratch plane: skipping them (NULL) trips some
          * OpenEXRCore 3.1 unpackers. */
-        if (slot < 0 || ch->x_samples != 1 || ch->y_samples != 1) slot = 4;
+        if (slot < 0 || ch->x_samples != 1 || ch->y_samples != 1) slot = 5;
         else *seen |= 1u << slot;
         ch->decode_to_ptr = (uint8_t*)(planes + (size_t)slot * W * H + (size_t)y0 * W + x0);
         ch->user_pixel_stride = sizeof(float);
@@ -397,7 +398,7 @@ static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_ima
     }
     long W = (long)dw.max.x - dw.min.x + 1, H = (long)dw.max.y - dw.min.y + 1;
     if ((st = check_size(W, H, "OpenEXR"))) goto done;
-    planes = calloc((size_t)W * H * 5, sizeof(float));
+    planes = calloc((size_t)W * H * 6, sizeof(float));
     if (!planes) {
         st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "OpenEXR: out of memory");
         goto done;
@@ -412,6 +413,15 @@ static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_ima
     size_t n = (size_t)W * H;
     for (size_t i = 0; i < n; ++i)
         for (int ch = 0; ch < 3; ++ch) out->rgb[3 * i + ch] = rgb ? planes[ch * n + i] : planes[3 * n + i];
+    if (seen & 16) { /* alpha → known mask (the EM file convention: A = 1 known, 0 unknown) */
+        out->known = malloc(n);
+        if (!out->known) {
+            dynem_image_free(out);
+            st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "OpenEXR: out of memory");
+            goto done;
+        }
+        for (size_t i = 0; i < n; ++i) out->known[i] = planes[4 * n + i] > 0.5f;
+    }
 done:
     free(planes);
     exr_finish(&ctx);

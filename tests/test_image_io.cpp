@@ -72,6 +72,7 @@ static void compare_with_stb(const std::string& path)
     assert_int_equal(dynem_image_load(path.c_str(), &img), DYNEM_OK);
     assert_int_equal(img.width, w);
     assert_int_equal(img.height, h);
+    assert_null(img.known);
     for (size_t i = 0; i < (size_t)w * h * 3; ++i) assert_true(img.rgb[i] == ref[i]);
     dynem_image_free(&img);
     stbi_image_free(ref);
@@ -211,6 +212,31 @@ static void test_exr_scanline_tiled_grey(void**)
         f.writeTiles(0, f.numXTiles() - 1, 0, f.numYTiles() - 1);
     }
     check_exr(p, w, h, px, false);
+    {
+        dynem_image img;
+        assert_int_equal(dynem_image_load(p.c_str(), &img), DYNEM_OK);
+        assert_non_null(img.known); /* alpha 1 everywhere: all known */
+        for (int i = 0; i < w * h; ++i) assert_int_equal(img.known[i], 1);
+        dynem_image_free(&img);
+    }
+    remove(p.c_str());
+    /* an EM-style file: alpha 0 marks unknown texels */
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) px[y][x].a = (x + y) % 3 ? 1.0f : 0.0f;
+    p = tmp_path("alpha.exr");
+    {
+        Imf::RgbaOutputFile f(p.c_str(), w, h, Imf::WRITE_RGBA);
+        f.setFrameBuffer(&px[0][0], 1, w);
+        f.writePixels(h);
+    }
+    {
+        dynem_image img;
+        assert_int_equal(dynem_image_load(p.c_str(), &img), DYNEM_OK);
+        assert_non_null(img.known);
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x) assert_int_equal(img.known[y * w + x], (x + y) % 3 ? 1 : 0);
+        dynem_image_free(&img);
+    }
     remove(p.c_str());
     p = tmp_path("grey.exr");
     {

@@ -37,7 +37,7 @@ static void print_coeffs(int bands, const float (*c)[3], const char* window, int
 }
 
 DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|hann|auto] [--json]",
-              "print the SH coefficients of a lat-long .hdr/.pfm/.exr")
+              "print the SH coefficients of a lat-long .hdr/.pfm/.exr (EXR alpha = known mask)")
 {
     const char* path = NULL;
     long bands = 0;
@@ -90,7 +90,7 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
     float c[DYNEM_SH_MAX_COEFFS][3];
     int rc = 1;
     double bound = -1;
-    if (dynem_sh_projector_create(&d, &p) || dynem_sh_projector_project(p, img.rgb, NULL, c)) goto fail;
+    if (dynem_sh_projector_create(&d, &p) || dynem_sh_projector_project(p, img.rgb, img.known, c)) goto fail;
     int out_bands = project_bands;
     if (tolerance >= 0 && dynem_sh_bands_for_tolerance(project_bands, (const float (*)[3])c, tolerance, &out_bands, &bound))
         goto fail;

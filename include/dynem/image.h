@@ -22,7 +22,9 @@ extern "C" {
 
 typedef struct dynem_image {
     int width, height;
-    float* rgb; /* width*height*3; free with dynem_image_free() */
+    float* rgb;     /* width*height*3; free with dynem_image_free() */
+    uint8_t* known; /* width*height (1 = A > 0.5) when an OpenEXR file has an A channel
+                       (the EM file convention: A = 1 known, 0 unknown), else NULL */
 } dynem_image;
 
 typedef enum dynem_image_format {
