@@ -49,6 +49,7 @@ static void test_constant_radiance(void** state)
         for (int ch = 0; ch < 3; ++ch) worst = fmax(worst, fabs(e[ch] - TPI) / TPI);
     }
     /* only the midpoint rule in θ keeps Σ P_l ≠ 0: O((π/H)²) */
+    printf("constant radiance 1, %dx%d, %d bands: max |E − π|/π = %.2g\n", W, H, B, worst);
     assert_true(worst < 1e-4);
     dynem_sh_stats st;
     assert_int_equal(dynem_sh_projector_stats(p, &st), DYNEM_OK);

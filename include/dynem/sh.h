@@ -165,7 +165,9 @@ DYNEM_API dynem_status dynem_sh_min_irradiance(int bands, const float (*radiance
 
 /* Rotates coefficient vectors by the world rotation rot (3×3 column-major float[9],
  * orthonormal with det +1 within 1e-4): out describes the environment L'(d) = L(rotᵀ d).
- * Ivanic–Ruedenberg recurrence (band 1 = rot itself in this basis). in may equal out. */
+ * Ivanic–Ruedenberg recurrence (band 1 = rot itself in this basis). in may equal out.
+ * For an object whose model matrix has rotation M and whose transfer vectors are in
+ * object space, light it with the environment rotated by Mᵀ (world → object). */
 DYNEM_API dynem_status dynem_sh_rotate(int bands, const float rot[9], const float (*in)[3], float (*out)[3]);
 /* The block-diagonal SH rotation matrix: band l's (2l+1)×(2l+1) block, row-major, at
  * offset Σ_{k<l} (2k+1)² in out (Σ_{l<B} (2l+1)² doubles in all). */
