@@ -257,10 +257,10 @@ static int deinterleave(const float* restrict r, int W, float* restrict planes)
 
 /* Adds row v (3W interleaved floats) to acc unless require_valid and some value is
  * negative or not finite; returns whether it was added. */
-static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
+/* Adds the de-interleaved row in p->planes (row v) to acc. */
+static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
 {
     double S[2 * DYNEM_SH_MAX_BANDS + 2][3];
-    if (!deinterleave(r, p->W, p->planes) && require_valid) return 0;
     row_sums(p->planes, p->trigp, p->W, p->nf3, S);
     const double* w = p->roww + (size_t)v * p->B * p->B;
     for (int l = 0; l < p->B; ++l)
@@ -270,6 +270,12 @@ static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*
             const double* s = S[trig_index(m)];
             acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
         }
+}
+
+static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
+{
+    if (!deinterleave(r, p->W, p->planes) && require_valid) return 0;
+    add_planes(p, v, acc);
     return 1;
 }
 
@@ -396,9 +402,72 @@ static void write_coeffs(int B, const double (*acc)[3], float (*coeffs)[3])
         for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)acc[i][ch];
 }
 
+/* States of row v from the de-interleaved planes (contiguous: vectorises). */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((optimize("O3")))
+#endif
+static void row_states_planes(dynem_sh_projector* p, const uint8_t* known, size_t v)
+{
+    size_t W = (size_t)p->W;
+    const float *R = p->planes, *G = p->planes + W, *Bl = p->planes + 2 * W;
+    const uint8_t* k = known ? known + v * W : NULL;
+    uint8_t* st = p->state + v * W;
+    for (size_t u = 0; u < W; ++u) {
+        int ok = (R[u] >= 0.0f) & (R[u] <= FLT_MAX) & (G[u] >= 0.0f) & (G[u] <= FLT_MAX) & (Bl[u] >= 0.0f) &
+                 (Bl[u] <= FLT_MAX);
+        int kn = k ? k[u] != 0 : 1;
+        st[u] = (uint8_t)(kn * (ok ? ST_SOURCE : ST_INVALID));
+    }
+}
+
+static void row_states(dynem_sh_projector* p, const float* rgb, const uint8_t* known, size_t v)
+{
+    size_t W = (size_t)p->W;
+    const float* c = rgb + 3 * v * W;
+    const uint8_t* k = known ? known + v * W : NULL;
+    uint8_t* st = p->state + v * W;
+    for (size_t u = 0; u < W; ++u) { /* branch-free: known ? (valid ? source : invalid) : skipped */
+        int ok = (c[3 * u] >= 0.0f) & (c[3 * u] <= FLT_MAX) & (c[3 * u + 1] >= 0.0f) & (c[3 * u + 1] <= FLT_MAX) &
+                 (c[3 * u + 2] >= 0.0f) & (c[3 * u + 2] <= FLT_MAX);
+        int kn = k ? k[u] != 0 : 1;
+        st[u] = (uint8_t)(kn * (ok ? ST_SOURCE : ST_INVALID));
+    }
+}
+
+/* Non-source texels of row v (already de-interleaved in p->planes) get their fill
+ * colour or zero; counts. */
+static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
+{
+    size_t W = (size_t)p->W;
+    float* P = p->planes;
+    uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    for (size_t u = 0; u < W; ++u) {
+        size_t g = v * W + u;
+        uint8_t st = p->state[g];
+        invalid += (st & ST_INVALID) != 0;
+        if ((st & ST_MASK) == ST_SOURCE) {
+            sources++;
+            continue;
+        }
+        if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
+            const float* c = rgb + 3 * (size_t)p->label[g];
+            P[u] = c[0], P[W + u] = c[1], P[2 * W + u] = c[2];
+            p->state[g] = (st & ST_INVALID) | ST_FILLED;
+            filled++;
+        } else {
+            P[u] = P[W + u] = P[2 * W + u] = 0.0f;
+            p->state[g] = st & ST_INVALID;
+            skipped++;
+        }
+    }
+    s->sources += sources, s->filled += filled, s->skipped += skipped, s->invalid += invalid;
+    s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
+}
+
 /* Per-texel states and the global fill, for the rows not flagged ok (row_ok must be set:
  * 1 = every texel known and valid). */
-static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int all_ok)
+static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int all_ok,
+                                    int states_done)
 {
     size_t W = (size_t)p->W, H = (size_t)p->H;
     if (all_ok && !p->incremental) return DYNEM_OK;
@@ -407,19 +476,8 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
         if (st) return st;
     }
     for (size_t v = 0; v < H; ++v) {
-        if (p->row_ok[v]) {
-            memset(p->state + v * W, ST_SOURCE, W);
-            continue;
-        }
-        const float* c = rgb + 3 * v * W;
-        const uint8_t* k = known ? known + v * W : NULL;
-        uint8_t* st = p->state + v * W;
-        for (size_t u = 0; u < W; ++u) { /* branch-free: known ? (valid ? source : invalid) : skipped */
-            int ok = (c[3 * u] >= 0.0f) & (c[3 * u] <= FLT_MAX) & (c[3 * u + 1] >= 0.0f) & (c[3 * u + 1] <= FLT_MAX) &
-                     (c[3 * u + 2] >= 0.0f) & (c[3 * u + 2] <= FLT_MAX);
-            int kn = k ? k[u] != 0 : 1;
-            st[u] = (uint8_t)(kn * (ok ? ST_SOURCE : ST_INVALID));
-        }
+        if (p->row_ok[v]) memset(p->state + v * W, ST_SOURCE, W);
+        else if (!states_done) row_states(p, rgb, known, v);
     }
     if (p->radius >= 0 && !all_ok)
         fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb,
@@ -436,7 +494,7 @@ static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8
         p->row_ok[v] = (!known || row_all_known(known + v * W, (int)W)) && row_all_valid(rgb + 3 * v * W, (int)(3 * W));
         all_ok &= p->row_ok[v];
     }
-    return prepare_missing(p, rgb, known, all_ok);
+    return prepare_missing(p, rgb, known, all_ok, 0);
 }
 
 /* One pass over the EM for the complete rows (de-interleave, validate and sum while the
@@ -460,23 +518,33 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
         const float* r = rgb + 3 * v * W;
         if (v + 1 < H) /* overlap the next row's memory traffic with this row's arithmetic */
             for (size_t k = 0; k < 3 * W; k += 16) __builtin_prefetch(r + 3 * W + k, 0, 0);
-        int ok = (!known || row_all_known(known + v * W, (int)W)) && add_row(p, (int)v, r, acc, 1);
+        int valid = deinterleave(r, p->W, p->planes);
+        int ok = valid && (!known || row_all_known(known + v * W, (int)W));
+        if (ok) add_planes(p, (int)v, acc);
         p->row_ok[v] = (uint8_t)ok;
         all_ok &= ok;
         if (ok) {
             s.sources += W;
             s.covered_solid_angle += p->solid[v] * (double)W;
             if (p->incremental) memcpy(p->used + 3 * v * W, r, 3 * W * sizeof(float));
+        } else {
+            row_states_planes(p, known, v); /* while the row is in cache */
         }
     }
-    dynem_status st = prepare_missing(p, rgb, known, all_ok);
+    dynem_status st = prepare_missing(p, rgb, known, all_ok, 1);
     if (st) return st; /* cannot happen: the scratch was allocated above */
     if (!all_ok)
         for (size_t v = 0; v < H; ++v) {
             if (p->row_ok[v]) continue;
-            float* dst = p->incremental ? p->used + 3 * v * W : p->scratch;
-            build_row(p, rgb, (int)v, dst, &s);
-            add_row(p, (int)v, dst, acc, 0);
+            if (p->incremental) {
+                float* dst = p->used + 3 * v * W;
+                build_row(p, rgb, (int)v, dst, &s);
+                add_row(p, (int)v, dst, acc, 0);
+            } else {
+                deinterleave(rgb + 3 * v * W, p->W, p->planes);
+                patch_planes(p, rgb, (int)v, &s);
+                add_planes(p, (int)v, acc);
+            }
         }
     memcpy(p->acc, acc, sizeof acc);
     p->drift_bound = 0.0;
