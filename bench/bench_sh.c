@@ -356,3 +356,60 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
     dynem_bench_param_str(b, "table", "bench/results/sh_sweep.md");
     dynem_bench_param_str(b, "plot", "bench/results/sh_sweep.svg");
 }
+
+/* ---- small per-frame operations ------------------------------------------------------- */
+
+DYNEM_BENCH(sh_ops, "sh.ops")
+{
+    /* the per-frame extras a renderer may call: rotation (8 bands), irradiance at 35,947
+     * normals (the bunny's vertex count), auto window (5 bands, a tiny-sun EM) */
+    enum { B = 8, N = 35947, W = 256, H = 128 };
+    float c[B * B][3], out[B * B][3], R[9] = {0.36f, 0.48f, -0.8f, -0.8f, 0.6f, 0.0f, 0.48f, 0.64f, 0.6f};
+    uint64_t s = 1;
+    for (int i = 0; i < B * B; ++i)
+        for (int ch = 0; ch < 3; ++ch) c[i][ch] = (float)(uni(&s) - 0.5) * (i ? 0.3f : 2.0f);
+    float* normals = malloc(sizeof(float) * 3 * N);
+    float* E = malloc(sizeof(float) * 3 * N);
+    float* rgb = malloc(sizeof(float) * 3 * W * H);
+    if (!normals || !E || !rgb) {
+        dynem_bench_skip(b, "out of memory");
+        free(normals), free(E), free(rgb);
+        return;
+    }
+    for (int k = 0; k < N; ++k) {
+        double y = 1 - 2 * (k + 0.5) / N, r = sqrt(1 - y * y), ph = k * 2.399963229728653;
+        normals[3 * k] = (float)(r * sin(ph)), normals[3 * k + 1] = (float)y, normals[3 * k + 2] = (float)(r * cos(ph));
+    }
+    for (int v = 0; v < H; ++v)
+        for (int u = 0; u < W; ++u) {
+            double t = PI_D * (v + 0.5) / H, p = 2 * PI_D * (u + 0.5) / W;
+            double d[3] = {sin(t) * sin(p), cos(t), sin(t) * cos(p)};
+            double L = 0.1 + (d[0] * 0.3 + d[1] * 0.8 - d[2] * 0.52 > cos(0.03) ? 1e4 : 0);
+            for (int ch = 0; ch < 3; ++ch) rgb[3 * (v * W + u) + ch] = (float)L;
+        }
+    float sun[25][3];
+    dynem_sh_projector* p = NULL;
+    dynem_sh_projector_desc d = {.width = W, .height = H, .bands = 5};
+    if (dynem_sh_projector_create(&d, &p) == DYNEM_OK) dynem_sh_projector_project(p, rgb, NULL, sun);
+    dynem_sh_projector_destroy(p);
+    dynem_bench_set_reps(b, 15, 1);
+    dynem_bench_param(b, "rotate_bands", B), dynem_bench_param(b, "irradiance_normals", N);
+    dynem_sh_window_result wr = {0};
+    while (dynem_bench_iterate(b)) {
+        double t0 = dynem_bench_now_ms();
+        dynem_sh_rotate(B, R, (const float (*)[3])c, out);
+        double t1 = dynem_bench_now_ms();
+        dynem_sh_irradiance_batch(5, (const float (*)[3])c, N, normals, E);
+        double t2 = dynem_bench_now_ms();
+        float w[25][3];
+        memcpy(w, sun, sizeof w);
+        dynem_sh_window(5, w, DYNEM_SH_WINDOW_AUTO, 0, &wr);
+        double t3 = dynem_bench_now_ms();
+        dynem_bench_sample(b, "sh.ops.rotate_8_bands", t1 - t0);
+        dynem_bench_sample(b, "sh.ops.irradiance_batch_5_bands", t2 - t1);
+        dynem_bench_sample(b, "sh.ops.window_auto_5_bands", t3 - t2);
+    }
+    dynem_bench_sample_error(b, "sh.ops.window_auto_5_bands", "min_irradiance_after", wr.min_irradiance);
+    dynem_bench_sample_error(b, "sh.ops.window_auto_5_bands", "min_irradiance_before", wr.min_irradiance_before);
+    free(normals), free(E), free(rgb);
+}

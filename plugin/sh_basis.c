@@ -8,6 +8,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <pthread.h>
 
 static dynem_status check_args(int bands, const void* dir, const void* out, const char* fn)
 {
@@ -18,33 +19,55 @@ static dynem_status check_args(int bands, const void* dir, const void* out, cons
     return DYNEM_OK;
 }
 
-/* The recurrence, in double; dir must be unit length. */
-static void eval_unit(int bands, double x, double y, double z, double* out)
+/* Recurrence constants for every (l, m) up to the maximum band count, computed once
+ * (pthread_once: the table is shared by all threads, read-only after init). */
+static struct {
+    double pmm_step[DYNEM_SH_MAX_BANDS];                      /* √((2m+1)/(2m)) */
+    double a[DYNEM_SH_MAX_BANDS][DYNEM_SH_MAX_BANDS];         /* a_lm, indexed [m][l] */
+    double b[DYNEM_SH_MAX_BANDS][DYNEM_SH_MAX_BANDS];         /* b_lm, indexed [m][l] */
+    double first[DYNEM_SH_MAX_BANDS];                         /* √(2m+3) */
+} K;
+static pthread_once_t K_once = PTHREAD_ONCE_INIT;
+
+static void init_constants(void)
 {
+    for (int m = 0; m < DYNEM_SH_MAX_BANDS; ++m) {
+        K.pmm_step[m] = m ? sqrt((2.0 * m + 1.0) / (2.0 * m)) : 1.0;
+        K.first[m] = sqrt(2.0 * m + 3.0);
+        for (int l = m + 2; l < DYNEM_SH_MAX_BANDS; ++l) {
+            K.a[m][l] = sqrt((4.0 * l * l - 1.0) / ((double)l * l - (double)m * m));
+            K.b[m][l] = sqrt(((l - 1.0) * (l - 1.0) - (double)m * m) / (4.0 * (l - 1.0) * (l - 1.0) - 1.0));
+        }
+    }
+}
+
+/* The recurrence, in double; dir must be unit length. */
+void dynem__sh_eval_unit(int bands, double x, double y, double z, double* out)
+{
+    pthread_once(&K_once, init_constants);
     const double sqrt2 = 1.4142135623730951;
     double pmm = 0.28209479177387814; /* P̄_0^0 = 1/(2√π) */
     double cm = 1.0, sm = 0.0;        /* Re, Im of (z + i x)^m */
     for (int m = 0; m < bands; ++m) {
         if (m > 0) {
-            pmm *= sqrt((2.0 * m + 1.0) / (2.0 * m));
+            pmm *= K.pmm_step[m];
             double c = cm * z - sm * x, s = cm * x + sm * z;
             cm = c, sm = s;
         }
         double scale_c = m ? sqrt2 * cm : 1.0, scale_s = sqrt2 * sm;
-        double p_lm2 = 0.0, p_lm1 = pmm; /* P̄_{l-2}^m, P̄_{l-1}^m */
-        for (int l = m; l < bands; ++l) {
-            double p;
-            if (l == m) {
-                p = pmm;
-            } else if (l == m + 1) {
-                p = y * sqrt(2.0 * m + 3.0) * pmm;
-            } else {
-                double a = sqrt((4.0 * l * l - 1.0) / ((double)l * l - (double)m * m));
-                double b = sqrt(((l - 1.0) * (l - 1.0) - (double)m * m) / (4.0 * (l - 1.0) * (l - 1.0) - 1.0));
-                p = a * (y * p_lm1 - b * p_lm2);
-            }
-            if (l > m) p_lm2 = p_lm1, p_lm1 = p;
-            int centre = l * (l + 1);
+        double p_lm2 = pmm, p_lm1 = m + 1 < bands ? y * K.first[m] * pmm : 0.0; /* P̄_m^m, P̄_{m+1}^m */
+        int centre = m * (m + 1);
+        out[centre + m] = pmm * scale_c;
+        if (m) out[centre - m] = pmm * scale_s;
+        if (m + 1 < bands) {
+            centre = (m + 1) * (m + 2);
+            out[centre + m] = p_lm1 * scale_c;
+            if (m) out[centre - m] = p_lm1 * scale_s;
+        }
+        for (int l = m + 2; l < bands; ++l) {
+            double p = K.a[m][l] * (y * p_lm1 - K.b[m][l] * p_lm2);
+            p_lm2 = p_lm1, p_lm1 = p;
+            centre = l * (l + 1);
             out[centre + m] = p * scale_c;
             if (m) out[centre - m] = p * scale_s;
         }
@@ -66,7 +89,7 @@ dynem_status dynem_sh_eval_basis_d(int bands, const double dir[3], double* out)
     if (st) return st;
     double x = dir[0], y = dir[1], z = dir[2];
     if ((st = normalise(&x, &y, &z, "dynem_sh_eval_basis_d"))) return st;
-    eval_unit(bands, x, y, z, out);
+    dynem__sh_eval_unit(bands, x, y, z, out);
     return DYNEM_OK;
 }
 
@@ -77,7 +100,7 @@ dynem_status dynem_sh_eval_basis(int bands, const float dir[3], float* out)
     double x = dir[0], y = dir[1], z = dir[2];
     if ((st = normalise(&x, &y, &z, "dynem_sh_eval_basis"))) return st;
     double tmp[DYNEM_SH_MAX_COEFFS];
-    eval_unit(bands, x, y, z, tmp);
+    dynem__sh_eval_unit(bands, x, y, z, tmp);
     for (int i = 0; i < bands * bands; ++i) out[i] = (float)tmp[i];
     return DYNEM_OK;
 }

@@ -3,6 +3,7 @@
  * engine-facing L2 layout and dominant light. */
 #include "dynem/sh.h"
 #include "internal.h"
+#include "sh_internal.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -56,7 +57,7 @@ static dynem_status unit_dir(const float d[3], double out[3], const char* fn)
 static void eval_weighted(int bands, const float (*c)[3], const double* wl, const double d[3], double out[3])
 {
     double y[DYNEM_SH_MAX_COEFFS];
-    dynem_sh_eval_basis_d(bands, d, y);
+    dynem__sh_eval_unit(bands, d[0], d[1], d[2], y);
     double s[3] = {0, 0, 0};
     for (int l = 0; l < bands; ++l) {
         double w = wl ? wl[l] : 1.0;
@@ -128,53 +129,102 @@ dynem_status dynem_sh_irradiance_batch(int bands, const float (*radiance)[3], si
 
 /* ---- minimum of the irradiance over the sphere -------------------------------------- */
 
-static double min_channel(int bands, const float (*c)[3], const double* wl, const double d[3])
-{
-    double r[3];
-    eval_weighted(bands, c, wl, d, r);
-    return fmin(r[0], fmin(r[1], r[2]));
-}
-
 static void dir_of(double theta, double phi, double d[3])
 {
     d[0] = sin(theta) * sin(phi), d[1] = cos(theta), d[2] = sin(theta) * cos(phi);
 }
 
-/* Dense (θ, φ) grid with spacing well below the shortest lobe of band B−1, then pattern
- * search from the lowest cells. wl = per-band weights (Â_l × window). */
-static double sphere_min(int bands, const float (*c)[3], const double* wl, double best_dir[3])
+/* The search grid: (θ, φ) spacing well below the shortest lobe of band B−1. With a
+ * cache (for repeated searches on one band count, as the automatic window does), the
+ * basis at every grid point is evaluated once. */
+typedef struct sphere_grid {
+    int bands, nt, np, n;
+    double* y; /* n × bands², or NULL: evaluate on the fly */
+} sphere_grid;
+
+static void grid_point(const sphere_grid* g, int k, double* theta, double* phi)
 {
-    int nt = 8 * bands + 8, np = 2 * nt;
-    enum { KEEP = 6 };
-    double best[KEEP], bt[KEEP], bp[KEEP];
-    for (int k = 0; k < KEEP; ++k) best[k] = INFINITY, bt[k] = bp[k] = 0;
-    for (int i = 0; i <= nt; ++i) {
-        double theta = PI_D * i / nt;
-        int npi = (i == 0 || i == nt) ? 1 : np;
-        for (int j = 0; j < npi; ++j) {
-            double phi = 2.0 * PI_D * j / np, d[3];
-            dir_of(theta, phi, d);
-            double v = min_channel(bands, c, wl, d);
-            int worst = 0;
-            for (int k = 1; k < KEEP; ++k)
-                if (best[k] > best[worst]) worst = k;
-            if (v < best[worst]) best[worst] = v, bt[worst] = theta, bp[worst] = phi;
+    if (k == 0) *theta = 0.0, *phi = 0.0;
+    else if (k == g->n - 1) *theta = PI_D, *phi = 0.0;
+    else *theta = PI_D * (1 + (k - 1) / g->np) / g->nt, *phi = 2.0 * PI_D * ((k - 1) % g->np) / g->np;
+}
+
+static sphere_grid grid_make(int bands, int cache)
+{
+    sphere_grid g = {bands, 8 * bands + 8, 0, 0, NULL};
+    g.np = 2 * g.nt;
+    g.n = (g.nt - 1) * g.np + 2;
+    if (cache && (g.y = malloc((size_t)g.n * bands * bands * sizeof(double)))) {
+        for (int k = 0; k < g.n; ++k) {
+            double t, ph, d[3];
+            grid_point(&g, k, &t, &ph);
+            dir_of(t, ph, d);
+            dynem__sh_eval_unit(bands, d[0], d[1], d[2], g.y + (size_t)k * bands * bands);
         }
+    }
+    return g;
+}
+
+static double min_channel_cw(int bands, const double (*cw)[3], const double d[3])
+{
+    double y[DYNEM_SH_MAX_COEFFS], r0 = 0, r1 = 0, r2 = 0;
+    dynem__sh_eval_unit(bands, d[0], d[1], d[2], y);
+    for (int i = 0; i < bands * bands; ++i) r0 += cw[i][0] * y[i], r1 += cw[i][1] * y[i], r2 += cw[i][2] * y[i];
+    return fmin(r0, fmin(r1, r2));
+}
+
+/* Pattern search in (θ, φ) from a start point, halving the step down to 1e-6 rad (the
+ * value error is second order in the step: far below any tolerance). cw = weighted
+ * coefficients. */
+static double refine(int bands, const double (*cw)[3], double* t, double* ph, double v, double step)
+{
+    static const int off[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
+    while (step > 1e-6) {
+        int moved = 0;
+        for (int o = 0; o < 8; ++o) {
+            double t2 = *t + off[o][0] * step, p2 = *ph + off[o][1] * step / fmax(sin(*t), 0.05), d[3];
+            dir_of(t2, p2, d);
+            double v2 = min_channel_cw(bands, cw, d);
+            if (v2 < v) v = v2, *t = t2, *ph = p2, moved = 1;
+        }
+        if (!moved) step *= 0.5;
+    }
+    return v;
+}
+
+/* Minimum over the sphere of the lowest channel of Σ wl_l c_lm Y_lm: the grid, then
+ * pattern search from the lowest cells. */
+static double sphere_min(const sphere_grid* g, const float (*c)[3], const double* wl, double best_dir[3])
+{
+    int bands = g->bands, nc = bands * bands;
+    enum { KEEP = 4 };
+    double best[KEEP], bt[KEEP], bp[KEEP], cw[DYNEM_SH_MAX_COEFFS][3];
+    for (int k = 0; k < KEEP; ++k) best[k] = INFINITY, bt[k] = bp[k] = 0;
+    for (int l = 0; l < bands; ++l)
+        for (int i = l * l; i < (l + 1) * (l + 1); ++i)
+            for (int ch = 0; ch < 3; ++ch) cw[i][ch] = wl[l] * c[i][ch];
+    for (int k = 0; k < g->n; ++k) {
+        double t, ph, v;
+        grid_point(g, k, &t, &ph);
+        if (g->y) {
+            const double* y = g->y + (size_t)k * nc;
+            double r0 = 0, r1 = 0, r2 = 0;
+            for (int i = 0; i < nc; ++i) r0 += cw[i][0] * y[i], r1 += cw[i][1] * y[i], r2 += cw[i][2] * y[i];
+            v = fmin(r0, fmin(r1, r2));
+        } else {
+            double d[3];
+            dir_of(t, ph, d);
+            v = min_channel_cw(bands, (const double (*)[3])cw, d);
+        }
+        int worst = 0;
+        for (int q = 1; q < KEEP; ++q)
+            if (best[q] > best[worst]) worst = q;
+        if (v < best[worst]) best[worst] = v, bt[worst] = t, bp[worst] = ph;
     }
     double result = INFINITY;
     for (int k = 0; k < KEEP; ++k) {
-        double t = bt[k], ph = bp[k], v = best[k], step = PI_D / nt;
-        while (step > 1e-7) {
-            int moved = 0;
-            static const int off[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
-            for (int o = 0; o < 8; ++o) {
-                double t2 = t + off[o][0] * step, p2 = ph + off[o][1] * step / fmax(sin(t), 0.05), d[3];
-                dir_of(t2, p2, d);
-                double v2 = min_channel(bands, c, wl, d);
-                if (v2 < v) v = v2, t = t2, ph = p2, moved = 1;
-            }
-            if (!moved) step *= 0.5;
-        }
+        double t = bt[k], ph = bp[k];
+        double v = refine(bands, (const double (*)[3])cw, &t, &ph, best[k], PI_D / g->nt);
         if (v < result) {
             result = v;
             if (best_dir) dir_of(t, ph, best_dir);
@@ -192,7 +242,8 @@ dynem_status dynem_sh_min_irradiance(int bands, const float (*radiance)[3], doub
     if (!out_min) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: out_min is NULL", fn);
     double a[DYNEM_SH_MAX_BANDS], d[3];
     lobe_table(bands, a);
-    *out_min = sphere_min(bands, radiance, a, d);
+    sphere_grid g = grid_make(bands, 0);
+    *out_min = sphere_min(&g, radiance, a, d);
     if (out_dir)
         for (int k = 0; k < 3; ++k) out_dir[k] = (float)d[k];
     return DYNEM_OK;
@@ -209,11 +260,12 @@ static double window_weight(dynem_sh_window_kind kind, int l, double width, doub
     return pow(sin(x) / x, power); /* Lanczos σ factor (power 1 = plain σ) */
 }
 
-static double windowed_min(int bands, const float (*c)[3], dynem_sh_window_kind kind, double width, double power)
+static double windowed_min(const sphere_grid* g, const float (*c)[3], dynem_sh_window_kind kind, double width,
+                           double power)
 {
     double wl[DYNEM_SH_MAX_BANDS] = {0}, d[3];
-    for (int l = 0; l < bands; ++l) wl[l] = dynem_sh_cosine_lobe(l) * window_weight(kind, l, width, power);
-    return sphere_min(bands, c, wl, d);
+    for (int l = 0; l < g->bands; ++l) wl[l] = dynem_sh_cosine_lobe(l) * window_weight(kind, l, width, power);
+    return sphere_min(g, c, wl, d);
 }
 
 /* The automatic family, by strength s: s ≤ 1 → Lanczos σ with width bands/s (s → 0 is
@@ -227,24 +279,24 @@ static void strength_params(int bands, double s, double* width, double* power)
     else *width = bands, *power = s;
 }
 
-static int feasible(int bands, const float (*c)[3], double s)
+static int feasible(const sphere_grid* g, const float (*c)[3], double s)
 {
     double w, p;
-    strength_params(bands, s, &w, &p);
-    return windowed_min(bands, c, DYNEM_SH_WINDOW_LANCZOS, w, p) >= 0.0;
+    strength_params(g->bands, s, &w, &p);
+    return windowed_min(g, c, DYNEM_SH_WINDOW_LANCZOS, w, p) >= 0.0;
 }
 
 /* Smallest strength whose windowed irradiance is ≥ 0: grow until feasible, then bisect. */
-static double auto_strength(int bands, const float (*c)[3])
+static double auto_strength(const sphere_grid* g, const float (*c)[3])
 {
     double lo = 0.0, hi = 1.0;
-    while (!feasible(bands, c, hi)) {
+    while (!feasible(g, c, hi)) {
         lo = hi, hi *= 2.0;
         if (hi > 1e6) return hi; /* mean radiance ≤ 0: nothing works; strongest */
     }
     for (int it = 0; it < 40 && hi - lo > 1e-4 * hi; ++it) {
         double m = 0.5 * (lo + hi);
-        if (feasible(bands, c, m)) hi = m;
+        if (feasible(g, c, m)) hi = m;
         else lo = m;
     }
     return hi;
@@ -271,12 +323,13 @@ dynem_status dynem_sh_window(int bands, float (*coeffs)[3], dynem_sh_window_kind
     if (isnan(width)) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: width is NaN", fn);
     const float (*cc)[3] = (const float (*)[3])coeffs;
     double before = NAN, power = 1.0, strength = 0.0;
-    if (result || kind == DYNEM_SH_WINDOW_AUTO) before = windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY, 1.0);
+    sphere_grid g = grid_make(bands, kind == DYNEM_SH_WINDOW_AUTO);
+    if (result || kind == DYNEM_SH_WINDOW_AUTO) before = windowed_min(&g, cc, DYNEM_SH_WINDOW_NONE, INFINITY, 1.0);
     dynem_sh_window_kind apply = kind;
     if (kind == DYNEM_SH_WINDOW_NONE) {
         width = INFINITY;
     } else if (kind == DYNEM_SH_WINDOW_AUTO) {
-        strength = before >= 0.0 ? 0.0 : auto_strength(bands, cc);
+        strength = before >= 0.0 ? 0.0 : auto_strength(&g, cc);
         strength_params(bands, strength, &width, &power);
         apply = DYNEM_SH_WINDOW_LANCZOS;
     } else if (!(width > 0.0)) {
@@ -288,8 +341,9 @@ dynem_status dynem_sh_window(int bands, float (*coeffs)[3], dynem_sh_window_kind
         result->power = power;
         result->strength = strength;
         result->min_irradiance_before = before;
-        result->min_irradiance = windowed_min(bands, cc, DYNEM_SH_WINDOW_NONE, INFINITY, 1.0);
+        result->min_irradiance = windowed_min(&g, cc, DYNEM_SH_WINDOW_NONE, INFINITY, 1.0);
     }
+    free(g.y);
     return DYNEM_OK;
 }
 
