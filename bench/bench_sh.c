@@ -344,6 +344,15 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
         fprintf(f, "EM: %s. Error: relative RMS of the B-band SH irradiance against brute-force cosine convolution of "
                    "the same EM in double, at %d normals (truncation + implementation).\n\n",
                 source, SWEEP_NORMALS);
+        char load[64] = "?";
+        FILE* la = fopen("/proc/loadavg", "r");
+        if (la) {
+            if (!fgets(load, sizeof load, la)) snprintf(load, sizeof load, "?");
+            load[strcspn(load, "\n")] = 0;
+            fclose(la);
+        }
+        fprintf(f, "Machine load average while writing this table: %s (timings on a shared machine vary "
+                   "up to 2x with load).\n\n", load);
         fprintf(f, "| EM | bands | ms | irradiance rel. RMS error |\n|---|---|---|---|\n");
         for (int s = 0; s < SWEEP_SIZES; ++s)
             for (int B = 1; B <= SWEEP_BANDS; ++B)
