@@ -6,9 +6,14 @@
  * precomputed in double) and a column factor (cos mφ or sin mφ, precomputed). A full
  * projection is then 2B−1 dot products per row plus B² multiply-adds per row.
  *
- * Accuracy: the per-row dot products run in float over blocks of 64 texels (24 float
- * lanes, 8 per channel) and are added to double accumulators per block, so the rounding
- * error is O(64 ε_f) per block instead of O(W·H ε_f) for one float sum. */
+ * Speed: each row is read once from memory (prefetched during the previous row's
+ * arithmetic), de-interleaved into R, G, B planes while validated, and summed against
+ * three column factors at a time (9 float8 accumulators, FMA where the CPU has it).
+ *
+ * Accuracy: the per-row dot products run in float over blocks of 128 texels (8 lanes
+ * per sum, so 16 terms per lane) and are added to per-lane double accumulators per
+ * block, so the rounding error is O(16 ε_f) per block instead of O(W·H ε_f) for one
+ * float sum; everything after the row sums is double. */
 #include "dynem/sh.h"
 #include "internal.h"
 

@@ -62,8 +62,10 @@ typedef struct dynem_sh_projector_desc {
     int bands;              /* 1 … DYNEM_SH_MAX_BANDS; 0 = 5 */
     int fill_radius;        /* missing-texel fill radius in px; 0 = 50; < 0 = no fill */
     int incremental;        /* nonzero: keep per-texel state so dynem_sh_projector_update()
-                               works (costs 12 bytes + 1 per texel and a copy per full
-                               projection); zero: project_full only (fastest) */
+                               works (about 27 bytes per texel: used colour, state, fill
+                               scratch; plus a row copy per full projection); zero:
+                               dynem_sh_projector_project only (fastest, ~1 byte/texel
+                               until a hole needs the fill, then ~14) */
     int resync_interval;    /* incremental: exact re-projection every N updates; 0 = 1000 */
     double resync_drift;    /* incremental: re-project when the rounding-drift bound,
                                relative to the largest coefficient, exceeds this; 0 = 1e-9 */
@@ -84,7 +86,7 @@ DYNEM_API dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* 
 DYNEM_API void dynem_sh_projector_destroy(dynem_sh_projector* p);
 
 /* Full projection of the EM (see the contract above for rgb/known). Separable: per-row
- * sums of colour × cos mφ / sin mφ (float within blocks of 64 texels, double across
+ * sums of colour × cos mφ / sin mφ (float within blocks of 128 texels, double across
  * blocks), then per-row normalised Legendre weights in double. With `incremental`, also
  * (re)initialises the state that update() continues from. Writes bands² RGB triples. */
 DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
