@@ -249,19 +249,23 @@ static void row_sums(const float* restrict planes, const float* restrict trig, i
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
 #endif
-static int deinterleave(const float* restrict r, int W, float* restrict planes)
+static int deinterleave(const float* restrict r, int W, float* restrict planes, const float* next)
 {
     int ok = 1; /* every value finite and >= 0 (NaN fails both tests) */
-    for (int u = 0; u < W; ++u) {
-        float a = r[3 * u], b = r[3 * u + 1], c = r[3 * u + 2];
-        planes[u] = a, planes[W + u] = b, planes[2 * W + u] = c;
-        ok &= (a >= 0.0f) & (a <= FLT_MAX) & (b >= 0.0f) & (b <= FLT_MAX) & (c >= 0.0f) & (c <= FLT_MAX);
+    for (int u0 = 0; u0 < W; u0 += 64) {
+        /* spread the next row's prefetches over this row (a burst would stall) */
+        if (next)
+            for (int k = 0; k < 192 && 3 * u0 + k < 3 * W; k += 16) __builtin_prefetch(next + 3 * u0 + k, 0, 3);
+        int end = u0 + 64 < W ? u0 + 64 : W;
+        for (int u = u0; u < end; ++u) {
+            float a = r[3 * u], b = r[3 * u + 1], c = r[3 * u + 2];
+            planes[u] = a, planes[W + u] = b, planes[2 * W + u] = c;
+            ok &= (a >= 0.0f) & (a <= FLT_MAX) & (b >= 0.0f) & (b <= FLT_MAX) & (c >= 0.0f) & (c <= FLT_MAX);
+        }
     }
     return ok;
 }
 
-/* Adds row v (3W interleaved floats) to acc unless require_valid and some value is
- * negative or not finite; returns whether it was added. */
 /* Adds the de-interleaved row in p->planes (row v) to acc. */
 static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
 {
@@ -279,7 +283,7 @@ static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
 
 static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
 {
-    if (!deinterleave(r, p->W, p->planes) && require_valid) return 0;
+    if (!deinterleave(r, p->W, p->planes, NULL) && require_valid) return 0;
     add_planes(p, v, acc);
     return 1;
 }
@@ -521,9 +525,8 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
     int all_ok = 1;
     for (size_t v = 0; v < H; ++v) {
         const float* r = rgb + 3 * v * W;
-        if (v + 1 < H) /* overlap the next row's memory traffic with this row's arithmetic */
-            for (size_t k = 0; k < 3 * W; k += 16) __builtin_prefetch(r + 3 * W + k, 0, 0);
-        int valid = deinterleave(r, p->W, p->planes);
+        /* the next row is prefetched while this one is processed */
+        int valid = deinterleave(r, p->W, p->planes, v + 1 < H ? r + 3 * W : NULL);
         int ok = valid && (!known || row_all_known(known + v * W, (int)W));
         if (ok) add_planes(p, (int)v, acc);
         p->row_ok[v] = (uint8_t)ok;
@@ -546,7 +549,7 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
                 build_row(p, rgb, (int)v, dst, &s);
                 add_row(p, (int)v, dst, acc, 0);
             } else {
-                deinterleave(rgb + 3 * v * W, p->W, p->planes);
+                deinterleave(rgb + 3 * v * W, p->W, p->planes, NULL);
                 patch_planes(p, rgb, (int)v, &s);
                 add_planes(p, (int)v, acc);
             }
