@@ -30,9 +30,12 @@ enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4
 struct dynem_sh_projector {
     int W, H, B, nf, radius, incremental, resync_interval;
     double resync_drift;
-    int nf3;          /* nf rounded up to a multiple of 3 (padding factors are zero) */
-    float* trigp;     /* nf3 × W: trigp[f*W + u] = column factor f at u */
+    int half;         /* (W+1)/2: columns u and W−1−u are mirror images (φ ↔ 2π − φ) */
+    int nc3, ns3;     /* B cos factors, B−1 sin factors, each rounded up to a multiple of 3 */
+    float* tcos;      /* nc3 × half: cos(m φ_u) for u < half (padding factors are zero) */
+    float* tsin;      /* ns3 × half: sin(m φ_u), m ≥ 1 */
     float* planes;    /* 3W: the current row de-interleaved (R, G, B) */
+    float* pm;        /* 6 × half: mirror sums P = x_u + x_{W−1−u}, differences M */
     double* trig;     /* W × nf: f = 0: 1; 2m−1: cos mφ; 2m: sin mφ */
     double* roww;     /* H × B²: solid angle × basis at (θ_v, φ = 0), slots m ≥ 0 */
     double* solid;    /* H: texel solid angle of row v */
@@ -210,6 +213,7 @@ __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-co
 #endif
 static void row_sums(const float* restrict planes, const float* restrict trig, int W, int nf3, double (*restrict S)[3])
 {
+    /* here W is the plane length: the R, G, B planes are consecutive, W floats each */
     const float* restrict R = planes;
     const float* restrict G = planes + W;
     const float* restrict Bl = planes + 2 * W;
@@ -266,11 +270,34 @@ static int deinterleave(const float* restrict r, int W, float* restrict planes, 
     return ok;
 }
 
+/* cos mφ is even and sin mφ odd under u ↔ W−1−u (φ ↔ 2π − φ): sums and differences of
+ * mirrored columns halve the multiply-adds. An odd W's middle column (φ = π) is its own
+ * mirror: P = x, M = 0. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#endif
+static void mirror(const float* restrict planes, int W, int half, float* restrict pm)
+{
+    for (int ch = 0; ch < 3; ++ch) {
+        const float* restrict x = planes + (size_t)ch * W;
+        float* restrict P = pm + (size_t)ch * half;
+        float* restrict M = pm + (size_t)(3 + ch) * half;
+        for (int u = 0; u < W / 2; ++u) P[u] = x[u] + x[W - 1 - u], M[u] = x[u] - x[W - 1 - u];
+        if (W & 1) P[half - 1] = x[half - 1], M[half - 1] = 0.0f;
+    }
+}
+
 /* Adds the de-interleaved row in p->planes (row v) to acc. */
 static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
 {
-    double S[2 * DYNEM_SH_MAX_BANDS + 2][3];
-    row_sums(p->planes, p->trigp, p->W, p->nf3, S);
+    double S[2 * DYNEM_SH_MAX_BANDS + 2][3], Sc[DYNEM_SH_MAX_BANDS + 2][3], Ss[DYNEM_SH_MAX_BANDS + 2][3];
+    mirror(p->planes, p->W, p->half, p->pm);
+    row_sums(p->pm, p->tcos, p->half, p->nc3, Sc);
+    if (p->ns3) row_sums(p->pm + 3 * (size_t)p->half, p->tsin, p->half, p->ns3, Ss);
+    for (int ch = 0; ch < 3; ++ch) {
+        S[0][ch] = Sc[0][ch];
+        for (int m = 1; m < p->B; ++m) S[2 * m - 1][ch] = Sc[m][ch], S[2 * m][ch] = Ss[m - 1][ch];
+    }
     const double* w = p->roww + (size_t)v * p->B * p->B;
     for (int l = 0; l < p->B; ++l)
         for (int m = -l; m <= l; ++m) {
@@ -321,9 +348,12 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->resync_interval = d.resync_interval ? d.resync_interval : 1000;
     p->resync_drift = d.resync_drift > 0 ? d.resync_drift : 1e-9;
     size_t W = (size_t)p->W, H = (size_t)p->H, n = W * H;
-    p->nf3 = (p->nf + 2) / 3 * 3;
-    p->trigp = calloc((size_t)p->nf3 * W, sizeof(float));
+    p->half = (p->W + 1) / 2;
+    p->nc3 = (B + 2) / 3 * 3, p->ns3 = (B - 1 + 2) / 3 * 3;
+    p->tcos = calloc((size_t)p->nc3 * p->half, sizeof(float));
+    p->tsin = calloc((size_t)(p->ns3 ? p->ns3 : 1) * p->half, sizeof(float));
     p->planes = malloc(3 * W * sizeof(float));
+    p->pm = malloc(6 * (size_t)p->half * sizeof(float));
     p->trig = malloc((size_t)p->nf * W * sizeof(double));
     p->roww = malloc(H * B * B * sizeof(double));
     p->solid = malloc(H * sizeof(double));
@@ -332,7 +362,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->cols = malloc(W);
     p->scratch = malloc(3 * W * sizeof(float));
     p->state = malloc(n);
-    int bad = !p->trigp || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
+    int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
         bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
@@ -345,7 +375,11 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
         double* t = p->trig + (size_t)u * p->nf;
         column_factors(p->nf, p->W, u, t);
         for (int f = 0; f < p->nf; ++f)
-            p->trigp[(size_t)f * W + u] = (float)t[f];
+            if (u < p->half) {
+                if (f == 0) p->tcos[u] = (float)t[0];
+                else if (f & 1) p->tcos[(size_t)((f + 1) / 2) * p->half + u] = (float)t[f];
+                else p->tsin[(size_t)(f / 2 - 1) * p->half + u] = (float)t[f];
+            }
     }
     for (int v = 0; v < p->H; ++v) {
         double* w = p->roww + (size_t)v * B * B;
@@ -360,7 +394,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
 void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
-    free(p->trigp), free(p->planes), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->rowflag), free(p->cols);
+    free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->rowflag), free(p->cols);
     free(p->scratch), free(p->state), free(p->used), free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
