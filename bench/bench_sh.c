@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 
 #define PI_D 3.14159265358979323846
 
@@ -17,6 +18,15 @@ static uint64_t rng(uint64_t* s)
     *s ^= *s << 13, *s ^= *s >> 7, *s ^= *s << 17;
     return *s;
 }
+/* Thread CPU time in ms: robust against other processes on a shared machine (the
+ * harness's wall-clock medians are not). */
+static double cpu_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
 static double uni(uint64_t* s) { return (double)(rng(s) >> 11) * (1.0 / 9007199254740992.0); }
 
 /* A probe resampled to W×H (bilinear, wrapping in φ), or a synthetic sky + sun. */
@@ -84,7 +94,12 @@ DYNEM_BENCH(sh_project, "sh.project")
     dynem_bench_param(b, "width", W), dynem_bench_param(b, "height", H), dynem_bench_param(b, "bands", B);
     dynem_bench_param(b, "threads", 1), dynem_bench_param_str(b, "em", source);
     float c[B * B][3];
-    while (dynem_bench_iterate(b)) dynem_sh_projector_project(p, rgb, NULL, c);
+    int it = 0;
+    while (dynem_bench_iterate(b)) {
+        double t0 = cpu_ms();
+        dynem_sh_projector_project(p, rgb, NULL, c);
+        if (it++ >= 2) dynem_bench_sample(b, "sh.project.thread_cpu", cpu_ms() - t0); /* after warm-up */
+    }
     static double ref[B * B][3];
     dynem_sh_project_reference(W, H, B, 0, rgb, NULL, ref, NULL);
     dynem_bench_error(b, "max_rel_dev", rel_dev(B * B, (const float (*)[3])c, (const double (*)[3])ref));
@@ -172,10 +187,11 @@ DYNEM_BENCH(sh_incremental, "sh.incremental")
             known[g] = uni(&s) > 0.03;
             for (int ch = 0; ch < 3; ++ch) rgb[3 * (size_t)g + ch] = (float)(uni(&s) * 2.0);
         }
-        double t0 = dynem_bench_now_ms();
+        double t0 = dynem_bench_now_ms(), c0 = cpu_ms();
         dynem_sh_projector_update(p, rgb, known, fr->idx, fr->n, c);
         double dt = dynem_bench_now_ms() - t0;
         dynem_bench_sample(b, "sh.incremental.update_only", dt);
+        dynem_bench_sample(b, "sh.incremental.update_thread_cpu", cpu_ms() - c0);
         update_ms += dt, changed += (double)fr->n;
     }
     dynem_bench_sample_error(b, "sh.incremental.update_only", "ns_per_changed_texel", update_ms * 1e6 / changed);
@@ -265,7 +281,7 @@ static void write_svg(const char* path, const int* sizes_w, double ms[SWEEP_SIZE
         fprintf(f, "<line x1=\"%g\" y1=\"%g\" x2=\"%g\" y2=\"%g\" stroke=\"#ddd\"/><text x=\"%g\" y=\"%g\" "
                    "text-anchor=\"end\">%g%%</text>\n",
                 X0, SY(pow(10, e)), X0 + PW, SY(pow(10, e)), X0 - 4, SY(pow(10, e)) + 4, 100 * pow(10, e));
-    fprintf(f, "<text x=\"%g\" y=\"%g\" text-anchor=\"middle\">median projection time (one thread, log)</text>\n",
+    fprintf(f, "<text x=\"%g\" y=\"%g\" text-anchor=\"middle\">median projection time (one thread, CPU ms, log)</text>\n",
             X0 + PW / 2, Y0 + PH + 34);
     fprintf(f, "<text x=\"16\" y=\"%g\" transform=\"rotate(-90 16 %g)\" text-anchor=\"middle\">irradiance RMS error vs "
                "brute force (log)</text>\n", Y0 + PH / 2, Y0 + PH / 2);
@@ -313,9 +329,9 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
                 double t[4];
                 dynem_sh_projector_project(p, rgb, NULL, c); /* warm-up */
                 for (int r = 0; r < 3; ++r) {
-                    double t0 = dynem_bench_now_ms();
+                    double t0 = cpu_ms(); /* thread CPU time: robust on a shared machine */
                     dynem_sh_projector_project(p, rgb, NULL, c);
-                    t[r] = dynem_bench_now_ms() - t0;
+                    t[r] = cpu_ms() - t0;
                     dynem_bench_sample(b, name, t[r]);
                 }
                 double med = t[0] < t[1] ? (t[1] < t[2] ? t[1] : (t[0] < t[2] ? t[2] : t[0]))
@@ -340,7 +356,7 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
     snprintf(path, sizeof path, "%s/sh_sweep.md", dir);
     FILE* f = fopen(path, "w");
     if (f) {
-        fprintf(f, "# sh.sweep — projection time (median of 3, one thread) and irradiance error\n\n");
+        fprintf(f, "# sh.sweep — projection time (median of 3, one thread, thread CPU time) and irradiance error\n\n");
         fprintf(f, "EM: %s. Error: relative RMS of the B-band SH irradiance against brute-force cosine convolution of "
                    "the same EM in double, at %d normals (truncation + implementation).\n\n",
                 source, SWEEP_NORMALS);
