@@ -362,7 +362,8 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->cols = malloc(W);
     p->scratch = malloc(3 * W * sizeof(float));
     p->state = malloc(n);
-    int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid || !p->row_ok || !p->cols || !p->scratch || !p->state;
+    int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid ||
+              !p->row_ok || !p->cols || !p->scratch || !p->state;
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
         bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
@@ -394,8 +395,9 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
 void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
-    free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid), free(p->row_ok), free(p->rowflag), free(p->cols);
-    free(p->scratch), free(p->state), free(p->used), free(p->dist), free(p->label), free(p->qa), free(p->qb);
+    free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
+    free(p->row_ok), free(p->rowflag), free(p->cols), free(p->scratch), free(p->state), free(p->used);
+    free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
 
