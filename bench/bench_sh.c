@@ -101,7 +101,9 @@ DYNEM_BENCH(sh_project, "sh.project")
         if (it++ >= 2) dynem_bench_sample(b, "sh.project.thread_cpu", cpu_ms() - t0); /* after warm-up */
     }
     static double ref[B * B][3];
+    double r0 = cpu_ms();
     dynem_sh_project_reference(W, H, B, 0, rgb, NULL, ref, NULL);
+    dynem_bench_sample(b, "sh.project.reference_direct_double_thread_cpu", cpu_ms() - r0);
     dynem_bench_error(b, "max_rel_dev", rel_dev(B * B, (const float (*)[3])c, (const double (*)[3])ref));
     /* the same with 10 % of the texels missing (fill path) */
     uint8_t* known = malloc((size_t)W * H);
@@ -115,9 +117,10 @@ DYNEM_BENCH(sh_project, "sh.project")
                     if (v >= 0 && v < H) known[(size_t)v * W + (u + W) % W] = 0;
         }
         for (int r = 0; r < 5; ++r) {
-            double t0 = dynem_bench_now_ms();
+            double t0 = dynem_bench_now_ms(), c0 = cpu_ms();
             dynem_sh_projector_project(p, rgb, known, c);
             dynem_bench_sample(b, "sh.project.with_fill", dynem_bench_now_ms() - t0);
+            dynem_bench_sample(b, "sh.project.with_fill_thread_cpu", cpu_ms() - c0);
         }
         dynem_sh_project_reference(W, H, B, 0, rgb, known, ref, NULL);
         dynem_bench_sample_error(b, "sh.project.with_fill", "max_rel_dev",
