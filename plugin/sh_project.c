@@ -117,6 +117,21 @@ static void column_factors(int nf, int W, int u, double* out)
 /* Layer-synchronous multi-source BFS over the region, labels = global index of the
  * nearest source with ties to the smallest index (the min over the previous layer's
  * labels is exactly the min over all sources at the current distance). */
+/* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((optimize("O3")))
+#endif
+static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restrict d)
+{
+    uint8_t any = 0;
+    for (int i = 0; i < n; ++i) {
+        uint8_t x = (uint8_t)(((st[i] & ST_MASK) != ST_SOURCE) * UNREACHED);
+        d[i] = x;
+        any |= x;
+    }
+    return any;
+}
+
 static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* dist, int32_t* label, uint32_t* qa,
                         uint32_t* qb, uint8_t* rowflag)
 {
@@ -128,16 +143,11 @@ static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* 
         const uint8_t* st = state + (size_t)(rg.v0 + lv) * W;
         uint8_t any = 0;
         if (rg.u0 + rg.len <= W) {
-            st += rg.u0;
-            for (int lu = 0; lu < rg.len; ++lu) {
-                uint8_t x = (st[lu] & ST_MASK) == ST_SOURCE ? 0 : UNREACHED;
-                d[lu] = x, any |= x;
-            }
-        } else {
-            for (int lu = 0; lu < rg.len; ++lu) {
-                uint8_t x = (st[(rg.u0 + lu) % W] & ST_MASK) == ST_SOURCE ? 0 : UNREACHED;
-                d[lu] = x, any |= x;
-            }
+            any = init_dist_row(st + rg.u0, rg.len, d);
+        } else { /* the arc crosses the seam: two pieces */
+            int first = W - rg.u0;
+            any = init_dist_row(st + rg.u0, first, d);
+            any |= init_dist_row(st, rg.len - first, d + first);
         }
         rowflag[lv] = any;
     }
