@@ -1,0 +1,863 @@
+/* sh_project.c — SH projection of a lat-long EM: separable fast path, missing-texel fill,
+ * incremental update, and a direct double-precision reference.
+ *
+ * Why separable: the EM's rows are latitude circles of the SH polar axis (+Y), so every
+ * basis function factors into a row weight (normalised Legendre × sin^m θ × solid angle,
+ * precomputed in double) and a column factor (cos mφ or sin mφ, precomputed). A full
+ * projection is then 2B−1 dot products per row plus B² multiply-adds per row.
+ *
+ * Speed: each row is read once from memory (prefetched during the previous row's
+ * arithmetic), de-interleaved into R, G, B planes while validated, and summed against
+ * three column factors at a time (9 float8 accumulators, FMA where the CPU has it).
+ *
+ * Accuracy: the per-row dot products run in float over blocks of 128 texels (8 lanes
+ * per sum, so 16 terms per lane) and are added to per-lane double accumulators per
+ * block, so the rounding error is O(16 ε_f) per block instead of O(W·H ε_f) for one
+ * float sum; everything after the row sums is double. */
+#include "dynem/sh.h"
+#include "internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define PI_D 3.14159265358979323846
+#define UNREACHED 255
+
+enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4, ST_PENDING = 8 };
+
+struct dynem_sh_projector {
+    int W, H, B, nf, radius, incremental, resync_interval;
+    double resync_drift;
+    int half;         /* (W+1)/2: columns u and W−1−u are mirror images (φ ↔ 2π − φ) */
+    int nc3, ns3;     /* B cos factors, B−1 sin factors, each rounded up to a multiple of 3 */
+    float* tcos;      /* nc3 × half: cos(m φ_u) for u < half (padding factors are zero) */
+    float* tsin;      /* ns3 × half: sin(m φ_u), m ≥ 1 */
+    float* planes;    /* 3W: the current row de-interleaved (R, G, B) */
+    float* pm;        /* 6 × half: mirror sums P = x_u + x_{W−1−u}, differences M */
+    double* trig;     /* W × nf: f = 0: 1; 2m−1: cos mφ; 2m: sin mφ */
+    double* roww;     /* H × B²: solid angle × basis at (θ_v, φ = 0), slots m ≥ 0 */
+    double* solid;    /* H: texel solid angle of row v */
+    double wmax;      /* max |roww × trig|, for the drift bound */
+    /* fill scratch (W*H each), lazily allocated */
+    uint8_t* dist;
+    int32_t* label;
+    uint32_t *qa, *qb;
+    uint8_t* state;   /* per texel: ST_* */
+    uint8_t* row_ok;  /* H */
+    uint8_t* rowflag; /* H: fill scratch */
+    uint8_t* cols;    /* W: column marks for update() */
+    float* scratch;   /* 3W */
+    /* incremental state */
+    float* used;      /* W*H*3: the colour each texel contributed */
+    int has_state;
+    double acc[DYNEM_SH_MAX_COEFFS][3];
+    double drift_bound;
+    dynem_sh_stats stats;
+};
+
+typedef struct region {
+    int u0, len, v0, rows, wrap;
+} region;
+
+static int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
+
+static int texel_valid(const float* c)
+{
+    /* NaN fails both comparisons; +Inf fails the second. */
+    return c[0] >= 0.0f && c[0] <= FLT_MAX && c[1] >= 0.0f && c[1] <= FLT_MAX && c[2] >= 0.0f && c[2] <= FLT_MAX;
+}
+
+static int row_all_valid(const float* r, int n3)
+{
+    int ok = 1;
+    for (int i = 0; i < n3; ++i) ok &= (r[i] >= 0.0f) & (r[i] <= FLT_MAX);
+    return ok;
+}
+
+static int row_all_known(const uint8_t* k, int w)
+{
+    int ok = 1;
+    for (int i = 0; i < w; ++i) ok &= k[i] != 0;
+    return ok;
+}
+
+/* ---- geometry tables ---------------------------------------------------------------- */
+
+static double row_solid_angle(int W, int H, int v)
+{
+    /* cos θ0 − cos θ1 = 2 sin θc sin(Δθ/2): no cancellation near the poles. */
+    double tc = PI_D * (v + 0.5) / H;
+    return (2.0 * PI_D / W) * 2.0 * sin(tc) * sin(PI_D / (2.0 * H));
+}
+
+static void row_weights(int B, int W, int H, int v, double* out)
+{
+    double tc = PI_D * (v + 0.5) / H;
+    double dir[3] = {0.0, cos(tc), sin(tc)};
+    dynem_sh_eval_basis_d(B, dir, out);
+    double w = row_solid_angle(W, H, v);
+    for (int i = 0; i < B * B; ++i) out[i] *= w;
+}
+
+static void column_factors(int nf, int W, int u, double* out)
+{
+    double phi = 2.0 * PI_D * (u + 0.5) / W;
+    out[0] = 1.0;
+    for (int f = 1; f < nf; f += 2) {
+        int m = (f + 1) / 2;
+        out[f] = cos(m * phi);
+        out[f + 1] = sin(m * phi);
+    }
+}
+
+/* ---- missing-texel fill --------------------------------------------------------------- */
+
+/* Layer-synchronous multi-source BFS over the region, labels = global index of the
+ * nearest source with ties to the smallest index (the min over the previous layer's
+ * labels is exactly the min over all sources at the current distance). */
+/* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((optimize("O3")))
+#endif
+static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restrict d)
+{
+    uint8_t any = 0;
+    for (int i = 0; i < n; ++i) {
+        uint8_t x = (uint8_t)(((st[i] & ST_MASK) != ST_SOURCE) * UNREACHED);
+        d[i] = x;
+        any |= x;
+    }
+    return any;
+}
+
+static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* dist, int32_t* label, uint32_t* qa,
+                        uint32_t* qb, uint8_t* rowflag)
+{
+    size_t n = 0;
+    /* dist = 0 for sources, UNREACHED otherwise (labels are written only where read:
+     * seeds and reached texels); rowflag = the row holds a non-source */
+    for (int lv = 0; lv < rg.rows; ++lv) {
+        uint8_t* d = dist + (size_t)lv * rg.len;
+        const uint8_t* st = state + (size_t)(rg.v0 + lv) * W;
+        uint8_t any = 0;
+        if (rg.u0 + rg.len <= W) {
+            any = init_dist_row(st + rg.u0, rg.len, d);
+        } else { /* the arc crosses the seam: two pieces */
+            int first = W - rg.u0;
+            any = init_dist_row(st + rg.u0, first, d);
+            any |= init_dist_row(st, rg.len - first, d + first);
+        }
+        rowflag[lv] = any;
+    }
+    /* seeds: sources with a non-source neighbour in the region (only rows next to one) */
+    for (int lv = 0; lv < rg.rows; ++lv) {
+        if (!rowflag[lv] && !(lv > 0 && rowflag[lv - 1]) && !(lv + 1 < rg.rows && rowflag[lv + 1])) continue;
+        for (int lu = 0; lu < rg.len; ++lu) {
+            size_t li = (size_t)lv * rg.len + lu;
+            if (dist[li]) continue;
+            int border = 0;
+            if (lv > 0 && dist[li - rg.len]) border = 1;
+            if (lv + 1 < rg.rows && dist[li + rg.len]) border = 1;
+            if (lu > 0 ? dist[li - 1] != 0 : (rg.wrap && dist[li + rg.len - 1] != 0)) border = 1;
+            if (lu + 1 < rg.len ? dist[li + 1] != 0 : (rg.wrap && dist[li - lu] != 0)) border = 1;
+            if (border) {
+                label[li] = (int32_t)((size_t)(rg.v0 + lv) * W + (size_t)((rg.u0 + lu) % W));
+                qa[n++] = (uint32_t)li;
+            }
+        }
+    }
+    for (int d = 1; d <= R && n; ++d) {
+        size_t m = 0;
+        for (size_t k = 0; k < n; ++k) {
+            uint32_t c = qa[k];
+            int lv = (int)(c / rg.len), lu = (int)(c % rg.len);
+            uint32_t nb[4];
+            int nn = 0;
+            if (lv > 0) nb[nn++] = c - rg.len;
+            if (lv + 1 < rg.rows) nb[nn++] = c + rg.len;
+            if (lu > 0) nb[nn++] = c - 1;
+            else if (rg.wrap) nb[nn++] = c + rg.len - 1;
+            if (lu + 1 < rg.len) nb[nn++] = c + 1;
+            else if (rg.wrap) nb[nn++] = c - lu;
+            for (int j = 0; j < nn; ++j) {
+                uint32_t t = nb[j];
+                if (dist[t] == UNREACHED) {
+                    dist[t] = (uint8_t)d;
+                    label[t] = label[c];
+                    qb[m++] = t;
+                } else if (dist[t] == d && label[c] < label[t]) {
+                    label[t] = label[c];
+                }
+            }
+        }
+        uint32_t* tmp = qa;
+        qa = qb, qb = tmp, n = m;
+    }
+}
+
+static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
+{
+    if (p->dist) return DYNEM_OK;
+    size_t n = (size_t)p->W * p->H;
+    p->dist = malloc(n);
+    p->label = malloc(n * sizeof *p->label);
+    p->qa = malloc(n * sizeof *p->qa);
+    p->qb = malloc(n * sizeof *p->qb);
+    if (!p->dist || !p->label || !p->qa || !p->qb) {
+        free(p->dist), free(p->label), free(p->qa), free(p->qb);
+        p->dist = NULL, p->label = NULL, p->qa = p->qb = NULL;
+        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_sh_projector: out of memory (fill scratch)");
+    }
+    return DYNEM_OK;
+}
+
+/* ---- the separable kernel ------------------------------------------------------------ */
+
+/* S[f][ch] = Σ_u plane_ch[u] · factor_f(u): three factors at a time (9 float8
+ * accumulators + 3 data + 1 factor vector fit the 16 AVX registers), float within
+ * 128-texel blocks, double across blocks. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
+#endif
+static void row_sums(const float* restrict planes, const float* restrict trig, int W, int nf3, double (*restrict S)[3])
+{
+    /* here W is the plane length: the R, G, B planes are consecutive, W floats each */
+    const float* restrict R = planes;
+    const float* restrict G = planes + W;
+    const float* restrict Bl = planes + 2 * W;
+    for (int g = 0; g < nf3; g += 3) {
+        const float* restrict t0 = trig + (size_t)g * W;
+        const float* restrict t1 = t0 + W;
+        const float* restrict t2 = t1 + W;
+        double d[9][8] = {{0}}; /* per-lane double sums across blocks (vector adds) */
+        for (int i0 = 0; i0 < W; i0 += 128) {
+            int end = i0 + 128 < W ? i0 + 128 : W;
+            float a[9][8] = {{0}};
+            int u = i0;
+            for (; u + 8 <= end; u += 8)
+                for (int j = 0; j < 8; ++j) {
+                    float r = R[u + j], gg = G[u + j], b = Bl[u + j];
+                    float c0 = t0[u + j], c1 = t1[u + j], c2 = t2[u + j];
+                    a[0][j] += r * c0, a[1][j] += gg * c0, a[2][j] += b * c0;
+                    a[3][j] += r * c1, a[4][j] += gg * c1, a[5][j] += b * c1;
+                    a[6][j] += r * c2, a[7][j] += gg * c2, a[8][j] += b * c2;
+                }
+            for (; u < end; ++u) {
+                a[0][0] += R[u] * t0[u], a[1][0] += G[u] * t0[u], a[2][0] += Bl[u] * t0[u];
+                a[3][0] += R[u] * t1[u], a[4][0] += G[u] * t1[u], a[5][0] += Bl[u] * t1[u];
+                a[6][0] += R[u] * t2[u], a[7][0] += G[u] * t2[u], a[8][0] += Bl[u] * t2[u];
+            }
+            for (int k = 0; k < 9; ++k)
+                for (int j = 0; j < 8; ++j) d[k][j] += a[k][j];
+        }
+        for (int k = 0; k < 9; ++k) {
+            double s = 0.0;
+            for (int j = 0; j < 8; ++j) s += d[k][j];
+            S[g + k / 3][k % 3] = s;
+        }
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
+#endif
+static int deinterleave(const float* restrict r, int W, float* restrict planes, const float* next)
+{
+    int ok = 1; /* every value finite and >= 0 (NaN fails both tests) */
+    for (int u0 = 0; u0 < W; u0 += 64) {
+        /* spread the next row's prefetches over this row (a burst would stall) */
+        if (next)
+            for (int k = 0; k < 192 && 3 * u0 + k < 3 * W; k += 16) __builtin_prefetch(next + 3 * u0 + k, 0, 3);
+        int end = u0 + 64 < W ? u0 + 64 : W;
+        for (int u = u0; u < end; ++u) {
+            float a = r[3 * u], b = r[3 * u + 1], c = r[3 * u + 2];
+            planes[u] = a, planes[W + u] = b, planes[2 * W + u] = c;
+            ok &= (a >= 0.0f) & (a <= FLT_MAX) & (b >= 0.0f) & (b <= FLT_MAX) & (c >= 0.0f) & (c <= FLT_MAX);
+        }
+    }
+    return ok;
+}
+
+/* cos mφ is even and sin mφ odd under u ↔ W−1−u (φ ↔ 2π − φ): sums and differences of
+ * mirrored columns halve the multiply-adds. An odd W's middle column (φ = π) is its own
+ * mirror: P = x, M = 0. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#endif
+static void mirror(const float* restrict planes, int W, int half, float* restrict pm)
+{
+    for (int ch = 0; ch < 3; ++ch) {
+        const float* restrict x = planes + (size_t)ch * W;
+        float* restrict P = pm + (size_t)ch * half;
+        float* restrict M = pm + (size_t)(3 + ch) * half;
+        for (int u = 0; u < W / 2; ++u) P[u] = x[u] + x[W - 1 - u], M[u] = x[u] - x[W - 1 - u];
+        if (W & 1) P[half - 1] = x[half - 1], M[half - 1] = 0.0f;
+    }
+}
+
+/* Adds the de-interleaved row in p->planes (row v) to acc. */
+static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
+{
+    double S[2 * DYNEM_SH_MAX_BANDS + 2][3], Sc[DYNEM_SH_MAX_BANDS + 2][3], Ss[DYNEM_SH_MAX_BANDS + 2][3];
+    mirror(p->planes, p->W, p->half, p->pm);
+    row_sums(p->pm, p->tcos, p->half, p->nc3, Sc);
+    if (p->ns3) row_sums(p->pm + 3 * (size_t)p->half, p->tsin, p->half, p->ns3, Ss);
+    for (int ch = 0; ch < 3; ++ch) {
+        S[0][ch] = Sc[0][ch];
+        for (int m = 1; m < p->B; ++m) S[2 * m - 1][ch] = Sc[m][ch], S[2 * m][ch] = Ss[m - 1][ch];
+    }
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)];
+            const double* s = S[trig_index(m)];
+            acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
+        }
+}
+
+static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
+{
+    if (!deinterleave(r, p->W, p->planes, NULL) && require_valid) return 0;
+    add_planes(p, v, acc);
+    return 1;
+}
+
+/* ---- create / destroy ----------------------------------------------------------------- */
+
+dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out)
+{
+    const char* fn = "dynem_sh_projector_create";
+    if (!out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: out is NULL", fn);
+    *out = NULL;
+    if (!desc) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc is NULL", fn);
+    dynem_status st = dynem__check_struct_size(NULL, desc->struct_size, sizeof *desc, "dynem_sh_projector_desc");
+    if (st) return st;
+    dynem_sh_projector_desc d = {0};
+    memcpy(&d, desc, desc->struct_size ? desc->struct_size : sizeof d);
+    if (d.width < 1 || d.height < 1 || d.width > 65536 || d.height > 65536 ||
+        (uint64_t)d.width * (uint64_t)d.height > (1u << 28))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: EM size %dx%d outside [1, 65536]² / 2^28 texels", fn,
+                           d.width, d.height);
+    int B = d.bands ? d.bands : 5;
+    if (B < 1 || B > DYNEM_SH_MAX_BANDS)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: bands %d outside [1, %d]", fn, d.bands,
+                           DYNEM_SH_MAX_BANDS);
+    if (d.fill_radius > 254)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: fill_radius %d > 254", fn, d.fill_radius);
+    if (d.resync_interval < 0 || !(d.resync_drift >= 0.0))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: negative or NaN resync settings", fn);
+
+    dynem_sh_projector* p = calloc(1, sizeof *p);
+    if (!p) return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    p->W = d.width, p->H = d.height, p->B = B, p->nf = 2 * B - 1;
+    p->radius = d.fill_radius == 0 ? 50 : d.fill_radius;
+    p->incremental = d.incremental != 0;
+    p->resync_interval = d.resync_interval ? d.resync_interval : 1000;
+    p->resync_drift = d.resync_drift > 0 ? d.resync_drift : 1e-9;
+    size_t W = (size_t)p->W, H = (size_t)p->H, n = W * H;
+    p->half = (p->W + 1) / 2;
+    p->nc3 = (B + 2) / 3 * 3, p->ns3 = (B - 1 + 2) / 3 * 3;
+    p->tcos = calloc((size_t)p->nc3 * p->half, sizeof(float));
+    p->tsin = calloc((size_t)(p->ns3 ? p->ns3 : 1) * p->half, sizeof(float));
+    p->planes = malloc(3 * W * sizeof(float));
+    p->pm = malloc(6 * (size_t)p->half * sizeof(float));
+    p->trig = malloc((size_t)p->nf * W * sizeof(double));
+    p->roww = malloc(H * B * B * sizeof(double));
+    p->solid = malloc(H * sizeof(double));
+    p->row_ok = malloc(H);
+    p->rowflag = malloc(H);
+    p->cols = malloc(W);
+    p->scratch = malloc(3 * W * sizeof(float));
+    p->state = malloc(n);
+    int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid ||
+              !p->row_ok || !p->cols || !p->scratch || !p->state;
+    if (!bad && p->incremental) {
+        p->used = malloc(3 * n * sizeof(float));
+        bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
+    }
+    if (bad) {
+        dynem_sh_projector_destroy(p);
+        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM", fn, p->W, p->H);
+    }
+    for (int u = 0; u < p->W; ++u) {
+        double* t = p->trig + (size_t)u * p->nf;
+        column_factors(p->nf, p->W, u, t);
+        for (int f = 0; f < p->nf; ++f)
+            if (u < p->half) {
+                if (f == 0) p->tcos[u] = (float)t[0];
+                else if (f & 1) p->tcos[(size_t)((f + 1) / 2) * p->half + u] = (float)t[f];
+                else p->tsin[(size_t)(f / 2 - 1) * p->half + u] = (float)t[f];
+            }
+    }
+    for (int v = 0; v < p->H; ++v) {
+        double* w = p->roww + (size_t)v * B * B;
+        row_weights(B, p->W, p->H, v, w);
+        p->solid[v] = row_solid_angle(p->W, p->H, v);
+        for (int i = 0; i < B * B; ++i) p->wmax = fmax(p->wmax, fabs(w[i]));
+    }
+    *out = p;
+    return DYNEM_OK;
+}
+
+void dynem_sh_projector_destroy(dynem_sh_projector* p)
+{
+    if (!p) return;
+    free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
+    free(p->row_ok), free(p->rowflag), free(p->cols), free(p->scratch), free(p->state), free(p->used);
+    free(p->dist), free(p->label), free(p->qa), free(p->qb);
+    free(p);
+}
+
+/* ---- full projection ------------------------------------------------------------------ */
+
+static int is_source(const float* rgb, const uint8_t* known, size_t i, int* invalid)
+{
+    if (known && !known[i]) return *invalid = 0, 0;
+    int ok = texel_valid(rgb + 3 * i);
+    *invalid = !ok;
+    return ok;
+}
+
+/* Writes the used colour of every texel of row v into out (3W floats) from the fill
+ * labels, and counts. */
+static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out, dynem_sh_stats* s)
+{
+    size_t W = (size_t)p->W;
+    memcpy(out, rgb + 3 * (size_t)v * W, 3 * W * sizeof(float)); /* sources keep their colour */
+    uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    for (size_t u = 0; u < W; ++u) {
+        size_t g = v * W + u;
+        uint8_t st = p->state[g];
+        invalid += (st & ST_INVALID) != 0;
+        if ((st & ST_MASK) == ST_SOURCE) {
+            sources++;
+            continue;
+        }
+        if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
+            const float* c = rgb + 3 * (size_t)p->label[g];
+            out[3 * u] = c[0], out[3 * u + 1] = c[1], out[3 * u + 2] = c[2];
+            p->state[g] = (st & ST_INVALID) | ST_FILLED;
+            filled++;
+        } else {
+            out[3 * u] = out[3 * u + 1] = out[3 * u + 2] = 0.0f;
+            p->state[g] = st & ST_INVALID;
+            skipped++;
+        }
+    }
+    s->sources += sources, s->filled += filled, s->skipped += skipped, s->invalid += invalid;
+    s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
+}
+
+static void write_coeffs(int B, const double (*acc)[3], float (*coeffs)[3])
+{
+    for (int i = 0; i < B * B; ++i)
+        for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)acc[i][ch];
+}
+
+/* States of row v from the de-interleaved planes (contiguous: vectorises). */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((optimize("O3")))
+#endif
+static void row_states_planes(dynem_sh_projector* p, const uint8_t* known, size_t v)
+{
+    size_t W = (size_t)p->W;
+    const float *R = p->planes, *G = p->planes + W, *Bl = p->planes + 2 * W;
+    const uint8_t* k = known ? known + v * W : NULL;
+    uint8_t* st = p->state + v * W;
+    for (size_t u = 0; u < W; ++u) {
+        int ok = (R[u] >= 0.0f) & (R[u] <= FLT_MAX) & (G[u] >= 0.0f) & (G[u] <= FLT_MAX) & (Bl[u] >= 0.0f) &
+                 (Bl[u] <= FLT_MAX);
+        int kn = k ? k[u] != 0 : 1;
+        st[u] = (uint8_t)(kn * (ok ? ST_SOURCE : ST_INVALID));
+    }
+}
+
+static void row_states(dynem_sh_projector* p, const float* rgb, const uint8_t* known, size_t v)
+{
+    size_t W = (size_t)p->W;
+    const float* c = rgb + 3 * v * W;
+    const uint8_t* k = known ? known + v * W : NULL;
+    uint8_t* st = p->state + v * W;
+    for (size_t u = 0; u < W; ++u) { /* branch-free: known ? (valid ? source : invalid) : skipped */
+        int ok = (c[3 * u] >= 0.0f) & (c[3 * u] <= FLT_MAX) & (c[3 * u + 1] >= 0.0f) & (c[3 * u + 1] <= FLT_MAX) &
+                 (c[3 * u + 2] >= 0.0f) & (c[3 * u + 2] <= FLT_MAX);
+        int kn = k ? k[u] != 0 : 1;
+        st[u] = (uint8_t)(kn * (ok ? ST_SOURCE : ST_INVALID));
+    }
+}
+
+/* Non-source texels of row v (already de-interleaved in p->planes) get their fill
+ * colour or zero; counts. */
+static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
+{
+    size_t W = (size_t)p->W;
+    float* P = p->planes;
+    uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    for (size_t u = 0; u < W; ++u) {
+        size_t g = v * W + u;
+        uint8_t st = p->state[g];
+        invalid += (st & ST_INVALID) != 0;
+        if ((st & ST_MASK) == ST_SOURCE) {
+            sources++;
+            continue;
+        }
+        if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
+            const float* c = rgb + 3 * (size_t)p->label[g];
+            P[u] = c[0], P[W + u] = c[1], P[2 * W + u] = c[2];
+            p->state[g] = (st & ST_INVALID) | ST_FILLED;
+            filled++;
+        } else {
+            P[u] = P[W + u] = P[2 * W + u] = 0.0f;
+            p->state[g] = st & ST_INVALID;
+            skipped++;
+        }
+    }
+    s->sources += sources, s->filled += filled, s->skipped += skipped, s->invalid += invalid;
+    s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
+}
+
+/* Per-texel states and the global fill, for the rows not flagged ok (row_ok must be set:
+ * 1 = every texel known and valid). */
+static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int all_ok,
+                                    int states_done)
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    if (all_ok && !p->incremental) return DYNEM_OK;
+    if (p->radius >= 0 && !all_ok) {
+        dynem_status st = ensure_fill_scratch(p);
+        if (st) return st;
+    }
+    for (size_t v = 0; v < H; ++v) {
+        if (p->row_ok[v]) memset(p->state + v * W, ST_SOURCE, W);
+        else if (!states_done) row_states(p, rgb, known, v);
+    }
+    if (p->radius >= 0 && !all_ok)
+        fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb,
+                    p->rowflag);
+    return DYNEM_OK;
+}
+
+/* For the reference: row flags from a full scan, then states and fill. */
+static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8_t* known)
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    int all_ok = 1;
+    for (size_t v = 0; v < H; ++v) {
+        p->row_ok[v] = (!known || row_all_known(known + v * W, (int)W)) && row_all_valid(rgb + 3 * v * W, (int)(3 * W));
+        all_ok &= p->row_ok[v];
+    }
+    return prepare_missing(p, rgb, known, all_ok, 0);
+}
+
+/* One pass over the EM for the complete rows (de-interleave, validate and sum while the
+ * row is in cache); the fill machinery only runs when some row is incomplete. */
+static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3])
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    if (p->radius >= 0 && known && !p->dist) { /* fail before any work if the fill cannot run */
+        for (size_t v = 0; v < H; ++v)
+            if (!row_all_known(known + v * W, (int)W)) {
+                dynem_status st = ensure_fill_scratch(p);
+                if (st) return st;
+                break;
+            }
+    }
+    dynem_sh_stats s = {0};
+    s.resyncs = p->stats.resyncs;
+    double acc[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+    int all_ok = 1;
+    for (size_t v = 0; v < H; ++v) {
+        const float* r = rgb + 3 * v * W;
+        /* the next row is prefetched while this one is processed */
+        int valid = deinterleave(r, p->W, p->planes, v + 1 < H ? r + 3 * W : NULL);
+        int ok = valid && (!known || row_all_known(known + v * W, (int)W));
+        if (ok) add_planes(p, (int)v, acc);
+        p->row_ok[v] = (uint8_t)ok;
+        all_ok &= ok;
+        if (ok) {
+            s.sources += W;
+            s.covered_solid_angle += p->solid[v] * (double)W;
+            if (p->incremental) memcpy(p->used + 3 * v * W, r, 3 * W * sizeof(float));
+        } else {
+            row_states_planes(p, known, v); /* while the row is in cache */
+        }
+    }
+    dynem_status st = prepare_missing(p, rgb, known, all_ok, 1);
+    if (st) return st; /* cannot happen: the scratch was allocated above */
+    if (!all_ok)
+        for (size_t v = 0; v < H; ++v) {
+            if (p->row_ok[v]) continue;
+            if (p->incremental) {
+                float* dst = p->used + 3 * v * W;
+                build_row(p, rgb, (int)v, dst, &s);
+                add_row(p, (int)v, dst, acc, 0);
+            } else {
+                deinterleave(rgb + 3 * v * W, p->W, p->planes, NULL);
+                patch_planes(p, rgb, (int)v, &s);
+                add_planes(p, (int)v, acc);
+            }
+        }
+    memcpy(p->acc, acc, sizeof acc);
+    p->drift_bound = 0.0;
+    p->has_state = p->incremental;
+    p->stats = s;
+    write_coeffs(p->B, (const double (*)[3])acc, coeffs);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                        float (*coeffs)[3])
+{
+    if (!p || !rgb || !coeffs)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_project: NULL argument");
+    return project_full(p, rgb, known, coeffs);
+}
+
+/* ---- incremental update ------------------------------------------------------------------ */
+
+/* The smallest circular arc of columns holding every marked column: start and length. */
+static void column_arc(const uint8_t* cols, int W, int* start, int* len)
+{
+    int best_gap = 0, best_end = 0, gap = 0, first_mark = -1, last_mark = -1;
+    for (int u = 0; u < W; ++u) {
+        if (cols[u]) {
+            if (first_mark < 0) first_mark = u;
+            if (last_mark >= 0 && gap > best_gap) best_gap = gap, best_end = u;
+            last_mark = u, gap = 0;
+        } else {
+            gap++;
+        }
+    }
+    int wrap_gap = (W - 1 - last_mark) + first_mark; /* gap across the seam */
+    if (wrap_gap >= best_gap) {
+        *start = first_mark, *len = last_mark - first_mark + 1;
+    } else {
+        *start = best_end, *len = W - best_gap;
+    }
+}
+
+/* Adds row sums S[f][ch] (Σ over the row's changed texels of Δcolour × factor f) to the
+ * accumulators through row v's Legendre weights. */
+static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
+{
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)];
+            const double* sf = S[trig_index(m)];
+            p->acc[c + m][0] += wl * sf[0], p->acc[c + m][1] += wl * sf[1], p->acc[c + m][2] += wl * sf[2];
+        }
+    memset(S, 0, sizeof(double) * 3 * (size_t)p->nf);
+}
+
+/* Δ of texel g into its row's sums S (S non-NULL), or straight into the accumulators. */
+static void apply_delta(dynem_sh_projector* p, size_t g, const float* oldc, const float* newc, double (*S)[3])
+{
+    int u = (int)(g % (size_t)p->W), v = (int)(g / (size_t)p->W);
+    double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
+    double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
+    p->drift_bound += DBL_EPSILON * dm * p->wmax;
+    const double* t = p->trig + (size_t)u * p->nf;
+    if (S) {
+        for (int f = 0; f < p->nf; ++f) S[f][0] += d[0] * t[f], S[f][1] += d[1] * t[f], S[f][2] += d[2] * t[f];
+        return;
+    }
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)] * t[trig_index(m)];
+            p->acc[c + m][0] += wl * d[0], p->acc[c + m][1] += wl * d[1], p->acc[c + m][2] += wl * d[2];
+        }
+}
+
+static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
+{
+    uint64_t d = sign > 0 ? 1u : (uint64_t)-1; /* unsigned wrap-around subtracts */
+    switch (st & ST_MASK) {
+    case ST_SOURCE: s->sources += d, s->covered_solid_angle += sign * solid; break;
+    case ST_FILLED: s->filled += d, s->covered_solid_angle += sign * solid; break;
+    default: s->skipped += d; break;
+    }
+    if (st & ST_INVALID) s->invalid += d;
+}
+
+/* Re-evaluates texel g's used colour and status from the fill labels (local index li)
+ * and applies the change of contribution. */
+static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int have_fill, size_t li, double (*S)[3])
+{
+    static const float zero[3] = {0, 0, 0};
+    uint8_t st = p->state[g];
+    if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
+    const float* c;
+    uint8_t ns;
+    if ((st & ST_MASK) == ST_SOURCE) {
+        c = rgb + 3 * g, ns = ST_SOURCE;
+    } else if (have_fill && p->dist[li] != UNREACHED && p->dist[li] <= p->radius) {
+        c = rgb + 3 * (size_t)p->label[li], ns = ST_FILLED;
+    } else {
+        c = zero, ns = ST_SKIPPED;
+    }
+    ns |= st & ST_INVALID;
+    double solid = p->solid[g / (size_t)p->W];
+    if (!(st & ST_PENDING)) count_status(&p->stats, st, solid, -1);
+    count_status(&p->stats, ns, solid, +1);
+    float* old = p->used + 3 * g;
+    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
+        apply_delta(p, g, old, c, S);
+        old[0] = c[0], old[1] = c[1], old[2] = c[2];
+        p->stats.touched++;
+    }
+    p->state[g] = ns;
+}
+
+static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t* known, uint32_t g)
+{
+    uint8_t st = p->state[g];
+    if (st & ST_PENDING) return;
+    count_status(&p->stats, st, p->solid[g / (uint32_t)p->W], -1);
+    int inv;
+    int src = is_source(rgb, known, g, &inv);
+    p->state[g] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0) | ST_PENDING);
+}
+
+static void update_with_fill(dynem_sh_projector* p, const float* rgb, const uint32_t* changed, size_t n)
+{
+    int W = p->W, H = p->H, R = p->radius;
+    int vmin = H, vmax = -1;
+    memset(p->cols, 0, (size_t)W);
+    for (size_t i = 0; i < n; ++i) {
+        int v = (int)(changed[i] / (uint32_t)W);
+        p->cols[changed[i] % (uint32_t)W] = 1;
+        if (v < vmin) vmin = v;
+        if (v > vmax) vmax = v;
+    }
+    int start, len;
+    column_arc(p->cols, W, &start, &len);
+    /* Sources that can fill a texel within R of a change lie within 2R of it. */
+    region S = {0, W, vmin - 2 * R > 0 ? vmin - 2 * R : 0, 0, 1};
+    S.rows = (vmax + 2 * R < H - 1 ? vmax + 2 * R : H - 1) - S.v0 + 1;
+    if ((long)len + 6L * R + 2 < W) {
+        S.u0 = ((start - 2 * R) % W + W) % W, S.len = len + 4 * R, S.wrap = 0;
+    }
+    fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb, p->rowflag);
+    int a_v0 = vmin - R > 0 ? vmin - R : 0, a_v1 = vmax + R < H - 1 ? vmax + R : H - 1;
+    int a_u0 = S.wrap ? 0 : ((start - R) % W + W) % W, a_len = S.wrap ? W : len + 2 * R;
+    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
+    for (int v = a_v0; v <= a_v1; ++v) {
+        uint64_t before = p->stats.touched;
+        for (int k = 0; k < a_len; ++k) {
+            int u = (a_u0 + k) % W;
+            size_t g = (size_t)v * W + u;
+            size_t li = (size_t)(v - S.v0) * S.len + (size_t)(((u - S.u0) % W + W) % W);
+            refresh_texel(p, rgb, g, 1, li, sums);
+        }
+        if (p->stats.touched != before) flush_row(p, v, sums);
+    }
+}
+
+static double max_abs_acc(const dynem_sh_projector* p)
+{
+    double m = 0.0;
+    for (int i = 0; i < p->B * p->B; ++i)
+        for (int ch = 0; ch < 3; ++ch) m = fmax(m, fabs(p->acc[i][ch]));
+    return m;
+}
+
+dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                       const uint32_t* changed, size_t n, float (*coeffs)[3])
+{
+    const char* fn = "dynem_sh_projector_update";
+    if (!p || !rgb || !coeffs || (n && !changed))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if (!p->incremental)
+        return dynem__fail(NULL, DYNEM_ERROR_STATE, "%s: projector was created without desc.incremental", fn);
+    if (!p->has_state)
+        return dynem__fail(NULL, DYNEM_ERROR_STATE, "%s: call dynem_sh_projector_project() first", fn);
+    uint64_t total = (uint64_t)p->W * p->H;
+    for (size_t i = 0; i < n; ++i)
+        if (changed[i] >= total)
+            return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: changed[%zu] = %u is outside the %dx%d EM", fn,
+                               i, changed[i], p->W, p->H);
+    if (p->stats.updates_since_resync + 1 >= (uint64_t)p->resync_interval) {
+        uint64_t resyncs = p->stats.resyncs + 1;
+        dynem_status st = project_full(p, rgb, known, coeffs);
+        p->stats.resyncs = resyncs;
+        return st;
+    }
+    p->stats.updates_since_resync++;
+    p->stats.touched = 0;
+    for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
+    if (n && p->radius >= 0) {
+        update_with_fill(p, rgb, changed, n);
+    } else {
+        for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0, NULL);
+    }
+    if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
+        uint64_t resyncs = p->stats.resyncs + 1;
+        dynem_status st = project_full(p, rgb, known, coeffs);
+        p->stats.resyncs = resyncs;
+        return st;
+    }
+    write_coeffs(p->B, (const double (*)[3])p->acc, coeffs);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out)
+{
+    if (!p || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_stats: NULL argument");
+    *out = p->stats;
+    return DYNEM_OK;
+}
+
+/* ---- reference ------------------------------------------------------------------------- */
+
+dynem_status dynem_sh_project_reference(int width, int height, int bands, int fill_radius, const float* rgb,
+                                        const uint8_t* known, double (*coeffs)[3], dynem_sh_stats* stats)
+{
+    const char* fn = "dynem_sh_project_reference";
+    if (!rgb || !coeffs) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    dynem_sh_projector* p = NULL;
+    dynem_sh_projector_desc d = {.width = width, .height = height, .bands = bands, .fill_radius = fill_radius};
+    if (bands == 0) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: bands 0", fn);
+    dynem_status st = dynem_sh_projector_create(&d, &p);
+    if (st) return st;
+    if ((st = prepare(p, rgb, known))) {
+        dynem_sh_projector_destroy(p);
+        return st;
+    }
+    int B = p->B;
+    size_t W = (size_t)width;
+    dynem_sh_stats s = {0};
+    double acc[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+    double y[DYNEM_SH_MAX_COEFFS];
+    for (int v = 0; v < height; ++v) {
+        const float* r = rgb + 3 * (size_t)v * W;
+        if (p->row_ok[v]) {
+            s.sources += W;
+            s.covered_solid_angle += p->solid[v] * (double)W;
+        } else {
+            build_row(p, rgb, v, p->scratch, &s);
+            r = p->scratch;
+        }
+        double row[DYNEM_SH_MAX_COEFFS][3] = {{0}};
+        double theta = PI_D * (v + 0.5) / height, dw = p->solid[v];
+        for (size_t u = 0; u < W; ++u) {
+            double phi = 2.0 * PI_D * (u + 0.5) / width;
+            double dir[3] = {sin(theta) * sin(phi), cos(theta), sin(theta) * cos(phi)};
+            dynem_sh_eval_basis_d(B, dir, y);
+            for (int i = 0; i < B * B; ++i)
+                for (int ch = 0; ch < 3; ++ch) row[i][ch] += r[3 * u + ch] * y[i];
+        }
+        for (int i = 0; i < B * B; ++i)
+            for (int ch = 0; ch < 3; ++ch) acc[i][ch] += row[i][ch] * dw;
+    }
+    memcpy(coeffs, acc, (size_t)B * B * sizeof acc[0]);
+    if (stats) *stats = s;
+    dynem_sh_projector_destroy(p);
+    return DYNEM_OK;
+}
