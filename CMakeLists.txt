@@ -61,7 +61,7 @@ add_custom_command(
   COMMAND ${CMAKE_COMMAND} -DOUT=${DYNEM_SHADERS_C} "-DSHADERS=${DYNEM_SHADERS}"
           -P ${CMAKE_SOURCE_DIR}/cmake/embed_shaders.cmake
   DEPENDS ${DYNEM_SHADERS} ${CMAKE_SOURCE_DIR}/cmake/embed_shaders.cmake
-  COMMENT "Embedding GLSL ES shaders")
+  COMMENT "Embedding GLSL ES shaders" VERBATIM)
 
 # --- the library -------------------------------------------------------------
 file(GLOB DYNEM_PLUGIN_SOURCES CONFIGURE_DEPENDS plugin/*.c plugin/*.cpp)

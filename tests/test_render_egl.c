@@ -1,0 +1,2 @@
+/* test_render_egl.c — the renderer's tests on EGL surfaceless + GLES 3 (llvmpipe). */
+#include "render_cases.h"
