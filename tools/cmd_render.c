@@ -1,0 +1,216 @@
+/* cmd_render.c — `dynem render`: one test frame of a baked asset (or a procedural one)
+ * lit by SH coefficients, composited over a background, written as PNG. */
+#include "cli.h"
+#include "frame_io.h"
+#include "headless.h"
+#include "render_asset.h"
+#include "render_scene.h"
+
+#include "dynem/render.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int parse_floats(const char* opt, const char* text, float* out, int min_n, int max_n, int* got)
+{
+    int n = 0;
+    const char* p = text;
+    while (p && *p && n < max_n) {
+        char* end = NULL;
+        double v = strtod(p, &end);
+        if (end == p || !isfinite(v)) break;
+        out[n++] = (float)v;
+        p = *end == ',' ? end + 1 : end;
+        if (*end && *end != ',') break;
+    }
+    if (!p || *p || n < min_n) {
+        fprintf(stderr, "dynem: %s expects %d..%d comma-separated numbers, got '%s'\n", opt, min_n, max_n, text);
+        return -1;
+    }
+    if (got) *got = n;
+    return 0;
+}
+
+static void log_to_stderr(dynem_log_level level, const char* message, void* user)
+{
+    (void)user;
+    if (level >= DYNEM_LOG_WARN) fprintf(stderr, "dynem: %s\n", message);
+}
+
+typedef struct render_options {
+    const char *input, *procedural, *sh_path, *out, *background;
+    float camera[6], eye[3], target[3], correction[12], rotate_y, shadow_opacity;
+    int have_camera, have_eye, have_target, bands, cosine;
+    uint32_t width, height;
+} render_options;
+
+static int parse_options(int argc, char** argv, render_options* o)
+{
+    memset(o, 0, sizeof *o);
+    o->width = 640, o->height = 480;
+    for (int i = 1; i < argc; ++i) {
+        const char* a = argv[i];
+        const char* v = NULL;
+        int n = 0;
+#define VALUE() if (!(v = dynem_cli_value(argc, argv, &i))) return -1
+        if (!strcmp(a, "--sh")) { VALUE(); o->sh_path = v; }
+        else if (!strcmp(a, "-o") || !strcmp(a, "--out")) { VALUE(); o->out = v; }
+        else if (!strcmp(a, "--procedural")) { VALUE(); o->procedural = v; }
+        else if (!strcmp(a, "--background")) { VALUE(); o->background = v; }
+        else if (!strcmp(a, "--gl")) { VALUE(); }
+        else if (!strcmp(a, "--cosine")) o->cosine = 1;
+        else if (!strcmp(a, "--camera")) {
+            VALUE();
+            if (parse_floats(a, v, o->camera, 6, 6, NULL)) return -1;
+            if (!(o->camera[4] >= 1 && o->camera[5] >= 1 && o->camera[4] <= 8192 && o->camera[5] <= 8192)) {
+                fprintf(stderr, "dynem: --camera W,H must be in 1..8192\n");
+                return -1;
+            }
+            o->have_camera = 1, o->width = (uint32_t)o->camera[4], o->height = (uint32_t)o->camera[5];
+        } else if (!strcmp(a, "--size")) {
+            VALUE();
+            float wh[2];
+            if (parse_floats(a, v, wh, 2, 2, NULL) || !(wh[0] >= 1 && wh[1] >= 1 && wh[0] <= 8192 && wh[1] <= 8192)) {
+                fprintf(stderr, "dynem: --size expects W,H in 1..8192\n");
+                return -1;
+            }
+            o->width = (uint32_t)wh[0], o->height = (uint32_t)wh[1];
+        } else if (!strcmp(a, "--eye")) { VALUE(); if (parse_floats(a, v, o->eye, 3, 3, NULL)) return -1; o->have_eye = 1; }
+        else if (!strcmp(a, "--target")) { VALUE(); if (parse_floats(a, v, o->target, 3, 3, NULL)) return -1; o->have_target = 1; }
+        else if (!strcmp(a, "--correction")) {
+            VALUE();
+            if (parse_floats(a, v, o->correction, 9, 12, &n)) return -1;
+            if (n != 9 && n != 12) {
+                fprintf(stderr, "dynem: --correction takes 9 (3×3) or 12 (3×4 affine) numbers, column-major\n");
+                return -1;
+            }
+        } else if (!strcmp(a, "--rotate-y")) {
+            double d;
+            VALUE();
+            if (dynem_cli_parse_double(a, v, &d)) return -1;
+            o->rotate_y = (float)d;
+        } else if (!strcmp(a, "--bands")) {
+            long b;
+            VALUE();
+            if (dynem_cli_parse_int(a, v, 1, 16, &b)) return -1;
+            o->bands = (int)b;
+        } else if (a[0] == '-') {
+            fprintf(stderr, "dynem render: unknown option %s\n", a);
+            return -1;
+        } else if (!o->input) o->input = a;
+        else {
+            fprintf(stderr, "dynem render: one input only (got %s and %s)\n", o->input, a);
+            return -1;
+        }
+#undef VALUE
+    }
+    if (!o->out) {
+        fprintf(stderr, "dynem render: -o OUT.png is required\n");
+        return -1;
+    }
+    if (!o->input == !o->procedural) {
+        fprintf(stderr, "dynem render: give BAKED.glb or --procedural sphere|blob\n");
+        return -1;
+    }
+    return 0;
+}
+
+static int render_main(const render_options* o)
+{
+    int rc = 1;
+    char err[512] = "";
+    int sh_bands = 0;
+    float* sh = NULL;
+    uint8_t *background = NULL, *pixels = NULL;
+    int bw = 0, bh = 0;
+    dynem_context* ctx = NULL;
+    dynem_headless* h = NULL;
+    dynem_renderer* r = NULL;
+    dynem_render_asset asset = {0};
+
+    if (o->sh_path) {
+        if (dynem_sh_json_read(o->sh_path, &sh_bands, &sh, err, sizeof err)) goto done;
+    } else {
+        sh_bands = 5;
+        sh = malloc(sizeof *sh * 75);
+        if (!sh) goto done;
+        dynem_scene_lighting(sh_bands, sh);
+        fprintf(stderr, "dynem render: no --sh given, using the built-in test lighting\n");
+    }
+    if (o->background) {
+        if (dynem_png_read(o->background, &bw, &bh, &background, err, sizeof err)) goto done;
+    } else if ((background = malloc((size_t)o->width * o->height * 4))) {
+        /* a neutral backdrop (light grey, darker towards the bottom) so the shadow reads */
+        bw = (int)o->width, bh = (int)o->height;
+        for (int y = 0; y < bh; ++y)
+            for (int x = 0; x < bw; ++x) {
+                uint8_t* p = background + ((size_t)y * bw + x) * 4;
+                p[0] = p[1] = p[2] = (uint8_t)(210 - 50 * y / bh), p[3] = 255;
+            }
+    }
+    dynem_context_desc cd = {.logger = {.func = log_to_stderr}};
+    if (dynem_context_create(&cd, &ctx) != DYNEM_OK) goto done;
+    if (dynem_headless_create((int)o->width, (int)o->height, &h, err, sizeof err)) goto done;
+    dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = h};
+    if (dynem_renderer_create(ctx, &rd, &r) != DYNEM_OK) {
+        snprintf(err, sizeof err, "%s", dynem_last_error());
+        goto done;
+    }
+    if (o->procedural ? dynem_render_asset_procedural(ctx, r, o->procedural, &asset, err, sizeof err)
+                      : dynem_render_asset_load(ctx, r, o->input, o->cosine, &asset, err, sizeof err))
+        goto done;
+
+    dynem_render_frame_desc d = {.clear = 1, .sh_bands = sh_bands, .sh = sh, .shade_bands = o->bands,
+                                 .background_rgba8 = background, .background_width = (uint32_t)bw,
+                                 .background_height = (uint32_t)bh};
+    memcpy(d.correction, o->correction, sizeof d.correction);
+    dynem_render_default_camera(asset.bounds_min, asset.bounds_max, o->width, o->height, &d.camera);
+    if (o->have_camera) {
+        d.camera.fx = o->camera[0], d.camera.fy = o->camera[1], d.camera.cx = o->camera[2], d.camera.cy = o->camera[3];
+    }
+    if (o->have_eye || o->have_target) {
+        double eye[3], target[3];
+        for (int k = 0; k < 3; ++k) {
+            eye[k] = o->have_eye ? o->eye[k] : d.camera.pose[12 + k];
+            target[k] = o->have_target ? o->target[k] : 0.5 * (asset.bounds_min[k] + asset.bounds_max[k]);
+        }
+        dynem_scene_look_at(eye, target, d.camera.pose);
+    }
+    double a = o->rotate_y * M_PI / 180;
+    d.model[0] = (float)cos(a), d.model[2] = (float)-sin(a), d.model[5] = 1;
+    d.model[8] = (float)sin(a), d.model[10] = (float)cos(a), d.model[15] = 1;
+    if (dynem_render_asset_draw(r, &asset, &d) != DYNEM_OK) {
+        snprintf(err, sizeof err, "%s", dynem_last_error());
+        goto done;
+    }
+    pixels = malloc((size_t)o->width * o->height * 4);
+    if (!pixels) goto done;
+    dynem_headless_read_rgba(h, pixels);
+    if (dynem_png_write(o->out, (int)o->width, (int)o->height, pixels, err, sizeof err)) goto done;
+    printf("dynem render: %s (%u vertices, %d-band transfer, %d-band lighting) -> %s (%ux%u, %s, %s)\n",
+           o->input ? o->input : o->procedural, asset.vertex_count, asset.bands, sh_bands, o->out, o->width,
+           o->height, dynem_headless_backend(), dynem_renderer_gl_info(r));
+    rc = 0;
+done:
+    if (rc && err[0]) fprintf(stderr, "dynem render: %s\n", err);
+    dynem_render_asset_free(&asset);
+    dynem_renderer_destroy(r);
+    dynem_headless_destroy(h);
+    dynem_context_destroy(ctx);
+    free(sh), free(background), free(pixels);
+    return rc;
+}
+
+DYNEM_COMMAND(render,
+              "render BAKED.glb|--procedural sphere|blob [--sh COEFFS.json] -o OUT.png [--camera fx,fy,cx,cy,W,H] "
+              "[--size W,H] [--eye x,y,z] [--target x,y,z] [--background IMG.png] [--correction m0..m8[,b0,b1,b2]] "
+              "[--rotate-y DEG] [--bands N] [--cosine] [--gl egl|osmesa]",
+              "render one SH-lit test frame to PNG")
+{
+    if (dynem_headless_select(argc, argv)) return 2;
+    render_options o;
+    if (parse_options(argc, argv, &o)) return 2;
+    return render_main(&o);
+}
