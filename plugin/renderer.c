@@ -91,7 +91,7 @@ enum { MAX_OBJECT_NVEC = 13, MAX_PLANE_NVEC = 7, PLANE_WITHOUT_LOCATION = 8, TRA
 
 typedef struct program {
     GLuint id;
-    GLint mvp, sh, base_color, base_texture, has_texture, inv_correction, inv_offset, shadow, image, color;
+    GLint mvp, sh, base_color, base_texture, inv_correction, inv_offset, shadow, image, color;
 } program;
 
 struct dynem_renderer {
@@ -101,7 +101,7 @@ struct dynem_renderer {
     char info[256];
     dynem_shader_source_fn shader_source;
     void* shader_user_data;
-    program object[DYNEM_RENDER_MAX_MESH_BANDS + 1]; /* by band count, compiled on first use */
+    program object[DYNEM_RENDER_MAX_MESH_BANDS + 1][2]; /* by band count and texturing, compiled on first use */
     program plane[DYNEM_RENDER_MAX_PLANE_BANDS + 1];
     program background, flat;
     GLuint background_texture, empty_vao;
@@ -309,7 +309,6 @@ static dynem_status build_program(dynem_renderer* r, const char* vs_name, const 
     out->sh = gl->GetUniformLocation(id, "u_sh");
     out->base_color = gl->GetUniformLocation(id, "u_base_color");
     out->base_texture = gl->GetUniformLocation(id, "u_base_texture");
-    out->has_texture = gl->GetUniformLocation(id, "u_has_texture");
     out->inv_correction = gl->GetUniformLocation(id, "u_inv_correction");
     out->inv_offset = gl->GetUniformLocation(id, "u_inv_offset");
     out->shadow = gl->GetUniformLocation(id, "u_shadow");
@@ -318,17 +317,18 @@ static dynem_status build_program(dynem_renderer* r, const char* vs_name, const 
     return DYNEM_OK;
 }
 
-static dynem_status variant(dynem_renderer* r, bool plane, int bands, const program** out)
+static dynem_status variant(dynem_renderer* r, bool plane, int bands, bool textured, const program** out)
 {
-    program* p = plane ? &r->plane[bands] : &r->object[bands];
+    program* p = plane ? &r->plane[bands] : &r->object[bands][textured];
     if (!p->id) {
-        char defines[64];
-        snprintf(defines, sizeof defines, "#define DYNEM_NVEC %d\n", nvec_for_bands(bands));
+        char defines[96];
+        snprintf(defines, sizeof defines, "#define DYNEM_NVEC %d\n#define DYNEM_TEXTURED %d\n", nvec_for_bands(bands),
+                 textured ? 1 : 0);
         dynem_status s = plane ? build_program(r, "plane.vert.glsl", "plane.frag.glsl", defines, p)
                                : build_program(r, "object.vert.glsl", "object.frag.glsl", defines, p);
         if (s != DYNEM_OK) return s;
-        dynem__logf(r->ctx, DYNEM_LOG_DEBUG, "renderer: compiled %s variant for %d bands", plane ? "plane" : "object",
-                    bands);
+        dynem__logf(r->ctx, DYNEM_LOG_DEBUG, "renderer: compiled %s variant for %d bands%s", plane ? "plane" : "object",
+                    bands, textured ? ", textured" : "");
     }
     *out = p;
     return DYNEM_OK;
@@ -377,7 +377,8 @@ static dynem_status check_version(dynem_renderer* r)
 static void release_programs(dynem_renderer* r)
 {
     for (int b = 0; b <= DYNEM_RENDER_MAX_MESH_BANDS; ++b)
-        if (r->object[b].id) r->gl.DeleteProgram(r->object[b].id);
+        for (int t = 0; t < 2; ++t)
+            if (r->object[b][t].id) r->gl.DeleteProgram(r->object[b][t].id);
     for (int b = 0; b <= DYNEM_RENDER_MAX_PLANE_BANDS; ++b)
         if (r->plane[b].id) r->gl.DeleteProgram(r->plane[b].id);
     if (r->background.id) r->gl.DeleteProgram(r->background.id);
@@ -1056,11 +1057,12 @@ static void draw_object(dynem_renderer* r, const dynem_render_frame_desc* d, con
     gl->Uniform4fv(p->base_color, 1, m->base_color);
     gl->UniformMatrix3fv(p->inv_correction, 1, GL_FALSE, f->inv_correction);
     gl->Uniform3fv(p->inv_offset, 1, f->inv_offset);
-    gl->Uniform1i(p->has_texture, m->texture != 0);
-    gl->Uniform1i(p->base_texture, 1);
-    gl->ActiveTexture(GL_TEXTURE1);
-    gl->BindTexture(GL_TEXTURE_2D, m->texture);
-    gl->BindSampler(1, 0);
+    if (m->texture) {
+        gl->Uniform1i(p->base_texture, 1);
+        gl->ActiveTexture(GL_TEXTURE1);
+        gl->BindTexture(GL_TEXTURE_2D, m->texture);
+        gl->BindSampler(1, 0);
+    }
     gl->BindVertexArray(m->vao);
     for (int k = 0; k < m->nvec; ++k)
         (k < nvec ? gl->EnableVertexAttribArray : gl->DisableVertexAttribArray)((GLuint)(TRANSFER_LOCATION + k));
@@ -1096,8 +1098,8 @@ dynem_status dynem_render_frame(dynem_renderer* r, const dynem_render_frame_desc
     const program *object = NULL, *plane = NULL;
     gl_state saved;
     state_save(r, &saved);
-    if (f.object_bands) s = variant(r, false, f.object_bands, &object);
-    if (s == DYNEM_OK && f.plane_bands) s = variant(r, true, f.plane_bands, &plane);
+    if (f.object_bands) s = variant(r, false, f.object_bands, d->mesh->texture != 0, &object);
+    if (s == DYNEM_OK && f.plane_bands) s = variant(r, true, f.plane_bands, false, &plane);
     if (s == DYNEM_OK) {
         frame_state(r, &f, d);
         if (d->background_rgba8) draw_background(r, d);

@@ -3,12 +3,15 @@
 // The renderer inserts `#define DYNEM_NVEC n` (vec4 transfer attributes used,
 // ceil(bands^2/4), 1..13) after the #version line: one variant per band count.
 // Per-vertex evaluation is exact here: S is linear in T, so interpolating S equals
-// interpolating T.
+// interpolating T. `#define DYNEM_TEXTURED 0|1`: without a base colour texture the
+// texcoord attribute and varying are compiled out (fewer interpolants per triangle).
 precision highp float;
 uniform mat4 u_mvp;
 uniform vec3 u_sh[DYNEM_NVEC * 4]; // object-frame lighting, zero-padded
 layout(location = 0) in vec3 a_position;
+#if DYNEM_TEXTURED
 layout(location = 1) in vec2 a_texcoord;
+#endif
 layout(location = 2) in vec4 a_t0;
 #if DYNEM_NVEC > 1
 layout(location = 3) in vec4 a_t1;
@@ -47,7 +50,9 @@ layout(location = 13) in vec4 a_t11;
 layout(location = 14) in vec4 a_t12;
 #endif
 out vec3 v_radiance;
+#if DYNEM_TEXTURED
 out vec2 v_texcoord;
+#endif
 #define ACC(t, i) s += t.x * u_sh[i] + t.y * u_sh[i + 1] + t.z * u_sh[i + 2] + t.w * u_sh[i + 3]
 void main()
 {
@@ -90,6 +95,8 @@ void main()
     ACC(a_t12, 48);
 #endif
     v_radiance = s;
+#if DYNEM_TEXTURED
     v_texcoord = a_texcoord;
+#endif
     gl_Position = u_mvp * vec4(a_position, 1.0);
 }

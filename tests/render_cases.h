@@ -580,6 +580,7 @@ static void test_shader_compile_failure_logs_glsl(void** state)
     assert_int_equal(g_log_errors, 1);
     assert_non_null(strstr(g_log, "object.vert.glsl"));
     assert_non_null(strstr(g_log, "DYNEM_NVEC 7"));
+    assert_non_null(strstr(g_log, "error")); /* the compiler's log, not only ours */
     assert_true(strlen(g_log) > 60);
     dynem_render_mesh_destroy(m);
     dynem_renderer_destroy(r);

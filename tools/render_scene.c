@@ -435,3 +435,37 @@ void dynem_scene_look_at(const double eye[3], const double target[3], float pose
     }
     pose[15] = 1;
 }
+
+double dynem_ref_psnr(const uint8_t* a, const uint8_t* ref, const uint8_t* mask, int w, int h, int want, int* count)
+{
+    double se = 0;
+    int n = 0;
+    for (int y = 1; y < h - 1; ++y)
+        for (int x = 1; x < w - 1; ++x) {
+            int inside = 1;
+            for (int dy = -1; dy <= 1 && inside; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) inside &= mask[(size_t)(y + dy) * w + x + dx] == want;
+            if (!inside) continue;
+            for (int c = 0; c < 3; ++c) {
+                double e = (double)a[((size_t)y * w + x) * 4 + c] - ref[((size_t)y * w + x) * 4 + c];
+                se += e * e;
+            }
+            n++;
+        }
+    if (count) *count = n;
+    double mse = n ? se / (3.0 * n) : 0;
+    return mse > 0 ? 10 * log10(255.0 * 255.0 / mse) : 99;
+}
+
+int dynem_scene_analytic_transfer(dynem_scene_mesh* m, int bands)
+{
+    free(m->transfer);
+    m->bands = bands;
+    m->transfer = calloc((size_t)m->vertex_count * bands * bands, sizeof(float));
+    if (!m->transfer) return -1;
+    for (uint32_t v = 0; v < m->vertex_count; ++v) {
+        double n[3] = {m->normals[3 * v], m->normals[3 * v + 1], m->normals[3 * v + 2]};
+        analytic_transfer(bands, n, 1.0, m->transfer + (size_t)v * bands * bands);
+    }
+    return 0;
+}

@@ -71,4 +71,10 @@ double dynem_srgb_decode(double encoded);
 /* Camera-to-world pose (OpenCV axes: z toward target, y toward world −Y) at eye. */
 void dynem_scene_look_at(const double eye[3], const double target[3], float pose[16]);
 
+/* PSNR (dB, RGB) of a against ref over pixels whose 3×3 neighbourhood in mask equals
+ * `want` (no silhouette pixels); count = pixels used. 99 when identical. */
+double dynem_ref_psnr(const uint8_t* a, const uint8_t* ref, const uint8_t* mask, int w, int h, int want, int* count);
+/* Fills m->transfer (allocating it) with analytic unshadowed transfer of m->normals. */
+int dynem_scene_analytic_transfer(dynem_scene_mesh* m, int bands);
+
 #endif
