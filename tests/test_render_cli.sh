@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# `dynem render` end to end on both backends: the PNG decodes, is not blank, shows the
+# object over the backdrop; --gl osmesa goes through dynem-osmesa; bad input fails clearly.
+set -uo pipefail
+bin="$DYNEM_BIN/dynem"
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+
+# A context is needed: skip (77) only if neither backend can make one.
+if ! "$bin" render --procedural sphere --size 64,48 -o "$tmp/probe.png" >"$tmp/probe.log" 2>&1; then
+  if grep -q "EGL" "$tmp/probe.log"; then echo "SKIP: no EGL context: $(cat "$tmp/probe.log")"; exit 77; fi
+  fail "probe render: $(cat "$tmp/probe.log")"
+fi
+
+cat >"$tmp/sh.json" <<'JSON'
+{"bands": 3, "window": "none", "coeffs": [[1.2, 1.1, 1.0], [0.1, 0.1, 0.1], [0.6, 0.55, 0.5], [0.2, 0.2, 0.2],
+ [0, 0, 0], [0, 0, 0], [0.1, 0.1, 0.1], [0, 0, 0], [0, 0, 0]]}
+JSON
+for gl in egl osmesa; do
+  out="$tmp/frame-$gl.png"
+  "$bin" render --procedural blob --sh "$tmp/sh.json" --size 160,120 --rotate-y 30 --gl $gl -o "$out" \
+    >"$tmp/$gl.log" 2>&1 || fail "render --gl $gl: $(cat "$tmp/$gl.log")"
+  grep -q ", $gl," "$tmp/$gl.log" || fail "--gl $gl did not run the $gl backend: $(cat "$tmp/$gl.log")"
+  [ -s "$out" ] || fail "no $out"
+done
+# decode both and compare: same scene, two GL stacks (python3's zlib reads the PNGs)
+python3 - "$tmp/frame-egl.png" "$tmp/frame-osmesa.png" <<'PY' || fail "frames differ or are blank"
+import sys, zlib, struct
+def read(path):
+    data = open(path, 'rb').read()
+    assert data[:8] == b'\x89PNG\r\n\x1a\n'
+    pos, idat, w = 8, b'', 0
+    while pos < len(data):
+        n, kind = struct.unpack('>I4s', data[pos:pos + 8]); body = data[pos + 8:pos + 8 + n]; pos += 12 + n
+        if kind == b'IHDR': w, h, depth, ctype = struct.unpack('>IIBB', body[:10]); assert depth == 8 and ctype == 6
+        if kind == b'IDAT': idat += body
+    raw, stride, rows, prev = zlib.decompress(idat), w * 4, [], bytearray(w * 4)
+    for y in range(h):
+        f, line = raw[y * (stride + 1)], bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
+        for i in range(stride):
+            a = line[i - 4] if i >= 4 else 0; b = prev[i]; c = prev[i - 4] if i >= 4 else 0
+            p = [0, a, b, (a + b) // 2][f] if f < 4 else (a if abs(b - c) <= abs(a - c) and abs(b - c) <= abs(a + b - 2 * c) else (b if abs(a - c) <= abs(a + b - 2 * c) else c))
+            if f == 4:
+                pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
+                p = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            line[i] = (line[i] + p) & 255
+        rows.append(line); prev = line
+    return w, h, rows
+w1, h1, a = read(sys.argv[1]); w2, h2, b = read(sys.argv[2])
+assert (w1, h1) == (w2, h2) == (160, 120), (w1, h1, w2, h2)
+values = set(); diff = 0
+for ra, rb in zip(a, b):
+    values.update(ra[0::4]); diff = max(diff, max(abs(x - y) for x, y in zip(ra, rb)))
+centre = a[60][80 * 4:80 * 4 + 3]; corner = a[2][2 * 4:2 * 4 + 3]
+print("distinct red values", len(values), "max egl/osmesa diff", diff, "centre", list(centre), "corner", list(corner))
+assert len(values) > 40          # not blank: shaded object, shadow, backdrop
+assert diff <= 2                  # both llvmpipe paths agree
+assert list(centre) != list(corner)
+PY
+
+# bad input: clear messages, non-zero exit
+"$bin" render --procedural sphere -o "$tmp/x.png" --sh "$tmp/missing.json" 2>"$tmp/e1" && fail "missing sh accepted"
+grep -q "cannot open" "$tmp/e1" || fail "missing sh message: $(cat "$tmp/e1")"
+echo '{"bands": 2, "coeffs": [[1,1,1]]}' >"$tmp/bad.json"
+"$bin" render --procedural sphere -o "$tmp/x.png" --sh "$tmp/bad.json" 2>"$tmp/e2" && fail "short coeffs accepted"
+grep -q "bands² = 4" "$tmp/e2" || fail "short coeffs message: $(cat "$tmp/e2")"
+"$bin" render --procedural sphere -o "$tmp/x.png" --gl vulkan 2>"$tmp/e3" && fail "--gl vulkan accepted"
+grep -q "egl or osmesa" "$tmp/e3" || fail "--gl message: $(cat "$tmp/e3")"
+"$bin" render --procedural cube -o "$tmp/x.png" 2>"$tmp/e4" && fail "unknown procedural accepted"
+"$bin" render --procedural sphere -o "$tmp/x.png" --correction 1,0,0,0,1,0,0,0 2>"$tmp/e5" && fail "8-number correction accepted"
+"$bin" render --procedural sphere -o "$tmp/x.png" --correction 1,2,3,2,4,6,0,0,1 2>"$tmp/e6" && fail "singular correction accepted"
+grep -q "singular" "$tmp/e6" || fail "singular message: $(cat "$tmp/e6")"
+"$bin" render "$tmp/none.glb" -o "$tmp/x.png" 2>"$tmp/e7" && fail "missing glb accepted"
+[ -s "$tmp/e7" ] || fail "missing glb: no message"
+echo "render cli ok"
