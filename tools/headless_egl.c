@@ -4,6 +4,7 @@
 #include "headless_impl.h"
 
 #include <EGL/egl.h>
+#include <dlfcn.h>
 #include <EGL/eglext.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,6 +25,20 @@ dynem_gl_proc dynem_headless_get_proc(const char* name, void* user_data)
 }
 
 static dynem_gl_proc egl_loader(const char* name, void* user) { return dynem_headless_get_proc(name, user); }
+
+/* Under LeakSanitizer: keep Mesa's EGL vendor library and DRI driver mapped after
+ * eglTerminate (RTLD_NODELETE), so the driver's own small leaks stay attributable to
+ * them and tests/lsan.supp can suppress them by library name (an unloaded module's
+ * frames show as "<unknown module>"). Not needed, and not done, in normal builds. */
+static void pin_mesa_modules(void)
+{
+#if defined(__SANITIZE_ADDRESS__)
+    static const char* modules[] = {"libEGL_mesa.so.0", "/usr/lib/x86_64-linux-gnu/dri/swrast_dri.so",
+                                    "/usr/lib/x86_64-linux-gnu/dri/kms_swrast_dri.so",
+                                    "/usr/lib/aarch64-linux-gnu/dri/swrast_dri.so", "/usr/lib/dri/swrast_dri.so"};
+    for (size_t i = 0; i < sizeof modules / sizeof modules[0]; ++i) dlopen(modules[i], RTLD_NOW | RTLD_NODELETE | RTLD_GLOBAL);
+#endif
+}
 
 static int fail(dynem_headless* h, char* why, size_t why_size, const char* what)
 {
@@ -46,6 +61,7 @@ int dynem_headless_create(int width, int height, dynem_headless** out, char* why
     }
     h->display = EGL_NO_DISPLAY;
     h->context = EGL_NO_CONTEXT;
+    pin_mesa_modules();
     PFNEGLGETPLATFORMDISPLAYEXTPROC get_platform_display =
         (PFNEGLGETPLATFORMDISPLAYEXTPROC)eglGetProcAddress("eglGetPlatformDisplayEXT");
     if (!get_platform_display) return fail(h, why, why_size, "eglGetPlatformDisplayEXT missing");
