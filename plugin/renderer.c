@@ -18,6 +18,11 @@
 /* Desktop-GL-only enum (not in the ES headers): must be off or the shader's sRGB encoding
  * would be applied twice. */
 #define DYNEM_GL_FRAMEBUFFER_SRGB 0x8DB9
+/* Desktop-only state that would change what we draw: restart index and polygon mode. */
+#define DYNEM_GL_PRIMITIVE_RESTART 0x8F9D
+#define DYNEM_GL_POLYGON_MODE 0x0B40
+#define DYNEM_GL_FILL 0x1B02
+typedef void (*dynem_pfn_polygon_mode)(GLenum face, GLenum mode);
 
 #define GL_FUNCS(X)                                                                   \
     X(PFNGLGETSTRINGPROC, GetString)                                                  \
@@ -98,6 +103,7 @@ struct dynem_renderer {
     dynem_context* ctx;
     gl_api gl;
     bool desktop;
+    dynem_pfn_polygon_mode polygon_mode; /* desktop GL only */
     char info[256];
     dynem_shader_source_fn shader_source;
     void* shader_user_data;
@@ -140,8 +146,8 @@ enum { SAVED_UNPACK_COUNT = sizeof saved_unpack / sizeof saved_unpack[0] };
 typedef struct gl_state {
     GLint program, vao, array_buffer, unpack_buffer, active_texture;
     GLint texture[2], sampler[2];
-    GLint viewport[4], unpack[SAVED_UNPACK_COUNT];
-    GLboolean enabled[SAVED_ENABLE_COUNT], framebuffer_srgb;
+    GLint viewport[4], scissor[4], unpack[SAVED_UNPACK_COUNT], polygon_mode[2];
+    GLboolean enabled[SAVED_ENABLE_COUNT], framebuffer_srgb, primitive_restart;
     GLint depth_func, blend_src_rgb, blend_dst_rgb, blend_src_alpha, blend_dst_alpha, blend_eq_rgb, blend_eq_alpha;
     GLboolean depth_mask, color_mask[4];
     GLfloat clear_color[4], clear_depth;
@@ -172,9 +178,13 @@ static void state_save(dynem_renderer* r, gl_state* s)
     }
     gl->ActiveTexture((GLenum)s->active_texture);
     gl->GetIntegerv(GL_VIEWPORT, s->viewport);
+    gl->GetIntegerv(GL_SCISSOR_BOX, s->scissor);
     for (int i = 0; i < SAVED_UNPACK_COUNT; ++i) gl->GetIntegerv(saved_unpack[i], &s->unpack[i]);
     for (int i = 0; i < SAVED_ENABLE_COUNT; ++i) s->enabled[i] = gl->IsEnabled(saved_enables[i]);
     s->framebuffer_srgb = r->desktop ? gl->IsEnabled(DYNEM_GL_FRAMEBUFFER_SRGB) : GL_FALSE;
+    s->primitive_restart = r->desktop ? gl->IsEnabled(DYNEM_GL_PRIMITIVE_RESTART) : GL_FALSE;
+    s->polygon_mode[0] = s->polygon_mode[1] = DYNEM_GL_FILL;
+    if (r->polygon_mode) gl->GetIntegerv(DYNEM_GL_POLYGON_MODE, s->polygon_mode);
     gl->GetIntegerv(GL_DEPTH_FUNC, &s->depth_func);
     gl->GetIntegerv(GL_BLEND_SRC_RGB, &s->blend_src_rgb);
     gl->GetIntegerv(GL_BLEND_DST_RGB, &s->blend_dst_rgb);
@@ -202,10 +212,15 @@ static void state_restore(dynem_renderer* r, const gl_state* s)
     }
     gl->ActiveTexture((GLenum)s->active_texture);
     gl->Viewport(s->viewport[0], s->viewport[1], s->viewport[2], s->viewport[3]);
+    gl->Scissor(s->scissor[0], s->scissor[1], s->scissor[2], s->scissor[3]);
     for (int i = 0; i < SAVED_UNPACK_COUNT; ++i) gl->PixelStorei(saved_unpack[i], s->unpack[i]);
     for (int i = 0; i < SAVED_ENABLE_COUNT; ++i)
         (s->enabled[i] ? gl->Enable : gl->Disable)(saved_enables[i]);
-    if (r->desktop) (s->framebuffer_srgb ? gl->Enable : gl->Disable)(DYNEM_GL_FRAMEBUFFER_SRGB);
+    if (r->desktop) {
+        (s->framebuffer_srgb ? gl->Enable : gl->Disable)(DYNEM_GL_FRAMEBUFFER_SRGB);
+        (s->primitive_restart ? gl->Enable : gl->Disable)(DYNEM_GL_PRIMITIVE_RESTART);
+    }
+    if (r->polygon_mode) r->polygon_mode(GL_FRONT_AND_BACK, (GLenum)s->polygon_mode[0]);
     gl->DepthFunc((GLenum)s->depth_func);
     gl->BlendFuncSeparate((GLenum)s->blend_src_rgb, (GLenum)s->blend_dst_rgb, (GLenum)s->blend_src_alpha,
                           (GLenum)s->blend_dst_alpha);
@@ -404,6 +419,7 @@ dynem_status dynem_renderer_create(dynem_context* ctx, const dynem_renderer_desc
         free(r);
         return s;
     }
+    if (r->desktop) r->polygon_mode = (dynem_pfn_polygon_mode)desc->get_proc_address("glPolygonMode", desc->loader_user_data);
     gl_state saved;
     state_save(r, &saved);
     s = build_program(r, "background.vert.glsl", "background.frag.glsl", "", &r->background);
@@ -1074,7 +1090,11 @@ static void frame_state(dynem_renderer* r, const frame_setup* f, const dynem_ren
 {
     const gl_api* gl = &r->gl;
     for (int i = 0; i < SAVED_ENABLE_COUNT; ++i) gl->Disable(saved_enables[i]);
-    if (r->desktop) gl->Disable(DYNEM_GL_FRAMEBUFFER_SRGB);
+    if (r->desktop) {
+        gl->Disable(DYNEM_GL_FRAMEBUFFER_SRGB);
+        gl->Disable(DYNEM_GL_PRIMITIVE_RESTART);
+    }
+    if (r->polygon_mode) r->polygon_mode(GL_FRONT_AND_BACK, DYNEM_GL_FILL);
     gl->ColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
     gl->Viewport(f->viewport[0], f->viewport[1], f->viewport[2], f->viewport[3]);
     if (d->clear) {

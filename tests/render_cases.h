@@ -358,6 +358,7 @@ typedef struct host_gl {
     PFNGLENABLEPROC Enable;
     PFNGLDISABLEPROC Disable;
     PFNGLVIEWPORTPROC Viewport;
+    PFNGLSCISSORPROC Scissor;
     PFNGLBLENDFUNCSEPARATEPROC BlendFuncSeparate;
     PFNGLBLENDEQUATIONSEPARATEPROC BlendEquationSeparate;
     PFNGLDEPTHFUNCPROC DepthFunc;
@@ -395,7 +396,7 @@ typedef struct host_gl {
 static void load_host_gl(host_gl* g)
 {
 #define L(name) g->name = (void*)dynem_headless_get_proc("gl" #name, NULL), assert_non_null(g->name)
-    L(GetIntegerv); L(GetFloatv); L(GetBooleanv); L(IsEnabled); L(Enable); L(Disable); L(Viewport);
+    L(GetIntegerv); L(GetFloatv); L(GetBooleanv); L(IsEnabled); L(Enable); L(Disable); L(Viewport); L(Scissor);
     L(BlendFuncSeparate); L(BlendEquationSeparate); L(DepthFunc); L(DepthMask); L(ColorMask); L(ClearColor);
     L(ClearDepthf); L(PixelStorei); L(GenTextures); L(DeleteTextures); L(BindTexture); L(ActiveTexture);
     L(GenSamplers); L(DeleteSamplers); L(BindSampler); L(GenVertexArrays); L(DeleteVertexArrays);
@@ -416,8 +417,9 @@ static const GLenum state_enables[] = {GL_DEPTH_TEST, GL_BLEND, GL_CULL_FACE, GL
 
 typedef struct state_snapshot {
     GLint ints[STATE_INTS];
-    GLint viewport[4], texture[3], sampler[3];
-    GLboolean enables[16], depth_mask, color_mask[4];
+    GLint viewport[4], scissor[4], texture[3], sampler[3];
+    GLboolean enables[16], depth_mask, color_mask[4], desktop_restart;
+    GLint desktop_polygon_mode[2];
     GLfloat clear_color[4], clear_depth;
 } state_snapshot;
 
@@ -427,6 +429,7 @@ static void snapshot(const host_gl* g, state_snapshot* s)
     int n = (int)(sizeof state_ints / sizeof state_ints[0]);
     for (int i = 0; i < n; ++i) g->GetIntegerv(state_ints[i], &s->ints[i]);
     g->GetIntegerv(GL_VIEWPORT, s->viewport);
+    g->GetIntegerv(GL_SCISSOR_BOX, s->scissor);
     GLint active = 0;
     g->GetIntegerv(GL_ACTIVE_TEXTURE, &active);
     for (int u = 0; u < 3; ++u) {
@@ -441,6 +444,10 @@ static void snapshot(const host_gl* g, state_snapshot* s)
     g->GetBooleanv(GL_COLOR_WRITEMASK, s->color_mask);
     g->GetFloatv(GL_COLOR_CLEAR_VALUE, s->clear_color);
     g->GetFloatv(GL_DEPTH_CLEAR_VALUE, &s->clear_depth);
+    if (!strcmp(dynem_headless_backend(), "osmesa")) { /* desktop GL: restart and polygon mode too */
+        s->desktop_restart = g->IsEnabled(0x8F9D);
+        g->GetIntegerv(0x0B40, s->desktop_polygon_mode);
+    }
 }
 
 static void test_gl_state_restored(void** state)
@@ -476,6 +483,7 @@ static void test_gl_state_restored(void** state)
     g.BindSampler(1, sampler);
     g.ActiveTexture(GL_TEXTURE2);
     g.Viewport(3, 4, 50, 60);
+    g.Scissor(5, 6, 7, 8);
     g.Enable(GL_SCISSOR_TEST), g.Enable(GL_CULL_FACE), g.Enable(GL_BLEND), g.Enable(GL_POLYGON_OFFSET_FILL);
     g.Disable(GL_DEPTH_TEST), g.Disable(GL_DITHER);
     g.FrontFace(GL_CW);
@@ -489,6 +497,14 @@ static void test_gl_state_restored(void** state)
     g.PixelStorei(GL_UNPACK_ALIGNMENT, 2);
     g.PixelStorei(GL_UNPACK_ROW_LENGTH, 7);
     g.PixelStorei(GL_UNPACK_SKIP_PIXELS, 1);
+    typedef void (*polygon_mode_fn)(GLenum, GLenum);
+    polygon_mode_fn polygon_mode = NULL;
+    if (!strcmp(dynem_headless_backend(), "osmesa")) {
+        polygon_mode = (polygon_mode_fn)dynem_headless_get_proc("glPolygonMode", NULL);
+        assert_non_null(polygon_mode);
+        polygon_mode(GL_FRONT_AND_BACK, 0x1B01 /* GL_LINE */);
+        g.Enable(0x8F9D /* GL_PRIMITIVE_RESTART */);
+    }
     assert_int_equal(g.GetError(), GL_NO_ERROR);
 
     state_snapshot before, after;
@@ -521,6 +537,7 @@ static void test_gl_state_restored(void** state)
     /* the odd host state did not change what was drawn */
     assert_memory_equal(plain, odd, sizeof plain);
 
+    if (polygon_mode) polygon_mode(GL_FRONT_AND_BACK, 0x1B02 /* GL_FILL */), g.Disable(0x8F9D);
     g.UseProgram(0);
     g.BindVertexArray(0);
     g.DeleteProgram(prog), g.DeleteShader(vs), g.DeleteShader(fs);
