@@ -4,6 +4,7 @@
 #include "frame_io.h"
 #include "headless.h"
 #include "render_asset.h"
+#include "render_session.h"
 #include "render_scene.h"
 
 #include "dynem/render.h"
@@ -31,12 +32,6 @@ static int parse_floats(const char* opt, const char* text, float* out, int min_n
     }
     if (got) *got = n;
     return 0;
-}
-
-static void log_to_stderr(dynem_log_level level, const char* message, void* user)
-{
-    (void)user;
-    if (level >= DYNEM_LOG_WARN) fprintf(stderr, "dynem: %s\n", message);
 }
 
 typedef struct render_options {
@@ -125,10 +120,7 @@ static int render_main(const render_options* o)
     float* sh = NULL;
     uint8_t *background = NULL, *pixels = NULL;
     int bw = 0, bh = 0;
-    dynem_context* ctx = NULL;
-    dynem_headless* h = NULL;
-    dynem_renderer* r = NULL;
-    dynem_render_asset asset = {0};
+    dynem_render_session* s = NULL;
 
     if (o->sh_path) {
         if (dynem_sh_json_read(o->sh_path, &sh_bands, &sh, err, sizeof err)) goto done;
@@ -150,23 +142,16 @@ static int render_main(const render_options* o)
                 p[0] = p[1] = p[2] = (uint8_t)(210 - 50 * y / bh), p[3] = 255;
             }
     }
-    dynem_context_desc cd = {.logger = {.func = log_to_stderr}};
-    if (dynem_context_create(&cd, &ctx) != DYNEM_OK) goto done;
-    if (dynem_headless_create((int)o->width, (int)o->height, &h, err, sizeof err)) goto done;
-    dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = h};
-    if (dynem_renderer_create(ctx, &rd, &r) != DYNEM_OK) {
-        snprintf(err, sizeof err, "%s", dynem_last_error());
-        goto done;
-    }
-    if (o->procedural ? dynem_render_asset_procedural(ctx, r, o->procedural, &asset, err, sizeof err)
-                      : dynem_render_asset_load(ctx, r, o->input, o->cosine, &asset, err, sizeof err))
-        goto done;
+    dynem_render_session_desc sd = {.asset = o->input, .procedural = o->procedural, .cosine_fallback = o->cosine,
+                                    .width = o->width, .height = o->height};
+    if (dynem_render_session_open(&sd, &s, err, sizeof err)) goto done;
+    const dynem_render_asset* asset = dynem_render_session_asset(s);
 
-    dynem_render_frame_desc d = {.clear = 1, .sh_bands = sh_bands, .sh = sh, .shade_bands = o->bands,
+    dynem_render_frame_desc d = {.sh_bands = sh_bands, .sh = sh, .shade_bands = o->bands,
                                  .background_rgba8 = background, .background_width = (uint32_t)bw,
                                  .background_height = (uint32_t)bh};
     memcpy(d.correction, o->correction, sizeof d.correction);
-    dynem_render_default_camera(asset.bounds_min, asset.bounds_max, o->width, o->height, &d.camera);
+    dynem_render_default_camera(asset->bounds_min, asset->bounds_max, o->width, o->height, &d.camera);
     if (o->have_camera) {
         d.camera.fx = o->camera[0], d.camera.fy = o->camera[1], d.camera.cx = o->camera[2], d.camera.cy = o->camera[3];
     }
@@ -174,31 +159,24 @@ static int render_main(const render_options* o)
         double eye[3], target[3];
         for (int k = 0; k < 3; ++k) {
             eye[k] = o->have_eye ? o->eye[k] : d.camera.pose[12 + k];
-            target[k] = o->have_target ? o->target[k] : 0.5 * (asset.bounds_min[k] + asset.bounds_max[k]);
+            target[k] = o->have_target ? o->target[k] : 0.5 * (asset->bounds_min[k] + asset->bounds_max[k]);
         }
         dynem_scene_look_at(eye, target, d.camera.pose);
     }
     double a = o->rotate_y * M_PI / 180;
     d.model[0] = (float)cos(a), d.model[2] = (float)-sin(a), d.model[5] = 1;
     d.model[8] = (float)sin(a), d.model[10] = (float)cos(a), d.model[15] = 1;
-    if (dynem_render_asset_draw(r, &asset, &d) != DYNEM_OK) {
-        snprintf(err, sizeof err, "%s", dynem_last_error());
-        goto done;
-    }
     pixels = malloc((size_t)o->width * o->height * 4);
     if (!pixels) goto done;
-    dynem_headless_read_rgba(h, pixels);
+    if (dynem_render_session_frame(s, &d, pixels, err, sizeof err)) goto done;
     if (dynem_png_write(o->out, (int)o->width, (int)o->height, pixels, err, sizeof err)) goto done;
-    printf("dynem render: %s (%u vertices, %d-band transfer, %d-band lighting) -> %s (%ux%u, %s, %s)\n",
-           o->input ? o->input : o->procedural, asset.vertex_count, asset.bands, sh_bands, o->out, o->width,
-           o->height, dynem_headless_backend(), dynem_renderer_gl_info(r));
+    printf("dynem render: %s (%u vertices, %d-band transfer, %d-band lighting) -> %s (%ux%u, %s)\n",
+           o->input ? o->input : o->procedural, asset->vertex_count, asset->bands, sh_bands, o->out, o->width,
+           o->height, dynem_render_session_gl_info(s));
     rc = 0;
 done:
     if (rc && err[0]) fprintf(stderr, "dynem render: %s\n", err);
-    dynem_render_asset_free(&asset);
-    dynem_renderer_destroy(r);
-    dynem_headless_destroy(h);
-    dynem_context_destroy(ctx);
+    dynem_render_session_close(s);
     free(sh), free(background), free(pixels);
     return rc;
 }
