@@ -19,8 +19,10 @@
 #    define STBI_ONLY_PNG
 #    define STBI_ONLY_JPEG
 #    if defined(__GNUC__)
-#      pragma GCC diagnostic push
+/* stb_image with STB_IMAGE_STATIC declares statics it never defines (reported at the end
+ * of the file, so this stays on for the whole file) */
 #      pragma GCC diagnostic ignored "-Wunused-function"
+#      pragma GCC diagnostic push
 #      pragma GCC diagnostic ignored "-Wsign-compare"
 #    endif
 #    include <stb_image.h>
