@@ -92,7 +92,7 @@ typedef struct gl_api {
 #undef GL_MEMBER
 } gl_api;
 
-enum { MAX_OBJECT_NVEC = 13, MAX_PLANE_NVEC = 7, PLANE_WITHOUT_LOCATION = 8, TRANSFER_LOCATION = 2 };
+enum { MAX_OBJECT_NVEC = 13, MAX_PLANE_NVEC = 7, PLANE_WITHOUT_LOCATION = 8, PLANE_FADE_LOCATION = 15, TRANSFER_LOCATION = 2 };
 
 typedef struct program {
     GLuint id;
@@ -653,6 +653,30 @@ void dynem_render_mesh_destroy(dynem_render_mesh* m)
 
 int dynem_render_mesh_bands(const dynem_render_mesh* m) { return m ? m->bands : 0; }
 
+/* Border fade per vertex: smoothstep of the distance to the footprint's bounding
+ * rectangle (the two widest axes of the bounds), over `fraction` of its half-size. */
+static void plane_fade(const float* pos, uint32_t n, float fraction, float* out)
+{
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (uint32_t v = 0; v < n; ++v)
+        for (int k = 0; k < 3; ++k) lo[k] = fminf(lo[k], pos[3 * v + k]), hi[k] = fmaxf(hi[k], pos[3 * v + k]);
+    int thin = 0;
+    for (int k = 1; k < 3; ++k)
+        if (hi[k] - lo[k] < hi[thin] - lo[thin]) thin = k;
+    int a = (thin + 1) % 3, b = (thin + 2) % 3;
+    float half = 0.5f * fminf(hi[a] - lo[a], hi[b] - lo[b]), width = fraction * half;
+    for (uint32_t v = 0; v < n; ++v) {
+        if (!(fraction > 0) || !(width > 0)) {
+            out[v] = 1;
+            continue;
+        }
+        const float* p = pos + 3 * v;
+        float d = fminf(fminf(p[a] - lo[a], hi[a] - p[a]), fminf(p[b] - lo[b], hi[b] - p[b]));
+        float t = fminf(1, fmaxf(0, d / width));
+        out[v] = t * t * (3 - 2 * t);
+    }
+}
+
 dynem_status dynem_render_plane_create(dynem_renderer* r, const dynem_render_plane_desc* d,
                                        dynem_render_plane** out_plane)
 {
@@ -677,14 +701,17 @@ dynem_status dynem_render_plane_create(dynem_renderer* r, const dynem_render_pla
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_plane_create: transfer_stride %u < bands²", stride);
     if (!all_finite(d->transfer_with, n * stride) || !all_finite(d->transfer_without, n * stride))
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_plane_create: transfer contains NaN or Inf");
+    if (!isfinite(d->edge_fade) || d->edge_fade > 1)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_plane_create: edge_fade %g not <= 1", d->edge_fade);
     if (!context_current(r)) return dynem__fail(ctx, DYNEM_ERROR_GL, "render_plane_create: no current GL context");
 
     int nvec = nvec_for_bands(bands);
     dynem_render_plane* p = calloc(1, sizeof *p);
     float* with = pack_transfer((uint32_t)n, bands, nvec, d->transfer_with, stride, NULL);
     float* without = pack_transfer((uint32_t)n, bands, nvec, d->transfer_without, stride, NULL);
-    if (!p || !with || !without) {
-        free(p), free(with), free(without);
+    float* fade = malloc(n * sizeof *fade);
+    if (!p || !with || !without || !fade) {
+        free(p), free(with), free(without), free(fade);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "render_plane_create: out of memory");
     }
     *p = (dynem_render_plane){.renderer = r, .vertex_count = (uint32_t)n, .index_count = d->index_count,
@@ -692,17 +719,21 @@ dynem_status dynem_render_plane_create(dynem_renderer* r, const dynem_render_pla
     const gl_api* gl = &r->gl;
     gl_state saved;
     state_save(r, &saved);
-    size_t pos_bytes = n * 12, t_bytes = n * nvec * 16;
+    plane_fade(d->positions, (uint32_t)n, d->edge_fade ? d->edge_fade : 0.25f, fade);
+    size_t pos_bytes = n * 12, t_bytes = n * nvec * 16, fade_bytes = n * 4;
     gl->GenVertexArrays(1, &p->vao);
     gl->BindVertexArray(p->vao);
     gl->GenBuffers(1, &p->vbo);
     gl->BindBuffer(GL_ARRAY_BUFFER, p->vbo);
-    gl->BufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(pos_bytes + 2 * t_bytes), NULL, GL_STATIC_DRAW);
+    gl->BufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(pos_bytes + 2 * t_bytes + fade_bytes), NULL, GL_STATIC_DRAW);
     gl->BufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)pos_bytes, d->positions);
     gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)pos_bytes, (GLsizeiptr)t_bytes, with);
     gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)(pos_bytes + t_bytes), (GLsizeiptr)t_bytes, without);
+    gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)(pos_bytes + 2 * t_bytes), (GLsizeiptr)fade_bytes, fade);
     gl->VertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 12, (const void*)0);
     gl->EnableVertexAttribArray(0);
+    gl->VertexAttribPointer(PLANE_FADE_LOCATION, 1, GL_FLOAT, GL_FALSE, 4, (const void*)(pos_bytes + 2 * t_bytes));
+    gl->EnableVertexAttribArray(PLANE_FADE_LOCATION);
     for (int k = 0; k < nvec; ++k) {
         gl->VertexAttribPointer((GLuint)(1 + k), 4, GL_FLOAT, GL_FALSE, nvec * 16,
                                 (const void*)(pos_bytes + (size_t)k * 16));
@@ -713,6 +744,7 @@ dynem_status dynem_render_plane_create(dynem_renderer* r, const dynem_render_pla
     gl->BindVertexArray(0);
     free(with);
     free(without);
+    free(fade);
     s = finish_call(r, &saved, DYNEM_OK, "render_plane_create");
     if (s != DYNEM_OK) {
         dynem_render_plane_destroy(p);

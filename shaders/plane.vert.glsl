@@ -7,6 +7,7 @@ uniform vec3 u_sh[DYNEM_NVEC * 4];
 layout(location = 0) in vec3 a_position;
 layout(location = 1) in vec4 a_w0;
 layout(location = 8) in vec4 a_o0;
+layout(location = 15) in float a_fade; // border fade, 1 inside
 #if DYNEM_NVEC > 1
 layout(location = 2) in vec4 a_w1;
 layout(location = 9) in vec4 a_o1;
@@ -33,6 +34,7 @@ layout(location = 14) in vec4 a_o6;
 #endif
 out float v_e_with;
 out float v_e_without;
+out float v_fade;
 const vec3 LUMA = vec3(0.2126, 0.7152, 0.0722);
 #define ACC(s, t, i) s += t.x * u_sh[i] + t.y * u_sh[i + 1] + t.z * u_sh[i + 2] + t.w * u_sh[i + 3]
 void main()
@@ -67,5 +69,6 @@ void main()
 #endif
     v_e_with = dot(w, LUMA);
     v_e_without = dot(o, LUMA);
+    v_fade = a_fade;
     gl_Position = u_mvp * vec4(a_position, 1.0);
 }

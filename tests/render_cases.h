@@ -83,7 +83,7 @@ static int setup(void** state)
     assert_int_equal(dynem_renderer_create(f->ctx, &rd, &f->r), DYNEM_OK);
     const float centre[3] = {0, 0.1f, 0};
     assert_int_equal(dynem_scene_sphere(48, 24, 0.1f, centre, BANDS, &f->sphere), 0);
-    assert_int_equal(dynem_scene_plane(24, 0.3f, 0.0f, 0, 0, 0.12f, BANDS, &f->plane), 0);
+    assert_int_equal(dynem_scene_plane(24, 0.3f, 0.0f, 0, 0, 0.2f, BANDS, &f->plane), 0);
     dynem_render_mesh_desc md = {.vertex_count = f->sphere.vertex_count, .positions = f->sphere.positions,
                                  .index_count = f->sphere.index_count, .indices = f->sphere.indices,
                                  .transfer_bands = BANDS, .transfer = f->sphere.transfer,
@@ -158,14 +158,22 @@ static void render_reference(fixture* f, const dynem_render_frame_desc* d, int b
         lw[v] = 0.2126 * ew[3 * v] + 0.7152 * ew[3 * v + 1] + 0.0722 * ew[3 * v + 2];
         lo[v] = 0.2126 * eo[3 * v] + 0.7152 * eo[3 * v + 1] + 0.0722 * eo[3 * v + 2];
     }
+    /* the border fade, written out independently: plane spans x, z in [−0.3, 0.3] */
+    double* fade = malloc(sizeof(double) * np);
+    for (uint32_t v = 0; v < np; ++v) {
+        const float* p = f->plane.positions + 3 * v;
+        double dist = fmin(fmin(p[0] + 0.3, 0.3 - p[0]), fmin(p[2] + 0.3, 0.3 - p[2]));
+        double t = fmin(1, fmax(0, dist / (0.25 * 0.3)));
+        fade[v] = t * t * (3 - 2 * t);
+    }
     dynem_ref_frame rf = {.camera = d->camera, .background = d->background_rgba8, .mesh = d->mesh ? mesh : NULL,
                           .radiance = radiance, .plane = d->plane ? &f->plane : NULL, .e_with = lw, .e_without = lo,
-                          .shadow_opacity = d->shadow_opacity};
+                          .fade = fade, .shadow_opacity = d->shadow_opacity};
     memcpy(rf.model, d->model, sizeof rf.model);
     for (int c = 0; c < 3; ++c) rf.albedo[c] = albedo[c], rf.shadow_color[c] = d->shadow_color[c];
     for (int i = 0; i < 12; ++i) rf.correction[i] = d->correction[i];
     dynem_ref_render(&rf, out->image, out->mask, out->alpha);
-    free(radiance), free(ew), free(eo), free(lw), free(lo), free(ups);
+    free(radiance), free(ew), free(eo), free(lw), free(lo), free(ups), free(fade);
 }
 
 static void render_gl(fixture* f, const dynem_render_frame_desc* d, uint8_t* out)

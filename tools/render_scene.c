@@ -334,13 +334,14 @@ static void plane_pixel(void* user, int x, int y, double z, const double b[3], u
     ref_state* s = user;
     size_t p = (size_t)(s->h - 1 - y) * s->w + x;
     if (z > s->depth[p]) return;
-    double ew = 0, eo = 0;
+    double ew = 0, eo = 0, fade = 0;
     for (int k = 0; k < 3; ++k) {
         uint32_t v = s->m->indices[t + k];
         ew += b[k] * s->f->e_with[v];
         eo += b[k] * s->f->e_without[v];
+        fade += b[k] * (s->f->fade ? s->f->fade[v] : 1.0);
     }
-    double a = eo > 1e-8 ? fmin(1, fmax(0, 1 - ew / eo)) : 0;
+    double a = eo > 1e-8 ? fmin(1, fmax(0, 1 - ew / eo)) * fade : 0;
     a *= s->f->shadow_opacity ? s->f->shadow_opacity : 1;
     for (int c = 0; c < 3; ++c) {
         double sc = dynem_srgb_encode(s->f->shadow_color[c]);

@@ -54,6 +54,7 @@ typedef struct dynem_ref_frame {
     const dynem_scene_mesh* plane;
     const double* e_with;          /* luminance per plane vertex */
     const double* e_without;
+    const double* fade;            /* border fade per plane vertex; NULL = 1 */
     double shadow_color[3];        /* linear */
     double shadow_opacity;
 } dynem_ref_frame;

@@ -27,7 +27,8 @@
  *   matches the live camera's exposure and white balance, then sRGB encoding (the shader
  *   writes encoded values; do not enable an sRGB framebuffer).
  * - Shadow plane: colour `shadow_color` (sRGB-encoded when written) with alpha =
- *   opacity · (1 − E_with / E_without), E = Rec.709 luminance of Σ T L, blended
+ *   opacity · fade · (1 − E_with / E_without), E = Rec.709 luminance of Σ T L, fade = the
+ *   per-vertex border fade (dynem_render_plane_desc.edge_fade), blended
  *   (SRC_ALPHA, ONE_MINUS_SRC_ALPHA) over what is below, destination alpha kept.
  * - Band variants: the object is shaded with min(lighting bands, mesh bands, shade_bands)
  *   bands, each count with its own shader variant that reads only the attributes it needs.
@@ -113,6 +114,10 @@ typedef struct dynem_render_plane_desc {
     const float* transfer_with;    /* with the object present (visibility), vertex_count × stride */
     const float* transfer_without; /* object absent (cosine only) */
     uint32_t transfer_stride;      /* floats per vertex; 0 = bands² */
+    float edge_fade;               /* alpha fades to 0 towards the footprint's border over this
+                                      fraction of its half-size (smoothstep), so a plane that
+                                      is still slightly occluded at its edge shows no border;
+                                      0 = 0.25, negative = no fade */
 } dynem_render_plane_desc;
 
 DYNEM_API dynem_status dynem_render_plane_create(dynem_renderer* renderer, const dynem_render_plane_desc* desc,
