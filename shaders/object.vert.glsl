@@ -8,6 +8,13 @@
 precision highp float;
 uniform mat4 u_mvp;
 uniform vec3 u_sh[DYNEM_NVEC * 4]; // object-frame lighting, zero-padded
+#if !DYNEM_TEXTURED
+// Untextured: albedo and the (affine) inverse correction are applied here, exactly, since
+// both commute with interpolation; the fragment shader only encodes.
+uniform vec4 u_base_color;
+uniform mat3 u_inv_correction;
+uniform vec3 u_inv_offset;
+#endif
 layout(location = 0) in vec3 a_position;
 #if DYNEM_TEXTURED
 layout(location = 1) in vec2 a_texcoord;
@@ -49,7 +56,7 @@ layout(location = 13) in vec4 a_t11;
 #if DYNEM_NVEC > 12
 layout(location = 14) in vec4 a_t12;
 #endif
-out vec3 v_radiance;
+out vec3 v_radiance; // textured: S; untextured: the live-camera colour
 #if DYNEM_TEXTURED
 out vec2 v_texcoord;
 #endif
@@ -94,9 +101,11 @@ void main()
 #if DYNEM_NVEC > 12
     ACC(a_t12, 48);
 #endif
-    v_radiance = s;
 #if DYNEM_TEXTURED
+    v_radiance = s;
     v_texcoord = a_texcoord;
+#else
+    v_radiance = u_inv_correction * (u_base_color.rgb * s) + u_inv_offset;
 #endif
     gl_Position = u_mvp * vec4(a_position, 1.0);
 }
