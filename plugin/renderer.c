@@ -507,6 +507,58 @@ static float* pack_transfer(uint32_t n, int bands, int nvec, const float* src, u
     return out;
 }
 
+/* Triangle order for vertex reuse: sorted along a Morton curve of the centroids, so
+ * neighbouring triangles (sharing vertices) are drawn together. Scanned meshes often
+ * come in an order that makes software vertex pipelines (llvmpipe's draw module caches
+ * shaded vertices per chunk) shade each vertex several times. Returns a malloc'd copy,
+ * NULL on allocation failure (the caller then keeps the original order). */
+typedef struct keyed_triangle {
+    uint32_t key, triangle;
+} keyed_triangle;
+
+static int by_key(const void* a, const void* b)
+{
+    const keyed_triangle *x = a, *y = b;
+    return x->key != y->key ? (x->key > y->key) - (x->key < y->key) : (x->triangle > y->triangle) - (x->triangle < y->triangle);
+}
+
+static uint32_t spread_bits(uint32_t v) /* 10 bits -> every third bit */
+{
+    v &= 0x3ff;
+    v = (v | v << 16) & 0x030000ff;
+    v = (v | v << 8) & 0x0300f00f;
+    v = (v | v << 4) & 0x030c30c3;
+    v = (v | v << 2) & 0x09249249;
+    return v;
+}
+
+static uint32_t* locality_order(const float* pos, uint32_t vertex_count, const uint32_t* indices, uint32_t count)
+{
+    uint32_t tris = count / 3;
+    keyed_triangle* keys = malloc(sizeof *keys * (tris ? tris : 1));
+    uint32_t* out = malloc(sizeof *out * (count ? count : 1));
+    if (!keys || !out) {
+        free(keys), free(out);
+        return NULL;
+    }
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (uint32_t v = 0; v < vertex_count; ++v)
+        for (int k = 0; k < 3; ++k) lo[k] = fminf(lo[k], pos[3 * v + k]), hi[k] = fmaxf(hi[k], pos[3 * v + k]);
+    for (uint32_t t = 0; t < tris; ++t) {
+        uint32_t code = 0;
+        for (int k = 0; k < 3; ++k) {
+            float c = (pos[3 * indices[3 * t] + k] + pos[3 * indices[3 * t + 1] + k] + pos[3 * indices[3 * t + 2] + k]) / 3;
+            float u = hi[k] > lo[k] ? (c - lo[k]) / (hi[k] - lo[k]) : 0;
+            code |= spread_bits((uint32_t)fminf(1023, fmaxf(0, u * 1023))) << k;
+        }
+        keys[t] = (keyed_triangle){code, t};
+    }
+    qsort(keys, tris, sizeof *keys, by_key);
+    for (uint32_t t = 0; t < tris; ++t) memcpy(out + 3 * t, indices + 3 * keys[t].triangle, 3 * sizeof *out);
+    free(keys);
+    return out;
+}
+
 static GLuint upload_indices(const gl_api* gl, uint32_t count, const uint32_t* indices)
 {
     if (!count) return 0;
@@ -625,7 +677,9 @@ dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh
     for (int k = 0; k < nvec; ++k)
         gl->VertexAttribPointer((GLuint)(TRANSFER_LOCATION + k), 4, GL_FLOAT, GL_FALSE, nvec * 16,
                                 (const void*)(pos_bytes + uv_bytes + (size_t)k * 16));
-    m->ibo = upload_indices(gl, d->index_count, d->indices);
+    uint32_t* ordered = d->index_count ? locality_order(d->positions, n, d->indices, d->index_count) : NULL;
+    m->ibo = upload_indices(gl, d->index_count, ordered ? ordered : d->indices);
+    free(ordered);
     gl->BindVertexArray(0);
     if (d->base_color_rgba8) upload_base_texture(gl, m, d);
     free(packed);
