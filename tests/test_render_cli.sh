@@ -73,4 +73,22 @@ grep -q "egl or osmesa" "$tmp/e3" || fail "--gl message: $(cat "$tmp/e3")"
 grep -q "singular" "$tmp/e6" || fail "singular message: $(cat "$tmp/e6")"
 "$bin" render "$tmp/none.glb" -o "$tmp/x.png" 2>"$tmp/e7" && fail "missing glb accepted"
 [ -s "$tmp/e7" ] || fail "missing glb: no message"
+
+# The baked-glb path, when this build has the importer and baker (dynem mesh / dynem bake).
+if "$bin" help | grep -q "^  bake " && "$bin" help | grep -q "^  mesh "; then
+  "$bin" mesh sphere -o "$tmp/sphere.glb" --detail 2 >/dev/null || fail "dynem mesh"
+  "$bin" render "$tmp/sphere.glb" -o "$tmp/x.png" 2>"$tmp/e8" && fail "unbaked glb accepted"
+  grep -q "_DYNEM_T" "$tmp/e8" || fail "unbaked glb message: $(cat "$tmp/e8")"
+  "$bin" render "$tmp/sphere.glb" --cosine --size 96,72 -o "$tmp/cos.png" >/dev/null 2>&1 || fail "--cosine render"
+  "$bin" bake "$tmp/sphere.glb" -o "$tmp/baked.glb" --rays 64 --plane 16 >/dev/null 2>&1 || fail "dynem bake"
+  for gl in egl osmesa; do
+    "$bin" render "$tmp/baked.glb" --size 96,72 --gl $gl -o "$tmp/baked-$gl.png" >"$tmp/b.log" 2>&1 \
+      || fail "baked render --gl $gl: $(cat "$tmp/b.log")"
+    grep -q "5-band transfer" "$tmp/b.log" || fail "baked transfer not used: $(cat "$tmp/b.log")"
+  done
+  cmp -s "$tmp/baked-egl.png" "$tmp/baked-osmesa.png" || echo "note: egl and osmesa baked frames differ bytewise"
+  echo "baked glb path ok"
+else
+  echo "note: no importer/baker in this build: the baked-glb path is not exercised"
+fi
 echo "render cli ok"
