@@ -118,7 +118,15 @@ static int upload_primitive(dynem_renderer* r, const dynem_asset* a, const dynem
         .vertex_count = p->vertex_count, .positions = a->positions + 3 * (size_t)p->first_vertex,
         .normals = a->normals + 3 * (size_t)p->first_vertex, .texcoords = a->texcoords + 2 * (size_t)p->first_vertex,
         .index_count = p->index_count, .indices = idx, .transfer_bands = a->transfer_bands,
-        .transfer = a->transfer ? a->transfer + nc * p->first_vertex : NULL, .cosine_fallback = cosine_fallback};
+        .transfer = a->transfer ? a->transfer + nc * p->first_vertex : NULL, .transfer_stride = (uint32_t)nc,
+        .cosine_fallback = cosine_fallback};
+    if (md.transfer && md.transfer_bands > DYNEM_RENDER_MAX_MESH_BANDS) {
+        /* more bands than 16 vertex attributes hold: shade with the first 7 (the rest of
+         * each vertex's coefficients is skipped by the stride) */
+        fprintf(stderr, "dynem: asset has %d-band transfer, the renderer uses the first %d\n", md.transfer_bands,
+                DYNEM_RENDER_MAX_MESH_BANDS);
+        md.transfer_bands = DYNEM_RENDER_MAX_MESH_BANDS;
+    }
     memcpy(md.base_color_factor, p->base_color_factor, sizeof md.base_color_factor);
     uint8_t* texels = NULL;
     if (p->base_color_image >= 0 && (uint32_t)p->base_color_image < a->image_count) {
