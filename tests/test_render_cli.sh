@@ -59,6 +59,27 @@ assert diff <= 2                  # both llvmpipe paths agree
 assert list(centre) != list(corner)
 PY
 
+# golden frame: tolerance PSNR >= 45 dB and no channel off by more than 16 levels (absorbs
+# Mesa/LLVM rounding changes; a 5° turn of the object already fails it: max diff 68)
+golden="$DYNEM_SOURCE_DIR/tests/golden/render-blob-160x120.png"
+for gl in egl osmesa; do
+  "$bin" render --procedural blob --size 160,120 --rotate-y 30 --gl $gl -o "$tmp/golden-$gl.png" >/dev/null 2>&1 \
+    || fail "golden render --gl $gl"
+  "$bin" compare "$tmp/golden-$gl.png" "$golden" --min-psnr 45 --max-diff 16 --not-blank || fail "golden --gl $gl"
+done
+"$bin" render --procedural blob --size 160,120 --rotate-y 35 -o "$tmp/turned.png" >/dev/null 2>&1
+"$bin" compare "$tmp/turned.png" "$golden" --min-psnr 45 --max-diff 16 >/dev/null && fail "golden check accepts a turned object"
+python3 - "$tmp/blank.png" <<'PY'
+import sys, zlib, struct
+w, h = 16, 8
+raw = b''.join(b'\x00' + bytes([90, 90, 90, 255]) * w for _ in range(h))
+chunk = lambda k, d: struct.pack('>I', len(d)) + k + d + struct.pack('>I', zlib.crc32(k + d) & 0xffffffff)
+open(sys.argv[1], 'wb').write(b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', struct.pack('>IIBBBBB', w, h, 8, 6, 0, 0, 0))
+                              + chunk(b'IDAT', zlib.compress(raw)) + chunk(b'IEND', b''))
+PY
+"$bin" compare "$tmp/blank.png" --not-blank >/dev/null && fail "--not-blank accepts a blank frame"
+"$bin" compare "$tmp/blank.png" "$golden" >/dev/null && fail "size mismatch accepted"
+
 # bad input: clear messages, non-zero exit
 "$bin" render --procedural sphere -o "$tmp/x.png" --sh "$tmp/missing.json" 2>"$tmp/e1" && fail "missing sh accepted"
 grep -q "cannot open" "$tmp/e1" || fail "missing sh message: $(cat "$tmp/e1")"
