@@ -510,8 +510,8 @@ static float* pack_transfer(uint32_t n, int bands, int nvec, const float* src, u
 /* Triangle order for vertex reuse: sorted along a Morton curve of the centroids, so
  * neighbouring triangles (sharing vertices) are drawn together. Scanned meshes often
  * come in an order that makes software vertex pipelines (llvmpipe's draw module caches
- * shaded vertices per chunk) shade each vertex several times. Returns a malloc'd copy,
- * NULL on allocation failure (the caller then keeps the original order). */
+ * shaded vertices per chunk) shade each vertex several times. Returns a malloc'd copy or
+ * NULL (allocation failure). */
 typedef struct keyed_triangle {
     uint32_t key, triangle;
 } keyed_triangle;
@@ -530,6 +530,20 @@ static uint32_t spread_bits(uint32_t v) /* 10 bits -> every third bit */
     v = (v | v << 4) & 0x030c30c3;
     v = (v | v << 2) & 0x09249249;
     return v;
+}
+
+/* Vertex-cache misses of an index order: a direct-mapped cache of 256 entries keyed by
+ * the index, like the fetch/shade cache of Mesa's draw module (llvmpipe). */
+static size_t cache_misses(const uint32_t* indices, uint32_t count)
+{
+    uint32_t cache[256];
+    memset(cache, 0xff, sizeof cache);
+    size_t misses = 0;
+    for (uint32_t i = 0; i < count; ++i) {
+        uint32_t slot = indices[i] & 255;
+        if (cache[slot] != indices[i]) cache[slot] = indices[i], misses++;
+    }
+    return misses;
 }
 
 static uint32_t* locality_order(const float* pos, uint32_t vertex_count, const uint32_t* indices, uint32_t count)
@@ -557,6 +571,70 @@ static uint32_t* locality_order(const float* pos, uint32_t vertex_count, const u
     for (uint32_t t = 0; t < tris; ++t) memcpy(out + 3 * t, indices + 3 * keys[t].triangle, 3 * sizeof *out);
     free(keys);
     return out;
+}
+
+/* Renumbers vertices in first-use order of `indices` (unreferenced ones last): out_idx
+ * gets the new indices, perm[new] = old. */
+static void renumber(const uint32_t* indices, uint32_t count, uint32_t n, uint32_t* remap, uint32_t* out_idx,
+                     uint32_t* perm)
+{
+    memset(remap, 0xff, sizeof *remap * n);
+    uint32_t next = 0;
+    for (uint32_t i = 0; i < count; ++i) {
+        uint32_t v = indices[i];
+        if (remap[v] == UINT32_MAX) remap[v] = next, perm[next++] = v;
+        out_idx[i] = remap[v];
+    }
+    for (uint32_t v = 0; v < n; ++v)
+        if (remap[v] == UINT32_MAX) perm[next++] = v;
+}
+
+typedef struct upload_arrays {
+    uint32_t* indices;
+    float *positions, *texcoords, *transfer;
+} upload_arrays;
+
+static void upload_arrays_free(upload_arrays* a)
+{
+    free(a->indices), free(a->positions), free(a->texcoords), free(a->transfer);
+    memset(a, 0, sizeof *a);
+}
+
+/* The upload order: triangles as given or along the Morton curve, whichever misses the
+ * vertex cache less after vertices are renumbered by first use (meshes generated in strips
+ * are often best as they are). false (nothing allocated) on allocation failure: the caller
+ * uploads the arrays unchanged. */
+static bool reorder_for_cache(const dynem_render_mesh_desc* d, const float* packed, int nvec, upload_arrays* out)
+{
+    uint32_t n = d->vertex_count, count = d->index_count;
+    memset(out, 0, sizeof *out);
+    uint32_t* morton = locality_order(d->positions, n, d->indices, count);
+    uint32_t *remap = malloc(sizeof *remap * n), *perm = malloc(sizeof *perm * n), *perm2 = malloc(sizeof *perm2 * n);
+    uint32_t* idx2 = malloc(sizeof *idx2 * count);
+    out->indices = malloc(sizeof *out->indices * count);
+    out->positions = malloc(sizeof(float) * 3 * n);
+    out->texcoords = d->texcoords ? malloc(sizeof(float) * 2 * n) : NULL;
+    out->transfer = malloc(sizeof(float) * 4 * nvec * (size_t)n);
+    bool ok = morton && remap && perm && perm2 && idx2 && out->indices && out->positions && out->transfer &&
+              (!d->texcoords || out->texcoords);
+    if (ok) {
+        renumber(d->indices, count, n, remap, out->indices, perm);
+        renumber(morton, count, n, remap, idx2, perm2);
+        if (cache_misses(idx2, count) < cache_misses(out->indices, count)) {
+            memcpy(out->indices, idx2, sizeof *idx2 * count);
+            memcpy(perm, perm2, sizeof *perm * n);
+        }
+        for (uint32_t v = 0; v < n; ++v) {
+            uint32_t o = perm[v];
+            memcpy(out->positions + 3 * (size_t)v, d->positions + 3 * (size_t)o, 3 * sizeof(float));
+            if (d->texcoords) memcpy(out->texcoords + 2 * (size_t)v, d->texcoords + 2 * (size_t)o, 2 * sizeof(float));
+            memcpy(out->transfer + (size_t)v * 4 * nvec, packed + (size_t)o * 4 * nvec, sizeof(float) * 4 * nvec);
+        }
+    } else {
+        upload_arrays_free(out);
+    }
+    free(morton), free(remap), free(perm), free(perm2), free(idx2);
+    return ok;
 }
 
 static GLuint upload_indices(const gl_api* gl, uint32_t count, const uint32_t* indices)
@@ -656,6 +734,13 @@ dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh
                        !d->base_color_factor[3];
     for (int i = 0; i < 4; ++i) m->base_color[i] = factor_zero ? 1.0f : d->base_color_factor[i];
 
+    upload_arrays reordered = {0};
+    bool use_reordered = d->index_count && reorder_for_cache(d, packed, nvec, &reordered);
+    const float* positions = use_reordered ? reordered.positions : d->positions;
+    const float* texcoords = use_reordered ? reordered.texcoords : d->texcoords;
+    const float* transfer = use_reordered ? reordered.transfer : packed;
+    const uint32_t* indices = use_reordered ? reordered.indices : d->indices;
+
     const gl_api* gl = &r->gl;
     gl_state saved;
     state_save(r, &saved);
@@ -665,9 +750,9 @@ dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh
     gl->GenBuffers(1, &m->vbo);
     gl->BindBuffer(GL_ARRAY_BUFFER, m->vbo);
     gl->BufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(pos_bytes + uv_bytes + t_bytes), NULL, GL_STATIC_DRAW);
-    gl->BufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)pos_bytes, d->positions);
-    if (uv_bytes) gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)pos_bytes, (GLsizeiptr)uv_bytes, d->texcoords);
-    gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)(pos_bytes + uv_bytes), (GLsizeiptr)t_bytes, packed);
+    gl->BufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)pos_bytes, positions);
+    if (uv_bytes) gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)pos_bytes, (GLsizeiptr)uv_bytes, texcoords);
+    gl->BufferSubData(GL_ARRAY_BUFFER, (GLintptr)(pos_bytes + uv_bytes), (GLsizeiptr)t_bytes, transfer);
     gl->VertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 12, (const void*)0);
     gl->EnableVertexAttribArray(0);
     if (uv_bytes) {
@@ -677,11 +762,10 @@ dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh
     for (int k = 0; k < nvec; ++k)
         gl->VertexAttribPointer((GLuint)(TRANSFER_LOCATION + k), 4, GL_FLOAT, GL_FALSE, nvec * 16,
                                 (const void*)(pos_bytes + uv_bytes + (size_t)k * 16));
-    uint32_t* ordered = d->index_count ? locality_order(d->positions, n, d->indices, d->index_count) : NULL;
-    m->ibo = upload_indices(gl, d->index_count, ordered ? ordered : d->indices);
-    free(ordered);
+    m->ibo = upload_indices(gl, d->index_count, indices);
     gl->BindVertexArray(0);
     if (d->base_color_rgba8) upload_base_texture(gl, m, d);
+    upload_arrays_free(&reordered);
     free(packed);
     s = finish_call(r, &saved, DYNEM_OK, "render_mesh_create");
     if (s != DYNEM_OK) {
