@@ -24,7 +24,7 @@
 #  endif
 #endif
 
-enum { BW = 1280, BH = 720, BENCH_BANDS = 5, REPS = 15 };
+enum { BW = 1280, BH = 720, BENCH_BANDS = 5, REPS = 31 }; /* interleaved repetitions for the ratios */
 
 static int cmp_double(const void* a, const void* b)
 {
@@ -161,6 +161,9 @@ DYNEM_BENCH(render_bunny, "render.bunny")
     }
     double m_sh = median(sh_ms, REPS), m_flat = median(flat_ms, REPS), m_b3 = median(b3_ms, REPS);
     dynem_bench_error(b, "flat_ratio", m_sh / m_flat);
+    /* minima (arrays are sorted by median()): less sensitive to other load on the machine */
+    dynem_bench_error(b, "flat_ratio_min", sh_ms[0] / flat_ms[0]);
+    dynem_bench_sample_error(b, "render.bunny.bands3", "ms_saved_vs_5band_min", sh_ms[0] - b3_ms[0]);
 
     /* accuracy: GL against the CPU reference (double), 5 bands and the 3-band variant */
     radiance = malloc(sizeof(double) * 3 * mesh.vertex_count);
