@@ -1085,6 +1085,19 @@ static dynem_status inverse_correction(dynem_context* ctx, const float corr[12],
     return DYNEM_OK;
 }
 
+dynem_status dynem_render_correction_from_affine(const float m[16], float out[12])
+{
+    if (!m || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_correction_from_affine: NULL argument");
+    if (!all_finite(m, 16)) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_correction_from_affine: not finite");
+    if (fabsf(m[3]) > 1e-6f || fabsf(m[7]) > 1e-6f || fabsf(m[11]) > 1e-6f || fabsf(m[15] - 1) > 1e-6f)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT,
+                           "render_correction_from_affine: bottom row (%g, %g, %g, %g) is not (0, 0, 0, 1)", m[3], m[7],
+                           m[11], m[15]);
+    for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 3; ++r) out[c * 3 + r] = m[c * 4 + r];
+    return DYNEM_OK;
+}
+
 static float srgb_encode1(float c)
 {
     c = c < 0 ? 0 : c > 1 ? 1 : c;

@@ -746,6 +746,19 @@ static void test_sh_rotation_exact(void** state)
                      DYNEM_ERROR_INVALID_ARGUMENT);
 }
 
+static void test_correction_from_affine(void** state)
+{
+    (void)state;
+    float m4[16] = {1.1f, 0.1f, 0.2f, 0, 0.3f, 0.9f, 0.4f, 0, 0.5f, 0.6f, 1.2f, 0, 0.01f, 0.02f, 0.03f, 1};
+    float c[12];
+    assert_int_equal(dynem_render_correction_from_affine(m4, c), DYNEM_OK);
+    const float want[12] = {1.1f, 0.1f, 0.2f, 0.3f, 0.9f, 0.4f, 0.5f, 0.6f, 1.2f, 0.01f, 0.02f, 0.03f};
+    assert_memory_equal(c, want, sizeof want);
+    m4[3] = 0.5f;
+    assert_int_equal(dynem_render_correction_from_affine(m4, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_render_correction_from_affine(NULL, c), DYNEM_ERROR_INVALID_ARGUMENT);
+}
+
 static void test_projection_matches_opencv(void** state)
 {
     (void)state;
@@ -779,6 +792,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sh_rotation_exact),
         cmocka_unit_test(test_projection_matches_opencv),
+        cmocka_unit_test(test_correction_from_affine),
         cmocka_unit_test_setup_teardown(test_object_psnr_and_shadow_alpha, setup, teardown),
         cmocka_unit_test_setup_teardown(test_inverse_correction_tint, setup, teardown),
         cmocka_unit_test_setup_teardown(test_band_variant, setup, teardown),

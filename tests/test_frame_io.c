@@ -26,10 +26,10 @@ static void test_png_round_trip(void** state)
     char path[256];
     temp_path(path, sizeof path, "rt.png");
     char err[256] = "";
-    assert_int_equal(dynem_png_write(path, W, H, img, err, sizeof err), 0);
+    assert_int_equal(dynem_frame_png_write(path, W, H, img, err, sizeof err), 0);
     int w = 0, h = 0;
     uint8_t* back = NULL;
-    assert_int_equal(dynem_png_read(path, &w, &h, &back, err, sizeof err), 0);
+    assert_int_equal(dynem_frame_png_read(path, &w, &h, &back, err, sizeof err), 0);
     assert_int_equal(w, W);
     assert_int_equal(h, H);
     assert_memory_equal(back, img, sizeof img);
@@ -78,7 +78,7 @@ static void test_contact_sheet_layout_and_filter(void** state)
     assert_int_equal(dynem_contact_sheet_write(path, ptrs, N, W, H, NULL, err, sizeof err), 0);
     int w = 0, h = 0;
     uint8_t* back = NULL;
-    assert_int_equal(dynem_png_read(path, &w, &h, &back, err, sizeof err), 0);
+    assert_int_equal(dynem_frame_png_read(path, &w, &h, &back, err, sizeof err), 0);
     assert_int_equal(w, 3 * (W + 4) + 4); /* default: ceil(sqrt 5) = 3 columns, thumbs clamp to W */
     free(back);
     unlink(path);
@@ -89,20 +89,20 @@ static void test_bad_input(void** state)
     (void)state;
     char err[256] = "";
     uint8_t px[4] = {0};
-    assert_int_equal(dynem_png_write("/nonexistent-dir/x.png", 1, 1, px, err, sizeof err), -1);
+    assert_int_equal(dynem_frame_png_write("/nonexistent-dir/x.png", 1, 1, px, err, sizeof err), -1);
     assert_non_null(strstr(err, "/nonexistent-dir/x.png"));
-    assert_int_equal(dynem_png_write("/tmp/x.png", 0, 1, px, err, sizeof err), -1);
-    assert_int_equal(dynem_png_write("/tmp/x.png", 1, 1, NULL, NULL, 0), -1);
+    assert_int_equal(dynem_frame_png_write("/tmp/x.png", 0, 1, px, err, sizeof err), -1);
+    assert_int_equal(dynem_frame_png_write("/tmp/x.png", 1, 1, NULL, NULL, 0), -1);
     int w, h;
     uint8_t* out = (uint8_t*)0x1;
-    assert_int_equal(dynem_png_read("/nonexistent.png", &w, &h, &out, err, sizeof err), -1);
+    assert_int_equal(dynem_frame_png_read("/nonexistent.png", &w, &h, &out, err, sizeof err), -1);
     assert_null(out);
     char path[256];
     temp_path(path, sizeof path, "junk.png");
     FILE* f = fopen(path, "wb");
     fputs("\x89PNG\r\n\x1a\nthis is not a png", f);
     fclose(f);
-    assert_int_equal(dynem_png_read(path, &w, &h, &out, err, sizeof err), -1);
+    assert_int_equal(dynem_frame_png_read(path, &w, &h, &out, err, sizeof err), -1);
     assert_null(out);
     unlink(path);
     const uint8_t* frames[1] = {NULL};

@@ -59,8 +59,8 @@ DYNEM_COMMAND(compare, "compare A.png [B.png] [--min-psnr DB] [--max-diff N] [--
     char err[512];
     int aw, ah, bw = 0, bh = 0, rc = 0;
     uint8_t *a = NULL, *b = NULL;
-    if (dynem_png_read(a_path, &aw, &ah, &a, err, sizeof err) ||
-        (b_path && dynem_png_read(b_path, &bw, &bh, &b, err, sizeof err))) {
+    if (dynem_frame_png_read(a_path, &aw, &ah, &a, err, sizeof err) ||
+        (b_path && dynem_frame_png_read(b_path, &bw, &bh, &b, err, sizeof err))) {
         fprintf(stderr, "dynem compare: %s\n", err);
         free(a);
         return 1;

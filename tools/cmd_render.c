@@ -132,7 +132,7 @@ static int render_main(const render_options* o)
         fprintf(stderr, "dynem render: no --sh given, using the built-in test lighting\n");
     }
     if (o->background) {
-        if (dynem_png_read(o->background, &bw, &bh, &background, err, sizeof err)) goto done;
+        if (dynem_frame_png_read(o->background, &bw, &bh, &background, err, sizeof err)) goto done;
     } else if ((background = malloc((size_t)o->width * o->height * 4))) {
         /* a neutral backdrop (light grey, darker towards the bottom) so the shadow reads */
         bw = (int)o->width, bh = (int)o->height;
@@ -169,7 +169,7 @@ static int render_main(const render_options* o)
     pixels = malloc((size_t)o->width * o->height * 4);
     if (!pixels) goto done;
     if (dynem_render_session_frame(s, &d, pixels, err, sizeof err)) goto done;
-    if (dynem_png_write(o->out, (int)o->width, (int)o->height, pixels, err, sizeof err)) goto done;
+    if (dynem_frame_png_write(o->out, (int)o->width, (int)o->height, pixels, err, sizeof err)) goto done;
     printf("dynem render: %s (%u vertices, %d-band transfer, %d-band lighting) -> %s (%ux%u, %s)\n",
            o->input ? o->input : o->procedural, asset->vertex_count, asset->bands, sh_bands, o->out, o->width,
            o->height, dynem_render_session_gl_info(s));

@@ -19,7 +19,7 @@ static int fail(char* err, size_t err_size, const char* fmt, ...)
     return -1;
 }
 
-int dynem_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size)
+int dynem_frame_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size)
 {
     if (!path || !rgba || width <= 0 || height <= 0 || width > 65535 || height > 65535)
         return fail(err, err_size, "png_write: bad arguments (%dx%d)", width, height);
@@ -37,7 +37,7 @@ int dynem_png_write(const char* path, int width, int height, const uint8_t* rgba
     return 0;
 }
 
-int dynem_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size)
+int dynem_frame_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size)
 {
     if (!path || !width || !height || !out_rgba) return fail(err, err_size, "png_read: NULL argument");
     *out_rgba = NULL;
@@ -119,7 +119,7 @@ int dynem_contact_sheet_write(const char* path, const uint8_t* const* frames, in
     uint8_t* sheet = NULL;
     int w = 0, h = 0;
     if (dynem_contact_sheet(frames, count, width, height, desc, &sheet, &w, &h, err, err_size)) return -1;
-    int r = dynem_png_write(path, w, h, sheet, err, err_size);
+    int r = dynem_frame_png_write(path, w, h, sheet, err, err_size);
     free(sheet);
     return r;
 }

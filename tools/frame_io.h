@@ -8,9 +8,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
-int dynem_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size);
+int dynem_frame_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size);
 /* *out_rgba is malloc'd (free it); any PNG colour type is converted to RGBA8. */
-int dynem_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size);
+int dynem_frame_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size);
 
 typedef struct dynem_contact_sheet_desc {
     int columns;      /* 0 = ceil(sqrt(count)) */
@@ -23,7 +23,7 @@ typedef struct dynem_contact_sheet_desc {
 int dynem_contact_sheet(const uint8_t* const* frames, int count, int width, int height,
                         const dynem_contact_sheet_desc* desc, uint8_t** out_rgba, int* out_width, int* out_height,
                         char* err, size_t err_size);
-/* dynem_contact_sheet + dynem_png_write. */
+/* dynem_contact_sheet + dynem_frame_png_write. */
 int dynem_contact_sheet_write(const char* path, const uint8_t* const* frames, int count, int width, int height,
                               const dynem_contact_sheet_desc* desc, char* err, size_t err_size);
 

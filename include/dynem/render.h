@@ -161,6 +161,12 @@ typedef struct dynem_render_frame_desc {
     float shadow_opacity;          /* 0 = 1 */
 } dynem_render_frame_desc;
 
+/* The 3×4 [M | b] of a frame desc from a column-major 4×4 affine colour matrix on
+ * (r, g, b, 1) (the acquisition stage's dynem_acquirer_correction() matrix, current →
+ * reference): M = its upper-left 3×3, b = its last column. The bottom row must be
+ * (0, 0, 0, 1). */
+DYNEM_API dynem_status dynem_render_correction_from_affine(const float affine4x4[16], float out_correction[12]);
+
 /* Draws one frame into the bound framebuffer: background, shadow plane, object. */
 DYNEM_API dynem_status dynem_render_frame(dynem_renderer* renderer, const dynem_render_frame_desc* desc);
 
