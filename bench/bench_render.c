@@ -6,7 +6,7 @@
  * "blob" (35,072 vertices, similar size). */
 #include "bench.h"
 #include "headless.h"
-#include "render_asset.h"
+#include "render_tool.h"
 #include "render_internal.h"
 #include "render_scene.h"
 

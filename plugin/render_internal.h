@@ -22,4 +22,10 @@ dynem_status dynem__model_rotation(const float model[16], double rot[9]);
  * as dynem_render_frame), so its cost can be compared with the SH shading. */
 dynem_status dynem__render_flat(dynem_renderer* renderer, const dynem_render_frame_desc* desc);
 
+/* Accessors for plugin/render_asset.c. */
+void dynem__render_mesh_extent(const dynem_render_mesh* m, float lo[3], float hi[3], uint32_t* vertex_count);
+dynem_renderer* dynem__render_mesh_renderer(const dynem_render_mesh* m);
+dynem_renderer* dynem__render_plane_renderer(const dynem_render_plane* p);
+dynem_context* dynem__renderer_context(const dynem_renderer* r);
+
 #endif

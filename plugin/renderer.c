@@ -118,6 +118,7 @@ struct dynem_render_mesh {
     dynem_renderer* renderer;
     GLuint vao, vbo, ibo, texture;
     uint32_t vertex_count, index_count;
+    float bounds_min[3], bounds_max[3];
     int bands, nvec;
     bool has_texcoords;
     float base_color[4];
@@ -730,6 +731,12 @@ dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh
     }
     *m = (dynem_render_mesh){.renderer = r, .vertex_count = n, .index_count = d->index_count, .bands = bands,
                              .nvec = nvec, .has_texcoords = d->texcoords != NULL};
+    for (int k = 0; k < 3; ++k) m->bounds_min[k] = INFINITY, m->bounds_max[k] = -INFINITY;
+    for (uint32_t v = 0; v < n; ++v)
+        for (int k = 0; k < 3; ++k) {
+            m->bounds_min[k] = fminf(m->bounds_min[k], d->positions[3 * v + k]);
+            m->bounds_max[k] = fmaxf(m->bounds_max[k], d->positions[3 * v + k]);
+        }
     bool factor_zero = !d->base_color_factor[0] && !d->base_color_factor[1] && !d->base_color_factor[2] &&
                        !d->base_color_factor[3];
     for (int i = 0; i < 4; ++i) m->base_color[i] = factor_zero ? 1.0f : d->base_color_factor[i];
@@ -790,6 +797,17 @@ void dynem_render_mesh_destroy(dynem_render_mesh* m)
 }
 
 int dynem_render_mesh_bands(const dynem_render_mesh* m) { return m ? m->bands : 0; }
+
+void dynem__render_mesh_extent(const dynem_render_mesh* m, float lo[3], float hi[3], uint32_t* vertex_count)
+{
+    memcpy(lo, m->bounds_min, sizeof m->bounds_min);
+    memcpy(hi, m->bounds_max, sizeof m->bounds_max);
+    *vertex_count = m->vertex_count;
+}
+
+dynem_renderer* dynem__render_mesh_renderer(const dynem_render_mesh* m) { return m->renderer; }
+dynem_renderer* dynem__render_plane_renderer(const dynem_render_plane* p) { return p->renderer; }
+dynem_context* dynem__renderer_context(const dynem_renderer* r) { return r->ctx; }
 
 /* Border fade per vertex: smoothstep of the distance to the footprint's bounding
  * rectangle (the two widest axes of the bounds), over `fraction` of its half-size. */

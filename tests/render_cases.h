@@ -746,6 +746,41 @@ static void test_sh_rotation_exact(void** state)
                      DYNEM_ERROR_INVALID_ARGUMENT);
 }
 
+static void test_asset_api(void** state)
+{
+    fixture* f = *state;
+    dynem_render_frame_desc d = base_frame(f);
+    static uint8_t direct[W * H * 4], via_asset[W * H * 4];
+    render_gl(f, &d, direct);
+    dynem_render_asset* a = (dynem_render_asset*)0x1;
+    assert_int_equal(dynem_render_asset_from_meshes(f->r, NULL, 1, NULL, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(a);
+    dynem_render_mesh* none[1] = {NULL};
+    assert_int_equal(dynem_render_asset_from_meshes(f->r, none, 1, NULL, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_render_asset_from_meshes(f->r, &f->mesh, 1, f->gl_plane, &a), DYNEM_OK);
+    dynem_render_asset_info info;
+    assert_int_equal(dynem_render_asset_get_info(a, &info), DYNEM_OK);
+    assert_int_equal(info.mesh_count, 1);
+    assert_int_equal(info.bands, BANDS);
+    assert_int_equal(info.has_plane, 1);
+    assert_int_equal(info.vertex_count, f->sphere.vertex_count);
+    assert_float_equal(info.bounds_min[1], 0.0, 1e-5);
+    assert_float_equal(info.bounds_max[1], 0.2, 1e-5);
+    d.mesh = NULL, d.plane = NULL; /* replaced by the asset's */
+    assert_int_equal(dynem_render_asset_draw(f->r, a, &d), DYNEM_OK);
+    dynem_headless_read_rgba(g_headless, via_asset);
+    assert_memory_equal(direct, via_asset, sizeof direct);
+    /* the asset owns the mesh and plane now */
+    dynem_render_asset_destroy(a);
+    f->mesh = NULL, f->gl_plane = NULL;
+    dynem_render_asset_desc ad = {.path = "/nonexistent/baked.glb"};
+    a = (dynem_render_asset*)0x1;
+    assert_int_not_equal(dynem_render_asset_load(f->r, &ad, &a), DYNEM_OK);
+    assert_null(a);
+    assert_non_null(strstr(dynem_last_error(), "baked.glb"));
+    assert_int_equal(dynem_render_asset_load(f->r, NULL, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+}
+
 static void test_correction_from_affine(void** state)
 {
     (void)state;
@@ -801,6 +836,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_shader_compile_failure_logs_glsl, setup, teardown),
         cmocka_unit_test_setup_teardown(test_bad_input, setup, teardown),
         cmocka_unit_test_setup_teardown(test_missing_context, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_asset_api, setup, teardown),
     };
     int failed = cmocka_run_group_tests(tests, NULL, NULL);
     dynem_headless_destroy(g_headless);

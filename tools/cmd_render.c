@@ -3,8 +3,8 @@
 #include "cli.h"
 #include "frame_io.h"
 #include "headless.h"
-#include "render_asset.h"
 #include "render_session.h"
+#include "render_tool.h"
 #include "render_scene.h"
 
 #include "dynem/render.h"
@@ -145,7 +145,8 @@ static int render_main(const render_options* o)
     dynem_render_session_desc sd = {.asset = o->input, .procedural = o->procedural, .cosine_fallback = o->cosine,
                                     .width = o->width, .height = o->height};
     if (dynem_render_session_open(&sd, &s, err, sizeof err)) goto done;
-    const dynem_render_asset* asset = dynem_render_session_asset(s);
+    dynem_render_asset_info info = dynem_render_session_info(s);
+    const dynem_render_asset_info* asset = &info;
 
     dynem_render_frame_desc d = {.sh_bands = sh_bands, .sh = sh, .shade_bands = o->bands,
                                  .background_rgba8 = background, .background_width = (uint32_t)bw,

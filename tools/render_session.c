@@ -13,7 +13,7 @@ struct dynem_render_session {
     int own_ctx;
     dynem_headless* headless;
     dynem_renderer* renderer;
-    dynem_render_asset asset;
+    dynem_render_asset* asset;
     uint32_t width, height;
     char info[320];
 };
@@ -59,10 +59,13 @@ int dynem_render_session_open(const dynem_render_session_desc* d, dynem_render_s
         dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = s->headless};
         if (dynem_renderer_create(s->ctx, &rd, &s->renderer) != DYNEM_OK) rc = fail(err, err_size, "%s", dynem_last_error());
     }
-    if (!rc)
-        rc = d->procedural ? dynem_render_asset_procedural(s->ctx, s->renderer, d->procedural, &s->asset, err, err_size)
-                           : dynem_render_asset_load(s->ctx, s->renderer, d->asset, d->cosine_fallback, &s->asset, err,
-                                                     err_size);
+    if (!rc && d->procedural) {
+        rc = dynem_tool_procedural_asset(s->renderer, d->procedural, &s->asset, err, err_size);
+    } else if (!rc) {
+        dynem_render_asset_desc ad = {.path = d->asset, .cosine_fallback = d->cosine_fallback};
+        if (dynem_render_asset_load(s->renderer, &ad, &s->asset) != DYNEM_OK)
+            rc = fail(err, err_size, "%s", dynem_last_error());
+    }
     if (rc) {
         dynem_render_session_close(s);
         return -1;
@@ -79,19 +82,26 @@ int dynem_render_session_frame(dynem_render_session* s, const dynem_render_frame
     dynem_render_frame_desc f = *d;
     f.clear = 1;
     if (!f.camera.width) f.camera.width = s->width, f.camera.height = s->height;
-    if (dynem_render_asset_draw(s->renderer, &s->asset, &f) != DYNEM_OK) return fail(err, err_size, "%s", dynem_last_error());
+    if (dynem_render_asset_draw(s->renderer, s->asset, &f) != DYNEM_OK) return fail(err, err_size, "%s", dynem_last_error());
     if (out_rgba) dynem_headless_read_rgba(s->headless, out_rgba);
     return 0;
 }
 
-const dynem_render_asset* dynem_render_session_asset(const dynem_render_session* s) { return s ? &s->asset : NULL; }
+const dynem_render_asset* dynem_render_session_asset(const dynem_render_session* s) { return s ? s->asset : NULL; }
+
+dynem_render_asset_info dynem_render_session_info(const dynem_render_session* s)
+{
+    dynem_render_asset_info info = {0};
+    if (s && s->asset) dynem_render_asset_get_info(s->asset, &info);
+    return info;
+}
 dynem_renderer* dynem_render_session_renderer(dynem_render_session* s) { return s ? s->renderer : NULL; }
 const char* dynem_render_session_gl_info(const dynem_render_session* s) { return s ? s->info : ""; }
 
 void dynem_render_session_close(dynem_render_session* s)
 {
     if (!s) return;
-    dynem_render_asset_free(&s->asset);
+    dynem_render_asset_destroy(s->asset);
     dynem_renderer_destroy(s->renderer);
     dynem_headless_destroy(s->headless);
     if (s->own_ctx) dynem_context_destroy(s->ctx);

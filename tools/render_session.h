@@ -15,7 +15,7 @@
 #ifndef DYNEM_RENDER_SESSION_H
 #define DYNEM_RENDER_SESSION_H
 
-#include "render_asset.h"
+#include "render_tool.h"
 
 typedef struct dynem_render_session_desc {
     const char* asset;        /* baked .glb/.gltf path, or NULL with `procedural` */
@@ -34,6 +34,8 @@ int dynem_render_session_open(const dynem_render_session_desc* desc, dynem_rende
 int dynem_render_session_frame(dynem_render_session* s, const dynem_render_frame_desc* d, uint8_t* out_rgba,
                                char* err, size_t err_size);
 const dynem_render_asset* dynem_render_session_asset(const dynem_render_session* s);
+/* Bounds, bands, vertex count of the session's asset. */
+dynem_render_asset_info dynem_render_session_info(const dynem_render_session* s);
 dynem_renderer* dynem_render_session_renderer(dynem_render_session* s);
 /* "egl" or "osmesa" and the GL_RENDERER | GL_VERSION strings. */
 const char* dynem_render_session_gl_info(const dynem_render_session* s);

@@ -161,6 +161,41 @@ typedef struct dynem_render_frame_desc {
     float shadow_opacity;          /* 0 = 1 */
 } dynem_render_frame_desc;
 
+/* ---- assets: a baked glTF as render meshes + shadow plane ---------------------------
+ * dynem_render_asset_load reads a baked .glb/.gltf through the importer (dynem/asset.h):
+ * one render mesh per glTF primitive (its base colour factor and PNG/JPEG base colour
+ * texture), transfer from the _DYNEM_T* attributes (assets with more than 7 bands shade
+ * with the first 7), the _DYNEM_PLANE shadow plane (first 5 bands). An asset without
+ * transfer fails (DYNEM_ERROR_FORMAT) unless cosine_fallback. Builds without the
+ * importer return DYNEM_ERROR_UNSUPPORTED. */
+typedef struct dynem_render_asset dynem_render_asset;
+
+typedef struct dynem_render_asset_desc {
+    uint32_t struct_size;          /* 0 or sizeof(dynem_render_asset_desc) */
+    const char* path;
+    int cosine_fallback;           /* no transfer: unshadowed cosine shading instead of failing */
+} dynem_render_asset_desc;
+
+typedef struct dynem_render_asset_info {
+    int mesh_count, bands, has_plane;
+    uint32_t vertex_count;
+    float bounds_min[3], bounds_max[3]; /* object space */
+} dynem_render_asset_info;
+
+DYNEM_API dynem_status dynem_render_asset_load(dynem_renderer* renderer, const dynem_render_asset_desc* desc,
+                                               dynem_render_asset** out_asset);
+/* Wraps meshes (count ≥ 1) and an optional plane made by this renderer; on success the
+ * asset owns them (dynem_render_asset_destroy destroys them). */
+DYNEM_API dynem_status dynem_render_asset_from_meshes(dynem_renderer* renderer, dynem_render_mesh* const* meshes,
+                                                      int count, dynem_render_plane* plane,
+                                                      dynem_render_asset** out_asset);
+DYNEM_API dynem_status dynem_render_asset_get_info(const dynem_render_asset* asset, dynem_render_asset_info* out);
+/* dynem_render_frame for every mesh of the asset (desc's mesh and plane are replaced by the
+ * asset's; clear, background and plane on the first draw only). */
+DYNEM_API dynem_status dynem_render_asset_draw(dynem_renderer* renderer, const dynem_render_asset* asset,
+                                               const dynem_render_frame_desc* desc);
+DYNEM_API void dynem_render_asset_destroy(dynem_render_asset* asset);
+
 /* The 3×4 [M | b] of a frame desc from a column-major 4×4 affine colour matrix on
  * (r, g, b, 1) (the acquisition stage's dynem_acquirer_correction() matrix, current →
  * reference): M = its upper-left 3×3, b = its last column. The bottom row must be
