@@ -1,0 +1,476 @@
+/* acquire.c — the acquirer object: validates frames, pairs depth with colour by time,
+ * runs the stages (frame, reliability, holes, colour, envmap) and keeps the state (EM,
+ * correction matrix, colour ring, stats). Every buffer is allocated at creation so a
+ * frame never fails half-way: validation first, then the stages, which cannot fail. */
+#include "acquire_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#define MAX_COLOUR_SLOTS 16
+
+const char* const dynem__stage_names[DYNEM__STAGE_COUNT] = {"frame", "reliability", "holes", "pairs", "colour",
+                                                           "envmap"};
+
+typedef struct colour_slot {
+    bool used;
+    uint64_t arrival;
+    double timestamp;
+    dynem__image img;
+    float pose[16];
+    dynem_intrinsics k;
+    uint8_t* data;
+    size_t capacity;
+} colour_slot;
+
+struct dynem_acquirer {
+    dynem_context* ctx;
+    dynem_acquirer_desc d;
+    dynem__rgbd im;
+    dynem__em em;
+    colour_slot slots[MAX_COLOUR_SLOTS];
+    uint64_t arrivals;
+    float M[16], Minv[16];
+    bool have_stats;
+    dynem_frame_stats stats;
+    uint32_t frames;
+    bool have_prev_device;
+    float prev_device[3];
+    double stage_ms[DYNEM__STAGE_COUNT];
+};
+
+static const float identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+
+const char* dynem_frame_outcome_string(dynem_frame_outcome o)
+{
+    static const char* const names[DYNEM_FRAME_OUTCOME_COUNT] = {
+        [DYNEM_FRAME_ACCEPTED] = "accepted",
+        [DYNEM_FRAME_MSE_REJECTED] = "mse above threshold",
+        [DYNEM_FRAME_NO_COLOUR] = "no colour frame",
+        [DYNEM_FRAME_EMPTY] = "no usable point",
+        [DYNEM_FRAME_POSE_JUMP] = "pose jump",
+        [DYNEM_FRAME_BADLY_EXPOSED] = "badly exposed",
+        [DYNEM_FRAME_SINGULAR] = "singular correction",
+    };
+    if ((unsigned)o >= DYNEM_FRAME_OUTCOME_COUNT) return "unknown outcome";
+    return names[o];
+}
+
+/* ---------------------------------------------------------------- creation */
+
+static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* in, dynem_acquirer_desc* d)
+{
+    memset(d, 0, sizeof *d);
+    if (in) {
+        dynem_status st = dynem__check_struct_size(ctx, in->struct_size, sizeof *d, "dynem_acquirer_desc");
+        if (st != DYNEM_OK) return st;
+        memcpy(d, in, in->struct_size ? in->struct_size : sizeof *d);
+    }
+    d->struct_size = sizeof *d;
+#define DEF(field, value) if (d->field == 0) d->field = (value)
+    DEF(depth_width, 224);
+    DEF(depth_height, 172);
+    DEF(em_width, 2000);
+    DEF(em_height, 1000);
+    DEF(confidence_threshold, 0.7f);
+    DEF(exposure_low, 0.05f);
+    DEF(exposure_high, 0.95f);
+    DEF(flatness_chi2, 16.8f);
+    DEF(depth_noise_a, 0.0015f);
+    DEF(depth_noise_b, 0.002f);
+    DEF(pair_depth_diff, 0.01f);
+    DEF(removal_distance, 0.03f);
+    DEF(trusted_radius, 0.10f);
+    DEF(mse_threshold, DYNEM_DEFAULT_MSE_THRESHOLD);
+    DEF(min_pairs, 64);
+    DEF(min_exposed_fraction, 0.05f);
+    DEF(max_colour_dt, 0.1f);
+    DEF(max_pose_jump, 1.0f);
+    DEF(colour_buffer, 3);
+#undef DEF
+    const char* bad = NULL;
+    if (d->depth_width < 3 || d->depth_height < 3 || d->depth_width > 4096 || d->depth_height > 4096)
+        bad = "depth_width/depth_height must be in [3, 4096]";
+    else if (d->em_width < 4 || d->em_height < 2 || d->em_width > 32768 || d->em_height > 16384 ||
+             (double)d->em_width * d->em_height > (double)(1u << 28))
+        bad = "em_width/em_height out of range (4..32768 × 2..16384, at most 2^28 texels)";
+    else if (!(d->confidence_threshold >= 0 && d->confidence_threshold <= 1))
+        bad = "confidence_threshold must be in [0, 1]";
+    else if (!(d->exposure_low > 0 && d->exposure_high < 1.5f && d->exposure_low < d->exposure_high))
+        bad = "exposure_low/exposure_high must satisfy 0 < low < high";
+    else if (!(d->flatness_chi2 > 0 && isfinite(d->flatness_chi2)) || !(d->depth_noise_a > 0 && isfinite(d->depth_noise_a)) ||
+             !(d->depth_noise_b >= 0 && isfinite(d->depth_noise_b)))
+        bad = "flatness_chi2, depth_noise_a must be > 0 and depth_noise_b >= 0, finite";
+    else if (!(d->pair_depth_diff > 0 && isfinite(d->pair_depth_diff)) ||
+             !(d->removal_distance > 0 && isfinite(d->removal_distance)) ||
+             !(d->trusted_radius > 0 && isfinite(d->trusted_radius)) || !(d->mse_threshold > 0 && isfinite(d->mse_threshold)))
+        bad = "pair_depth_diff, removal_distance, trusted_radius, mse_threshold must be finite and > 0";
+    else if ((unsigned)d->colour_model > DYNEM_COLOUR_MODEL_NONE)
+        bad = "colour_model out of range";
+    else if (d->min_pairs < 1 || !(d->min_exposed_fraction > 0 && d->min_exposed_fraction <= 1))
+        bad = "min_pairs must be >= 1 and min_exposed_fraction in (0, 1]";
+    else if (!(d->max_colour_dt > 0 && isfinite(d->max_colour_dt)) || !(d->max_pose_jump > 0 && isfinite(d->max_pose_jump)))
+        bad = "max_colour_dt and max_pose_jump must be finite and > 0";
+    else if (d->colour_buffer < 1 || d->colour_buffer > MAX_COLOUR_SLOTS)
+        bad = "colour_buffer must be in [1, 16]";
+    else if (!isfinite(d->origin[0]) || !isfinite(d->origin[1]) || !isfinite(d->origin[2]))
+        bad = "origin must be finite";
+    if (bad) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_create: %s", bad);
+    return DYNEM_OK;
+}
+
+void dynem_acquirer_destroy(dynem_acquirer* a)
+{
+    if (!a) return;
+    dynem__rgbd* im = &a->im;
+    void* bufs[] = {im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
+                    im->run_dist, im->texel, im->range, im->dir, a->em.colour, a->em.depth, a->em.known,
+                    a->em.stamp, a->em.changed};
+    for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
+    for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
+    free(a);
+}
+
+dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc* desc, dynem_acquirer** out)
+{
+    if (!out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_create: out is NULL");
+    *out = NULL;
+    if (!ctx) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_create: ctx is NULL");
+    dynem_acquirer_desc d;
+    dynem_status st = resolve_desc(ctx, desc, &d);
+    if (st != DYNEM_OK) return st;
+    dynem_acquirer* a = calloc(1, sizeof *a);
+    if (!a) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory");
+    a->ctx = ctx;
+    a->d = d;
+    size_t n = (size_t)d.depth_width * d.depth_height, t = (size_t)d.em_width * d.em_height;
+    dynem__rgbd* im = &a->im;
+    im->width = d.depth_width, im->height = d.depth_height;
+    im->xyz = malloc(n * 3 * sizeof(float));
+    im->z = calloc(n, sizeof(float));
+    im->rgb = calloc(n * 3, sizeof(float));
+    im->flags = calloc(n, 1);
+    im->rays = malloc(n * 2 * sizeof(float));
+    im->fill_num = malloc(n * sizeof(float));
+    im->fill_den = malloc(n * sizeof(float));
+    im->run_depth = malloc(n * sizeof(float));
+    im->run_dist = malloc(n * sizeof(float));
+    im->texel = malloc(n * sizeof(int32_t));
+    im->range = malloc(n * sizeof(float));
+    im->dir = malloc(n * 3 * sizeof(float));
+    dynem__em* em = &a->em;
+    em->width = d.em_width, em->height = d.em_height;
+    em->colour = malloc(t * 3 * sizeof(float));
+    em->depth = malloc(t * sizeof(float));
+    em->known = malloc(t);
+    em->stamp = malloc(t * sizeof(uint32_t));
+    em->changed = malloc(t * sizeof(uint32_t));
+    if (!im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
+        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->dir || !em->colour || !em->depth ||
+        !em->known || !em->stamp || !em->changed) {
+        dynem_acquirer_destroy(a);
+        return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
+                           d.em_width, d.em_height);
+    }
+    memcpy(em->origin, d.origin, sizeof em->origin);
+    dynem__em_clear(em);
+    memcpy(a->M, identity, sizeof identity);
+    memcpy(a->Minv, identity, sizeof identity);
+    *out = a;
+    return DYNEM_OK;
+}
+
+/* ---------------------------------------------------------------- colour frames */
+
+static dynem_status check_colour(dynem_acquirer* a, const dynem_colour_frame* f, dynem_colour_frame* c)
+{
+    const char* fn = "dynem_acquirer_submit_colour";
+    if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: acquirer is NULL", fn);
+    if (!f) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: frame is NULL", fn);
+    dynem_status st = dynem__check_struct_size(a->ctx, f->struct_size, sizeof *c, "dynem_colour_frame");
+    if (st != DYNEM_OK) return st;
+    memset(c, 0, sizeof *c);
+    memcpy(c, f, f->struct_size ? f->struct_size : sizeof *c);
+    if (c->format != DYNEM_PIXEL_NV21 && c->format != DYNEM_PIXEL_RGBA8)
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: unknown pixel format %d", fn, (int)c->format);
+    if (c->width < 2 || c->height < 2 || c->width > 16384 || c->height > 16384)
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of [2, 16384]", fn, c->width,
+                           c->height);
+    bool nv21 = c->format == DYNEM_PIXEL_NV21;
+    if (nv21 && ((c->width | c->height) & 1))
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NV21 needs an even width and height (%dx%d)", fn,
+                           c->width, c->height);
+    int min0 = nv21 ? c->width : 4 * c->width;
+    if (c->strides[0] == 0) c->strides[0] = min0;
+    if (nv21 && c->strides[1] == 0) c->strides[1] = c->width;
+    if (!c->planes[0] || (nv21 && !c->planes[1]))
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: image plane pointer is NULL", fn);
+    if (c->strides[0] < min0 || (nv21 && c->strides[1] < c->width))
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: row stride smaller than the row (%d, %d)", fn,
+                           c->strides[0], c->strides[1]);
+    const char* p = dynem__pose_problem(c->pose);
+    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
+    p = dynem__intrinsics_problem(&c->intrinsics);
+    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
+    if (!isfinite(c->timestamp)) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: timestamp is not finite", fn);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_frame* frame)
+{
+    dynem_colour_frame c;
+    dynem_status st = check_colour(a, frame, &c);
+    if (st != DYNEM_OK) return st;
+    colour_slot* slot = NULL;
+    for (int i = 0; i < a->d.colour_buffer; ++i) {
+        colour_slot* s = &a->slots[i];
+        if (!s->used) { slot = s; break; }
+        if (!slot || s->arrival < slot->arrival) slot = s;
+    }
+    bool nv21 = c.format == DYNEM_PIXEL_NV21;
+    size_t row0 = nv21 ? (size_t)c.width : 4 * (size_t)c.width;
+    size_t need = row0 * c.height + (nv21 ? (size_t)c.width * (c.height / 2) : 0);
+    if (need > slot->capacity) {
+        uint8_t* p = malloc(need);
+        if (!p) return dynem__fail(a->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_submit_colour: out of memory");
+        free(slot->data);
+        slot->data = p;
+        slot->capacity = need;
+    }
+    for (int y = 0; y < c.height; ++y) memcpy(slot->data + row0 * y, c.planes[0] + (size_t)c.strides[0] * y, row0);
+    if (nv21)
+        for (int y = 0; y < c.height / 2; ++y)
+            memcpy(slot->data + row0 * c.height + (size_t)c.width * y, c.planes[1] + (size_t)c.strides[1] * y, c.width);
+    slot->used = true;
+    slot->arrival = ++a->arrivals;
+    slot->timestamp = c.timestamp;
+    slot->img = (dynem__image){.format = c.format, .width = c.width, .height = c.height,
+                               .planes = {slot->data, nv21 ? slot->data + row0 * c.height : NULL},
+                               .strides = {(int)row0, nv21 ? c.width : 0}};
+    memcpy(slot->pose, c.pose, sizeof slot->pose);
+    slot->k = c.intrinsics;
+    return DYNEM_OK;
+}
+
+/* ---------------------------------------------------------------- depth frames */
+
+static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, dynem_depth_frame* c)
+{
+    const char* fn = "dynem_acquirer_submit_depth";
+    if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: acquirer is NULL", fn);
+    if (!f) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: frame is NULL", fn);
+    dynem_status st = dynem__check_struct_size(a->ctx, f->struct_size, sizeof *c, "dynem_depth_frame");
+    if (st != DYNEM_OK) return st;
+    memset(c, 0, sizeof *c);
+    memcpy(c, f, f->struct_size ? f->struct_size : sizeof *c);
+    if (c->point_count && !c->points)
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: points is NULL with point_count %u", fn,
+                           c->point_count);
+    if (c->point_count > (1u << 26))
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: point_count %u exceeds 2^26", fn, c->point_count);
+    const char* p = dynem__pose_problem(c->pose);
+    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
+    p = dynem__intrinsics_problem(&c->intrinsics);
+    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
+    if (!isfinite(c->timestamp)) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: timestamp is not finite", fn);
+    for (uint32_t i = 0; i < c->point_count; ++i) {
+        const float* q = c->points + 4 * (size_t)i;
+        if (!isfinite(q[0]) || !isfinite(q[1]) || !isfinite(q[2]))
+            return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: point %u has a NaN or Inf coordinate", fn, i);
+        if (!(q[3] >= 0 && q[3] <= 1))
+            return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: point %u confidence %g outside [0, 1]", fn, i,
+                               (double)q[3]);
+    }
+    return DYNEM_OK;
+}
+
+static double now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+static const colour_slot* nearest_colour(const dynem_acquirer* a, double t)
+{
+    const colour_slot* best = NULL;
+    double best_dt = 0;
+    for (int i = 0; i < a->d.colour_buffer; ++i) {
+        const colour_slot* s = &a->slots[i];
+        if (!s->used) continue;
+        double dt = fabs(s->timestamp - t);
+        if (!best || dt < best_dt) best = s, best_dt = dt;
+    }
+    return best && best_dt <= a->d.max_colour_dt ? best : NULL;
+}
+
+/* Runs the stages on a validated frame; fills st. Returns whether it was accepted. */
+static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colour_slot* col, dynem_frame_stats* st)
+{
+    const dynem_acquirer_desc* d = &a->d;
+    dynem__frame_geom g;
+    memcpy(g.depth_to_world, f->pose, sizeof g.depth_to_world);
+    float world_to_colour[16];
+    dynem__mat4_rigid_inverse(col->pose, world_to_colour);
+    dynem__mat4_mul(world_to_colour, f->pose, g.depth_to_colour);
+    memcpy(g.device, &f->pose[12], sizeof g.device);
+
+    double t0 = now_ms();
+    dynem__rgbd_prepare_rays(&a->im, &f->intrinsics);
+    st->placed = dynem__rgbd_build(&a->im, f->points, f->point_count, d->confidence_threshold, &f->intrinsics, &g,
+                                   &col->img, &col->k);
+    double t1 = now_ms();
+    uint32_t exposed = 0, coloured = 0;
+    st->reliable = dynem__label_reliable(&a->im, d->exposure_low, d->exposure_high, d->flatness_chi2,
+                                         d->depth_noise_a, d->depth_noise_b, &exposed, &coloured);
+    double t2 = now_ms();
+    a->stage_ms[DYNEM__STAGE_FRAME] = t1 - t0;
+    a->stage_ms[DYNEM__STAGE_RELIABILITY] = t2 - t1;
+    if (st->placed == 0 || coloured == 0) {
+        st->outcome = DYNEM_FRAME_EMPTY;
+        return;
+    }
+    if (exposed < d->min_exposed_fraction * coloured) {
+        st->outcome = DYNEM_FRAME_BADLY_EXPOSED;
+        return;
+    }
+    st->filled = dynem__fill_holes(&a->im);
+    dynem__rgbd_colour_filled(&a->im, &g, &col->img, &col->k);
+    double t3 = now_ms();
+    dynem__em_locate(&a->im, &a->em, &g);
+    dynem__pair_sums sums;
+    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, &sums);
+    double t4 = now_ms();
+    a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
+    a->stage_ms[DYNEM__STAGE_PAIRS] = t4 - t3;
+
+    float M[16], Minv[16];
+    memcpy(M, a->M, sizeof M);
+    memcpy(Minv, a->Minv, sizeof Minv);
+    st->mse = -1;
+    bool accept = true;
+    if (d->colour_model == DYNEM_COLOUR_MODEL_NONE) {
+        memcpy(M, identity, sizeof M);
+        memcpy(Minv, identity, sizeof Minv);
+    } else if (st->pairs >= (uint32_t)d->min_pairs) {
+        double mse;
+        dynem__solve_correction(&sums, d->colour_model == DYNEM_COLOUR_MODEL_AFFINE, a->M, M, &mse);
+        st->mse = (float)mse;
+        if (mse > d->mse_threshold) {
+            st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;
+        } else if (!dynem__colour_inverse(M, Minv)) {
+            st->outcome = DYNEM_FRAME_SINGULAR, accept = false;
+        }
+    }
+    double t5 = now_ms();
+    a->stage_ms[DYNEM__STAGE_COLOUR] = t5 - t4;
+    if (!accept) return;
+    memcpy(a->M, M, sizeof M);
+    memcpy(a->Minv, Minv, sizeof Minv);
+    dynem__em_rules rules = {d->trusted_radius, d->removal_distance, d->depth_noise_a, d->depth_noise_b};
+    st->em_pixels_changed = dynem__em_update(&a->em, &a->im, M, &g, &rules);
+    a->stage_ms[DYNEM__STAGE_ENVMAP] = now_ms() - t5;
+    st->accepted = 1;
+    st->outcome = DYNEM_FRAME_ACCEPTED;
+}
+
+dynem_status dynem_acquirer_submit_depth(dynem_acquirer* a, const dynem_depth_frame* frame)
+{
+    dynem_depth_frame f;
+    dynem_status status = check_depth(a, frame, &f);
+    if (status != DYNEM_OK) return status;
+    /* validated: from here on nothing fails */
+    dynem_frame_stats st = {.struct_size = sizeof st, .index = a->frames, .timestamp = f.timestamp,
+                            .colour_timestamp = -1, .points = f.point_count, .mse = -1};
+    memset(a->stage_ms, 0, sizeof a->stage_ms);
+    a->em.changed_count = 0;
+    const float* dev = &f.pose[12];
+    bool jump = false;
+    if (a->have_prev_device) {
+        float dx = dev[0] - a->prev_device[0], dy = dev[1] - a->prev_device[1], dz = dev[2] - a->prev_device[2];
+        jump = sqrtf(dx * dx + dy * dy + dz * dz) > a->d.max_pose_jump;
+    }
+    memcpy(a->prev_device, dev, sizeof a->prev_device);
+    a->have_prev_device = true;
+    const colour_slot* col = nearest_colour(a, f.timestamp);
+    if (col) st.colour_timestamp = col->timestamp;
+    if (jump) st.outcome = DYNEM_FRAME_POSE_JUMP;
+    else if (f.point_count == 0) st.outcome = DYNEM_FRAME_EMPTY;
+    else if (!col) st.outcome = DYNEM_FRAME_NO_COLOUR;
+    else run_stages(a, &f, col, &st);
+    memcpy(st.correction, a->M, sizeof st.correction);
+    a->stats = st;
+    a->have_stats = true;
+    a->frames++;
+    if (!st.accepted) dynem__logf(a->ctx, DYNEM_LOG_DEBUG, "depth frame %u not projected: %s", st.index,
+                                  dynem_frame_outcome_string(st.outcome));
+    return DYNEM_OK;
+}
+
+/* ---------------------------------------------------------------- state */
+
+dynem_status dynem_acquirer_set_origin(dynem_acquirer* a, const float origin[3])
+{
+    if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_set_origin: acquirer is NULL");
+    if (!origin) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_set_origin: origin is NULL");
+    if (!isfinite(origin[0]) || !isfinite(origin[1]) || !isfinite(origin[2]) || fabsf(origin[0]) > 1e6f ||
+        fabsf(origin[1]) > 1e6f || fabsf(origin[2]) > 1e6f)
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_set_origin: origin is not finite");
+    dynem__em_clear(&a->em);
+    memcpy(a->em.origin, origin, sizeof a->em.origin);
+    return DYNEM_OK;
+}
+
+void dynem_acquirer_reset(dynem_acquirer* a)
+{
+    if (!a) return;
+    dynem__em_clear(&a->em);
+    for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) a->slots[i].used = false;
+    memcpy(a->M, identity, sizeof identity);
+    memcpy(a->Minv, identity, sizeof identity);
+    a->have_stats = false;
+    a->have_prev_device = false;
+    a->frames = 0;
+}
+
+dynem_status dynem_acquirer_em(const dynem_acquirer* a, dynem_em_view* out)
+{
+    if (!a || !out) return dynem__fail(a ? a->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_em: NULL argument");
+    *out = (dynem_em_view){.width = a->em.width, .height = a->em.height, .colour = a->em.colour,
+                           .depth = a->em.depth, .known = a->em.known, .known_count = a->em.known_count};
+    memcpy(out->origin, a->em.origin, sizeof out->origin);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_acquirer_correction(const dynem_acquirer* a, float m[16], float inv[16])
+{
+    if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_correction: acquirer is NULL");
+    if (m) memcpy(m, a->M, sizeof a->M);
+    if (inv) memcpy(inv, a->Minv, sizeof a->Minv);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_acquirer_last_stats(const dynem_acquirer* a, dynem_frame_stats* out)
+{
+    if (!a || !out) return dynem__fail(a ? a->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_last_stats: NULL argument");
+    dynem_status st = dynem__check_struct_size(a->ctx, out->struct_size, sizeof *out, "dynem_frame_stats");
+    if (st != DYNEM_OK) return st;
+    if (!a->have_stats) return dynem__fail(a->ctx, DYNEM_ERROR_NO_DATA, "dynem_acquirer_last_stats: no depth frame yet");
+    size_t n = out->struct_size ? out->struct_size : sizeof *out;
+    memcpy(out, &a->stats, n);
+    out->struct_size = (uint32_t)n;
+    return DYNEM_OK;
+}
+
+void dynem__acquirer_stage_ms(const dynem_acquirer* a, double ms[DYNEM__STAGE_COUNT])
+{
+    memcpy(ms, a->stage_ms, sizeof a->stage_ms);
+}
+
+const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* a, uint32_t* count)
+{
+    *count = a->em.changed_count;
+    return a->em.changed;
+}

@@ -1,0 +1,172 @@
+/* acquire_internal.h — the acquisition stages' shared types (not installed).
+ * One stage per file: frame.c, reliability.c, holes.c, colour.c, envmap.c; acquire.c
+ * orchestrates them. See include/dynem/acquire.h for the behaviour. */
+#ifndef DYNEM_ACQUIRE_INTERNAL_H
+#define DYNEM_ACQUIRE_INTERNAL_H
+
+#include "dynem/acquire.h"
+#include "internal.h"
+
+#include <stdbool.h>
+#include <stdint.h>
+
+/* RGB-D pixel flags */
+enum {
+    DYNEM__PX_DEPTH = 1,     /* confident measured depth */
+    DYNEM__PX_COLOUR = 2,    /* colour sampled */
+    DYNEM__PX_EXPOSED = 4,   /* well exposed */
+    DYNEM__PX_FLAT = 8,      /* passes the χ² flatness test */
+    DYNEM__PX_RELIABLE = 16, /* depth + colour + exposed + flat */
+    DYNEM__PX_FILLED = 32    /* depth from hole filling */
+};
+
+/* A colour image the stages sample (points into the ring's copy or the caller's). */
+typedef struct dynem__image {
+    dynem_pixel_format format;
+    int width, height;
+    const uint8_t* planes[2];
+    int strides[2];
+} dynem__image;
+
+/* The RGB-D image at the depth resolution. */
+typedef struct dynem__rgbd {
+    int width, height;
+    float* xyz;       /* 3 per pixel, depth-sensor frame; valid where z[i] > 0 */
+    float* z;         /* 0 = no depth */
+    float* rgb;       /* 3 per pixel, linear */
+    uint8_t* flags;
+    float* rays;      /* 2 per pixel: undistorted normalised (x/z, y/z) of the pixel centre */
+    dynem_intrinsics rays_for; /* intrinsics the ray table was built for */
+    bool rays_valid;
+    /* scratch for hole filling */
+    float* fill_num;
+    float* fill_den;
+    float* run_depth;
+    float* run_dist;
+    /* EM location of each pixel (envmap.c, dynem__em_locate) */
+    int32_t* texel;   /* -1 = not projected */
+    float* range;     /* distance from the EM origin */
+    float* dir;       /* 3 per pixel: unit direction from the origin, world */
+} dynem__rgbd;
+
+/* Geometry of one frame. */
+typedef struct dynem__frame_geom {
+    float depth_to_world[16];
+    float depth_to_colour[16];
+    float device[3];  /* depth sensor position, world */
+} dynem__frame_geom;
+
+/* The EM. */
+typedef struct dynem__em {
+    int width, height;
+    float* colour;    /* 3 per texel */
+    float* depth;
+    uint8_t* known;
+    uint32_t* stamp;  /* frame stamp of the last write, to list changed texels once */
+    uint32_t* changed;
+    uint32_t changed_count;
+    uint32_t known_count;
+    uint32_t frame_stamp;
+    float origin[3];
+} dynem__em;
+
+typedef struct dynem__em_rules {
+    float trusted_radius, removal_distance;
+    float noise_a, noise_b;   /* same-surface tolerance 3σ(range) */
+} dynem__em_rules;
+
+/* ---- small maths (frame.c) ---- */
+void dynem__mat4_mul(const float a[16], const float b[16], float out[16]);
+/* Inverse of a rigid transform (rotation + translation), column-major. */
+void dynem__mat4_rigid_inverse(const float m[16], float out[16]);
+static inline void dynem__mat4_apply(const float m[16], const float p[3], float out[3])
+{
+    float x = p[0], y = p[1], z = p[2];
+    out[0] = m[0] * x + m[4] * y + m[8] * z + m[12];
+    out[1] = m[1] * x + m[5] * y + m[9] * z + m[13];
+    out[2] = m[2] * x + m[6] * y + m[10] * z + m[14];
+}
+/* Pose check: finite, bottom row (0 0 0 1), orthonormal rotation with det > 0. Returns
+ * NULL when valid or a static description of the problem. */
+const char* dynem__pose_problem(const float pose[16]);
+const char* dynem__intrinsics_problem(const dynem_intrinsics* k);
+
+/* ---- stage 1: frame.c ---- */
+float dynem__srgb_to_linear(float v);
+float dynem__linear_to_srgb(float v);
+/* Projects a sensor-frame point to pixel coordinates; false when z <= 0. */
+bool dynem__project(const dynem_intrinsics* k, const float p[3], float* u, float* v);
+/* Undistorts pixel (u, v) to the normalised ray (x, y) (iterative). */
+void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, float* y);
+/* Samples the colour image at the projection of a colour-camera-frame point; false when
+ * it falls outside. rgb is linear. */
+bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float p_colour[3],
+                          float rgb[3]);
+/* Builds the RGB-D image; returns the number of points placed. */
+uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float confidence_threshold,
+                           const dynem_intrinsics* dk, const dynem__frame_geom* g, const dynem__image* img,
+                           const dynem_intrinsics* ck);
+/* Makes sure im->rays matches dk. */
+void dynem__rgbd_prepare_rays(dynem__rgbd* im, const dynem_intrinsics* dk);
+/* Samples colour for filled pixels at their reconstructed points. */
+void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, const dynem__image* img,
+                               const dynem_intrinsics* ck);
+/* Full-range BT.601 (JFIF) conversion used for NV21. */
+static inline void dynem__yuv_to_rgb(float y, float u, float v, float rgb[3])
+{
+    u -= 128.f, v -= 128.f;
+    rgb[0] = y + 1.402f * v;
+    rgb[1] = y - 0.344136f * u - 0.714136f * v;
+    rgb[2] = y + 1.772f * u;
+}
+
+/* ---- stage 2: reliability.c ---- */
+/* Labels DYNEM__PX_EXPOSED / FLAT / RELIABLE; returns the reliable count, *exposed the
+ * number of well-exposed coloured pixels and *coloured the coloured pixels. */
+uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, float noise_a, float noise_b,
+                               uint32_t* exposed, uint32_t* coloured);
+
+/* ---- stage 3: holes.c ---- */
+uint32_t dynem__fill_holes(dynem__rgbd* im);
+
+/* ---- stages 4–5: colour.c ---- */
+typedef struct dynem__pair_sums {
+    double n;
+    double cc[4][4];  /* Σ c̃ c̃ᵀ, c̃ = (r, g, b, 1) */
+    double cr[4][3];  /* Σ c̃ rᵀ */
+    double rr;        /* Σ |r|² */
+} dynem__pair_sums;
+/* Accumulates the trusted pairs; returns their count. */
+uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
+                              dynem__pair_sums* sums);
+/* Least squares from the sums, regularised toward prev (column-major 4×4 affine). Writes
+ * the matrix and the MSE of it on the pairs. affine = with offset. */
+void dynem__solve_correction(const dynem__pair_sums* s, bool affine, const float prev[16], float out[16],
+                             double* mse);
+/* Inverse of an affine colour matrix; false when singular (|det| < 1e-6). */
+bool dynem__colour_inverse(const float m[16], float inv[16]);
+
+/* ---- stage 6: envmap.c ---- */
+/* Texel of a direction (any non-zero length). */
+int32_t dynem__em_texel(int width, int height, const float d[3]);
+/* Direction of a texel centre (unit). */
+void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
+float dynem__atan2(float y, float x);
+/* World position, range, direction and texel of every pixel with depth and colour. */
+void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
+/* Applies the update rules; returns the number of distinct texels changed. */
+uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float correction[16],
+                          const dynem__frame_geom* g, const dynem__em_rules* rules);
+void dynem__em_clear(dynem__em* em);
+
+/* ---- acquire.c ---- */
+enum { DYNEM__STAGE_FRAME, DYNEM__STAGE_RELIABILITY, DYNEM__STAGE_HOLES, DYNEM__STAGE_PAIRS,
+       DYNEM__STAGE_COLOUR, DYNEM__STAGE_ENVMAP, DYNEM__STAGE_COUNT };
+extern const char* const dynem__stage_names[DYNEM__STAGE_COUNT];
+/* Milliseconds each stage took on the last depth frame. */
+void dynem__acquirer_stage_ms(const dynem_acquirer* acq, double ms[DYNEM__STAGE_COUNT]);
+/* EM texels changed by the last accepted frame (for the SH incremental update). Valid
+ * until the next submit_depth. */
+const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* acq, uint32_t* count);
+
+#endif

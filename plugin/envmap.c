@@ -1,0 +1,152 @@
+/* envmap.c — stage 6 (paper §6.1): the equirect RGB-D environment map and its update.
+ *
+ * Mapping (docs/ARCHITECTURE.md): direction d from the origin, θ = acos(y) from +Y,
+ * φ = atan2(x, z) wrapped to [0, 2π); texel (u, v) = (⌊φ W / 2π⌋, ⌊θ H / π⌋), u wraps
+ * at the seam (φ = 0 = +Z), v clamps at the poles. Depth = range from the origin.
+ *
+ * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
+ * s = (D − o)·û its projection on the ray, stored depth p:
+ *  - trusted sphere |D − o| ≤ trusted_radius: replace colour, average depth (no checks);
+ *  - backface: s > r, or s > p, means the device sits beyond the surface along the ray
+ *    and sees its back (the side the origin does not see): skipped;
+ *  - unknown texel: written;
+ *  - closest surface: r ≤ p + 3σ(r) (σ the depth noise model, so noisy re-observations
+ *    of the same surface still update): colour replaced, depth = (p + r)/2;
+ *  - farther surface: removal only when the device is within removal_distance of the ray
+ *    o + t·û (t ≥ 0), i.e. the sensor's frustum really contains the old surface: colour
+ *    and depth replaced (the old surface is gone, averaging would keep half of it);
+ *  - otherwise skipped. */
+#include "acquire_internal.h"
+
+#include <math.h>
+#include <string.h>
+
+#define PI_F 3.14159265358979f
+
+/* atan2 from Abramowitz & Stegun 4.4.49 (|error| ≤ 2e-8 on [0, 1]) plus octant
+ * folding: ~5× faster than libm's and accurate to float precision. */
+float dynem__atan2(float y, float x)
+{
+    float ax = fabsf(x), ay = fabsf(y);
+    float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
+    if (mx == 0) return 0;
+    float a = mn / mx, s = a * a;
+    float r = a * (1.f + s * (-0.3333314528f + s * (0.1999355085f + s * (-0.1420889944f +
+              s * (0.1065626393f + s * (-0.0752896400f + s * (0.0429096138f + s * (-0.0161657367f +
+              s * 0.0028662257f))))))));
+    if (ay > ax) r = 0.5f * PI_F - r;
+    if (x < 0) r = PI_F - r;
+    return y < 0 ? -r : r;
+}
+
+int32_t dynem__em_texel(int width, int height, const float d[3])
+{
+    float phi = dynem__atan2(d[0], d[2]);
+    if (phi < 0) phi += 2 * PI_F;
+    float theta = dynem__atan2(sqrtf(d[0] * d[0] + d[2] * d[2]), d[1]);
+    int u = (int)(phi * (width / (2 * PI_F)));
+    int v = (int)(theta * (height / PI_F));
+    if (u >= width) u -= width;
+    if (u < 0) u = 0;
+    if (v >= height) v = height - 1;
+    if (v < 0) v = 0;
+    return (int32_t)v * width + u;
+}
+
+void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3])
+{
+    int u = texel % width, v = texel / width;
+    double phi = 2 * 3.14159265358979323846 * (u + 0.5) / width;
+    double theta = 3.14159265358979323846 * (v + 0.5) / height;
+    d[0] = (float)(sin(theta) * sin(phi));
+    d[1] = (float)cos(theta);
+    d[2] = (float)(sin(theta) * cos(phi));
+}
+
+void dynem__em_clear(dynem__em* em)
+{
+    size_t n = (size_t)em->width * em->height;
+    memset(em->colour, 0, n * 3 * sizeof(float));
+    memset(em->depth, 0, n * sizeof(float));
+    memset(em->known, 0, n);
+    memset(em->stamp, 0, n * sizeof(uint32_t));
+    em->changed_count = 0;
+    em->known_count = 0;
+    em->frame_stamp = 0;
+}
+
+void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g)
+{
+    size_t n = (size_t)im->width * im->height;
+    for (size_t i = 0; i < n; ++i) {
+        im->texel[i] = -1;
+        uint8_t f = im->flags[i];
+        if (!(f & DYNEM__PX_COLOUR) || !(f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED))) continue;
+        float w[3];
+        dynem__mat4_apply(g->depth_to_world, &im->xyz[3 * i], w);
+        float d[3] = {w[0] - em->origin[0], w[1] - em->origin[1], w[2] - em->origin[2]};
+        float r = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        if (!(r >= 1e-3f)) continue; /* at the origin: no direction */
+        float inv = 1 / r;
+        float* u = &im->dir[3 * i];
+        u[0] = d[0] * inv, u[1] = d[1] * inv, u[2] = d[2] * inv;
+        im->range[i] = r;
+        im->texel[i] = dynem__em_texel(em->width, em->height, u);
+    }
+}
+
+static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float depth)
+{
+    float* dst = &em->colour[3 * (size_t)t];
+    dst[0] = c[0], dst[1] = c[1], dst[2] = c[2];
+    em->depth[t] = depth;
+    if (!em->known[t]) em->known[t] = 1, em->known_count++;
+    if (em->stamp[t] != em->frame_stamp) {
+        em->stamp[t] = em->frame_stamp;
+        em->changed[em->changed_count++] = (uint32_t)t;
+    }
+}
+
+uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
+                          const dynem__em_rules* rules)
+{
+    em->frame_stamp++;
+    em->changed_count = 0;
+    const float D[3] = {g->device[0] - em->origin[0], g->device[1] - em->origin[1], g->device[2] - em->origin[2]};
+    const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;
+    const float rem2 = rules->removal_distance * rules->removal_distance;
+    size_t n = (size_t)im->width * im->height;
+    for (size_t i = 0; i < n; ++i) {
+        int32_t t = im->texel[i];
+        if (t < 0) continue;
+        const float* c = &im->rgb[3 * i];
+        float cc[3];
+        for (int o = 0; o < 3; ++o) {
+            float v = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o];
+            cc[o] = v > 0 ? v : 0;
+        }
+        float r = im->range[i];
+        if (trusted) {
+            write_texel(em, t, cc, em->known[t] ? 0.5f * (em->depth[t] + r) : r);
+            continue;
+        }
+        const float* u = &im->dir[3 * i];
+        float s = D[0] * u[0] + D[1] * u[1] + D[2] * u[2];
+        if (s > r) continue; /* backface of the current observation */
+        if (!em->known[t]) {
+            write_texel(em, t, cc, r);
+            continue;
+        }
+        float p = em->depth[t];
+        if (s > p) continue; /* backface of the stored surface */
+        float sigma = rules->noise_a + rules->noise_b * r * r;
+        if (r <= p + 3 * sigma) {
+            write_texel(em, t, cc, 0.5f * (p + r));
+            continue;
+        }
+        float sp = s > 0 ? s : 0;
+        float e0 = D[0] - sp * u[0], e1 = D[1] - sp * u[1], e2 = D[2] - sp * u[2];
+        if (e0 * e0 + e1 * e1 + e2 * e2 <= rem2) write_texel(em, t, cc, r); /* removal */
+    }
+    return em->changed_count;
+}

@@ -1,0 +1,246 @@
+/* frame.c — stage 1 (paper §4.1): point cloud + colour image → RGB-D image at the depth
+ * sensor's resolution. Each confident point is moved into the colour camera, distorted
+ * and projected there, the colour image is sampled at that one spot (no full decode) and
+ * sRGB-linearised; the point is placed in the RGB-D image through the depth intrinsics
+ * and distortion, the closest point winning a pixel. Also the small matrix / camera
+ * helpers the other stages share. */
+#include "acquire_internal.h"
+
+#include <math.h>
+#include <string.h>
+
+/* ---------------------------------------------------------------- matrices */
+
+void dynem__mat4_mul(const float a[16], const float b[16], float out[16])
+{
+    float r[16];
+    for (int c = 0; c < 4; ++c)
+        for (int row = 0; row < 4; ++row) {
+            float s = 0;
+            for (int k = 0; k < 4; ++k) s += a[k * 4 + row] * b[c * 4 + k];
+            r[c * 4 + row] = s;
+        }
+    memcpy(out, r, sizeof r);
+}
+
+void dynem__mat4_rigid_inverse(const float m[16], float out[16])
+{
+    float r[16] = {0};
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) r[j * 4 + i] = m[i * 4 + j]; /* Rᵀ */
+    for (int i = 0; i < 3; ++i)
+        r[12 + i] = -(r[i] * m[12] + r[4 + i] * m[13] + r[8 + i] * m[14]);
+    r[15] = 1;
+    memcpy(out, r, sizeof r);
+}
+
+const char* dynem__pose_problem(const float p[16])
+{
+    for (int i = 0; i < 16; ++i)
+        if (!isfinite(p[i])) return "pose has a NaN or Inf entry";
+    if (fabsf(p[3]) > 1e-5f || fabsf(p[7]) > 1e-5f || fabsf(p[11]) > 1e-5f || fabsf(p[15] - 1) > 1e-5f)
+        return "pose bottom row is not (0 0 0 1) (column-major float[16] expected)";
+    double dev = 0;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            double d = 0;
+            for (int k = 0; k < 3; ++k) d += (double)p[i * 4 + k] * p[j * 4 + k];
+            dev = fmax(dev, fabs(d - (i == j)));
+        }
+    if (dev > 1e-3) return "pose rotation is not orthonormal (max |RtR - I| > 1e-3); poses are rejected, not normalised";
+    double det = p[0] * ((double)p[5] * p[10] - (double)p[9] * p[6]) - p[4] * ((double)p[1] * p[10] - (double)p[9] * p[2]) +
+                 p[8] * ((double)p[1] * p[6] - (double)p[5] * p[2]);
+    if (det <= 0) return "pose rotation is a reflection (det <= 0)";
+    for (int i = 12; i < 15; ++i)
+        if (fabsf(p[i]) > 1e6f) return "pose translation is out of range (> 1e6 m)";
+    return NULL;
+}
+
+const char* dynem__intrinsics_problem(const dynem_intrinsics* k)
+{
+    if (!isfinite(k->fx) || !isfinite(k->fy) || !isfinite(k->cx) || !isfinite(k->cy))
+        return "intrinsics have a NaN or Inf entry";
+    if (k->fx <= 0 || k->fy <= 0) return "intrinsics fx, fy must be > 0";
+    if (k->fx > 1e6f || k->fy > 1e6f || fabsf(k->cx) > 1e6f || fabsf(k->cy) > 1e6f) return "intrinsics out of range";
+    if (k->distortion_count != 0 && k->distortion_count != 3 && k->distortion_count != 5)
+        return "distortion_count must be 0, 3 or 5";
+    for (int i = 0; i < k->distortion_count; ++i)
+        if (!isfinite(k->distortion[i]) || fabsf(k->distortion[i]) > 1e3f)
+            return "distortion coefficient is NaN, Inf or out of range";
+    return NULL;
+}
+
+/* ---------------------------------------------------------------- sRGB */
+
+float dynem__srgb_to_linear(float v)
+{
+    if (v <= 0.04045f) return v / 12.92f;
+    return powf((v + 0.055f) / 1.055f, 2.4f);
+}
+
+float dynem__linear_to_srgb(float v)
+{
+    if (v <= 0.0031308f) return 12.92f * v;
+    return 1.055f * powf(v, 1 / 2.4f) - 0.055f;
+}
+
+/* Linearisation of an 8-bit-scale value in [0, 255] (NV21 → RGB gives fractions):
+ * table of 1024 intervals, linear interpolation (error < 2e-5). Built once. */
+#define LIN_N 1024
+static float lin_table[LIN_N + 2];
+static float lin8_table[256];
+static void build_tables(void)
+{
+    for (int i = 0; i <= LIN_N + 1; ++i) lin_table[i] = dynem__srgb_to_linear(fminf((float)i / LIN_N, 1.f));
+    for (int i = 0; i < 256; ++i) lin8_table[i] = dynem__srgb_to_linear(i / 255.f);
+}
+static void ensure_tables(void)
+{
+    /* Benign race: every thread writes the same values; the flag is set last. */
+    static volatile int ready;
+    if (!ready) {
+        build_tables();
+        ready = 1;
+    }
+}
+
+static inline float lin_from_255(float v)
+{
+    v = v < 0 ? 0 : (v > 255 ? 255 : v);
+    float x = v * (LIN_N / 255.f);
+    int i = (int)x;
+    float f = x - i;
+    return lin_table[i] + f * (lin_table[i + 1] - lin_table[i]);
+}
+
+/* ---------------------------------------------------------------- cameras */
+
+static inline void distort(const dynem_intrinsics* k, float x, float y, float* xd, float* yd)
+{
+    if (k->distortion_count == 0) {
+        *xd = x, *yd = y;
+        return;
+    }
+    float r2 = x * x + y * y;
+    const float* c = k->distortion;
+    if (k->distortion_count == 3) {
+        float radial = 1 + r2 * (c[0] + r2 * (c[1] + r2 * c[2]));
+        *xd = x * radial, *yd = y * radial;
+        return;
+    }
+    float radial = 1 + r2 * (c[0] + r2 * (c[1] + r2 * c[4]));
+    *xd = x * radial + 2 * c[2] * x * y + c[3] * (r2 + 2 * x * x);
+    *yd = y * radial + c[2] * (r2 + 2 * y * y) + 2 * c[3] * x * y;
+}
+
+bool dynem__project(const dynem_intrinsics* k, const float p[3], float* u, float* v)
+{
+    if (!(p[2] > 1e-6f)) return false;
+    float inv = 1 / p[2], xd, yd;
+    distort(k, p[0] * inv, p[1] * inv, &xd, &yd);
+    *u = k->fx * xd + k->cx;
+    *v = k->fy * yd + k->cy;
+    return isfinite(*u) && isfinite(*v);
+}
+
+void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, float* y)
+{
+    float xd = (u - k->cx) / k->fx, yd = (v - k->cy) / k->fy;
+    float xu = xd, yu = yd;
+    if (k->distortion_count) {
+        /* Fixed-point iteration (as OpenCV's undistortPoints): converges for the
+         * moderate distortion of phone cameras. */
+        for (int it = 0; it < 20; ++it) {
+            float xx, yy;
+            distort(k, xu, yu, &xx, &yy);
+            xu += xd - xx, yu += yd - yy;
+        }
+    }
+    *x = xu, *y = yu;
+}
+
+/* ---------------------------------------------------------------- sampling */
+
+bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
+{
+    float u, v;
+    if (!dynem__project(ck, pc, &u, &v)) return false;
+    /* nearest pixel; centres at integer coordinates */
+    int x = (int)floorf(u + 0.5f), y = (int)floorf(v + 0.5f);
+    if (x < 0 || y < 0 || x >= img->width || y >= img->height) return false;
+    if (img->format == DYNEM_PIXEL_NV21) {
+        float Y = img->planes[0][(size_t)y * img->strides[0] + x];
+        const uint8_t* vu = img->planes[1] + (size_t)(y >> 1) * img->strides[1] + (size_t)(x & ~1);
+        float c[3];
+        dynem__yuv_to_rgb(Y, vu[1], vu[0], c);
+        rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
+    } else {
+        const uint8_t* px = img->planes[0] + (size_t)y * img->strides[0] + (size_t)x * 4;
+        rgb[0] = lin8_table[px[0]], rgb[1] = lin8_table[px[1]], rgb[2] = lin8_table[px[2]];
+    }
+    return true;
+}
+
+/* ---------------------------------------------------------------- RGB-D image */
+
+void dynem__rgbd_prepare_rays(dynem__rgbd* im, const dynem_intrinsics* dk)
+{
+    if (im->rays_valid && !memcmp(&im->rays_for, dk, sizeof *dk)) return;
+    for (int y = 0; y < im->height; ++y)
+        for (int x = 0; x < im->width; ++x) {
+            size_t i = (size_t)y * im->width + x;
+            dynem__unproject(dk, (float)x, (float)y, &im->rays[2 * i], &im->rays[2 * i + 1]);
+        }
+    im->rays_for = *dk;
+    im->rays_valid = true;
+}
+
+uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float conf_thr,
+                           const dynem_intrinsics* dk, const dynem__frame_geom* g, const dynem__image* img,
+                           const dynem_intrinsics* ck)
+{
+    ensure_tables();
+    size_t n = (size_t)im->width * im->height;
+    memset(im->z, 0, n * sizeof *im->z);
+    memset(im->flags, 0, n);
+    uint32_t placed = 0;
+    const float W = (float)im->width, H = (float)im->height;
+    for (uint32_t i = 0; i < count; ++i) {
+        const float* p = points + 4 * (size_t)i;
+        if (p[3] < conf_thr || !(p[2] > 1e-6f)) continue;
+        float u, v;
+        if (!dynem__project(dk, p, &u, &v)) continue;
+        u += 0.5f, v += 0.5f;
+        if (!(u >= 0 && v >= 0 && u < W && v < H)) continue;
+        size_t px = (size_t)(int)v * im->width + (size_t)(int)u;
+        if (im->z[px] > 0 && im->z[px] <= p[2]) continue; /* a closer point holds the pixel */
+        if (im->z[px] == 0) placed++;
+        im->z[px] = p[2];
+        memcpy(&im->xyz[3 * px], p, 3 * sizeof(float));
+    }
+    /* colour only for the winners: one sample per pixel */
+    for (size_t px = 0; px < n; ++px) {
+        if (im->z[px] == 0) continue;
+        im->flags[px] = DYNEM__PX_DEPTH;
+        float pc[3];
+        dynem__mat4_apply(g->depth_to_colour, &im->xyz[3 * px], pc);
+        if (dynem__sample_colour(img, ck, pc, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
+    }
+    return placed;
+}
+
+void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, const dynem__image* img,
+                               const dynem_intrinsics* ck)
+{
+    size_t n = (size_t)im->width * im->height;
+    for (size_t px = 0; px < n; ++px) {
+        if (!(im->flags[px] & DYNEM__PX_FILLED)) continue;
+        float* p = &im->xyz[3 * px];
+        p[0] = im->rays[2 * px] * im->z[px];
+        p[1] = im->rays[2 * px + 1] * im->z[px];
+        p[2] = im->z[px];
+        float pc[3];
+        dynem__mat4_apply(g->depth_to_colour, p, pc);
+        if (dynem__sample_colour(img, ck, pc, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
+    }
+}

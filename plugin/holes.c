@@ -1,0 +1,57 @@
+/* holes.c — stage 3 (paper §4.2): depth for the RGB-D pixels without confident depth
+ * (no point, or confidence below the threshold: screens, windows, shiny surfaces).
+ * Along each of the 8 directions the nearest *depth-reliable* pixel (confident depth
+ * that passed the flatness test — discontinuity pixels would mix two surfaces) is found
+ * at distance x_n pixels (diagonal steps count √2); d = Σ w_n d_n / Σ w_n with
+ * w_n = 1 − x_n / w, w = image width (NOTES.md's reading of the garbled formula);
+ * w_n = 0 where a direction reaches the border first. Pixels no direction reaches stay
+ * unknown. Each direction is one sweep over the image (the neighbour one step along the
+ * direction is visited first), so the cost is O(8 · pixels) whatever the hole sizes. */
+#include "acquire_internal.h"
+
+#include <math.h>
+#include <string.h>
+
+static inline bool is_source(uint8_t f) { return (f & (DYNEM__PX_DEPTH | DYNEM__PX_FLAT)) == (DYNEM__PX_DEPTH | DYNEM__PX_FLAT); }
+
+static void sweep(dynem__rgbd* im, int dx, int dy)
+{
+    const int W = im->width, H = im->height;
+    const float step = (dx && dy) ? 1.41421356f : 1.f, inv_w = 1.f / W;
+    int y0 = dy > 0 ? H - 1 : 0, y1 = dy > 0 ? -1 : H, sy = dy > 0 ? -1 : 1;
+    int x0 = dx > 0 ? W - 1 : 0, x1 = dx > 0 ? -1 : W, sx = dx > 0 ? -1 : 1;
+    for (int y = y0; y != y1; y += sy)
+        for (int x = x0; x != x1; x += sx) {
+            size_t i = (size_t)y * W + x;
+            int qx = x + dx, qy = y + dy;
+            float dist = -1, depth = 0;
+            if (qx >= 0 && qy >= 0 && qx < W && qy < H) {
+                size_t q = (size_t)qy * W + qx;
+                if (is_source(im->flags[q])) dist = step, depth = im->z[q];
+                else if (im->run_dist[q] >= 0) dist = im->run_dist[q] + step, depth = im->run_depth[q];
+            }
+            im->run_dist[i] = dist;
+            im->run_depth[i] = depth;
+            if (dist >= 0 && !(im->flags[i] & DYNEM__PX_DEPTH)) {
+                float w = 1 - dist * inv_w;
+                if (w > 0) im->fill_num[i] += w * depth, im->fill_den[i] += w;
+            }
+        }
+}
+
+uint32_t dynem__fill_holes(dynem__rgbd* im)
+{
+    size_t n = (size_t)im->width * im->height;
+    memset(im->fill_num, 0, n * sizeof(float));
+    memset(im->fill_den, 0, n * sizeof(float));
+    static const int dirs[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}, {1, -1}, {-1, 1}};
+    for (int d = 0; d < 8; ++d) sweep(im, dirs[d][0], dirs[d][1]);
+    uint32_t filled = 0;
+    for (size_t i = 0; i < n; ++i) {
+        if ((im->flags[i] & DYNEM__PX_DEPTH) || !(im->fill_den[i] > 0)) continue;
+        im->z[i] = im->fill_num[i] / im->fill_den[i];
+        im->flags[i] = DYNEM__PX_FILLED;
+        filled++;
+    }
+    return filled;
+}
