@@ -11,7 +11,7 @@
 
 #define MAX_COLOUR_SLOTS 16
 
-const char* const dynem__stage_names[DYNEM__STAGE_COUNT] = {"frame", "reliability", "holes", "pairs", "colour",
+const char* const dynem__stage_names[DYNEM__STAGE_COUNT] = {"rgbd", "reliability", "holes", "pairs", "colour",
                                                            "envmap"};
 
 typedef struct colour_slot {
@@ -89,6 +89,7 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
     DEF(max_colour_dt, 0.1f);
     DEF(max_pose_jump, 1.0f);
     DEF(colour_buffer, 3);
+    if (d->colour_model == DYNEM_COLOUR_MODEL_DEFAULT) d->colour_model = DYNEM_COLOUR_MODEL_DIAGONAL;
 #undef DEF
     const char* bad = NULL;
     if (d->depth_width < 3 || d->depth_height < 3 || d->depth_width > 4096 || d->depth_height > 4096)
@@ -107,7 +108,7 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
              !(d->removal_distance > 0 && isfinite(d->removal_distance)) ||
              !(d->trusted_radius > 0 && isfinite(d->trusted_radius)) || !(d->mse_threshold > 0 && isfinite(d->mse_threshold)))
         bad = "pair_depth_diff, removal_distance, trusted_radius, mse_threshold must be finite and > 0";
-    else if ((unsigned)d->colour_model > DYNEM_COLOUR_MODEL_NONE)
+    else if ((unsigned)d->colour_model > DYNEM_COLOUR_MODEL_DIAGONAL)
         bad = "colour_model out of range";
     else if (d->min_pairs < 1 || !(d->min_exposed_fraction > 0 && d->min_exposed_fraction <= 1))
         bad = "min_pairs must be >= 1 and min_exposed_fraction in (0, 1]";
@@ -125,7 +126,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
 {
     if (!a) return;
     dynem__rgbd* im = &a->im;
-    void* bufs[] = {im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
+    void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
                     im->run_dist, im->texel, im->range, im->dir, a->em.colour, a->em.depth, a->em.known,
                     a->em.stamp, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
@@ -149,6 +150,8 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     dynem__rgbd* im = &a->im;
     im->width = d.depth_width, im->height = d.depth_height;
     im->xyz = malloc(n * 3 * sizeof(float));
+    im->cam = malloc(n * 3 * sizeof(float));
+    im->occ = malloc(n * sizeof(float));
     im->z = calloc(n, sizeof(float));
     im->rgb = calloc(n * 3, sizeof(float));
     im->flags = calloc(n, 1);
@@ -167,7 +170,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->known = malloc(t);
     em->stamp = malloc(t * sizeof(uint32_t));
     em->changed = malloc(t * sizeof(uint32_t));
-    if (!im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
+    if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
         !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->dir || !em->colour || !em->depth ||
         !em->known || !em->stamp || !em->changed) {
         dynem_acquirer_destroy(a);
@@ -356,7 +359,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
         memcpy(Minv, identity, sizeof Minv);
     } else if (st->pairs >= (uint32_t)d->min_pairs) {
         double mse;
-        dynem__solve_correction(&sums, d->colour_model == DYNEM_COLOUR_MODEL_AFFINE, a->M, M, &mse);
+        dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
         st->mse = (float)mse;
         if (mse > d->mse_threshold) {
             st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;
@@ -474,3 +477,5 @@ const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* a, uint32_t
     *count = a->em.changed_count;
     return a->em.changed;
 }
+
+void dynem__acquirer_set_mse_threshold(dynem_acquirer* a, float threshold) { a->d.mse_threshold = threshold; }

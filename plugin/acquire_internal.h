@@ -35,6 +35,8 @@ typedef struct dynem__rgbd {
     float* z;         /* 0 = no depth */
     float* rgb;       /* 3 per pixel, linear */
     uint8_t* flags;
+    float* cam;       /* 3 per pixel: the point in the colour camera frame */
+    float* occ;       /* colour-camera z-buffer (depth-image-sized grid over the colour image) */
     float* rays;      /* 2 per pixel: undistorted normalised (x/z, y/z) of the pixel centre */
     dynem_intrinsics rays_for; /* intrinsics the ray table was built for */
     bool rays_valid;
@@ -140,8 +142,8 @@ typedef struct dynem__pair_sums {
 uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
                               dynem__pair_sums* sums);
 /* Least squares from the sums, regularised toward prev (column-major 4×4 affine). Writes
- * the matrix and the MSE of it on the pairs. affine = with offset. */
-void dynem__solve_correction(const dynem__pair_sums* s, bool affine, const float prev[16], float out[16],
+ * the matrix and the MSE of it on the pairs. model: a dynem_colour_model. */
+void dynem__solve_correction(const dynem__pair_sums* s, int model, const float prev[16], float out[16],
                              double* mse);
 /* Inverse of an affine colour matrix; false when singular (|det| < 1e-6). */
 bool dynem__colour_inverse(const float m[16], float inv[16]);
@@ -168,5 +170,7 @@ void dynem__acquirer_stage_ms(const dynem_acquirer* acq, double ms[DYNEM__STAGE_
 /* EM texels changed by the last accepted frame (for the SH incremental update). Valid
  * until the next submit_depth. */
 const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* acq, uint32_t* count);
+/* For measurements (bench): changes the MSE gate of a live acquirer. */
+void dynem__acquirer_set_mse_threshold(dynem_acquirer* acq, float threshold);
 
 #endif

@@ -5,12 +5,13 @@
  * frame, linear) with the stored colour r (reference colour space). Only the sums the
  * normal equations need are kept (no per-pair storage).
  *
- * Matrix: X = argmin Σ |Xᵀ c̃ − r|² + λ |X − X_prev|², c̃ = c (3×3) or (c, 1) (affine);
+ * Matrix: X = argmin Σ |Xᵀ c̃ − r|² + Σ λ_k (X − X_prev)_k², c̃ = c (diagonal, 3×3) or (c, 1) (affine);
  * the ridge term pulls whatever the pairs do not determine (one colour, few pairs, all
  * saturated) toward the previous accepted matrix, so the result is always finite and
- * bounded (entries also clamped to ±16). λ = 1e-3 · tr(Σ c cᵀ)/3 + 1e-6 · n + 1e-9 is
- * small against a well-spread pair set (its eigenvalues are O(n · mean |c|²)) and makes
- * the system positive definite for any pair set. Solved in double by Cholesky.
+ * bounded (entries also clamped to ±16). On the gains λ = 1e-3 · tr(Σ c cᵀ)/3 + 1e-6 n
+ * + 1e-9, small against a well-spread pair set (eigenvalues O(n · mean |c|²)); on the
+ * cross-channel terms and offsets 1e-3 · n, so they move only when the hues demand it.
+ * Both make every system positive definite. Solved in double by Cholesky, per output.
  * MSE: mean over pairs and channels of the squared residual, from the same sums. */
 #include "acquire_internal.h"
 
@@ -82,20 +83,36 @@ static bool cholesky_solve(int dim, double A[4][4], double B[4][3], double X[4][
     return true;
 }
 
-void dynem__solve_correction(const dynem__pair_sums* s, bool affine, const float prev[16], float out[16],
+void dynem__solve_correction(const dynem__pair_sums* s, int model, const float prev[16], float out[16],
                              double* mse)
 {
+    const bool affine = model == DYNEM_COLOUR_MODEL_AFFINE, diagonal = model == DYNEM_COLOUR_MODEL_DIAGONAL;
     const int dim = affine ? 4 : 3;
-    double A[4][4] = {{0}}, B[4][3] = {{0}}, X[4][3] = {{0}};
-    double lambda = 1e-3 * (s->cc[0][0] + s->cc[1][1] + s->cc[2][2]) / 3 + 1e-6 * s->n + 1e-9;
-    for (int a = 0; a < dim; ++a) {
-        for (int b = 0; b < dim; ++b) A[a][b] = s->cc[a][b];
-        A[a][a] += lambda;
-        for (int o = 0; o < 3; ++o) B[a][o] = s->cr[a][o] + lambda * prev[a * 4 + o];
-    }
-    if (!cholesky_solve(dim, A, B, X)) {
-        for (int a = 0; a < dim; ++a)
-            for (int o = 0; o < 3; ++o) X[a][o] = prev[a * 4 + o];
+    double X[4][3] = {{0}};
+    /* Ridge weights: small on the gains (the diagonal, well determined by any spread of
+     * brightness), strong on the cross-channel terms and offsets, which only a wide
+     * spread of hues determines and which otherwise soak up noise (errors in the
+     * variables shrink them toward zero frame after frame, a drift that compounds). */
+    double lambda_gain = 1e-3 * (s->cc[0][0] + s->cc[1][1] + s->cc[2][2]) / 3 + 1e-6 * s->n + 1e-9;
+    double lambda_cross = 1e-3 * s->n + 1e-9;
+    for (int o = 0; o < 3; ++o) {
+        double A[4][4] = {{0}}, B[4][3] = {{0}}, x[4][3] = {{0}};
+        for (int a = 0; a < dim; ++a) {
+            for (int b = 0; b < dim; ++b) A[a][b] = s->cc[a][b];
+            double lambda = a == o ? lambda_gain : lambda_cross;
+            if (diagonal && a != o) { /* fixed at zero: a huge ridge toward 0 */
+                A[a][a] += 1e12 * (s->n + 1);
+                B[a][0] = 0;
+                continue;
+            }
+            A[a][a] += lambda;
+            B[a][0] = s->cr[a][o] + lambda * (diagonal ? 0 : prev[a * 4 + o]);
+            if (diagonal && a == o) B[a][0] = s->cr[a][o] + lambda * prev[a * 4 + o];
+        }
+        if (!cholesky_solve(dim, A, B, x)) {
+            for (int a = 0; a < dim; ++a) x[a][0] = prev[a * 4 + o];
+        }
+        for (int a = 0; a < dim; ++a) X[a][o] = x[a][0];
     }
     for (int a = 0; a < dim; ++a)
         for (int o = 0; o < 3; ++o) {

@@ -195,6 +195,49 @@ void dynem__rgbd_prepare_rays(dynem__rgbd* im, const dynem_intrinsics* dk)
     im->rays_valid = true;
 }
 
+/* Coarse z-buffer of the points as the colour camera sees them: a grid of the depth
+ * image's size laid over the colour image. */
+static void colour_occlusion_begin(dynem__rgbd* im)
+{
+    size_t n = (size_t)im->width * im->height;
+    for (size_t i = 0; i < n; ++i) im->occ[i] = INFINITY;
+}
+
+static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, const dynem_intrinsics* ck,
+                            const float pc[3], int* cx, int* cy)
+{
+    float u, v;
+    if (!dynem__project(ck, pc, &u, &v)) return false;
+    if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
+    *cx = (int)((u + 0.5f) * im->width / img->width);
+    *cy = (int)((v + 0.5f) * im->height / img->height);
+    if (*cx >= im->width) *cx = im->width - 1;
+    if (*cy >= im->height) *cy = im->height - 1;
+    return true;
+}
+
+static void colour_occlusion_add(dynem__rgbd* im, const dynem__image* img, const dynem_intrinsics* ck, const float pc[3])
+{
+    int cx, cy;
+    if (!occ_cell(im, img, ck, pc, &cx, &cy)) return;
+    float* z = &im->occ[(size_t)cy * im->width + cx];
+    if (pc[2] < *z) *z = pc[2];
+}
+
+static bool colour_occluded(const dynem__rgbd* im, const dynem__image* img, const dynem_intrinsics* ck, const float pc[3])
+{
+    int cx, cy;
+    if (!occ_cell(im, img, ck, pc, &cx, &cy)) return false;
+    float limit = pc[2] * 0.97f - 0.01f; /* a nearer surface, beyond the noise */
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            int x = cx + dx, y = cy + dy;
+            if (x < 0 || y < 0 || x >= im->width || y >= im->height) continue;
+            if (im->occ[(size_t)y * im->width + x] < limit) return true;
+        }
+    return false;
+}
+
 uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float conf_thr,
                            const dynem_intrinsics* dk, const dynem__frame_geom* g, const dynem__image* img,
                            const dynem_intrinsics* ck)
@@ -218,13 +261,22 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         im->z[px] = p[2];
         memcpy(&im->xyz[3 * px], p, 3 * sizeof(float));
     }
-    /* colour only for the winners: one sample per pixel */
+    /* colour only for the winners: one sample per pixel, skipping points the colour
+     * camera cannot see (hidden behind a nearer point from its viewpoint: the baseline
+     * between the sensors makes it see behind depth edges differently) */
+    colour_occlusion_begin(im);
+    for (size_t px = 0; px < n; ++px) {
+        if (im->z[px] == 0) continue;
+        float* pc = &im->cam[3 * px];
+        dynem__mat4_apply(g->depth_to_colour, &im->xyz[3 * px], pc);
+        colour_occlusion_add(im, img, ck, pc);
+    }
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
-        float pc[3];
-        dynem__mat4_apply(g->depth_to_colour, &im->xyz[3 * px], pc);
-        if (dynem__sample_colour(img, ck, pc, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
+        const float* pc = &im->cam[3 * px];
+        if (!colour_occluded(im, img, ck, pc) && dynem__sample_colour(img, ck, pc, &im->rgb[3 * px]))
+            im->flags[px] |= DYNEM__PX_COLOUR;
     }
     return placed;
 }

@@ -76,10 +76,11 @@ typedef struct dynem_intrinsics {
 } dynem_intrinsics;
 
 typedef enum dynem_colour_model {
-    DYNEM_COLOUR_MODEL_DEFAULT = 0, /* = 3×3 (chosen by measurement, see bench/bench_acquire.c) */
+    DYNEM_COLOUR_MODEL_DEFAULT = 0, /* = DIAGONAL, chosen by measurement (acquire.frame in bench/bench_acquire.c) */
     DYNEM_COLOUR_MODEL_LINEAR3X3,   /* c' = M c */
     DYNEM_COLOUR_MODEL_AFFINE,      /* c' = M c + t */
-    DYNEM_COLOUR_MODEL_NONE         /* no correction: M = I, MSE gate off (for comparisons) */
+    DYNEM_COLOUR_MODEL_NONE,        /* no correction: M = I, MSE gate off (for comparisons) */
+    DYNEM_COLOUR_MODEL_DIAGONAL     /* c' = diag(g) c: per-channel gains only */
 } dynem_colour_model;
 
 typedef struct dynem_acquirer_desc {
