@@ -170,12 +170,13 @@ DYNEM_BENCH(acquire_colour_matrix, "acquire.colour_matrix")
         dynem_bench_skip(b, "setup failed");
         goto done;
     }
-    const char* model_names[] = {"3x3", "affine"};
-    dynem_colour_model models[] = {DYNEM_COLOUR_MODEL_LINEAR3X3, DYNEM_COLOUR_MODEL_AFFINE};
+    const char* model_names[] = {"3x3", "affine", "diagonal"};
+    dynem_colour_model models[] = {DYNEM_COLOUR_MODEL_LINEAR3X3, DYNEM_COLOUR_MODEL_AFFINE, DYNEM_COLOUR_MODEL_DIAGONAL};
     dynem_bench_set_reps(b, ncases, 0);
     dynem_bench_param(b, "cases", ncases);
-    double worst[2] = {0}, mean[2] = {0};
-    for (int m = 0; m < 2; ++m) {
+    double worst[3] = {0}, mean[3] = {0};
+    int pairs_min = 1 << 30;
+    for (int m = 0; m < 3; ++m) {
         /* threshold 1: always accept, so every case sees the same drift-free EM */
         dynem_acquirer* a = make_acquirer(ctx, &q, models[m], 1.0f);
         for (int i = 0; i < build && a; ++i) feed(a, &q, i);
@@ -190,6 +191,7 @@ DYNEM_BENCH(acquire_colour_matrix, "acquire.colour_matrix")
             dynem_acquirer_last_stats(a, &st);
             float g[3] = {cases[k][0] * cases[k][1], cases[k][0] * cases[k][2], cases[k][0] * cases[k][3]};
             double e = matrix_error(st.correction, g);
+            if ((int)st.pairs < pairs_min) pairs_min = (int)st.pairs;
             worst[m] = fmax(worst[m], e);
             mean[m] += e / ncases;
         }
@@ -201,6 +203,7 @@ DYNEM_BENCH(acquire_colour_matrix, "acquire.colour_matrix")
         snprintf(key, sizeof key, "matrix_rel_err_max_%s", model_names[m]);
         dynem_bench_error(b, key, worst[m]);
     }
+    dynem_bench_error(b, "pairs_min", pairs_min);
 done:
     sequence_free(&q);
     dynem_context_destroy(ctx);

@@ -95,19 +95,15 @@ void dynem__solve_correction(const dynem__pair_sums* s, int model, const float p
      * variables shrink them toward zero frame after frame, a drift that compounds). */
     double lambda_gain = 1e-3 * (s->cc[0][0] + s->cc[1][1] + s->cc[2][2]) / 3 + 1e-6 * s->n + 1e-9;
     double lambda_cross = 1e-3 * s->n + 1e-9;
-    for (int o = 0; o < 3; ++o) {
+    for (int o = 0; o < 3 && diagonal; ++o) /* per-channel gains: scalar ridge solves */
+        X[o][o] = (s->cr[o][o] + lambda_gain * prev[o * 5]) / (s->cc[o][o] + lambda_gain);
+    for (int o = 0; o < 3 && !diagonal; ++o) {
         double A[4][4] = {{0}}, B[4][3] = {{0}}, x[4][3] = {{0}};
         for (int a = 0; a < dim; ++a) {
             for (int b = 0; b < dim; ++b) A[a][b] = s->cc[a][b];
             double lambda = a == o ? lambda_gain : lambda_cross;
-            if (diagonal && a != o) { /* fixed at zero: a huge ridge toward 0 */
-                A[a][a] += 1e12 * (s->n + 1);
-                B[a][0] = 0;
-                continue;
-            }
             A[a][a] += lambda;
-            B[a][0] = s->cr[a][o] + lambda * (diagonal ? 0 : prev[a * 4 + o]);
-            if (diagonal && a == o) B[a][0] = s->cr[a][o] + lambda * prev[a * 4 + o];
+            B[a][0] = s->cr[a][o] + lambda * prev[a * 4 + o];
         }
         if (!cholesky_solve(dim, A, B, x)) {
             for (int a = 0; a < dim; ++a) x[a][0] = prev[a * 4 + o];

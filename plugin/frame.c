@@ -164,6 +164,7 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
 {
     float u, v;
+    ensure_tables();
     if (!dynem__project(ck, pc, &u, &v)) return false;
     /* nearest pixel; centres at integer coordinates */
     int x = (int)floorf(u + 0.5f), y = (int)floorf(v + 0.5f);

@@ -105,7 +105,7 @@ typedef struct dynem_acquirer_desc {
 } dynem_acquirer_desc;
 
 /* Chosen from the false-accept / false-reject sweep in `dynem bench` (acquire.mse_gate). */
-#define DYNEM_DEFAULT_MSE_THRESHOLD 2e-3f
+#define DYNEM_DEFAULT_MSE_THRESHOLD 5e-3f
 
 typedef struct dynem_depth_frame {
     uint32_t struct_size;          /* 0 or sizeof(dynem_depth_frame) */

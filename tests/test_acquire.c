@@ -1,0 +1,854 @@
+/* test_acquire.c — environment acquisition: stages against closed forms and brute force,
+ * the EM update rules, and every hard case of issue 3 through the public ABI. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "acquire_internal.h"
+#include "synth.h"
+
+#define DW 32
+#define DH 24
+#define CW 64
+#define CH 48
+#define EMW 360
+#define EMH 180
+
+static const float I4[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+
+typedef struct rig {
+    dynem_context* ctx;
+    dynem_acquirer* acq;
+    float points[DW * DH * 4];
+    uint8_t rgba[CW * CH * 4];
+    dynem_depth_frame depth;
+    dynem_colour_frame colour;
+} rig;
+
+static dynem_intrinsics depth_k(void) { return (dynem_intrinsics){.fx = 30, .fy = 30, .cx = 15.5f, .cy = 11.5f}; }
+static dynem_intrinsics colour_k(void) { return (dynem_intrinsics){.fx = 60, .fy = 60, .cx = 31.5f, .cy = 23.5f}; }
+
+static void pose_at(float pose[16], float x, float y, float z)
+{
+    memcpy(pose, I4, sizeof I4);
+    pose[12] = x, pose[13] = y, pose[14] = z;
+}
+
+/* A fronto-parallel wall `dist` in front of the sensor (pose), uniform sRGB colour. */
+static void make_wall(rig* r, const float pose[16], float dist, const uint8_t srgb[3], double t)
+{
+    dynem_intrinsics k = depth_k();
+    int n = 0;
+    for (int y = 0; y < DH; ++y)
+        for (int x = 0; x < DW; ++x) {
+            float* p = &r->points[4 * n++];
+            p[0] = (x - k.cx) / k.fx * dist, p[1] = (y - k.cy) / k.fy * dist, p[2] = dist, p[3] = 1;
+        }
+    for (int i = 0; i < CW * CH; ++i) memcpy(&r->rgba[4 * i], srgb, 3), r->rgba[4 * i + 3] = 255;
+    r->depth = (dynem_depth_frame){.points = r->points, .point_count = (uint32_t)n, .intrinsics = k, .timestamp = t};
+    memcpy(r->depth.pose, pose, 64);
+    r->colour = (dynem_colour_frame){.format = DYNEM_PIXEL_RGBA8, .width = CW, .height = CH, .planes = {r->rgba},
+                                     .intrinsics = colour_k(), .timestamp = t};
+    memcpy(r->colour.pose, pose, 64);
+}
+
+static rig* rig_new(const float origin[3])
+{
+    rig* r = calloc(1, sizeof *r);
+    assert_int_equal(dynem_context_create(NULL, &r->ctx), DYNEM_OK);
+    dynem_acquirer_desc d = {.struct_size = sizeof d, .depth_width = DW, .depth_height = DH, .em_width = EMW,
+                             .em_height = EMH};
+    if (origin) memcpy(d.origin, origin, sizeof d.origin);
+    assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
+    return r;
+}
+
+static void rig_free(rig* r)
+{
+    dynem_acquirer_destroy(r->acq);
+    dynem_context_destroy(r->ctx);
+    free(r);
+}
+
+static dynem_frame_stats submit(rig* r)
+{
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &r->colour), DYNEM_OK);
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_OK);
+    dynem_frame_stats st = {0};
+    assert_int_equal(dynem_acquirer_last_stats(r->acq, &st), DYNEM_OK);
+    return st;
+}
+
+/* FNV-1a over the EM, to prove "untouched". */
+static uint64_t em_hash(const rig* r)
+{
+    dynem_em_view v;
+    assert_int_equal(dynem_acquirer_em(r->acq, &v), DYNEM_OK);
+    uint64_t h = 1469598103934665603ull;
+    size_t n = (size_t)v.width * v.height;
+    const uint8_t* parts[3] = {(const uint8_t*)v.colour, (const uint8_t*)v.depth, v.known};
+    size_t sizes[3] = {n * 12, n * 4, n};
+    for (int p = 0; p < 3; ++p)
+        for (size_t i = 0; i < sizes[p]; ++i) h = (h ^ parts[p][i]) * 1099511628211ull;
+    return h;
+}
+
+/* ------------------------------------------------------------------ equirect */
+
+static void test_equirect_seam_and_poles(void** state)
+{
+    (void)state;
+    const int W = 200, H = 100;
+    float d[3] = {0, 0, 1};
+    assert_int_equal(dynem__em_texel(W, H, d), (H / 2) * W + 0);       /* +Z: φ = 0, column 0 */
+    float d2[3] = {-1e-4f, 0, 1};
+    assert_int_equal(dynem__em_texel(W, H, d2) % W, W - 1);            /* just below 2π: last column */
+    float d3[3] = {0, 0, -1};
+    assert_int_equal(dynem__em_texel(W, H, d3) % W, W / 2);            /* −Z: image centre */
+    float up[3] = {0, 1, 0}, down[3] = {0, -1, 0};
+    assert_int_equal(dynem__em_texel(W, H, up) / W, 0);
+    assert_int_equal(dynem__em_texel(W, H, down) / W, H - 1);
+    assert_int_equal(dynem__em_texel(W, H, up) % W, 0);                /* pole: no NaN azimuth */
+    float px[3] = {1, 0, 0};                                           /* +X: φ = π/2 */
+    assert_int_equal(dynem__em_texel(W, H, px) % W, W / 4);
+    /* round trip of every texel centre, and brute force in double off the boundaries */
+    for (int32_t t = 0; t < W * H; ++t) {
+        float c[3];
+        dynem__em_texel_dir(W, H, t, c);
+        assert_int_equal(dynem__em_texel(W, H, c), t);
+    }
+    uint64_t seed = 7;
+    int checked = 0;
+    for (int i = 0; i < 20000; ++i) {
+        double v[3];
+        for (int k = 0; k < 3; ++k) {
+            seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+            v[k] = ((seed >> 11) * (1.0 / 9007199254740992.0)) * 2 - 1;
+        }
+        double len = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        double phi = atan2(v[0], v[2]);
+        if (phi < 0) phi += 2 * M_PI;
+        double theta = acos(v[1] / len);
+        double fu = phi * W / (2 * M_PI), fv = theta * H / M_PI;
+        if (fabs(fu - round(fu)) < 1e-3 || fabs(fv - round(fv)) < 1e-3) continue;
+        float f[3] = {(float)v[0], (float)v[1], (float)v[2]};
+        int32_t t = dynem__em_texel(W, H, f);
+        assert_int_equal(t % W, (int)floor(fu) % W);
+        assert_int_equal(t / W, (int)floor(fv) < H ? (int)floor(fv) : H - 1);
+        checked++;
+    }
+    assert_true(checked > 19000);
+    assert_true(fabsf(dynem__atan2(1, -1) - 2.3561945f) < 1e-6f);
+    assert_true(fabsf(dynem__atan2(-1e-3f, -1) + 3.1405927f) < 1e-6f);
+}
+
+/* ------------------------------------------------------------------ stages */
+
+static dynem__rgbd* small_rgbd(int W, int H)
+{
+    dynem__rgbd* im = calloc(1, sizeof *im);
+    size_t n = (size_t)W * H;
+    im->width = W, im->height = H;
+    im->z = calloc(n, 4), im->flags = calloc(n, 1), im->rgb = calloc(n * 3, 4);
+    im->fill_num = calloc(n, 4), im->fill_den = calloc(n, 4), im->run_depth = calloc(n, 4), im->run_dist = calloc(n, 4);
+    return im;
+}
+
+static void free_rgbd(dynem__rgbd* im)
+{
+    free(im->z), free(im->flags), free(im->rgb), free(im->fill_num), free(im->fill_den), free(im->run_depth),
+        free(im->run_dist), free(im);
+}
+
+static void test_flatness_and_exposure(void** state)
+{
+    (void)state;
+    const int W = 12, H = 10;
+    dynem__rgbd* im = small_rgbd(W, H);
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            size_t i = (size_t)y * W + x;
+            im->z[i] = x < 6 ? 1.0f + 0.01f * x + 0.02f * y : 2.0f; /* slanted plane | step */
+            im->flags[i] = DYNEM__PX_DEPTH | DYNEM__PX_COLOUR;
+            float c = y == 4 ? 0.01f : (y == 5 ? 0.99f : 0.4f);      /* row 4 black, row 5 white */
+            im->rgb[3 * i] = im->rgb[3 * i + 1] = im->rgb[3 * i + 2] = c;
+        }
+    im->rgb[3 * (4 * W + 2) + 1] = 0.2f; /* one channel above: not under-exposed */
+    uint32_t exposed, coloured;
+    dynem__label_reliable(im, 0.05f, 0.95f, 16.8f, 0.0015f, 0.002f, &exposed, &coloured);
+    assert_int_equal(coloured, W * H);
+    assert_int_equal(exposed, W * H - 2 * W + 1);
+    assert_true(im->flags[2 * W + 2] & DYNEM__PX_FLAT);   /* interior of the plane */
+    assert_false(im->flags[2 * W + 5] & DYNEM__PX_FLAT);  /* next to the step */
+    assert_false(im->flags[2 * W + 6] & DYNEM__PX_FLAT);
+    assert_true(im->flags[2 * W + 8] & DYNEM__PX_FLAT);   /* flat far side */
+    assert_false(im->flags[0] & DYNEM__PX_FLAT);          /* border: no full neighbourhood */
+    assert_true(im->flags[4 * W + 2] & DYNEM__PX_EXPOSED);
+    assert_false(im->flags[4 * W + 3] & DYNEM__PX_EXPOSED);
+    assert_false(im->flags[5 * W + 3] & DYNEM__PX_RELIABLE);
+    assert_true(im->flags[2 * W + 2] & DYNEM__PX_RELIABLE);
+    free_rgbd(im);
+}
+
+static void test_hole_filling_brute_force(void** state)
+{
+    (void)state;
+    const int W = 20, H = 14;
+    dynem__rgbd* im = small_rgbd(W, H);
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            size_t i = (size_t)y * W + x;
+            bool hole = (x >= 7 && x <= 11 && y >= 4 && y <= 8) || (x == 0 && y == 0);
+            if (hole) continue;
+            im->z[i] = 1 + 0.1f * x + 0.05f * y + 0.3f * ((x * 7 + y * 3) % 5 == 0);
+            im->flags[i] = DYNEM__PX_DEPTH | ((x + y) % 4 ? DYNEM__PX_FLAT : 0); /* some non-sources */
+        }
+    float z0[20 * 14];
+    uint8_t f0[20 * 14];
+    memcpy(z0, im->z, sizeof z0);
+    memcpy(f0, im->flags, sizeof f0);
+    uint32_t filled = dynem__fill_holes(im);
+    static const int dirs[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}, {1, -1}, {-1, 1}};
+    uint32_t expect_filled = 0;
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            size_t i = (size_t)y * W + x;
+            if (f0[i] & DYNEM__PX_DEPTH) {
+                assert_true(im->z[i] == z0[i]);
+                continue;
+            }
+            double num = 0, den = 0;
+            for (int d = 0; d < 8; ++d) {
+                for (int s = 1;; ++s) {
+                    int qx = x + s * dirs[d][0], qy = y + s * dirs[d][1];
+                    if (qx < 0 || qy < 0 || qx >= W || qy >= H) break;
+                    size_t q = (size_t)qy * W + qx;
+                    if ((f0[q] & (DYNEM__PX_DEPTH | DYNEM__PX_FLAT)) == (DYNEM__PX_DEPTH | DYNEM__PX_FLAT)) {
+                        double dist = s * ((dirs[d][0] && dirs[d][1]) ? sqrt(2.0) : 1.0);
+                        double w = 1 - dist / W;
+                        num += w * z0[q], den += w;
+                        break;
+                    }
+                }
+            }
+            assert_true(den > 0);
+            expect_filled++;
+            assert_true(im->flags[i] & DYNEM__PX_FILLED);
+            assert_true(fabs(im->z[i] - num / den) < 1e-4);
+        }
+    assert_int_equal(filled, expect_filled);
+    free_rgbd(im);
+}
+
+static void test_nv21_and_rgba_sampling(void** state)
+{
+    (void)state;
+    uint8_t y[16 * 8], vu[16 * 4];
+    /* a colour: sRGB (200, 100, 50) → full-range BT.601 */
+    float R = 200, G = 100, B = 50;
+    float Y = 0.299f * R + 0.587f * G + 0.114f * B;
+    float U = -0.168736f * R - 0.331264f * G + 0.5f * B + 128, V = 0.5f * R - 0.418688f * G - 0.081312f * B + 128;
+    memset(y, (int)lrintf(Y), sizeof y);
+    for (int i = 0; i < 16 * 4; i += 2) vu[i] = (uint8_t)lrintf(V), vu[i + 1] = (uint8_t)lrintf(U);
+    dynem__image img = {.format = DYNEM_PIXEL_NV21, .width = 16, .height = 8, .planes = {y, vu}, .strides = {16, 16}};
+    dynem_intrinsics k = {.fx = 10, .fy = 10, .cx = 7.5f, .cy = 3.5f};
+    float p[3] = {0.1f, 0.05f, 1}, rgb[3];
+    assert_true(dynem__sample_colour(&img, &k, p, rgb));
+    assert_true(fabsf(rgb[0] - dynem__srgb_to_linear(200 / 255.f)) < 6e-3f);
+    assert_true(fabsf(rgb[1] - dynem__srgb_to_linear(100 / 255.f)) < 4e-3f);
+    assert_true(fabsf(rgb[2] - dynem__srgb_to_linear(50 / 255.f)) < 4e-3f);
+    float far[3] = {5, 0, 1}, behind[3] = {0, 0, -1};
+    assert_false(dynem__sample_colour(&img, &k, far, rgb));
+    assert_false(dynem__sample_colour(&img, &k, behind, rgb));
+    uint8_t rgba[4 * 4 * 4];
+    for (int i = 0; i < 16; ++i) rgba[4 * i] = 255, rgba[4 * i + 1] = 128, rgba[4 * i + 2] = 0, rgba[4 * i + 3] = 7;
+    dynem__image im2 = {.format = DYNEM_PIXEL_RGBA8, .width = 4, .height = 4, .planes = {rgba}, .strides = {16}};
+    dynem_intrinsics k2 = {.fx = 4, .fy = 4, .cx = 1.5f, .cy = 1.5f};
+    float q[3] = {0, 0, 2};
+    assert_true(dynem__sample_colour(&im2, &k2, q, rgb));
+    assert_true(fabsf(rgb[0] - 1) < 1e-6f && fabsf(rgb[1] - 0.2158605f) < 1e-5f && rgb[2] == 0);
+    /* distortion round trip (5 coefficients) */
+    dynem_intrinsics kd = {.fx = 300, .fy = 300, .cx = 160, .cy = 120, .distortion_count = 5,
+                           .distortion = {0.06f, -0.11f, 0.0006f, -0.0004f, 0.04f}};
+    float pt[3] = {0.31f, -0.22f, 1}, u, v, xr, yr;
+    assert_true(dynem__project(&kd, pt, &u, &v));
+    dynem__unproject(&kd, u, v, &xr, &yr);
+    assert_true(fabsf(xr - 0.31f) < 1e-5f && fabsf(yr + 0.22f) < 1e-5f);
+}
+
+/* ------------------------------------------------------------------ colour correction */
+
+static void sums_from(dynem__pair_sums* s, const float (*c)[3], const float (*r)[3], int n)
+{
+    memset(s, 0, sizeof *s);
+    for (int i = 0; i < n; ++i) {
+        double ct[4] = {c[i][0], c[i][1], c[i][2], 1};
+        for (int a = 0; a < 4; ++a) {
+            for (int b = 0; b < 4; ++b) s->cc[a][b] += ct[a] * ct[b];
+            for (int o = 0; o < 3; ++o) s->cr[a][o] += ct[a] * r[i][o];
+        }
+        s->rr += r[i][0] * r[i][0] + r[i][1] * r[i][1] + r[i][2] * r[i][2];
+    }
+    s->n = n;
+}
+
+static void test_correction_closed_form(void** state)
+{
+    (void)state;
+    enum { N = 500 };
+    static float c[N][3], r[N][3];
+    const float G[3] = {1.3f, 0.9f, 0.7f};
+    const float M3[3][3] = {{1.1f, 0.1f, 0.0f}, {0.05f, 0.9f, 0.05f}, {0.0f, 0.2f, 1.2f}}; /* M3[out][in] */
+    uint64_t seed = 3;
+    for (int i = 0; i < N; ++i)
+        for (int k = 0; k < 3; ++k) {
+            seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+            c[i][k] = (float)((seed >> 40) * (1.0 / 16777216.0)) * 0.8f + 0.05f;
+        }
+    dynem__pair_sums s;
+    float M[16];
+    double mse;
+    /* diagonal gains */
+    for (int i = 0; i < N; ++i)
+        for (int k = 0; k < 3; ++k) r[i][k] = G[k] * c[i][k];
+    sums_from(&s, c, r, N);
+    dynem__solve_correction(&s, DYNEM_COLOUR_MODEL_DIAGONAL, I4, M, &mse);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - G[k]) < 2e-3f);
+    assert_true(M[1] == 0 && M[4] == 0 && M[12] == 0);
+    assert_true(mse < 1e-6);
+    /* full 3×3 (cross terms pulled toward the previous matrix: a small bias only) */
+    for (int i = 0; i < N; ++i)
+        for (int o = 0; o < 3; ++o) r[i][o] = M3[o][0] * c[i][0] + M3[o][1] * c[i][1] + M3[o][2] * c[i][2];
+    sums_from(&s, c, r, N);
+    dynem__solve_correction(&s, DYNEM_COLOUR_MODEL_LINEAR3X3, I4, M, &mse);
+    for (int o = 0; o < 3; ++o)
+        for (int a = 0; a < 3; ++a) assert_true(fabsf(M[a * 4 + o] - M3[o][a]) < 0.03f);
+    assert_true(mse < 1e-4);
+    /* affine: offset recovered */
+    for (int i = 0; i < N; ++i)
+        for (int o = 0; o < 3; ++o) r[i][o] = G[o] * c[i][o] + 0.02f;
+    sums_from(&s, c, r, N);
+    dynem__solve_correction(&s, DYNEM_COLOUR_MODEL_AFFINE, I4, M, &mse);
+    for (int o = 0; o < 3; ++o) assert_true(fabsf(M[12 + o] - 0.02f) < 0.01f && fabsf(M[o * 5] - G[o]) < 0.03f);
+    /* inverse */
+    float inv[16], P[16];
+    assert_true(dynem__colour_inverse(M, inv));
+    dynem__mat4_mul(M, inv, P);
+    for (int i = 0; i < 16; ++i) assert_true(fabsf(P[i] - I4[i]) < 1e-5f);
+    float zero[16] = {0};
+    zero[15] = 1;
+    assert_false(dynem__colour_inverse(zero, inv));
+}
+
+static void test_one_colour_and_degenerate_pairs(void** state)
+{
+    (void)state;
+    enum { N = 300 };
+    static float c[N][3], r[N][3];
+    for (int i = 0; i < N; ++i) c[i][0] = 0.4f, c[i][1] = 0.2f, c[i][2] = 0.1f, r[i][0] = 0.5f, r[i][1] = 0.25f, r[i][2] = 0.125f;
+    dynem__pair_sums s;
+    float M[16];
+    double mse;
+    const int models[] = {DYNEM_COLOUR_MODEL_LINEAR3X3, DYNEM_COLOUR_MODEL_AFFINE, DYNEM_COLOUR_MODEL_DIAGONAL};
+    for (int m = 0; m < 3; ++m) {
+        sums_from(&s, c, r, N); /* rank 1: singular normal equations */
+        dynem__solve_correction(&s, models[m], I4, M, &mse);
+        for (int i = 0; i < 16; ++i) assert_true(isfinite(M[i]) && fabsf(M[i]) <= 16);
+        for (int o = 0; o < 3; ++o) {
+            float out = M[o] * c[0][0] + M[4 + o] * c[0][1] + M[8 + o] * c[0][2] + M[12 + o];
+            assert_true(fabsf(out - r[0][o]) < 0.01f); /* the one colour is mapped right */
+        }
+        float inv[16];
+        assert_true(dynem__colour_inverse(M, inv));
+        /* all black and saturated pair sets */
+        static float black[N][3], white[N][3];
+        for (int i = 0; i < N; ++i) white[i][0] = white[i][1] = white[i][2] = 1;
+        sums_from(&s, black, white, N);
+        dynem__solve_correction(&s, models[m], I4, M, &mse);
+        for (int i = 0; i < 16; ++i) assert_true(isfinite(M[i]) && fabsf(M[i]) <= 16);
+        sums_from(&s, white, white, N);
+        dynem__solve_correction(&s, models[m], I4, M, &mse);
+        for (int i = 0; i < 16; ++i) assert_true(isfinite(M[i]) && fabsf(M[i]) <= 16);
+        sums_from(&s, c, r, 0); /* no pairs at all */
+        dynem__solve_correction(&s, models[m], I4, M, &mse);
+        for (int i = 0; i < 16; ++i) assert_true(fabsf(M[i] - I4[i]) < 1e-6f);
+    }
+}
+
+/* ------------------------------------------------------------------ ABI hard cases */
+
+static void test_create_defaults_and_bad_desc(void** state)
+{
+    (void)state;
+    dynem_context* ctx;
+    assert_int_equal(dynem_context_create(NULL, &ctx), DYNEM_OK);
+    dynem_acquirer* a = NULL;
+    dynem_acquirer_desc small = {.em_width = 64, .em_height = 32};
+    assert_int_equal(dynem_acquirer_create(ctx, &small, &a), DYNEM_OK);
+    dynem_em_view v;
+    assert_int_equal(dynem_acquirer_em(a, &v), DYNEM_OK);
+    assert_int_equal(v.width, 64);
+    assert_int_equal(v.known_count, 0);
+    dynem_frame_stats st = {0};
+    assert_int_equal(dynem_acquirer_last_stats(a, &st), DYNEM_ERROR_NO_DATA);
+    float m[16], inv[16];
+    assert_int_equal(dynem_acquirer_correction(a, m, inv), DYNEM_OK);
+    assert_memory_equal(m, I4, 64);
+    dynem_acquirer_destroy(a);
+    dynem_acquirer_desc bad[] = {{.confidence_threshold = 1.5f}, {.exposure_low = 0.9f, .exposure_high = 0.5f},
+                                 {.em_width = 100000}, {.trusted_radius = NAN}, {.colour_model = 99},
+                                 {.origin = {INFINITY, 0, 0}}, {.struct_size = sizeof(dynem_acquirer_desc) + 4}};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+        a = (dynem_acquirer*)0x1;
+        assert_int_not_equal(dynem_acquirer_create(ctx, &bad[i], &a), DYNEM_OK);
+        assert_null(a);
+        assert_true(strlen(dynem_last_error()) > 0);
+    }
+    assert_int_equal(dynem_acquirer_create(NULL, NULL, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+    dynem_acquirer_destroy(NULL);
+    dynem_context_destroy(ctx);
+}
+
+static void test_wall_and_trusted_sphere(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.05f); /* inside the trusted sphere */
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 0);
+    dynem_frame_stats st = submit(r);
+    assert_int_equal(st.outcome, DYNEM_FRAME_ACCEPTED);
+    assert_int_equal(st.points, DW * DH);
+    assert_true(st.reliable > (DW - 2) * (DH - 2) * 9 / 10);
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    float d[3] = {0, 0, 1};
+    int32_t t = dynem__em_texel(EMW, EMH, d);
+    assert_true(v.known[t]);
+    assert_true(fabsf(v.depth[t] - 1.05f) < 0.01f);
+    assert_true(fabsf(v.colour[3 * t] - dynem__srgb_to_linear(128 / 255.f)) < 1e-3f);
+    uint32_t count;
+    const uint32_t* changed = dynem__acquirer_changed_texels(r->acq, &count);
+    assert_int_equal(count, st.em_pixels_changed);
+    assert_int_equal(count, v.known_count);
+    for (uint32_t i = 0; i < count; ++i) assert_true(v.known[changed[i]]);
+    /* trusted: a nearer wall replaces the colour, depth averaged */
+    const uint8_t dark[3] = {90, 90, 90};
+    make_wall(r, pose, 0.5f, dark, 0.2);
+    st = submit(r);
+    assert_true(st.accepted);
+    assert_true(fabsf(v.depth[t] - (1.05f + 0.55f) / 2) < 0.01f);
+    rig_free(r);
+}
+
+static void test_removal_and_backface(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.2f); /* outside the trusted sphere, on the +Z ray */
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 0);
+    assert_true(submit(r).accepted);
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    /* the object is removed: a wall 1 m farther. Only texels whose ray passes within 3 cm
+     * of the device (≈ 8.5° around +Z) may take the farther surface. */
+    make_wall(r, pose, 2.0f, grey, 0.2);
+    dynem_frame_stats st = submit(r);
+    assert_true(st.accepted);
+    float c[3] = {0, 0, 1}, side[3] = {sinf(0.3f), 0, cosf(0.3f)};
+    int32_t tc = dynem__em_texel(EMW, EMH, c), ts = dynem__em_texel(EMW, EMH, side);
+    assert_true(fabsf(v.depth[tc] - 2.2f) < 0.02f);                /* removed */
+    assert_true(fabsf(v.depth[ts] - 1.2f / cosf(0.3f)) < 0.02f);   /* kept: device not on that ray */
+    /* backface: a device beyond the surface on the origin ray, looking back at it */
+    rig* b = rig_new(NULL);
+    float back[16] = {-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1, 0, 0, 0, 2.0f, 1}; /* at z = 2, looking −Z (yaw 180°) */
+    make_wall(b, back, 1.0f, grey, 0);
+    st = submit(b);
+    assert_int_equal(st.em_pixels_changed, 0);
+    dynem_acquirer_em(b->acq, &v);
+    assert_int_equal(v.known_count, 0);
+    rig_free(b);
+    rig_free(r);
+}
+
+static void test_points_at_and_behind_origin_and_zero(void** state)
+{
+    (void)state;
+    float origin[3] = {0, 0, 1}; /* exactly on the wall's centre */
+    rig* r = rig_new(origin);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.95f);
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 0.05f, grey, 0); /* wall through the origin */
+    r->points[4 * (12 * DW + 16) + 0] = 0, r->points[4 * (12 * DW + 16) + 1] = 0; /* one point at the origin */
+    dynem_frame_stats st = submit(r);
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    for (size_t i = 0; i < (size_t)EMW * EMH; ++i) assert_true(isfinite(v.depth[i]) && isfinite(v.colour[3 * i]));
+    (void)st;
+    /* only zero / negative-z points: nothing usable, not an error */
+    rig* z = rig_new(NULL);
+    pose_at(pose, 0, 0, 0);
+    make_wall(z, pose, 1.0f, grey, 0);
+    for (int i = 0; i < DW * DH; ++i) {
+        float* p = &z->points[4 * i];
+        if (i % 2) p[0] = p[1] = p[2] = 0;
+        else p[2] = -p[2];
+    }
+    st = submit(z);
+    assert_int_equal(st.outcome, DYNEM_FRAME_EMPTY);
+    dynem_acquirer_em(z->acq, &v);
+    assert_int_equal(v.known_count, 0);
+    rig_free(z);
+    rig_free(r);
+}
+
+static void expect_invalid_and_untouched(rig* r, const char* needle)
+{
+    uint64_t h = em_hash(r);
+    dynem_frame_stats before = {0}, after = {0};
+    dynem_status had = dynem_acquirer_last_stats(r->acq, &before);
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_ERROR_INVALID_ARGUMENT);
+    if (needle) assert_non_null(strstr(dynem_last_error(), needle));
+    assert_true(em_hash(r) == h);
+    assert_int_equal(dynem_acquirer_last_stats(r->acq, &after), had);
+    if (had == DYNEM_OK) assert_int_equal(after.index, before.index);
+}
+
+static void test_bad_input_leaves_em_untouched(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0);
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 0);
+    assert_true(submit(r).accepted);
+    float save;
+    /* NaN / Inf coordinates */
+    save = r->points[4 * 7];
+    r->points[4 * 7] = NAN;
+    expect_invalid_and_untouched(r, "NaN or Inf");
+    r->points[4 * 7] = INFINITY;
+    expect_invalid_and_untouched(r, "NaN or Inf");
+    r->points[4 * 7] = save;
+    /* confidences outside [0, 1] */
+    r->points[4 * 9 + 3] = 1.5f;
+    expect_invalid_and_untouched(r, "confidence");
+    r->points[4 * 9 + 3] = -0.1f;
+    expect_invalid_and_untouched(r, "confidence");
+    r->points[4 * 9 + 3] = NAN;
+    expect_invalid_and_untouched(r, "confidence");
+    r->points[4 * 9 + 3] = 1;
+    /* non-orthonormal rotation: rejected, not normalised */
+    r->depth.pose[0] = 1.01f;
+    expect_invalid_and_untouched(r, "orthonormal");
+    r->depth.pose[0] = -1; /* reflection */
+    expect_invalid_and_untouched(r, NULL);
+    r->depth.pose[0] = 1;
+    r->depth.pose[3] = 0.5f; /* bottom row */
+    expect_invalid_and_untouched(r, "bottom row");
+    r->depth.pose[3] = 0;
+    r->depth.pose[13] = NAN;
+    expect_invalid_and_untouched(r, NULL);
+    r->depth.pose[13] = 0;
+    /* intrinsics, distortion, timestamp, NULL points */
+    r->depth.intrinsics.fx = 0;
+    expect_invalid_and_untouched(r, "fx");
+    r->depth.intrinsics.fx = 30;
+    r->depth.intrinsics.distortion_count = 4;
+    expect_invalid_and_untouched(r, "distortion_count");
+    r->depth.intrinsics.distortion_count = 3;
+    r->depth.intrinsics.distortion[1] = NAN;
+    expect_invalid_and_untouched(r, "distortion");
+    r->depth.intrinsics.distortion_count = 0;
+    r->depth.timestamp = NAN;
+    expect_invalid_and_untouched(r, "timestamp");
+    r->depth.timestamp = 0;
+    r->depth.points = NULL;
+    expect_invalid_and_untouched(r, "NULL");
+    r->depth.points = r->points;
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_acquirer_submit_depth(NULL, &r->depth), DYNEM_ERROR_INVALID_ARGUMENT);
+    /* bad colour frames: refused, ring unchanged */
+    dynem_colour_frame c = r->colour;
+    c.format = DYNEM_PIXEL_NV21, c.width = 63, c.planes[1] = r->rgba;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    c = r->colour;
+    c.planes[0] = NULL;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    c = r->colour;
+    c.strides[0] = 10;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    c = r->colour;
+    c.pose[5] = 2;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    float o[3] = {NAN, 0, 0};
+    assert_int_equal(dynem_acquirer_set_origin(r->acq, o), DYNEM_ERROR_INVALID_ARGUMENT);
+    /* the valid frame still works afterwards */
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_OK);
+    rig_free(r);
+}
+
+static void test_empty_black_white_frames(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0);
+    const uint8_t grey[3] = {128, 128, 128}, black[3] = {0, 0, 0}, white[3] = {255, 255, 255};
+    make_wall(r, pose, 1.0f, grey, 0);
+    assert_true(submit(r).accepted);
+    uint64_t h = em_hash(r);
+    r->depth.point_count = 0;
+    dynem_frame_stats st = submit(r);
+    assert_int_equal(st.outcome, DYNEM_FRAME_EMPTY);
+    assert_true(em_hash(r) == h);
+    make_wall(r, pose, 1.0f, black, 0.2);
+    st = submit(r);
+    assert_int_equal(st.outcome, DYNEM_FRAME_BADLY_EXPOSED);
+    assert_true(em_hash(r) == h);
+    make_wall(r, pose, 1.0f, white, 0.4);
+    st = submit(r);
+    assert_int_equal(st.outcome, DYNEM_FRAME_BADLY_EXPOSED);
+    assert_true(em_hash(r) == h);
+    rig_free(r);
+}
+
+static void test_one_colour_scene_through_abi(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0);
+    const uint8_t a[3] = {150, 110, 90}, b[3] = {180, 135, 112}; /* same wall, brighter exposure */
+    make_wall(r, pose, 1.0f, a, 0);
+    assert_true(submit(r).accepted);
+    make_wall(r, pose, 1.0f, b, 0.2);
+    dynem_frame_stats st = submit(r);
+    assert_true(st.pairs > 64);
+    assert_true(st.accepted);
+    float m[16], inv[16];
+    dynem_acquirer_correction(r->acq, m, inv);
+    for (int i = 0; i < 16; ++i) assert_true(isfinite(m[i]) && isfinite(inv[i]) && fabsf(m[i]) <= 16);
+    for (int o = 0; o < 3; ++o) {
+        float cb = dynem__srgb_to_linear(b[o] / 255.f), ca = dynem__srgb_to_linear(a[o] / 255.f);
+        assert_true(fabsf(m[o * 5] * cb - ca) < 2e-3f); /* M maps the frame colour to the reference */
+    }
+    rig_free(r);
+}
+
+static void test_missing_and_late_colour(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0);
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 10.0);
+    /* no colour at all */
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_OK);
+    dynem_frame_stats st = {0};
+    dynem_acquirer_last_stats(r->acq, &st);
+    assert_int_equal(st.outcome, DYNEM_FRAME_NO_COLOUR);
+    assert_int_equal(st.colour_timestamp, -1);
+    /* a colour frame 0.5 s away: too far */
+    r->colour.timestamp = 10.5;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &r->colour), DYNEM_OK);
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_OK);
+    dynem_acquirer_last_stats(r->acq, &st);
+    assert_int_equal(st.outcome, DYNEM_FRAME_NO_COLOUR);
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    assert_int_equal(v.known_count, 0);
+    /* nearest of several buffered frames is used */
+    r->colour.timestamp = 9.97;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &r->colour), DYNEM_OK);
+    r->colour.timestamp = 10.2;
+    assert_int_equal(dynem_acquirer_submit_colour(r->acq, &r->colour), DYNEM_OK);
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_OK);
+    dynem_acquirer_last_stats(r->acq, &st);
+    assert_true(st.accepted);
+    assert_true(fabs(st.colour_timestamp - 9.97) < 1e-9);
+    rig_free(r);
+}
+
+static void test_pose_jump(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0);
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 0);
+    assert_true(submit(r).accepted);
+    uint64_t h = em_hash(r);
+    pose_at(pose, 5, 0, 0);
+    make_wall(r, pose, 1.0f, grey, 0.2);
+    dynem_frame_stats st = submit(r);
+    assert_int_equal(st.outcome, DYNEM_FRAME_POSE_JUMP);
+    assert_false(st.accepted);
+    assert_true(em_hash(r) == h);
+    make_wall(r, pose, 1.0f, grey, 0.4); /* tracking continues from the new place */
+    st = submit(r);
+    assert_int_not_equal(st.outcome, DYNEM_FRAME_POSE_JUMP);
+    rig_free(r);
+}
+
+static void test_set_origin_and_reset(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0);
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 0);
+    assert_true(submit(r).accepted);
+    float o[3] = {0.1f, 0, 0};
+    assert_int_equal(dynem_acquirer_set_origin(r->acq, o), DYNEM_OK);
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    assert_int_equal(v.known_count, 0);
+    assert_true(v.origin[0] == 0.1f);
+    dynem_acquirer_reset(r->acq);
+    dynem_frame_stats st = {0};
+    assert_int_equal(dynem_acquirer_last_stats(r->acq, &st), DYNEM_ERROR_NO_DATA);
+    rig_free(r);
+}
+
+/* ------------------------------------------------------------------ files */
+
+static void test_em_exr_round_trip(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0.02f, 0, 0);
+    const uint8_t c[3] = {200, 90, 40};
+    make_wall(r, pose, 1.0f, c, 0);
+    assert_true(submit(r).accepted);
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    char path[] = "/tmp/dynem-test-em-XXXXXX";
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    assert_int_equal(dynem_em_write_exr(r->ctx, path, &v), DYNEM_OK);
+    int w, h;
+    float *col, *dep, org[3];
+    uint8_t* known;
+    assert_int_equal(dynem_em_read_exr(r->ctx, path, &w, &h, &col, &dep, &known, org), DYNEM_OK);
+    assert_int_equal(w, EMW);
+    assert_int_equal(h, EMH);
+    assert_memory_equal(col, v.colour, (size_t)w * h * 12);
+    assert_memory_equal(dep, v.depth, (size_t)w * h * 4);
+    assert_memory_equal(known, v.known, (size_t)w * h);
+    dynem_em_free(col), dynem_em_free(dep), dynem_em_free(known);
+    /* truncated file */
+    FILE* f = fopen(path, "r+b");
+    assert_non_null(f);
+    assert_int_equal(ftruncate(fileno(f), 400), 0);
+    fclose(f);
+    assert_int_not_equal(dynem_em_read_exr(r->ctx, path, &w, &h, &col, NULL, NULL, NULL), DYNEM_OK);
+    unlink(path);
+    assert_int_not_equal(dynem_em_read_exr(r->ctx, "/nonexistent/em.exr", &w, &h, NULL, NULL, NULL, NULL), DYNEM_OK);
+    assert_int_equal(dynem_em_write_exr(r->ctx, "/nonexistent/dir/em.exr", &v), DYNEM_ERROR_IO);
+    rig_free(r);
+}
+
+/* ------------------------------------------------------------------ synthetic sequence */
+
+static void run_synth(dynem_colour_model model, dynem__em_eval* ev, int* accepted)
+{
+    dynem__synth_desc sd = {.seed = 3, .frames = 48, .depth_width = 112, .depth_height = 86, .colour_width = 160,
+                            .colour_height = 120};
+    dynem__synth* s = dynem__synth_create(&sd);
+    assert_non_null(s);
+    dynem_context* ctx;
+    dynem_context_create(NULL, &ctx);
+    dynem_acquirer_desc d = {.depth_width = 112, .depth_height = 86, .em_width = 400, .em_height = 200,
+                             .colour_model = model};
+    dynem__synth_origin(s, d.origin);
+    dynem_acquirer* a;
+    assert_int_equal(dynem_acquirer_create(ctx, &d, &a), DYNEM_OK);
+    dynem__synth_frame f;
+    assert_true(dynem__synth_frame_alloc(s, &f));
+    float g0[3] = {0};
+    *accepted = 0;
+    for (int i = 0; i < sd.frames; ++i) {
+        dynem__synth_render(s, i, &f);
+        if (i == 0) for (int k = 0; k < 3; ++k) g0[k] = f.exposure * f.wb[k];
+        dynem_colour_frame c;
+        dynem_depth_frame df;
+        dynem__synth_colour_desc(s, &f, &c);
+        dynem__synth_depth_desc(&f, &df);
+        assert_int_equal(dynem_acquirer_submit_colour(a, &c), DYNEM_OK);
+        assert_int_equal(dynem_acquirer_submit_depth(a, &df), DYNEM_OK);
+        dynem_frame_stats st = {0};
+        dynem_acquirer_last_stats(a, &st);
+        *accepted += st.accepted;
+        for (int k = 0; k < 16; ++k) assert_true(isfinite(st.correction[k]));
+    }
+    dynem_em_view em;
+    dynem_acquirer_em(a, &em);
+    dynem__synth_evaluate(s, &em, sd.frames, 2, g0, ev);
+    dynem__synth_frame_free(&f);
+    dynem_acquirer_destroy(a);
+    dynem_context_destroy(ctx);
+    dynem__synth_destroy(s);
+}
+
+static void test_synthetic_sweep(void** state)
+{
+    (void)state;
+    dynem__em_eval on, off;
+    int acc_on, acc_off;
+    run_synth(DYNEM_COLOUR_MODEL_DEFAULT, &on, &acc_on);
+    run_synth(DYNEM_COLOUR_MODEL_NONE, &off, &acc_off);
+    print_message("synthetic 48 frames: coverage %.3f colour %.4f (no correction %.4f) depth rms %.4f, accepted %d\n",
+                  on.coverage, on.colour_rel_rms, off.colour_rel_rms, on.depth_rms_interior, acc_on);
+    assert_true(acc_on >= 40);
+    assert_int_equal(acc_off, 48);
+    assert_true(on.seen > 1000);
+    assert_true(on.coverage > 0.6);
+    /* 48 low-resolution frames drift little: the correction must not make things worse
+     * (the full-size comparison, 4x better, is `dynem bench --only acquire.frame`) */
+    assert_true(on.colour_rel_rms < off.colour_rel_rms + 0.02);
+    assert_true(on.colour_rel_rms < 0.3);
+    assert_true(on.depth_rms_interior < 0.3);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_equirect_seam_and_poles),
+        cmocka_unit_test(test_flatness_and_exposure),
+        cmocka_unit_test(test_hole_filling_brute_force),
+        cmocka_unit_test(test_nv21_and_rgba_sampling),
+        cmocka_unit_test(test_correction_closed_form),
+        cmocka_unit_test(test_one_colour_and_degenerate_pairs),
+        cmocka_unit_test(test_create_defaults_and_bad_desc),
+        cmocka_unit_test(test_wall_and_trusted_sphere),
+        cmocka_unit_test(test_removal_and_backface),
+        cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
+        cmocka_unit_test(test_bad_input_leaves_em_untouched),
+        cmocka_unit_test(test_empty_black_white_frames),
+        cmocka_unit_test(test_one_colour_scene_through_abi),
+        cmocka_unit_test(test_missing_and_late_colour),
+        cmocka_unit_test(test_pose_jump),
+        cmocka_unit_test(test_set_origin_and_reset),
+        cmocka_unit_test(test_em_exr_round_trip),
+        cmocka_unit_test(test_synthetic_sweep),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,190 @@
+/* cmd_synth.c — `dynem synth OUT_DIR [--frames N] [--seed S]`: writes the synthetic
+ * RGB-D sequence of plugin/synth.h with its ground truth.
+ *
+ * Layout (read back by `dynem replay`):
+ *   sequence.json        {"format": "dynem-synth-1", "seed", "origin": [x,y,z],
+ *                         "depth": {"width","height","intrinsics"}, "colour": {"width",
+ *                         "height","format":"nv21","intrinsics"}, "frames": [{"index",
+ *                         "timestamp","depth_file","points","depth_pose",
+ *                         "colour_timestamp","colour_file","colour_pose","exposure",
+ *                         "white_balance":[r,g,b]}], "ground_truth": {"em": "gt-em.exr",
+ *                         "preview": "gt-em.png", "width", "height"}}
+ *                        intrinsics = {"fx","fy","cx","cy","distortion":[...]}; poses are
+ *                        16 numbers, column-major, sensor → world.
+ *   depth-NNNNNN.bin     points × (x, y, z, confidence) float32 little-endian, depth frame
+ *   colour-NNNNNN.nv21   Y plane (w·h bytes) then interleaved VU (w·h/2 bytes)
+ *   gt-em.exr            true radiance (scene-linear R, G, B; the camera records
+ *                        exposure · white_balance ⊙ radiance) and Z = range from the origin,
+ *                        2000 × 1000, seen from the origin
+ *   gt-em.png            its preview (sRGB, clipped) */
+#include "cli.h"
+#include "png_io.h"
+#include "acquire_internal.h"
+#include "synth.h"
+
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+static cJSON* floats(const float* v, int n)
+{
+    cJSON* a = cJSON_CreateArray();
+    for (int i = 0; i < n; ++i) cJSON_AddItemToArray(a, cJSON_CreateNumber(v[i]));
+    return a;
+}
+
+static cJSON* intrinsics_json(const dynem_intrinsics* k)
+{
+    cJSON* o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "fx", k->fx);
+    cJSON_AddNumberToObject(o, "fy", k->fy);
+    cJSON_AddNumberToObject(o, "cx", k->cx);
+    cJSON_AddNumberToObject(o, "cy", k->cy);
+    cJSON_AddItemToObject(o, "distortion", floats(k->distortion, k->distortion_count));
+    return o;
+}
+
+static int write_file(const char* path, const void* data, size_t size)
+{
+    FILE* f = fopen(path, "wb");
+    if (!f || fwrite(data, 1, size, f) != size || fclose(f)) {
+        fprintf(stderr, "dynem synth: cannot write %s: %s\n", path, strerror(errno));
+        if (f) fclose(f);
+        return -1;
+    }
+    return 0;
+}
+
+/* sRGB 8-bit preview of a linear RGB map (clipped), unknown texels black. */
+int dynem_cli_write_em_png(const char* path, const float* colour, const uint8_t* known, int W, int H)
+{
+    uint8_t* px = malloc((size_t)W * H * 3);
+    if (!px) return -1;
+    for (size_t i = 0; i < (size_t)W * H * 3; ++i) {
+        float v = known && !known[i / 3] ? 0 : colour[i];
+        v = v < 0 ? 0 : (v > 1 ? 1 : v);
+        px[i] = (uint8_t)(255 * dynem__linear_to_srgb(v) + 0.5f);
+    }
+    int rc = dynem_png_write(path, px, W, H, 3);
+    free(px);
+    return rc;
+}
+
+DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S]",
+              "write a synthetic RGB-D sequence with ground truth (see tools/cmd_synth.c)")
+{
+    const char* out = NULL;
+    long frames = 240, seed = 1;
+    for (int i = 1; i < argc; ++i) {
+        if (!strcmp(argv[i], "--frames")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || dynem_cli_parse_int("--frames", v, 1, 100000, &frames)) return 2;
+        } else if (!strcmp(argv[i], "--seed")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || dynem_cli_parse_int("--seed", v, 0, 0x7fffffff, &seed)) return 2;
+        } else if (argv[i][0] == '-' || out) {
+            fprintf(stderr, "dynem synth: unexpected argument '%s'\n", argv[i]);
+            return 2;
+        } else {
+            out = argv[i];
+        }
+    }
+    if (!out) {
+        fprintf(stderr, "usage: dynem synth OUT_DIR [--frames N] [--seed S]\n");
+        return 2;
+    }
+    if (mkdir(out, 0777) && errno != EEXIST) {
+        fprintf(stderr, "dynem synth: cannot create %s: %s\n", out, strerror(errno));
+        return 1;
+    }
+    dynem__synth_desc sd = {.seed = (uint32_t)seed, .frames = (int)frames};
+    dynem__synth* s = dynem__synth_create(&sd);
+    dynem__synth_frame f;
+    if (!s || !dynem__synth_frame_alloc(s, &f)) {
+        fprintf(stderr, "dynem synth: out of memory\n");
+        dynem__synth_destroy(s);
+        return 1;
+    }
+    int dw, dh, cw, ch;
+    dynem__synth_sizes(s, NULL, &dw, &dh, &cw, &ch);
+    float origin[3];
+    dynem__synth_origin(s, origin);
+    cJSON* root = cJSON_CreateObject();
+    cJSON_AddStringToObject(root, "format", "dynem-synth-1");
+    cJSON_AddNumberToObject(root, "seed", (double)seed);
+    cJSON_AddItemToObject(root, "origin", floats(origin, 3));
+    cJSON* list = cJSON_CreateArray();
+    char path[4096], name[64];
+    int rc = 0;
+    for (int i = 0; i < frames && !rc; ++i) {
+        dynem__synth_render(s, i, &f);
+        if (i == 0) {
+            cJSON* d = cJSON_AddObjectToObject(root, "depth");
+            cJSON_AddNumberToObject(d, "width", dw);
+            cJSON_AddNumberToObject(d, "height", dh);
+            cJSON_AddItemToObject(d, "intrinsics", intrinsics_json(&f.depth_k));
+            cJSON* c = cJSON_AddObjectToObject(root, "colour");
+            cJSON_AddNumberToObject(c, "width", cw);
+            cJSON_AddNumberToObject(c, "height", ch);
+            cJSON_AddStringToObject(c, "format", "nv21");
+            cJSON_AddItemToObject(c, "intrinsics", intrinsics_json(&f.colour_k));
+        }
+        cJSON* e = cJSON_CreateObject();
+        cJSON_AddNumberToObject(e, "index", i);
+        cJSON_AddNumberToObject(e, "timestamp", f.depth_time);
+        snprintf(name, sizeof name, "depth-%06d.bin", i);
+        cJSON_AddStringToObject(e, "depth_file", name);
+        snprintf(path, sizeof path, "%s/%s", out, name);
+        rc |= write_file(path, f.points, sizeof(float) * 4 * f.point_count);
+        cJSON_AddNumberToObject(e, "points", f.point_count);
+        cJSON_AddItemToObject(e, "depth_pose", floats(f.depth_pose, 16));
+        cJSON_AddNumberToObject(e, "colour_timestamp", f.colour_time);
+        snprintf(name, sizeof name, "colour-%06d.nv21", i);
+        cJSON_AddStringToObject(e, "colour_file", name);
+        snprintf(path, sizeof path, "%s/%s", out, name);
+        rc |= write_file(path, f.nv21, (size_t)cw * ch * 3 / 2);
+        cJSON_AddItemToObject(e, "colour_pose", floats(f.colour_pose, 16));
+        cJSON_AddNumberToObject(e, "exposure", f.exposure);
+        cJSON_AddItemToObject(e, "white_balance", floats(f.wb, 3));
+        cJSON_AddItemToArray(list, e);
+    }
+    cJSON_AddItemToObject(root, "frames", list);
+    const int W = 2000, H = 1000;
+    float* L = malloc(sizeof(float) * 3 * W * H);
+    float* D = malloc(sizeof(float) * W * H);
+    uint8_t* K = malloc((size_t)W * H);
+    if (!rc && L && D && K) {
+        dynem__synth_ground_truth(s, origin, W, H, L, D);
+        for (int t = 0; t < W * H; ++t) K[t] = D[t] > 0;
+        dynem_em_view v = {.width = W, .height = H, .colour = L, .depth = D, .known = K};
+        memcpy(v.origin, origin, sizeof origin);
+        snprintf(path, sizeof path, "%s/gt-em.exr", out);
+        if (dynem_em_write_exr(NULL, path, &v) != DYNEM_OK) {
+            fprintf(stderr, "dynem synth: %s\n", dynem_last_error());
+            rc = -1;
+        }
+        snprintf(path, sizeof path, "%s/gt-em.png", out);
+        rc |= dynem_cli_write_em_png(path, L, K, W, H);
+        cJSON* gt = cJSON_AddObjectToObject(root, "ground_truth");
+        cJSON_AddStringToObject(gt, "em", "gt-em.exr");
+        cJSON_AddStringToObject(gt, "preview", "gt-em.png");
+        cJSON_AddNumberToObject(gt, "width", W);
+        cJSON_AddNumberToObject(gt, "height", H);
+    } else if (!rc) {
+        fprintf(stderr, "dynem synth: out of memory\n");
+        rc = -1;
+    }
+    free(L), free(D), free(K);
+    char* text = cJSON_Print(root);
+    snprintf(path, sizeof path, "%s/sequence.json", out);
+    if (!rc) rc = write_file(path, text, strlen(text));
+    free(text);
+    cJSON_Delete(root);
+    dynem__synth_frame_free(&f);
+    dynem__synth_destroy(s);
+    if (!rc) printf("dynem synth: %ld frames in %s\n", frames, out);
+    return rc ? 1 : 0;
+}
