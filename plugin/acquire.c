@@ -10,6 +10,7 @@
 #include <time.h>
 
 #define MAX_COLOUR_SLOTS 16
+#define ROBUST_K 3.0 /* inlier residual bound, in RMS of the previous fit */
 
 const char* const dynem__stage_names[DYNEM__STAGE_COUNT] = {"rgbd", "reliability", "holes", "pairs", "colour",
                                                            "envmap"};
@@ -344,7 +345,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     double t3 = now_ms();
     dynem__em_locate(&a->im, &a->em, &g);
     dynem__pair_sums sums;
-    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, &sums);
+    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, NULL, 0, &sums);
     double t4 = now_ms();
     a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
     a->stage_ms[DYNEM__STAGE_PAIRS] = t4 - t3;
@@ -358,8 +359,20 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
         memcpy(M, identity, sizeof M);
         memcpy(Minv, identity, sizeof Minv);
     } else if (st->pairs >= (uint32_t)d->min_pairs) {
-        double mse;
+        /* fit, then refit on the pairs within 3 RMS of the first fit: a few mismatched
+         * pairs (colour edges, chroma subsampling, parallax) otherwise bias the gains,
+         * and the bias compounds through the EM frame after frame */
+        double mse, mse_in;
         dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
+        dynem__pair_sums inliers;
+        for (int it = 0; it < 1; ++it) {
+            uint32_t n_in = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, M,
+                                                 (float)(ROBUST_K * ROBUST_K * 3 * mse) + 1e-7f, &inliers);
+            if (n_in < (uint32_t)d->min_pairs) break;
+            dynem__solve_correction(&inliers, d->colour_model, a->M, M, &mse_in);
+            mse = mse_in;
+        }
+        mse = dynem__pair_mse(&sums, M);
         st->mse = (float)mse;
         if (mse > d->mse_threshold) {
             st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;

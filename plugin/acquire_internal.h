@@ -138,9 +138,12 @@ typedef struct dynem__pair_sums {
     double cr[4][3];  /* Σ c̃ rᵀ */
     double rr;        /* Σ |r|² */
 } dynem__pair_sums;
-/* Accumulates the trusted pairs; returns their count. */
+/* Accumulates the trusted pairs; returns their count. With M, only pairs whose
+ * residual |M c − r|² ≤ max_residual2 (the robust second pass). */
 uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
-                              dynem__pair_sums* sums);
+                              const float* M, float max_residual2, dynem__pair_sums* sums);
+/* MSE (per channel) of M on the pairs behind the sums. */
+double dynem__pair_mse(const dynem__pair_sums* s, const float M[16]);
 /* Least squares from the sums, regularised toward prev (column-major 4×4 affine). Writes
  * the matrix and the MSE of it on the pairs. model: a dynem_colour_model. */
 void dynem__solve_correction(const dynem__pair_sums* s, int model, const float prev[16], float out[16],

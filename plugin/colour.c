@@ -19,7 +19,7 @@
 #include <string.h>
 
 uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
-                              dynem__pair_sums* s)
+                              const float* M, float max_residual2, dynem__pair_sums* s)
 {
     memset(s, 0, sizeof *s);
     size_t n = (size_t)im->width * im->height;
@@ -34,6 +34,14 @@ uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float 
         if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
         const float* c = &im->rgb[3 * i];
         const float* r = &em->colour[3 * (size_t)t];
+        if (M) { /* second, robust pass: only pairs the first fit explains */
+            float e2 = 0;
+            for (int o = 0; o < 3; ++o) {
+                float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
+                e2 += e * e;
+            }
+            if (e2 > max_residual2) continue;
+        }
         double ct[4] = {c[0], c[1], c[2], 1};
         for (int a = 0; a < 4; ++a) {
             for (int b = a; b < 4; ++b) cc[a][b] += ct[a] * ct[b];
@@ -131,6 +139,19 @@ void dynem__solve_correction(const dynem__pair_sums* s, int model, const float p
     for (int a = 0; a < dim; ++a)
         for (int o = 0; o < 3; ++o) out[a * 4 + o] = (float)X[a][o];
     out[15] = 1;
+}
+
+double dynem__pair_mse(const dynem__pair_sums* s, const float M[16])
+{
+    if (s->n <= 0) return 0;
+    double e = s->rr;
+    for (int o = 0; o < 3; ++o)
+        for (int a = 0; a < 4; ++a) {
+            double xa = M[a * 4 + o];
+            e -= 2 * xa * s->cr[a][o];
+            for (int b = 0; b < 4; ++b) e += xa * s->cc[a][b] * M[b * 4 + o];
+        }
+    return fmax(e, 0) / (3 * s->n);
 }
 
 bool dynem__colour_inverse(const float m[16], float inv[16])

@@ -133,15 +133,17 @@ static inline void distort(const dynem_intrinsics* k, float x, float y, float* x
     *yd = y * radial + c[2] * (r2 + 2 * y * y) + 2 * c[3] * x * y;
 }
 
-bool dynem__project(const dynem_intrinsics* k, const float p[3], float* u, float* v)
+static inline bool project(const dynem_intrinsics* k, const float p[3], float* u, float* v)
 {
     if (!(p[2] > 1e-6f)) return false;
     float inv = 1 / p[2], xd, yd;
     distort(k, p[0] * inv, p[1] * inv, &xd, &yd);
     *u = k->fx * xd + k->cx;
     *v = k->fy * yd + k->cy;
-    return isfinite(*u) && isfinite(*v);
+    return *u > -1e30f && *u < 1e30f && *v > -1e30f && *v < 1e30f; /* finite (NaN fails) */
 }
+
+bool dynem__project(const dynem_intrinsics* k, const float p[3], float* u, float* v) { return project(k, p, u, v); }
 
 void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, float* y)
 {
@@ -161,13 +163,11 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 
 /* ---------------------------------------------------------------- sampling */
 
-bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
+static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
 {
-    float u, v;
-    ensure_tables();
-    if (!dynem__project(ck, pc, &u, &v)) return false;
     /* nearest pixel; centres at integer coordinates */
-    int x = (int)floorf(u + 0.5f), y = (int)floorf(v + 0.5f);
+    if (!(u >= -0.5f && v >= -0.5f)) return false;
+    int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
     if (x < 0 || y < 0 || x >= img->width || y >= img->height) return false;
     if (img->format == DYNEM_PIXEL_NV21) {
         float Y = img->planes[0][(size_t)y * img->strides[0] + x];
@@ -180,6 +180,13 @@ bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, c
         rgb[0] = lin8_table[px[0]], rgb[1] = lin8_table[px[1]], rgb[2] = lin8_table[px[2]];
     }
     return true;
+}
+
+bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
+{
+    float u, v;
+    ensure_tables();
+    return project(ck, pc, &u, &v) && sample_at(img, u, v, rgb);
 }
 
 /* ---------------------------------------------------------------- RGB-D image */
@@ -204,11 +211,8 @@ static void colour_occlusion_begin(dynem__rgbd* im)
     for (size_t i = 0; i < n; ++i) im->occ[i] = INFINITY;
 }
 
-static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, const dynem_intrinsics* ck,
-                            const float pc[3], int* cx, int* cy)
+static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, float u, float v, int* cx, int* cy)
 {
-    float u, v;
-    if (!dynem__project(ck, pc, &u, &v)) return false;
     if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
     *cx = (int)((u + 0.5f) * im->width / img->width);
     *cy = (int)((v + 0.5f) * im->height / img->height);
@@ -217,25 +221,24 @@ static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, cons
     return true;
 }
 
-static void colour_occlusion_add(dynem__rgbd* im, const dynem__image* img, const dynem_intrinsics* ck, const float pc[3])
+static void colour_occlusion_add(dynem__rgbd* im, const dynem__image* img, const float c[3])
 {
     int cx, cy;
-    if (!occ_cell(im, img, ck, pc, &cx, &cy)) return;
+    if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return;
     float* z = &im->occ[(size_t)cy * im->width + cx];
-    if (pc[2] < *z) *z = pc[2];
+    if (c[2] < *z) *z = c[2];
 }
 
-static bool colour_occluded(const dynem__rgbd* im, const dynem__image* img, const dynem_intrinsics* ck, const float pc[3])
+static bool colour_occluded(const dynem__rgbd* im, const dynem__image* img, const float c[3])
 {
     int cx, cy;
-    if (!occ_cell(im, img, ck, pc, &cx, &cy)) return false;
-    float limit = pc[2] * 0.97f - 0.01f; /* a nearer surface, beyond the noise */
-    for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-            int x = cx + dx, y = cy + dy;
-            if (x < 0 || y < 0 || x >= im->width || y >= im->height) continue;
+    if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return false;
+    float limit = c[2] * 0.97f - 0.01f; /* a nearer surface, beyond the noise */
+    int x0 = cx > 0 ? cx - 1 : 0, x1 = cx < im->width - 1 ? cx + 1 : cx;
+    int y0 = cy > 0 ? cy - 1 : 0, y1 = cy < im->height - 1 ? cy + 1 : cy;
+    for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x)
             if (im->occ[(size_t)y * im->width + x] < limit) return true;
-        }
     return false;
 }
 
@@ -253,7 +256,7 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         const float* p = points + 4 * (size_t)i;
         if (p[3] < conf_thr || !(p[2] > 1e-6f)) continue;
         float u, v;
-        if (!dynem__project(dk, p, &u, &v)) continue;
+        if (!project(dk, p, &u, &v)) continue;
         u += 0.5f, v += 0.5f;
         if (!(u >= 0 && v >= 0 && u < W && v < H)) continue;
         size_t px = (size_t)(int)v * im->width + (size_t)(int)u;
@@ -268,15 +271,17 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     colour_occlusion_begin(im);
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
-        float* pc = &im->cam[3 * px];
+        float pc[3], *c = &im->cam[3 * px]; /* (u, v, z) in the colour image */
         dynem__mat4_apply(g->depth_to_colour, &im->xyz[3 * px], pc);
-        colour_occlusion_add(im, img, ck, pc);
+        if (!project(ck, pc, &c[0], &c[1])) c[0] = c[1] = -1e9f;
+        c[2] = pc[2];
+        colour_occlusion_add(im, img, c);
     }
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
-        const float* pc = &im->cam[3 * px];
-        if (!colour_occluded(im, img, ck, pc) && dynem__sample_colour(img, ck, pc, &im->rgb[3 * px]))
+        const float* c = &im->cam[3 * px];
+        if (!colour_occluded(im, img, c) && sample_at(img, c[0], c[1], &im->rgb[3 * px]))
             im->flags[px] |= DYNEM__PX_COLOUR;
     }
     return placed;

@@ -393,7 +393,9 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     uint8_t* seen = calloc(n, 1);
     float(*poses)[16] = malloc(sizeof(float[16]) * (frames > 0 ? frames : 1));
     if (!gt || !seen || !poses) goto done;
-    for (int i = 0; i < frames; ++i) path_pose(s, i, poses[i]);
+    float(*invs)[16] = malloc(sizeof(float[16]) * (frames > 0 ? frames : 1));
+    if (!invs) goto done;
+    for (int i = 0; i < frames; ++i) path_pose(s, i, poses[i]), dynem__mat4_rigid_inverse(poses[i], invs[i]);
     for (size_t k = 0; k < n; ++k) {
         int u = (int)(k % sw) * stride, v = (int)(k / sw) * stride;
         float d[3], L[3] = {0, 0, 0}, r = 0;
@@ -404,9 +406,9 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
         if (r <= 0) continue;
         float X[3] = {em->origin[0] + r * d[0], em->origin[1] + r * d[1], em->origin[2] + r * d[2]};
         for (int i = 0; i < frames && !seen[k]; ++i) {
-            float inv[16], p[3], px, py;
-            dynem__mat4_rigid_inverse(poses[i], inv);
-            dynem__mat4_apply(inv, X, p);
+            float p[3], px, py;
+            dynem__mat4_apply(invs[i], X, p);
+            if (p[2] <= 0) continue;
             if (!dynem__project(&s->depth_k, p, &px, &py)) continue;
             if (px < -0.5f || py < -0.5f || px > s->d.depth_width - 0.5f || py > s->d.depth_height - 0.5f) continue;
             float dv[3] = {X[0] - poses[i][12], X[1] - poses[i][13], X[2] - poses[i][14]};
@@ -421,6 +423,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
             if (s_d > r) seen[k] = 0;
         }
     }
+    free(invs);
     double num = 0, den = 0, num_i = 0, den_i = 0, dd = 0, dd_i = 0;
     uint32_t nd = 0, nd_i = 0, nc = 0, nc_i = 0;
     for (size_t k = 0; k < n; ++k) {

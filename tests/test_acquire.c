@@ -770,14 +770,13 @@ static void test_em_exr_round_trip(void** state)
 
 static void run_synth(dynem_colour_model model, dynem__em_eval* ev, int* accepted)
 {
-    dynem__synth_desc sd = {.seed = 3, .frames = 48, .depth_width = 112, .depth_height = 86, .colour_width = 160,
-                            .colour_height = 120};
+    dynem__synth_desc sd = {.seed = 3, .frames = 240}; /* the bench's path, first 48 frames */
+    const int frames = 48;
     dynem__synth* s = dynem__synth_create(&sd);
     assert_non_null(s);
     dynem_context* ctx;
     dynem_context_create(NULL, &ctx);
-    dynem_acquirer_desc d = {.depth_width = 112, .depth_height = 86, .em_width = 400, .em_height = 200,
-                             .colour_model = model};
+    dynem_acquirer_desc d = {.em_width = 1000, .em_height = 500, .colour_model = model};
     dynem__synth_origin(s, d.origin);
     dynem_acquirer* a;
     assert_int_equal(dynem_acquirer_create(ctx, &d, &a), DYNEM_OK);
@@ -785,7 +784,7 @@ static void run_synth(dynem_colour_model model, dynem__em_eval* ev, int* accepte
     assert_true(dynem__synth_frame_alloc(s, &f));
     float g0[3] = {0};
     *accepted = 0;
-    for (int i = 0; i < sd.frames; ++i) {
+    for (int i = 0; i < frames; ++i) {
         dynem__synth_render(s, i, &f);
         if (i == 0) for (int k = 0; k < 3; ++k) g0[k] = f.exposure * f.wb[k];
         dynem_colour_frame c;
@@ -801,7 +800,7 @@ static void run_synth(dynem_colour_model model, dynem__em_eval* ev, int* accepte
     }
     dynem_em_view em;
     dynem_acquirer_em(a, &em);
-    dynem__synth_evaluate(s, &em, sd.frames, 2, g0, ev);
+    dynem__synth_evaluate(s, &em, frames, 2, g0, ev);
     dynem__synth_frame_free(&f);
     dynem_acquirer_destroy(a);
     dynem_context_destroy(ctx);
@@ -820,11 +819,12 @@ static void test_synthetic_sweep(void** state)
     assert_true(acc_on >= 40);
     assert_int_equal(acc_off, 48);
     assert_true(on.seen > 1000);
-    assert_true(on.coverage > 0.6);
-    /* 48 low-resolution frames drift little: the correction must not make things worse
-     * (the full-size comparison, 4x better, is `dynem bench --only acquire.frame`) */
-    assert_true(on.colour_rel_rms < off.colour_rel_rms + 0.02);
-    assert_true(on.colour_rel_rms < 0.3);
+    assert_true(on.coverage > 0.9);
+    /* exposure drift: the correction must cut the error at least in half (the full
+     * 240-frame comparison is `dynem bench --only acquire.frame`) */
+    assert_true(on.colour_rel_rms < 0.5 * off.colour_rel_rms);
+    assert_true(on.colour_rel_rms < 0.15);
+    assert_true(off.colour_rel_rms > 0.15); /* the drift is really there */
     assert_true(on.depth_rms_interior < 0.3);
 }
 
