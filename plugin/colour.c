@@ -22,33 +22,45 @@ uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float 
                               const float* M, float max_residual2, dynem__pair_sums* s)
 {
     memset(s, 0, sizeof *s);
-    size_t n = (size_t)im->width * im->height;
     /* float accumulators per pixel would lose precision over ~40k pairs; double sums
      * cost little next to the memory traffic. */
     double cc[4][4] = {{0}}, cr[4][3] = {{0}}, rr = 0;
     uint32_t pairs = 0;
-    for (size_t i = 0; i < n; ++i) {
-        if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
-        int32_t t = im->texel[i];
-        if (t < 0 || !em->known[t]) continue;
-        if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
-        const float* c = &im->rgb[3 * i];
-        const float* r = &em->colour[3 * (size_t)t];
-        if (M) { /* second, robust pass: only pairs the first fit explains */
-            float e2 = 0;
-            for (int o = 0; o < 3; ++o) {
-                float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
-                e2 += e * e;
+    /* float sums over one image row (≤ a few hundred pairs), flushed into double */
+    for (int y = 0; y < im->height; ++y) {
+        float fcc[10] = {0}, fcr[4][3] = {{0}}, frr = 0, fn = 0;
+        for (size_t i = (size_t)y * im->width, end = i + im->width; i < end; ++i) {
+            if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
+            int32_t t = im->texel[i];
+            if (t < 0 || !em->known[t]) continue;
+            if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
+            const float* c = &im->rgb[3 * i];
+            const float* r = &em->colour[3 * (size_t)t];
+            if (M) { /* second, robust pass: only pairs the first fit explains */
+                float e2 = 0;
+                for (int o = 0; o < 3; ++o) {
+                    float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
+                    e2 += e * e;
+                }
+                if (e2 > max_residual2) continue;
             }
-            if (e2 > max_residual2) continue;
+            fcc[0] += c[0] * c[0], fcc[1] += c[0] * c[1], fcc[2] += c[0] * c[2], fcc[3] += c[0];
+            fcc[4] += c[1] * c[1], fcc[5] += c[1] * c[2], fcc[6] += c[1];
+            fcc[7] += c[2] * c[2], fcc[8] += c[2];
+            for (int o = 0; o < 3; ++o) {
+                fcr[0][o] += c[0] * r[o], fcr[1][o] += c[1] * r[o], fcr[2][o] += c[2] * r[o], fcr[3][o] += r[o];
+            }
+            frr += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            fn += 1;
         }
-        double ct[4] = {c[0], c[1], c[2], 1};
-        for (int a = 0; a < 4; ++a) {
-            for (int b = a; b < 4; ++b) cc[a][b] += ct[a] * ct[b];
-            for (int o = 0; o < 3; ++o) cr[a][o] += ct[a] * r[o];
-        }
-        rr += (double)r[0] * r[0] + (double)r[1] * r[1] + (double)r[2] * r[2];
-        pairs++;
+        if (fn == 0) continue;
+        cc[0][0] += fcc[0], cc[0][1] += fcc[1], cc[0][2] += fcc[2], cc[0][3] += fcc[3];
+        cc[1][1] += fcc[4], cc[1][2] += fcc[5], cc[1][3] += fcc[6];
+        cc[2][2] += fcc[7], cc[2][3] += fcc[8], cc[3][3] += fn;
+        for (int a = 0; a < 4; ++a)
+            for (int o = 0; o < 3; ++o) cr[a][o] += fcr[a][o];
+        rr += frr;
+        pairs += (uint32_t)fn;
     }
     for (int a = 0; a < 4; ++a)
         for (int b = 0; b < a; ++b) cc[a][b] = cc[b][a];

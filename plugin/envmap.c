@@ -25,7 +25,7 @@
 
 /* atan2 from Abramowitz & Stegun 4.4.49 (|error| ≤ 2e-8 on [0, 1]) plus octant
  * folding: ~5× faster than libm's and accurate to float precision. */
-float dynem__atan2(float y, float x)
+static inline float fast_atan2(float y, float x)
 {
     float ax = fabsf(x), ay = fabsf(y);
     float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
@@ -39,11 +39,13 @@ float dynem__atan2(float y, float x)
     return y < 0 ? -r : r;
 }
 
-int32_t dynem__em_texel(int width, int height, const float d[3])
+float dynem__atan2(float y, float x) { return fast_atan2(y, x); }
+
+static inline int32_t texel_of(int width, int height, const float d[3])
 {
-    float phi = dynem__atan2(d[0], d[2]);
+    float phi = fast_atan2(d[0], d[2]);
     if (phi < 0) phi += 2 * PI_F;
-    float theta = dynem__atan2(sqrtf(d[0] * d[0] + d[2] * d[2]), d[1]);
+    float theta = fast_atan2(sqrtf(d[0] * d[0] + d[2] * d[2]), d[1]);
     int u = (int)(phi * (width / (2 * PI_F)));
     int v = (int)(theta * (height / PI_F));
     if (u >= width) u -= width;
@@ -52,6 +54,8 @@ int32_t dynem__em_texel(int width, int height, const float d[3])
     if (v < 0) v = 0;
     return (int32_t)v * width + u;
 }
+
+int32_t dynem__em_texel(int width, int height, const float d[3]) { return texel_of(width, height, d); }
 
 void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3])
 {
@@ -91,7 +95,7 @@ void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_g
         float* u = &im->dir[3 * i];
         u[0] = d[0] * inv, u[1] = d[1] * inv, u[2] = d[2] * inv;
         im->range[i] = r;
-        im->texel[i] = dynem__em_texel(em->width, em->height, u);
+        im->texel[i] = texel_of(em->width, em->height, u);
     }
 }
 

@@ -5,8 +5,9 @@
  * at distance x_n pixels (diagonal steps count √2); d = Σ w_n d_n / Σ w_n with
  * w_n = 1 − x_n / w, w = image width (NOTES.md's reading of the garbled formula);
  * w_n = 0 where a direction reaches the border first. Pixels no direction reaches stay
- * unknown. Each direction is one sweep over the image (the neighbour one step along the
- * direction is visited first), so the cost is O(8 · pixels) whatever the hole sizes. */
+ * unknown. With few holes (< 1/16 of the pixels) each hole walks the 8 directions;
+ * otherwise each direction is one sweep over the image (the neighbour one step along the
+ * direction is visited first), O(8 · pixels) whatever the hole sizes. Same result. */
 #include "acquire_internal.h"
 
 #include <math.h>
@@ -39,13 +40,43 @@ static void sweep(dynem__rgbd* im, int dx, int dy)
         }
 }
 
+static const int dirs[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}, {1, -1}, {-1, 1}};
+
+/* The same sums by walking from each hole: cheaper when holes are few and small (sensor
+ * dropouts, a screen), but O(holes · w) in the worst case, hence only below a hole share. */
+static void walk(dynem__rgbd* im, size_t i)
+{
+    const int W = im->width, H = im->height, x = (int)(i % W), y = (int)(i / W);
+    float num = 0, den = 0;
+    for (int d = 0; d < 8; ++d) {
+        int dx = dirs[d][0], dy = dirs[d][1];
+        float step = (dx && dy) ? 1.41421356f : 1.f;
+        int qx = x + dx, qy = y + dy;
+        for (int s = 1; qx >= 0 && qy >= 0 && qx < W && qy < H; ++s, qx += dx, qy += dy) {
+            size_t q = (size_t)qy * W + qx;
+            if (is_source(im->flags[q])) {
+                float w = 1 - s * step / W;
+                if (w > 0) num += w * im->z[q], den += w;
+                break;
+            }
+        }
+    }
+    im->fill_num[i] = num, im->fill_den[i] = den;
+}
+
 uint32_t dynem__fill_holes(dynem__rgbd* im)
 {
-    size_t n = (size_t)im->width * im->height;
-    memset(im->fill_num, 0, n * sizeof(float));
-    memset(im->fill_den, 0, n * sizeof(float));
-    static const int dirs[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}, {1, -1}, {-1, 1}};
-    for (int d = 0; d < 8; ++d) sweep(im, dirs[d][0], dirs[d][1]);
+    size_t n = (size_t)im->width * im->height, holes = 0;
+    for (size_t i = 0; i < n; ++i) holes += !(im->flags[i] & DYNEM__PX_DEPTH);
+    if (holes == 0) return 0;
+    if (holes * 16 < n) {
+        for (size_t i = 0; i < n; ++i)
+            if (!(im->flags[i] & DYNEM__PX_DEPTH)) walk(im, i);
+    } else {
+        memset(im->fill_num, 0, n * sizeof(float));
+        memset(im->fill_den, 0, n * sizeof(float));
+        for (int d = 0; d < 8; ++d) sweep(im, dirs[d][0], dirs[d][1]);
+    }
     uint32_t filled = 0;
     for (size_t i = 0; i < n; ++i) {
         if ((im->flags[i] & DYNEM__PX_DEPTH) || !(im->fill_den[i] > 0)) continue;

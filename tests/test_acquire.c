@@ -197,10 +197,8 @@ static void test_flatness_and_exposure(void** state)
     free_rgbd(im);
 }
 
-static void test_hole_filling_brute_force(void** state)
+static void check_hole_filling(int W, int H)
 {
-    (void)state;
-    const int W = 20, H = 14;
     dynem__rgbd* im = small_rgbd(W, H);
     for (int y = 0; y < H; ++y)
         for (int x = 0; x < W; ++x) {
@@ -210,10 +208,10 @@ static void test_hole_filling_brute_force(void** state)
             im->z[i] = 1 + 0.1f * x + 0.05f * y + 0.3f * ((x * 7 + y * 3) % 5 == 0);
             im->flags[i] = DYNEM__PX_DEPTH | ((x + y) % 4 ? DYNEM__PX_FLAT : 0); /* some non-sources */
         }
-    float z0[20 * 14];
-    uint8_t f0[20 * 14];
-    memcpy(z0, im->z, sizeof z0);
-    memcpy(f0, im->flags, sizeof f0);
+    float* z0 = malloc(sizeof(float) * W * H);
+    uint8_t* f0 = malloc((size_t)W * H);
+    memcpy(z0, im->z, sizeof(float) * W * H);
+    memcpy(f0, im->flags, (size_t)W * H);
     uint32_t filled = dynem__fill_holes(im);
     static const int dirs[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}, {1, -1}, {-1, 1}};
     uint32_t expect_filled = 0;
@@ -244,7 +242,15 @@ static void test_hole_filling_brute_force(void** state)
             assert_true(fabs(im->z[i] - num / den) < 1e-4);
         }
     assert_int_equal(filled, expect_filled);
+    free(z0), free(f0);
     free_rgbd(im);
+}
+
+static void test_hole_filling_brute_force(void** state)
+{
+    (void)state;
+    check_hole_filling(20, 14); /* many holes: the 8 sweeps */
+    check_hole_filling(64, 40); /* few holes: the walks */
 }
 
 static void test_nv21_and_rgba_sampling(void** state)
