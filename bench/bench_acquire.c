@@ -124,6 +124,7 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     dynem_bench_error(b, "coverage", on.coverage);
     dynem_bench_error(b, "colour_rel_rms", on.colour_rel_rms);
     dynem_bench_error(b, "colour_rel_rms_interior", on.colour_rel_rms_interior);
+    dynem_bench_error(b, "colour_rel_rms_right_surface", on.colour_rel_rms_right_surface);
     dynem_bench_error(b, "colour_rel_rms_no_correction", off.colour_rel_rms);
     dynem_bench_error(b, "colour_rel_rms_interior_no_correction", off.colour_rel_rms_interior);
     dynem_bench_error(b, "correction_gain", on.colour_rel_rms > 0 ? off.colour_rel_rms / on.colour_rel_rms : 0);
@@ -141,6 +142,8 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     }
     dynem_bench_error(b, "depth_rms_m", on.depth_rms);
     dynem_bench_error(b, "depth_rms_interior_m", on.depth_rms_interior);
+    dynem_bench_error(b, "wrong_surface_share", on.wrong_surface);
+    dynem_bench_error(b, "depth_rms_right_surface_m", on.depth_rms_right_surface);
 done:
     sequence_free(&q);
     dynem_context_destroy(ctx);

@@ -425,7 +425,8 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     }
     free(invs);
     double num = 0, den = 0, num_i = 0, den_i = 0, dd = 0, dd_i = 0;
-    uint32_t nd = 0, nd_i = 0, nc = 0, nc_i = 0;
+    uint32_t nd = 0, nd_i = 0, nc = 0, nc_i = 0, wrong = 0, nd_r = 0;
+    double dd_r = 0, num_r = 0, den_r = 0;
     for (size_t k = 0; k < n; ++k) {
         if (!seen[k]) continue;
         out->seen++;
@@ -447,6 +448,9 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
             }
         double e = em->depth[t] - r;
         dd += e * e, nd++;
+        bool right = fabs(e) <= 0.05 + 0.02 * r;
+        if (!right) wrong++;
+        else dd_r += e * e, nd_r++;
         if (!edge) dd_i += e * e, nd_i++;
         float ref[3] = {g[0] * L[0], g[1] * L[1], g[2] * L[2]};
         if (ref[0] > 0.95f || ref[1] > 0.95f || ref[2] > 0.95f) continue;
@@ -454,6 +458,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
         double ec = 0, rc = 0;
         for (int ch = 0; ch < 3; ++ch) ec += (c[ch] - ref[ch]) * (double)(c[ch] - ref[ch]), rc += (double)ref[ch] * ref[ch];
         num += ec, den += rc, nc++;
+        if (right) num_r += ec, den_r += rc;
         if (!edge) num_i += ec, den_i += rc, nc_i++;
     }
     out->coverage = out->seen ? (double)out->covered / out->seen : 0;
@@ -461,6 +466,9 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     out->colour_rel_rms_interior = den_i > 0 ? sqrt(num_i / den_i) : 0;
     out->depth_rms = nd ? sqrt(dd / nd) : 0;
     out->depth_rms_interior = nd_i ? sqrt(dd_i / nd_i) : 0;
+    out->wrong_surface = nd ? (double)wrong / nd : 0;
+    out->depth_rms_right_surface = nd_r ? sqrt(dd_r / nd_r) : 0;
+    out->colour_rel_rms_right_surface = den_r > 0 ? sqrt(num_r / den_r) : 0;
 done:
     free(gt);
     free(seen);

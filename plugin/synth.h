@@ -77,6 +77,9 @@ typedef struct dynem__em_eval {
     double coverage;
     double colour_rel_rms, colour_rel_rms_interior;
     double depth_rms, depth_rms_interior;
+    double wrong_surface;       /* share of covered texels whose depth is off by > 5 cm + 2 % */
+    double depth_rms_right_surface; /* depth RMS over the others */
+    double colour_rel_rms_right_surface; /* colour error over the others */
 } dynem__em_eval;
 void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int frames, int stride,
                            const float ref_gain[3], dynem__em_eval* out);
