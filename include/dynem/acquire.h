@@ -4,10 +4,12 @@
  *
  * Per depth frame (dynem_acquirer_submit_depth), in order, one file each in plugin/:
  *   1. frame.c        RGB-D image at the depth resolution: each point → colour camera →
- *                     distortion + intrinsics → NV21/RGBA sampled at that spot → sRGB-
- *                     linearised; placed through the depth intrinsics + distortion
- *                     (closest point wins a pixel). Points with confidence < threshold
- *                     are dropped (the pixel becomes a hole).
+ *                     distortion + intrinsics → NV21/RGBA sampled at that spot (nearest
+ *                     pixel) → sRGB-linearised; placed through the depth intrinsics +
+ *                     distortion (closest point wins a pixel). Points with confidence <
+ *                     threshold are dropped (the pixel becomes a hole). Points hidden from
+ *                     the colour camera by a nearer point (the sensors' baseline) get no
+ *                     colour: sampling them would paint the occluder's colour behind it.
  *   2. reliability.c  a pixel is *reliable* when it has confident depth, is well exposed
  *                     (not all RGB < exposure_low, not all > exposure_high) and passes a
  *                     χ² flatness test on its 8 neighbours' depths (Mitsunaga & Nayar).
@@ -20,8 +22,17 @@
  *                     matrix maps this frame into the reference colour space (the first
  *                     accepted frame), ridge-regularised toward the previous accepted
  *                     matrix so degenerate pair sets (few, one colour, saturated) give a
- *                     finite, bounded matrix. MSE above mse_threshold: the frame is
- *                     rejected (not projected) and the previous matrix stays current.
+ *                     finite, bounded matrix; then refitted on the pairs within 3 RMS of
+ *                     the first fit (mismatched pairs bias the gains, and the bias
+ *                     compounds through the EM). Model: per-channel gains by default —
+ *                     on the synthetic sweep (`dynem bench`, acquire.frame) it gives 6.7 %
+ *                     EM colour error against 13 % (3×3) and 10.5 % (affine), and it
+ *                     recovers a known exposure/WB change to 0.8 % (3×3: 7.5 %, affine:
+ *                     10 %, acquire.colour_matrix): exposure and white balance are
+ *                     per-channel gains, the extra terms mostly fit noise. MSE above
+ *                     mse_threshold: the frame is rejected (not projected) and the
+ *                     previous matrix stays current. Fewer than min_pairs pairs (a view
+ *                     of new ground, the first frame): the previous matrix is used.
  *   6. envmap.c       every pixel with depth and colour, corrected, updates its texel:
  *                     trusted sphere (device within trusted_radius of the origin):
  *                     replace; backface (device projects beyond the surface on the
@@ -104,7 +115,11 @@ typedef struct dynem_acquirer_desc {
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
 } dynem_acquirer_desc;
 
-/* Chosen from the false-accept / false-reject sweep in `dynem bench` (acquire.mse_gate). */
+/* Chosen from the sweep in `dynem bench` (acquire.mse_gate): good frames of the drifting
+ * synthetic sweep have MSE up to 4.5e-3 (median 6e-4); at 5e-3 none is rejected, while
+ * at 2e-3 15 % would be. Frames with a subtle tracking error (1.5°, 3 cm) on that smooth
+ * scene are NOT separable by MSE (median 7e-4; 92 % pass at 5e-3): the gate catches gross
+ * mismatches only. The paper's value (5e-2) accepts every frame of both kinds. */
 #define DYNEM_DEFAULT_MSE_THRESHOLD 5e-3f
 
 typedef struct dynem_depth_frame {
