@@ -85,8 +85,9 @@ static void build_scene(dynem__synth* s)
     add(s, 1, 2.6f, -2, 2, -2.5f, 2.5f, M_CEILING);
     /* emissive ceiling light, 1 cm below the ceiling */
     add(s, 1, 2.59f, -0.4f, 0.4f, -0.25f, 0.25f, M_LIGHT);
-    /* screen on the -Z wall, 2 cm in front of it */
-    add(s, 2, -2.48f, -0.55f, 0.55f, 0.9f, 1.55f, M_SCREEN);
+    /* screen on the +Z wall, 2 cm in front of it: behind the object site, across the
+     * EM seam (φ = 0 is +Z) */
+    add(s, 2, 2.48f, -0.55f, 0.55f, 0.9f, 1.55f, M_SCREEN);
     /* table: box x [-0.6,0.6], y [0,0.75], z [-0.45,0.45] */
     add(s, 1, 0.75f, -0.6f, 0.6f, -0.45f, 0.45f, M_TABLE);
     add(s, 0, 0.6f, 0, 0.75f, -0.45f, 0.45f, M_TABLE);

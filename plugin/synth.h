@@ -5,8 +5,8 @@
  * z ∈ [−2.5, 2.5]) with smoothly patterned Lambertian walls, floor and ceiling, a table
  * (box, top at y = 0.75), three coloured panels (red, green, blue) standing on it around
  * the object site, an emissive ceiling light (over-exposes), and a light-emitting
- * "screen" on the −Z wall whose depth the ToF sensor cannot measure (confidence ≈ 0.2,
- * very noisy). The EM origin (object site) is 10 cm above the table centre.
+ * "screen" on the +Z wall (across the EM seam) whose depth the ToF sensor cannot measure
+ * (confidence 0.1–0.3, very noisy: hole filling supplies it). The EM origin (object site) is 10 cm above the table centre.
  * Camera path: the device circles 20 cm around the origin looking outward, two yaw
  * turns with pitch oscillating ±65°, 5 Hz depth. Depth: ToF-like, σ = 1.5 mm + 2 mm·z²
  * along the ray, range 0.15–4.5 m, 2 % dropouts, low confidence at grazing angles.

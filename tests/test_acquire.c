@@ -502,6 +502,22 @@ static void test_points_at_and_behind_origin_and_zero(void** state)
     dynem_acquirer_em(r->acq, &v);
     for (size_t i = 0; i < (size_t)EMW * EMH; ++i) assert_true(isfinite(v.depth[i]) && isfinite(v.colour[3 * i]));
     (void)st;
+    /* points beyond the origin, seen by a device on the other side of it: the texels
+     * they land on get the range from the origin, the seam texels included (+Z) */
+    rig* far = rig_new(NULL);
+    pose_at(pose, 0, 0, -0.5f);
+    make_wall(far, pose, 1.5f, grey, 0);
+    st = submit(far);
+    assert_true(st.accepted);
+    dynem_acquirer_em(far->acq, &v);
+    /* pixels (16, 12) and (14, 12) land at world (0.025, 0.025, 1) and (-0.075, 0.025, 1) */
+    float fwd[3] = {0.025f, 0.025f, 1}, left[3] = {-0.075f, 0.025f, 1};
+    int32_t t0 = dynem__em_texel(EMW, EMH, fwd), t1 = dynem__em_texel(EMW, EMH, left);
+    assert_int_equal(t0 % EMW, 1);
+    assert_int_equal(t1 % EMW, EMW - 5); /* across the seam */
+    assert_true(v.known[t0] && v.known[t1]);
+    assert_true(fabsf(v.depth[t0] - sqrtf(1 + 2 * 0.025f * 0.025f)) < 1e-3f);
+    rig_free(far);
     /* only zero / negative-z points: nothing usable, not an error */
     rig* z = rig_new(NULL);
     pose_at(pose, 0, 0, 0);

@@ -116,10 +116,12 @@ typedef struct dynem_acquirer_desc {
 } dynem_acquirer_desc;
 
 /* Chosen from the sweep in `dynem bench` (acquire.mse_gate): good frames of the drifting
- * synthetic sweep have MSE up to 4.5e-3 (median 6e-4); at 5e-3 none is rejected, while
- * at 2e-3 15 % would be. Frames with a subtle tracking error (1.5°, 3 cm) on that smooth
- * scene are NOT separable by MSE (median 7e-4; 92 % pass at 5e-3): the gate catches gross
- * mismatches only. The paper's value (5e-2) accepts every frame of both kinds. */
+ * synthetic sweep have MSE up to 3–4.5e-3 (median 4–6e-4); at 5e-3 none is rejected, at
+ * 2e-3 7–15 % would be. Frames with a subtle tracking error (1.5°, 3 cm) on that smooth
+ * scene are NOT separable by MSE (median 6–7e-4; > 90 % pass at 5e-3): the gate catches
+ * gross mismatches only. The paper's value (5e-2) accepts every frame of both kinds. On
+ * the real 7-Scenes frames (Kinect, KinectFusion poses) MSE runs 1e-3–4e-2, so 5e-3
+ * rejects 22 of 50 frames there: raise it for noisier sensors. */
 #define DYNEM_DEFAULT_MSE_THRESHOLD 5e-3f
 
 typedef struct dynem_depth_frame {
