@@ -28,6 +28,8 @@ struct dynem__synth {
     float depth_to_colour_rig[16]; /* colour camera pose in the depth sensor frame */
     float* exposure;
     float (*wb)[3];
+    float* depth_rays;   /* undistorted (x/z, y/z) per depth pixel */
+    float* colour_rays;  /* per colour pixel */
 };
 
 static void add(dynem__synth* s, int axis, float c, float lo0, float hi0, float lo1, float hi1, int m)
@@ -197,10 +199,22 @@ dynem__synth* dynem__synth_create(const dynem__synth_desc* desc)
     memcpy(s->depth_to_colour_rig, rig, sizeof rig);
     s->exposure = malloc(sizeof(float) * s->d.frames);
     s->wb = malloc(sizeof(float[3]) * s->d.frames);
-    if (!s->exposure || !s->wb) {
+    s->depth_rays = malloc(sizeof(float) * 2 * s->d.depth_width * s->d.depth_height);
+    s->colour_rays = malloc(sizeof(float) * 2 * s->d.colour_width * s->d.colour_height);
+    if (!s->exposure || !s->wb || !s->depth_rays || !s->colour_rays) {
         dynem__synth_destroy(s);
         return NULL;
     }
+    for (int y = 0; y < s->d.depth_height; ++y)
+        for (int x = 0; x < s->d.depth_width; ++x) {
+            float* r = &s->depth_rays[2 * ((size_t)y * s->d.depth_width + x)];
+            dynem__unproject(&s->depth_k, (float)x, (float)y, &r[0], &r[1]);
+        }
+    for (int y = 0; y < s->d.colour_height; ++y)
+        for (int x = 0; x < s->d.colour_width; ++x) {
+            float* r = &s->colour_rays[2 * ((size_t)y * s->d.colour_width + x)];
+            dynem__unproject(&s->colour_k, (float)x, (float)y, &r[0], &r[1]);
+        }
     float e = 1;
     uint64_t rng = 0x5EEDull ^ ((uint64_t)s->d.seed << 20);
     for (int i = 0; i < s->d.frames; ++i) {
@@ -225,6 +239,8 @@ void dynem__synth_destroy(dynem__synth* s)
     if (!s) return;
     free(s->exposure);
     free(s->wb);
+    free(s->depth_rays);
+    free(s->colour_rays);
     free(s);
 }
 
@@ -271,8 +287,8 @@ static void render_depth(const dynem__synth* s, int i, dynem__synth_frame* f)
     uint32_t n = 0;
     for (int y = 0; y < H; ++y)
         for (int x = 0; x < W; ++x) {
-            float rx, ry;
-            dynem__unproject(&s->depth_k, (float)x, (float)y, &rx, &ry);
+            const float* rr = &s->depth_rays[2 * ((size_t)y * W + x)];
+            float rx = rr[0], ry = rr[1];
             float ray[3] = {rx, ry, 1};
             float d[3] = {rot_apply_dir(f->depth_pose, ray, 0), rot_apply_dir(f->depth_pose, ray, 1),
                           rot_apply_dir(f->depth_pose, ray, 2)};
@@ -310,9 +326,8 @@ static void render_colour(const dynem__synth* s, int i, dynem__synth_frame* f)
     for (int y = 0; y < H; y += 2) {
         for (int yy = 0; yy < 2; ++yy)
             for (int x = 0; x < W; ++x) {
-                float rx, ry;
-                dynem__unproject(&s->colour_k, (float)x, (float)(y + yy), &rx, &ry);
-                float ray[3] = {rx, ry, 1};
+                const float* rr = &s->colour_rays[2 * ((size_t)(y + yy) * W + x)];
+                float ray[3] = {rr[0], rr[1], 1};
                 float d[3] = {rot_apply_dir(f->colour_pose, ray, 0), rot_apply_dir(f->colour_pose, ray, 1),
                               rot_apply_dir(f->colour_pose, ray, 2)};
                 float L[3] = {0, 0, 0}, t;
