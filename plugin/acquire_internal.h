@@ -37,6 +37,7 @@ typedef struct dynem__rgbd {
     uint8_t* flags;
     float* cam;       /* 3 per pixel: the point in the colour camera frame */
     float* occ;       /* colour-camera z-buffer (depth-image-sized grid over the colour image) */
+    float occ_sx, occ_sy; /* colour pixel → grid cell scale */
     float* rays;      /* 2 per pixel: undistorted normalised (x/z, y/z) of the pixel centre */
     dynem_intrinsics rays_for; /* intrinsics the ray table was built for */
     bool rays_valid;

@@ -205,8 +205,10 @@ void dynem__rgbd_prepare_rays(dynem__rgbd* im, const dynem_intrinsics* dk)
 
 /* Coarse z-buffer of the points as the colour camera sees them: a grid of the depth
  * image's size laid over the colour image. */
-static void colour_occlusion_begin(dynem__rgbd* im)
+static void colour_occlusion_begin(dynem__rgbd* im, const dynem__image* img)
 {
+    im->occ_sx = (float)im->width / img->width;
+    im->occ_sy = (float)im->height / img->height;
     size_t n = (size_t)im->width * im->height;
     for (size_t i = 0; i < n; ++i) im->occ[i] = INFINITY;
 }
@@ -214,8 +216,8 @@ static void colour_occlusion_begin(dynem__rgbd* im)
 static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, float u, float v, int* cx, int* cy)
 {
     if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
-    *cx = (int)((u + 0.5f) * im->width / img->width);
-    *cy = (int)((v + 0.5f) * im->height / img->height);
+    *cx = (int)((u + 0.5f) * im->occ_sx);
+    *cy = (int)((v + 0.5f) * im->occ_sy);
     if (*cx >= im->width) *cx = im->width - 1;
     if (*cy >= im->height) *cy = im->height - 1;
     return true;
@@ -268,7 +270,7 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     /* colour only for the winners: one sample per pixel, skipping points the colour
      * camera cannot see (hidden behind a nearer point from its viewpoint: the baseline
      * between the sensors makes it see behind depth edges differently) */
-    colour_occlusion_begin(im);
+    colour_occlusion_begin(im, img);
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         float pc[3], *c = &im->cam[3 * px]; /* (u, v, z) in the colour image */
