@@ -14,10 +14,17 @@
  * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).
  * Writes DIR/em.exr (R G B A Z), em.png, em-depth.png and frames.json =
  * {"frames": [{"index", "accepted", "outcome", "points", "placed", "reliable", "filled",
- * "pairs", "mse", "em_pixels_changed"}]}. One loop iteration per depth frame: later
- * stages (SH lighting, rendering) hook in at replay_frame_done(). */
+ * "pairs", "mse", "em_pixels_changed"}]}, plus (tools/replay_stages.c) lighting.json =
+ * {"bands": N, "frames": [{"index", "accepted", "mse", "correction", "coeffs"}]} (SH of
+ * the EM, linear, reference colour space, world frame), engine-lighting.json (Unity L2 +
+ * dominant light per frame) and timings.json with the per-stage table; with --mesh
+ * BAKED.glb also frame-NNNN.png (the object rendered over each camera frame) and
+ * contact-sheet.png. One loop iteration per depth frame. */
+#include "bench.h"
 #include "cli.h"
+#include "headless.h"
 #include "png_io.h"
+#include "replay_stages.h"
 #include "dynem/acquire.h"
 
 #include <cjson/cJSON.h>
@@ -418,13 +425,6 @@ static cJSON* stats_json(const dynem_frame_stats* st)
     return o;
 }
 
-/* Per-frame hook for later stages (SH lighting, rendering): runs after each depth frame. */
-static int replay_frame_done(dynem_acquirer* acq, const dynem_frame_stats* st, const char* out_dir)
-{
-    (void)acq, (void)st, (void)out_dir;
-    return 0;
-}
-
 static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* out, cJSON* frames)
 {
     dynem_em_view v;
@@ -456,11 +456,16 @@ static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* ou
     return rc;
 }
 
-DYNEM_COMMAND(replay, "replay SEQ --out DIR [--frames N] [--origin X,Y,Z]",
-              "run a synthetic / 7-Scenes / TUM sequence through acquisition, write the EM")
+#define REPLAY_USAGE                                                                                    \
+    "replay SEQ --out DIR [--frames N] [--origin X,Y,Z] [--bands N] [--mesh BAKED.glb "                    \
+    "[--band-tolerance T] [--gl egl|osmesa]]"
+
+DYNEM_COMMAND(replay, REPLAY_USAGE,
+              "run a synthetic / 7-Scenes / TUM sequence: acquisition, SH lighting, optional render")
 {
     const char *seq = NULL, *out = NULL, *origin_text = NULL;
-    long max_frames = -1;
+    long max_frames = -1, bands = 5;
+    replay_options ro = {0};
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--out")) {
             if (!(out = dynem_cli_value(argc, argv, &i))) return 2;
@@ -469,6 +474,20 @@ DYNEM_COMMAND(replay, "replay SEQ --out DIR [--frames N] [--origin X,Y,Z]",
             if (!v || dynem_cli_parse_int("--frames", v, 1, 10000000, &max_frames)) return 2;
         } else if (!strcmp(argv[i], "--origin")) {
             if (!(origin_text = dynem_cli_value(argc, argv, &i))) return 2;
+        } else if (!strcmp(argv[i], "--bands")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || dynem_cli_parse_int("--bands", v, 1, 16, &bands)) return 2;
+        } else if (!strcmp(argv[i], "--mesh")) {
+            if (!(ro.mesh = dynem_cli_value(argc, argv, &i))) return 2;
+        } else if (!strcmp(argv[i], "--band-tolerance")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || dynem_cli_parse_double("--band-tolerance", v, &ro.band_tolerance)) return 2;
+            if (!(ro.band_tolerance > 0 && ro.band_tolerance < 1)) {
+                fprintf(stderr, "dynem replay: --band-tolerance must be in (0, 1)\n");
+                return 2;
+            }
+        } else if (!strcmp(argv[i], "--gl")) {
+            if (!dynem_cli_value(argc, argv, &i)) return 2; /* handled by dynem_headless_select */
         } else if (argv[i][0] == '-' || seq) {
             fprintf(stderr, "dynem replay: unexpected argument '%s'\n", argv[i]);
             return 2;
@@ -477,9 +496,16 @@ DYNEM_COMMAND(replay, "replay SEQ --out DIR [--frames N] [--origin X,Y,Z]",
         }
     }
     if (!seq || !out) {
-        fprintf(stderr, "usage: dynem replay SEQ --out DIR [--frames N] [--origin X,Y,Z]\n");
+        fprintf(stderr, "usage: dynem " REPLAY_USAGE "\n");
         return 2;
     }
+    if (dynem_headless_select(argc, argv)) return 2; /* --gl osmesa re-runs in dynem-osmesa */
+    FILE* mesh_file = ro.mesh ? fopen(ro.mesh, "rb") : NULL;
+    if (ro.mesh && !mesh_file) {
+        fprintf(stderr, "dynem replay: --mesh %s: %s\n", ro.mesh, strerror(errno));
+        return 1;
+    }
+    if (mesh_file) fclose(mesh_file);
     float origin[3];
     if (origin_text) {
         char extra;
@@ -508,6 +534,15 @@ DYNEM_COMMAND(replay, "replay SEQ --out DIR [--frames N] [--origin X,Y,Z]",
     dynem_context* ctx = NULL;
     dynem_acquirer* acq = NULL;
     dynem_context_create(NULL, &ctx);
+    ro.out_dir = out;
+    ro.bands = (int)bands;
+    replay_stages* stages = NULL;
+    if (replay_stages_open(&ro, &stages)) {
+        fprintf(stderr, "dynem replay: out of memory\n");
+        source_close(&s);
+        dynem_context_destroy(ctx);
+        return 1;
+    }
     cJSON* frames = cJSON_CreateArray();
     int accepted = 0;
     for (int i = 0; i < count && !rc; ++i) {
@@ -532,6 +567,7 @@ DYNEM_COMMAND(replay, "replay SEQ --out DIR [--frames N] [--origin X,Y,Z]",
             printf("dynem replay: %d frames, EM origin (%.3f, %.3f, %.3f)\n", count, desc.origin[0], desc.origin[1],
                    desc.origin[2]);
         }
+        double t0 = dynem_bench_now_ms();
         if (dynem_acquirer_submit_colour(acq, &c) != DYNEM_OK || dynem_acquirer_submit_depth(acq, &d) != DYNEM_OK) {
             fprintf(stderr, "dynem replay: frame %d: %s\n", i, dynem_last_error());
             rc = 1;
@@ -541,12 +577,16 @@ DYNEM_COMMAND(replay, "replay SEQ --out DIR [--frames N] [--origin X,Y,Z]",
         dynem_acquirer_last_stats(acq, &st);
         accepted += st.accepted;
         cJSON_AddItemToArray(frames, stats_json(&st));
-        rc = replay_frame_done(acq, &st, out);
+        double acquire_ms = dynem_bench_now_ms() - t0;
+        rc = replay_stages_frame(stages, acq, &st, &c, acquire_ms) ? 1 : 0;
     }
     if (acq && !rc) rc = write_outputs(ctx, acq, out, frames) ? 1 : 0;
     else cJSON_Delete(frames);
-    if (!rc) printf("dynem replay: %d/%d frames accepted; wrote %s/em.exr, em.png, em-depth.png, frames.json\n", accepted,
-                    count, out);
+    if (replay_stages_close(stages, acq && !rc)) rc = 1;
+    if (!rc)
+        printf("dynem replay: %d/%d frames accepted; wrote %s/em.exr, em.png, em-depth.png, frames.json, lighting.json, "
+               "engine-lighting.json, timings.json%s\n",
+               accepted, count, out, ro.mesh ? ", frame-NNNN.png, contact-sheet.png" : "");
     dynem_acquirer_destroy(acq);
     dynem_context_destroy(ctx);
     source_close(&s);
