@@ -1,0 +1,118 @@
+/*
+ * dynem/bake.h — offline SH visibility transfer (Sloan, Kautz & Snyder 2002) per vertex
+ * of an imported asset (dynem/asset.h), plus a shadow plane, written back into glTF.
+ *
+ * Transfer, in object space (SH convention of docs/ARCHITECTURE.md):
+ *     T_lm(p) = (1/π) ∫ V(p, ω) max(n·ω, 0) Y_lm(ω) dω
+ * so that outgoing radiance = albedo · Σ T_lm L_lm; an unoccluded vertex in a uniform
+ * environment of radiance 1 gives exactly albedo. Visibility V by Embree 3 occlusion
+ * packets from the vertex, directions from a per-vertex scrambled 2D Sobol sequence
+ * mapped cosine-weighted (default) or uniformly onto the hemisphere around n.
+ *
+ * Default estimator ("complement"): T = T_free(n) − (1/N) Σ_occluded Y(ω_i), where
+ * T_free(n) is the closed-form projected clamped cosine: an unoccluded vertex is exact,
+ * noise comes only from occluded directions. Rays that leave the mesh's bounding box
+ * without entering it are known to escape and are not traced.
+ *
+ * Shadow plane: a grid on y = the lowest point of the asset, footprint = the bounding
+ * box's xz extent plus a margin; at each grid vertex transfer with the object present
+ * (`transfer_with`) and absent (`transfer_without`, closed form), normal +Y. A renderer
+ * sets alpha = 1 − E_with / E_without, E = Σ T_lm L_lm.
+ *
+ * Determinism: every vertex is computed independently from (seed, vertex index), so the
+ * result (and the written file) is byte-identical for any thread count.
+ *
+ * CONTRACT: dynem_bake() returns a new result or a status + message; the asset is
+ * only read. The progress callback runs on the calling thread (~10 times a second) and
+ * returning non-zero from it cancels the bake (DYNEM_ERROR_STATE).
+ */
+#ifndef DYNEM_BAKE_H
+#define DYNEM_BAKE_H
+
+#include "dynem/asset.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define DYNEM_BAKE_FORMAT_VERSION 1
+#define DYNEM_BAKE_MAX_BANDS 8
+
+typedef enum dynem_bake_sampling {
+    DYNEM_BAKE_SAMPLING_COSINE = 0, /* pdf = cos θ / π (default) */
+    DYNEM_BAKE_SAMPLING_UNIFORM     /* pdf = 1 / 2π over the hemisphere */
+} dynem_bake_sampling;
+
+typedef enum dynem_bake_estimator {
+    DYNEM_BAKE_ESTIMATOR_COMPLEMENT = 0, /* closed-form free transfer − occluded part (default) */
+    DYNEM_BAKE_ESTIMATOR_PLAIN           /* (1/N) Σ V_i f(ω_i) / pdf: the textbook estimate */
+} dynem_bake_estimator;
+
+/* done/total in rays (approximate for the adaptive mode); return non-zero to cancel. */
+typedef int (*dynem_bake_progress_fn)(uint64_t done, uint64_t total, void* user_data);
+
+typedef struct dynem_bake_desc {
+    uint32_t struct_size;     /* 0 or sizeof(dynem_bake_desc) */
+    int bands;                /* 1 … 8, 0 = 5 */
+    int rays;                 /* rays per vertex (max for adaptive), 0 = 1024 */
+    int bounces;              /* interreflection bounces (Sloan 2002 §5), 0 = none */
+    int plane_resolution;     /* quads per side of the shadow plane, 0 = 32, < 0 = no plane */
+    float plane_margin;       /* margin around the footprint, × max extent; 0 = 0.5 */
+    int threads;              /* 0 = all cores */
+    uint64_t seed;            /* scramble seed */
+    dynem_bake_sampling sampling;
+    dynem_bake_estimator estimator;
+    float albedo[3];          /* for bounces, times base colour; 0,0,0 = (0.8,0.8,0.8) */
+    int adaptive;             /* 1: stop a vertex once its error estimate < tolerance */
+    float tolerance;          /* adaptive: std. error of T_00 relative to T_00 free; 0 = 0.005 */
+    dynem_bake_progress_fn progress;
+    void* progress_user_data;
+} dynem_bake_desc;
+
+typedef struct dynem_bake_stats {
+    uint64_t rays_traced;     /* rays handed to Embree */
+    uint64_t rays_skipped;    /* rays known to escape (bounding box) */
+    uint64_t rays_occluded;
+    uint64_t rays_saved;      /* adaptive: rays not cast after convergence */
+    double seconds;           /* wall time of dynem_bake */
+    int threads;
+} dynem_bake_stats;
+
+typedef struct dynem_bake_result {
+    int bands, coeffs;        /* coeffs = bands² */
+    int colour_channels;      /* 1 = scalar transfer; 3 = RGB (bounces with coloured albedo) */
+    uint32_t vertex_count;
+    float* transfer;          /* [vertex_count][colour_channels][coeffs] */
+    int plane_resolution;     /* 0 = no plane */
+    uint32_t plane_vertex_count, plane_index_count;
+    float* plane_positions;   /* [plane_vertex_count][3] */
+    uint32_t* plane_indices;
+    float* plane_transfer_with;    /* [plane_vertex_count][coeffs] */
+    float* plane_transfer_without; /* [plane_vertex_count][coeffs] */
+    dynem_bake_desc desc;     /* the desc with defaults filled in */
+    dynem_bake_stats stats;
+} dynem_bake_result;
+
+DYNEM_API dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_desc* desc,
+                                  dynem_bake_result** out);
+DYNEM_API void dynem_bake_result_free(dynem_bake_result* result);
+
+/* The projected clamped cosine around the unit normal n (bands² values): the transfer of
+ * an unoccluded vertex, T_lm = 2 I_l Y_lm(n), I_l = ∫_0^1 x P_l(x) dx. */
+DYNEM_API dynem_status dynem_bake_free_transfer(int bands, const float n[3], float* out);
+
+/* Writes a glTF 2.0 binary: the asset's original content (buffers merged into one BIN
+ * chunk, external images embedded) plus `_DYNEM_T0…` VEC4 FLOAT attributes per primitive
+ * (coefficients in index order, zero-padded), the plane as node/mesh `_DYNEM_PLANE`
+ * (its `_DYNEM_T*` = with the object, `_DYNEM_F*` = without) and an asset-level
+ * `extras.dynem_transfer` block. result may be NULL (the mesh only, e.g. for
+ * procedural meshes). Meshes instanced by several nodes are duplicated per node, since
+ * transfer differs per instance. */
+DYNEM_API dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asset* asset,
+                                            const dynem_bake_result* result, const char* path);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,1202 @@
+/* gltf_shim.cpp — the only C++ in libdynem: tinygltf (+ Draco) import into flat arrays
+ * (dynem/asset.h) and the baked-glb writer (dynem_bake_write_glb, dynem/bake.h).
+ *
+ * Why C++: tinygltf and Draco are C++ libraries. Everything crosses the boundary as
+ * plain C structs; every entry point catches all exceptions.
+ *
+ * Why the writer edits JSON instead of using tinygltf's writer: the output must keep
+ * the original content (unknown extensions, extras, Draco-compressed primitives) as it
+ * was; tinygltf's model drops what it does not know and holds decoded Draco data. So the
+ * source document is kept as nlohmann::json and extended, and the buffers are merged
+ * into one GLB BIN chunk. tinygltf still does the reading (buffers, data URIs, Draco).
+ *
+ * Robustness: tinygltf trusts some indices (notably in its Draco path), so the JSON is
+ * checked structurally first (validate_document); every accessor read below is bounds-
+ * checked in 64-bit arithmetic against its buffer view and buffer. */
+#define TINYGLTF_IMPLEMENTATION
+#define TINYGLTF_ENABLE_DRACO
+#define TINYGLTF_NO_STB_IMAGE       /* images are carried as encoded bytes, not decoded */
+#define TINYGLTF_NO_STB_IMAGE_WRITE /* we write with our own JSON editing, not tinygltf */
+#include <tiny_gltf.h>
+
+#include <draco/compression/decode.h>
+
+extern "C" {
+#include "dynem/asset.h"
+#include "dynem/bake.h"
+#include "internal.h"
+}
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <memory>
+#include <new>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+using json = nlohmann::json;
+
+namespace {
+
+constexpr uint32_t kDefaultMaxVertices = 50000000u;
+constexpr uint64_t kMaxFileBytes = 2000000000ull;
+const char* const kPlaneName = "_DYNEM_PLANE";
+
+struct Failure {
+    dynem_status status;
+    std::string message;
+};
+
+[[noreturn]] void fail(dynem_status st, const std::string& msg) { throw Failure{st, msg}; }
+
+/* The parsed source, kept for the writer. */
+struct Source {
+    bool has_doc = false;
+    json doc;                                   /* the glTF JSON as read */
+    std::vector<std::vector<uint8_t>> buffers;  /* bytes of doc["buffers"][i] */
+};
+
+struct AssetImpl {
+    dynem_asset pub;
+    std::vector<float> positions, normals, texcoords, transfer;
+    std::vector<uint32_t> indices;
+    std::vector<dynem_asset_primitive> primitives;
+    std::vector<dynem_asset_image> images;
+    std::vector<std::string> image_uris, image_mimes;
+    std::vector<std::vector<uint8_t>> image_bytes;
+    std::vector<uint8_t> image_present;
+    std::vector<float> plane_positions, plane_with, plane_without;
+    std::vector<uint32_t> plane_indices;
+    Source source;
+    AssetImpl() { std::memset(&pub, 0, sizeof pub); }
+};
+
+/* ---- small maths -------------------------------------------------------------- */
+struct Mat4 {
+    double m[16]; /* column-major */
+};
+Mat4 identity()
+{
+    Mat4 r{};
+    r.m[0] = r.m[5] = r.m[10] = r.m[15] = 1;
+    return r;
+}
+Mat4 mul(const Mat4& a, const Mat4& b)
+{
+    Mat4 r{};
+    for (int c = 0; c < 4; ++c)
+        for (int row = 0; row < 4; ++row) {
+            double s = 0;
+            for (int k = 0; k < 4; ++k) s += a.m[k * 4 + row] * b.m[c * 4 + k];
+            r.m[c * 4 + row] = s;
+        }
+    return r;
+}
+Mat4 node_matrix(const tinygltf::Node& n)
+{
+    Mat4 r = identity();
+    if (n.matrix.size() == 16) {
+        for (int i = 0; i < 16; ++i) r.m[i] = n.matrix[i];
+        return r;
+    }
+    double t[3] = {0, 0, 0}, q[4] = {0, 0, 0, 1}, s[3] = {1, 1, 1};
+    if (n.translation.size() == 3) for (int i = 0; i < 3; ++i) t[i] = n.translation[i];
+    if (n.rotation.size() == 4) for (int i = 0; i < 4; ++i) q[i] = n.rotation[i];
+    if (n.scale.size() == 3) for (int i = 0; i < 3; ++i) s[i] = n.scale[i];
+    double x = q[0], y = q[1], z = q[2], w = q[3];
+    double R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y + z * w),     2 * (x * z - y * w),
+                   2 * (x * y - z * w),     1 - 2 * (x * x + z * z), 2 * (y * z + x * w),
+                   2 * (x * z + y * w),     2 * (y * z - x * w),     1 - 2 * (x * x + y * y)};
+    for (int c = 0; c < 3; ++c)
+        for (int row = 0; row < 3; ++row) r.m[c * 4 + row] = R[c * 3 + row] * s[c];
+    r.m[12] = t[0], r.m[13] = t[1], r.m[14] = t[2];
+    return r;
+}
+/* Inverse-transpose of the upper 3x3 (cofactor matrix; scale does not matter since
+ * normals are renormalised) and the determinant's sign (mirror = flipped winding). */
+void normal_matrix(const Mat4& a, double out[9], double* det)
+{
+    auto e = [&](int row, int col) { return a.m[col * 4 + row]; };
+    double c00 = e(1, 1) * e(2, 2) - e(1, 2) * e(2, 1), c01 = e(1, 2) * e(2, 0) - e(1, 0) * e(2, 2),
+           c02 = e(1, 0) * e(2, 1) - e(1, 1) * e(2, 0);
+    double c10 = e(0, 2) * e(2, 1) - e(0, 1) * e(2, 2), c11 = e(0, 0) * e(2, 2) - e(0, 2) * e(2, 0),
+           c12 = e(0, 1) * e(2, 0) - e(0, 0) * e(2, 1);
+    double c20 = e(0, 1) * e(1, 2) - e(0, 2) * e(1, 1), c21 = e(0, 2) * e(1, 0) - e(0, 0) * e(1, 2),
+           c22 = e(0, 0) * e(1, 1) - e(0, 1) * e(1, 0);
+    *det = e(0, 0) * c00 + e(0, 1) * c01 + e(0, 2) * c02;
+    /* cofactor matrix C (C_ij = cofactor of a_ij) = det · inverse-transpose; store
+     * column-major: out[col*3+row] = C[row][col]. */
+    double C[3][3] = {{c00, c01, c02}, {c10, c11, c12}, {c20, c21, c22}};
+    for (int row = 0; row < 3; ++row)
+        for (int col = 0; col < 3; ++col) out[col * 3 + row] = C[row][col];
+}
+
+/* ---- checked accessor reads ------------------------------------------------------ */
+int component_size(int type)
+{
+    switch (type) {
+    case TINYGLTF_COMPONENT_TYPE_BYTE:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return 1;
+    case TINYGLTF_COMPONENT_TYPE_SHORT:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: return 2;
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+    case TINYGLTF_COMPONENT_TYPE_FLOAT: return 4;
+    default: return 0;
+    }
+}
+
+struct AccessorView {
+    const uint8_t* base = nullptr; /* NULL: all zeros (accessor without buffer view) */
+    uint64_t count = 0, stride = 0;
+    int comps = 0, ctype = 0;
+    bool normalized = false;
+    double get(uint64_t i, int c) const
+    {
+        if (!base) return 0.0;
+        const uint8_t* p = base + i * stride + (uint64_t)c * component_size(ctype);
+        switch (ctype) {
+        case TINYGLTF_COMPONENT_TYPE_BYTE: {
+            int8_t v; std::memcpy(&v, p, 1);
+            return normalized ? std::max(v / 127.0, -1.0) : v;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return normalized ? p[0] / 255.0 : p[0];
+        case TINYGLTF_COMPONENT_TYPE_SHORT: {
+            int16_t v; std::memcpy(&v, p, 2);
+            return normalized ? std::max(v / 32767.0, -1.0) : v;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+            uint16_t v; std::memcpy(&v, p, 2);
+            return normalized ? v / 65535.0 : v;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+            uint32_t v; std::memcpy(&v, p, 4);
+            return v;
+        }
+        default: {
+            float v; std::memcpy(&v, p, 4);
+            return v;
+        }
+        }
+    }
+};
+
+AccessorView view_accessor(const tinygltf::Model& m, int index, const char* what, int want_comps_min,
+                           int want_comps_max)
+{
+    if (index < 0 || (size_t)index >= m.accessors.size())
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + ": accessor " + std::to_string(index) + " out of range");
+    const tinygltf::Accessor& a = m.accessors[index];
+    AccessorView v;
+    v.ctype = a.componentType;
+    v.normalized = a.normalized;
+    int cs = component_size(a.componentType);
+    int comps = tinygltf::GetNumComponentsInType(a.type);
+    if (cs == 0 || comps <= 0 || comps < want_comps_min || comps > want_comps_max)
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + ": accessor " + std::to_string(index) +
+                                     " has an unexpected type/componentType");
+    if (a.sparse.isSparse)
+        fail(DYNEM_ERROR_UNSUPPORTED, std::string(what) + ": sparse accessors are not supported");
+    v.comps = comps;
+    v.count = a.count;
+    if (a.count == 0) return v;
+    if (a.bufferView < 0) return v; /* zeros, per the spec */
+    if ((size_t)a.bufferView >= m.bufferViews.size())
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + ": bufferView out of range");
+    const tinygltf::BufferView& bv = m.bufferViews[a.bufferView];
+    if (bv.buffer < 0 || (size_t)bv.buffer >= m.buffers.size())
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + ": buffer out of range");
+    const std::vector<unsigned char>& buf = m.buffers[bv.buffer].data;
+    uint64_t elem = (uint64_t)cs * (uint64_t)comps;
+    uint64_t stride = bv.byteStride ? (uint64_t)bv.byteStride : elem;
+    if (stride < elem) fail(DYNEM_ERROR_FORMAT, std::string(what) + ": byteStride smaller than the element");
+    uint64_t view_off = bv.byteOffset, view_len = bv.byteLength, acc_off = a.byteOffset;
+    if (view_off > buf.size() || view_len > buf.size() - view_off)
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + ": bufferView exceeds its buffer");
+    /* count up to 2^32 and stride < 2^8·... : products stay far below 2^64 */
+    uint64_t count = a.count;
+    if (count > (1ull << 32)) fail(DYNEM_ERROR_OVERFLOW, std::string(what) + ": accessor count too large");
+    uint64_t need = acc_off + (count - 1) * stride + elem;
+    if (acc_off > view_len || need > view_len)
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + ": accessor " + std::to_string(index) + " (count " +
+                                     std::to_string(count) + ") reads past its bufferView");
+    v.base = buf.data() + view_off + acc_off;
+    v.stride = stride;
+    return v;
+}
+
+/* ---- structural checks before tinygltf sees the document ------------------------ */
+bool is_index(const json& o, const char* key, size_t limit)
+{
+    auto it = o.find(key);
+    if (it == o.end()) return true;
+    return it->is_number_integer() && it->get<int64_t>() >= 0 && (uint64_t)it->get<int64_t>() < limit;
+}
+size_t array_size(const json& doc, const char* key)
+{
+    auto it = doc.find(key);
+    return (it != doc.end() && it->is_array()) ? it->size() : 0;
+}
+void validate_document(const json& doc)
+{
+    if (!doc.is_object()) fail(DYNEM_ERROR_FORMAT, "glTF JSON root is not an object");
+    size_t nacc = array_size(doc, "accessors"), nviews = array_size(doc, "bufferViews"),
+           nbuf = array_size(doc, "buffers"), nmesh = array_size(doc, "meshes"), nnodes = array_size(doc, "nodes");
+    auto each = [&](const char* key, auto fn) {
+        auto it = doc.find(key);
+        if (it == doc.end()) return;
+        if (!it->is_array()) fail(DYNEM_ERROR_FORMAT, std::string("glTF '") + key + "' is not an array");
+        size_t i = 0;
+        for (const json& o : *it) {
+            if (!o.is_object()) fail(DYNEM_ERROR_FORMAT, std::string("glTF ") + key + "[" + std::to_string(i) + "] is not an object");
+            fn(o, i++);
+        }
+    };
+    each("bufferViews", [&](const json& o, size_t i) {
+        if (!o.contains("buffer") || !is_index(o, "buffer", nbuf))
+            fail(DYNEM_ERROR_FORMAT, "bufferViews[" + std::to_string(i) + "].buffer out of range");
+    });
+    each("accessors", [&](const json& o, size_t i) {
+        if (!is_index(o, "bufferView", nviews))
+            fail(DYNEM_ERROR_FORMAT, "accessors[" + std::to_string(i) + "].bufferView out of range");
+    });
+    each("nodes", [&](const json& o, size_t i) {
+        if (!is_index(o, "mesh", nmesh)) fail(DYNEM_ERROR_FORMAT, "nodes[" + std::to_string(i) + "].mesh out of range");
+        if (o.contains("children")) {
+            if (!o["children"].is_array()) fail(DYNEM_ERROR_FORMAT, "nodes[" + std::to_string(i) + "].children is not an array");
+            for (const json& c : o["children"])
+                if (!c.is_number_integer() || c.get<int64_t>() < 0 || (uint64_t)c.get<int64_t>() >= nnodes)
+                    fail(DYNEM_ERROR_FORMAT, "nodes[" + std::to_string(i) + "].children out of range");
+        }
+    });
+    each("meshes", [&](const json& o, size_t i) {
+        auto pit = o.find("primitives");
+        if (pit == o.end() || !pit->is_array()) fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "] has no primitives array");
+        for (const json& p : *pit) {
+            if (!p.is_object() || !p.contains("attributes") || !p["attributes"].is_object())
+                fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: primitive without attributes");
+            if (!is_index(p, "indices", nacc)) fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: indices out of range");
+            for (auto& kv : p["attributes"].items())
+                if (!kv.value().is_number_integer() || kv.value().get<int64_t>() < 0 ||
+                    (uint64_t)kv.value().get<int64_t>() >= nacc)
+                    fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: attribute " + kv.key() + " out of range");
+            auto ext = p.find("extensions");
+            if (ext == p.end() || !ext->is_object()) continue;
+            auto dr = ext->find("KHR_draco_mesh_compression");
+            if (dr == ext->end()) continue;
+            if (!dr->is_object() || !dr->contains("bufferView") || !is_index(*dr, "bufferView", nviews) ||
+                !dr->contains("attributes") || !(*dr)["attributes"].is_object())
+                fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: malformed KHR_draco_mesh_compression");
+            for (auto& kv : (*dr)["attributes"].items())
+                if (!kv.value().is_number_integer() || !p["attributes"].contains(kv.key()))
+                    fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: Draco attribute " + kv.key() +
+                                                 " has no matching primitive attribute");
+        }
+    });
+}
+
+/* Draco attribute ids must exist in the decoded mesh (tinygltf dereferences them
+ * unchecked). Checked here for buffers we can see before tinygltf runs (the GLB chunk). */
+void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size)
+{
+    if (!doc.contains("meshes") || !bin) return;
+    for (const json& mesh : doc["meshes"])
+        for (const json& p : mesh["primitives"]) {
+            if (!p.contains("extensions") || !p["extensions"].is_object() ||
+                !p["extensions"].contains("KHR_draco_mesh_compression"))
+                continue;
+            const json& dr = p["extensions"]["KHR_draco_mesh_compression"];
+            const json& bv = doc["bufferViews"][dr["bufferView"].get<size_t>()];
+            if (bv.value("buffer", 0) != 0 || (doc["buffers"][0].contains("uri"))) continue;
+            uint64_t off = bv.value("byteOffset", (uint64_t)0), len = bv.value("byteLength", (uint64_t)0);
+            if (off > bin_size || len > bin_size - off) fail(DYNEM_ERROR_FORMAT, "Draco bufferView exceeds the GLB chunk");
+            draco::DecoderBuffer db;
+            db.Init(reinterpret_cast<const char*>(bin + off), len);
+            draco::Decoder dec;
+            auto res = dec.DecodeMeshFromBuffer(&db);
+            if (!res.ok()) fail(DYNEM_ERROR_FORMAT, std::string("Draco decode failed: ") + res.status().error_msg());
+            for (auto& kv : dr["attributes"].items())
+                if (!res.value()->GetAttributeByUniqueId(kv.value().get<uint32_t>()))
+                    fail(DYNEM_ERROR_FORMAT, "Draco attribute " + kv.key() + " id not in the compressed mesh");
+        }
+}
+
+/* ---- building the flat arrays -------------------------------------------------- */
+struct Builder {
+    AssetImpl* a;
+    uint32_t max_vertices;
+    bool force_smooth;
+
+    uint32_t reserve_vertices(uint64_t n)
+    {
+        uint64_t total = a->positions.size() / 3 + n;
+        if (total > max_vertices)
+            fail(DYNEM_ERROR_OVERFLOW, "asset has more than " + std::to_string(max_vertices) + " vertices");
+        return (uint32_t)(a->positions.size() / 3);
+    }
+
+    /* Smooth area-weighted normals for vertices [v0, v0+n) from triangles idx
+     * (absolute), welded by exact position. flip: mirrored transform. */
+    void smooth_normals(uint32_t v0, uint32_t n, const uint32_t* idx, uint64_t nidx, bool only_bad)
+    {
+        struct Key {
+            uint32_t x, y, z;
+            bool operator==(const Key& o) const { return x == o.x && y == o.y && z == o.z; }
+        };
+        struct Hash {
+            size_t operator()(const Key& k) const
+            {
+                return (size_t)(k.x * 73856093u) ^ (size_t)(k.y * 19349663u) ^ (size_t)(k.z * 83492791u);
+            }
+        };
+        std::unordered_map<Key, uint32_t, Hash> weld;
+        std::vector<uint32_t> rep(n);
+        const float* P = a->positions.data();
+        for (uint32_t i = 0; i < n; ++i) {
+            Key k;
+            std::memcpy(&k.x, &P[3 * (v0 + i) + 0], 4);
+            std::memcpy(&k.y, &P[3 * (v0 + i) + 1], 4);
+            std::memcpy(&k.z, &P[3 * (v0 + i) + 2], 4);
+            auto ins = weld.emplace(k, i);
+            rep[i] = ins.first->second;
+        }
+        std::vector<double> acc(3 * (size_t)n, 0.0);
+        for (uint64_t t = 0; t + 2 < nidx; t += 3) {
+            uint32_t i0 = idx[t] - v0, i1 = idx[t + 1] - v0, i2 = idx[t + 2] - v0;
+            const float *p0 = &P[3 * (v0 + i0)], *p1 = &P[3 * (v0 + i1)], *p2 = &P[3 * (v0 + i2)];
+            double e1[3], e2[3], c[3];
+            for (int k = 0; k < 3; ++k) e1[k] = (double)p1[k] - p0[k], e2[k] = (double)p2[k] - p0[k];
+            c[0] = e1[1] * e2[2] - e1[2] * e2[1];
+            c[1] = e1[2] * e2[0] - e1[0] * e2[2];
+            c[2] = e1[0] * e2[1] - e1[1] * e2[0];
+            if (!std::isfinite(c[0] + c[1] + c[2])) continue;
+            for (uint32_t v : {i0, i1, i2})
+                for (int k = 0; k < 3; ++k) acc[3 * rep[v] + k] += c[k];
+        }
+        float* N = a->normals.data();
+        for (uint32_t i = 0; i < n; ++i) {
+            float* dst = &N[3 * (v0 + i)];
+            if (only_bad) {
+                double l2 = (double)dst[0] * dst[0] + (double)dst[1] * dst[1] + (double)dst[2] * dst[2];
+                if (std::isfinite(l2) && l2 > 1e-12) continue;
+                a->pub.report.bad_normals++;
+            }
+            const double* s = &acc[3 * rep[i]];
+            double len = std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+            for (int k = 0; k < 3; ++k) dst[k] = (len > 0 && std::isfinite(len)) ? (float)(s[k] / len) : 0.0f;
+        }
+    }
+
+    void count_quality(uint32_t v0, uint32_t n, const uint32_t* idx, uint64_t nidx)
+    {
+        const float* P = a->positions.data();
+        std::unordered_map<std::string, uint32_t> seen;
+        seen.reserve(n);
+        for (uint32_t i = 0; i < n; ++i) {
+            const float* p = &P[3 * (v0 + i)];
+            if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+                a->pub.report.nan_vertices++;
+                float* nn = &a->normals[3 * (v0 + i)];
+                nn[0] = nn[1] = nn[2] = 0;
+                continue;
+            }
+            if (!seen.emplace(std::string(reinterpret_cast<const char*>(p), 12), i).second)
+                a->pub.report.duplicate_vertices++;
+        }
+        for (uint64_t t = 0; t + 2 < nidx; t += 3) {
+            uint32_t i0 = idx[t], i1 = idx[t + 1], i2 = idx[t + 2];
+            const float *p0 = &P[3 * i0], *p1 = &P[3 * i1], *p2 = &P[3 * i2];
+            double e1[3], e2[3];
+            for (int k = 0; k < 3; ++k) e1[k] = (double)p1[k] - p0[k], e2[k] = (double)p2[k] - p0[k];
+            double c0 = e1[1] * e2[2] - e1[2] * e2[1], c1 = e1[2] * e2[0] - e1[0] * e2[2],
+                   c2 = e1[0] * e2[1] - e1[1] * e2[0];
+            double area2 = c0 * c0 + c1 * c1 + c2 * c2;
+            if (i0 == i1 || i1 == i2 || i0 == i2 || !(area2 > 0.0) || !std::isfinite(area2))
+                a->pub.report.degenerate_triangles++;
+        }
+    }
+
+    /* Appends one primitive instance; P/N/UV in object space already. */
+    void finish_primitive(dynem_asset_primitive prim, uint32_t v0, uint32_t n, bool have_normals)
+    {
+        prim.first_vertex = v0;
+        prim.vertex_count = n;
+        const uint32_t* idx = a->indices.data() + prim.first_index;
+        count_quality(v0, n, idx, prim.index_count);
+        if (!have_normals || force_smooth) {
+            smooth_normals(v0, n, idx, prim.index_count, false);
+            a->pub.report.generated_normals++;
+        } else {
+            smooth_normals(v0, n, idx, prim.index_count, true);
+        }
+        /* NaN vertices keep zero normals */
+        for (uint32_t i = 0; i < n; ++i) {
+            const float* p = &a->positions[3 * (v0 + i)];
+            if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
+                a->normals[3 * (v0 + i)] = a->normals[3 * (v0 + i) + 1] = a->normals[3 * (v0 + i) + 2] = 0;
+        }
+        a->primitives.push_back(prim);
+        a->pub.report.primitives++;
+    }
+
+    void add_indices(const AccessorView* iv, uint64_t vertex_count, uint32_t v0, dynem_asset_primitive* prim)
+    {
+        uint64_t n = iv ? iv->count : vertex_count;
+        if (n % 3) fail(DYNEM_ERROR_FORMAT, "triangle primitive with " + std::to_string(n) + " indices (not a multiple of 3)");
+        if (a->indices.size() + n > (uint64_t)UINT32_MAX) fail(DYNEM_ERROR_OVERFLOW, "too many indices");
+        prim->first_index = (uint32_t)a->indices.size();
+        prim->index_count = (uint32_t)n;
+        a->indices.reserve(a->indices.size() + n);
+        for (uint64_t i = 0; i < n; ++i) {
+            uint64_t k = iv ? (uint64_t)iv->get(i, 0) : i;
+            if (k >= vertex_count)
+                fail(DYNEM_ERROR_FORMAT, "index " + std::to_string(k) + " >= vertex count " + std::to_string(vertex_count));
+            a->indices.push_back(v0 + (uint32_t)k);
+        }
+    }
+};
+
+int find_attribute(const tinygltf::Primitive& p, const char* name)
+{
+    auto it = p.attributes.find(name);
+    return it == p.attributes.end() ? -1 : it->second;
+}
+
+void import_primitive(Builder& b, const tinygltf::Model& m, int node, int mesh, int pi, const Mat4& world)
+{
+    const tinygltf::Primitive& p = m.meshes[mesh].primitives[pi];
+    std::string where = "meshes[" + std::to_string(mesh) + "].primitives[" + std::to_string(pi) + "]";
+    if (p.mode != TINYGLTF_MODE_TRIANGLES)
+        fail(DYNEM_ERROR_UNSUPPORTED, where + ": mode " + std::to_string(p.mode) +
+                                          " not supported (only TRIANGLES = 4)");
+    int ipos = find_attribute(p, "POSITION");
+    if (ipos < 0) fail(DYNEM_ERROR_FORMAT, where + ": no POSITION attribute");
+    AssetImpl* a = b.a;
+    AccessorView pos = view_accessor(m, ipos, (where + " POSITION").c_str(), 3, 3);
+    uint32_t v0 = b.reserve_vertices(pos.count);
+    uint32_t n = (uint32_t)pos.count;
+    int inrm = b.force_smooth ? -1 : find_attribute(p, "NORMAL");
+    int iuv = find_attribute(p, "TEXCOORD_0");
+    AccessorView nrm, uv;
+    if (inrm >= 0) {
+        nrm = view_accessor(m, inrm, (where + " NORMAL").c_str(), 3, 3);
+        if (nrm.count != pos.count) fail(DYNEM_ERROR_FORMAT, where + ": NORMAL count differs from POSITION count");
+    }
+    if (iuv >= 0) {
+        uv = view_accessor(m, iuv, (where + " TEXCOORD_0").c_str(), 2, 2);
+        if (uv.count != pos.count) fail(DYNEM_ERROR_FORMAT, where + ": TEXCOORD_0 count differs from POSITION count");
+    }
+    for (const AccessorView* v : {&pos, &nrm, &uv})
+        if (v->comps && v->ctype != TINYGLTF_COMPONENT_TYPE_FLOAT) a->pub.report.quantized_accessors++;
+    if (p.extensions.count("KHR_draco_mesh_compression")) a->pub.report.draco_primitives++;
+
+    double nm[9], det;
+    normal_matrix(world, nm, &det);
+    a->positions.resize(3 * ((size_t)v0 + n));
+    a->normals.resize(3 * ((size_t)v0 + n));
+    a->texcoords.resize(2 * ((size_t)v0 + n));
+    for (uint32_t i = 0; i < n; ++i) {
+        double x = pos.get(i, 0), y = pos.get(i, 1), z = pos.get(i, 2);
+        for (int r = 0; r < 3; ++r)
+            a->positions[3 * ((size_t)v0 + i) + r] =
+                (float)(world.m[r] * x + world.m[4 + r] * y + world.m[8 + r] * z + world.m[12 + r]);
+        if (inrm >= 0) {
+            double nx = nrm.get(i, 0), ny = nrm.get(i, 1), nz = nrm.get(i, 2), o[3];
+            for (int r = 0; r < 3; ++r) o[r] = nm[r] * nx + nm[3 + r] * ny + nm[6 + r] * nz;
+            double len = std::sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
+            for (int r = 0; r < 3; ++r)
+                a->normals[3 * ((size_t)v0 + i) + r] = (len > 0 && std::isfinite(len)) ? (float)(o[r] / len) : 0.0f;
+        }
+        if (iuv >= 0) {
+            a->texcoords[2 * ((size_t)v0 + i)] = (float)uv.get(i, 0);
+            a->texcoords[2 * ((size_t)v0 + i) + 1] = (float)uv.get(i, 1);
+        }
+    }
+    dynem_asset_primitive prim{};
+    prim.node = node, prim.mesh = mesh, prim.primitive = pi, prim.material = p.material;
+    prim.base_color_factor[0] = prim.base_color_factor[1] = prim.base_color_factor[2] = prim.base_color_factor[3] = 1;
+    prim.base_color_image = -1;
+    if (p.material >= 0 && (size_t)p.material < m.materials.size()) {
+        const tinygltf::PbrMetallicRoughness& pbr = m.materials[p.material].pbrMetallicRoughness;
+        for (size_t k = 0; k < 4 && k < pbr.baseColorFactor.size(); ++k) prim.base_color_factor[k] = (float)pbr.baseColorFactor[k];
+        int tex = pbr.baseColorTexture.index;
+        if (tex >= 0 && (size_t)tex < m.textures.size()) {
+            int src = m.textures[tex].source;
+            if (src >= 0 && (size_t)src < m.images.size()) prim.base_color_image = src;
+            prim.base_color_texcoord = pbr.baseColorTexture.texCoord;
+        }
+    }
+    if (p.indices >= 0) {
+        AccessorView iv = view_accessor(m, p.indices, (where + " indices").c_str(), 1, 1);
+        if (iv.ctype == TINYGLTF_COMPONENT_TYPE_FLOAT || iv.normalized)
+            fail(DYNEM_ERROR_FORMAT, where + ": indices must be unsigned integers");
+        b.add_indices(&iv, n, v0, &prim);
+    } else {
+        b.add_indices(nullptr, n, v0, &prim);
+    }
+    /* A flipped (mirroring) transform reverses the winding; keep front faces front. */
+    if (det < 0)
+        for (uint32_t t = prim.first_index; t + 2 < prim.first_index + prim.index_count; t += 3)
+            std::swap(a->indices[t + 1], a->indices[t + 2]);
+    b.finish_primitive(prim, v0, n, inrm >= 0);
+
+    /* Baked transfer, if present (written by dynem_bake_write_glb). */
+    int bands = a->pub.transfer_bands;
+    if (bands > 0) {
+        int coeffs = bands * bands, groups = (coeffs + 3) / 4;
+        a->transfer.resize((size_t)(v0 + n) * coeffs, 0.0f);
+        for (int g = 0; g < groups; ++g) {
+            int it = find_attribute(p, ("_DYNEM_T" + std::to_string(g)).c_str());
+            if (it < 0) continue;
+            AccessorView tv = view_accessor(m, it, (where + " _DYNEM_T").c_str(), 4, 4);
+            if (tv.count != n) fail(DYNEM_ERROR_FORMAT, where + ": _DYNEM_T count differs from POSITION count");
+            for (uint32_t i = 0; i < n; ++i)
+                for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c)
+                    a->transfer[(size_t)(v0 + i) * coeffs + 4 * g + c] = (float)tv.get(i, c);
+        }
+    }
+}
+
+void read_plane(AssetImpl* a, const tinygltf::Model& m, int mesh, const Mat4& world)
+{
+    if (m.meshes[mesh].primitives.empty()) return;
+    const tinygltf::Primitive& p = m.meshes[mesh].primitives[0];
+    int bands = a->pub.transfer_bands;
+    int ipos = find_attribute(p, "POSITION");
+    if (ipos < 0 || p.indices < 0 || bands <= 0) return;
+    AccessorView pos = view_accessor(m, ipos, "plane POSITION", 3, 3);
+    AccessorView iv = view_accessor(m, p.indices, "plane indices", 1, 1);
+    uint32_t n = (uint32_t)pos.count;
+    int coeffs = bands * bands, groups = (coeffs + 3) / 4;
+    a->plane_positions.resize(3 * (size_t)n);
+    for (uint32_t i = 0; i < n; ++i) {
+        double x = pos.get(i, 0), y = pos.get(i, 1), z = pos.get(i, 2);
+        for (int r = 0; r < 3; ++r)
+            a->plane_positions[3 * i + r] = (float)(world.m[r] * x + world.m[4 + r] * y + world.m[8 + r] * z + world.m[12 + r]);
+    }
+    for (uint64_t i = 0; i < iv.count; ++i) {
+        uint64_t k = (uint64_t)iv.get(i, 0);
+        if (k >= n) fail(DYNEM_ERROR_FORMAT, "plane index out of range");
+        a->plane_indices.push_back((uint32_t)k);
+    }
+    a->plane_with.assign((size_t)n * coeffs, 0.0f);
+    a->plane_without.assign((size_t)n * coeffs, 0.0f);
+    for (int which = 0; which < 2; ++which)
+        for (int g = 0; g < groups; ++g) {
+            int it = find_attribute(p, ((which ? "_DYNEM_F" : "_DYNEM_T") + std::to_string(g)).c_str());
+            if (it < 0) continue;
+            AccessorView tv = view_accessor(m, it, "plane transfer", 4, 4);
+            if (tv.count != n) fail(DYNEM_ERROR_FORMAT, "plane transfer count differs from POSITION count");
+            std::vector<float>& dst = which ? a->plane_without : a->plane_with;
+            for (uint32_t i = 0; i < n; ++i)
+                for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c) dst[(size_t)i * coeffs + 4 * g + c] = (float)tv.get(i, c);
+        }
+}
+
+void walk_nodes(Builder& b, const tinygltf::Model& m, int node, const Mat4& parent, int depth)
+{
+    if (depth > 64) fail(DYNEM_ERROR_FORMAT, "node hierarchy deeper than 64 (or cyclic)");
+    const tinygltf::Node& n = m.nodes[node];
+    Mat4 world = mul(parent, node_matrix(n));
+    if (n.mesh >= 0) {
+        if (n.name == kPlaneName) {
+            read_plane(b.a, m, n.mesh, world);
+        } else {
+            b.a->pub.report.nodes++;
+            for (size_t pi = 0; pi < m.meshes[n.mesh].primitives.size(); ++pi)
+                import_primitive(b, m, node, n.mesh, (int)pi, world);
+        }
+    }
+    for (int c : n.children) walk_nodes(b, m, c, world, depth + 1);
+}
+
+bool keep_image_bytes(tinygltf::Image* img, const int, std::string*, std::string*, int, int, const unsigned char* bytes,
+                      int size, void*)
+{
+    img->image.assign(bytes, bytes + size); /* encoded bytes, not pixels */
+    img->as_is = true;
+    return true;
+}
+
+bool is_glb(const uint8_t* d, size_t n) { return n >= 4 && std::memcmp(d, "glTF", 4) == 0; }
+bool is_draco(const uint8_t* d, size_t n) { return n >= 5 && std::memcmp(d, "DRACO", 5) == 0; }
+
+void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, const std::string& base_dir)
+{
+    json doc;
+    const uint8_t* bin = nullptr;
+    size_t bin_size = 0;
+    if (is_glb(data, size)) {
+        if (size < 20) fail(DYNEM_ERROR_FORMAT, "GLB shorter than its header");
+        uint32_t version, length, json_len, json_type;
+        std::memcpy(&version, data + 4, 4);
+        std::memcpy(&length, data + 8, 4);
+        std::memcpy(&json_len, data + 12, 4);
+        std::memcpy(&json_type, data + 16, 4);
+        if (version != 2) fail(DYNEM_ERROR_UNSUPPORTED, "GLB version " + std::to_string(version) + " (need 2)");
+        if (length > size) fail(DYNEM_ERROR_FORMAT, "GLB truncated: header says " + std::to_string(length) +
+                                                        " bytes, file has " + std::to_string(size));
+        if (json_type != 0x4E4F534Au || (uint64_t)json_len + 20 > length)
+            fail(DYNEM_ERROR_FORMAT, "GLB JSON chunk malformed");
+        doc = json::parse(data + 20, data + 20 + json_len, nullptr, false);
+        uint64_t next = 20 + (uint64_t)json_len;
+        if (next + 8 <= length) {
+            uint32_t blen, btype;
+            std::memcpy(&blen, data + next, 4);
+            std::memcpy(&btype, data + next + 4, 4);
+            if (btype == 0x004E4942u && next + 8 + blen <= length) bin = data + next + 8, bin_size = blen;
+        }
+    } else {
+        doc = json::parse(data, data + size, nullptr, false);
+    }
+    if (doc.is_discarded()) fail(DYNEM_ERROR_FORMAT, "not a glTF file (JSON parse error or wrong magic)");
+    validate_document(doc);
+    validate_draco_ids(doc, bin, bin_size);
+
+    tinygltf::TinyGLTF loader;
+    loader.SetImageLoader(keep_image_bytes, nullptr);
+    tinygltf::Model m;
+    std::string err, warn;
+    if (size > UINT32_MAX) fail(DYNEM_ERROR_OVERFLOW, "file larger than 4 GiB");
+    bool ok = is_glb(data, size)
+                  ? loader.LoadBinaryFromMemory(&m, &err, &warn, data, (unsigned)size, base_dir)
+                  : loader.LoadASCIIFromString(&m, &err, &warn, reinterpret_cast<const char*>(data), (unsigned)size, base_dir);
+    if (!ok) {
+        while (!err.empty() && err.back() == '\n') err.pop_back();
+        fail(DYNEM_ERROR_FORMAT, "glTF load failed: " + (err.empty() ? std::string("unknown error") : err));
+    }
+    if (!warn.empty()) dynem__logf(nullptr, DYNEM_LOG_WARN, "glTF: %s", warn.c_str());
+
+    /* baked transfer metadata */
+    if (doc.contains("extras") && doc["extras"].is_object() && doc["extras"].contains("dynem_transfer")) {
+        const json& t = doc["extras"]["dynem_transfer"];
+        int bands = t.is_object() ? t.value("bands", 0) : 0;
+        if (bands < 1 || bands > DYNEM_BAKE_MAX_BANDS) fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.bands out of range");
+        a->pub.transfer_bands = bands;
+    }
+    /* images: encoded bytes + uri + mime */
+    for (const tinygltf::Image& img : m.images) {
+        a->image_uris.push_back(img.uri);
+        a->image_mimes.push_back(img.mimeType);
+        a->image_bytes.push_back(img.image);
+        a->image_present.push_back(!img.image.empty());
+    }
+    int scene = m.defaultScene >= 0 ? m.defaultScene : 0;
+    std::vector<int> roots;
+    if (scene < (int)m.scenes.size()) {
+        roots = m.scenes[scene].nodes;
+    } else {
+        std::vector<char> child(m.nodes.size(), 0);
+        for (const auto& n : m.nodes)
+            for (int c : n.children) child[c] = 1;
+        for (size_t i = 0; i < m.nodes.size(); ++i)
+            if (!child[i]) roots.push_back((int)i);
+    }
+    for (int r : roots) {
+        if (r < 0 || (size_t)r >= m.nodes.size()) fail(DYNEM_ERROR_FORMAT, "scene node out of range");
+        walk_nodes(b, m, r, identity(), 0);
+    }
+    if (a->primitives.empty()) fail(DYNEM_ERROR_NO_DATA, "no triangle meshes in the scene");
+
+    a->source.has_doc = true;
+    a->source.doc = std::move(doc);
+    size_t nbuf = array_size(a->source.doc, "buffers");
+    if (nbuf > m.buffers.size()) fail(DYNEM_ERROR_INTERNAL, "buffer count mismatch");
+    for (size_t i = 0; i < nbuf; ++i) a->source.buffers.push_back(m.buffers[i].data);
+}
+
+void import_drc(AssetImpl* a, Builder& b, const uint8_t* data, size_t size)
+{
+    draco::DecoderBuffer db;
+    db.Init(reinterpret_cast<const char*>(data), size);
+    draco::Decoder dec;
+    auto geom = draco::Decoder::GetEncodedGeometryType(&db);
+    if (!geom.ok() || geom.value() != draco::TRIANGULAR_MESH)
+        fail(DYNEM_ERROR_UNSUPPORTED, "Draco file is not a triangle mesh (point clouds are not supported)");
+    auto res = dec.DecodeMeshFromBuffer(&db);
+    if (!res.ok()) fail(DYNEM_ERROR_FORMAT, std::string("Draco decode failed: ") + res.status().error_msg());
+    const draco::Mesh& mesh = *res.value();
+    const draco::PointAttribute* pa = mesh.GetNamedAttribute(draco::GeometryAttribute::POSITION);
+    if (!pa || pa->num_components() < 3) fail(DYNEM_ERROR_FORMAT, "Draco mesh without 3D positions");
+    const draco::PointAttribute* na = mesh.GetNamedAttribute(draco::GeometryAttribute::NORMAL);
+    const draco::PointAttribute* ta = mesh.GetNamedAttribute(draco::GeometryAttribute::TEX_COORD);
+    uint32_t n = mesh.num_points();
+    uint32_t v0 = b.reserve_vertices(n);
+    a->positions.resize(3 * (size_t)n);
+    a->normals.resize(3 * (size_t)n);
+    a->texcoords.resize(2 * (size_t)n);
+    for (uint32_t i = 0; i < n; ++i) {
+        draco::PointIndex pi(i);
+        pa->ConvertValue<float>(pa->mapped_index(pi), 3, &a->positions[3 * (size_t)i]);
+        if (na && na->num_components() >= 3) na->ConvertValue<float>(na->mapped_index(pi), 3, &a->normals[3 * (size_t)i]);
+        if (ta && ta->num_components() >= 2) ta->ConvertValue<float>(ta->mapped_index(pi), 2, &a->texcoords[2 * (size_t)i]);
+    }
+    dynem_asset_primitive prim{};
+    prim.node = prim.mesh = prim.primitive = prim.material = -1;
+    prim.base_color_factor[0] = prim.base_color_factor[1] = prim.base_color_factor[2] = prim.base_color_factor[3] = 1;
+    prim.base_color_image = -1;
+    prim.first_index = 0;
+    prim.index_count = mesh.num_faces() * 3;
+    a->indices.resize(prim.index_count);
+    for (uint32_t f = 0; f < mesh.num_faces(); ++f)
+        for (int k = 0; k < 3; ++k) a->indices[3 * (size_t)f + k] = mesh.face(draco::FaceIndex(f))[k].value();
+    a->pub.report.draco_primitives++;
+    b.finish_primitive(prim, v0, n, na != nullptr);
+}
+
+void publish(AssetImpl* a)
+{
+    dynem_asset& p = a->pub;
+    p.vertex_count = (uint32_t)(a->positions.size() / 3);
+    p.index_count = (uint32_t)a->indices.size();
+    p.positions = a->positions.data();
+    p.normals = a->normals.data();
+    p.texcoords = a->texcoords.data();
+    p.indices = a->indices.data();
+    p.primitive_count = (uint32_t)a->primitives.size();
+    p.primitives = a->primitives.data();
+    a->images.resize(a->image_uris.size());
+    for (size_t i = 0; i < a->images.size(); ++i) {
+        bool external = !a->image_uris[i].empty() && a->image_uris[i].rfind("data:", 0) != 0;
+        a->images[i].uri = external ? a->image_uris[i].c_str() : nullptr;
+        a->images[i].mime_type = a->image_mimes[i].c_str();
+        a->images[i].data = a->image_present[i] ? a->image_bytes[i].data() : nullptr;
+        a->images[i].size = a->image_present[i] ? a->image_bytes[i].size() : 0;
+    }
+    p.image_count = (uint32_t)a->images.size();
+    p.images = a->images.data();
+    if (p.transfer_bands > 0) {
+        a->transfer.resize((size_t)p.vertex_count * p.transfer_bands * p.transfer_bands, 0.0f);
+        p.transfer = a->transfer.data();
+    }
+    if (!a->plane_positions.empty()) {
+        p.plane.vertex_count = (uint32_t)(a->plane_positions.size() / 3);
+        p.plane.index_count = (uint32_t)a->plane_indices.size();
+        p.plane.positions = a->plane_positions.data();
+        p.plane.indices = a->plane_indices.data();
+        p.plane.transfer_with = a->plane_with.data();
+        p.plane.transfer_without = a->plane_without.data();
+    }
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (uint32_t i = 0; i < p.vertex_count; ++i) {
+        const float* q = &a->positions[3 * (size_t)i];
+        if (!std::isfinite(q[0]) || !std::isfinite(q[1]) || !std::isfinite(q[2])) continue;
+        for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], q[k]), hi[k] = std::max(hi[k], q[k]);
+    }
+    for (int k = 0; k < 3; ++k) {
+        p.bounds_min[k] = lo[k] <= hi[k] ? lo[k] : 0.0f;
+        p.bounds_max[k] = lo[k] <= hi[k] ? hi[k] : 0.0f;
+    }
+    p.internal_ = a;
+}
+
+dynem_status check_opts(dynem_context* ctx, const dynem_asset_options* opts, dynem_asset** out, const char* fn)
+{
+    if (!out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: out is NULL", fn);
+    if (opts) return dynem__check_struct_size(ctx, opts->struct_size, sizeof *opts, "dynem_asset_options");
+    return DYNEM_OK;
+}
+
+template <class F>
+dynem_status guarded(dynem_context* ctx, const char* fn, F&& body)
+{
+    try {
+        body();
+        return DYNEM_OK;
+    } catch (const Failure& f) {
+        return dynem__fail(ctx, f.status, "%s: %s", fn, f.message.c_str());
+    } catch (const std::bad_alloc&) {
+        return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    } catch (const std::exception& e) {
+        return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s", fn, e.what());
+    } catch (...) {
+        return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "%s: unknown C++ exception", fn);
+    }
+}
+
+dynem_status load_common(dynem_context* ctx, const uint8_t* data, size_t size, const std::string& base_dir,
+                         const dynem_asset_options* opts, dynem_asset** out, const char* fn)
+{
+    std::unique_ptr<AssetImpl> a;
+    dynem_status st = guarded(ctx, fn, [&] {
+        a.reset(new AssetImpl());
+        Builder b{a.get(), kDefaultMaxVertices, false};
+        if (opts && opts->max_vertices) b.max_vertices = opts->max_vertices;
+        if (opts && opts->force_smooth_normals) b.force_smooth = true;
+        if (size == 0) fail(DYNEM_ERROR_FORMAT, "empty file");
+        if (is_draco(data, size))
+            import_drc(a.get(), b, data, size);
+        else
+            import_gltf(a.get(), b, data, size, base_dir);
+        publish(a.get());
+    });
+    if (st == DYNEM_OK) *out = &a.release()->pub;
+    return st;
+}
+
+/* ---- writer ---------------------------------------------------------------------- */
+struct GlbWriter {
+    json doc;
+    std::vector<uint8_t> bin;
+
+    size_t append(const void* data, size_t n)
+    {
+        while (bin.size() % 8) bin.push_back(0);
+        size_t off = bin.size();
+        const uint8_t* p = static_cast<const uint8_t*>(data);
+        bin.insert(bin.end(), p, p + n);
+        return off;
+    }
+    int add_view(const void* data, size_t n, int target)
+    {
+        size_t off = append(data, n);
+        json v = {{"buffer", 0}, {"byteOffset", off}, {"byteLength", n}};
+        if (target) v["target"] = target;
+        doc["bufferViews"].push_back(v);
+        return (int)doc["bufferViews"].size() - 1;
+    }
+    int add_accessor(const void* data, size_t count, int ctype, const char* type, int comps, int target,
+                     bool minmax)
+    {
+        int csize = ctype == TINYGLTF_COMPONENT_TYPE_FLOAT || ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT ? 4 : 2;
+        int view = add_view(data, count * comps * csize, target);
+        json a = {{"bufferView", view}, {"componentType", ctype}, {"count", count}, {"type", type}};
+        if (minmax && ctype == TINYGLTF_COMPONENT_TYPE_FLOAT) {
+            const float* f = static_cast<const float*>(data);
+            json lo = json::array(), hi = json::array();
+            for (int c = 0; c < comps; ++c) {
+                float l = INFINITY, h = -INFINITY;
+                for (size_t i = 0; i < count; ++i)
+                    if (std::isfinite(f[i * comps + c])) l = std::min(l, f[i * comps + c]), h = std::max(h, f[i * comps + c]);
+                if (!(l <= h)) l = h = 0;
+                lo.push_back(l), hi.push_back(h);
+            }
+            a["min"] = lo, a["max"] = hi;
+        }
+        doc["accessors"].push_back(a);
+        return (int)doc["accessors"].size() - 1;
+    }
+    /* coeffs per vertex, stride = coeffs: VEC4 groups, zero-padded */
+    void add_transfer(json& attrs, const char* prefix, const float* t, size_t count, int coeffs, int stride)
+    {
+        int groups = (coeffs + 3) / 4;
+        std::vector<float> tmp(count * 4);
+        for (int g = 0; g < groups; ++g) {
+            for (size_t i = 0; i < count; ++i)
+                for (int c = 0; c < 4; ++c)
+                    tmp[i * 4 + c] = (4 * g + c < coeffs) ? t[i * stride + 4 * g + c] : 0.0f;
+            attrs[std::string(prefix) + std::to_string(g)] =
+                add_accessor(tmp.data(), count, TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC4", 4, 34962, false);
+        }
+    }
+};
+
+std::string mime_from_uri(const std::string& uri)
+{
+    auto ends = [&](const char* s) {
+        size_t n = std::strlen(s);
+        if (uri.size() < n) return false;
+        std::string tail = uri.substr(uri.size() - n);
+        std::transform(tail.begin(), tail.end(), tail.begin(), ::tolower);
+        return tail == s;
+    };
+    if (ends(".png")) return "image/png";
+    if (ends(".jpg") || ends(".jpeg")) return "image/jpeg";
+    if (ends(".webp")) return "image/webp";
+    if (ends(".ktx2")) return "image/ktx2";
+    return "";
+}
+
+void copy_source(GlbWriter& w, const AssetImpl* a)
+{
+    w.doc = a->source.doc;
+    /* merge buffers: base offset per source buffer */
+    std::vector<size_t> base;
+    for (const auto& b : a->source.buffers) base.push_back(w.append(b.data(), b.size()));
+    if (w.doc.contains("bufferViews"))
+        for (json& v : w.doc["bufferViews"]) {
+            size_t b = v.value("buffer", 0);
+            v["buffer"] = 0;
+            v["byteOffset"] = v.value("byteOffset", (uint64_t)0) + base.at(b);
+        }
+    /* embed external images */
+    if (w.doc.contains("images"))
+        for (size_t i = 0; i < w.doc["images"].size(); ++i) {
+            json& img = w.doc["images"][i];
+            if (!img.contains("uri") || !img["uri"].is_string()) continue;
+            std::string uri = img["uri"];
+            if (uri.rfind("data:", 0) == 0) continue; /* a data URI is self-contained */
+            if (i >= a->image_bytes.size() || !a->image_present[i]) {
+                dynem__logf(nullptr, DYNEM_LOG_WARN, "glb writer: image '%s' not readable; uri kept", uri.c_str());
+                continue;
+            }
+            std::string mime = a->image_mimes[i].empty() ? mime_from_uri(uri) : a->image_mimes[i];
+            if (mime.empty()) continue;
+            img.erase("uri");
+            img["bufferView"] = w.add_view(a->image_bytes[i].data(), a->image_bytes[i].size(), 0);
+            img["mimeType"] = mime;
+        }
+}
+
+void build_fresh(GlbWriter& w, const AssetImpl* a)
+{
+    w.doc = json::object();
+    w.doc["asset"] = {{"version", "2.0"}};
+    w.doc["bufferViews"] = json::array();
+    w.doc["accessors"] = json::array();
+    w.doc["meshes"] = json::array();
+    w.doc["nodes"] = json::array();
+    /* one mesh, one primitive per dynem primitive */
+    json mesh = {{"name", "mesh"}, {"primitives", json::array()}};
+    for (const dynem_asset_primitive& p : a->primitives) {
+        json attrs;
+        attrs["POSITION"] = w.add_accessor(&a->positions[3 * (size_t)p.first_vertex], p.vertex_count,
+                                           TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3", 3, 34962, true);
+        attrs["NORMAL"] = w.add_accessor(&a->normals[3 * (size_t)p.first_vertex], p.vertex_count,
+                                         TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3", 3, 34962, false);
+        std::vector<uint32_t> local(p.index_count);
+        for (uint32_t i = 0; i < p.index_count; ++i) local[i] = a->indices[p.first_index + i] - p.first_vertex;
+        int ind = w.add_accessor(local.data(), local.size(), TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, "SCALAR", 1, 34963, false);
+        mesh["primitives"].push_back({{"attributes", attrs}, {"indices", ind}, {"mode", 4}});
+    }
+    w.doc["meshes"].push_back(mesh);
+    w.doc["nodes"].push_back({{"name", "object"}, {"mesh", 0}});
+    w.doc["scenes"] = json::array({{{"nodes", json::array({0})}}});
+    w.doc["scene"] = 0;
+}
+
+/* The json primitive object of an asset primitive, cloning meshes used by more than one
+ * node (transfer is per instance). */
+json& target_primitive(GlbWriter& w, std::unordered_map<int, int>& mesh_owner, std::unordered_map<int, int>& node_mesh,
+                       const dynem_asset_primitive& p, size_t index)
+{
+    if (p.node < 0) return w.doc["meshes"][0]["primitives"][index];
+    auto nm = node_mesh.find(p.node);
+    if (nm == node_mesh.end()) {
+        int mesh = p.mesh;
+        auto owner = mesh_owner.find(mesh);
+        if (owner == mesh_owner.end()) {
+            mesh_owner[mesh] = p.node;
+        } else {
+            json copy = w.doc["meshes"][mesh];
+            w.doc["meshes"].push_back(copy);
+            mesh = (int)w.doc["meshes"].size() - 1;
+            w.doc["nodes"][p.node]["mesh"] = mesh;
+        }
+        nm = node_mesh.emplace(p.node, mesh).first;
+    }
+    return w.doc["meshes"][nm->second]["primitives"][p.primitive];
+}
+
+json extras_block(const dynem_bake_result* r)
+{
+    const dynem_bake_desc& d = r->desc;
+    return {{"format_version", DYNEM_BAKE_FORMAT_VERSION},
+            {"bands", r->bands},
+            {"coefficients", r->coeffs},
+            {"attributes", "_DYNEM_T0.. VEC4 FLOAT, SH index l(l+1)+m, zero-padded"},
+            {"normalisation", "T_lm = (1/pi) * integral V(w) max(n.w,0) Y_lm(w) dw; radiance = albedo * sum T_lm L_lm"},
+            {"sh_convention", "real orthonormal, polar axis +Y, phi = atan2(x,z), no Condon-Shortley phase"},
+            {"space", "scene root (object) space, node transforms applied"},
+            {"rays_per_vertex", d.rays},
+            {"sampling", d.sampling == DYNEM_BAKE_SAMPLING_UNIFORM ? "uniform hemisphere" : "cosine-weighted hemisphere"},
+            {"sequence", "Sobol (0,2) 2D, random digit scramble per vertex"},
+            {"estimator", d.estimator == DYNEM_BAKE_ESTIMATOR_PLAIN ? "plain" : "complement (closed-form free - occluded)"},
+            {"adaptive", d.adaptive != 0},
+            {"tolerance", d.adaptive ? d.tolerance : 0.0f},
+            {"bounces", d.bounces},
+            {"seed", d.seed},
+            {"plane", r->plane_resolution
+                          ? json{{"node", kPlaneName}, {"resolution", r->plane_resolution},
+                                 {"with", "_DYNEM_T*"}, {"without", "_DYNEM_F*"},
+                                 {"alpha", "1 - E_with / E_without"}}
+                          : json(nullptr)},
+            {"generator", std::string("dynem ") + dynem_version_string()}};
+}
+
+void add_plane(GlbWriter& w, const dynem_bake_result* r)
+{
+    json attrs;
+    attrs["POSITION"] = w.add_accessor(r->plane_positions, r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3",
+                                       3, 34962, true);
+    std::vector<float> up(3 * (size_t)r->plane_vertex_count, 0.0f);
+    for (uint32_t i = 0; i < r->plane_vertex_count; ++i) up[3 * i + 1] = 1.0f;
+    attrs["NORMAL"] = w.add_accessor(up.data(), r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3", 3, 34962, false);
+    w.add_transfer(attrs, "_DYNEM_T", r->plane_transfer_with, r->plane_vertex_count, r->coeffs, r->coeffs);
+    w.add_transfer(attrs, "_DYNEM_F", r->plane_transfer_without, r->plane_vertex_count, r->coeffs, r->coeffs);
+    int ind = w.add_accessor(r->plane_indices, r->plane_index_count, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, "SCALAR", 1,
+                             34963, false);
+    if (!w.doc.contains("meshes")) w.doc["meshes"] = json::array();
+    w.doc["meshes"].push_back({{"name", kPlaneName}, {"primitives", json::array({{{"attributes", attrs}, {"indices", ind}, {"mode", 4}}})}});
+    if (!w.doc.contains("nodes")) w.doc["nodes"] = json::array();
+    w.doc["nodes"].push_back({{"name", kPlaneName}, {"mesh", (int)w.doc["meshes"].size() - 1}});
+    int node = (int)w.doc["nodes"].size() - 1;
+    if (!w.doc.contains("scenes") || w.doc["scenes"].empty()) {
+        w.doc["scenes"] = json::array({{{"nodes", json::array()}}});
+        w.doc["scene"] = 0;
+    }
+    int scene = w.doc.value("scene", 0);
+    w.doc["scenes"][scene]["nodes"].push_back(node);
+}
+
+void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path)
+{
+    GlbWriter w;
+    if (a->source.has_doc)
+        copy_source(w, a);
+    else
+        build_fresh(w, a);
+    if (!w.doc.contains("bufferViews")) w.doc["bufferViews"] = json::array();
+    if (!w.doc.contains("accessors")) w.doc["accessors"] = json::array();
+    if (r) {
+        if (r->vertex_count != a->pub.vertex_count)
+            fail(DYNEM_ERROR_INVALID_ARGUMENT, "bake result has " + std::to_string(r->vertex_count) +
+                                                   " vertices, asset has " + std::to_string(a->pub.vertex_count));
+        std::unordered_map<int, int> mesh_owner, node_mesh;
+        int stride = r->coeffs * r->colour_channels;
+        for (size_t i = 0; i < a->primitives.size(); ++i) {
+            const dynem_asset_primitive& p = a->primitives[i];
+            json& prim = target_primitive(w, mesh_owner, node_mesh, p, i);
+            const float* t = r->transfer + (size_t)p.first_vertex * stride;
+            static const char* const names[3] = {"_DYNEM_T", "_DYNEM_TG", "_DYNEM_TB"};
+            for (int ch = 0; ch < r->colour_channels; ++ch)
+                w.add_transfer(prim["attributes"], names[ch], t + ch * r->coeffs, p.vertex_count, r->coeffs, stride);
+        }
+        if (r->plane_resolution > 0) add_plane(w, r);
+        json& ex = w.doc["extras"];
+        if (!ex.is_object()) ex = json::object();
+        ex["dynem_transfer"] = extras_block(r);
+        if (r->colour_channels == 3)
+            ex["dynem_transfer"]["colour"] = "RGB: _DYNEM_T* = red, _DYNEM_TG* = green, _DYNEM_TB* = blue";
+    }
+    w.doc["buffers"] = json::array({{{"byteLength", w.bin.size()}}});
+    if (w.bin.empty()) w.doc.erase("buffers");
+    std::string js = w.doc.dump();
+    while (js.size() % 4) js.push_back(' ');
+    while (w.bin.size() % 4) w.bin.push_back(0);
+    uint64_t total = 12 + 8 + js.size() + (w.bin.empty() ? 0 : 8 + w.bin.size());
+    if (total > UINT32_MAX) fail(DYNEM_ERROR_OVERFLOW, "output larger than 4 GiB");
+    std::vector<uint8_t> out;
+    out.reserve(total);
+    auto u32 = [&](uint32_t v) {
+        uint8_t b[4];
+        std::memcpy(b, &v, 4);
+        out.insert(out.end(), b, b + 4);
+    };
+    out.insert(out.end(), {'g', 'l', 'T', 'F'});
+    u32(2), u32((uint32_t)total);
+    u32((uint32_t)js.size()), u32(0x4E4F534Au);
+    out.insert(out.end(), js.begin(), js.end());
+    if (!w.bin.empty()) {
+        u32((uint32_t)w.bin.size()), u32(0x004E4942u);
+        out.insert(out.end(), w.bin.begin(), w.bin.end());
+    }
+    FILE* f = std::fopen(path, "wb");
+    if (!f) fail(DYNEM_ERROR_IO, std::string("cannot open '") + path + "' for writing: " + std::strerror(errno));
+    size_t wrote = std::fwrite(out.data(), 1, out.size(), f);
+    int closed = std::fclose(f);
+    if (wrote != out.size() || closed != 0) fail(DYNEM_ERROR_IO, std::string("write to '") + path + "' failed");
+}
+
+} // namespace
+
+extern "C" {
+
+dynem_status dynem_asset_load(dynem_context* ctx, const char* path, const dynem_asset_options* opts, dynem_asset** out)
+{
+    const char* fn = "dynem_asset_load";
+    dynem_status st = check_opts(ctx, opts, out, fn);
+    if (st) return st;
+    if (!path) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: path is NULL", fn);
+    std::vector<uint8_t> bytes;
+    std::string base_dir;
+    st = guarded(ctx, fn, [&] {
+        FILE* f = std::fopen(path, "rb");
+        if (!f) fail(DYNEM_ERROR_IO, std::string("cannot open '") + path + "': " + std::strerror(errno));
+        std::unique_ptr<FILE, int (*)(FILE*)> guard(f, std::fclose);
+        if (std::fseek(f, 0, SEEK_END) != 0) fail(DYNEM_ERROR_IO, std::string("cannot seek '") + path + "'");
+        long len = std::ftell(f);
+        if (len < 0) fail(DYNEM_ERROR_IO, std::string("'") + path + "' is not a regular file");
+        if ((uint64_t)len > kMaxFileBytes) fail(DYNEM_ERROR_OVERFLOW, std::string("'") + path + "' larger than 2 GB");
+        std::rewind(f);
+        bytes.resize((size_t)len);
+        if (len && std::fread(bytes.data(), 1, (size_t)len, f) != (size_t)len)
+            fail(DYNEM_ERROR_IO, std::string("cannot read '") + path + "'");
+        std::string p(path);
+        size_t slash = p.find_last_of('/');
+        base_dir = slash == std::string::npos ? std::string(".") : p.substr(0, slash);
+    });
+    if (st) return st;
+    return load_common(ctx, bytes.data(), bytes.size(), base_dir, opts, out, fn);
+}
+
+dynem_status dynem_asset_load_memory(dynem_context* ctx, const void* data, size_t size, const dynem_asset_options* opts,
+                                     dynem_asset** out)
+{
+    const char* fn = "dynem_asset_load_memory";
+    dynem_status st = check_opts(ctx, opts, out, fn);
+    if (st) return st;
+    if (!data && size) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: data is NULL", fn);
+    static const uint8_t empty = 0;
+    /* no base dir: external uris resolve nowhere (tinygltf reports them) */
+    return load_common(ctx, data ? static_cast<const uint8_t*>(data) : &empty, size, "/nonexistent-dynem-base", opts,
+                       out, fn);
+}
+
+dynem_status dynem_asset_from_arrays(dynem_context* ctx, const float* positions, const float* normals,
+                                     uint32_t vertex_count, const uint32_t* indices, uint32_t index_count,
+                                     dynem_asset** out)
+{
+    const char* fn = "dynem_asset_from_arrays";
+    if (!out || !positions || vertex_count == 0)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL or empty argument", fn);
+    if (!indices && vertex_count % 3)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: non-indexed vertex count not a multiple of 3", fn);
+    if (indices && (index_count == 0 || index_count % 3))
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: index count %u not a positive multiple of 3", fn,
+                           index_count);
+    std::unique_ptr<AssetImpl> a;
+    dynem_status st = guarded(ctx, fn, [&] {
+        a.reset(new AssetImpl());
+        Builder b{a.get(), kDefaultMaxVertices, false};
+        b.reserve_vertices(vertex_count);
+        a->positions.assign(positions, positions + 3 * (size_t)vertex_count);
+        a->normals.assign(3 * (size_t)vertex_count, 0.0f);
+        if (normals) a->normals.assign(normals, normals + 3 * (size_t)vertex_count);
+        a->texcoords.assign(2 * (size_t)vertex_count, 0.0f);
+        dynem_asset_primitive prim{};
+        prim.node = prim.mesh = prim.primitive = prim.material = -1;
+        prim.base_color_factor[0] = prim.base_color_factor[1] = prim.base_color_factor[2] = prim.base_color_factor[3] = 1;
+        prim.base_color_image = -1;
+        prim.index_count = indices ? index_count : vertex_count;
+        for (uint32_t i = 0; i < prim.index_count; ++i) {
+            uint32_t k = indices ? indices[i] : i;
+            if (k >= vertex_count) fail(DYNEM_ERROR_INVALID_ARGUMENT, "index out of range");
+            a->indices.push_back(k);
+        }
+        b.finish_primitive(prim, 0, vertex_count, normals != nullptr);
+        publish(a.get());
+    });
+    if (st == DYNEM_OK) *out = &a.release()->pub;
+    return st;
+}
+
+void dynem_asset_free(dynem_asset* asset)
+{
+    if (!asset) return;
+    delete static_cast<AssetImpl*>(asset->internal_);
+}
+
+dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_result* result,
+                                  const char* path)
+{
+    const char* fn = "dynem_bake_write_glb";
+    if (!asset || !path || !asset->internal_)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL asset or path", fn);
+    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path); });
+}
+
+} // extern "C"
