@@ -1,0 +1,634 @@
+/* transfer.c — per-vertex SH visibility transfer and shadow-plane transfer (Embree 3).
+ *
+ * One "target" = a point + unit normal (an asset vertex or a shadow-plane grid vertex).
+ * Each target's rays come from its own scrambled Sobol sequence, seeded by (seed, target
+ * index), and its coefficients are summed in double on one thread: the result does not
+ * depend on the thread count or on scheduling, so files are byte-identical.
+ *
+ * Rays go to Embree in 16-wide occlusion packets (rtcOccluded16): the 16 rays of a
+ * packet share the origin, which keeps BVH traversal coherent near the root.
+ *
+ * Origins: the ray starts at the vertex offset along its normal by eps and ignores hits
+ * closer than eps. From a point on a triangle's plane a ray meets that plane only at
+ * t = 0, so every hit on the vertex's own triangles is numerical (t ≈ 0) and tnear
+ * removes it; at a convex vertex no direction in n's hemisphere can re-enter the mesh,
+ * so a closed convex mesh sees zero occluded rays (tested on a sphere). */
+#include "dynem/bake.h"
+#include "dynem/sh.h"
+#include "internal.h"
+
+#include <embree3/rtcore.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#define PI 3.14159265358979323846
+#define ADAPTIVE_ROUND 64   /* rays per adaptive round: a (0,6,2)-net of the Sobol sequence */
+#define ADAPTIVE_MIN_ROUNDS 4
+#define CHUNK 8              /* targets per work item */
+
+typedef struct target_set {
+    uint32_t count;
+    const float* positions; /* [count][3] */
+    const float* normals;   /* [count][3] */
+    float* out;             /* [count][coeffs] */
+    uint32_t index_base;    /* seed index of target 0 (vertices and plane differ) */
+} target_set;
+
+typedef struct bake_job {
+    RTCScene scene;
+    int bands, coeffs, rays;
+    dynem_bake_desc desc;
+    float lo[3], hi[3]; /* mesh bounds, expanded by eps */
+    float eps;
+    const target_set* sets;
+    int set_count;
+    uint32_t total_targets;
+    atomic_uint next;
+    atomic_int cancel;
+    atomic_int finished_threads;
+    atomic_uint_fast64_t rays_done, traced, skipped, occluded, saved;
+} bake_job;
+
+/* ---- sampling --------------------------------------------------------------------- */
+static uint64_t splitmix64(uint64_t x)
+{
+    x += 0x9E3779B97F4A7C15ull;
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+    x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+    return x ^ (x >> 31);
+}
+
+static uint32_t reverse_bits(uint32_t v)
+{
+    v = ((v >> 1) & 0x55555555u) | ((v & 0x55555555u) << 1);
+    v = ((v >> 2) & 0x33333333u) | ((v & 0x33333333u) << 2);
+    v = ((v >> 4) & 0x0F0F0F0Fu) | ((v & 0x0F0F0F0Fu) << 4);
+    v = ((v >> 8) & 0x00FF00FFu) | ((v & 0x00FF00FFu) << 8);
+    return (v >> 16) | (v << 16);
+}
+
+/* Sobol dimension 2 (primitive polynomial x + 1). */
+static uint32_t sobol2(uint32_t i)
+{
+    uint32_t r = 0;
+    for (uint32_t v = 1u << 31; i; i >>= 1, v ^= v >> 1)
+        if (i & 1) r ^= v;
+    return r;
+}
+
+/* Owen-style nested scramble by hashing (Laine & Karras 2011): keeps the (0,2) net
+ * structure better than a plain XOR and decorrelates neighbouring vertices. */
+static uint32_t owen_scramble(uint32_t x, uint32_t seed)
+{
+    x = reverse_bits(x);
+    x += seed;
+    x ^= x * 0x6c50b47cu;
+    x ^= x * 0xb82f1e52u;
+    x ^= x * 0xc7afe638u;
+    x ^= x * 0x8d22f6e6u;
+    return reverse_bits(x);
+}
+
+/* Branchless orthonormal basis (Duff et al. 2017). */
+static void onb(const double n[3], double t[3], double b[3])
+{
+    double s = n[2] >= 0 ? 1.0 : -1.0;
+    double a = -1.0 / (s + n[2]);
+    double c = n[0] * n[1] * a;
+    t[0] = 1 + s * n[0] * n[0] * a, t[1] = s * c, t[2] = -s * n[0];
+    b[0] = c, b[1] = s + n[1] * n[1] * a, b[2] = -n[1];
+}
+
+/* ---- closed form -------------------------------------------------------------------- */
+/* I_l = ∫_0^1 x P_l(x) dx */
+static double clamped_cosine_moment(int l)
+{
+    if (l == 0) return 0.5;
+    if (l == 1) return 1.0 / 3.0;
+    if (l % 2) return 0.0;
+    double f = 1.0; /* l! / (2^l ((l/2)!)^2) */
+    for (int k = 1; k <= l; ++k) f *= k / 2.0;
+    for (int k = 1; k <= l / 2; ++k) f /= (double)k * k;
+    double sign = ((l / 2 - 1) % 2) ? -1.0 : 1.0;
+    return sign * f / ((l - 1.0) * (l + 2.0));
+}
+
+static void free_transfer_d(int bands, const double n[3], double* out)
+{
+    double y[DYNEM_SH_MAX_COEFFS];
+    dynem_sh_eval_basis_d(bands, n, y);
+    for (int l = 0; l < bands; ++l) {
+        double k = 2.0 * clamped_cosine_moment(l);
+        for (int m = -l; m <= l; ++m) out[l * (l + 1) + m] = k * y[l * (l + 1) + m];
+    }
+}
+
+dynem_status dynem_bake_free_transfer(int bands, const float n[3], float* out)
+{
+    if (bands < 1 || bands > DYNEM_BAKE_MAX_BANDS || !n || !out)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake_free_transfer: bands %d outside [1, %d] or NULL",
+                           bands, DYNEM_BAKE_MAX_BANDS);
+    double d[3] = {n[0], n[1], n[2]}, len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    if (!isfinite(len) || len == 0)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake_free_transfer: normal is zero or not finite");
+    double t[DYNEM_SH_MAX_COEFFS];
+    for (int k = 0; k < 3; ++k) d[k] /= len;
+    free_transfer_d(bands, d, t);
+    for (int i = 0; i < bands * bands; ++i) out[i] = (float)t[i];
+    return DYNEM_OK;
+}
+
+/* ---- one target ------------------------------------------------------------------------ */
+/* True if the ray [tnear, ∞) cannot touch the (expanded) mesh bounds. */
+static int escapes_bounds(const bake_job* job, const float o[3], const float d[3])
+{
+    float t0 = job->eps, t1 = INFINITY;
+    for (int k = 0; k < 3; ++k) {
+        float inv = 1.0f / d[k];
+        float a = (job->lo[k] - o[k]) * inv, b = (job->hi[k] - o[k]) * inv;
+        if (d[k] == 0.0f) {
+            if (o[k] < job->lo[k] || o[k] > job->hi[k]) return 1;
+            continue;
+        }
+        if (a > b) { float s = a; a = b; b = s; }
+        t0 = a > t0 ? a : t0;
+        t1 = b < t1 ? b : t1;
+        if (t0 > t1) return 1;
+    }
+    return 0;
+}
+
+typedef struct ray_counts {
+    uint64_t traced, skipped, occluded;
+} ray_counts;
+
+/* Traces rays [first, first+count) of the target; adds to acc (in the estimator's sense)
+ * and returns this round's DC contribution (for the adaptive error estimate). */
+static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const float o[3], const double n[3],
+                         const double t[3], const double b[3], uint32_t s1, uint32_t s2, uint32_t first, uint32_t count,
+                         double* acc, ray_counts* rc)
+{
+    const int plain = job->desc.estimator == DYNEM_BAKE_ESTIMATOR_PLAIN;
+    const int uniform = job->desc.sampling == DYNEM_BAKE_SAMPLING_UNIFORM;
+    const int coeffs = job->coeffs;
+    struct RTCRay16 ray __attribute__((aligned(64)));
+    int valid[16] __attribute__((aligned(64)));
+    float dirs[16][3], weight[16];
+    int skip[16];
+    double dc = 0;
+    for (uint32_t base = 0; base < count; base += 16) {
+        uint32_t lanes = count - base < 16 ? count - base : 16;
+        int any = 0;
+        for (uint32_t k = 0; k < 16; ++k) {
+            valid[k] = 0;
+            if (k >= lanes) continue;
+            uint32_t i = first + base + k;
+            double u1 = owen_scramble(reverse_bits(i), s1) * (1.0 / 4294967296.0);
+            double u2 = owen_scramble(sobol2(i), s2) * (1.0 / 4294967296.0);
+            double z, r;
+            if (uniform) {
+                z = u1, r = sqrt(fmax(0.0, 1.0 - z * z));
+                weight[k] = (float)(2.0 * z); /* f/pdf: (cos/π)/(1/2π) */
+            } else {
+                z = sqrt(1.0 - u1), r = sqrt(u1);
+                weight[k] = 1.0f; /* (cos/π)/(cos/π) */
+            }
+            double phi = 2.0 * PI * u2, x = r * cos(phi), y = r * sin(phi);
+            for (int c = 0; c < 3; ++c) dirs[k][c] = (float)(x * t[c] + y * b[c] + z * n[c]);
+            skip[k] = escapes_bounds(job, o, dirs[k]);
+            if (skip[k]) continue;
+            valid[k] = -1;
+            any = 1;
+            ray.org_x[k] = o[0], ray.org_y[k] = o[1], ray.org_z[k] = o[2];
+            ray.dir_x[k] = dirs[k][0], ray.dir_y[k] = dirs[k][1], ray.dir_z[k] = dirs[k][2];
+            ray.tnear[k] = job->eps, ray.tfar[k] = INFINITY;
+            ray.time[k] = 0, ray.mask[k] = 0xFFFFFFFFu, ray.id[k] = k, ray.flags[k] = 0;
+        }
+        if (any) rtcOccluded16(valid, job->scene, ctx, &ray);
+        for (uint32_t k = 0; k < lanes; ++k) {
+            int occluded = !skip[k] && ray.tfar[k] == -INFINITY;
+            rc->skipped += skip[k] != 0;
+            rc->traced += !skip[k];
+            rc->occluded += occluded;
+            /* plain sums visible rays; complement subtracts occluded ones */
+            if (plain ? occluded : !occluded) continue;
+            float y[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS];
+            dynem_sh_eval_basis(job->bands, dirs[k], y);
+            double w = plain ? weight[k] : -weight[k];
+            for (int c = 0; c < coeffs; ++c) acc[c] += w * y[c];
+            dc += w * y[0];
+        }
+    }
+    return dc;
+}
+
+static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const target_set* set, uint32_t i)
+{
+    const int coeffs = job->coeffs;
+    float* out = set->out + (size_t)i * coeffs;
+    const float* p = set->positions + 3 * (size_t)i;
+    const float* nf = set->normals + 3 * (size_t)i;
+    double n[3] = {nf[0], nf[1], nf[2]};
+    double len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    memset(out, 0, sizeof(float) * coeffs);
+    if (!isfinite(len) || len < 1e-6 || !isfinite(p[0]) || !isfinite(p[1]) || !isfinite(p[2])) {
+        atomic_fetch_add(&job->rays_done, (uint64_t)job->rays);
+        return;
+    }
+    for (int k = 0; k < 3; ++k) n[k] /= len;
+    double t[3], b[3];
+    onb(n, t, b);
+    uint64_t h = splitmix64(job->desc.seed ^ splitmix64(set->index_base + (uint64_t)i));
+    uint32_t s1 = (uint32_t)h, s2 = (uint32_t)(h >> 32);
+    float o[3];
+    for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * job->eps;
+
+    double acc[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
+    ray_counts rc = {0, 0, 0};
+    uint32_t cast = 0;
+    if (job->desc.adaptive) {
+        double free0 = 0.5 / sqrt(PI); /* T_00 of an unoccluded vertex */
+        double tol = job->desc.tolerance * free0;
+        double sum = 0, sum2 = 0;
+        int rounds = 0;
+        while (cast < (uint32_t)job->rays) {
+            uint32_t n_now = (uint32_t)job->rays - cast < ADAPTIVE_ROUND ? (uint32_t)job->rays - cast : ADAPTIVE_ROUND;
+            double x = trace_rays(job, ctx, o, n, t, b, s1, s2, cast, n_now, acc, &rc) / n_now;
+            cast += n_now;
+            sum += x, sum2 += x * x, rounds++;
+            if (rounds >= ADAPTIVE_MIN_ROUNDS) {
+                double mean = sum / rounds, var = fmax(0.0, sum2 / rounds - mean * mean) * rounds / (rounds - 1.0);
+                if (sqrt(var / rounds) < tol) break;
+            }
+        }
+        atomic_fetch_add(&job->saved, (uint64_t)job->rays - cast);
+    } else {
+        cast = (uint32_t)job->rays;
+        trace_rays(job, ctx, o, n, t, b, s1, s2, 0, cast, acc, &rc);
+    }
+    double base[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
+    if (job->desc.estimator != DYNEM_BAKE_ESTIMATOR_PLAIN) free_transfer_d(job->bands, n, base);
+    for (int c = 0; c < coeffs; ++c) out[c] = (float)(base[c] + acc[c] / cast);
+    atomic_fetch_add(&job->rays_done, (uint64_t)job->rays);
+    atomic_fetch_add(&job->traced, rc.traced);
+    atomic_fetch_add(&job->skipped, rc.skipped);
+    atomic_fetch_add(&job->occluded, rc.occluded);
+}
+
+static void* worker(void* arg)
+{
+    bake_job* job = arg;
+    struct RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    for (;;) {
+        if (atomic_load(&job->cancel)) break;
+        uint32_t start = atomic_fetch_add(&job->next, CHUNK);
+        if (start >= job->total_targets) break;
+        uint32_t end = start + CHUNK < job->total_targets ? start + CHUNK : job->total_targets;
+        for (uint32_t g = start; g < end; ++g) {
+            uint32_t local = g;
+            int s = 0;
+            while (local >= job->sets[s].count) local -= job->sets[s++].count;
+            bake_target(job, &ctx, &job->sets[s], local);
+        }
+    }
+    atomic_fetch_add(&job->finished_threads, 1);
+    return NULL;
+}
+
+/* ---- set-up ------------------------------------------------------------------------------- */
+static void embree_error(void* user, enum RTCError code, const char* str)
+{
+    dynem__logf(user, DYNEM_LOG_ERROR, "embree error %d: %s", (int)code, str ? str : "");
+}
+
+static int triangle_ok(const float* P, const uint32_t* t)
+{
+    if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) return 0;
+    const float *a = P + 3 * (size_t)t[0], *b = P + 3 * (size_t)t[1], *c = P + 3 * (size_t)t[2];
+    double e1[3], e2[3];
+    for (int k = 0; k < 3; ++k) {
+        if (!isfinite(a[k]) || !isfinite(b[k]) || !isfinite(c[k])) return 0;
+        e1[k] = (double)b[k] - a[k], e2[k] = (double)c[k] - a[k];
+    }
+    double x = e1[1] * e2[2] - e1[2] * e2[1], y = e1[2] * e2[0] - e1[0] * e2[2], z = e1[0] * e2[1] - e1[1] * e2[0];
+    return x * x + y * y + z * z > 0;
+}
+
+static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RTCDevice* out_dev, RTCScene* out_scene)
+{
+    RTCDevice dev = rtcNewDevice(NULL);
+    if (!dev) return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: rtcNewDevice failed (%d)", (int)rtcGetDeviceError(NULL));
+    rtcSetDeviceErrorFunction(dev, embree_error, ctx);
+    uint32_t good = 0;
+    for (uint32_t i = 0; i + 2 < asset->index_count; i += 3) good += (uint32_t)triangle_ok(asset->positions, asset->indices + i);
+    if (good == 0) {
+        rtcReleaseDevice(dev);
+        return dynem__fail(ctx, DYNEM_ERROR_NO_DATA, "dynem_bake: the asset has no non-degenerate triangle");
+    }
+    RTCScene scene = rtcNewScene(dev);
+    rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
+    rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
+    RTCGeometry geom = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+    float* v = rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float),
+                                       asset->vertex_count);
+    uint32_t* idx = rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), good);
+    if (!v || !idx) {
+        rtcReleaseGeometry(geom);
+        rtcReleaseScene(scene);
+        rtcReleaseDevice(dev);
+        return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: Embree buffers");
+    }
+    for (uint32_t i = 0; i < asset->vertex_count; ++i)
+        for (int k = 0; k < 3; ++k) {
+            float x = asset->positions[3 * (size_t)i + k];
+            v[3 * (size_t)i + k] = isfinite(x) ? x : 0.0f; /* unused by any kept triangle */
+        }
+    uint32_t w = 0;
+    for (uint32_t i = 0; i + 2 < asset->index_count; i += 3)
+        if (triangle_ok(asset->positions, asset->indices + i)) memcpy(idx + 3 * (size_t)w++, asset->indices + i, 12);
+    rtcCommitGeometry(geom);
+    rtcAttachGeometry(scene, geom);
+    rtcReleaseGeometry(geom);
+    rtcCommitScene(scene);
+    *out_dev = dev;
+    *out_scene = scene;
+    return DYNEM_OK;
+}
+
+static dynem_status fill_defaults(dynem_context* ctx, const dynem_bake_desc* in, dynem_bake_desc* d)
+{
+    memset(d, 0, sizeof *d);
+    if (in) {
+        dynem_status st = dynem__check_struct_size(ctx, in->struct_size, sizeof *in, "dynem_bake_desc");
+        if (st) return st;
+        size_t n = in->struct_size ? in->struct_size : sizeof *in;
+        memcpy(d, in, n);
+    }
+    d->struct_size = sizeof *d;
+    if (!d->bands) d->bands = 5;
+    if (!d->rays) d->rays = 1024;
+    if (!d->plane_resolution) d->plane_resolution = 32;
+    if (d->plane_margin == 0) d->plane_margin = 0.5f;
+    if (d->tolerance == 0) d->tolerance = 0.005f;
+    if (d->albedo[0] == 0 && d->albedo[1] == 0 && d->albedo[2] == 0) d->albedo[0] = d->albedo[1] = d->albedo[2] = 0.8f;
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    if (!d->threads) d->threads = cores > 0 ? (int)cores : 1;
+    if (d->bands < 1 || d->bands > DYNEM_BAKE_MAX_BANDS)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: bands %d outside [1, %d]", d->bands,
+                           DYNEM_BAKE_MAX_BANDS);
+    if (d->rays < 1 || d->rays > (1 << 24))
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: rays %d outside [1, 2^24]", d->rays);
+    if (d->bounces != 0)
+        return dynem__fail(ctx, DYNEM_ERROR_UNSUPPORTED, "dynem_bake: interreflection (bounces %d) is not implemented yet",
+                           d->bounces);
+    if (d->plane_resolution > 4096)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: plane resolution %d > 4096", d->plane_resolution);
+    if (!isfinite(d->plane_margin) || d->plane_margin < 0 || d->plane_margin > 100)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: plane margin outside [0, 100]");
+    if (!isfinite(d->tolerance) || d->tolerance <= 0)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: tolerance must be > 0");
+    if (d->threads < 1 || d->threads > 1024)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: threads %d outside [1, 1024]", d->threads);
+    if ((unsigned)d->sampling > DYNEM_BAKE_SAMPLING_UNIFORM || (unsigned)d->estimator > DYNEM_BAKE_ESTIMATOR_PLAIN)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: unknown sampling or estimator");
+    return DYNEM_OK;
+}
+
+static int make_plane(dynem_bake_result* r, const dynem_asset* a, const dynem_bake_desc* d)
+{
+    int res = d->plane_resolution;
+    float ext[3], margin;
+    for (int k = 0; k < 3; ++k) ext[k] = a->bounds_max[k] - a->bounds_min[k];
+    margin = d->plane_margin * fmaxf(ext[0], fmaxf(ext[1], ext[2]));
+    float x0 = a->bounds_min[0] - margin, x1 = a->bounds_max[0] + margin;
+    float z0 = a->bounds_min[2] - margin, z1 = a->bounds_max[2] + margin;
+    uint32_t side = (uint32_t)res + 1;
+    r->plane_resolution = res;
+    r->plane_vertex_count = side * side;
+    r->plane_index_count = (uint32_t)res * res * 6;
+    r->plane_positions = malloc(sizeof(float) * 3 * r->plane_vertex_count);
+    r->plane_indices = malloc(sizeof(uint32_t) * r->plane_index_count);
+    r->plane_transfer_with = calloc((size_t)r->plane_vertex_count * r->coeffs, sizeof(float));
+    r->plane_transfer_without = calloc((size_t)r->plane_vertex_count * r->coeffs, sizeof(float));
+    if (!r->plane_positions || !r->plane_indices || !r->plane_transfer_with || !r->plane_transfer_without) return 0;
+    for (uint32_t j = 0; j < side; ++j)
+        for (uint32_t i = 0; i < side; ++i) {
+            float* p = r->plane_positions + 3 * (size_t)(j * side + i);
+            p[0] = x0 + (x1 - x0) * i / res;
+            p[1] = a->bounds_min[1];
+            p[2] = z0 + (z1 - z0) * j / res;
+        }
+    uint32_t* t = r->plane_indices;
+    for (uint32_t j = 0; j < (uint32_t)res; ++j)
+        for (uint32_t i = 0; i < (uint32_t)res; ++i) {
+            uint32_t v00 = j * side + i, v10 = v00 + 1, v01 = v00 + side, v11 = v01 + 1;
+            /* counter-clockwise seen from +Y */
+            *t++ = v00, *t++ = v01, *t++ = v10;
+            *t++ = v10, *t++ = v01, *t++ = v11;
+        }
+    float up[3] = {0, 1, 0};
+    float free_up[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS];
+    dynem_bake_free_transfer(r->bands, up, free_up);
+    for (uint32_t i = 0; i < r->plane_vertex_count; ++i)
+        memcpy(r->plane_transfer_without + (size_t)i * r->coeffs, free_up, sizeof(float) * r->coeffs);
+    return 1;
+}
+
+void dynem_bake_result_free(dynem_bake_result* r)
+{
+    if (!r) return;
+    free(r->transfer);
+    free(r->plane_positions);
+    free(r->plane_indices);
+    free(r->plane_transfer_with);
+    free(r->plane_transfer_without);
+    free(r);
+}
+
+static double now_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* Runs the job on desc.threads threads; the caller's thread reports progress. */
+static dynem_status run_job(dynem_context* ctx, bake_job* job)
+{
+    int nt = job->desc.threads;
+    pthread_t* th = calloc((size_t)nt, sizeof *th);
+    if (!th) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: threads");
+    int started = 0;
+    for (; started < nt; ++started)
+        if (pthread_create(&th[started], NULL, worker, job) != 0) break;
+    if (started == 0) {
+        free(th);
+        return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: cannot start a thread");
+    }
+    uint64_t total = (uint64_t)job->total_targets * job->rays;
+    while (atomic_load(&job->finished_threads) < started) {
+        struct timespec ts = {0, 100 * 1000 * 1000};
+        if (job->desc.progress) {
+            if (job->desc.progress(atomic_load(&job->rays_done), total, job->desc.progress_user_data))
+                atomic_store(&job->cancel, 1);
+            nanosleep(&ts, NULL);
+        } else {
+            ts.tv_nsec = 5 * 1000 * 1000;
+            nanosleep(&ts, NULL);
+        }
+    }
+    for (int i = 0; i < started; ++i) pthread_join(th[i], NULL);
+    free(th);
+    if (atomic_load(&job->cancel)) return dynem__fail(ctx, DYNEM_ERROR_STATE, "dynem_bake: cancelled");
+    if (job->desc.progress) job->desc.progress(total, total, job->desc.progress_user_data);
+    return DYNEM_OK;
+}
+
+/* Vertices with the same position and normal get the same transfer (computed once):
+ * saves rays and keeps UV seams seamless. Returns the representative of each vertex. */
+static uint32_t* unique_vertices(const dynem_asset* a, uint32_t* out_unique)
+{
+    uint32_t n = a->vertex_count, cap = 16;
+    while (cap < 2 * n) cap *= 2;
+    uint32_t* table = malloc(sizeof(uint32_t) * cap);
+    uint32_t* rep = malloc(sizeof(uint32_t) * (n ? n : 1));
+    if (!table || !rep) {
+        free(table), free(rep);
+        return NULL;
+    }
+    memset(table, 0xFF, sizeof(uint32_t) * cap);
+    uint32_t unique = 0;
+    for (uint32_t i = 0; i < n; ++i) {
+        uint32_t key[6];
+        memcpy(key, a->positions + 3 * (size_t)i, 12);
+        memcpy(key + 3, a->normals + 3 * (size_t)i, 12);
+        uint64_t h = 0;
+        for (int k = 0; k < 6; ++k) h = splitmix64(h ^ key[k]);
+        uint32_t slot = (uint32_t)h & (cap - 1);
+        for (;;) {
+            uint32_t j = table[slot];
+            if (j == UINT32_MAX) {
+                table[slot] = i, rep[i] = i, unique++;
+                break;
+            }
+            if (!memcmp(a->positions + 3 * (size_t)j, key, 12) && !memcmp(a->normals + 3 * (size_t)j, key + 3, 12)) {
+                rep[i] = j;
+                break;
+            }
+            slot = (slot + 1) & (cap - 1);
+        }
+    }
+    free(table);
+    *out_unique = unique;
+    return rep;
+}
+
+dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_desc* desc_in,
+                        dynem_bake_result** out)
+{
+    if (!asset || !out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: NULL asset or out");
+    if (asset->vertex_count == 0 || asset->index_count < 3)
+        return dynem__fail(ctx, DYNEM_ERROR_NO_DATA, "dynem_bake: empty asset");
+    dynem_bake_desc d;
+    dynem_status st = fill_defaults(ctx, desc_in, &d);
+    if (st) return st;
+    double t0 = now_seconds();
+
+    dynem_bake_result* r = calloc(1, sizeof *r);
+    if (!r) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: result");
+    r->bands = d.bands, r->coeffs = d.bands * d.bands, r->colour_channels = 1;
+    r->vertex_count = asset->vertex_count;
+    r->desc = d;
+    r->transfer = calloc((size_t)asset->vertex_count * r->coeffs, sizeof(float));
+    uint32_t unique = 0;
+    uint32_t* rep = unique_vertices(asset, &unique);
+    float *upos = malloc(sizeof(float) * 3 * (unique ? unique : 1)), *unrm = malloc(sizeof(float) * 3 * (unique ? unique : 1));
+    float* uout = malloc(sizeof(float) * r->coeffs * (unique ? unique : 1));
+    float* plane_normals = NULL;
+    if (!r->transfer || !rep || !upos || !unrm || !uout || (d.plane_resolution > 0 && !make_plane(r, asset, &d))) {
+        st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: %u vertices", asset->vertex_count);
+        goto done;
+    }
+    uint32_t u = 0;
+    uint32_t* slot = rep; /* reuse: rep[i] == i marks a representative */
+    for (uint32_t i = 0; i < asset->vertex_count; ++i)
+        if (rep[i] == i) {
+            memcpy(upos + 3 * (size_t)u, asset->positions + 3 * (size_t)i, 12);
+            memcpy(unrm + 3 * (size_t)u, asset->normals + 3 * (size_t)i, 12);
+            u++;
+        }
+    target_set sets[2];
+    int nsets = 0;
+    sets[nsets++] = (target_set){unique, upos, unrm, uout, 0};
+    if (r->plane_resolution > 0) {
+        plane_normals = malloc(sizeof(float) * 3 * r->plane_vertex_count);
+        if (!plane_normals) {
+            st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: plane");
+            goto done;
+        }
+        for (uint32_t i = 0; i < r->plane_vertex_count; ++i)
+            plane_normals[3 * i] = 0, plane_normals[3 * i + 1] = 1, plane_normals[3 * i + 2] = 0;
+        sets[nsets++] = (target_set){r->plane_vertex_count, r->plane_positions, plane_normals, r->plane_transfer_with,
+                                     0x80000000u};
+    }
+
+    RTCDevice dev = NULL;
+    RTCScene scene = NULL;
+    if ((st = build_scene(ctx, asset, &dev, &scene))) goto done;
+    bake_job* job = calloc(1, sizeof *job);
+    if (!job) {
+        rtcReleaseScene(scene), rtcReleaseDevice(dev);
+        st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: job");
+        goto done;
+    }
+    job->scene = scene;
+    job->bands = d.bands, job->coeffs = r->coeffs, job->rays = d.rays, job->desc = d;
+    float diag = 0, maxabs = 0;
+    for (int k = 0; k < 3; ++k) {
+        float e = asset->bounds_max[k] - asset->bounds_min[k];
+        diag += e * e;
+        maxabs = fmaxf(maxabs, fmaxf(fabsf(asset->bounds_min[k]), fabsf(asset->bounds_max[k])));
+    }
+    job->eps = 1e-5f * sqrtf(diag) + 4e-6f * maxabs;
+    for (int k = 0; k < 3; ++k) job->lo[k] = asset->bounds_min[k] - job->eps, job->hi[k] = asset->bounds_max[k] + job->eps;
+    job->sets = sets, job->set_count = nsets;
+    for (int s = 0; s < nsets; ++s) job->total_targets += sets[s].count;
+    st = run_job(ctx, job);
+    r->stats.rays_traced = atomic_load(&job->traced);
+    r->stats.rays_skipped = atomic_load(&job->skipped);
+    r->stats.rays_occluded = atomic_load(&job->occluded);
+    r->stats.rays_saved = atomic_load(&job->saved);
+    r->stats.threads = d.threads;
+    free(job);
+    rtcReleaseScene(scene);
+    rtcReleaseDevice(dev);
+    if (st) goto done;
+    /* scatter representatives to all vertices */
+    u = 0;
+    uint32_t* where = malloc(sizeof(uint32_t) * asset->vertex_count);
+    if (!where) {
+        st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: scatter");
+        goto done;
+    }
+    for (uint32_t i = 0; i < asset->vertex_count; ++i)
+        if (slot[i] == i) where[i] = u++;
+    for (uint32_t i = 0; i < asset->vertex_count; ++i)
+        memcpy(r->transfer + (size_t)i * r->coeffs, uout + (size_t)where[slot[i]] * r->coeffs, sizeof(float) * r->coeffs);
+    free(where);
+    r->stats.seconds = now_seconds() - t0;
+
+done:
+    free(rep), free(upos), free(unrm), free(uout), free(plane_normals);
+    if (st) {
+        dynem_bake_result_free(r);
+        return st;
+    }
+    *out = r;
+    return DYNEM_OK;
+}

@@ -1,0 +1,122 @@
+/* cmd_bake.c — `dynem bake`: per-vertex SH transfer + shadow plane into a glTF binary. */
+#include "cli.h"
+#include "dynem/bake.h"
+
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+typedef struct progress_state {
+    struct timespec start;
+    int tty;
+    int last_width;
+} progress_state;
+
+static double since(const struct timespec* t0)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (now.tv_sec - t0->tv_sec) + (now.tv_nsec - t0->tv_nsec) * 1e-9;
+}
+
+/* A bar with ETA on a terminal; nothing otherwise (the summary line follows). */
+static int on_progress(uint64_t done, uint64_t total, void* user)
+{
+    progress_state* p = user;
+    if (!p->tty || total == 0) return 0;
+    double frac = (double)done / (double)total, el = since(&p->start);
+    double eta = frac > 0.001 ? el * (1.0 - frac) / frac : 0.0;
+    char bar[41];
+    int fill = (int)(frac * 40);
+    for (int i = 0; i < 40; ++i) bar[i] = i < fill ? '#' : '.';
+    bar[40] = 0;
+    fprintf(stderr, "\r[%s] %5.1f%%  %6.1f s  ETA %6.1f s ", bar, 100 * frac, el, eta);
+    if (done >= total) fputc('\n', stderr);
+    fflush(stderr);
+    return 0;
+}
+
+DYNEM_COMMAND(bake,
+              "bake IN -o OUT.glb [--bands N] [--rays R] [--bounces B] [--plane RES] [--threads T] [--seed S] "
+              "[--uniform] [--plain] [--adaptive TOL] [--margin M]",
+              "bake SH visibility transfer and a shadow plane into a glTF binary")
+{
+    const char *in = NULL, *outp = NULL;
+    dynem_bake_desc d = {0};
+    for (int i = 1; i < argc; ++i) {
+        const char* a = argv[i];
+        long v;
+        double x;
+        if (!strcmp(a, "-o")) {
+            if (!(outp = dynem_cli_value(argc, argv, &i))) return 2;
+        } else if (!strcmp(a, "--bands")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 1, DYNEM_BAKE_MAX_BANDS, &v)) return 2;
+            d.bands = (int)v;
+        } else if (!strcmp(a, "--rays")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 1, 1 << 24, &v)) return 2;
+            d.rays = (int)v;
+        } else if (!strcmp(a, "--bounces")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 0, 16, &v)) return 2;
+            d.bounces = (int)v;
+        } else if (!strcmp(a, "--plane")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 0, 4096, &v)) return 2;
+            d.plane_resolution = v ? (int)v : -1; /* --plane 0: no plane */
+        } else if (!strcmp(a, "--threads")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 1, 1024, &v)) return 2;
+            d.threads = (int)v;
+        } else if (!strcmp(a, "--seed")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 0, 0x7FFFFFFFL, &v)) return 2;
+            d.seed = (uint64_t)v;
+        } else if (!strcmp(a, "--margin")) {
+            if (dynem_cli_parse_double(a, dynem_cli_value(argc, argv, &i), &x)) return 2;
+            d.plane_margin = (float)x;
+        } else if (!strcmp(a, "--adaptive")) {
+            if (dynem_cli_parse_double(a, dynem_cli_value(argc, argv, &i), &x)) return 2;
+            d.adaptive = 1, d.tolerance = (float)x;
+        } else if (!strcmp(a, "--uniform")) {
+            d.sampling = DYNEM_BAKE_SAMPLING_UNIFORM;
+        } else if (!strcmp(a, "--plain")) {
+            d.estimator = DYNEM_BAKE_ESTIMATOR_PLAIN;
+        } else if (a[0] == '-') {
+            fprintf(stderr, "dynem bake: unknown option '%s'\n", a);
+            return 2;
+        } else if (!in) {
+            in = a;
+        } else {
+            fprintf(stderr, "dynem bake: more than one input ('%s')\n", a);
+            return 2;
+        }
+    }
+    if (!in || !outp) {
+        fprintf(stderr, "usage: dynem bake IN -o OUT.glb [options]\n");
+        return 2;
+    }
+    dynem_asset* asset = NULL;
+    if (dynem_asset_load(NULL, in, NULL, &asset) != DYNEM_OK) {
+        fprintf(stderr, "dynem bake: %s\n", dynem_last_error());
+        return 1;
+    }
+    progress_state ps = {.tty = isatty(2)};
+    clock_gettime(CLOCK_MONOTONIC, &ps.start);
+    d.progress = on_progress, d.progress_user_data = &ps;
+    dynem_bake_result* r = NULL;
+    int rc = 0;
+    if (dynem_bake(NULL, asset, &d, &r) != DYNEM_OK || dynem_bake_write_glb(NULL, asset, r, outp) != DYNEM_OK) {
+        fprintf(stderr, "dynem bake: %s\n", dynem_last_error());
+        rc = 1;
+    } else {
+        const dynem_asset_report* rep = &asset->report;
+        double rays = (double)r->stats.rays_traced;
+        printf("bake: %u vertices, %u plane vertices, %d bands, %d rays/vertex%s, %.2f Mrays traced "
+               "(%.2f M skipped, %.2f M saved), %.2f s, %.2f Mrays/s, %d threads; "
+               "degenerate %u, nan %u, duplicate %u -> %s\n",
+               asset->vertex_count, r->plane_vertex_count, r->bands, r->desc.rays, r->desc.adaptive ? " (adaptive)" : "",
+               rays * 1e-6, r->stats.rays_skipped * 1e-6, r->stats.rays_saved * 1e-6, r->stats.seconds,
+               r->stats.seconds > 0 ? rays * 1e-6 / r->stats.seconds : 0.0, r->stats.threads, rep->degenerate_triangles,
+               rep->nan_vertices, rep->duplicate_vertices, outp);
+    }
+    dynem_bake_result_free(r);
+    dynem_asset_free(asset);
+    return rc;
+}
