@@ -406,6 +406,10 @@ struct Builder {
             if (!seen.emplace(std::string(reinterpret_cast<const char*>(p), 12), i).second)
                 a->pub.report.duplicate_vertices++;
         }
+        std::vector<char> used(n, 0);
+        for (uint64_t t = 0; t < nidx; ++t)
+            if (idx[t] >= v0 && idx[t] - v0 < n) used[idx[t] - v0] = 1;
+        for (uint32_t i = 0; i < n; ++i) a->pub.report.unreferenced_vertices += !used[i];
         for (uint64_t t = 0; t + 2 < nidx; t += 3) {
             uint32_t i0 = idx[t], i1 = idx[t + 1], i2 = idx[t + 2];
             const float *p0 = &P[3 * i0], *p1 = &P[3 * i1], *p2 = &P[3 * i2];
@@ -1032,6 +1036,11 @@ void add_plane(GlbWriter& w, const dynem_bake_result* r)
     if (!w.doc.contains("meshes")) w.doc["meshes"] = json::array();
     w.doc["meshes"].push_back({{"name", kPlaneName}, {"primitives", json::array({{{"attributes", attrs}, {"indices", ind}, {"mode", 4}}})}});
     if (!w.doc.contains("nodes")) w.doc["nodes"] = json::array();
+    for (json& n : w.doc["nodes"]) /* re-bake of a baked file: replace the old plane */
+        if (n.is_object() && n.value("name", std::string()) == kPlaneName) {
+            n["mesh"] = (int)w.doc["meshes"].size() - 1;
+            return;
+        }
     w.doc["nodes"].push_back({{"name", kPlaneName}, {"mesh", (int)w.doc["meshes"].size() - 1}});
     int node = (int)w.doc["nodes"].size() - 1;
     if (!w.doc.contains("scenes") || w.doc["scenes"].empty()) {

@@ -472,16 +472,13 @@ static dynem_status run_job(dynem_context* ctx, bake_job* job)
         return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: cannot start a thread");
     }
     uint64_t total = (uint64_t)job->total_targets * job->rays;
-    while (atomic_load(&job->finished_threads) < started) {
-        struct timespec ts = {0, 100 * 1000 * 1000};
-        if (job->desc.progress) {
-            if (job->desc.progress(atomic_load(&job->rays_done), total, job->desc.progress_user_data))
-                atomic_store(&job->cancel, 1);
-            nanosleep(&ts, NULL);
-        } else {
-            ts.tv_nsec = 5 * 1000 * 1000;
-            nanosleep(&ts, NULL);
-        }
+    /* poll every 5 ms (short bakes end promptly), report every 100 ms */
+    for (int tick = 0; atomic_load(&job->finished_threads) < started; ++tick) {
+        struct timespec ts = {0, 5 * 1000 * 1000};
+        if (job->desc.progress && tick % 20 == 0 &&
+            job->desc.progress(atomic_load(&job->rays_done), total, job->desc.progress_user_data))
+            atomic_store(&job->cancel, 1);
+        nanosleep(&ts, NULL);
     }
     for (int i = 0; i < started; ++i) pthread_join(th[i], NULL);
     free(th);

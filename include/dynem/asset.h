@@ -49,6 +49,7 @@ typedef struct dynem_asset_report {
     uint32_t nan_vertices;         /* vertices with a NaN/Inf position */
     uint32_t duplicate_vertices;   /* vertices whose position repeats an earlier one */
     uint32_t bad_normals;          /* zero/NaN normals replaced by generated ones */
+    uint32_t unreferenced_vertices;/* used by no triangle (normal 0 if generated) */
 } dynem_asset_report;
 
 typedef struct dynem_asset_primitive {

@@ -1,0 +1,410 @@
+/* test_bake.c — transfer and shadow plane against closed forms; import of procedural,
+ * real (../shared/data/meshes) and malformed assets. Small ray counts: ASan stays fast. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "dynem/bake.h"
+#include "meshgen.h"
+
+#define PI 3.14159265358979323846
+
+static dynem_asset* gen(const char* kind, int detail)
+{
+    dynem_asset* a = NULL;
+    assert_int_equal(dynem__meshgen(NULL, kind, detail, &a), DYNEM_OK);
+    return a;
+}
+
+static dynem_bake_result* bake(const dynem_asset* a, dynem_bake_desc d)
+{
+    dynem_bake_result* r = NULL;
+    dynem_status st = dynem_bake(NULL, a, &d, &r);
+    if (st) fprintf(stderr, "bake failed: %s\n", dynem_last_error());
+    assert_int_equal(st, DYNEM_OK);
+    return r;
+}
+
+static double band_energy(const float* t, int l)
+{
+    double e = 0;
+    for (int m = -l; m <= l; ++m) e += (double)t[l * (l + 1) + m] * t[l * (l + 1) + m];
+    return e;
+}
+
+/* Convex shapes: transfer = projected clamped cosine; energies 1 : 4/3 : 5/16 (band 0, 1, 2). */
+static void check_convex(const char* kind, int detail)
+{
+    dynem_asset* a = gen(kind, detail);
+    dynem_bake_desc d = {.rays = 2048, .plane_resolution = -1, .estimator = DYNEM_BAKE_ESTIMATOR_PLAIN, .bands = 3};
+    dynem_bake_result* r = bake(a, d);
+    assert_int_equal(r->stats.rays_occluded, 0); /* no self-shadowing acne at all */
+    double worst1 = 0, worst2 = 0, worst_dc = 0;
+    for (uint32_t i = 0; i < a->vertex_count; ++i) {
+        const float* t = r->transfer + (size_t)i * r->coeffs;
+        double e0 = band_energy(t, 0);
+        worst1 = fmax(worst1, fabs(band_energy(t, 1) / e0 - 4.0 / 3.0));
+        worst2 = fmax(worst2, fabs(band_energy(t, 2) / e0 - 5.0 / 16.0));
+        worst_dc = fmax(worst_dc, fabs(t[0] - 0.5 / sqrt(PI)));
+    }
+    assert_true(worst_dc < 2e-3);
+    assert_true(worst1 < 0.02);
+    assert_true(worst2 < 0.02);
+    dynem_bake_result_free(r);
+    /* complement estimator: exact for unoccluded vertices */
+    d.estimator = DYNEM_BAKE_ESTIMATOR_COMPLEMENT, d.rays = 64;
+    r = bake(a, d);
+    for (uint32_t i = 0; i < a->vertex_count; ++i) {
+        float ref[9];
+        assert_int_equal(dynem_bake_free_transfer(3, a->normals + 3 * i, ref), DYNEM_OK);
+        for (int c = 0; c < 9; ++c) assert_true(fabsf(r->transfer[i * 9 + c] - ref[c]) < 1e-6f);
+    }
+    assert_true(fabs(band_energy(r->transfer, 1) / band_energy(r->transfer, 0) - 4.0 / 3.0) < 1e-5);
+    assert_true(fabs(band_energy(r->transfer, 2) / band_energy(r->transfer, 0) - 5.0 / 16.0) < 1e-5);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+static void test_triangle_closed_form(void** s) { (void)s; check_convex("triangle", 0); }
+static void test_sphere_closed_form(void** s) { (void)s; check_convex("sphere", 2); }
+
+/* Uniform environment of radiance 1 (L_00 = 2√π) on an unoccluded vertex gives 1. */
+static void test_free_transfer_is_albedo(void** s)
+{
+    (void)s;
+    float n[3] = {0.3f, -0.5f, 0.8f}, t[64];
+    assert_int_equal(dynem_bake_free_transfer(8, n, t), DYNEM_OK);
+    assert_true(fabs(t[0] * 2 * sqrt(PI) - 1.0) < 1e-6);
+    float zero[3] = {0, 0, 0};
+    assert_int_equal(dynem_bake_free_transfer(8, zero, t), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_bake_free_transfer(9, n, t), DYNEM_ERROR_INVALID_ARGUMENT);
+}
+
+static void test_box_floor_is_dark(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("box", 0);
+    for (int plain = 0; plain < 2; ++plain) {
+        dynem_bake_desc d = {.rays = 256, .plane_resolution = -1, .estimator = (dynem_bake_estimator)plain};
+        dynem_bake_result* r = bake(a, d);
+        for (uint32_t v = DYNEM_MESHGEN_BOX_FLOOR_FIRST; v < DYNEM_MESHGEN_BOX_FLOOR_FIRST + 3; ++v)
+            for (int c = 0; c < r->coeffs; ++c) /* complement: the QMC error of the free part */
+                assert_true(fabsf(r->transfer[v * r->coeffs + c]) < (plain ? 1e-7f : 0.005f));
+        dynem_bake_result_free(r);
+    }
+    dynem_asset_free(a);
+}
+
+static double plane_alpha(const dynem_bake_result* r, uint32_t v)
+{
+    return 1.0 - r->plane_transfer_with[(size_t)v * r->coeffs] / r->plane_transfer_without[(size_t)v * r->coeffs];
+}
+
+static void test_disc_shadow_plane(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("disc", 64);
+    dynem_bake_desc d = {.rays = 1024, .plane_resolution = 20, .plane_margin = 5.0f, .bands = 3};
+    dynem_bake_result* r = bake(a, d);
+    assert_int_equal(r->plane_vertex_count, 21 * 21);
+    uint32_t centre = 10 * 21 + 10;
+    assert_true(fabsf(r->plane_positions[3 * centre]) < 1e-5f && fabsf(r->plane_positions[3 * centre + 2]) < 1e-5f);
+    assert_true(fabsf(r->plane_positions[3 * centre + 1]) < 1e-6f); /* lowest point: y = 0 */
+    double h = DYNEM_MESHGEN_DISC_HEIGHT, expect = 1.0 / (1.0 + h * h); /* R = 1; the 64-gon is a bit smaller */
+    double got = plane_alpha(r, centre);
+    assert_true(fabs(got - expect) < 0.02);
+    assert_true(plane_alpha(r, 0) < 0.01); /* a corner, ~8 radii away */
+    assert_true(plane_alpha(r, 21 * 21 - 1) < 0.01);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+static void test_deterministic_across_threads(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("disc", 32);
+    dynem_bake_desc d = {.rays = 200, .plane_resolution = 8, .threads = 1, .seed = 42};
+    dynem_bake_result* r1 = bake(a, d);
+    d.threads = 3;
+    dynem_bake_result* r3 = bake(a, d);
+    assert_memory_equal(r1->transfer, r3->transfer, sizeof(float) * r1->vertex_count * r1->coeffs);
+    assert_memory_equal(r1->plane_transfer_with, r3->plane_transfer_with, sizeof(float) * r1->plane_vertex_count * r1->coeffs);
+    d.seed = 43;
+    dynem_bake_result* r4 = bake(a, d);
+    assert_true(memcmp(r1->plane_transfer_with, r4->plane_transfer_with, sizeof(float) * r1->plane_vertex_count * r1->coeffs));
+    dynem_bake_result_free(r1), dynem_bake_result_free(r3), dynem_bake_result_free(r4);
+    dynem_asset_free(a);
+}
+
+static double rms_vs(const dynem_bake_result* r, const dynem_bake_result* ref)
+{
+    double e = 0;
+    size_t n = (size_t)ref->plane_vertex_count * ref->coeffs;
+    for (size_t i = 0; i < n; ++i) e += pow(r->plane_transfer_with[i] - ref->plane_transfer_with[i], 2);
+    return sqrt(e / n);
+}
+
+static void test_convergence_with_rays(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("disc", 32);
+    dynem_bake_desc d = {.rays = 8192, .plane_resolution = 10, .plane_margin = 1.0f, .bands = 3};
+    dynem_bake_result* ref = bake(a, d);
+    double err[3];
+    int rays[3] = {32, 256, 2048};
+    for (int k = 0; k < 3; ++k) {
+        d.rays = rays[k], d.seed = 7;
+        dynem_bake_result* r = bake(a, d);
+        err[k] = rms_vs(r, ref);
+        dynem_bake_result_free(r);
+    }
+    /* Monte Carlo would give a factor √8 ≈ 2.8 per step; demand at least 2 */
+    assert_true(err[1] < err[0] / 2);
+    assert_true(err[2] < err[1] / 2);
+    dynem_bake_result_free(ref);
+    dynem_asset_free(a);
+}
+
+static void test_adaptive_saves_rays(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("disc", 32);
+    dynem_bake_desc d = {.rays = 2048, .plane_resolution = 10, .plane_margin = 1.0f, .adaptive = 1, .tolerance = 0.01f};
+    dynem_bake_result* r = bake(a, d);
+    assert_true(r->stats.rays_saved > 0);
+    assert_true(r->stats.rays_skipped > 0); /* plane rays that miss the disc's box */
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+static void test_bad_desc(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("triangle", 0);
+    dynem_bake_result* r = NULL;
+    dynem_bake_desc d = {.bands = 9};
+    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+    d = (dynem_bake_desc){.rays = -1};
+    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+    d = (dynem_bake_desc){.struct_size = sizeof d + 8};
+    assert_true(dynem_bake(NULL, a, &d, &r) != DYNEM_OK);
+    d = (dynem_bake_desc){.bounces = 1};
+    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_UNSUPPORTED);
+    assert_int_equal(dynem_bake(NULL, NULL, NULL, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(r);
+    dynem_asset_free(a);
+}
+
+/* ---- import --------------------------------------------------------------------- */
+static const char* kTri =
+    "{\"asset\":{\"version\":\"2.0\"},\"buffers\":[{\"byteLength\":36,\"uri\":"
+    "\"data:application/octet-stream;base64,AACAvwAAAAAAAIC/AAAAAAAAAAAAAIA/AACAPwAAAAAAAIC/\"}],"
+    "\"bufferViews\":[{\"buffer\":0,\"byteLength\":36}],"
+    "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":%s,\"type\":\"VEC3\","
+    "\"min\":[-1,0,-1],\"max\":[1,0,1]}],"
+    "\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":%s}%s}]}],"
+    "\"nodes\":[{\"mesh\":0,\"translation\":[0,5,0],\"scale\":[2,2,2]}],\"scenes\":[{\"nodes\":[0]}]}";
+
+static dynem_status load_json(const char* count, const char* attr, const char* extra, dynem_asset** out)
+{
+    char buf[2048];
+    snprintf(buf, sizeof buf, kTri, count, attr, extra);
+    return dynem_asset_load_memory(NULL, buf, strlen(buf), NULL, out);
+}
+
+static void test_import_data_uri_transform(void** s)
+{
+    (void)s;
+    dynem_asset* a = NULL;
+    assert_int_equal(load_json("3", "0", "", &a), DYNEM_OK);
+    assert_int_equal(a->vertex_count, 3);
+    assert_int_equal(a->index_count, 3); /* non-indexed → 0,1,2 */
+    assert_true(fabsf(a->positions[0] + 2) < 1e-6f && fabsf(a->positions[1] - 5) < 1e-6f);
+    assert_true(fabsf(a->normals[1] - 1) < 1e-6f); /* generated, +Y */
+    assert_int_equal(a->report.generated_normals, 1);
+    dynem_asset_free(a);
+}
+
+static void test_import_bad_inputs(void** s)
+{
+    (void)s;
+    dynem_asset* a = NULL;
+    assert_int_equal(load_json("4", "0", "", &a), DYNEM_ERROR_FORMAT);         /* reads past view */
+    assert_int_equal(load_json("4294967295", "0", "", &a), DYNEM_ERROR_FORMAT); /* huge count */
+    assert_int_equal(load_json("3", "7", "", &a), DYNEM_ERROR_FORMAT);         /* accessor out of range */
+    assert_int_equal(load_json("3", "0", ",\"mode\":1", &a), DYNEM_ERROR_UNSUPPORTED);
+    assert_int_equal(load_json("3", "0", ",\"indices\":5", &a), DYNEM_ERROR_FORMAT);
+    assert_int_equal(load_json("3", "0", ",\"extensions\":{\"KHR_draco_mesh_compression\":{\"bufferView\":9,\"attributes\":{}}}", &a),
+                     DYNEM_ERROR_FORMAT);
+    assert_true(strlen(dynem_last_error()) > 10);
+    const char junk[] = "glTF\x02\0\0\0\xff\xff\xff\x7f";
+    assert_int_equal(dynem_asset_load_memory(NULL, junk, sizeof junk - 1, NULL, &a), DYNEM_ERROR_FORMAT);
+    assert_int_equal(dynem_asset_load_memory(NULL, "XXXXnotgltf", 11, NULL, &a), DYNEM_ERROR_FORMAT);
+    assert_int_equal(dynem_asset_load_memory(NULL, "DRACO\x02\x02\x01", 8, NULL, &a) != DYNEM_OK, 1);
+    assert_int_equal(dynem_asset_load_memory(NULL, "", 0, NULL, &a), DYNEM_ERROR_FORMAT);
+    assert_int_equal(dynem_asset_load(NULL, "/nonexistent/x.glb", NULL, &a), DYNEM_ERROR_IO);
+    assert_int_equal(dynem_asset_load(NULL, NULL, NULL, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(a);
+}
+
+static char* data_path(const char* name)
+{
+    static char buf[1024];
+    const char* dir = getenv("DYNEM_DATA_DIR");
+    snprintf(buf, sizeof buf, "%s/meshes/%s", dir ? dir : DYNEM_DATA_DIR, name);
+    return access(buf, R_OK) == 0 ? buf : NULL;
+}
+
+static unsigned char* slurp(const char* path, size_t* n)
+{
+    FILE* f = fopen(path, "rb");
+    assert_non_null(f);
+    fseek(f, 0, SEEK_END);
+    *n = (size_t)ftell(f);
+    rewind(f);
+    unsigned char* b = malloc(*n);
+    assert_int_equal(fread(b, 1, *n, f), *n);
+    fclose(f);
+    return b;
+}
+
+static void test_truncated_and_corrupt_glb(void** s)
+{
+    (void)s;
+    const char* p = data_path("bunny-draco.glb");
+    if (!p) { fprintf(stderr, "skip: ../shared/data/meshes/bunny-draco.glb absent\n"); return; }
+    size_t n;
+    unsigned char* b = slurp(p, &n);
+    dynem_asset* a = NULL;
+    size_t cuts[] = {0, 3, 11, 19, 40, n / 2, n - 1};
+    for (size_t i = 0; i < sizeof cuts / sizeof *cuts; ++i)
+        assert_true(dynem_asset_load_memory(NULL, b, cuts[i], NULL, &a) != DYNEM_OK);
+    /* flip bytes in the Draco payload (end of the file) and the JSON: error or a valid
+     * decode, never a crash */
+    for (size_t k = 0; k < 64; ++k) {
+        unsigned char* c = malloc(n);
+        memcpy(c, b, n);
+        size_t at = k < 32 ? n - 1 - (k * 997) % (n / 2) : 20 + (k * 131) % 600;
+        c[at] ^= (unsigned char)(0x5A + k);
+        if (dynem_asset_load_memory(NULL, c, n, NULL, &a) == DYNEM_OK) dynem_asset_free(a), a = NULL;
+        free(c);
+    }
+    b[0] = 'x';
+    assert_int_equal(dynem_asset_load_memory(NULL, b, n, NULL, &a), DYNEM_ERROR_FORMAT);
+    free(b);
+}
+
+static void test_real_assets(void** s)
+{
+    (void)s;
+    const char* names[] = {"bunny.glb", "bunny-draco.glb", "box-draco.glb", "duck.glb"};
+    for (int i = 0; i < 4; ++i) {
+        const char* p = data_path(names[i]);
+        if (!p) { fprintf(stderr, "skip: ../shared/data/meshes/%s absent\n", names[i]); continue; }
+        dynem_asset* a = NULL;
+        assert_int_equal(dynem_asset_load(NULL, p, NULL, &a), DYNEM_OK);
+        assert_true(a->vertex_count > 0 && a->index_count % 3 == 0);
+        uint32_t zero = 0;
+        for (uint32_t v = 0; v < a->vertex_count; ++v) {
+            const float* nn = a->normals + 3 * v;
+            float l2 = nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2];
+            if (l2 == 0) zero++;
+            else assert_true(fabsf(l2 - 1) < 1e-3f);
+        }
+        assert_true(zero <= a->report.unreferenced_vertices); /* only vertices no triangle uses */
+        fprintf(stderr, "%s: %u vertices, %u triangles, draco %u, generated normals %u, unreferenced %u, duplicates %u\n",
+                names[i], a->vertex_count, a->index_count / 3, a->report.draco_primitives, a->report.generated_normals,
+                a->report.unreferenced_vertices, a->report.duplicate_vertices);
+        if (i == 0) assert_true(a->report.generated_normals > 0); /* bunny.glb has no normals */
+        if (i == 1 || i == 2) assert_true(a->report.draco_primitives > 0);
+        if (i == 3) {
+            assert_true(a->image_count > 0);
+            assert_true(a->primitives[0].base_color_image >= 0);
+            assert_non_null(a->images[a->primitives[0].base_color_image].data);
+            assert_true(a->bounds_max[1] - a->bounds_min[1] < 10); /* node scale 0.01 applied (raw ~160) */
+        }
+        dynem_asset_free(a);
+    }
+}
+
+/* Bunny ears: thin geometry near the top; the tips must see most of the sky. */
+static void test_bunny_ears_no_acne(void** s)
+{
+    (void)s;
+    const char* p = data_path("bunny.glb");
+    if (!p) { fprintf(stderr, "skip: bunny.glb absent\n"); return; }
+    dynem_asset* a = NULL;
+    assert_int_equal(dynem_asset_load(NULL, p, NULL, &a), DYNEM_OK);
+    dynem_bake_desc d = {.rays = 64, .plane_resolution = -1, .bands = 1};
+    dynem_bake_result* r = bake(a, d);
+    /* the 0.5 % highest vertices */
+    float top = a->bounds_max[1] - 0.02f * (a->bounds_max[1] - a->bounds_min[1]);
+    double sum = 0;
+    int count = 0, dark = 0;
+    for (uint32_t v = 0; v < a->vertex_count; ++v) {
+        if (a->positions[3 * v + 1] < top || a->normals[3 * v + 1] < 0.3f) continue;
+        double ratio = r->transfer[v] / (0.5 / sqrt(PI));
+        sum += ratio, count++, dark += ratio < 0.5;
+    }
+    assert_true(count > 5);
+    fprintf(stderr, "ears: %d upward tip vertices, mean visibility %.3f, %d below 0.5\n", count, sum / count, dark);
+    assert_true(sum / count > 0.85);
+    assert_int_equal(dark, 0);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+static void test_round_trip(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("disc", 16);
+    dynem_bake_desc d = {.rays = 64, .plane_resolution = 4, .bands = 3};
+    dynem_bake_result* r = bake(a, d);
+    char path[] = "/tmp/dynem_test_bake_XXXXXX";
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    assert_int_equal(dynem_bake_write_glb(NULL, a, r, path), DYNEM_OK);
+    dynem_asset* b = NULL;
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &b), DYNEM_OK);
+    assert_int_equal(b->transfer_bands, 3);
+    assert_int_equal(b->vertex_count, a->vertex_count); /* the plane is not part of the object */
+    assert_memory_equal(b->transfer, r->transfer, sizeof(float) * 9 * a->vertex_count);
+    assert_int_equal(b->plane.vertex_count, 25);
+    assert_memory_equal(b->plane.transfer_with, r->plane_transfer_with, sizeof(float) * 9 * 25);
+    assert_memory_equal(b->plane.transfer_without, r->plane_transfer_without, sizeof(float) * 9 * 25);
+    assert_int_equal(dynem_bake_write_glb(NULL, a, r, "/nonexistent/dir/x.glb"), DYNEM_ERROR_IO);
+    unlink(path);
+    dynem_asset_free(b);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_free_transfer_is_albedo),
+        cmocka_unit_test(test_triangle_closed_form),
+        cmocka_unit_test(test_sphere_closed_form),
+        cmocka_unit_test(test_box_floor_is_dark),
+        cmocka_unit_test(test_disc_shadow_plane),
+        cmocka_unit_test(test_deterministic_across_threads),
+        cmocka_unit_test(test_convergence_with_rays),
+        cmocka_unit_test(test_adaptive_saves_rays),
+        cmocka_unit_test(test_bad_desc),
+        cmocka_unit_test(test_import_data_uri_transform),
+        cmocka_unit_test(test_import_bad_inputs),
+        cmocka_unit_test(test_truncated_and_corrupt_glb),
+        cmocka_unit_test(test_real_assets),
+        cmocka_unit_test(test_bunny_ears_no_acne),
+        cmocka_unit_test(test_round_trip),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

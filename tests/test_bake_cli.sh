@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# dynem mesh / dynem bake end to end: procedural meshes, real assets (if present), a .gltf
+# with an external .bin, the Draco bunny (.drc); every output passes the Khronos
+# glTF-Validator with 0 errors; same seed → byte-identical files for 1 and 2 threads;
+# bad input → a message and exit 1 (never a signal).
+set -uo pipefail
+bin="$DYNEM_BIN/dynem"
+src="$DYNEM_SOURCE_DIR"
+data="$DYNEM_DATA_DIR/meshes"
+npm="$DYNEM_SOURCE_DIR/build/npm/node_modules"
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+rays=32
+[ "${DYNEM_SANITIZE:-0}" = 1 ] && rays=8
+
+for k in sphere triangle box disc; do
+  "$bin" mesh $k -o "$tmp/$k.glb" >/dev/null || fail "mesh $k"
+  "$bin" bake "$tmp/$k.glb" -o "$tmp/$k-baked.glb" --rays $rays --plane 8 >/dev/null || fail "bake $k"
+done
+# determinism across thread counts
+"$bin" bake "$tmp/disc.glb" -o "$tmp/d1.glb" --rays 50 --threads 1 --seed 9 >/dev/null || fail "bake t1"
+"$bin" bake "$tmp/disc.glb" -o "$tmp/d2.glb" --rays 50 --threads 2 --seed 9 >/dev/null || fail "bake t2"
+cmp -s "$tmp/d1.glb" "$tmp/d2.glb" || fail "output differs between 1 and 2 threads"
+# summary line
+line=$("$bin" bake "$tmp/sphere.glb" -o "$tmp/s.glb" --rays 16 --bands 3 --plane 0)
+echo "$line"
+[[ "$line" == *"vertices"*"Mrays/s"* ]] || fail "summary line: $line"
+
+have_node=0
+command -v node >/dev/null && [ -d "$npm/gltf-validator" ] && have_node=1
+if [ -f "$data/duck.glb" ]; then
+  for f in bunny.glb bunny-draco.glb box-draco.glb duck.glb; do
+    [ -f "$data/$f" ] || continue
+    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.glb" --rays $rays --plane 8 || fail "bake $f"
+  done
+  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
+  if ((have_node)); then
+    # a .gltf with an external .bin, made from duck.glb
+    node -e '
+      const fs=require("fs"); const b=fs.readFileSync(process.argv[1]);
+      const jl=b.readUInt32LE(12); const j=JSON.parse(b.slice(20,20+jl).toString());
+      const bl=j.buffers[0].byteLength; fs.writeFileSync(process.argv[2]+"/duck.bin", b.slice(28+jl,28+jl+bl));
+      j.buffers[0].uri="duck.bin"; fs.writeFileSync(process.argv[2]+"/duck.gltf", JSON.stringify(j));' "$data/duck.glb" "$tmp" \
+      || fail "making duck.gltf"
+    "$bin" bake "$tmp/duck.gltf" -o "$tmp/duck-gltf-baked.glb" --rays 4 --plane 4 >/dev/null || fail "bake .gltf + .bin"
+  fi
+else
+  echo "skip: real assets absent in $data"
+fi
+drc="$DYNEM_SOURCE_DIR/build/npm/node_modules/draco3dgltf/bunny.drc"
+if [ -f "$drc" ]; then
+  "$bin" bake "$drc" -o "$tmp/bunny-drc.glb" --rays 4 --plane 4 || fail "bake bunny.drc"
+fi
+
+# bad input: message + exit 1, no crash
+mkdir -p "$tmp/bad"
+printf 'glTF\002\000\000\000' > "$tmp/bad/trunc.glb"
+printf 'hello world, not a glb' > "$tmp/bad/magic.glb"
+for bad in "$tmp/bad/trunc.glb" "$tmp/bad/magic.glb" "$tmp/bad/missing.glb"; do
+  out=$("$bin" bake "$bad" -o "$tmp/bad/x.glb" 2>&1); rc=$?
+  [ $rc = 1 ] || fail "bad input $bad: exit $rc ($out)"
+  [ -n "$out" ] || fail "bad input $bad: no message"
+done
+if [ -f "$data/bunny.glb" ]; then
+  head -c 600000 "$data/bunny.glb" > "$tmp/bad/cut.glb"
+  out=$("$bin" bake "$tmp/bad/cut.glb" -o "$tmp/bad/x.glb" 2>&1); rc=$?
+  [ $rc = 1 ] || fail "truncated bunny: exit $rc ($out)"
+fi
+"$bin" bake "$tmp/disc.glb" -o "$tmp/bad/x.glb" --bands 9 2>/dev/null && fail "--bands 9 accepted"
+
+if ((have_node)); then
+  node "$src/tests/validate_gltf.mjs" "$npm" "$tmp"/*.glb || fail "glTF-Validator reported errors"
+else
+  echo "skip validation: node or $npm/gltf-validator absent (run scripts/install-deps)"; exit 77
+fi
+echo "ok"
