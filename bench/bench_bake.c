@@ -1,13 +1,15 @@
 /* bench_bake.c — transfer bake speed against error.
  *   bake.bunny  the Stanford bunny, 5 bands, 1024 rays/vertex, all cores; error.embree_ratio
- *               = bake wall time / wall time of a bare Embree loop tracing the same number
- *               of 16-wide occlusion packets from the same vertices (same threads, same run).
+ *               = bake wall time / Embree time of a bare loop tracing exactly the same rays
+ *               (same sampler, 16-wide occlusion packets, same threads, same run; direction
+ *               generation untimed there).
  *   bake.sweep  rays 64 … 16384: seconds and RMS transfer error against a 16384-ray bake
  *               with another seed (relative to the mean DC term); also uniform vs cosine
  *               sampling, plain vs complement estimator and adaptive vs fixed count at equal
  *               error. Writes bench/results/bake_sweep.md and .svg. */
 #include "bench.h"
 #include "dynem/bake.h"
+#include "transfer_internal.h"
 
 #include <embree3/rtcore.h>
 #include <math.h>
@@ -53,30 +55,39 @@ static void* raw_worker(void* arg)
     rtcInitIntersectContext(&ctx);
     struct RTCRay16 ray __attribute__((aligned(64)));
     int valid[16] __attribute__((aligned(64)));
-    for (int k = 0; k < 16; ++k) valid[k] = -1;
+    float(*dirs)[3] = malloc(sizeof(float) * 3 * (size_t)j->rays);
+    float* weight = malloc(sizeof(float) * (size_t)j->rays);
     uint64_t occ = 0;
+    double traced_ms = 0;
     for (;;) {
         uint32_t v = atomic_fetch_add(&j->next, 1);
         if (v >= j->a->vertex_count) break;
-        const float *p = j->a->positions + 3 * v, *n = j->a->normals + 3 * v;
-        uint32_t h = v * 2654435761u;
+        const float *p = j->a->positions + 3 * v, *nf = j->a->normals + 3 * v;
+        double n[3] = {nf[0], nf[1], nf[2]}, t[3], bt[3];
+        uint32_t s1, s2;
+        dynem__bake_scramble(1, v, &s1, &s2);
+        dynem__bake_basis(n, t, bt);
+        dynem__bake_directions(n, t, bt, s1, s2, 0, 0, (uint32_t)j->rays, dirs, weight); /* untimed */
+        float o[3] = {p[0] + nf[0] * j->eps, p[1] + nf[1] * j->eps, p[2] + nf[2] * j->eps};
+        double t0 = dynem_bench_now_ms();
         for (int base = 0; base < j->rays; base += 16) {
             for (int k = 0; k < 16; ++k) {
-                /* cheap hashed direction in the upper hemisphere (not cosine-exact: speed only) */
-                h ^= h << 13, h ^= h >> 17, h ^= h << 5;
-                float x = (h & 0xFFFF) / 32768.0f - 1, y = (h >> 16) / 32768.0f - 1;
-                float z = sqrtf(fmaxf(0.0f, 1 - 0.5f * (x * x + y * y)));
-                float d0 = x + n[0] * z, d1 = y + n[1] * z, d2 = n[2] * z + 0.5f * (x - y);
-                ray.org_x[k] = p[0] + n[0] * j->eps, ray.org_y[k] = p[1] + n[1] * j->eps, ray.org_z[k] = p[2] + n[2] * j->eps;
-                ray.dir_x[k] = d0, ray.dir_y[k] = d1, ray.dir_z[k] = d2;
+                const float* d = dirs[base + k < j->rays ? base + k : j->rays - 1];
+                valid[k] = base + k < j->rays ? -1 : 0;
+                ray.org_x[k] = o[0], ray.org_y[k] = o[1], ray.org_z[k] = o[2];
+                ray.dir_x[k] = d[0], ray.dir_y[k] = d[1], ray.dir_z[k] = d[2];
                 ray.tnear[k] = j->eps, ray.tfar[k] = INFINITY, ray.mask[k] = 0xFFFFFFFFu, ray.time[k] = 0, ray.flags[k] = 0;
             }
             rtcOccluded16(valid, j->scene, &ctx, &ray);
             for (int k = 0; k < 16; ++k) occ += ray.tfar[k] == -INFINITY;
         }
+        traced_ms += dynem_bench_now_ms() - t0;
     }
+    free(dirs), free(weight);
     atomic_fetch_add(&j->occluded, occ);
-    return NULL;
+    double* out = malloc(sizeof *out);
+    if (out) *out = traced_ms;
+    return out;
 }
 
 static double raw_embree_ms(const dynem_asset* a, int rays, int threads)
@@ -97,12 +108,16 @@ static double raw_embree_ms(const dynem_asset* a, int rays, int threads)
     float diag = 0;
     for (int k = 0; k < 3; ++k) diag += powf(a->bounds_max[k] - a->bounds_min[k], 2);
     raw_job j = {.scene = scene, .a = a, .rays = rays, .eps = 1e-5f * sqrtf(diag)};
-    double t0 = dynem_bench_now_ms();
     pthread_t th[64];
     if (threads > 64) threads = 64;
     for (int i = 0; i < threads; ++i) pthread_create(&th[i], NULL, raw_worker, &j);
-    for (int i = 0; i < threads; ++i) pthread_join(th[i], NULL);
-    double ms = dynem_bench_now_ms() - t0;
+    double ms = 0; /* wall time of the tracing alone: the slowest thread's Embree time */
+    for (int i = 0; i < threads; ++i) {
+        void* ret = NULL;
+        pthread_join(th[i], &ret);
+        if (ret) ms = fmax(ms, *(double*)ret);
+        free(ret);
+    }
     rtcReleaseScene(scene);
     rtcReleaseDevice(dev);
     return ms;
@@ -132,7 +147,7 @@ DYNEM_BENCH(bake_bunny, "bake.bunny")
         dynem_bake_result_free(r), r = NULL;
         dynem_bake(NULL, a, &d, &r);
         double t1 = dynem_bench_now_ms();
-        double raw = raw_embree_ms(a, 1024, cores()); /* untimed by the harness's main entry? no: see below */
+        double raw = raw_embree_ms(a, 1024, cores());
         bake_ms += t1 - t0, raw_ms += raw, reps++;
         dynem_bench_sample(b, "bake.bunny.embree_raw", raw);
     }
@@ -213,7 +228,7 @@ static void write_svg(const char* path, const row* rows, int n)
     for (int i = 0; i < n; ++i) {
         int c = 0;
         for (; c < nseen && strcmp(seen[c], rows[i].what); ++c) {}
-        if (c == nseen && nseen < 8) snprintf(seen[nseen++], 48, "%s", rows[i].what);
+        if (c == nseen && nseen < 8) memcpy(seen[nseen++], rows[i].what, sizeof seen[0]);
         double px = 60 + 560 * (log10(rows[i].seconds) - x0) / (x1 - x0);
         double py = 380 - 340 * (log10(rows[i].error) - y0) / (y1 - y0);
         fprintf(f, "<circle cx='%.1f' cy='%.1f' r='4' fill='%s'/><text x='%.1f' y='%.1f'>%d</text>\n", px, py,

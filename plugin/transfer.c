@@ -16,8 +16,12 @@
 #include "dynem/bake.h"
 #include "dynem/sh.h"
 #include "internal.h"
+#include "transfer_internal.h"
 
 #include <embree3/rtcore.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -72,8 +76,8 @@ static uint32_t reverse_bits(uint32_t v)
     return (v >> 16) | (v << 16);
 }
 
-/* Sobol dimension 2 (primitive polynomial x + 1). */
-static uint32_t sobol2(uint32_t i)
+/* Sobol dimension 2 (primitive polynomial x + 1), bit by bit. */
+static uint32_t sobol2_slow(uint32_t i)
 {
     uint32_t r = 0;
     for (uint32_t v = 1u << 31; i; i >>= 1, v ^= v >> 1)
@@ -81,17 +85,46 @@ static uint32_t sobol2(uint32_t i)
     return r;
 }
 
-/* Owen-style nested scramble by hashing (Laine & Karras 2011): keeps the (0,2) net
- * structure better than a plain XOR and decorrelates neighbouring vertices. */
-static uint32_t owen_scramble(uint32_t x, uint32_t seed)
+/* The generator matrix is linear over GF(2): one table per index byte. */
+static uint32_t sobol2_table[4][256];
+static pthread_once_t sobol2_once = PTHREAD_ONCE_INIT;
+static void sobol2_init(void)
 {
-    x = reverse_bits(x);
+    for (int byte = 0; byte < 4; ++byte)
+        for (uint32_t v = 0; v < 256; ++v) sobol2_table[byte][v] = sobol2_slow(v << (8 * byte));
+}
+static inline uint32_t sobol2(uint32_t i)
+{
+    return sobol2_table[0][i & 255] ^ sobol2_table[1][(i >> 8) & 255] ^ sobol2_table[2][(i >> 16) & 255] ^
+           sobol2_table[3][i >> 24];
+}
+
+/* Owen-style nested scramble by hashing (Laine & Karras 2011) on bit-reversed values:
+ * keeps the (0,2) net structure and decorrelates neighbouring vertices. Takes and returns
+ * the *reversed* representation (the integer whose bit k is the 2^-(k+1) digit... reversed). */
+static uint32_t lk_hash(uint32_t x, uint32_t seed)
+{
     x += seed;
     x ^= x * 0x6c50b47cu;
     x ^= x * 0xb82f1e52u;
     x ^= x * 0xc7afe638u;
     x ^= x * 0x8d22f6e6u;
-    return reverse_bits(x);
+    return x;
+}
+
+/* cos and sin of 2πu, u in [0, 1): quadrant reduction + Taylor series on [-π/4, π/4]
+ * in float, branch-free (|error| < 1e-6; libm's double sincos was 15 % of a bake). */
+static inline void sincos_turns(float u, float* c, float* s)
+{
+    float t = u * 4.0f;
+    int q = (int)(t + 0.5f);
+    float x = (t - (float)q) * (float)(PI / 2), x2 = x * x;
+    float sn = x * (1 - x2 * (1.0f / 6) * (1 - x2 * (1.0f / 20) * (1 - x2 * (1.0f / 42) * (1 - x2 * (1.0f / 72)))));
+    float cs = 1 - x2 * 0.5f * (1 - x2 * (1.0f / 12) * (1 - x2 * (1.0f / 30) * (1 - x2 * (1.0f / 56))));
+    int odd = q & 1, neg_c = ((q + 1) >> 1) & 1, neg_s = (q >> 1) & 1;
+    float cc = odd ? sn : cs, ss = odd ? cs : sn;
+    *c = neg_c ? -cc : cc;
+    *s = neg_s ? -ss : ss;
 }
 
 /* Branchless orthonormal basis (Duff et al. 2017). */
@@ -102,6 +135,134 @@ static void onb(const double n[3], double t[3], double b[3])
     double c = n[0] * n[1] * a;
     t[0] = 1 + s * n[0] * n[0] * a, t[1] = s * c, t[2] = -s * n[0];
     b[0] = c, b[1] = s + n[1] * n[1] * a, b[2] = -n[1];
+}
+
+/* Directions first … first+count-1 of a target's sequence, and their weights f/pdf. */
+static void directions_scalar(const double n[3], const double t[3], const double b[3], uint32_t s1, uint32_t s2, int uniform,
+                            uint32_t first, uint32_t count, float (*dirs)[3], float* weight)
+{
+    const float nf[3] = {(float)n[0], (float)n[1], (float)n[2]}, tf[3] = {(float)t[0], (float)t[1], (float)t[2]},
+                bf[3] = {(float)b[0], (float)b[1], (float)b[2]};
+    for (uint32_t k = 0; k < count; ++k) {
+        uint32_t i = first + k;
+        /* top 24 bits: exact in float, and u < 1 strictly */
+        float u1 = (float)(reverse_bits(lk_hash(i, s1)) >> 8) * (1.0f / 16777216.0f);
+        float u2 = (float)(reverse_bits(lk_hash(reverse_bits(sobol2(i)), s2)) >> 8) * (1.0f / 16777216.0f);
+        float z, r;
+        if (uniform) {
+            z = u1, r = sqrtf(fmaxf(0.0f, 1.0f - z * z));
+            weight[k] = 2.0f * z; /* (cos/π) / (1/2π) */
+        } else {
+            z = sqrtf(1.0f - u1), r = sqrtf(u1);
+            weight[k] = 1.0f; /* (cos/π) / (cos/π) */
+        }
+        float c, s;
+        sincos_turns(u2, &c, &s);
+        float x = r * c, y = r * s;
+        for (int j = 0; j < 3; ++j) dirs[k][j] = (x * tf[j] + y * bf[j]) + z * nf[j];
+    }
+}
+
+#if defined(__SSE2__)
+/* The same arithmetic as directions_scalar, 4 lanes at a time (bit-identical: same float
+ * operations in the same order; SSE2 only, so any x86-64). */
+static inline __m128i mullo32(__m128i a, __m128i b)
+{
+    __m128i even = _mm_mul_epu32(a, b), odd = _mm_mul_epu32(_mm_srli_epi64(a, 32), _mm_srli_epi64(b, 32));
+    return _mm_unpacklo_epi32(_mm_shuffle_epi32(even, _MM_SHUFFLE(0, 0, 2, 0)), _mm_shuffle_epi32(odd, _MM_SHUFFLE(0, 0, 2, 0)));
+}
+static inline __m128i lk_hash4(__m128i x, uint32_t seed)
+{
+    x = _mm_add_epi32(x, _mm_set1_epi32((int)seed));
+    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0x6c50b47cu)));
+    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0xb82f1e52u)));
+    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0xc7afe638u)));
+    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0x8d22f6e6u)));
+    return x;
+}
+static inline __m128i swap_bits4(__m128i v, int shift, uint32_t mask)
+{
+    __m128i m = _mm_set1_epi32((int)mask);
+    return _mm_or_si128(_mm_and_si128(_mm_srli_epi32(v, shift), m), _mm_slli_epi32(_mm_and_si128(v, m), shift));
+}
+static inline __m128i reverse_bits4(__m128i v)
+{
+    v = swap_bits4(v, 1, 0x55555555u);
+    v = swap_bits4(v, 2, 0x33333333u);
+    v = swap_bits4(v, 4, 0x0F0F0F0Fu);
+    v = swap_bits4(v, 8, 0x00FF00FFu);
+    return _mm_or_si128(_mm_srli_epi32(v, 16), _mm_slli_epi32(v, 16));
+}
+static inline __m128 select4(__m128i mask, __m128 a, __m128 b) /* mask ? a : b */
+{
+    __m128 m = _mm_castsi128_ps(mask);
+    return _mm_or_ps(_mm_and_ps(m, a), _mm_andnot_ps(m, b));
+}
+#define MUL _mm_mul_ps
+#define SUB _mm_sub_ps
+#define SET _mm_set1_ps
+static void directions_sse(const float nf[3], const float tf[3], const float bf[3], uint32_t s1, uint32_t s2, int uniform,
+                           uint32_t first, float (*dirs)[3], float* weight)
+{
+    const __m128 scale = SET(1.0f / 16777216.0f), one = SET(1.0f);
+    __m128i idx = _mm_add_epi32(_mm_set1_epi32((int)first), _mm_setr_epi32(0, 1, 2, 3));
+    uint32_t sob[4] __attribute__((aligned(16)));
+    for (int k = 0; k < 4; ++k) sob[k] = reverse_bits(sobol2(first + k));
+    __m128 u1 = MUL(_mm_cvtepi32_ps(_mm_srli_epi32(reverse_bits4(lk_hash4(idx, s1)), 8)), scale);
+    __m128 u2 = MUL(_mm_cvtepi32_ps(_mm_srli_epi32(reverse_bits4(lk_hash4(_mm_load_si128((const __m128i*)sob), s2)), 8)), scale);
+    __m128 z, r, w;
+    if (uniform) {
+        z = u1, r = _mm_sqrt_ps(_mm_max_ps(SET(0.0f), SUB(one, MUL(z, z))));
+        w = MUL(SET(2.0f), z);
+    } else {
+        z = _mm_sqrt_ps(SUB(one, u1)), r = _mm_sqrt_ps(u1);
+        w = one;
+    }
+    /* sincos_turns */
+    __m128 t = MUL(u2, SET(4.0f));
+    __m128i q = _mm_cvttps_epi32(_mm_add_ps(t, SET(0.5f)));
+    __m128 x = MUL(SUB(t, _mm_cvtepi32_ps(q)), SET((float)(PI / 2))), x2 = MUL(x, x);
+    __m128 sn = MUL(x, SUB(one, MUL(MUL(x2, SET(1.0f / 6)), SUB(one, MUL(MUL(x2, SET(1.0f / 20)), SUB(one, MUL(MUL(x2, SET(1.0f / 42)), SUB(one, MUL(x2, SET(1.0f / 72))))))))));
+    __m128 cs = SUB(one, MUL(MUL(x2, SET(0.5f)), SUB(one, MUL(MUL(x2, SET(1.0f / 12)), SUB(one, MUL(MUL(x2, SET(1.0f / 30)), SUB(one, MUL(x2, SET(1.0f / 56)))))))));
+    __m128i ione = _mm_set1_epi32(1);
+    __m128i odd = _mm_cmpeq_epi32(_mm_and_si128(q, ione), ione);
+    __m128i neg_c = _mm_cmpeq_epi32(_mm_and_si128(_mm_srli_epi32(_mm_add_epi32(q, ione), 1), ione), ione);
+    __m128i neg_s = _mm_cmpeq_epi32(_mm_and_si128(_mm_srli_epi32(q, 1), ione), ione);
+    __m128 cc = select4(odd, sn, cs), ss = select4(odd, cs, sn);
+    __m128 sign = SET(-0.0f);
+    cc = _mm_xor_ps(cc, _mm_and_ps(_mm_castsi128_ps(neg_c), sign));
+    ss = _mm_xor_ps(ss, _mm_and_ps(_mm_castsi128_ps(neg_s), sign));
+    __m128 px = MUL(r, cc), py = MUL(r, ss);
+    float out[3][4] __attribute__((aligned(16)));
+    for (int j = 0; j < 3; ++j)
+        _mm_store_ps(out[j], _mm_add_ps(_mm_add_ps(MUL(px, SET(tf[j])), MUL(py, SET(bf[j]))), MUL(z, SET(nf[j]))));
+    _mm_storeu_ps(weight, w);
+    for (int k = 0; k < 4; ++k) dirs[k][0] = out[0][k], dirs[k][1] = out[1][k], dirs[k][2] = out[2][k];
+}
+#undef MUL
+#undef SUB
+#undef SET
+#endif
+
+void dynem__bake_directions(const double n[3], const double t[3], const double b[3], uint32_t s1, uint32_t s2, int uniform,
+                            uint32_t first, uint32_t count, float (*dirs)[3], float* weight)
+{
+    pthread_once(&sobol2_once, sobol2_init);
+    uint32_t k = 0;
+#if defined(__SSE2__)
+    const float nf[3] = {(float)n[0], (float)n[1], (float)n[2]}, tf[3] = {(float)t[0], (float)t[1], (float)t[2]},
+                bf[3] = {(float)b[0], (float)b[1], (float)b[2]};
+    for (; k + 4 <= count; k += 4) directions_sse(nf, tf, bf, s1, s2, uniform, first + k, dirs + k, weight + k);
+#endif
+    if (k < count) directions_scalar(n, t, b, s1, s2, uniform, first + k, count - k, dirs + k, weight + k);
+}
+
+void dynem__bake_basis(const double n[3], double t[3], double b[3]) { onb(n, t, b); }
+
+void dynem__bake_scramble(uint64_t seed, uint32_t index, uint32_t* s1, uint32_t* s2)
+{
+    uint64_t h = splitmix64(seed ^ splitmix64(index));
+    *s1 = (uint32_t)h, *s2 = (uint32_t)(h >> 32);
 }
 
 /* ---- closed form -------------------------------------------------------------------- */
@@ -173,6 +334,10 @@ static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const f
                          const double t[3], const double b[3], uint32_t s1, uint32_t s2, uint32_t first, uint32_t count,
                          double* acc, ray_counts* rc)
 {
+    /* an origin farther than eps inside the box cannot leave it before tnear */
+    int check_bounds = 0;
+    for (int k = 0; k < 3; ++k)
+        check_bounds |= o[k] - job->lo[k] < 2 * job->eps || job->hi[k] - o[k] < 2 * job->eps;
     const int plain = job->desc.estimator == DYNEM_BAKE_ESTIMATOR_PLAIN;
     const int uniform = job->desc.sampling == DYNEM_BAKE_SAMPLING_UNIFORM;
     const int coeffs = job->coeffs;
@@ -184,23 +349,11 @@ static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const f
     for (uint32_t base = 0; base < count; base += 16) {
         uint32_t lanes = count - base < 16 ? count - base : 16;
         int any = 0;
+        dynem__bake_directions(n, t, b, s1, s2, uniform, first + base, lanes, dirs, weight);
         for (uint32_t k = 0; k < 16; ++k) {
             valid[k] = 0;
             if (k >= lanes) continue;
-            uint32_t i = first + base + k;
-            double u1 = owen_scramble(reverse_bits(i), s1) * (1.0 / 4294967296.0);
-            double u2 = owen_scramble(sobol2(i), s2) * (1.0 / 4294967296.0);
-            double z, r;
-            if (uniform) {
-                z = u1, r = sqrt(fmax(0.0, 1.0 - z * z));
-                weight[k] = (float)(2.0 * z); /* f/pdf: (cos/π)/(1/2π) */
-            } else {
-                z = sqrt(1.0 - u1), r = sqrt(u1);
-                weight[k] = 1.0f; /* (cos/π)/(cos/π) */
-            }
-            double phi = 2.0 * PI * u2, x = r * cos(phi), y = r * sin(phi);
-            for (int c = 0; c < 3; ++c) dirs[k][c] = (float)(x * t[c] + y * b[c] + z * n[c]);
-            skip[k] = escapes_bounds(job, o, dirs[k]);
+            skip[k] = check_bounds && escapes_bounds(job, o, dirs[k]);
             if (skip[k]) continue;
             valid[k] = -1;
             any = 1;
@@ -243,8 +396,8 @@ static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const ta
     for (int k = 0; k < 3; ++k) n[k] /= len;
     double t[3], b[3];
     onb(n, t, b);
-    uint64_t h = splitmix64(job->desc.seed ^ splitmix64(set->index_base + (uint64_t)i));
-    uint32_t s1 = (uint32_t)h, s2 = (uint32_t)(h >> 32);
+    uint32_t s1, s2;
+    dynem__bake_scramble(job->desc.seed, set->index_base + i, &s1, &s2);
     float o[3];
     for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * job->eps;
 
