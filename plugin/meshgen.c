@@ -124,6 +124,21 @@ dynem_status dynem__meshgen(dynem_context* ctx, const char* kind, int detail, dy
             if (normals) memcpy(normals, m.p, sizeof(float) * 3 * m.np);
             for (uint32_t i = 0; i < m.np; ++i) m.p[3 * i + 1] += 1.0f;
         }
+    } else if (!strcmp(kind, "cavity")) {
+        icosphere(&m, detail > 0 ? (detail > 6 ? 6 : detail) : 3);
+        if (!m.oom) {
+            /* drop the cap above y = 0.5 (polar angle 60°), normals inward */
+            uint32_t w = 0;
+            for (uint32_t i = 0; i < m.nt; i += 3) {
+                float cy = (m.p[3 * m.t[i] + 1] + m.p[3 * m.t[i + 1] + 1] + m.p[3 * m.t[i + 2] + 1]) / 3;
+                if (cy > 0.5f) continue;
+                m.t[w++] = m.t[i], m.t[w++] = m.t[i + 1], m.t[w++] = m.t[i + 2];
+            }
+            m.nt = w;
+            normals = malloc(sizeof(float) * 3 * m.np);
+            if (normals)
+                for (uint32_t i = 0; i < 3 * m.np; ++i) normals[i] = -m.p[i];
+        }
     } else if (!strcmp(kind, "triangle")) {
         add_vertex(&m, -1, 0, -1), add_vertex(&m, 0, 0, 1), add_vertex(&m, 1, 0, -1);
         add_tri(&m, 0, 1, 2);
@@ -132,7 +147,7 @@ dynem_status dynem__meshgen(dynem_context* ctx, const char* kind, int detail, dy
     } else if (!strcmp(kind, "disc")) {
         disc(&m, detail > 2 ? detail : 64);
     } else {
-        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "meshgen: unknown mesh '%s' (sphere, triangle, box, disc)", kind);
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "meshgen: unknown mesh '%s' (sphere, cavity, triangle, box, disc)", kind);
     }
     dynem_status st = m.oom ? dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "meshgen: %s", kind)
                             : dynem_asset_from_arrays(ctx, m.p, normals, m.np, m.t, m.nt, out);

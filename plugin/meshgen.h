@@ -3,6 +3,11 @@
  * Each generator returns a new asset (dynem_asset_from_arrays) or a status. Shapes:
  *   sphere   icosphere of radius 1 at (0, 1, 0), exact normals; convex, so its transfer
  *            is the projected clamped cosine everywhere.
+ *   cavity   the inside of a unit icosphere at the origin with the cap above y = 0.5 cut
+ *            away, normals inward. In a sphere the cosine-weighted view of any region is
+ *            its share of the sphere's area, so every vertex sees the opening with the same
+ *            fraction f, and with albedo ρ the bounce series is f Σ_k (ρ(1−f))^k.
+ *            (Unreferenced vertices of the cap remain; their normals point inward.)
  *   triangle one triangle in y = 0, normal +Y.
  *   box      closed box [-1,1]×[0,2]×[-1,1] plus a small upward triangle on its floor
  *            (vertices 8…10): those see nothing but the box, T ≈ 0.

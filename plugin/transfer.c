@@ -473,7 +473,9 @@ static int triangle_ok(const float* P, const uint32_t* t)
     return x * x + y * y + z * z > 0;
 }
 
-static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RTCDevice* out_dev, RTCScene* out_scene)
+/* tris_out: the kept triangles (Embree primID order) and their asset triangle index. */
+static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RTCDevice* out_dev, RTCScene* out_scene,
+                                uint32_t** tris_out, uint32_t** src_out)
 {
     RTCDevice dev = rtcNewDevice(NULL);
     if (!dev) return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: rtcNewDevice failed (%d)", (int)rtcGetDeviceError(NULL));
@@ -502,9 +504,22 @@ static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RT
             float x = asset->positions[3 * (size_t)i + k];
             v[3 * (size_t)i + k] = isfinite(x) ? x : 0.0f; /* unused by any kept triangle */
         }
+    uint32_t* tris = malloc(sizeof(uint32_t) * 3 * (size_t)good);
+    uint32_t* src = malloc(sizeof(uint32_t) * (size_t)good);
+    if (!tris || !src) {
+        free(tris), free(src);
+        rtcReleaseGeometry(geom), rtcReleaseScene(scene), rtcReleaseDevice(dev);
+        return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: triangles");
+    }
     uint32_t w = 0;
     for (uint32_t i = 0; i + 2 < asset->index_count; i += 3)
-        if (triangle_ok(asset->positions, asset->indices + i)) memcpy(idx + 3 * (size_t)w++, asset->indices + i, 12);
+        if (triangle_ok(asset->positions, asset->indices + i)) {
+            memcpy(idx + 3 * (size_t)w, asset->indices + i, 12);
+            memcpy(tris + 3 * (size_t)w, asset->indices + i, 12);
+            src[w++] = i / 3;
+        }
+    *tris_out = tris;
+    *src_out = src;
     rtcCommitGeometry(geom);
     rtcAttachGeometry(scene, geom);
     rtcReleaseGeometry(geom);
@@ -537,9 +552,11 @@ static dynem_status fill_defaults(dynem_context* ctx, const dynem_bake_desc* in,
                            DYNEM_BAKE_MAX_BANDS);
     if (d->rays < 1 || d->rays > (1 << 24))
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: rays %d outside [1, 2^24]", d->rays);
-    if (d->bounces != 0)
-        return dynem__fail(ctx, DYNEM_ERROR_UNSUPPORTED, "dynem_bake: interreflection (bounces %d) is not implemented yet",
-                           d->bounces);
+    if (d->bounces < 0 || d->bounces > 16)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: bounces %d outside [0, 16]", d->bounces);
+    for (int c = 0; c < 3; ++c)
+        if (!isfinite(d->albedo[c]) || d->albedo[c] < 0 || d->albedo[c] > 1)
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: albedo outside [0, 1]");
     if (d->plane_resolution > 4096)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: plane resolution %d > 4096", d->plane_resolution);
     if (!isfinite(d->plane_margin) || d->plane_margin < 0 || d->plane_margin > 100)
@@ -591,6 +608,182 @@ static int make_plane(dynem_bake_result* r, const dynem_asset* a, const dynem_ba
     for (uint32_t i = 0; i < r->plane_vertex_count; ++i)
         memcpy(r->plane_transfer_without + (size_t)i * r->coeffs, free_up, sizeof(float) * r->coeffs);
     return 1;
+}
+
+/* ---- interreflection (Sloan, Kautz & Snyder 2002, §5) ----------------------------------
+ * Bounce b: T_b(p) = (1/π) ∫ (1 − V) max(n·ω, 0) ρ(q) T_{b−1}(q) dω, q = the first hit along
+ * ω (front side only), T_{b−1}(q) interpolated from the hit triangle's vertices; the total
+ * is Σ_b T_b. ρ = desc.albedo × the primitive's base colour factor (textures ignored), per
+ * channel when coloured. */
+typedef struct bounce_job {
+    const bake_job* base;
+    uint32_t count;
+    const float *upos, *unrm;   /* unique vertices */
+    const uint32_t* tris;       /* kept triangles (asset vertex indices) */
+    const float* tri_albedo;    /* [tri][3] */
+    const uint32_t* unique_of;  /* asset vertex -> unique index */
+    const float* vnormals;      /* asset normals */
+    const float* prev;          /* [unique][channels][coeffs] */
+    float* next;
+    int channels, bounce;
+    atomic_uint next_i;
+    atomic_uint_fast64_t traced;
+} bounce_job;
+
+static void bounce_target(bounce_job* j, struct RTCIntersectContext* ctx, uint32_t i)
+{
+    const bake_job* job = j->base;
+    const int coeffs = job->coeffs, stride = coeffs * j->channels, rays = job->rays;
+    const int uniform = job->desc.sampling == DYNEM_BAKE_SAMPLING_UNIFORM;
+    float* out = j->next + (size_t)i * stride;
+    memset(out, 0, sizeof(float) * stride);
+    const float *p = j->upos + 3 * (size_t)i, *nf = j->unrm + 3 * (size_t)i;
+    double n[3] = {nf[0], nf[1], nf[2]}, len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    if (!isfinite(len) || len < 1e-6 || !isfinite(p[0] + p[1] + p[2])) return;
+    for (int k = 0; k < 3; ++k) n[k] /= len;
+    double t[3], b[3];
+    onb(n, t, b);
+    uint32_t s1, s2;
+    dynem__bake_scramble(job->desc.seed ^ (0x9E3779B97F4A7C15ull * (uint64_t)j->bounce), i, &s1, &s2);
+    float o[3];
+    for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * job->eps;
+    double acc[3 * DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
+    struct RTCRayHit16 rh __attribute__((aligned(64)));
+    int valid[16] __attribute__((aligned(64)));
+    float dirs[16][3], weight[16];
+    uint64_t traced = 0;
+    for (int base = 0; base < rays; base += 16) {
+        int lanes = rays - base < 16 ? rays - base : 16;
+        dynem__bake_directions(n, t, b, s1, s2, uniform, (uint32_t)base, (uint32_t)lanes, dirs, weight);
+        for (int k = 0; k < 16; ++k) {
+            valid[k] = k < lanes ? -1 : 0;
+            const float* d = dirs[k < lanes ? k : 0];
+            rh.ray.org_x[k] = o[0], rh.ray.org_y[k] = o[1], rh.ray.org_z[k] = o[2];
+            rh.ray.dir_x[k] = d[0], rh.ray.dir_y[k] = d[1], rh.ray.dir_z[k] = d[2];
+            rh.ray.tnear[k] = job->eps, rh.ray.tfar[k] = INFINITY;
+            rh.ray.time[k] = 0, rh.ray.mask[k] = 0xFFFFFFFFu, rh.ray.id[k] = (unsigned)k, rh.ray.flags[k] = 0;
+            rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID, rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
+        }
+        rtcIntersect16(valid, job->scene, ctx, &rh);
+        traced += (uint64_t)lanes;
+        for (int k = 0; k < lanes; ++k) {
+            if (rh.hit.geomID[k] == RTC_INVALID_GEOMETRY_ID) continue;
+            uint32_t prim = rh.hit.primID[k];
+            const uint32_t* tri = j->tris + 3 * (size_t)prim;
+            float bary[3] = {1.0f - rh.hit.u[k] - rh.hit.v[k], rh.hit.u[k], rh.hit.v[k]};
+            float facing = 0;
+            for (int c = 0; c < 3; ++c)
+                for (int v = 0; v < 3; ++v) facing += bary[v] * j->vnormals[3 * (size_t)tri[v] + c] * dirs[k][c];
+            if (facing >= 0) continue; /* the back of a surface: no bounce light */
+            for (int ch = 0; ch < j->channels; ++ch) {
+                double w = weight[k] * j->tri_albedo[3 * (size_t)prim + ch];
+                for (int v = 0; v < 3; ++v) {
+                    const float* tv = j->prev + (size_t)j->unique_of[tri[v]] * stride + ch * coeffs;
+                    double wv = w * bary[v];
+                    for (int c = 0; c < coeffs; ++c) acc[ch * coeffs + c] += wv * tv[c];
+                }
+            }
+        }
+    }
+    for (int c = 0; c < stride; ++c) out[c] = (float)(acc[c] / rays);
+    atomic_fetch_add(&j->traced, traced);
+}
+
+static void* bounce_worker(void* arg)
+{
+    bounce_job* j = arg;
+    struct RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    for (;;) {
+        uint32_t start = atomic_fetch_add(&j->next_i, CHUNK);
+        if (start >= j->count) break;
+        uint32_t end = start + CHUNK < j->count ? start + CHUNK : j->count;
+        for (uint32_t i = start; i < end; ++i) bounce_target(j, &ctx, i);
+    }
+    return NULL;
+}
+
+static dynem_status run_bounce(dynem_context* ctx, bounce_job* j, int threads)
+{
+    pthread_t* th = calloc((size_t)threads, sizeof *th);
+    if (!th) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: threads");
+    int started = 0;
+    for (; started < threads; ++started)
+        if (pthread_create(&th[started], NULL, bounce_worker, j) != 0) break;
+    if (started == 0) bounce_worker(j); /* no thread: do it here */
+    for (int i = 0; i < started; ++i) pthread_join(th[i], NULL);
+    free(th);
+    return DYNEM_OK;
+}
+
+/* Per kept triangle: desc.albedo × base colour factor of its primitive. Returns 1 if any
+ * channel differs (coloured → RGB transfer). */
+static int triangle_albedo(const dynem_asset* a, const dynem_bake_desc* d, const uint32_t* src, uint32_t ntris,
+                           float* out)
+{
+    int coloured = 0;
+    for (uint32_t t = 0; t < ntris; ++t) {
+        uint32_t first = src[t] * 3;
+        float f[3] = {1, 1, 1};
+        for (uint32_t p = 0; p < a->primitive_count; ++p) {
+            const dynem_asset_primitive* pr = &a->primitives[p];
+            if (first >= pr->first_index && first < pr->first_index + pr->index_count) {
+                for (int c = 0; c < 3; ++c) f[c] = pr->base_color_factor[c];
+                break;
+            }
+        }
+        for (int c = 0; c < 3; ++c) out[3 * (size_t)t + c] = fminf(1.0f, fmaxf(0.0f, d->albedo[c] * f[c]));
+        coloured |= out[3 * (size_t)t] != out[3 * (size_t)t + 1] || out[3 * (size_t)t] != out[3 * (size_t)t + 2];
+    }
+    return coloured;
+}
+
+static int asset_coloured(const dynem_asset* a, const dynem_bake_desc* d)
+{
+    if (d->bounces == 0) return 0;
+    if (d->albedo[0] != d->albedo[1] || d->albedo[0] != d->albedo[2]) return 1;
+    for (uint32_t p = 0; p < a->primitive_count; ++p) {
+        const float* f = a->primitives[p].base_color_factor;
+        if (f[0] != f[1] || f[0] != f[2]) return 1;
+    }
+    return 0;
+}
+
+/* Runs the bounces on the unique vertices; *total gets Σ_b T_b ([unique][channels][coeffs]). */
+static dynem_status interreflect(dynem_context* ctx, const bake_job* job, const dynem_asset* a, const float* upos,
+                                 const float* unrm, uint32_t unique, const float* direct, const uint32_t* unique_of,
+                                 const uint32_t* tris, const uint32_t* src, uint32_t ntris, int channels, float* total,
+                                 uint64_t* traced)
+{
+    const int coeffs = job->coeffs, stride = coeffs * channels;
+    size_t n = (size_t)unique * stride;
+    float* prev = malloc(sizeof(float) * n);
+    float* next = malloc(sizeof(float) * n);
+    float* alb = malloc(sizeof(float) * 3 * (size_t)ntris);
+    if (!prev || !next || !alb) {
+        free(prev), free(next), free(alb);
+        return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: bounce buffers");
+    }
+    triangle_albedo(a, &job->desc, src, ntris, alb);
+    for (uint32_t i = 0; i < unique; ++i)
+        for (int ch = 0; ch < channels; ++ch)
+            memcpy(prev + (size_t)i * stride + ch * coeffs, direct + (size_t)i * coeffs, sizeof(float) * coeffs);
+    memcpy(total, prev, sizeof(float) * n);
+    dynem_status st = DYNEM_OK;
+    for (int bounce = 1; bounce <= job->desc.bounces && !st; ++bounce) {
+        bounce_job bj = {.base = job, .count = unique, .upos = upos, .unrm = unrm, .tris = tris, .tri_albedo = alb,
+                         .unique_of = unique_of, .vnormals = a->normals, .prev = prev, .next = next,
+                         .channels = channels, .bounce = bounce};
+        atomic_init(&bj.next_i, 0);
+        atomic_init(&bj.traced, 0);
+        st = run_bounce(ctx, &bj, job->desc.threads);
+        *traced += atomic_load(&bj.traced);
+        for (size_t k = 0; k < n; ++k) total[k] += next[k];
+        float* swap = prev;
+        prev = next, next = swap;
+    }
+    free(prev), free(next), free(alb);
+    return st;
 }
 
 void dynem_bake_result_free(dynem_bake_result* r)
@@ -692,10 +885,12 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
 
     dynem_bake_result* r = calloc(1, sizeof *r);
     if (!r) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: result");
-    r->bands = d.bands, r->coeffs = d.bands * d.bands, r->colour_channels = 1;
+    r->bands = d.bands, r->coeffs = d.bands * d.bands, r->colour_channels = asset_coloured(asset, &d) ? 3 : 1;
     r->vertex_count = asset->vertex_count;
     r->desc = d;
-    r->transfer = calloc((size_t)asset->vertex_count * r->coeffs, sizeof(float));
+    r->transfer = calloc((size_t)asset->vertex_count * r->coeffs * r->colour_channels, sizeof(float));
+    uint32_t *tris = NULL, *src = NULL, *where = NULL;
+    float* total = NULL;
     uint32_t unique = 0;
     uint32_t* rep = unique_vertices(asset, &unique);
     float *upos = malloc(sizeof(float) * 3 * (unique ? unique : 1)), *unrm = malloc(sizeof(float) * 3 * (unique ? unique : 1));
@@ -730,7 +925,7 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
 
     RTCDevice dev = NULL;
     RTCScene scene = NULL;
-    if ((st = build_scene(ctx, asset, &dev, &scene))) goto done;
+    if ((st = build_scene(ctx, asset, &dev, &scene, &tris, &src))) goto done;
     bake_job* job = calloc(1, sizeof *job);
     if (!job) {
         rtcReleaseScene(scene), rtcReleaseDevice(dev);
@@ -755,26 +950,40 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
     r->stats.rays_occluded = atomic_load(&job->occluded);
     r->stats.rays_saved = atomic_load(&job->saved);
     r->stats.threads = d.threads;
+    /* vertex -> unique index */
+    where = malloc(sizeof(uint32_t) * asset->vertex_count);
+    if (!st && !where) st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: scatter");
+    if (!st) {
+        u = 0;
+        for (uint32_t i = 0; i < asset->vertex_count; ++i)
+            if (slot[i] == i) where[i] = u++;
+        for (uint32_t i = 0; i < asset->vertex_count; ++i) where[i] = where[slot[i]];
+    }
+    const float* final = uout;
+    if (!st && d.bounces > 0) {
+        uint32_t ntris = 0;
+        for (uint32_t i = 0; i + 2 < asset->index_count; i += 3) ntris += (uint32_t)triangle_ok(asset->positions, asset->indices + i);
+        total = malloc(sizeof(float) * (size_t)unique * r->coeffs * r->colour_channels);
+        if (!total) st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: bounces");
+        uint64_t traced = 0;
+        if (!st)
+            st = interreflect(ctx, job, asset, upos, unrm, unique, uout, where, tris, src, ntris, r->colour_channels,
+                              total, &traced);
+        r->stats.rays_traced += traced;
+        final = total;
+    }
     free(job);
     rtcReleaseScene(scene);
     rtcReleaseDevice(dev);
     if (st) goto done;
     /* scatter representatives to all vertices */
-    u = 0;
-    uint32_t* where = malloc(sizeof(uint32_t) * asset->vertex_count);
-    if (!where) {
-        st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: scatter");
-        goto done;
-    }
+    size_t stride = (size_t)r->coeffs * r->colour_channels;
     for (uint32_t i = 0; i < asset->vertex_count; ++i)
-        if (slot[i] == i) where[i] = u++;
-    for (uint32_t i = 0; i < asset->vertex_count; ++i)
-        memcpy(r->transfer + (size_t)i * r->coeffs, uout + (size_t)where[slot[i]] * r->coeffs, sizeof(float) * r->coeffs);
-    free(where);
+        memcpy(r->transfer + (size_t)i * stride, final + (size_t)where[i] * stride, sizeof(float) * stride);
     r->stats.seconds = now_seconds() - t0;
 
 done:
-    free(rep), free(upos), free(unrm), free(uout), free(plane_normals);
+    free(rep), free(upos), free(unrm), free(uout), free(plane_normals), free(tris), free(src), free(where), free(total);
     if (st) {
         dynem_bake_result_free(r);
         return st;

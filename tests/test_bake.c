@@ -195,10 +195,69 @@ static void test_bad_desc(void** s)
     assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
     d = (dynem_bake_desc){.struct_size = sizeof d + 8};
     assert_true(dynem_bake(NULL, a, &d, &r) != DYNEM_OK);
-    d = (dynem_bake_desc){.bounces = 1};
-    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_UNSUPPORTED);
+    d = (dynem_bake_desc){.bounces = 17};
+    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+    d = (dynem_bake_desc){.albedo = {2, 0, 0}};
+    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_int_equal(dynem_bake(NULL, NULL, NULL, &r), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_null(r);
+    dynem_asset_free(a);
+}
+
+/* Spherical cavity: direct = f, B bounces = f Σ_{k≤B} (ρ(1−f))^k, per colour channel. */
+static void test_cavity_interreflection(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("cavity", 3);
+    /* f from the tessellation: the missing share of the icosphere's area */
+    double kept = 0;
+    for (uint32_t t = 0; t < a->index_count; t += 3) {
+        const float *p0 = a->positions + 3 * a->indices[t], *p1 = a->positions + 3 * a->indices[t + 1],
+                    *p2 = a->positions + 3 * a->indices[t + 2];
+        double e1[3], e2[3];
+        for (int k = 0; k < 3; ++k) e1[k] = p1[k] - p0[k], e2[k] = p2[k] - p0[k];
+        double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2], cz = e1[0] * e2[1] - e1[1] * e2[0];
+        kept += 0.5 * sqrt(cx * cx + cy * cy + cz * cz);
+    }
+    dynem_asset* full = gen("sphere", 3);
+    double all = 0;
+    for (uint32_t t = 0; t < full->index_count; t += 3) {
+        const float *p0 = full->positions + 3 * full->indices[t], *p1 = full->positions + 3 * full->indices[t + 1],
+                    *p2 = full->positions + 3 * full->indices[t + 2];
+        double e1[3], e2[3];
+        for (int k = 0; k < 3; ++k) e1[k] = p1[k] - p0[k], e2[k] = p2[k] - p0[k];
+        double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2], cz = e1[0] * e2[1] - e1[1] * e2[0];
+        all += 0.5 * sqrt(cx * cx + cy * cy + cz * cz);
+    }
+    dynem_asset_free(full);
+    double f = 1 - kept / all;
+    float rho[3] = {0.9f, 0.6f, 0.3f};
+    dynem_bake_desc d = {.rays = 512, .plane_resolution = -1, .bands = 2, .bounces = 2,
+                         .albedo = {rho[0], rho[1], rho[2]}};
+    dynem_bake_result* r = bake(a, d);
+    assert_int_equal(r->colour_channels, 3);
+    double k00 = 2 * sqrt(PI); /* uniform radiance 1: E = T_00 · 2√π */
+    for (int ch = 0; ch < 3; ++ch) {
+        double x = rho[ch] * (1 - f), expect = f * (1 + x + x * x), sum = 0;
+        int n = 0;
+        for (uint32_t v = 0; v < a->vertex_count; ++v) {
+            if (a->positions[3 * v + 1] > 0.3f) continue; /* away from the rim's tessellation */
+            sum += r->transfer[(size_t)v * 3 * r->coeffs + ch * r->coeffs] * k00, n++;
+        }
+        fprintf(stderr, "cavity f %.3f, channel %d: mean %.4f, expected %.4f (%d vertices)\n", f, ch, sum / n, expect, n);
+        assert_true(fabs(sum / n - expect) < 0.03);
+    }
+    dynem_bake_result_free(r);
+    /* no bounces: the direct part alone */
+    d.bounces = 0;
+    r = bake(a, d);
+    assert_int_equal(r->colour_channels, 1);
+    double sum = 0;
+    int n = 0;
+    for (uint32_t v = 0; v < a->vertex_count; ++v)
+        if (a->positions[3 * v + 1] <= 0.3f) sum += r->transfer[(size_t)v * r->coeffs] * k00, n++;
+    assert_true(fabs(sum / n - f) < 0.02);
+    dynem_bake_result_free(r);
     dynem_asset_free(a);
 }
 
@@ -399,6 +458,7 @@ int main(void)
         cmocka_unit_test(test_convergence_with_rays),
         cmocka_unit_test(test_adaptive_saves_rays),
         cmocka_unit_test(test_bad_desc),
+        cmocka_unit_test(test_cavity_interreflection),
         cmocka_unit_test(test_import_data_uri_transform),
         cmocka_unit_test(test_import_bad_inputs),
         cmocka_unit_test(test_truncated_and_corrupt_glb),

@@ -6,7 +6,7 @@
 #include <stdio.h>
 #include <string.h>
 
-DYNEM_COMMAND(mesh, "mesh sphere|triangle|box|disc -o OUT.glb [--detail N]",
+DYNEM_COMMAND(mesh, "mesh sphere|cavity|triangle|box|disc -o OUT.glb [--detail N]",
               "write a procedural test mesh (see plugin/meshgen.h)")
 {
     const char *kind = NULL, *outp = NULL;
@@ -24,7 +24,7 @@ DYNEM_COMMAND(mesh, "mesh sphere|triangle|box|disc -o OUT.glb [--detail N]",
         }
     }
     if (!kind || !outp) {
-        fprintf(stderr, "usage: dynem mesh sphere|triangle|box|disc -o OUT.glb\n");
+        fprintf(stderr, "usage: dynem mesh sphere|cavity|triangle|box|disc -o OUT.glb\n");
         return 2;
     }
     dynem_asset* a = NULL;
