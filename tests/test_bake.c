@@ -334,6 +334,50 @@ static unsigned char* slurp(const char* path, size_t* n)
     return b;
 }
 
+/* KHR_mesh_quantization (UNSIGNED_SHORT positions, strided), indexed, one mesh on two
+ * nodes (scale; 180° about Z: a mirror-free flip that turns the triangle to face -Y). */
+static const char* kQuantized =
+    "{\"asset\":{\"version\":\"2.0\"},\"extensionsUsed\":[\"KHR_mesh_quantization\"],"
+    "\"extensionsRequired\":[\"KHR_mesh_quantization\"],\"buffers\":[{\"byteLength\":32,\"uri\":"
+    "\"data:application/octet-stream;base64,AAAAAAAAAAABAAAAAgAAAAIAAAAAAAAAAAABAAIAAAA=\"}],"
+    "\"bufferViews\":[{\"buffer\":0,\"byteLength\":24,\"byteStride\":8,\"target\":34962},"
+    "{\"buffer\":0,\"byteOffset\":24,\"byteLength\":6,\"target\":34963}],"
+    "\"accessors\":[{\"bufferView\":0,\"componentType\":5123,\"count\":3,\"type\":\"VEC3\",\"min\":[0,0,0],"
+    "\"max\":[2,0,2]},{\"bufferView\":1,\"componentType\":5123,\"count\":3,\"type\":\"SCALAR\"}],"
+    "\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0},\"indices\":1}]}],"
+    "\"nodes\":[{\"mesh\":0,\"scale\":[0.5,0.5,0.5]},{\"mesh\":0,\"translation\":[3,0,0],\"rotation\":[0,0,1,0]}],"
+    "\"scenes\":[{\"nodes\":[0,1]}]}";
+
+static void test_quantized_instanced(void** s)
+{
+    (void)s;
+    dynem_asset* a = NULL;
+    assert_int_equal(dynem_asset_load_memory(NULL, kQuantized, strlen(kQuantized), NULL, &a), DYNEM_OK);
+    assert_int_equal(a->vertex_count, 6);
+    assert_int_equal(a->primitive_count, 2);
+    assert_true(a->report.quantized_accessors >= 1);
+    const float* p = a->positions;
+    assert_true(fabsf(p[3] - 0.5f) < 1e-6f && fabsf(p[5] - 1.0f) < 1e-6f); /* node 0, vertex 1 */
+    assert_true(fabsf(p[12] - 2.0f) < 1e-6f && fabsf(p[14] - 2.0f) < 1e-6f); /* node 1, vertex 1 */
+    assert_true(fabsf(a->normals[1] - 1) < 1e-6f && fabsf(a->normals[10] + 1) < 1e-6f);
+    assert_int_equal(a->indices[3], 3); /* second instance: absolute indices */
+    dynem_bake_desc d = {.rays = 32, .plane_resolution = 2, .bands = 2};
+    dynem_bake_result* r = bake(a, d);
+    char path[] = "/tmp/dynem_test_quant_XXXXXX";
+    int fd = mkstemp(path);
+    close(fd);
+    assert_int_equal(dynem_bake_write_glb(NULL, a, r, path), DYNEM_OK);
+    dynem_asset* b = NULL;
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &b), DYNEM_OK);
+    assert_int_equal(b->vertex_count, 6);
+    assert_memory_equal(b->transfer, r->transfer, sizeof(float) * 4 * 6); /* per instance, not shared */
+    assert_true(r->transfer[2] > 0.3f && r->transfer[3 * 4 + 2] < -0.3f);  /* T_1,0 ∝ y: up vs down facing */
+    unlink(path);
+    dynem_asset_free(b);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
 static void test_truncated_and_corrupt_glb(void** s)
 {
     (void)s;
@@ -461,6 +505,7 @@ int main(void)
         cmocka_unit_test(test_cavity_interreflection),
         cmocka_unit_test(test_import_data_uri_transform),
         cmocka_unit_test(test_import_bad_inputs),
+        cmocka_unit_test(test_quantized_instanced),
         cmocka_unit_test(test_truncated_and_corrupt_glb),
         cmocka_unit_test(test_real_assets),
         cmocka_unit_test(test_bunny_ears_no_acne),

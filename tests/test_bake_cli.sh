@@ -18,6 +18,17 @@ for k in sphere triangle box disc; do
   "$bin" mesh $k -o "$tmp/$k.glb" >/dev/null || fail "mesh $k"
   "$bin" bake "$tmp/$k.glb" -o "$tmp/$k-baked.glb" --rays $rays --plane 8 >/dev/null || fail "bake $k"
 done
+# KHR_mesh_quantization, one mesh instanced by two nodes (the writer duplicates the mesh)
+cat > "$tmp/quant.gltf" <<'JSON'
+{"asset":{"version":"2.0"},"extensionsUsed":["KHR_mesh_quantization"],"extensionsRequired":["KHR_mesh_quantization"],
+"buffers":[{"byteLength":32,"uri":"data:application/octet-stream;base64,AAAAAAAAAAABAAAAAgAAAAIAAAAAAAAAAAABAAIAAAA="}],
+"bufferViews":[{"buffer":0,"byteLength":24,"byteStride":8,"target":34962},{"buffer":0,"byteOffset":24,"byteLength":6,"target":34963}],
+"accessors":[{"bufferView":0,"componentType":5123,"count":3,"type":"VEC3","min":[0,0,0],"max":[2,0,2]},
+{"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}],
+"meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
+"nodes":[{"mesh":0,"scale":[0.5,0.5,0.5]},{"mesh":0,"translation":[3,0,0],"rotation":[0,0,1,0]}],"scenes":[{"nodes":[0,1]}],"scene":0}
+JSON
+"$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-baked.glb" --rays 16 --plane 2 --bounces 1 >/dev/null || fail "bake quantized"
 # determinism across thread counts
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d1.glb" --rays 50 --threads 1 --seed 9 >/dev/null || fail "bake t1"
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d2.glb" --rays 50 --threads 2 --seed 9 >/dev/null || fail "bake t2"
@@ -35,6 +46,7 @@ if [ -f "$data/duck.glb" ]; then
     "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.glb" --rays $rays --plane 8 || fail "bake $f"
   done
   "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
+  "$bin" bake "$data/duck.glb" -o "$tmp/duck-bounce-baked.glb" --rays 8 --plane 4 --bounces 1 >/dev/null || fail "bounce bake"
   if ((have_node)); then
     # a .gltf with an external .bin, made from duck.glb
     node -e '

@@ -39,7 +39,7 @@ static int on_progress(uint64_t done, uint64_t total, void* user)
 
 DYNEM_COMMAND(bake,
               "bake IN -o OUT.glb [--bands N] [--rays R] [--bounces B] [--plane RES] [--threads T] [--seed S] "
-              "[--uniform] [--plain] [--adaptive TOL] [--margin M]",
+              "[--albedo R,G,B] [--uniform] [--plain] [--adaptive TOL] [--margin M]",
               "bake SH visibility transfer and a shadow plane into a glTF binary")
 {
     const char *in = NULL, *outp = NULL;
@@ -74,6 +74,17 @@ DYNEM_COMMAND(bake,
         } else if (!strcmp(a, "--adaptive")) {
             if (dynem_cli_parse_double(a, dynem_cli_value(argc, argv, &i), &x)) return 2;
             d.adaptive = 1, d.tolerance = (float)x;
+        } else if (!strcmp(a, "--albedo")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            float rgb[3];
+            char tail;
+            int n = v ? sscanf(v, "%f,%f,%f%c", &rgb[0], &rgb[1], &rgb[2], &tail) : 0;
+            if (n == 1) rgb[1] = rgb[2] = rgb[0];
+            if (n != 1 && n != 3) {
+                fprintf(stderr, "dynem bake: --albedo expects A or R,G,B in [0, 1]\n");
+                return 2;
+            }
+            memcpy(d.albedo, rgb, sizeof rgb);
         } else if (!strcmp(a, "--uniform")) {
             d.sampling = DYNEM_BAKE_SAMPLING_UNIFORM;
         } else if (!strcmp(a, "--plain")) {
