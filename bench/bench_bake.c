@@ -259,6 +259,7 @@ DYNEM_BENCH(bake_sweep, "bake.sweep")
     while (dynem_bench_iterate(b)) dynem_bake(NULL, a, &base, &ref); /* the main entry times the reference */
     if (!ref) { dynem_asset_free(a); return; }
     row rows[32];
+    memset(rows, 0, sizeof rows);
     int n = 0;
     for (int rays = 64; rays <= top; rays *= 4) {
         dynem_bake_desc d = base;
@@ -272,26 +273,43 @@ DYNEM_BENCH(bake_sweep, "bake.sweep")
         d.sampling = DYNEM_BAKE_SAMPLING_COSINE, d.estimator = DYNEM_BAKE_ESTIMATOR_PLAIN;
         run_row(b, a, ref, d, "cosine-plain", &rows[n++]);
     }
-    float tols[2] = {0.01f, 0.003f};
-    for (int i = 0; i < 2; ++i) {
+    int fixed_rows = 0; /* the cosine rows come first */
+    while (fixed_rows < n && !strcmp(rows[fixed_rows].what, "cosine")) fixed_rows++;
+    float tols[3] = {0.01f, 0.005f, 0.0025f};
+    double equal_rays[32] = {0};
+    for (int i = 0; i < 3; ++i) {
         dynem_bake_desc d = base;
         d.rays = 4096, d.adaptive = 1, d.tolerance = tols[i];
         char what[48];
-        snprintf(what, sizeof what, "adaptive-tol%.3f", tols[i]);
+        snprintf(what, sizeof what, "adaptive-tol%.4f", tols[i]);
+        row* rw = &rows[n];
         run_row(b, a, ref, d, what, &rows[n++]);
+        /* fixed-count rays with the same error: log-log interpolation of the cosine rows */
+        for (int k = 0; k + 1 < fixed_rows; ++k)
+            if (rows[k].error >= rw->error && rows[k + 1].error <= rw->error) {
+                double sl = log(rows[k].error / rows[k + 1].error) / log((double)rows[k + 1].rays / rows[k].rays);
+                equal_rays[n - 1] = rows[k].rays * pow(rows[k].error / rw->error, 1.0 / sl);
+            }
+        char name[96];
+        snprintf(name, sizeof name, "bake.sweep.%s.r%d", what, d.rays);
+        if (equal_rays[n - 1] > 0) {
+            dynem_bake_sample_error(b, name, "fixed_rays_same_error", equal_rays[n - 1]);
+            dynem_bake_sample_error(b, name, "rays_saved_pct", 100.0 * (1.0 - rw->rays_cast / equal_rays[n - 1]));
+        }
     }
-    char path[1024];
+    char path[1024], name_buf[32];
     snprintf(path, sizeof path, "%s/bench/results/bake_sweep.md", DYNEM_SOURCE_DIR);
     FILE* f = fopen(path, "w");
     if (f) {
         fprintf(f, "# bake.sweep — bunny (%u vertices), 5 bands, %d threads\n\n"
                    "Error = RMS over all vertices and 25 coefficients of (T − T_ref), divided by the mean DC of T_ref;\n"
                    "T_ref = %d rays, another seed. `cast/vertex` counts traced + box-skipped rays.\n\n"
-                   "| variant | rays | cast/vertex | seconds | RMS / DC |\n|---|---:|---:|---:|---:|\n",
+                   "| variant | rays (max) | cast/vertex | seconds | RMS / DC | fixed-count rays at that error |\n"
+                   "|---|---:|---:|---:|---:|---:|\n",
                 a->vertex_count, cores(), top);
         for (int i = 0; i < n; ++i)
-            fprintf(f, "| %s | %d | %.1f | %.2f | %.5f |\n", rows[i].what, rows[i].rays, rows[i].rays_cast,
-                    rows[i].seconds, rows[i].error);
+            fprintf(f, "| %s | %d | %.1f | %.2f | %.5f | %s |\n", rows[i].what, rows[i].rays, rows[i].rays_cast,
+                    rows[i].seconds, rows[i].error, equal_rays[i] > 0 ? (snprintf(name_buf, sizeof name_buf, "%.0f", equal_rays[i]), name_buf) : "");
         fclose(f);
     }
     snprintf(path, sizeof path, "%s/bench/results/bake_sweep.svg", DYNEM_SOURCE_DIR);

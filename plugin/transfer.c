@@ -31,8 +31,8 @@
 #include <unistd.h>
 
 #define PI 3.14159265358979323846
-#define ADAPTIVE_ROUND 64   /* rays per adaptive round: a (0,6,2)-net of the Sobol sequence */
-#define ADAPTIVE_MIN_ROUNDS 4
+#define ADAPTIVE_ROUND 64    /* first adaptive stage: a (0,6,2)-net of the Sobol sequence */
+#define ADAPTIVE_MIN_RAYS 128
 #define CHUNK 8              /* targets per work item */
 
 typedef struct target_set {
@@ -405,19 +405,24 @@ static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const ta
     ray_counts rc = {0, 0, 0};
     uint32_t cast = 0;
     if (job->desc.adaptive) {
+        /* Doubling stages 64, 128, 256, …: each stage's point set is a (0,m,2)-net, and
+         * the change between consecutive stages is a QMC-consistent error estimate (the
+         * error at N is about 2^-0.77 ≈ 0.6 of the change from N/2 to N on the bunny).
+         * A batch-variance estimate would assume Monte Carlo's N^-1/2 and overspend. */
         double free0 = 0.5 / sqrt(PI); /* T_00 of an unoccluded vertex */
         double tol = job->desc.tolerance * free0;
-        double sum = 0, sum2 = 0;
-        int rounds = 0;
+        double prev[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS];
+        uint32_t stage = ADAPTIVE_ROUND < (uint32_t)job->rays ? ADAPTIVE_ROUND : (uint32_t)job->rays;
+        trace_rays(job, ctx, o, n, t, b, s1, s2, 0, stage, acc, &rc);
+        cast = stage;
         while (cast < (uint32_t)job->rays) {
-            uint32_t n_now = (uint32_t)job->rays - cast < ADAPTIVE_ROUND ? (uint32_t)job->rays - cast : ADAPTIVE_ROUND;
-            double x = trace_rays(job, ctx, o, n, t, b, s1, s2, cast, n_now, acc, &rc) / n_now;
-            cast += n_now;
-            sum += x, sum2 += x * x, rounds++;
-            if (rounds >= ADAPTIVE_MIN_ROUNDS) {
-                double mean = sum / rounds, var = fmax(0.0, sum2 / rounds - mean * mean) * rounds / (rounds - 1.0);
-                if (sqrt(var / rounds) < tol) break;
-            }
+            for (int c = 0; c < coeffs; ++c) prev[c] = acc[c] / cast;
+            uint32_t more = cast < (uint32_t)job->rays - cast ? cast : (uint32_t)job->rays - cast;
+            trace_rays(job, ctx, o, n, t, b, s1, s2, cast, more, acc, &rc);
+            cast += more;
+            double change = 0;
+            for (int c = 0; c < coeffs; ++c) change += (acc[c] / cast - prev[c]) * (acc[c] / cast - prev[c]);
+            if (cast >= ADAPTIVE_MIN_RAYS && 0.6 * sqrt(change / coeffs) < tol) break;
         }
         atomic_fetch_add(&job->saved, (uint64_t)job->rays - cast);
     } else {

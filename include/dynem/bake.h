@@ -64,7 +64,7 @@ typedef struct dynem_bake_desc {
     dynem_bake_estimator estimator;
     float albedo[3];          /* for bounces, times base colour; 0,0,0 = (0.8,0.8,0.8) */
     int adaptive;             /* 1: stop a vertex once its error estimate < tolerance */
-    float tolerance;          /* adaptive: std. error of T_00 relative to T_00 free; 0 = 0.005 */
+    float tolerance;          /* adaptive: estimated RMS coefficient error / free T_00; 0 = 0.005 */
     dynem_bake_progress_fn progress;
     void* progress_user_data;
 } dynem_bake_desc;
