@@ -293,8 +293,8 @@ DYNEM_BENCH(bake_sweep, "bake.sweep")
         char name[96];
         snprintf(name, sizeof name, "bake.sweep.%s.r%d", what, d.rays);
         if (equal_rays[n - 1] > 0) {
-            dynem_bake_sample_error(b, name, "fixed_rays_same_error", equal_rays[n - 1]);
-            dynem_bake_sample_error(b, name, "rays_saved_pct", 100.0 * (1.0 - rw->rays_cast / equal_rays[n - 1]));
+            dynem_bench_sample_error(b, name, "fixed_rays_same_error", equal_rays[n - 1]);
+            dynem_bench_sample_error(b, name, "rays_saved_pct", 100.0 * (1.0 - rw->rays_cast / equal_rays[n - 1]));
         }
     }
     char path[1024], name_buf[32];
