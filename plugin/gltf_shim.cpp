@@ -72,6 +72,7 @@ struct AssetImpl {
     std::vector<float> plane_positions, plane_with, plane_without;
     std::vector<uint32_t> plane_indices;
     Source source;
+    float quant_scale = 0; /* baked files written quantised: stored value × scale */
     AssetImpl() { std::memset(&pub, 0, sizeof pub); }
 };
 
@@ -559,7 +560,7 @@ void import_primitive(Builder& b, const tinygltf::Model& m, int node, int mesh, 
             if (tv.count != n) fail(DYNEM_ERROR_FORMAT, where + ": _DYNEM_T count differs from POSITION count");
             for (uint32_t i = 0; i < n; ++i)
                 for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c)
-                    a->transfer[(size_t)(v0 + i) * coeffs + 4 * g + c] = (float)tv.get(i, c);
+                    a->transfer[(size_t)(v0 + i) * coeffs + 4 * g + c] = (float)(tv.get(i, c) * (a->quant_scale > 0 ? a->quant_scale : 1.0));
         }
     }
 }
@@ -596,7 +597,8 @@ void read_plane(AssetImpl* a, const tinygltf::Model& m, int mesh, const Mat4& wo
             if (tv.count != n) fail(DYNEM_ERROR_FORMAT, "plane transfer count differs from POSITION count");
             std::vector<float>& dst = which ? a->plane_without : a->plane_with;
             for (uint32_t i = 0; i < n; ++i)
-                for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c) dst[(size_t)i * coeffs + 4 * g + c] = (float)tv.get(i, c);
+                for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c)
+                    dst[(size_t)i * coeffs + 4 * g + c] = (float)(tv.get(i, c) * (a->quant_scale > 0 ? a->quant_scale : 1.0));
         }
 }
 
@@ -680,6 +682,11 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
         int bands = t.is_object() ? t.value("bands", 0) : 0;
         if (bands < 1 || bands > DYNEM_BAKE_MAX_BANDS) fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.bands out of range");
         a->pub.transfer_bands = bands;
+        if (t.contains("quantization_scale") && t["quantization_scale"].is_number()) {
+            a->quant_scale = t["quantization_scale"].get<float>();
+            if (!(a->quant_scale > 0) || !std::isfinite(a->quant_scale))
+                fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.quantization_scale must be > 0");
+        }
     }
     /* images: encoded bytes + uri + mime */
     for (const tinygltf::Image& img : m.images) {
@@ -845,6 +852,7 @@ dynem_status load_common(dynem_context* ctx, const uint8_t* data, size_t size, c
 struct GlbWriter {
     json doc;
     std::vector<uint8_t> bin;
+    float quant_scale = 0; /* > 0: transfer as normalized SHORT, value = q/32767 · scale */
 
     size_t append(const void* data, size_t n)
     {
@@ -888,6 +896,21 @@ struct GlbWriter {
     {
         int groups = (coeffs + 3) / 4;
         std::vector<float> tmp(count * 4);
+        if (quant_scale > 0) {
+            std::vector<int16_t> q(count * 4);
+            for (int g = 0; g < groups; ++g) {
+                for (size_t i = 0; i < count; ++i)
+                    for (int c = 0; c < 4; ++c) {
+                        float v = (4 * g + c < coeffs) ? t[i * stride + 4 * g + c] / quant_scale : 0.0f;
+                        q[i * 4 + c] = (int16_t)std::lrint(std::max(-1.0f, std::min(1.0f, v)) * 32767.0f);
+                    }
+                int view = add_view(q.data(), q.size() * 2, 34962);
+                doc["accessors"].push_back({{"bufferView", view}, {"componentType", TINYGLTF_COMPONENT_TYPE_SHORT},
+                                            {"normalized", true}, {"count", count}, {"type", "VEC4"}});
+                attrs[std::string(prefix) + std::to_string(g)] = (int)doc["accessors"].size() - 1;
+            }
+            return;
+        }
         for (int g = 0; g < groups; ++g) {
             for (size_t i = 0; i < count; ++i)
                 for (int c = 0; c < 4; ++c)
@@ -1051,9 +1074,21 @@ void add_plane(GlbWriter& w, const dynem_bake_result* r)
     w.doc["scenes"][scene]["nodes"].push_back(node);
 }
 
-void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path)
+float max_abs_transfer(const dynem_bake_result* r)
+{
+    float m = 0;
+    size_t n = (size_t)r->vertex_count * r->coeffs * r->colour_channels;
+    for (size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(r->transfer[i]));
+    size_t np = (size_t)r->plane_vertex_count * r->coeffs;
+    for (size_t i = 0; r->plane_resolution > 0 && i < np; ++i)
+        m = std::max(m, std::max(std::fabs(r->plane_transfer_with[i]), std::fabs(r->plane_transfer_without[i])));
+    return m > 0 && std::isfinite(m) ? m : 1.0f;
+}
+
+void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path, bool quantize)
 {
     GlbWriter w;
+    if (r && quantize) w.quant_scale = max_abs_transfer(r);
     if (a->source.has_doc)
         copy_source(w, a);
     else
@@ -1080,6 +1115,10 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path)
         ex["dynem_transfer"] = extras_block(r);
         if (r->colour_channels == 3)
             ex["dynem_transfer"]["colour"] = "RGB: _DYNEM_T* = red, _DYNEM_TG* = green, _DYNEM_TB* = blue";
+        if (w.quant_scale > 0) {
+            ex["dynem_transfer"]["quantization"] = "VEC4 normalized SHORT: T = q / 32767 * quantization_scale";
+            ex["dynem_transfer"]["quantization_scale"] = w.quant_scale;
+        }
     }
     w.doc["buffers"] = json::array({{{"byteLength", w.bin.size()}}});
     if (w.bin.empty()) w.doc.erase("buffers");
@@ -1205,7 +1244,21 @@ dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asset* asset, 
     const char* fn = "dynem_bake_write_glb";
     if (!asset || !path || !asset->internal_)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL asset or path", fn);
-    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path); });
+    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, false); });
+}
+
+dynem_status dynem_bake_write_glb_ex(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_result* result,
+                                     const dynem_glb_write_options* opts, const char* path)
+{
+    const char* fn = "dynem_bake_write_glb_ex";
+    if (!asset || !path || !asset->internal_)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL asset or path", fn);
+    if (opts) {
+        dynem_status st = dynem__check_struct_size(ctx, opts->struct_size, sizeof *opts, "dynem_glb_write_options");
+        if (st) return st;
+    }
+    bool quantize = opts && opts->quantize;
+    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, quantize); });
 }
 
 } // extern "C"

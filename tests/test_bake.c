@@ -484,6 +484,19 @@ static void test_round_trip(void** s)
     assert_memory_equal(b->plane.transfer_with, r->plane_transfer_with, sizeof(float) * 9 * 25);
     assert_memory_equal(b->plane.transfer_without, r->plane_transfer_without, sizeof(float) * 9 * 25);
     assert_int_equal(dynem_bake_write_glb(NULL, a, r, "/nonexistent/dir/x.glb"), DYNEM_ERROR_IO);
+    /* quantised: error within half a step of the scale (max |T|) */
+    dynem_glb_write_options wo = {.quantize = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &wo, path), DYNEM_OK);
+    dynem_asset* q = NULL;
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &q), DYNEM_OK);
+    float scale = 0, worst = 0;
+    for (uint32_t i = 0; i < 9 * a->vertex_count; ++i) scale = fmaxf(scale, fabsf(r->transfer[i]));
+    for (uint32_t i = 0; i < 9 * 25; ++i) scale = fmaxf(scale, fmaxf(fabsf(r->plane_transfer_with[i]), fabsf(r->plane_transfer_without[i])));
+    for (uint32_t i = 0; i < 9 * a->vertex_count; ++i) worst = fmaxf(worst, fabsf(q->transfer[i] - r->transfer[i]));
+    for (uint32_t i = 0; i < 9 * 25; ++i) worst = fmaxf(worst, fabsf(q->plane.transfer_with[i] - r->plane_transfer_with[i]));
+    assert_true(worst <= scale / 65534.0f * 1.01f + 1e-7f);
+    assert_true(worst > 0);
+    dynem_asset_free(q);
     unlink(path);
     dynem_asset_free(b);
     dynem_bake_result_free(r);

@@ -29,6 +29,7 @@ cat > "$tmp/quant.gltf" <<'JSON'
 "nodes":[{"mesh":0,"scale":[0.5,0.5,0.5]},{"mesh":0,"translation":[3,0,0],"rotation":[0,0,1,0]}],"scenes":[{"nodes":[0,1]}],"scene":0}
 JSON
 "$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-baked.glb" --rays 16 --plane 2 --bounces 1 >/dev/null || fail "bake quantized"
+"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-quant-baked.glb" --rays 16 --plane 4 --quantize >/dev/null || fail "bake --quantize"
 # determinism across thread counts
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d1.glb" --rays 50 --threads 1 --seed 9 >/dev/null || fail "bake t1"
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d2.glb" --rays 50 --threads 2 --seed 9 >/dev/null || fail "bake t2"

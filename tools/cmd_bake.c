@@ -39,11 +39,12 @@ static int on_progress(uint64_t done, uint64_t total, void* user)
 
 DYNEM_COMMAND(bake,
               "bake IN -o OUT.glb [--bands N] [--rays R] [--bounces B] [--plane RES] [--threads T] [--seed S] "
-              "[--albedo R,G,B] [--uniform] [--plain] [--adaptive TOL] [--margin M]",
+              "[--albedo R,G,B] [--quantize] [--uniform] [--plain] [--adaptive TOL] [--margin M]",
               "bake SH visibility transfer and a shadow plane into a glTF binary")
 {
     const char *in = NULL, *outp = NULL;
     dynem_bake_desc d = {0};
+    dynem_glb_write_options wo = {0};
     for (int i = 1; i < argc; ++i) {
         const char* a = argv[i];
         long v;
@@ -85,6 +86,8 @@ DYNEM_COMMAND(bake,
                 return 2;
             }
             memcpy(d.albedo, rgb, sizeof rgb);
+        } else if (!strcmp(a, "--quantize")) {
+            wo.quantize = 1;
         } else if (!strcmp(a, "--uniform")) {
             d.sampling = DYNEM_BAKE_SAMPLING_UNIFORM;
         } else if (!strcmp(a, "--plain")) {
@@ -113,7 +116,7 @@ DYNEM_COMMAND(bake,
     d.progress = on_progress, d.progress_user_data = &ps;
     dynem_bake_result* r = NULL;
     int rc = 0;
-    if (dynem_bake(NULL, asset, &d, &r) != DYNEM_OK || dynem_bake_write_glb(NULL, asset, r, outp) != DYNEM_OK) {
+    if (dynem_bake(NULL, asset, &d, &r) != DYNEM_OK || dynem_bake_write_glb_ex(NULL, asset, r, &wo, outp) != DYNEM_OK) {
         fprintf(stderr, "dynem bake: %s\n", dynem_last_error());
         rc = 1;
     } else {

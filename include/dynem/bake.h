@@ -111,6 +111,18 @@ DYNEM_API dynem_status dynem_bake_free_transfer(int bands, const float n[3], flo
 DYNEM_API dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asset* asset,
                                             const dynem_bake_result* result, const char* path);
 
+typedef struct dynem_glb_write_options {
+    uint32_t struct_size; /* 0 or sizeof(dynem_glb_write_options) */
+    int quantize;         /* 1: transfer as VEC4 normalized SHORT × extras.quantization_scale
+                             (= max |T|): error ≤ scale / 65534 per coefficient, ~4e-5 of the
+                             free DC for the bunny; half the attribute bytes */
+} dynem_glb_write_options;
+
+/* dynem_bake_write_glb with options (opts may be NULL). */
+DYNEM_API dynem_status dynem_bake_write_glb_ex(dynem_context* ctx, const dynem_asset* asset,
+                                               const dynem_bake_result* result, const dynem_glb_write_options* opts,
+                                               const char* path);
+
 #ifdef __cplusplus
 }
 #endif
