@@ -256,9 +256,24 @@ void validate_document(const json& doc)
             fn(o, i++);
         }
     };
+    /* tinygltf trusts views when it hands image bytes to the loader: check each view
+     * against its buffer's declared byteLength (tinygltf checks the data against that). */
     each("bufferViews", [&](const json& o, size_t i) {
-        if (!o.contains("buffer") || !is_index(o, "buffer", nbuf))
-            fail(DYNEM_ERROR_FORMAT, "bufferViews[" + std::to_string(i) + "].buffer out of range");
+        std::string at = "bufferViews[" + std::to_string(i) + "]";
+        if (!o.contains("buffer") || !is_index(o, "buffer", nbuf)) fail(DYNEM_ERROR_FORMAT, at + ".buffer out of range");
+        const json& buf = doc["buffers"][o["buffer"].get<size_t>()];
+        auto num = [&](const json& obj, const char* key, bool required) -> uint64_t {
+            auto it = obj.find(key);
+            if (it == obj.end()) {
+                if (required) fail(DYNEM_ERROR_FORMAT, at + ": missing " + key);
+                return 0;
+            }
+            if (!it->is_number_unsigned()) fail(DYNEM_ERROR_FORMAT, at + ": " + key + " is not a non-negative integer");
+            return it->get<uint64_t>();
+        };
+        if (!buf.is_object()) fail(DYNEM_ERROR_FORMAT, at + ": its buffer is not an object");
+        uint64_t off = num(o, "byteOffset", false), len = num(o, "byteLength", true), blen = num(buf, "byteLength", true);
+        if (off > blen || len > blen - off) fail(DYNEM_ERROR_FORMAT, at + " exceeds its buffer's byteLength");
     });
     each("accessors", [&](const json& o, size_t i) {
         if (!is_index(o, "bufferView", nviews))
