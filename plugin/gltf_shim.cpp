@@ -276,8 +276,24 @@ void validate_document(const json& doc)
         if (off > blen || len > blen - off) fail(DYNEM_ERROR_FORMAT, at + " exceeds its buffer's byteLength");
     });
     each("accessors", [&](const json& o, size_t i) {
-        if (!is_index(o, "bufferView", nviews))
-            fail(DYNEM_ERROR_FORMAT, "accessors[" + std::to_string(i) + "].bufferView out of range");
+        std::string at = "accessors[" + std::to_string(i) + "]";
+        if (!is_index(o, "bufferView", nviews)) fail(DYNEM_ERROR_FORMAT, at + ".bufferView out of range");
+        /* tinygltf's Draco path sizes buffers from these unchecked */
+        auto ct = o.find("componentType");
+        if (ct == o.end() || !ct->is_number_integer() || component_size(ct->get<int>()) == 0 ||
+            ct->get<int64_t>() != ct->get<int>())
+            fail(DYNEM_ERROR_FORMAT, at + ".componentType invalid");
+        auto ty = o.find("type");
+        if (ty == o.end() || !ty->is_string() || tinygltf::GetNumComponentsInType(
+                                                     ty->get<std::string>() == "SCALAR" ? TINYGLTF_TYPE_SCALAR
+                                                     : ty->get<std::string>() == "VEC2" ? TINYGLTF_TYPE_VEC2
+                                                     : ty->get<std::string>() == "VEC3" ? TINYGLTF_TYPE_VEC3
+                                                     : ty->get<std::string>() == "VEC4" ? TINYGLTF_TYPE_VEC4
+                                                     : ty->get<std::string>() == "MAT2" ? TINYGLTF_TYPE_MAT2
+                                                     : ty->get<std::string>() == "MAT3" ? TINYGLTF_TYPE_MAT3
+                                                     : ty->get<std::string>() == "MAT4" ? TINYGLTF_TYPE_MAT4
+                                                                                         : -1) <= 0)
+            fail(DYNEM_ERROR_FORMAT, at + ".type invalid");
     });
     each("nodes", [&](const json& o, size_t i) {
         if (!is_index(o, "mesh", nmesh)) fail(DYNEM_ERROR_FORMAT, "nodes[" + std::to_string(i) + "].mesh out of range");
@@ -306,6 +322,12 @@ void validate_document(const json& doc)
             if (!dr->is_object() || !dr->contains("bufferView") || !is_index(*dr, "bufferView", nviews) ||
                 !dr->contains("attributes") || !(*dr)["attributes"].is_object())
                 fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: malformed KHR_draco_mesh_compression");
+            if (p.contains("indices")) {
+                int ict = doc["accessors"][p["indices"].get<size_t>()]["componentType"].get<int>();
+                if (ict != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && ict != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+                    ict != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+                    fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: Draco indices must be unsigned integers");
+            }
             for (auto& kv : (*dr)["attributes"].items())
                 if (!kv.value().is_number_integer() || !p["attributes"].contains(kv.key()))
                     fail(DYNEM_ERROR_FORMAT, "meshes[" + std::to_string(i) + "]: Draco attribute " + kv.key() +
