@@ -301,12 +301,19 @@ DYNEM_BENCH(bake_sweep, "bake.sweep")
     snprintf(path, sizeof path, "%s/bench/results/bake_sweep.md", DYNEM_SOURCE_DIR);
     FILE* f = fopen(path, "w");
     if (f) {
+        double load[3] = {0, 0, 0};
+        FILE* la = fopen("/proc/loadavg", "r");
+        if (la) {
+            if (fscanf(la, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = load[1] = load[2] = 0;
+            fclose(la);
+        }
         fprintf(f, "# bake.sweep — bunny (%u vertices), 5 bands, %d threads\n\n"
+                   "Machine load at the end (1/5/15 min): %.2f %.2f %.2f — seconds are wall time on shared cores.\n\n"
                    "Error = RMS over all vertices and 25 coefficients of (T − T_ref), divided by the mean DC of T_ref;\n"
                    "T_ref = %d rays, another seed. `cast/vertex` counts traced + box-skipped rays.\n\n"
                    "| variant | rays (max) | cast/vertex | seconds | RMS / DC | fixed-count rays at that error |\n"
                    "|---|---:|---:|---:|---:|---:|\n",
-                a->vertex_count, cores(), top);
+                a->vertex_count, cores(), load[0], load[1], load[2], top);
         for (int i = 0; i < n; ++i)
             fprintf(f, "| %s | %d | %.1f | %.2f | %.5f | %s |\n", rows[i].what, rows[i].rays, rows[i].rays_cast,
                     rows[i].seconds, rows[i].error, equal_rays[i] > 0 ? (snprintf(name_buf, sizeof name_buf, "%.0f", equal_rays[i]), name_buf) : "");

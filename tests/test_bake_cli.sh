@@ -49,14 +49,23 @@ if [ -f "$data/duck.glb" ]; then
   "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
   "$bin" bake "$data/duck.glb" -o "$tmp/duck-bounce-baked.glb" --rays 8 --plane 4 --bounces 1 >/dev/null || fail "bounce bake"
   if ((have_node)); then
-    # a .gltf with an external .bin, made from duck.glb
+    # a .gltf with an external .bin and an external (percent-encoded) image, made from duck.glb
     node -e '
       const fs=require("fs"); const b=fs.readFileSync(process.argv[1]);
       const jl=b.readUInt32LE(12); const j=JSON.parse(b.slice(20,20+jl).toString());
       const bl=j.buffers[0].byteLength; fs.writeFileSync(process.argv[2]+"/duck.bin", b.slice(28+jl,28+jl+bl));
+      const bin=b.slice(28+jl,28+jl+bl);
+      if (j.images && j.images.length && j.images[0].bufferView !== undefined) {
+        const v=j.bufferViews[j.images[0].bufferView], o=v.byteOffset||0;
+        fs.writeFileSync(process.argv[2]+"/duck image.png", bin.slice(o,o+v.byteLength));
+        delete j.images[0].bufferView; delete j.images[0].mimeType; j.images[0].uri="duck%20image.png"; }
       j.buffers[0].uri="duck.bin"; fs.writeFileSync(process.argv[2]+"/duck.gltf", JSON.stringify(j));' "$data/duck.glb" "$tmp" \
       || fail "making duck.gltf"
     "$bin" bake "$tmp/duck.gltf" -o "$tmp/duck-gltf-baked.glb" --rays 4 --plane 4 >/dev/null || fail "bake .gltf + .bin"
+    node -e '
+      const fs=require("fs"); const b=fs.readFileSync(process.argv[1]); const j=JSON.parse(b.slice(20,20+b.readUInt32LE(12)));
+      const im=j.images[0]; if (im.uri || im.bufferView === undefined || im.mimeType !== "image/png") process.exit(1);' \
+      "$tmp/duck-gltf-baked.glb" || fail "external image not embedded in the glb"
   fi
 else
   echo "skip: real assets absent in $data"
