@@ -378,6 +378,38 @@ static void test_quantized_instanced(void** s)
     dynem_asset_free(a);
 }
 
+/* NaN position, a degenerate triangle, a duplicate vertex: counted, skipped, no NaN out. */
+static void test_bad_geometry_counted(void** s)
+{
+    (void)s;
+    float p[] = {-1, 0, -1, 0, 0, 1, 1, 0, -1, /* good */
+                 NAN, 0, 0, 0, 0, 1, 1, 0, 1,  /* NaN corner */
+                 2, 0, 0, 3, 0, 0, 4, 0, 0,    /* collinear: zero area */
+                 -1, 0, -1, 5, 0, 5, 6, 0, 5}; /* first vertex repeats vertex 0 */
+    dynem_asset* a = NULL;
+    assert_int_equal(dynem_asset_from_arrays(NULL, p, NULL, 12, NULL, 0, &a), DYNEM_OK);
+    assert_int_equal(a->report.nan_vertices, 1);
+    assert_int_equal(a->report.degenerate_triangles, 2);
+    assert_true(a->report.duplicate_vertices >= 1);
+    assert_true(isfinite(a->bounds_min[0]) && a->bounds_max[0] == 6);
+    dynem_bake_desc d = {.rays = 16, .plane_resolution = 2, .bands = 2};
+    dynem_bake_result* r = bake(a, d);
+    for (uint32_t i = 0; i < 12 * 4; ++i) assert_true(isfinite(r->transfer[i]));
+    for (int c = 0; c < 4; ++c) assert_true(r->transfer[3 * 4 + c] == 0); /* the NaN vertex */
+    assert_true(fabsf(r->transfer[0] - 0.2821f) < 1e-3f);                 /* the good triangle */
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+    /* all triangles bad: no scene */
+    float q[] = {0, 0, 0, 1, 0, 0, 2, 0, 0};
+    assert_int_equal(dynem_asset_from_arrays(NULL, q, NULL, 3, NULL, 0, &a), DYNEM_OK);
+    r = NULL;
+    assert_int_equal(dynem_bake(NULL, a, &d, &r), DYNEM_ERROR_NO_DATA);
+    assert_null(r);
+    dynem_asset_free(a);
+    uint32_t bad_idx[3] = {0, 1, 7};
+    assert_int_equal(dynem_asset_from_arrays(NULL, q, NULL, 3, bad_idx, 3, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+}
+
 static void test_truncated_and_corrupt_glb(void** s)
 {
     (void)s;
@@ -519,6 +551,7 @@ int main(void)
         cmocka_unit_test(test_import_data_uri_transform),
         cmocka_unit_test(test_import_bad_inputs),
         cmocka_unit_test(test_quantized_instanced),
+        cmocka_unit_test(test_bad_geometry_counted),
         cmocka_unit_test(test_truncated_and_corrupt_glb),
         cmocka_unit_test(test_real_assets),
         cmocka_unit_test(test_bunny_ears_no_acne),
