@@ -222,6 +222,10 @@ static void write_svg(const char* path, const row* rows, int n)
                "<line x1='60' y1='380' x2='620' y2='380' stroke='black'/><line x1='60' y1='40' x2='60' y2='380' stroke='black'/>\n"
                "<text x='340' y='410' text-anchor='middle'>seconds</text>"
                "<text x='15' y='210' transform='rotate(-90 15 210)' text-anchor='middle'>RMS / DC</text>\n");
+    for (double e = ceil(x0); e <= x1; e += 1) /* decade ticks */
+        fprintf(f, "<text x='%.1f' y='395' text-anchor='middle'>%g</text>\n", 60 + 560 * (e - x0) / (x1 - x0), pow(10, e));
+    for (double e = ceil(y0); e <= y1; e += 1)
+        fprintf(f, "<text x='56' y='%.1f' text-anchor='end'>%g</text>\n", 384 - 340 * (e - y0) / (y1 - y0), pow(10, e));
     const char* colours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"};
     char seen[8][48];
     int nseen = 0;
