@@ -18,6 +18,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 static dynem_asset* load_bunny(dynem_bench* b)
@@ -48,6 +49,13 @@ typedef struct raw_job {
     atomic_uint_fast64_t occluded;
 } raw_job;
 
+static double cpu_ms(clockid_t clock)
+{
+    struct timespec ts;
+    clock_gettime(clock, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
 static void* raw_worker(void* arg)
 {
     raw_job* j = arg;
@@ -58,7 +66,7 @@ static void* raw_worker(void* arg)
     float(*dirs)[3] = malloc(sizeof(float) * 3 * (size_t)j->rays);
     float* weight = malloc(sizeof(float) * (size_t)j->rays);
     uint64_t occ = 0;
-    double traced_ms = 0;
+    double traced_ms = 0, traced_cpu = 0;
     for (;;) {
         uint32_t v = atomic_fetch_add(&j->next, 1);
         if (v >= j->a->vertex_count) break;
@@ -69,7 +77,7 @@ static void* raw_worker(void* arg)
         dynem__bake_basis(n, t, bt);
         dynem__bake_directions(n, t, bt, s1, s2, 0, 0, (uint32_t)j->rays, dirs, weight); /* untimed */
         float o[3] = {p[0] + nf[0] * j->eps, p[1] + nf[1] * j->eps, p[2] + nf[2] * j->eps};
-        double t0 = dynem_bench_now_ms();
+        double t0 = dynem_bench_now_ms(), c0 = cpu_ms(CLOCK_THREAD_CPUTIME_ID);
         for (int base = 0; base < j->rays; base += 16) {
             for (int k = 0; k < 16; ++k) {
                 const float* d = dirs[base + k < j->rays ? base + k : j->rays - 1];
@@ -82,15 +90,17 @@ static void* raw_worker(void* arg)
             for (int k = 0; k < 16; ++k) occ += ray.tfar[k] == -INFINITY;
         }
         traced_ms += dynem_bench_now_ms() - t0;
+        traced_cpu += cpu_ms(CLOCK_THREAD_CPUTIME_ID) - c0;
     }
     free(dirs), free(weight);
     atomic_fetch_add(&j->occluded, occ);
-    double* out = malloc(sizeof *out);
-    if (out) *out = traced_ms;
+    double* out = malloc(2 * sizeof *out);
+    if (out) out[0] = traced_ms, out[1] = traced_cpu;
     return out;
 }
 
-static double raw_embree_ms(const dynem_asset* a, int rays, int threads)
+/* wall ms of the tracing (slowest thread); *cpu: CPU ms of the tracing, all threads */
+static double raw_embree_ms(const dynem_asset* a, int rays, int threads, double* cpu)
 {
     RTCDevice dev = rtcNewDevice(NULL);
     RTCScene scene = rtcNewScene(dev);
@@ -112,10 +122,11 @@ static double raw_embree_ms(const dynem_asset* a, int rays, int threads)
     if (threads > 64) threads = 64;
     for (int i = 0; i < threads; ++i) pthread_create(&th[i], NULL, raw_worker, &j);
     double ms = 0; /* wall time of the tracing alone: the slowest thread's Embree time */
+    *cpu = 0;
     for (int i = 0; i < threads; ++i) {
         void* ret = NULL;
         pthread_join(th[i], &ret);
-        if (ret) ms = fmax(ms, *(double*)ret);
+        if (ret) ms = fmax(ms, ((double*)ret)[0]), *cpu += ((double*)ret)[1];
         free(ret);
     }
     rtcReleaseScene(scene);
@@ -139,26 +150,32 @@ DYNEM_BENCH(bake_bunny, "bake.bunny")
     dynem_bench_param(b, "rays", 1024);
     dynem_bench_param(b, "threads", cores());
     dynem_bake_desc d = {.bands = 5, .rays = 1024, .plane_resolution = -1};
-    double bake_ms = 0, raw_ms = 0;
+    double bake_ms = 0, raw_ms = 0, bake_cpu = 0, raw_cpu = 0;
     int reps = 0;
     dynem_bake_result* r = NULL;
     while (dynem_bench_iterate(b)) {
-        double t0 = dynem_bench_now_ms();
         dynem_bake_result_free(r), r = NULL;
+        double t0 = dynem_bench_now_ms(), c0 = cpu_ms(CLOCK_PROCESS_CPUTIME_ID);
         dynem_bake(NULL, a, &d, &r);
-        double t1 = dynem_bench_now_ms();
-        double raw = raw_embree_ms(a, 1024, cores());
-        bake_ms += t1 - t0, raw_ms += raw, reps++;
+        double t1 = dynem_bench_now_ms(), c1 = cpu_ms(CLOCK_PROCESS_CPUTIME_ID);
+        double rc = 0, raw = raw_embree_ms(a, 1024, cores(), &rc);
+        bake_ms += t1 - t0, raw_ms += raw, bake_cpu += c1 - c0, raw_cpu += rc, reps++;
+        dynem_bench_sample(b, "bake.bunny.bake_only", t1 - t0);
         dynem_bench_sample(b, "bake.bunny.embree_raw", raw);
     }
-    /* The main entry's samples include the raw loop; report the bake's own time too. */
+    /* The main entry's samples include the raw loop; the siblings hold each part. CPU
+     * time is the robust figure on a shared machine (wall time includes other jobs). */
     if (r && reps) {
         dynem_bench_error(b, "embree_ratio", bake_ms / raw_ms);
+        dynem_bench_error(b, "embree_ratio_cpu", bake_cpu / raw_cpu);
         dynem_bench_error(b, "bake_seconds", bake_ms / reps / 1000.0);
+        dynem_bench_error(b, "bake_cpu_seconds", bake_cpu / reps / 1000.0);
         dynem_bench_error(b, "mrays_per_s", r->stats.rays_traced / (bake_ms / reps / 1000.0) * 1e-6);
         dynem_bench_error(b, "occluded_fraction", (double)r->stats.rays_occluded / r->stats.rays_traced);
-        printf("bake.bunny: %u vertices, bake %.2f s, raw Embree %.2f s, ratio %.3f, %.2f Mrays/s\n", a->vertex_count,
-               bake_ms / reps / 1000, raw_ms / reps / 1000, bake_ms / raw_ms,
+        printf("bake.bunny: %u vertices, bake %.2f s wall / %.2f s CPU, raw Embree %.2f s wall / %.2f s CPU, "
+               "ratio %.3f wall / %.3f CPU, %.2f Mrays/s\n",
+               a->vertex_count, bake_ms / reps / 1000, bake_cpu / reps / 1000, raw_ms / reps / 1000,
+               raw_cpu / reps / 1000, bake_ms / raw_ms, bake_cpu / raw_cpu,
                r->stats.rays_traced / (bake_ms / reps / 1000.0) * 1e-6);
     }
     dynem_bake_result_free(r);
