@@ -585,20 +585,23 @@ void import_primitive(Builder& b, const tinygltf::Model& m, int node, int mesh, 
             std::swap(a->indices[t + 1], a->indices[t + 2]);
     b.finish_primitive(prim, v0, n, inrm >= 0);
 
-    /* Baked transfer, if present (written by dynem_bake_write_glb). */
-    int bands = a->pub.transfer_bands;
+    /* Baked transfer, if present (written by dynem_bake_write_glb): [vertex][channel][coeff]. */
+    int bands = a->pub.transfer_bands, channels = a->pub.transfer_channels;
     if (bands > 0) {
-        int coeffs = bands * bands, groups = (coeffs + 3) / 4;
-        a->transfer.resize((size_t)(v0 + n) * coeffs, 0.0f);
-        for (int g = 0; g < groups; ++g) {
-            int it = find_attribute(p, ("_DYNEM_T" + std::to_string(g)).c_str());
-            if (it < 0) continue;
-            AccessorView tv = view_accessor(m, it, (where + " _DYNEM_T").c_str(), 4, 4);
-            if (tv.count != n) fail(DYNEM_ERROR_FORMAT, where + ": _DYNEM_T count differs from POSITION count");
-            for (uint32_t i = 0; i < n; ++i)
-                for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c)
-                    a->transfer[(size_t)(v0 + i) * coeffs + 4 * g + c] = (float)(tv.get(i, c) * (a->quant_scale > 0 ? a->quant_scale : 1.0));
-        }
+        int coeffs = bands * bands, groups = (coeffs + 3) / 4, stride = coeffs * channels;
+        static const char* const names[3] = {"_DYNEM_T", "_DYNEM_TG", "_DYNEM_TB"};
+        a->transfer.resize((size_t)(v0 + n) * stride, 0.0f);
+        double scale = a->quant_scale > 0 ? a->quant_scale : 1.0;
+        for (int ch = 0; ch < channels; ++ch)
+            for (int g = 0; g < groups; ++g) {
+                int it = find_attribute(p, (names[ch] + std::to_string(g)).c_str());
+                if (it < 0) continue;
+                AccessorView tv = view_accessor(m, it, (where + " " + names[ch]).c_str(), 4, 4);
+                if (tv.count != n) fail(DYNEM_ERROR_FORMAT, where + ": transfer count differs from POSITION count");
+                for (uint32_t i = 0; i < n; ++i)
+                    for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c)
+                        a->transfer[(size_t)(v0 + i) * stride + ch * coeffs + 4 * g + c] = (float)(tv.get(i, c) * scale);
+            }
     }
 }
 
@@ -719,6 +722,9 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
         int bands = t.is_object() ? t.value("bands", 0) : 0;
         if (bands < 1 || bands > DYNEM_BAKE_MAX_BANDS) fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.bands out of range");
         a->pub.transfer_bands = bands;
+        a->pub.transfer_channels = t.value("colour_channels", 1);
+        if (a->pub.transfer_channels != 1 && a->pub.transfer_channels != 3)
+            fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.colour_channels must be 1 or 3");
         if (t.contains("quantization_scale") && t["quantization_scale"].is_number()) {
             a->quant_scale = t["quantization_scale"].get<float>();
             if (!(a->quant_scale > 0) || !std::isfinite(a->quant_scale))
@@ -817,7 +823,7 @@ void publish(AssetImpl* a)
     p.image_count = (uint32_t)a->images.size();
     p.images = a->images.data();
     if (p.transfer_bands > 0) {
-        a->transfer.resize((size_t)p.vertex_count * p.transfer_bands * p.transfer_bands, 0.0f);
+        a->transfer.resize((size_t)p.vertex_count * p.transfer_bands * p.transfer_bands * p.transfer_channels, 0.0f);
         p.transfer = a->transfer.data();
     }
     if (!a->plane_positions.empty()) {
@@ -1072,6 +1078,7 @@ json extras_block(const dynem_bake_result* r)
             {"adaptive", d.adaptive != 0},
             {"tolerance", d.adaptive ? d.tolerance : 0.0f},
             {"bounces", d.bounces},
+            {"colour_channels", r->colour_channels},
             {"seed", d.seed},
             {"plane", r->plane_resolution
                           ? json{{"node", kPlaneName}, {"resolution", r->plane_resolution},
@@ -1141,6 +1148,8 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path,
         for (size_t i = 0; i < a->primitives.size(); ++i) {
             const dynem_asset_primitive& p = a->primitives[i];
             json& prim = target_primitive(w, mesh_owner, node_mesh, p, i);
+            for (auto it = prim["attributes"].begin(); it != prim["attributes"].end();) /* re-bake: drop old ones */
+                it = it.key().rfind("_DYNEM_", 0) == 0 ? prim["attributes"].erase(it) : std::next(it);
             const float* t = r->transfer + (size_t)p.first_vertex * stride;
             static const char* const names[3] = {"_DYNEM_T", "_DYNEM_TG", "_DYNEM_TB"};
             for (int ch = 0; ch < r->colour_channels; ++ch)

@@ -247,6 +247,25 @@ static void test_cavity_interreflection(void** s)
         fprintf(stderr, "cavity f %.3f, channel %d: mean %.4f, expected %.4f (%d vertices)\n", f, ch, sum / n, expect, n);
         assert_true(fabs(sum / n - expect) < 0.03);
     }
+    /* written and read back as RGB */
+    char path[] = "/tmp/dynem_test_rgb_XXXXXX";
+    int fd = mkstemp(path);
+    close(fd);
+    assert_int_equal(dynem_bake_write_glb(NULL, a, r, path), DYNEM_OK);
+    dynem_asset* b = NULL;
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &b), DYNEM_OK);
+    assert_int_equal(b->transfer_channels, 3);
+    assert_memory_equal(b->transfer, r->transfer, sizeof(float) * 3 * r->coeffs * a->vertex_count);
+    /* re-baked scalar over it: the RGB attributes are gone */
+    dynem_bake_desc d1 = {.rays = 8, .plane_resolution = -1, .bands = 2};
+    dynem_bake_result* r1 = bake(b, d1);
+    assert_int_equal(dynem_bake_write_glb(NULL, b, r1, path), DYNEM_OK);
+    dynem_asset* c = NULL;
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &c), DYNEM_OK);
+    assert_int_equal(c->transfer_channels, 1);
+    assert_memory_equal(c->transfer, r1->transfer, sizeof(float) * r1->coeffs * a->vertex_count);
+    unlink(path);
+    dynem_asset_free(c), dynem_asset_free(b), dynem_bake_result_free(r1);
     dynem_bake_result_free(r);
     /* no bounces: the direct part alone */
     d.bounces = 0;

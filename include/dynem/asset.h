@@ -89,8 +89,9 @@ typedef struct dynem_asset {
     uint32_t image_count;
     const dynem_asset_image* images;
     float bounds_min[3], bounds_max[3]; /* of the finite positions */
-    /* Baked transfer, if the file has it: bands > 0, [vertex_count][bands²]. */
-    int transfer_bands;
+    /* Baked transfer, if the file has it: bands > 0, [vertex_count][channels][bands²];
+     * channels = 1 (scalar) or 3 (RGB, from interreflection with coloured albedo). */
+    int transfer_bands, transfer_channels;
     const float* transfer;
     dynem_asset_plane plane;
     dynem_asset_report report;
