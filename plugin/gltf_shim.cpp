@@ -1110,11 +1110,20 @@ void add_plane(GlbWriter& w, const dynem_bake_result* r)
         }
     w.doc["nodes"].push_back({{"name", kPlaneName}, {"mesh", (int)w.doc["meshes"].size() - 1}});
     int node = (int)w.doc["nodes"].size() - 1;
-    if (!w.doc.contains("scenes") || w.doc["scenes"].empty()) {
-        w.doc["scenes"] = json::array({{{"nodes", json::array()}}});
+    if (!w.doc.contains("scenes") || !w.doc["scenes"].is_array() || w.doc["scenes"].empty()) {
+        /* no scene: make one of the root nodes (what the importer flattened) + the plane */
+        std::vector<char> child(w.doc["nodes"].size(), 0);
+        for (const json& n : w.doc["nodes"])
+            if (n.contains("children"))
+                for (const json& c : n["children"]) child[c.get<size_t>()] = 1;
+        json roots = json::array();
+        for (size_t i = 0; i + 1 < child.size(); ++i)
+            if (!child[i]) roots.push_back(i);
+        w.doc["scenes"] = json::array({{{"nodes", roots}}});
         w.doc["scene"] = 0;
     }
     int scene = w.doc.value("scene", 0);
+    if (scene < 0 || (size_t)scene >= w.doc["scenes"].size()) scene = 0;
     w.doc["scenes"][scene]["nodes"].push_back(node);
 }
 

@@ -29,6 +29,14 @@ cat > "$tmp/quant.gltf" <<'JSON'
 "nodes":[{"mesh":0,"scale":[0.5,0.5,0.5]},{"mesh":0,"translation":[3,0,0],"rotation":[0,0,1,0]}],"scenes":[{"nodes":[0,1]}],"scene":0}
 JSON
 "$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-baked.glb" --rays 16 --plane 2 --bounces 1 >/dev/null || fail "bake quantized"
+# no scene at all: the baked file gets one with the root nodes and the plane
+sed 's/,"scenes":\[{"nodes":\[0,1\]}\],"scene":0//' "$tmp/quant.gltf" > "$tmp/noscene.gltf"
+grep -q scenes "$tmp/noscene.gltf" && fail "test set-up: scenes still present"
+"$bin" bake "$tmp/noscene.gltf" -o "$tmp/noscene-baked.glb" --rays 8 --plane 2 >/dev/null || fail "bake without scene"
+if command -v node >/dev/null; then
+  node -e 'const fs=require("fs"); const b=fs.readFileSync(process.argv[1]); const j=JSON.parse(b.slice(20,20+b.readUInt32LE(12)));
+    if (JSON.stringify(j.scenes[0].nodes) !== "[0,1,2]") process.exit(1);' "$tmp/noscene-baked.glb" || fail "scene of a scene-less file"
+fi
 "$bin" bake "$tmp/disc.glb" -o "$tmp/disc-quant-baked.glb" --rays 16 --plane 4 --quantize >/dev/null || fail "bake --quantize"
 # determinism across thread counts
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d1.glb" --rays 50 --threads 1 --seed 9 >/dev/null || fail "bake t1"
