@@ -1,0 +1,107 @@
+#!/usr/bin/env bash
+# dynem mesh / dynem bake end to end: procedural meshes, real assets (if present), a .gltf
+# with an external .bin, the Draco bunny (.drc); every output passes the Khronos
+# glTF-Validator with 0 errors; same seed → byte-identical files for 1 and 2 threads;
+# bad input → a message and exit 1 (never a signal).
+set -uo pipefail
+bin="$DYNEM_BIN/dynem"
+src="$DYNEM_SOURCE_DIR"
+data="$DYNEM_DATA_DIR/meshes"
+npm="$DYNEM_SOURCE_DIR/build/npm/node_modules"
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+rays=32
+[ "${DYNEM_SANITIZE:-0}" = 1 ] && rays=8
+
+for k in sphere triangle box disc; do
+  "$bin" mesh $k -o "$tmp/$k.glb" >/dev/null || fail "mesh $k"
+  "$bin" bake "$tmp/$k.glb" -o "$tmp/$k-baked.glb" --rays $rays --plane 8 >/dev/null || fail "bake $k"
+done
+# KHR_mesh_quantization, one mesh instanced by two nodes (the writer duplicates the mesh)
+cat > "$tmp/quant.gltf" <<'JSON'
+{"asset":{"version":"2.0"},"extensionsUsed":["KHR_mesh_quantization"],"extensionsRequired":["KHR_mesh_quantization"],
+"buffers":[{"byteLength":32,"uri":"data:application/octet-stream;base64,AAAAAAAAAAABAAAAAgAAAAIAAAAAAAAAAAABAAIAAAA="}],
+"bufferViews":[{"buffer":0,"byteLength":24,"byteStride":8,"target":34962},{"buffer":0,"byteOffset":24,"byteLength":6,"target":34963}],
+"accessors":[{"bufferView":0,"componentType":5123,"count":3,"type":"VEC3","min":[0,0,0],"max":[2,0,2]},
+{"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}],
+"meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
+"nodes":[{"mesh":0,"scale":[0.5,0.5,0.5]},{"mesh":0,"translation":[3,0,0],"rotation":[0,0,1,0]}],"scenes":[{"nodes":[0,1]}],"scene":0}
+JSON
+"$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-baked.glb" --rays 16 --plane 2 --bounces 1 >/dev/null || fail "bake quantized"
+# no scene at all: the baked file gets one with the root nodes and the plane
+sed 's/,"scenes":\[{"nodes":\[0,1\]}\],"scene":0//' "$tmp/quant.gltf" > "$tmp/noscene.gltf"
+grep -q scenes "$tmp/noscene.gltf" && fail "test set-up: scenes still present"
+"$bin" bake "$tmp/noscene.gltf" -o "$tmp/noscene-baked.glb" --rays 8 --plane 2 >/dev/null || fail "bake without scene"
+if command -v node >/dev/null; then
+  node -e 'const fs=require("fs"); const b=fs.readFileSync(process.argv[1]); const j=JSON.parse(b.slice(20,20+b.readUInt32LE(12)));
+    if (JSON.stringify(j.scenes[0].nodes) !== "[0,1,2]") process.exit(1);' "$tmp/noscene-baked.glb" || fail "scene of a scene-less file"
+fi
+"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-quant-baked.glb" --rays 16 --plane 4 --quantize >/dev/null || fail "bake --quantize"
+# determinism across thread counts
+"$bin" bake "$tmp/disc.glb" -o "$tmp/d1.glb" --rays 50 --threads 1 --seed 9 >/dev/null || fail "bake t1"
+"$bin" bake "$tmp/disc.glb" -o "$tmp/d2.glb" --rays 50 --threads 2 --seed 9 >/dev/null || fail "bake t2"
+cmp -s "$tmp/d1.glb" "$tmp/d2.glb" || fail "output differs between 1 and 2 threads"
+# summary line
+line=$("$bin" bake "$tmp/sphere.glb" -o "$tmp/s.glb" --rays 16 --bands 3 --plane 0)
+echo "$line"
+[[ "$line" == *"vertices"*"Mrays/s"* ]] || fail "summary line: $line"
+
+have_node=0
+command -v node >/dev/null && [ -d "$npm/gltf-validator" ] && have_node=1
+if [ -f "$data/duck.glb" ]; then
+  for f in bunny.glb bunny-draco.glb box-draco.glb duck.glb; do
+    [ -f "$data/$f" ] || continue
+    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.glb" --rays $rays --plane 8 || fail "bake $f"
+  done
+  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
+  "$bin" bake "$data/duck.glb" -o "$tmp/duck-bounce-baked.glb" --rays 8 --plane 4 --bounces 1 >/dev/null || fail "bounce bake"
+  if ((have_node)); then
+    # a .gltf with an external .bin and an external (percent-encoded) image, made from duck.glb
+    node -e '
+      const fs=require("fs"); const b=fs.readFileSync(process.argv[1]);
+      const jl=b.readUInt32LE(12); const j=JSON.parse(b.slice(20,20+jl).toString());
+      const bl=j.buffers[0].byteLength; fs.writeFileSync(process.argv[2]+"/duck.bin", b.slice(28+jl,28+jl+bl));
+      const bin=b.slice(28+jl,28+jl+bl);
+      if (j.images && j.images.length && j.images[0].bufferView !== undefined) {
+        const v=j.bufferViews[j.images[0].bufferView], o=v.byteOffset||0;
+        fs.writeFileSync(process.argv[2]+"/duck image.png", bin.slice(o,o+v.byteLength));
+        delete j.images[0].bufferView; delete j.images[0].mimeType; j.images[0].uri="duck%20image.png"; }
+      j.buffers[0].uri="duck.bin"; fs.writeFileSync(process.argv[2]+"/duck.gltf", JSON.stringify(j));' "$data/duck.glb" "$tmp" \
+      || fail "making duck.gltf"
+    "$bin" bake "$tmp/duck.gltf" -o "$tmp/duck-gltf-baked.glb" --rays 4 --plane 4 >/dev/null || fail "bake .gltf + .bin"
+    node -e '
+      const fs=require("fs"); const b=fs.readFileSync(process.argv[1]); const j=JSON.parse(b.slice(20,20+b.readUInt32LE(12)));
+      const im=j.images[0]; if (im.uri || im.bufferView === undefined || im.mimeType !== "image/png") process.exit(1);' \
+      "$tmp/duck-gltf-baked.glb" || fail "external image not embedded in the glb"
+  fi
+else
+  echo "skip: real assets absent in $data"
+fi
+drc="$DYNEM_SOURCE_DIR/build/npm/node_modules/draco3dgltf/bunny.drc"
+if [ -f "$drc" ]; then
+  "$bin" bake "$drc" -o "$tmp/bunny-drc.glb" --rays 4 --plane 4 || fail "bake bunny.drc"
+fi
+
+# bad input: message + exit 1, no crash
+mkdir -p "$tmp/bad"
+printf 'glTF\002\000\000\000' > "$tmp/bad/trunc.glb"
+printf 'hello world, not a glb' > "$tmp/bad/magic.glb"
+for bad in "$tmp/bad/trunc.glb" "$tmp/bad/magic.glb" "$tmp/bad/missing.glb"; do
+  out=$("$bin" bake "$bad" -o "$tmp/bad/x.glb" 2>&1); rc=$?
+  [ $rc = 1 ] || fail "bad input $bad: exit $rc ($out)"
+  [ -n "$out" ] || fail "bad input $bad: no message"
+done
+if [ -f "$data/bunny.glb" ]; then
+  head -c 600000 "$data/bunny.glb" > "$tmp/bad/cut.glb"
+  out=$("$bin" bake "$tmp/bad/cut.glb" -o "$tmp/bad/x.glb" 2>&1); rc=$?
+  [ $rc = 1 ] || fail "truncated bunny: exit $rc ($out)"
+fi
+"$bin" bake "$tmp/disc.glb" -o "$tmp/bad/x.glb" --bands 9 2>/dev/null && fail "--bands 9 accepted"
+
+if ((have_node)); then
+  node "$src/tests/validate_gltf.mjs" "$npm" "$tmp"/*.glb || fail "glTF-Validator reported errors"
+else
+  echo "skip validation: node or $npm/gltf-validator absent (run scripts/install-deps)"; exit 77
+fi
+echo "ok"
