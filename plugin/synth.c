@@ -144,9 +144,25 @@ static void look_pose(const float pos[3], float yaw, float pitch, float out[16])
     memcpy(out, m, sizeof m);
 }
 
+/* Viewing phase: an arc on the open (+Z) side of the panels, 0.3 m above the site. */
+static void view_pose(const dynem__synth* s, int i, float pose[16])
+{
+    int n = s->d.view_frames;
+    double u = n > 1 ? (double)i / (n - 1) : 0.5;
+    float a = (float)((u - 0.5) * 100.0 * PI / 180);
+    float pos[3] = {s->origin[0] + 0.65f * sinf(a), s->origin[1] + 0.3f, s->origin[2] + 0.65f * cosf(a)};
+    float d[3] = {s->origin[0] - pos[0], s->origin[1] - pos[1], s->origin[2] - pos[2]};
+    float len = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    look_pose(pos, atan2f(d[0], d[2]), asinf(d[1] / len), pose);
+}
+
 static void path_pose(const dynem__synth* s, int i, float pose[16])
 {
-    int n = s->d.frames;
+    int n = s->d.frames - s->d.view_frames;
+    if (i >= n) {
+        view_pose(s, i - n, pose);
+        return;
+    }
     double u = (double)i / n;
     float yaw = (float)(2 * PI * 2 * u + 0.3);
     float pitch = (float)(65.0 * PI / 180 * sin(2 * PI * 5.5 * u));
@@ -180,6 +196,7 @@ dynem__synth* dynem__synth_create(const dynem__synth_desc* desc)
     if (!s) return NULL;
     s->d = desc ? *desc : (dynem__synth_desc){0};
     if (s->d.frames <= 0) s->d.frames = 240;
+    if (s->d.view_frames < 0 || s->d.view_frames >= s->d.frames) s->d.view_frames = 0;
     if (s->d.depth_width <= 0) s->d.depth_width = 224;
     if (s->d.depth_height <= 0) s->d.depth_height = 172;
     if (s->d.colour_width <= 0) s->d.colour_width = 320;

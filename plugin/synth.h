@@ -27,6 +27,9 @@ typedef struct dynem__synth_desc {
     int depth_width, depth_height;   /* 0 = 224 × 172 */
     int colour_width, colour_height; /* 0 = 320 × 240 (even) */
     bool no_drift;              /* exposure 1, white balance 1 */
+    int view_frames;            /* of `frames`, the last ones: the device steps back and
+                                   orbits the object site at 0.65 m, looking at it (where an
+                                   AR user watches the virtual object); 0 = none */
 } dynem__synth_desc;
 
 typedef struct dynem__synth dynem__synth;

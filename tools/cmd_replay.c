@@ -458,7 +458,7 @@ static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* ou
 
 #define REPLAY_USAGE                                                                                    \
     "replay SEQ --out DIR [--frames N] [--origin X,Y,Z] [--bands N] [--mesh BAKED.glb "                    \
-    "[--band-tolerance T] [--gl egl|osmesa]]"
+    "[--object-at X,Y,Z] [--band-tolerance T] [--gl egl|osmesa]]"
 
 DYNEM_COMMAND(replay, REPLAY_USAGE,
               "run a synthetic / 7-Scenes / TUM sequence: acquisition, SH lighting, optional render")
@@ -466,6 +466,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     const char *seq = NULL, *out = NULL, *origin_text = NULL;
     long max_frames = -1, bands = 5;
     replay_options ro = {0};
+    float object_at[3];
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--out")) {
             if (!(out = dynem_cli_value(argc, argv, &i))) return 2;
@@ -477,6 +478,15 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         } else if (!strcmp(argv[i], "--bands")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--bands", v, 1, 16, &bands)) return 2;
+        } else if (!strcmp(argv[i], "--object-at")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            char extra;
+            if (!v || sscanf(v, "%f,%f,%f%c", &object_at[0], &object_at[1], &object_at[2], &extra) != 3 ||
+                !isfinite(object_at[0]) || !isfinite(object_at[1]) || !isfinite(object_at[2])) {
+                fprintf(stderr, "dynem replay: --object-at expects X,Y,Z (metres)\n");
+                return 2;
+            }
+            ro.object_at = object_at;
         } else if (!strcmp(argv[i], "--mesh")) {
             if (!(ro.mesh = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--band-tolerance")) {

@@ -73,15 +73,18 @@ int dynem_cli_write_em_png(const char* path, const float* colour, const uint8_t*
     return rc;
 }
 
-DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S]",
+DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S] [--view-frames V]",
               "write a synthetic RGB-D sequence with ground truth (see tools/cmd_synth.c)")
 {
     const char* out = NULL;
-    long frames = 240, seed = 1;
+    long frames = 240, seed = 1, view_frames = 0;
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--frames")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--frames", v, 1, 100000, &frames)) return 2;
+        } else if (!strcmp(argv[i], "--view-frames")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || dynem_cli_parse_int("--view-frames", v, 0, 100000, &view_frames)) return 2;
         } else if (!strcmp(argv[i], "--seed")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--seed", v, 0, 0x7fffffff, &seed)) return 2;
@@ -93,14 +96,18 @@ DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S]",
         }
     }
     if (!out) {
-        fprintf(stderr, "usage: dynem synth OUT_DIR [--frames N] [--seed S]\n");
+        fprintf(stderr, "usage: dynem synth OUT_DIR [--frames N] [--seed S] [--view-frames V]\n");
         return 2;
     }
     if (mkdir(out, 0777) && errno != EEXIST) {
         fprintf(stderr, "dynem synth: cannot create %s: %s\n", out, strerror(errno));
         return 1;
     }
-    dynem__synth_desc sd = {.seed = (uint32_t)seed, .frames = (int)frames};
+    if (view_frames >= frames) {
+        fprintf(stderr, "dynem synth: --view-frames must be smaller than --frames\n");
+        return 2;
+    }
+    dynem__synth_desc sd = {.seed = (uint32_t)seed, .frames = (int)frames, .view_frames = (int)view_frames};
     dynem__synth* s = dynem__synth_create(&sd);
     dynem__synth_frame f;
     if (!s || !dynem__synth_frame_alloc(s, &f)) {

@@ -43,6 +43,7 @@ struct replay_stages {
     uint8_t* sheet[MAX_SHEET];
     int sheet_count, rendered, frame_w, frame_h;
     float model[16];
+    float centre[3];         /* object-space bounding-box centre */
 };
 
 static void add_sample(samples* s, double ms)
@@ -76,14 +77,21 @@ static cJSON* float_array(const float* v, int n)
     return a;
 }
 
-/* Places the asset's bounding-box centre at the EM origin: the lighting is the radiance
- * seen from that point, so that is where it is exact. */
+/* Places the asset's bounding-box centre at the EM origin (the lighting is the radiance
+ * seen from that point, so that is where it is exact), or its bottom centre at
+ * --object-at (standing on a surface near the origin). */
 static void place_at_origin(replay_stages* rs, const float origin[3])
 {
     dynem_render_asset_info info = dynem_render_session_info(rs->session);
     memset(rs->model, 0, sizeof rs->model);
     rs->model[0] = rs->model[5] = rs->model[10] = rs->model[15] = 1;
-    for (int k = 0; k < 3; ++k) rs->model[12 + k] = origin[k] - 0.5f * (info.bounds_min[k] + info.bounds_max[k]);
+    for (int k = 0; k < 3; ++k) {
+        rs->centre[k] = 0.5f * (info.bounds_min[k] + info.bounds_max[k]);
+        rs->model[12 + k] = origin[k] - rs->centre[k];
+    }
+    if (rs->o.object_at)
+        for (int k = 0; k < 3; ++k)
+            rs->model[12 + k] = rs->o.object_at[k] - (k == 1 ? info.bounds_min[1] : rs->centre[k]);
 }
 
 int replay_stages_open(const replay_options* opts, replay_stages** out)
@@ -196,7 +204,20 @@ static int open_session(replay_stages* rs, dynem_acquirer* acq, const dynem_colo
     return 0;
 }
 
-static int write_frame(replay_stages* rs, uint32_t index)
+/* Whether the object's centre (the EM origin) lands in the camera image, in front. */
+static int object_in_view(const replay_stages* rs, const dynem_colour_frame* c)
+{
+    const float* P = c->pose; /* camera-to-world, column-major: columns are the axes */
+    float d[3] = {rs->model[12] + rs->centre[0] - P[12], rs->model[13] + rs->centre[1] - P[13],
+                  rs->model[14] + rs->centre[2] - P[14]};
+    float x = d[0] * P[0] + d[1] * P[1] + d[2] * P[2], y = d[0] * P[4] + d[1] * P[5] + d[2] * P[6];
+    float z = d[0] * P[8] + d[1] * P[9] + d[2] * P[10];
+    if (!(z > 0.05f)) return 0;
+    float u = c->intrinsics.fx * x / z + c->intrinsics.cx, v = c->intrinsics.fy * y / z + c->intrinsics.cy;
+    return u >= 0 && v >= 0 && u < c->width && v < c->height;
+}
+
+static int write_frame(replay_stages* rs, uint32_t index, int on_sheet)
 {
     char path[4096], err[512];
     snprintf(path, sizeof path, "%s/frame-%04u.png", rs->o.out_dir, index);
@@ -204,6 +225,7 @@ static int write_frame(replay_stages* rs, uint32_t index)
         fprintf(stderr, "dynem replay: %s\n", err);
         return -1;
     }
+    if (!on_sheet) return 0;
     int limit = rs->o.sheet_frames > 0 ? rs->o.sheet_frames : 12;
     if (limit > MAX_SHEET) limit = MAX_SHEET;
     /* Keep every k-th frame so the sheet spans the sequence: thin out when full. */
@@ -261,7 +283,7 @@ static int render(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stat
     }
     *ms = dynem_bench_now_ms() - t0;
     rs->rendered++;
-    return write_frame(rs, st->index);
+    return write_frame(rs, st->index, object_in_view(rs, c));
 }
 
 int replay_stages_frame(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stats* st,

@@ -16,7 +16,9 @@ typedef struct replay_options {
     int bands;               /* SH bands for lighting.json; 0 = 5 */
     const char* mesh;        /* baked .glb to render, or NULL (no rendering) */
     double band_tolerance;   /* > 0: shade with the fewest bands within this irradiance error */
-    int sheet_frames;        /* frames on the contact sheet; 0 = 12 */
+    const float* object_at;  /* world point for the bottom centre of the object's bounds;
+                                NULL = bounds centre at the EM origin */
+    int sheet_frames;        /* frames on the contact sheet (those showing the object); 0 = 12 */
 } replay_options;
 
 typedef struct replay_stages replay_stages;
