@@ -1019,57 +1019,16 @@ dynem_status dynem__model_rotation(const float model[16], double rot[9])
     return DYNEM_OK;
 }
 
-/* Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n). */
-static void gauss_legendre(int n, double* x, double* w)
-{
-    for (int i = 0; i < n; ++i) {
-        double z = cos(M_PI * (i + 0.75) / (n + 0.5)), dp = 1;
-        for (int it = 0; it < 100; ++it) {
-            double p0 = 1, p1 = z;
-            for (int k = 2; k <= n; ++k) {
-                double p2 = ((2.0 * k - 1) * z * p1 - (k - 1.0) * p0) / k;
-                p0 = p1, p1 = p2;
-            }
-            if (n == 1) p1 = z, p0 = 1;
-            dp = n * (z * p1 - p0) / (z * z - 1);
-            double dz = p1 / dp;
-            z -= dz;
-            if (fabs(dz) < 1e-16) break;
-        }
-        x[i] = z;
-        w[i] = 2 / ((1 - z * z) * dp * dp);
-    }
-}
-
+/* Lighting in the object's frame, L_obj(d) = L_world(rot · d) with rot the model's
+ * rotation (column-major double): the world SH rotated by rotᵀ (dynem_sh_rotate). */
 dynem_status dynem__sh_rotate_lighting(int bands, const float* in, const double rot[9], float* out)
 {
-    if (bands < 1 || bands > DYNEM_SH_MAX_BANDS || !in || !rot || !out)
-        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "sh_rotate_lighting: bad arguments");
-    int nc = bands * bands, nt = bands + 1, np = 2 * bands + 1;
-    double gx[DYNEM_SH_MAX_BANDS + 1], gw[DYNEM_SH_MAX_BANDS + 1];
-    double acc[DYNEM_SH_MAX_COEFFS][3];
-    double y_obj[DYNEM_SH_MAX_COEFFS], y_world[DYNEM_SH_MAX_COEFFS];
-    memset(acc, 0, sizeof acc);
-    gauss_legendre(nt, gx, gw);
-    for (int t = 0; t < nt; ++t) {
-        double cy = gx[t], st = sqrt(fmax(0.0, 1 - cy * cy));
-        for (int p = 0; p < np; ++p) {
-            double phi = 2 * M_PI * p / np, w = gw[t] * 2 * M_PI / np;
-            double d[3] = {st * sin(phi), cy, st * cos(phi)}; /* ARCHITECTURE.md's equirect axes */
-            double rd[3];
-            for (int i = 0; i < 3; ++i) rd[i] = rot[i] * d[0] + rot[3 + i] * d[1] + rot[6 + i] * d[2];
-            dynem_sh_eval_basis_d(bands, d, y_obj);
-            dynem_sh_eval_basis_d(bands, rd, y_world);
-            double value[3] = {0, 0, 0};
-            for (int k = 0; k < nc; ++k)
-                for (int c = 0; c < 3; ++c) value[c] += in[3 * k + c] * y_world[k];
-            for (int k = 0; k < nc; ++k)
-                for (int c = 0; c < 3; ++c) acc[k][c] += w * value[c] * y_obj[k];
-        }
-    }
-    for (int k = 0; k < nc; ++k)
-        for (int c = 0; c < 3; ++c) out[3 * k + c] = (float)acc[k][c];
-    return DYNEM_OK;
+    if (!in || !rot || !out)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "sh_rotate_lighting: NULL argument");
+    float world_to_object[9];
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) world_to_object[c * 3 + r] = (float)rot[r * 3 + c];
+    return dynem_sh_rotate(bands, world_to_object, (const float(*)[3])in, (float(*)[3])out);
 }
 
 /* Inverse of the affine correction: live = Minv · ref + offset, offset = −Minv b. */
