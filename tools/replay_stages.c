@@ -44,6 +44,7 @@ struct replay_stages {
     int sheet_count, rendered, frame_w, frame_h;
     float model[16];
     float centre[3];         /* object-space bounding-box centre */
+    double last_sh_ms, last_render_ms;
 };
 
 static void add_sample(samples* s, double ms)
@@ -187,9 +188,10 @@ static void copy_rgba(const dynem_colour_frame* c, uint8_t* out)
 static int open_session(replay_stages* rs, dynem_acquirer* acq, const dynem_colour_frame* c)
 {
     char err[512];
-    dynem_render_session_desc d = {.asset = rs->o.mesh, .width = (uint32_t)c->width, .height = (uint32_t)c->height};
+    dynem_render_session_desc d = {.asset = rs->o.mesh, .procedural = rs->o.procedural,
+                                   .width = (uint32_t)c->width, .height = (uint32_t)c->height};
     if (dynem_render_session_open(&d, &rs->session, err, sizeof err)) {
-        fprintf(stderr, "dynem replay: --mesh %s: %s\n", rs->o.mesh, err);
+        fprintf(stderr, "dynem replay: --mesh %s: %s\n", rs->o.mesh ? rs->o.mesh : rs->o.procedural, err);
         return -1;
     }
     rs->frame_w = c->width, rs->frame_h = c->height;
@@ -200,7 +202,8 @@ static int open_session(replay_stages* rs, dynem_acquirer* acq, const dynem_colo
     dynem_em_view em;
     dynem_acquirer_em(acq, &em);
     place_at_origin(rs, em.origin);
-    printf("dynem replay: rendering %s on %s\n", rs->o.mesh, dynem_render_session_gl_info(rs->session));
+    if (rs->o.out_dir)
+        printf("dynem replay: rendering %s on %s\n", rs->o.mesh, dynem_render_session_gl_info(rs->session));
     return 0;
 }
 
@@ -219,6 +222,7 @@ static int object_in_view(const replay_stages* rs, const dynem_colour_frame* c)
 
 static int write_frame(replay_stages* rs, uint32_t index, int on_sheet)
 {
+    if (!rs->o.out_dir) return 0;
     char path[4096], err[512];
     snprintf(path, sizeof path, "%s/frame-%04u.png", rs->o.out_dir, index);
     if (dynem_frame_png_write(path, rs->frame_w, rs->frame_h, rs->frame, err, sizeof err)) {
@@ -247,7 +251,7 @@ static int render(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stat
                   double* ms)
 {
     *ms = 0;
-    if (!rs->o.mesh || !rs->have_lighting) return 0;
+    if ((!rs->o.mesh && !rs->o.procedural) || !rs->have_lighting) return 0;
     if (!rs->session && open_session(rs, acq, c)) return -1;
     if (c->width != rs->frame_w || c->height != rs->frame_h) {
         fprintf(stderr, "dynem replay: colour frame size changed (%dx%d)\n", c->width, c->height);
@@ -298,7 +302,13 @@ int replay_stages_frame(replay_stages* rs, dynem_acquirer* acq, const dynem_fram
     if (st->accepted) add_sample(&rs->rows[ROW_SH], sh_ms);
     if (render_ms > 0) add_sample(&rs->rows[ROW_RENDER], render_ms);
     add_sample(&rs->rows[ROW_TOTAL], acquire_ms + sh_ms + render_ms);
+    rs->last_sh_ms = sh_ms, rs->last_render_ms = render_ms;
     return 0;
+}
+
+void replay_stages_last_ms(const replay_stages* rs, double* sh_ms, double* render_ms)
+{
+    *sh_ms = rs->last_sh_ms, *render_ms = rs->last_render_ms;
 }
 
 static int write_json(const char* dir, const char* name, cJSON* root)
@@ -342,7 +352,7 @@ int replay_stages_close(replay_stages* rs, int write)
 {
     if (!rs) return 0;
     int rc = 0;
-    if (write) {
+    if (write && rs->o.out_dir) {
         cJSON* l = cJSON_CreateObject();
         cJSON_AddNumberToObject(l, "bands", rs->bands);
         cJSON_AddItemToObject(l, "frames", rs->lighting_frames);

@@ -12,9 +12,10 @@
 #include "dynem/acquire.h"
 
 typedef struct replay_options {
-    const char* out_dir;
+    const char* out_dir;     /* NULL: write nothing (the bench) */
     int bands;               /* SH bands for lighting.json; 0 = 5 */
     const char* mesh;        /* baked .glb to render, or NULL (no rendering) */
+    const char* procedural;  /* or a procedural asset ("blob", "sphere"; render_tool.h) */
     double band_tolerance;   /* > 0: shade with the fewest bands within this irradiance error */
     const float* object_at;  /* world point for the bottom centre of the object's bounds;
                                 NULL = bounds centre at the EM origin */
@@ -27,6 +28,8 @@ int replay_stages_open(const replay_options* opts, replay_stages** out);
 /* After each depth frame (accepted or not). 0, or -1 with a message on stderr. */
 int replay_stages_frame(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stats* st,
                         const dynem_colour_frame* colour, double acquire_ms);
+/* Milliseconds of the last frame's SH update and render (0 when not run). */
+void replay_stages_last_ms(const replay_stages* rs, double* sh_ms, double* render_ms);
 /* Writes lighting.json, engine-lighting.json, timings.json, the contact sheet; prints the
  * timing table; frees rs. Returns 0 or -1. */
 int replay_stages_close(replay_stages* rs, int write);
