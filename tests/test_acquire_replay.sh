@@ -52,7 +52,20 @@ for name, lines in (("rgb.txt", rgb), ("depth.txt", dep), ("groundtruth.txt", gt
     open(f"{dst}/{name}", "w").write("# TUM-style\n" + "\n".join(lines) + "\n")
 open(f"{dst}/camera-intrinsics.txt", "w").write(open(f"{src}/camera-intrinsics.txt").read())
 PY
-  "$bin" replay "$tmp/tum" --out "$tmp/tumout" >/dev/null
+  # the fixture links 7-Scenes depth PNGs (1000 units per metre, TUM's own are 5000)
+  "$bin" replay "$tmp/tum" --out "$tmp/tumout" --depth-scale 1000 >/dev/null
   [ "$(count "$tmp/tumout/frames.json" index '[0-9]*')" = 8 ] || { echo "TUM: expected 8 frames"; exit 1; }
+  # Same frames, poses as quaternions: the same EM, so the same lighting (a wrong
+  # quaternion convention, depth scale or timestamp pairing would change it).
+  "$bin" sh "$tmp/7s/em.exr" --bands 3 --json >"$tmp/7s.json"
+  "$bin" sh "$tmp/tumout/em.exr" --bands 3 --json >"$tmp/tum.json"
+  node -e '
+    const fs = require("fs");
+    const a = JSON.parse(fs.readFileSync(process.argv[1])).coeffs.flat();
+    const b = JSON.parse(fs.readFileSync(process.argv[2])).coeffs.flat();
+    const n = Math.hypot(...a), d = Math.hypot(...a.map((v, i) => v - b[i]));
+    console.log(`TUM vs 7-Scenes lighting: relative ${(d / n).toExponential(2)}`);
+    if (!(n > 0.05) || !(d / n < 1e-2)) process.exit(1);' "$tmp/7s.json" "$tmp/tum.json" ||
+    { echo "TUM replay differs from the 7-Scenes replay of the same frames"; exit 1; }
 fi
 echo "replay: synthetic, 7-Scenes ($acc/8 accepted) and TUM layouts OK"

@@ -9,6 +9,8 @@
  *  - TUM RGB-D: rgb.txt, depth.txt, groundtruth.txt (t tx ty tz qx qy qz qw), depth PNG
  *    16-bit with 5000 units per metre, intrinsics 525/525/319.5/239.5 unless SEQ has a
  *    camera-intrinsics.txt; each depth frame takes the nearest colour and pose (≤ 20 ms).
+ * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000);
+ * --mse-threshold the colour-correction gate (noisier sensors need more than the default).
  * Real sequences become point clouds (depth subsampled 2× to a 320×240 RGB-D image,
  * confidence 1) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
  * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).
@@ -55,6 +57,7 @@ struct source {
     double* tum_time;
     float (*tum_pose)[16];
     float K[4];                  /* fx fy cx cy of the real camera */
+    float depth_scale;           /* depth PNG units per metre; 0 = the layout's own */
     float* points;
     uint8_t* nv21;
     size_t nv21_cap;
@@ -196,8 +199,10 @@ static int load_real(source* s, const char* depth_png, const char* colour_png, c
     void *dep = NULL, *col = NULL;
     int dw, dh, dc, cw, ch, cc;
     if (dynem_png_read(depth_png, &dep, &dw, &dh, &dc)) return -1;
-    if (dc != 1 || dynem_png_read(colour_png, &col, &cw, &ch, &cc) || (cw | ch) & 1) {
+    if (dc != 1 || dynem_png_read(colour_png, &col, &cw, &ch, &cc) || cc != 3 || (cw | ch) & 1) {
         if (dc != 1) fprintf(stderr, "dynem replay: %s is not a 16-bit depth image\n", depth_png);
+        else if (col && cc != 3) fprintf(stderr, "dynem replay: %s is not an 8-bit colour image\n", colour_png);
+        else if (col) fprintf(stderr, "dynem replay: %s has odd dimensions %dx%d (NV21 needs even)\n", colour_png, cw, ch);
         free(dep), free(col);
         return -1;
     }
@@ -276,7 +281,7 @@ static int scenes_load(source* s, int i, dynem_depth_frame* d, dynem_colour_fram
     }
     for (int r = 0; r < 4; ++r)
         for (int col = 0; col < 4; ++col) pose[col * 4 + r] = m[r * 4 + col]; /* row-major text → column-major */
-    return load_real(s, dp, cp, pose, s->ids[i] / 30.0, 1000.f, d, c);
+    return load_real(s, dp, cp, pose, s->ids[i] / 30.0, s->depth_scale ? s->depth_scale : 1000.f, d, c);
 }
 
 static int open_7scenes(source* s)
@@ -306,6 +311,21 @@ static int open_7scenes(source* s)
     return read_intrinsics(s, 585, 585, 320, 240);
 }
 
+/* Grows two parallel arrays to hold n + 1 entries; on failure both keep their old blocks
+ * (freed by the caller) and -1 is returned. */
+static int grow2(void** a, size_t a_elem, void** b, size_t b_elem, int n, int* cap)
+{
+    if (n < *cap) return 0;
+    int c = *cap ? 2 * *cap : 256;
+    void* na = realloc(*a, a_elem * (size_t)c);
+    if (na) *a = na;
+    void* nb = na ? realloc(*b, b_elem * (size_t)c) : NULL;
+    if (nb) *b = nb;
+    if (!na || !nb) return -1;
+    *cap = c;
+    return 0;
+}
+
 /* TUM: "timestamp filename" lines; '#' comments. */
 static int tum_list(const char* dir, const char* name, double** times, char (**files)[256])
 {
@@ -318,11 +338,9 @@ static int tum_list(const char* dir, const char* name, double** times, char (**f
         double t;
         char f[256];
         if (line[0] == '#' || sscanf(line, "%lf %255s", &t, f) != 2) continue;
-        if (n == cap) {
-            cap = cap ? 2 * cap : 256;
-            *times = realloc(*times, sizeof(double) * cap);
-            *files = realloc(*files, 256 * (size_t)cap);
-            if (!*times || !*files) break;
+        if (grow2((void**)times, sizeof(double), (void**)files, 256, n, &cap)) {
+            n = -1;
+            break;
         }
         (*times)[n] = t;
         memcpy((*files)[n++], f, 256);
@@ -336,7 +354,7 @@ static int tum_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* 
     char dp[4096], cp[4096];
     snprintf(dp, sizeof dp, "%s/%s", s->dir, s->tum_depth[i]);
     snprintf(cp, sizeof cp, "%s/%s", s->dir, s->tum_rgb[i]);
-    return load_real(s, dp, cp, s->tum_pose[i], s->tum_time[i], 5000.f, d, c);
+    return load_real(s, dp, cp, s->tum_pose[i], s->tum_time[i], s->depth_scale ? s->depth_scale : 5000.f, d, c);
 }
 
 static int open_tum(source* s)
@@ -355,11 +373,9 @@ static int open_tum(source* s)
         float v[7];
         if (line[0] == '#' || sscanf(line, "%lf %f %f %f %f %f %f %f", &t, &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6]) != 8)
             continue;
-        if (ng == cap) {
-            cap = cap ? 2 * cap : 1024;
-            gt_t = realloc(gt_t, sizeof(double) * cap);
-            gt = realloc(gt, sizeof(float[7]) * cap);
-            if (!gt_t || !gt) break;
+        if (grow2((void**)&gt_t, sizeof(double), (void**)&gt, sizeof(float[7]), ng, &cap)) {
+            ng = -1;
+            break;
         }
         gt_t[ng] = t;
         memcpy(gt[ng++], v, sizeof v);
@@ -457,7 +473,8 @@ static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* ou
 }
 
 #define REPLAY_USAGE                                                                                    \
-    "replay SEQ --out DIR [--frames N] [--origin X,Y,Z] [--bands N] [--mesh BAKED.glb "                    \
+    "replay SEQ --out DIR [--frames N] [--origin X,Y,Z] [--bands N] [--depth-scale U] [--mse-threshold T] " \
+    "[--mesh BAKED.glb "                                                                                    \
     "[--object-at X,Y,Z] [--band-tolerance T] [--gl egl|osmesa]]"
 
 DYNEM_COMMAND(replay, REPLAY_USAGE,
@@ -465,6 +482,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
 {
     const char *seq = NULL, *out = NULL, *origin_text = NULL;
     long max_frames = -1, bands = 5;
+    double depth_scale = 0, mse_threshold = 0;
     replay_options ro = {0};
     float object_at[3];
     for (int i = 1; i < argc; ++i) {
@@ -475,6 +493,16 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
             if (!v || dynem_cli_parse_int("--frames", v, 1, 10000000, &max_frames)) return 2;
         } else if (!strcmp(argv[i], "--origin")) {
             if (!(origin_text = dynem_cli_value(argc, argv, &i))) return 2;
+        } else if (!strcmp(argv[i], "--depth-scale") || !strcmp(argv[i], "--mse-threshold")) {
+            int is_scale = argv[i][2] == 'd';
+            const char* v = dynem_cli_value(argc, argv, &i);
+            double x;
+            if (!v || dynem_cli_parse_double(argv[i - 1], v, &x)) return 2;
+            if (!(x > 0)) {
+                fprintf(stderr, "dynem replay: %s must be positive\n", argv[i - 1]);
+                return 2;
+            }
+            *(is_scale ? &depth_scale : &mse_threshold) = x;
         } else if (!strcmp(argv[i], "--bands")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--bands", v, 1, 16, &bands)) return 2;
@@ -527,6 +555,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     }
     source s = {0};
     snprintf(s.dir, sizeof s.dir, "%s", seq);
+    s.depth_scale = (float)depth_scale;
     int rc = exists(seq, "sequence.json") ? open_synth(&s)
              : exists(seq, "rgb.txt") && exists(seq, "depth.txt") ? open_tum(&s)
                                                                    : open_7scenes(&s);
@@ -565,7 +594,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         }
         if (!acq) {
             dynem_acquirer_desc desc = {.struct_size = sizeof desc, .depth_width = s.depth_width,
-                                        .depth_height = s.depth_height};
+                                        .depth_height = s.depth_height, .mse_threshold = (float)mse_threshold};
             if (origin_text) memcpy(desc.origin, origin, sizeof origin);
             else if (s.has_origin) memcpy(desc.origin, s.origin, sizeof origin);
             else for (int k = 0; k < 3; ++k) desc.origin[k] = d.pose[8 + k] + d.pose[12 + k]; /* 1 m ahead */
