@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 static _Thread_local char exr_message[512];
 
@@ -133,8 +134,17 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
         const char* p = e->name.length == 1 ? strchr(names, e->name.str[0]) : NULL;
         if (p && e->x_sampling == 1 && e->y_sampling == 1) have[p - names] = true;
     }
-    if (storage != EXR_STORAGE_SCANLINE || W < 1 || H < 1 || W > 65536 || H > 65536 || !have[1] || !have[2] ||
-        !have[3] || !have[4]) {
+    int32_t chunks = 0;
+    struct stat file_info;
+    if (!rv) rv = exr_get_chunk_count(f, 0, &chunks);
+    /* Each chunk has an 8-byte offset-table entry: a header-only file fails here, before
+     * the W·H allocations. */
+    if (rv || stat(path, &file_info) || chunks < 1 || (long long)chunks * 8 > (long long)file_info.st_size) {
+        exr_finish(&f);
+        return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s is truncated (%d chunks)", fn, path, chunks);
+    }
+    if (storage != EXR_STORAGE_SCANLINE || W < 1 || H < 1 || W > 65536 || H > 65536 || W * H > (1L << 28) ||
+        !have[1] || !have[2] || !have[3] || !have[4]) {
         exr_finish(&f);
         return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s is not a dynem EM file (scanline, channels R G B Z)", fn, path);
     }

@@ -174,6 +174,11 @@ static dynem_status decode_radiance(const unsigned char* data, size_t size, dyne
         return dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "%s: orientation '%s' (only ±Y H +X W)", what, line);
     dynem_status st = check_size(w, h, what);
     if (st) return st;
+    /* Every scanline takes at least 4 bytes (an RLE header or one RGBE pixel): a header
+     * that promises more rows than the data can hold fails before any allocation. */
+    if ((size_t)h * 4 > c.n - c.at)
+        return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "%s: truncated: %ld rows need at least %ld bytes, %zu left", what,
+                           h, 4 * h, c.n - c.at);
     unsigned char* row = malloc((size_t)w * 4);
     if (!row) return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", what);
     if ((st = alloc_image((int)w, (int)h, out, what))) {
@@ -398,6 +403,13 @@ static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_ima
     }
     long W = (long)dw.max.x - dw.min.x + 1, H = (long)dw.max.y - dw.min.y + 1;
     if ((st = check_size(W, H, "OpenEXR"))) goto done;
+    int32_t chunks = 0;
+    /* Each chunk has an 8-byte offset-table entry: a file too short for its own table is
+     * truncated, whatever its header says (fail before allocating W·H planes). */
+    if ((rv = exr_get_chunk_count(ctx, 0, &chunks)) || chunks < 1 || (size_t)chunks * 8 > size) {
+        st = dynem__fail(NULL, DYNEM_ERROR_FORMAT, "OpenEXR: truncated: %d chunks do not fit in %zu bytes", chunks, size);
+        goto done;
+    }
     planes = calloc((size_t)W * H * 6, sizeof(float));
     if (!planes) {
         st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "OpenEXR: out of memory");

@@ -73,6 +73,7 @@ dynem_status dynem_sh_eval(int bands, const float (*coeffs)[3], const float dir[
     dynem_status st = check_bands(bands, 1, fn);
     if (st) return st;
     if (!coeffs || !dir || !out_rgb) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if ((st = check_coeffs(bands, coeffs, fn))) return st;
     double d[3], r[3];
     if ((st = unit_dir(dir, d, fn))) return st;
     eval_weighted(bands, coeffs, NULL, d, r);
@@ -91,6 +92,7 @@ dynem_status dynem_sh_to_irradiance(int bands, const float (*radiance)[3], float
     dynem_status st = check_bands(bands, 1, fn);
     if (st) return st;
     if (!radiance || !irradiance) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if ((st = check_coeffs(bands, radiance, fn))) return st;
     for (int l = 0; l < bands; ++l) {
         double a = dynem_sh_cosine_lobe(l);
         for (int i = l * l; i < (l + 1) * (l + 1); ++i)
@@ -112,6 +114,7 @@ dynem_status dynem_sh_irradiance_batch(int bands, const float (*radiance)[3], si
     if (st) return st;
     if (!radiance || (n && (!normals || !out_rgb)))
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if ((st = check_coeffs(bands, radiance, fn))) return st;
     for (size_t k = 0; k < n; ++k) {
         double d[3];
         if ((st = unit_dir(normals + 3 * k, d, fn))) return st;

@@ -108,6 +108,9 @@ dynem_status dynem_sh_rotate(int bands, const float rot[9], const float (*in)[3]
 {
     const char* fn = "dynem_sh_rotate";
     if (!in || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    for (int i = 0; bands >= 1 && bands <= DYNEM_SH_MAX_BANDS && i < bands * bands; ++i)
+        if (!isfinite(in[i][0]) || !isfinite(in[i][1]) || !isfinite(in[i][2]))
+            return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: coefficient %d is not finite", fn, i);
     double* m = malloc(block_offset(DYNEM_SH_MAX_BANDS) * sizeof *m);
     if (!m) return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
     dynem_status st = dynem_sh_rotation_blocks(bands, rot, m);

@@ -45,8 +45,10 @@ static void test_contact_sheet_layout_and_filter(void** state)
     const uint8_t* ptrs[N];
     for (int f = 0; f < N; ++f) {
         for (int p = 0; p < W * H; ++p) {
-            /* left half 40·f, right half 40·f + 20: a 4-px thumbnail pixel averages 2×2 */
-            uint8_t v = (uint8_t)(40 * f + ((p % W) >= W / 2 ? 20 : 0));
+            /* left half 40·f, right half 40·f + 20, plus 0/4/8/12 inside each 2×2 block: a
+             * thumbnail pixel is the block's mean (+6); nearest sampling would miss it */
+            int x = p % W, y = p / W;
+            uint8_t v = (uint8_t)(40 * f + (x >= W / 2 ? 20 : 0) + 4 * (x % 2) + 8 * (y % 2));
             frames[f][4 * p] = v, frames[f][4 * p + 1] = (uint8_t)(v + 1), frames[f][4 * p + 2] = (uint8_t)(255 - v);
             frames[f][4 * p + 3] = 255;
         }
@@ -63,9 +65,10 @@ static void test_contact_sheet_layout_and_filter(void** state)
         int ox = 2 + (f % 3) * 6, oy = 2 + (f / 3) * 4;
         const uint8_t* left = sheet + ((size_t)oy * sw + ox) * 4;
         const uint8_t* right = sheet + ((size_t)(oy + 1) * sw + ox + 3) * 4;
-        assert_int_equal(left[0], 40 * f);
-        assert_int_equal(right[0], 40 * f + 20);
-        assert_int_equal(right[2], 255 - (40 * f + 20));
+        assert_int_equal(left[0], 40 * f + 6);
+        assert_int_equal(left[1], 40 * f + 7);
+        assert_int_equal(right[0], 40 * f + 20 + 6);
+        assert_int_equal(right[2], 255 - (40 * f + 20 + 6));
     }
     /* the empty sixth cell and the gaps are the mid-grey backdrop */
     const uint8_t* empty = sheet + ((size_t)(2 + 4) * sw + 2 + 2 * 6) * 4;

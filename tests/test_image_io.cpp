@@ -273,24 +273,32 @@ static void test_bad_input(void**)
     assert_int_equal(dynem_image_load(p.c_str(), &img), DYNEM_ERROR_FORMAT);
     assert_true(strstr(dynem_last_error(), "empty") != NULL);
     remove(p.c_str());
-    const char* headers[] = {
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 0 +X 16\n",         /* zero size */
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 4 X 16\n",          /* corrupt resolution */
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n",                       /* no resolution line */
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 99999999 +X 99999999\n", /* absurd size */
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2 +X 16\n\x02\x02\x00\x10\x85", /* truncated RLE */
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 16\n\x02\x02\x00\x11",     /* RLE width mismatch */
-        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 16\n\x02\x02\x00\x10\xff\x01", /* run overflows */
-        "#?RADIANCE\n\n-Y 1 +X 2\n\x01\x01\x01\x05",                 /* repeat without pixel */
-        "PF\n0 0\n-1\n",
-        "PF\n4 4\n-1\n\x01\x02",                                      /* truncated raster */
-        "PF\n4 4\n0\n",                                               /* zero scale */
-        "PF\n-3 4\n-1\n",
+    /* std::string literals keep the embedded NUL bytes of the RLE cases. */
+    using namespace std::string_literals;
+    const struct {
+        std::string data;
+        const char* message;
+    } cases[] = {
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 0 +X 16\n"s, "zero or negative image size"},
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 4 X 16\n"s, "bad resolution line"},
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n"s, "ends before the resolution line"},
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 99999999 +X 99999999\n"s, "exceeds the limit"},
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2 +X 16\n\x02\x02\x00\x10\x05\x01"s, "truncated"},
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 16\n\x02\x02\x00\x11"s, "RLE scanline width 17, expected 16"},
+        {"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 16\n\x02\x02\x00\x10\xff\x01"s, "run overflows"},
+        {"#?RADIANCE\n\n-Y 1 +X 2\n\x01\x01\x01\x05"s, "repeat run without a pixel"},
+        {"PF\n0 0\n-1\n"s, "zero or negative image size"},
+        {"PF\n4 4\n-1\n\x01\x02"s, "truncated raster"},
+        {"PF\n4 4\n0\n"s, "bad scale"},
+        {"PF\n-3 4\n-1\n"s, "zero or negative image size"},
     };
-    for (const char* h : headers) {
-        assert_int_not_equal(dynem_image_decode(h, strlen(h) + (h[strlen(h) - 1] == '\x10' ? 0 : 0), &img), DYNEM_OK);
+    for (const auto& c : cases) {
+        assert_int_not_equal(dynem_image_decode(c.data.data(), c.data.size(), &img), DYNEM_OK);
         assert_null(img.rgb);
-        assert_true(strlen(dynem_last_error()) > 0);
+        if (!strstr(dynem_last_error(), c.message)) {
+            printf("expected '%s', got '%s'\n", c.message, dynem_last_error());
+            fail();
+        }
     }
     const char* xyze = "#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 1 +X 1\n\x80\x80\x80\x80";
     assert_int_equal(dynem_image_decode(xyze, strlen(xyze), &img), DYNEM_ERROR_UNSUPPORTED);

@@ -389,6 +389,16 @@ static void test_bad_input(void** state)
     assert_int_equal(dynem_sh_min_irradiance(2, (const float (*)[3])c, NULL, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_int_equal(dynem_sh_min_irradiance(2, (const float (*)[3])c, &m, NULL), DYNEM_OK);
     assert_true(fabs(m - TPI * 0.28209479177387814) < 1e-9);
+    /* NaN or Inf coefficients are rejected before anything is written */
+    float bad[4][3] = {{1, 1, 1}, {0, NAN, 0}}, inf[4][3] = {{INFINITY, 0, 0}}, o4[4][3] = {{7, 7, 7}};
+    float up[3] = {0, 1, 0}, rot[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    e[0] = 7;
+    assert_int_equal(dynem_sh_eval(2, (const float (*)[3])bad, up, e), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_irradiance(2, (const float (*)[3])inf, up, e), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_true(e[0] == 7);
+    assert_int_equal(dynem_sh_to_irradiance(2, (const float (*)[3])bad, o4), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_rotate(2, rot, (const float (*)[3])bad, o4), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_true(o4[0][0] == 7);
 }
 
 int main(void)

@@ -61,8 +61,11 @@ static void test_probes(void** state)
     for (int pi = 0; pi < 4; ++pi) {
         char path[512];
         snprintf(path, sizeof path, "%s/probes/%s.hdr", DYNEM_DATA_DIR, names[pi]);
+        FILE* f = fopen(path, "rb");
+        if (!f) continue; /* absent: main() already made sure at least one is there */
+        fclose(f);
         dynem_image img;
-        if (dynem_image_load(path, &img) != DYNEM_OK) continue;
+        assert_int_equal(dynem_image_load(path, &img), DYNEM_OK); /* present must load */
         found++;
         brute_force(&img, n, bf);
         double bf_rms = 0;
@@ -106,14 +109,19 @@ static void test_probes(void** state)
         }
         dynem_image_free(&img);
     }
-    if (!found) {
-        printf("skipped: no probes under %s/probes (../shared/data absent)\n", DYNEM_DATA_DIR);
-        skip();
-    }
+    assert_true(found > 0);
 }
 
 int main(void)
 {
+    char path[512];
+    snprintf(path, sizeof path, "%s/probes/pisa.hdr", DYNEM_DATA_DIR);
+    FILE* f = fopen(path, "rb");
+    if (!f) {
+        printf("SKIP: no probes under %s/probes (../shared/data absent)\n", DYNEM_DATA_DIR);
+        return 77;
+    }
+    fclose(f);
     const struct CMUnitTest tests[] = {cmocka_unit_test(test_probes)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
