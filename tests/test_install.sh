@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs into a temporary prefix and builds examples/minimal-host against it twice:
-# with CMake's find_package(dynem) and with pkg-config. Both binaries must run.
+# with CMake's find_package(dynem) and with pkg-config. Both binaries must run. Then
+# builds examples/lighting-from-hdr and runs it on a constant-radiance PFM: the
+# irradiance must be π at every normal.
 set -euo pipefail
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
@@ -23,3 +25,17 @@ cc -std=c11 -Wall -Wextra -Werror $san $cflags "$example/main.c" $libs -o "$tmp/
 out=$(LD_LIBRARY_PATH="$(dirname "$libdir")" "$tmp/pc-host")
 echo "pkg-config: $out"
 grep -q "dynem 0.1.0" <<<"$out"
+
+example="$DYNEM_SOURCE_DIR/examples/lighting-from-hdr"
+cmake -S "$example" -B "$tmp/light-build" -DCMAKE_PREFIX_PATH="$tmp/prefix" "${san_flags[@]}" >/dev/null
+cmake --build "$tmp/light-build" >/dev/null
+# 256x128 PFM, little-endian (scale -1), every texel radiance (0.5, 1, 2): one texel,
+# doubled 15 times
+printf '\x00\x00\x00\x3f\x00\x00\x80\x3f\x00\x00\x00\x40' >"$tmp/texels"
+for i in $(seq 15); do cat "$tmp/texels" "$tmp/texels" >"$tmp/t2" && mv "$tmp/t2" "$tmp/texels"; done
+{ printf 'PF\n256 128\n-1\n'; cat "$tmp/texels"; } >"$tmp/const.pfm"
+out=$(LD_LIBRARY_PATH="$(dirname "$libdir")" "$tmp/light-build/lighting-from-hdr" "$tmp/const.pfm")
+echo "$out"
+awk 'function off(v, want) { return (v - want) / want > 1e-4 || (want - v) / want > 1e-4 }
+     { pi = 3.14159265; if (off($3, 0.5 * pi) || off($4, pi) || off($5, 2 * pi)) bad = 1 }
+     END { exit (NR == 4 && !bad) ? 0 : 1 }' <<<"$out" || { echo "constant radiance must give irradiance pi x (0.5, 1, 2)"; exit 1; }

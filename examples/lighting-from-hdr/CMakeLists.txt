@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(lighting_from_hdr C)
+find_package(dynem REQUIRED)
+add_executable(lighting-from-hdr main.c)
+target_link_libraries(lighting-from-hdr PRIVATE dynem::dynem)
