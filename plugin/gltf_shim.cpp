@@ -20,6 +20,8 @@
 #include <tiny_gltf.h>
 
 #include <draco/compression/decode.h>
+#include <draco/compression/expert_encode.h>
+#include <draco/mesh/mesh.h>
 
 extern "C" {
 #include "dynem/asset.h"
@@ -32,6 +34,7 @@ extern "C" {
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <new>
 #include <string>
@@ -56,8 +59,11 @@ struct Failure {
 /* The parsed source, kept for the writer. */
 struct Source {
     bool has_doc = false;
-    json doc;                                   /* the glTF JSON as read */
-    std::vector<std::vector<uint8_t>> buffers;  /* bytes of doc["buffers"][i] */
+    json doc;      /* the glTF JSON as read */
+    size_t nbuf = 0; /* doc["buffers"].size(): model->buffers[0, nbuf) are the file's */
+    /* tinygltf's model: the file's buffers, then the ones its Draco decoder added (the
+     * Draco writer re-reads every primitive's attributes from it). */
+    std::shared_ptr<tinygltf::Model> model;
 };
 
 struct AssetImpl {
@@ -759,7 +765,8 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
     a->source.doc = std::move(doc);
     size_t nbuf = array_size(a->source.doc, "buffers");
     if (nbuf > m.buffers.size()) fail(DYNEM_ERROR_INTERNAL, "buffer count mismatch");
-    for (size_t i = 0; i < nbuf; ++i) a->source.buffers.push_back(m.buffers[i].data);
+    a->source.nbuf = nbuf;
+    a->source.model = std::make_shared<tinygltf::Model>(std::move(m));
 }
 
 void import_drc(AssetImpl* a, Builder& b, const uint8_t* data, size_t size)
@@ -964,6 +971,405 @@ struct GlbWriter {
     }
 };
 
+/* ---- Draco writer (KHR_draco_mesh_compression) ----------------------------------- */
+struct DracoBits {
+    int position = 14, normal = 10, texcoord = 12, transfer = 12;
+};
+
+struct WriteOptions {
+    bool quantize = false, draco = false;
+    DracoBits bits;
+};
+
+/* One vertex attribute to encode: float, or an unsigned integer attribute (JOINTS_n)
+ * that is kept exact (no quantisation). */
+struct DracoAttr {
+    std::string name;
+    int comps = 0;
+    int ctype = TINYGLTF_COMPONENT_TYPE_FLOAT; /* glTF componentType of the output accessor */
+    std::vector<float> f;                      /* [n][comps] when ctype is FLOAT */
+    std::vector<uint32_t> u;                   /* [n][comps] otherwise */
+    int reuse = -1;                            /* accessor index to overwrite, -1 = append */
+};
+
+draco::GeometryAttribute::Type draco_type(const std::string& name)
+{
+    if (name == "POSITION") return draco::GeometryAttribute::POSITION;
+    if (name == "NORMAL") return draco::GeometryAttribute::NORMAL;
+    if (name.rfind("TEXCOORD_", 0) == 0) return draco::GeometryAttribute::TEX_COORD;
+    if (name.rfind("COLOR_", 0) == 0) return draco::GeometryAttribute::COLOR;
+    return draco::GeometryAttribute::GENERIC;
+}
+
+int draco_bits_for(const std::string& name, const DracoBits& b)
+{
+    if (name == "POSITION") return b.position;
+    if (name == "NORMAL") return b.normal;
+    if (name.rfind("_DYNEM_", 0) == 0) return b.transfer;
+    return b.texcoord;
+}
+
+const char* vec_type(int comps)
+{
+    static const char* const names[5] = {"", "SCALAR", "VEC2", "VEC3", "VEC4"};
+    return names[comps];
+}
+
+/* Which accessors a re-encoded primitive may overwrite in place: those referenced only
+ * by the primitives being re-encoded (each claimed once; later users append). Keeps the
+ * accessor count and leaves the old data unreferenced, for compact_views to drop. */
+struct Claims {
+    std::vector<int> total, ours;
+    std::vector<char> taken;
+    bool enabled = false;
+    int claim(int accessor)
+    {
+        if (!enabled || accessor < 0 || (size_t)accessor >= total.size()) return -1;
+        if (taken[accessor] || total[accessor] != ours[accessor]) return -1;
+        taken[accessor] = 1;
+        return accessor;
+    }
+};
+
+/* Extensions known not to reference buffer views or accessors beyond what
+ * count_references / compact_views see; anything else turns compaction off. */
+bool known_extensions_only(const json& doc)
+{
+    static const char* const safe[] = {"KHR_materials_",  "KHR_texture_",    "KHR_lights_punctual", "KHR_mesh_quantization",
+                                       "KHR_draco_mesh_compression", "EXT_texture_webp", "EXT_texture_avif",
+                                       "KHR_xmp_json_ld", "KHR_animation_pointer"};
+    auto it = doc.find("extensionsUsed");
+    if (it == doc.end() || !it->is_array()) return true;
+    for (const json& e : *it) {
+        if (!e.is_string()) return false;
+        std::string name = e.get<std::string>();
+        bool ok = false;
+        for (const char* s : safe) ok = ok || name.rfind(s, 0) == 0;
+        if (!ok) return false;
+    }
+    return true;
+}
+
+/* Every place glTF 2.0 core references an accessor. */
+template <class F>
+void for_each_accessor_ref(const json& doc, F&& fn)
+{
+    auto ref = [&](const json& o, const char* key, int mesh, int prim) {
+        if (o.is_object() && o.contains(key) && o[key].is_number_integer()) fn(o[key].get<int>(), mesh, prim);
+    };
+    if (doc.contains("meshes") && doc["meshes"].is_array())
+        for (size_t mi = 0; mi < doc["meshes"].size(); ++mi) {
+            const json& mesh = doc["meshes"][mi];
+            if (!mesh.is_object() || !mesh.contains("primitives")) continue;
+            for (size_t pi = 0; pi < mesh["primitives"].size(); ++pi) {
+                const json& p = mesh["primitives"][pi];
+                if (p.contains("attributes"))
+                    for (auto& kv : p["attributes"].items())
+                        if (kv.value().is_number_integer()) fn(kv.value().get<int>(), (int)mi, (int)pi);
+                ref(p, "indices", (int)mi, (int)pi);
+                if (p.contains("targets") && p["targets"].is_array())
+                    for (const json& t : p["targets"])
+                        for (auto& kv : t.items())
+                            if (kv.value().is_number_integer()) fn(kv.value().get<int>(), -1, -1);
+            }
+        }
+    if (doc.contains("skins") && doc["skins"].is_array())
+        for (const json& s : doc["skins"]) ref(s, "inverseBindMatrices", -1, -1);
+    if (doc.contains("animations") && doc["animations"].is_array())
+        for (const json& an : doc["animations"])
+            if (an.is_object() && an.contains("samplers"))
+                for (const json& s : an["samplers"]) ref(s, "input", -1, -1), ref(s, "output", -1, -1);
+}
+
+Claims make_claims(const json& doc, const std::vector<std::pair<int, int>>& reencoded)
+{
+    Claims c;
+    size_t n = array_size(doc, "accessors");
+    c.total.assign(n, 0), c.ours.assign(n, 0), c.taken.assign(n, 0);
+    c.enabled = known_extensions_only(doc);
+    for_each_accessor_ref(doc, [&](int acc, int mesh, int prim) {
+        if (acc < 0 || (size_t)acc >= n) return;
+        c.total[acc]++;
+        if (mesh >= 0 && std::find(reencoded.begin(), reencoded.end(), std::make_pair(mesh, prim)) != reencoded.end())
+            c.ours[acc]++;
+    });
+    return c;
+}
+
+/* Encodes one triangle primitive (n vertices, local indices) with the Draco edgebreaker
+ * and rewrites prim: attributes and indices become accessors without bufferView whose
+ * counts (and POSITION's min/max) come from decoding the result, as a loader sees it. */
+void encode_draco(GlbWriter& w, json& prim, std::vector<DracoAttr>& attrs, const std::vector<uint32_t>& idx, uint32_t n,
+                  int reuse_indices, const DracoBits& bits, const std::string& where)
+{
+    if (n == 0 || idx.empty()) fail(DYNEM_ERROR_NO_DATA, where + ": nothing to Draco-encode");
+    draco::Mesh mesh;
+    mesh.set_num_points(n);
+    size_t nf = idx.size() / 3;
+    mesh.SetNumFaces(nf);
+    for (size_t f = 0; f < nf; ++f) {
+        draco::Mesh::Face face;
+        for (int k = 0; k < 3; ++k) face[k] = draco::PointIndex(idx[3 * f + k]);
+        mesh.SetFace(draco::FaceIndex((uint32_t)f), face);
+    }
+    std::vector<int> ids;
+    for (const DracoAttr& at : attrs) {
+        bool is_float = at.ctype == TINYGLTF_COMPONENT_TYPE_FLOAT;
+        draco::DataType dt = is_float ? draco::DT_FLOAT32
+                             : at.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE  ? draco::DT_UINT8
+                             : at.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT ? draco::DT_UINT16
+                                                                                  : draco::DT_UINT32;
+        int esize = is_float ? 4 : component_size(at.ctype);
+        draco::GeometryAttribute ga;
+        ga.Init(draco_type(at.name), nullptr, (uint8_t)at.comps, dt, false, (int64_t)esize * at.comps, 0);
+        int id = mesh.AddAttribute(ga, true, n);
+        draco::PointAttribute* pa = mesh.attribute(id);
+        std::vector<uint8_t> value((size_t)esize * at.comps);
+        for (uint32_t i = 0; i < n; ++i) {
+            if (is_float) {
+                std::memcpy(value.data(), &at.f[(size_t)i * at.comps], value.size());
+            } else {
+                for (int c = 0; c < at.comps; ++c) {
+                    uint32_t v = at.u[(size_t)i * at.comps + c];
+                    std::memcpy(&value[(size_t)c * esize], &v, esize); /* little endian */
+                }
+            }
+            pa->SetAttributeValue(draco::AttributeValueIndex(i), value.data());
+        }
+        ids.push_back(pa->unique_id());
+    }
+    /* merge equal values per attribute and then equal points: smaller, same content */
+    mesh.DeduplicateAttributeValues();
+    mesh.DeduplicatePointIds();
+    draco::ExpertEncoder enc(mesh);
+    for (size_t k = 0; k < attrs.size(); ++k)
+        if (attrs[k].ctype == TINYGLTF_COMPONENT_TYPE_FLOAT) {
+            const draco::PointAttribute* pa = mesh.GetAttributeByUniqueId(ids[k]);
+            int att_id = mesh.GetAttributeIdByUniqueId(ids[k]);
+            if (!pa || att_id < 0) fail(DYNEM_ERROR_INTERNAL, where + ": Draco attribute lost");
+            enc.SetAttributeQuantization(att_id, draco_bits_for(attrs[k].name, bits));
+        }
+    enc.SetSpeedOptions(3, 3); /* draco_encoder's default compression level 7 */
+    enc.SetEncodingMethod(draco::MESH_EDGEBREAKER_ENCODING);
+    draco::EncoderBuffer eb;
+    draco::Status st = enc.EncodeToBuffer(&eb);
+    if (!st.ok()) fail(DYNEM_ERROR_INTERNAL, where + ": Draco encode failed: " + st.error_msg());
+
+    draco::DecoderBuffer db;
+    db.Init(eb.data(), eb.size());
+    draco::Decoder dec;
+    auto res = dec.DecodeMeshFromBuffer(&db);
+    if (!res.ok()) fail(DYNEM_ERROR_INTERNAL, where + ": Draco re-decode failed: " + res.status().error_msg());
+    const draco::Mesh& out = *res.value();
+    uint32_t np = out.num_points();
+    auto place = [&](json acc, int reuse) {
+        if (reuse >= 0) {
+            w.doc["accessors"][reuse] = std::move(acc);
+            return reuse;
+        }
+        w.doc["accessors"].push_back(std::move(acc));
+        return (int)w.doc["accessors"].size() - 1;
+    };
+    json jattrs = json::object(), ext_attrs = json::object();
+    for (size_t k = 0; k < attrs.size(); ++k) {
+        const DracoAttr& at = attrs[k];
+        const draco::PointAttribute* pa = out.GetAttributeByUniqueId(ids[k]);
+        if (!pa) fail(DYNEM_ERROR_INTERNAL, where + ": Draco attribute " + at.name + " missing after decode");
+        json acc = {{"componentType", at.ctype}, {"count", np}, {"type", vec_type(at.comps)}};
+        if (at.name == "POSITION") {
+            float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, v[3];
+            for (uint32_t i = 0; i < np; ++i) {
+                pa->ConvertValue<float>(pa->mapped_index(draco::PointIndex(i)), 3, v);
+                for (int c = 0; c < 3; ++c) lo[c] = std::min(lo[c], v[c]), hi[c] = std::max(hi[c], v[c]);
+            }
+            acc["min"] = {lo[0], lo[1], lo[2]};
+            acc["max"] = {hi[0], hi[1], hi[2]};
+        }
+        jattrs[at.name] = place(acc, at.reuse);
+        ext_attrs[at.name] = ids[k];
+    }
+    int ctype = np <= 65535 ? TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT : TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
+    int ind = place({{"componentType", ctype}, {"count", (uint64_t)out.num_faces() * 3}, {"type", "SCALAR"}}, reuse_indices);
+    int view = w.add_view(eb.data(), eb.size(), 0);
+    prim["attributes"] = jattrs;
+    prim["indices"] = ind;
+    prim["mode"] = 4;
+    if (!prim.contains("extensions") || !prim["extensions"].is_object()) prim["extensions"] = json::object();
+    prim["extensions"]["KHR_draco_mesh_compression"] = {{"bufferView", view}, {"attributes", ext_attrs}};
+}
+
+/* The transfer groups of one channel as VEC4 float attributes, zero-padded. */
+void transfer_attrs(std::vector<DracoAttr>& out, const char* prefix, const float* t, size_t count, int coeffs, int stride,
+                    const std::map<std::string, int>* old_attrs, Claims* claims)
+{
+    for (int g = 0; g < (coeffs + 3) / 4; ++g) {
+        DracoAttr at;
+        at.name = std::string(prefix) + std::to_string(g);
+        at.comps = 4;
+        at.f.assign(count * 4, 0.0f);
+        for (size_t i = 0; i < count; ++i)
+            for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c) at.f[i * 4 + c] = t[i * stride + 4 * g + c];
+        if (old_attrs && claims) { /* re-bake: reuse the old transfer accessor of the same name */
+            auto it = old_attrs->find(at.name);
+            if (it != old_attrs->end()) at.reuse = claims->claim(it->second);
+        }
+        out.push_back(std::move(at));
+    }
+}
+
+/* The attributes of an asset primitive as the file has them (its local space), read
+ * back through tinygltf's model (Draco-decoded where the source was compressed). */
+void source_attrs(const AssetImpl* a, const dynem_asset_primitive& p, const json& prim, std::vector<DracoAttr>& attrs,
+                  std::vector<uint32_t>& idx, int* reuse_indices, Claims& claims, const std::string& where)
+{
+    uint32_t n = p.vertex_count;
+    auto finite_positions = [&](const DracoAttr& at) {
+        for (float v : at.f)
+            if (!std::isfinite(v))
+                fail(DYNEM_ERROR_UNSUPPORTED, where + ": NaN/Inf positions cannot be Draco-compressed (quantisation "
+                                                      "needs finite bounds); write without --draco");
+    };
+    if (!a->source.has_doc) { /* procedural / .drc: what build_fresh wrote */
+        const char* names[2] = {"POSITION", "NORMAL"};
+        const std::vector<float>* src[2] = {&a->positions, &a->normals};
+        for (int k = 0; k < 2; ++k) {
+            DracoAttr at;
+            at.name = names[k];
+            at.comps = 3;
+            at.f.assign(src[k]->begin() + 3 * (size_t)p.first_vertex, src[k]->begin() + 3 * ((size_t)p.first_vertex + n));
+            at.reuse = claims.claim(prim["attributes"].value(names[k], -1));
+            if (k == 0) finite_positions(at);
+            attrs.push_back(std::move(at));
+        }
+        idx.resize(p.index_count);
+        for (uint32_t i = 0; i < p.index_count; ++i) idx[i] = a->indices[p.first_index + i] - p.first_vertex;
+        *reuse_indices = claims.claim(prim.value("indices", -1));
+        return;
+    }
+    const tinygltf::Model& m = *a->source.model;
+    const tinygltf::Primitive& tp = m.meshes[p.mesh].primitives[p.primitive];
+    if (!tp.targets.empty())
+        fail(DYNEM_ERROR_UNSUPPORTED, where + ": morph targets cannot be Draco-compressed; write without --draco");
+    for (const auto& kv : tp.attributes) {
+        if (kv.first.rfind("_DYNEM_", 0) == 0) continue; /* re-bake: replaced */
+        AccessorView v = view_accessor(m, kv.second, (where + " " + kv.first).c_str(), 1, 4);
+        if (v.count != n) fail(DYNEM_ERROR_FORMAT, where + ": " + kv.first + " count differs from POSITION count");
+        DracoAttr at;
+        at.name = kv.first;
+        at.comps = v.comps;
+        bool geometric = at.name == "POSITION" || at.name == "NORMAL" || at.name == "TANGENT" ||
+                         at.name.rfind("TEXCOORD_", 0) == 0;
+        bool integer = !geometric && !v.normalized && v.ctype != TINYGLTF_COMPONENT_TYPE_FLOAT &&
+                       (v.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE || v.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT ||
+                        v.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT);
+        if (integer) {
+            at.ctype = v.ctype;
+            at.u.resize((size_t)n * v.comps);
+            for (uint32_t i = 0; i < n; ++i)
+                for (int c = 0; c < v.comps; ++c) at.u[(size_t)i * v.comps + c] = (uint32_t)v.get(i, c);
+        } else {
+            at.f.resize((size_t)n * v.comps);
+            for (uint32_t i = 0; i < n; ++i)
+                for (int c = 0; c < v.comps; ++c) at.f[(size_t)i * v.comps + c] = (float)v.get(i, c);
+        }
+        if (at.name == "POSITION") finite_positions(at);
+        at.reuse = claims.claim(kv.second);
+        attrs.push_back(std::move(at));
+    }
+    if (tp.indices >= 0) {
+        AccessorView iv = view_accessor(m, tp.indices, (where + " indices").c_str(), 1, 1);
+        idx.resize(iv.count);
+        for (uint64_t i = 0; i < iv.count; ++i) idx[i] = (uint32_t)iv.get(i, 0);
+        *reuse_indices = claims.claim(tp.indices);
+    } else {
+        idx.resize(n);
+        for (uint32_t i = 0; i < n; ++i) idx[i] = i;
+    }
+    for (uint32_t k : idx)
+        if (k >= n) fail(DYNEM_ERROR_FORMAT, where + ": index out of range");
+}
+
+/* Drops buffer views nothing references any more (the data the Draco primitives
+ * replaced) and packs the BIN chunk; every view is in buffer 0 here. */
+void compact_views(GlbWriter& w)
+{
+    json& views = w.doc["bufferViews"];
+    size_t nv = views.size();
+    std::vector<char> used(nv, 0);
+    auto mark = [&](const json& o) {
+        if (o.is_object() && o.contains("bufferView") && o["bufferView"].is_number_integer() &&
+            o["bufferView"].get<int64_t>() >= 0 && o["bufferView"].get<uint64_t>() < nv)
+            used[o["bufferView"].get<size_t>()] = 1;
+    };
+    auto each = [&](const char* key, auto fn) {
+        if (w.doc.contains(key) && w.doc[key].is_array())
+            for (json& o : w.doc[key]) fn(o);
+    };
+    auto draco_ext = [](json& p) -> json* {
+        if (!p.is_object() || !p.contains("extensions") || !p["extensions"].is_object() ||
+            !p["extensions"].contains("KHR_draco_mesh_compression"))
+            return nullptr;
+        return &p["extensions"]["KHR_draco_mesh_compression"];
+    };
+    each("accessors", [&](json& acc) {
+        mark(acc);
+        if (acc.contains("sparse") && acc["sparse"].is_object()) {
+            if (acc["sparse"].contains("indices")) mark(acc["sparse"]["indices"]);
+            if (acc["sparse"].contains("values")) mark(acc["sparse"]["values"]);
+        }
+    });
+    each("images", [&](json& img) { mark(img); });
+    each("meshes", [&](json& mesh) {
+        if (mesh.is_object() && mesh.contains("primitives"))
+            for (json& p : mesh["primitives"])
+                if (json* e = draco_ext(p)) mark(*e);
+    });
+    std::vector<int64_t> remap(nv, -1);
+    std::vector<uint8_t> bin;
+    json kept = json::array();
+    for (size_t i = 0; i < nv; ++i) {
+        if (!used[i]) continue;
+        json v = views[i];
+        uint64_t off = v.value("byteOffset", (uint64_t)0), len = v.value("byteLength", (uint64_t)0);
+        if (off > w.bin.size() || len > w.bin.size() - off) fail(DYNEM_ERROR_INTERNAL, "buffer view outside the BIN chunk");
+        while (bin.size() % 8) bin.push_back(0);
+        v["byteOffset"] = bin.size();
+        bin.insert(bin.end(), w.bin.begin() + off, w.bin.begin() + off + len);
+        remap[i] = (int64_t)kept.size();
+        kept.push_back(std::move(v));
+    }
+    auto fix = [&](json& o) {
+        if (o.is_object() && o.contains("bufferView") && o["bufferView"].is_number_integer() &&
+            o["bufferView"].get<int64_t>() >= 0 && o["bufferView"].get<uint64_t>() < nv)
+            o["bufferView"] = remap[o["bufferView"].get<size_t>()];
+    };
+    each("accessors", [&](json& acc) {
+        fix(acc);
+        if (acc.contains("sparse") && acc["sparse"].is_object()) {
+            if (acc["sparse"].contains("indices")) fix(acc["sparse"]["indices"]);
+            if (acc["sparse"].contains("values")) fix(acc["sparse"]["values"]);
+        }
+    });
+    each("images", fix);
+    each("meshes", [&](json& mesh) {
+        if (mesh.is_object() && mesh.contains("primitives"))
+            for (json& p : mesh["primitives"])
+                if (json* e = draco_ext(p)) fix(*e);
+    });
+    views = std::move(kept);
+    w.bin = std::move(bin);
+}
+
+void require_extension(json& doc, const char* name)
+{
+    for (const char* key : {"extensionsUsed", "extensionsRequired"}) {
+        if (!doc.contains(key) || !doc[key].is_array()) doc[key] = json::array();
+        bool have = false;
+        for (const json& e : doc[key]) have = have || (e.is_string() && e.get<std::string>() == name);
+        if (!have) doc[key].push_back(name);
+    }
+}
+
 std::string mime_from_uri(const std::string& uri)
 {
     auto ends = [&](const char* s) {
@@ -985,7 +1391,10 @@ void copy_source(GlbWriter& w, const AssetImpl* a)
     w.doc = a->source.doc;
     /* merge buffers: base offset per source buffer */
     std::vector<size_t> base;
-    for (const auto& b : a->source.buffers) base.push_back(w.append(b.data(), b.size()));
+    for (size_t i = 0; i < a->source.nbuf; ++i) {
+        const std::vector<unsigned char>& b = a->source.model->buffers[i].data;
+        base.push_back(w.append(b.data(), b.size()));
+    }
     if (w.doc.contains("bufferViews"))
         for (json& v : w.doc["bufferViews"]) {
             size_t b = v.value("buffer", 0);
@@ -1088,20 +1497,34 @@ json extras_block(const dynem_bake_result* r)
             {"generator", std::string("dynem ") + dynem_version_string()}};
 }
 
-void add_plane(GlbWriter& w, const dynem_bake_result* r)
+void add_plane(GlbWriter& w, const dynem_bake_result* r, const WriteOptions& opt)
 {
-    json attrs;
-    attrs["POSITION"] = w.add_accessor(r->plane_positions, r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3",
-                                       3, 34962, true);
     std::vector<float> up(3 * (size_t)r->plane_vertex_count, 0.0f);
     for (uint32_t i = 0; i < r->plane_vertex_count; ++i) up[3 * i + 1] = 1.0f;
-    attrs["NORMAL"] = w.add_accessor(up.data(), r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3", 3, 34962, false);
-    w.add_transfer(attrs, "_DYNEM_T", r->plane_transfer_with, r->plane_vertex_count, r->coeffs, r->coeffs);
-    w.add_transfer(attrs, "_DYNEM_F", r->plane_transfer_without, r->plane_vertex_count, r->coeffs, r->coeffs);
-    int ind = w.add_accessor(r->plane_indices, r->plane_index_count, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, "SCALAR", 1,
-                             34963, false);
+    json prim;
+    if (opt.draco) {
+        std::vector<DracoAttr> attrs(2);
+        attrs[0].name = "POSITION", attrs[0].comps = 3;
+        attrs[0].f.assign(r->plane_positions, r->plane_positions + 3 * (size_t)r->plane_vertex_count);
+        attrs[1].name = "NORMAL", attrs[1].comps = 3, attrs[1].f = up;
+        transfer_attrs(attrs, "_DYNEM_T", r->plane_transfer_with, r->plane_vertex_count, r->coeffs, r->coeffs, nullptr, nullptr);
+        transfer_attrs(attrs, "_DYNEM_F", r->plane_transfer_without, r->plane_vertex_count, r->coeffs, r->coeffs, nullptr,
+                       nullptr);
+        std::vector<uint32_t> idx(r->plane_indices, r->plane_indices + r->plane_index_count);
+        encode_draco(w, prim, attrs, idx, r->plane_vertex_count, -1, opt.bits, "shadow plane");
+    } else {
+        json attrs;
+        attrs["POSITION"] = w.add_accessor(r->plane_positions, r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT,
+                                           "VEC3", 3, 34962, true);
+        attrs["NORMAL"] = w.add_accessor(up.data(), r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT, "VEC3", 3, 34962, false);
+        w.add_transfer(attrs, "_DYNEM_T", r->plane_transfer_with, r->plane_vertex_count, r->coeffs, r->coeffs);
+        w.add_transfer(attrs, "_DYNEM_F", r->plane_transfer_without, r->plane_vertex_count, r->coeffs, r->coeffs);
+        int ind = w.add_accessor(r->plane_indices, r->plane_index_count, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, "SCALAR", 1,
+                                 34963, false);
+        prim = {{"attributes", attrs}, {"indices", ind}, {"mode", 4}};
+    }
     if (!w.doc.contains("meshes")) w.doc["meshes"] = json::array();
-    w.doc["meshes"].push_back({{"name", kPlaneName}, {"primitives", json::array({{{"attributes", attrs}, {"indices", ind}, {"mode", 4}}})}});
+    w.doc["meshes"].push_back({{"name", kPlaneName}, {"primitives", json::array({prim})}});
     if (!w.doc.contains("nodes")) w.doc["nodes"] = json::array();
     for (json& n : w.doc["nodes"]) /* re-bake of a baked file: replace the old plane */
         if (n.is_object() && n.value("name", std::string()) == kPlaneName) {
@@ -1138,23 +1561,57 @@ float max_abs_transfer(const dynem_bake_result* r)
     return m > 0 && std::isfinite(m) ? m : 1.0f;
 }
 
-void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path, bool quantize)
+/* Replaces an asset primitive's json by its Draco encoding (with its transfer). */
+void draco_primitive(GlbWriter& w, const AssetImpl* a, const dynem_bake_result* r, size_t i, json& prim, Claims& claims,
+                     const DracoBits& bits)
+{
+    const dynem_asset_primitive& p = a->primitives[i];
+    std::string where = p.mesh >= 0 ? "meshes[" + std::to_string(p.mesh) + "].primitives[" + std::to_string(p.primitive) + "]"
+                                    : "primitive " + std::to_string(i);
+    std::vector<DracoAttr> attrs;
+    std::vector<uint32_t> idx;
+    int reuse_indices = -1;
+    source_attrs(a, p, prim, attrs, idx, &reuse_indices, claims, where);
+    if (r) {
+        const std::map<std::string, int>* old =
+            a->source.has_doc ? &a->source.model->meshes[p.mesh].primitives[p.primitive].attributes : nullptr;
+        int stride = r->coeffs * r->colour_channels;
+        const float* t = r->transfer + (size_t)p.first_vertex * stride;
+        static const char* const names[3] = {"_DYNEM_T", "_DYNEM_TG", "_DYNEM_TB"};
+        for (int ch = 0; ch < r->colour_channels; ++ch)
+            transfer_attrs(attrs, names[ch], t + ch * r->coeffs, p.vertex_count, r->coeffs, stride, old, &claims);
+    }
+    encode_draco(w, prim, attrs, idx, p.vertex_count, reuse_indices, bits, where);
+}
+
+void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path, const WriteOptions& opt)
 {
     GlbWriter w;
-    if (r && quantize) w.quant_scale = max_abs_transfer(r);
+    if (r && opt.quantize) w.quant_scale = max_abs_transfer(r);
     if (a->source.has_doc)
         copy_source(w, a);
     else
         build_fresh(w, a);
     if (!w.doc.contains("bufferViews")) w.doc["bufferViews"] = json::array();
     if (!w.doc.contains("accessors")) w.doc["accessors"] = json::array();
+    if (r && r->vertex_count != a->pub.vertex_count)
+        fail(DYNEM_ERROR_INVALID_ARGUMENT, "bake result has " + std::to_string(r->vertex_count) +
+                                               " vertices, asset has " + std::to_string(a->pub.vertex_count));
+    if (opt.draco) {
+        std::vector<std::pair<int, int>> ours;
+        for (size_t i = 0; i < a->primitives.size(); ++i)
+            ours.emplace_back(a->source.has_doc ? a->primitives[i].mesh : 0,
+                              a->source.has_doc ? a->primitives[i].primitive : (int)i);
+        Claims claims = make_claims(w.doc, ours);
+        std::unordered_map<int, int> mesh_owner, node_mesh;
+        for (size_t i = 0; i < a->primitives.size(); ++i)
+            draco_primitive(w, a, r, i, target_primitive(w, mesh_owner, node_mesh, a->primitives[i], i), claims, opt.bits);
+        require_extension(w.doc, "KHR_draco_mesh_compression");
+    }
     if (r) {
-        if (r->vertex_count != a->pub.vertex_count)
-            fail(DYNEM_ERROR_INVALID_ARGUMENT, "bake result has " + std::to_string(r->vertex_count) +
-                                                   " vertices, asset has " + std::to_string(a->pub.vertex_count));
         std::unordered_map<int, int> mesh_owner, node_mesh;
         int stride = r->coeffs * r->colour_channels;
-        for (size_t i = 0; i < a->primitives.size(); ++i) {
+        for (size_t i = 0; i < a->primitives.size() && !opt.draco; ++i) {
             const dynem_asset_primitive& p = a->primitives[i];
             json& prim = target_primitive(w, mesh_owner, node_mesh, p, i);
             for (auto it = prim["attributes"].begin(); it != prim["attributes"].end();) /* re-bake: drop old ones */
@@ -1164,7 +1621,7 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path,
             for (int ch = 0; ch < r->colour_channels; ++ch)
                 w.add_transfer(prim["attributes"], names[ch], t + ch * r->coeffs, p.vertex_count, r->coeffs, stride);
         }
-        if (r->plane_resolution > 0) add_plane(w, r);
+        if (r->plane_resolution > 0) add_plane(w, r, opt);
         json& ex = w.doc["extras"];
         if (!ex.is_object()) ex = json::object();
         ex["dynem_transfer"] = extras_block(r);
@@ -1174,7 +1631,14 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path,
             ex["dynem_transfer"]["quantization"] = "VEC4 normalized SHORT: T = q / 32767 * quantization_scale";
             ex["dynem_transfer"]["quantization_scale"] = w.quant_scale;
         }
+        if (opt.draco)
+            ex["dynem_transfer"]["draco"] = {
+                {"position_bits", opt.bits.position}, {"normal_bits", opt.bits.normal},
+                {"texcoord_bits", opt.bits.texcoord}, {"transfer_bits", opt.bits.transfer},
+                {"transfer_error", "per coefficient <= range / (2 (2^transfer_bits - 1)), range = largest per-component "
+                                   "extent of that VEC4 attribute within its primitive"}};
     }
+    if (opt.draco && known_extensions_only(w.doc)) compact_views(w);
     w.doc["buffers"] = json::array({{{"byteLength", w.bin.size()}}});
     if (w.bin.empty()) w.doc.erase("buffers");
     std::string js = w.doc.dump();
@@ -1299,7 +1763,7 @@ dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asset* asset, 
     const char* fn = "dynem_bake_write_glb";
     if (!asset || !path || !asset->internal_)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL asset or path", fn);
-    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, false); });
+    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, WriteOptions()); });
 }
 
 dynem_status dynem_bake_write_glb_ex(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_result* result,
@@ -1312,8 +1776,34 @@ dynem_status dynem_bake_write_glb_ex(dynem_context* ctx, const dynem_asset* asse
         dynem_status st = dynem__check_struct_size(ctx, opts->struct_size, sizeof *opts, "dynem_glb_write_options");
         if (st) return st;
     }
-    bool quantize = opts && opts->quantize;
-    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, quantize); });
+    WriteOptions wo;
+    if (opts) {
+        /* fields past an older caller's struct_size read as 0 (defaults) */
+        size_t known = opts->struct_size ? opts->struct_size : sizeof *opts;
+        auto field = [&](const int* f) { return (size_t)((const char*)(f + 1) - (const char*)opts) <= known ? *f : 0; };
+        wo.quantize = field(&opts->quantize) != 0;
+        wo.draco = field(&opts->draco) != 0;
+        struct {
+            const char* name;
+            int value;
+            int* dst;
+        } bits[] = {{"draco_position_bits", field(&opts->draco_position_bits), &wo.bits.position},
+                    {"draco_normal_bits", field(&opts->draco_normal_bits), &wo.bits.normal},
+                    {"draco_texcoord_bits", field(&opts->draco_texcoord_bits), &wo.bits.texcoord},
+                    {"draco_transfer_bits", field(&opts->draco_transfer_bits), &wo.bits.transfer}};
+        for (const auto& b : bits) {
+            if (b.value < 0 || b.value > DYNEM_DRACO_MAX_BITS)
+                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s = %d out of range (0 = default, 1 … %d)", fn,
+                                   b.name, b.value, DYNEM_DRACO_MAX_BITS);
+            if (b.value && !wo.draco)
+                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s set without draco", fn, b.name);
+            if (b.value) *b.dst = b.value;
+        }
+        if (wo.draco && wo.quantize)
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "%s: quantize and draco are exclusive (Draco quantises the transfer itself)", fn);
+    }
+    return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, wo); });
 }
 
 } // extern "C"

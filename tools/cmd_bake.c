@@ -39,7 +39,8 @@ static int on_progress(uint64_t done, uint64_t total, void* user)
 
 DYNEM_COMMAND(bake,
               "bake IN -o OUT.glb [--bands N] [--rays R] [--bounces B] [--plane RES] [--threads T] [--seed S] "
-              "[--albedo R,G,B] [--quantize] [--uniform] [--plain] [--adaptive TOL] [--margin M]",
+              "[--albedo R,G,B] [--quantize] [--uniform] [--plain] [--adaptive TOL] [--margin M] [--draco [--draco-bits N] "
+              "[--draco-position-bits N] [--draco-normal-bits N] [--draco-texcoord-bits N]]",
               "bake SH visibility transfer and a shadow plane into a glTF binary")
 {
     const char *in = NULL, *outp = NULL;
@@ -88,6 +89,16 @@ DYNEM_COMMAND(bake,
             memcpy(d.albedo, rgb, sizeof rgb);
         } else if (!strcmp(a, "--quantize")) {
             wo.quantize = 1;
+        } else if (!strcmp(a, "--draco")) {
+            wo.draco = 1;
+        } else if (!strcmp(a, "--draco-bits") || !strcmp(a, "--draco-position-bits") || !strcmp(a, "--draco-normal-bits") ||
+                   !strcmp(a, "--draco-texcoord-bits")) {
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 1, DYNEM_DRACO_MAX_BITS, &v)) return 2;
+            int* dst = !strcmp(a, "--draco-bits")            ? &wo.draco_transfer_bits
+                       : !strcmp(a, "--draco-position-bits") ? &wo.draco_position_bits
+                       : !strcmp(a, "--draco-normal-bits")   ? &wo.draco_normal_bits
+                                                             : &wo.draco_texcoord_bits;
+            *dst = (int)v;
         } else if (!strcmp(a, "--uniform")) {
             d.sampling = DYNEM_BAKE_SAMPLING_UNIFORM;
         } else if (!strcmp(a, "--plain")) {
@@ -104,6 +115,14 @@ DYNEM_COMMAND(bake,
     }
     if (!in || !outp) {
         fprintf(stderr, "usage: dynem bake IN -o OUT.glb [options]\n");
+        return 2;
+    }
+    if (!wo.draco && (wo.draco_transfer_bits || wo.draco_position_bits || wo.draco_normal_bits || wo.draco_texcoord_bits)) {
+        fprintf(stderr, "dynem bake: --draco-*-bits need --draco\n");
+        return 2;
+    }
+    if (wo.draco && wo.quantize) {
+        fprintf(stderr, "dynem bake: --quantize and --draco are exclusive (Draco quantises the transfer itself)\n");
         return 2;
     }
     dynem_asset* asset = NULL;
