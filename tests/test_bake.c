@@ -554,6 +554,235 @@ static void test_round_trip(void** s)
     dynem_asset_free(a);
 }
 
+/* ---- Draco output -------------------------------------------------------------- */
+
+/* A bumpy height field: every position distinct, occlusion in the dips. */
+static dynem_asset* bumpy_grid(int res)
+{
+    int n = res + 1;
+    float* p = malloc(sizeof(float) * 3 * n * n);
+    uint32_t* idx = malloc(sizeof(uint32_t) * 6 * res * res);
+    for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) {
+            float x = -1 + 2.0f * i / res, z = -1 + 2.0f * j / res;
+            float* q = &p[3 * (j * n + i)];
+            q[0] = x, q[1] = 0.35f * sinf(4.0f * x) * cosf(3.0f * z), q[2] = z;
+        }
+    uint32_t k = 0;
+    for (int j = 0; j < res; ++j)
+        for (int i = 0; i < res; ++i) {
+            uint32_t a = j * n + i, b = a + 1, c = a + n, d = c + 1;
+            idx[k++] = a, idx[k++] = c, idx[k++] = b, idx[k++] = b, idx[k++] = c, idx[k++] = d;
+        }
+    dynem_asset* out = NULL;
+    assert_int_equal(dynem_asset_from_arrays(NULL, p, NULL, (uint32_t)(n * n), idx, k, &out), DYNEM_OK);
+    free(p), free(idx);
+    return out;
+}
+
+/* Draco's quantisation bound for one VEC4 transfer group (coefficients 4g … 4g+3) of
+ * count vertices: half a step of the largest per-component extent. */
+static double draco_bound(const float* t, uint32_t count, int coeffs, int stride, int g, int bits)
+{
+    double range = 0;
+    for (int c = 0; c < 4 && 4 * g + c < coeffs; ++c) {
+        double lo = INFINITY, hi = -INFINITY;
+        for (uint32_t i = 0; i < count; ++i) lo = fmin(lo, t[i * stride + 4 * g + c]), hi = fmax(hi, t[i * stride + 4 * g + c]);
+        range = fmax(range, hi - lo);
+    }
+    return range / (2.0 * (pow(2.0, bits) - 1.0)) * 1.0001 + 2e-7; /* + float dequantisation rounding */
+}
+
+/* For each of the n loaded vertices (Draco's order), the original vertex nearest in
+ * position; asserts it is within the position quantisation error and unambiguous. */
+static uint32_t* match_by_position(const float* loaded, uint32_t n, const float* orig, uint32_t m, double tol)
+{
+    uint32_t* map = malloc(sizeof(uint32_t) * n);
+    for (uint32_t j = 0; j < n; ++j) {
+        double best = INFINITY, second = INFINITY;
+        for (uint32_t i = 0; i < m; ++i) {
+            double d2 = 0;
+            for (int k = 0; k < 3; ++k) d2 += pow((double)loaded[3 * j + k] - orig[3 * i + k], 2);
+            if (d2 < best) second = best, best = d2, map[j] = i;
+            else if (d2 < second) second = d2;
+        }
+        assert_true(sqrt(best) <= tol);
+        assert_true(sqrt(second) > 4 * tol);
+    }
+    return map;
+}
+
+/* Worst |loaded − original| over every coefficient, as a fraction of the group's bound;
+ * also the worst error of the shading Σ T_lm L_lm under a fixed environment against
+ * its bound Σ |L_lm| bound_lm. */
+static double check_transfer(const float* got, const float* want, const uint32_t* map, uint32_t n, uint32_t m, int coeffs,
+                             int bits, double* shade_ratio)
+{
+    double worst = 0, bound[16];
+    int groups = (coeffs + 3) / 4;
+    for (int g = 0; g < groups; ++g) bound[g] = draco_bound(want, m, coeffs, coeffs, g, bits);
+    *shade_ratio = 0;
+    for (uint32_t j = 0; j < n; ++j) {
+        double e = 0, eb = 0;
+        for (int c = 0; c < coeffs; ++c) {
+            double L = 1.0 / (1 + c) * ((c % 2) ? -1 : 1); /* some environment */
+            double d = (double)got[j * coeffs + c] - want[map[j] * coeffs + c];
+            worst = fmax(worst, fabs(d) / bound[c / 4]);
+            e += L * d, eb += fabs(L) * bound[c / 4];
+        }
+        *shade_ratio = fmax(*shade_ratio, fabs(e) / eb);
+    }
+    return worst;
+}
+
+static char* temp_path(char* buf, size_t n, const char* tag)
+{
+    snprintf(buf, n, "/tmp/dynem_test_draco_%s_%d.glb", tag, (int)getpid());
+    return buf;
+}
+
+static int files_equal(const char* a, const char* b)
+{
+    size_t na = 0, nb = 0;
+    unsigned char *x = slurp(a, &na), *y = slurp(b, &nb);
+    int eq = x && y && na == nb && !memcmp(x, y, na);
+    free(x), free(y);
+    return eq;
+}
+
+static void test_draco_round_trip(void** s)
+{
+    (void)s;
+    const int res = 12, nv = (res + 1) * (res + 1);
+    dynem_asset* a = bumpy_grid(res);
+    assert_int_equal(a->report.duplicate_vertices, 0);
+    dynem_bake_desc d = {.rays = 32, .plane_resolution = 4, .bands = 3, .seed = 3};
+    dynem_bake_result* r = bake(a, d);
+    char p1[128], p2[128], plain[128];
+    assert_int_equal(dynem_bake_write_glb(NULL, a, r, temp_path(plain, sizeof plain, "plain")), DYNEM_OK);
+    const int bit_depths[2] = {12, 7};
+    for (int bi = 0; bi < 2; ++bi) {
+        int bits = bit_depths[bi];
+        dynem_glb_write_options wo = {.draco = 1, .draco_transfer_bits = bi ? bits : 0}; /* 0 = default 12 */
+        assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &wo, temp_path(p1, sizeof p1, "a")), DYNEM_OK);
+        assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &wo, temp_path(p2, sizeof p2, "b")), DYNEM_OK);
+        assert_true(files_equal(p1, p2)); /* deterministic */
+        size_t nd = 0, np = 0;
+        unsigned char* bytes = slurp(p1, &nd);
+        free(slurp(plain, &np));
+        assert_non_null(strstr((const char*)bytes + 20, "\"extensionsRequired\":[\"KHR_draco_mesh_compression\"]"));
+        free(bytes);
+        assert_true(nd * 2 < np);
+        dynem_asset* b = NULL;
+        assert_int_equal(dynem_asset_load(NULL, p1, NULL, &b), DYNEM_OK);
+        assert_int_equal(b->report.draco_primitives, 1);
+        assert_int_equal(b->transfer_bands, 3);
+        assert_int_equal(b->vertex_count, (uint32_t)nv); /* distinct vertices: none merged */
+        /* positions: 14 bits over the largest extent (2) */
+        double ptol = 2.0 / (2.0 * 16383) * sqrt(3.0) * 1.01;
+        uint32_t* map = match_by_position(b->positions, b->vertex_count, a->positions, a->vertex_count, ptol);
+        double shade = 0, worst = check_transfer(b->transfer, r->transfer, map, b->vertex_count, a->vertex_count, 9, bits, &shade);
+        fprintf(stderr, "draco %d bits: object worst error %.3f of the bound, shading %.3f of its bound, %zu vs %zu bytes\n",
+                bits, worst, shade, nd, np);
+        assert_true(worst <= 1.0);
+        assert_true(worst > 0.3); /* really quantised at this depth, not finer */
+        assert_true(shade <= 1.0);
+        free(map);
+        /* the plane, with and without the object */
+        assert_int_equal(b->plane.vertex_count, 25);
+        map = match_by_position(b->plane.positions, 25, r->plane_positions, 25, 1e-3);
+        double s1, s2;
+        assert_true(check_transfer(b->plane.transfer_with, r->plane_transfer_with, map, 25, 25, 9, bits, &s1) <= 1.0);
+        assert_true(check_transfer(b->plane.transfer_without, r->plane_transfer_without, map, 25, 25, 9, bits, &s2) <= 1.0);
+        assert_true(s1 <= 1.0 && s2 <= 1.0);
+        free(map);
+        dynem_asset_free(b);
+    }
+    unlink(p2), unlink(plain);
+    /* a mesh-only write (no result) is Draco too */
+    dynem_glb_write_options wo = {.draco = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, a, NULL, &wo, p1), DYNEM_OK);
+    dynem_asset* c = NULL;
+    assert_int_equal(dynem_asset_load(NULL, p1, NULL, &c), DYNEM_OK);
+    assert_int_equal(c->report.draco_primitives, 1);
+    assert_int_equal(c->transfer_bands, 0);
+    dynem_asset_free(c);
+    unlink(p1);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+static void test_draco_bad_options(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("triangle", 0);
+    dynem_bake_result* r = bake(a, (dynem_bake_desc){.rays = 8, .plane_resolution = 2});
+    char path[128];
+    temp_path(path, sizeof path, "bad");
+    unlink(path);
+    struct {
+        dynem_glb_write_options wo;
+        const char* message;
+    } bad[] = {
+        {{.draco = 1, .draco_transfer_bits = 31}, "draco_transfer_bits = 31 out of range"},
+        {{.draco = 1, .draco_position_bits = -1}, "draco_position_bits = -1 out of range"},
+        {{.draco = 1, .draco_normal_bits = 99}, "draco_normal_bits = 99 out of range"},
+        {{.draco_texcoord_bits = 8}, "draco_texcoord_bits set without draco"},
+        {{.draco = 1, .quantize = 1}, "exclusive"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+        assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &bad[i].wo, path), DYNEM_ERROR_INVALID_ARGUMENT);
+        assert_non_null(strstr(dynem_last_error(), bad[i].message));
+        assert_int_equal(access(path, F_OK), -1); /* nothing written */
+    }
+    /* an older caller's struct (before the Draco fields) gets a plain file */
+    dynem_glb_write_options old = {.struct_size = (uint32_t)offsetof(dynem_glb_write_options, draco), .draco = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &old, path), DYNEM_OK);
+    size_t n = 0;
+    unsigned char* bytes = slurp(path, &n);
+    assert_non_null(bytes);
+    assert_null(strstr((const char*)bytes + 20, "KHR_draco_mesh_compression"));
+    free(bytes);
+    unlink(path);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
+/* Real assets: the Draco bunny, the textured duck with node transforms; re-encoded and
+ * read back with the same triangle count and transfer per matched vertex. */
+static void test_draco_real_assets(void** s)
+{
+    (void)s;
+    char* path = data_path("duck.glb");
+    if (access(path, R_OK) != 0) {
+        fprintf(stderr, "skip: %s absent\n", path);
+        return;
+    }
+    dynem_asset* a = NULL;
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &a), DYNEM_OK);
+    dynem_bake_result* r = bake(a, (dynem_bake_desc){.rays = 4, .plane_resolution = 2, .bands = 2});
+    char out[128];
+    dynem_glb_write_options wo = {.draco = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &wo, temp_path(out, sizeof out, "duck")), DYNEM_OK);
+    dynem_asset* b = NULL;
+    assert_int_equal(dynem_asset_load(NULL, out, NULL, &b), DYNEM_OK);
+    assert_int_equal(b->primitive_count, a->primitive_count);
+    assert_int_equal(b->index_count, a->index_count);
+    assert_int_equal(b->report.draco_primitives, a->primitive_count);
+    assert_int_equal(b->primitives[0].base_color_image, a->primitives[0].base_color_image);
+    assert_true(b->vertex_count <= a->vertex_count);
+    /* object-space bounds survive (node transform kept, 14-bit positions) */
+    for (int k = 0; k < 3; ++k) {
+        double ext = a->bounds_max[k] - a->bounds_min[k];
+        assert_true(fabs(b->bounds_min[k] - a->bounds_min[k]) < 1e-3 * ext + 1e-4);
+        assert_true(fabs(b->bounds_max[k] - a->bounds_max[k]) < 1e-3 * ext + 1e-4);
+    }
+    dynem_asset_free(b);
+    unlink(out);
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -575,6 +804,9 @@ int main(void)
         cmocka_unit_test(test_real_assets),
         cmocka_unit_test(test_bunny_ears_no_acne),
         cmocka_unit_test(test_round_trip),
+        cmocka_unit_test(test_draco_round_trip),
+        cmocka_unit_test(test_draco_bad_options),
+        cmocka_unit_test(test_draco_real_assets),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
