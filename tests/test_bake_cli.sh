@@ -38,6 +38,20 @@ if command -v node >/dev/null; then
     if (JSON.stringify(j.scenes[0].nodes) !== "[0,1,2]") process.exit(1);' "$tmp/noscene-baked.glb" || fail "scene of a scene-less file"
 fi
 "$bin" bake "$tmp/disc.glb" -o "$tmp/disc-quant-baked.glb" --rays 16 --plane 4 --quantize >/dev/null || fail "bake --quantize"
+# Draco: procedural meshes, byte-identical re-runs, bad bit depths rejected with a message
+"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-draco-baked.glb" --rays 16 --plane 4 --draco >/dev/null || fail "bake --draco"
+"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-draco8-baked.glb" --rays 16 --plane 4 --draco --draco-bits 8 \
+  --draco-position-bits 12 --draco-normal-bits 8 --draco-texcoord-bits 10 >/dev/null || fail "bake --draco-bits"
+"$bin" bake "$tmp/disc.glb" -o "$tmp/dd.glb" --rays 16 --plane 4 --draco >/dev/null || fail "bake --draco (again)"
+cmp -s "$tmp/disc-draco-baked.glb" "$tmp/dd.glb" || fail "--draco output not deterministic"
+rm -f "$tmp/dd.glb"
+"$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-draco-baked.glb" --rays 8 --plane 2 --draco >/dev/null || fail "bake quantized --draco"
+for badopt in "--draco --draco-bits 31" "--draco --draco-bits 0" "--draco-bits 12" "--draco --quantize" "--draco --draco-normal-bits x"; do
+  out=$("$bin" bake "$tmp/disc.glb" -o "$tmp/bad-draco.glb" --rays 4 $badopt 2>&1); rc=$?
+  [ $rc = 2 ] || fail "bad option '$badopt': exit $rc"
+  [[ "$out" == *draco* || "$out" == *quantize* ]] || fail "bad option '$badopt': message '$out'"
+  [ -e "$tmp/bad-draco.glb" ] && fail "bad option '$badopt' wrote a file"
+done
 # determinism across thread counts
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d1.glb" --rays 50 --threads 1 --seed 9 >/dev/null || fail "bake t1"
 "$bin" bake "$tmp/disc.glb" -o "$tmp/d2.glb" --rays 50 --threads 2 --seed 9 >/dev/null || fail "bake t2"
@@ -55,6 +69,13 @@ if [ -f "$data/duck.glb" ]; then
     "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.glb" --rays $rays --plane 8 || fail "bake $f"
   done
   "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
+  for f in bunny-draco.glb box-draco.glb duck.glb; do
+    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-draco-baked.glb" --rays 4 --plane 4 --draco >/dev/null || fail "bake $f --draco"
+  done
+  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-draco-rebaked.glb" --rays 4 --plane 4 --draco >/dev/null ||
+    fail "--draco re-bake of a baked file"
+  "$bin" bake "$tmp/duck-draco-baked.glb" -o "$tmp/duck-draco-plain-rebaked.glb" --rays 4 --plane 4 >/dev/null ||
+    fail "plain re-bake of a Draco file"
   "$bin" bake "$data/duck.glb" -o "$tmp/duck-bounce-baked.glb" --rays 8 --plane 4 --bounces 1 >/dev/null || fail "bounce bake"
   if ((have_node)); then
     # a .gltf with an external .bin and an external (percent-encoded) image, made from duck.glb
