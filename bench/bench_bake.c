@@ -6,7 +6,10 @@
  *   bake.sweep  rays 64 … 16384: seconds and RMS transfer error against a 16384-ray bake
  *               with another seed (relative to the mean DC term); also uniform vs cosine
  *               sampling, plain vs complement estimator and adaptive vs fixed count at equal
- *               error. Writes bench/results/bake_sweep.md and .svg. */
+ *               error. Writes bench/results/bake_sweep.md and .svg.
+ *   bake.draco  the bunny at 1024 rays written as float, --quantize and Draco at 8…16 transfer
+ *               bits: bytes, write/load ms and the transfer error each adds (read back, vertices
+ *               matched by position). Writes bench/results/bake_draco.md. */
 #include "bench.h"
 #include "dynem/bake.h"
 #include "transfer_internal.h"
@@ -343,5 +346,175 @@ DYNEM_BENCH(bake_sweep, "bake.sweep")
     snprintf(path, sizeof path, "%s/bench/results/bake_sweep.svg", DYNEM_SOURCE_DIR);
     write_svg(path, rows, n);
     dynem_bake_result_free(ref);
+    dynem_asset_free(a);
+}
+
+/* ---- bake.draco: file size and the transfer error each output format adds -------------- */
+typedef struct cell_entry {
+    uint64_t key;
+    uint32_t index;
+} cell_entry;
+
+static int cmp_cell(const void* x, const void* y)
+{
+    const cell_entry *a = x, *b = y;
+    return a->key < b->key ? -1 : a->key > b->key ? 1 : (a->index > b->index) - (a->index < b->index);
+}
+
+static uint64_t cell_key(int64_t i, int64_t j, int64_t k)
+{
+    return ((uint64_t)(i & 0x1FFFFF) << 42) | ((uint64_t)(j & 0x1FFFFF) << 21) | (uint64_t)(k & 0x1FFFFF);
+}
+
+/* For each vertex of b (Draco's order), the nearest vertex of a by position (grid search). */
+static uint32_t* match_vertices(const dynem_asset* a, const dynem_asset* b)
+{
+    double ext = 0;
+    for (int k = 0; k < 3; ++k) ext = fmax(ext, a->bounds_max[k] - a->bounds_min[k]);
+    double cell = ext / 128 + 1e-30;
+    cell_entry* grid = malloc(sizeof *grid * a->vertex_count);
+    uint32_t* map = malloc(sizeof *map * b->vertex_count);
+    for (uint32_t i = 0; i < a->vertex_count; ++i) {
+        const float* p = &a->positions[3 * i];
+        grid[i].key = cell_key((int64_t)floor((p[0] - a->bounds_min[0]) / cell), (int64_t)floor((p[1] - a->bounds_min[1]) / cell),
+                               (int64_t)floor((p[2] - a->bounds_min[2]) / cell));
+        grid[i].index = i;
+    }
+    qsort(grid, a->vertex_count, sizeof *grid, cmp_cell);
+    for (uint32_t j = 0; j < b->vertex_count; ++j) {
+        const float* q = &b->positions[3 * j];
+        int64_t c[3];
+        for (int k = 0; k < 3; ++k) c[k] = (int64_t)floor((q[k] - a->bounds_min[k]) / cell);
+        double best = INFINITY;
+        map[j] = 0;
+        for (int dx = -1; dx <= 1; ++dx)
+            for (int dy = -1; dy <= 1; ++dy)
+                for (int dz = -1; dz <= 1; ++dz) {
+                    cell_entry probe = {cell_key(c[0] + dx, c[1] + dy, c[2] + dz), 0};
+                    size_t lo = 0, hi = a->vertex_count;
+                    while (lo < hi) {
+                        size_t mid = (lo + hi) / 2;
+                        if (cmp_cell(&grid[mid], &probe) < 0) lo = mid + 1; else hi = mid;
+                    }
+                    for (size_t s = lo; s < a->vertex_count && grid[s].key == probe.key; ++s) {
+                        const float* p = &a->positions[3 * grid[s].index];
+                        double d2 = pow(p[0] - q[0], 2) + pow(p[1] - q[1], 2) + pow(p[2] - q[2], 2);
+                        if (d2 < best) best = d2, map[j] = grid[s].index;
+                    }
+                }
+    }
+    free(grid);
+    return map;
+}
+
+typedef struct format_row {
+    char what[32];
+    double bytes, write_ms, load_ms, rms_rel, max_rel, shade_rms_rel;
+    uint32_t vertices;
+} format_row;
+
+static long file_size(const char* path)
+{
+    FILE* f = fopen(path, "rb");
+    if (!f) return -1;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fclose(f);
+    return n;
+}
+
+/* Writes r in one format, reads it back through the importer, and measures the transfer
+ * error against the float bake (RMS and max over matched vertices and all coefficients,
+ * and the RMS of the shading Σ T L under the environment L_lm = 1/(1+i), all relative
+ * to the mean DC). */
+static int measure_format(dynem_bench* b, const dynem_asset* a, const dynem_bake_result* r, const char* what,
+                          dynem_glb_write_options wo, format_row* out)
+{
+    char path[256];
+    snprintf(path, sizeof path, "/tmp/dynem_bench_draco_%d.glb", (int)getpid());
+    double t0 = dynem_bench_now_ms();
+    if (dynem_bake_write_glb_ex(NULL, a, r, &wo, path) != DYNEM_OK) return -1;
+    double t1 = dynem_bench_now_ms();
+    dynem_asset* back = NULL;
+    if (dynem_asset_load(NULL, path, NULL, &back) != DYNEM_OK) return -1;
+    double t2 = dynem_bench_now_ms();
+    memset(out, 0, sizeof *out);
+    snprintf(out->what, sizeof out->what, "%s", what);
+    out->bytes = (double)file_size(path);
+    out->write_ms = t1 - t0, out->load_ms = t2 - t1;
+    out->vertices = back->vertex_count;
+    uint32_t* map = back->vertex_count == a->vertex_count && !wo.draco ? NULL : match_vertices(a, back);
+    int nc = r->coeffs;
+    double dc = 0, e2 = 0, emax = 0, s2 = 0;
+    for (uint32_t v = 0; v < a->vertex_count; ++v) dc += r->transfer[(size_t)v * nc];
+    dc /= a->vertex_count;
+    for (uint32_t j = 0; j < back->vertex_count; ++j) {
+        uint32_t i = map ? map[j] : j;
+        double s = 0;
+        for (int c = 0; c < nc; ++c) {
+            double d = (double)back->transfer[(size_t)j * nc + c] - r->transfer[(size_t)i * nc + c];
+            e2 += d * d, emax = fmax(emax, fabs(d)), s += d / (1 + c);
+        }
+        s2 += s * s;
+    }
+    out->rms_rel = sqrt(e2 / ((double)back->vertex_count * nc)) / dc;
+    out->max_rel = emax / dc;
+    out->shade_rms_rel = sqrt(s2 / back->vertex_count) / dc;
+    free(map);
+    dynem_asset_free(back);
+    unlink(path);
+    char name[96];
+    snprintf(name, sizeof name, "bake.draco.%s", what);
+    dynem_bench_sample(b, name, out->write_ms);
+    dynem_bench_sample_error(b, name, "bytes", out->bytes);
+    dynem_bench_sample_error(b, name, "rms_rel_dc", out->rms_rel);
+    dynem_bench_sample_error(b, name, "max_rel_dc", out->max_rel);
+    dynem_bench_sample_error(b, name, "load_ms", out->load_ms);
+    printf("  %-14s %9.0f bytes  write %7.1f ms  load %7.1f ms  %6u vertices  RMS/DC %.2e  max/DC %.2e  shading RMS/DC %.2e\n",
+           what, out->bytes, out->write_ms, out->load_ms, out->vertices, out->rms_rel, out->max_rel, out->shade_rms_rel);
+    fflush(stdout);
+    return 0;
+}
+
+DYNEM_BENCH(bake_draco, "bake.draco")
+{
+    dynem_asset* a = load_bunny(b);
+    if (!a) return;
+    dynem_bench_set_reps(b, 1, 0);
+    dynem_bake_desc d = {.bands = 5, .rays = 1024, .seed = 1}; /* with the default 32×32 plane */
+    dynem_bake_result* r = NULL;
+    while (dynem_bench_iterate(b)) dynem_bake(NULL, a, &d, &r); /* the main entry times the bake */
+    if (!r) { dynem_asset_free(a); return; }
+    printf("bake.draco: %u vertices, %d bands, %d rays, plane %d\n", a->vertex_count, r->bands, d.rays, r->plane_resolution);
+    format_row rows[16];
+    int n = 0;
+    measure_format(b, a, r, "float", (dynem_glb_write_options){0}, &rows[n++]);
+    measure_format(b, a, r, "quantize", (dynem_glb_write_options){.quantize = 1}, &rows[n++]);
+    const int bits[] = {8, 10, 12, 14, 16};
+    for (size_t k = 0; k < sizeof bits / sizeof bits[0]; ++k) {
+        char what[32];
+        snprintf(what, sizeof what, "draco%d", bits[k]);
+        if (measure_format(b, a, r, what, (dynem_glb_write_options){.draco = 1, .draco_transfer_bits = bits[k]}, &rows[n]) == 0)
+            n++;
+    }
+    char path[1024];
+    snprintf(path, sizeof path, "%s/bench/results/bake_draco.md", DYNEM_SOURCE_DIR);
+    FILE* f = fopen(path, "w");
+    if (f) {
+        fprintf(f, "# bake.draco — bunny (%u vertices), %d bands, %d rays/vertex, %d×%d shadow plane\n\n"
+                   "Each output format written, read back through dynem_asset_load, and compared with the float bake\n"
+                   "(Draco: vertices matched by position). Errors over all vertices and %d coefficients, relative to\n"
+                   "the mean DC; shading = Σ T_lm L_lm under L_lm = 1/(1+i). For scale: the 1024-ray Monte Carlo\n"
+                   "noise of the bake itself is 0.22 %% RMS/DC (bake_sweep.md). Draco positions 14 bits, normals 10.\n\n"
+                   "| format | bytes | vs float | write ms | load ms | vertices | RMS/DC | max/DC | shading RMS/DC |\n"
+                   "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+                a->vertex_count, r->bands, d.rays, r->plane_resolution, r->plane_resolution, r->coeffs);
+        for (int i = 0; i < n; ++i)
+            fprintf(f, "| %s | %.0f | %.3f | %.1f | %.1f | %u | %.2e | %.2e | %.2e |\n", rows[i].what, rows[i].bytes,
+                    rows[i].bytes / rows[0].bytes, rows[i].write_ms, rows[i].load_ms, rows[i].vertices, rows[i].rms_rel,
+                    rows[i].max_rel, rows[i].shade_rms_rel);
+        fclose(f);
+    }
+    dynem_bake_result_free(r);
     dynem_asset_free(a);
 }

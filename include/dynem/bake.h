@@ -122,9 +122,11 @@ typedef struct dynem_glb_write_options {
      * the given bits (0 = default; 1 … 30). Draco may reorder and merge vertices, so a
      * loader gets the per-vertex data in Draco's order (our importer does). Transfer
      * error ≤ range / (2 (2^bits − 1)) per coefficient, range = the largest per-
-     * component extent of that VEC4 within the primitive; at the default 12 bits the
-     * bunny's RMS error is ~0.01 % of the mean DC (1024-ray Monte Carlo noise: 0.22 %).
-     * Not combinable with quantize (Draco quantises). Positions must be finite. */
+     * component extent of that VEC4 within the primitive. Bunny, 5 bands, 1024 rays
+     * (bench bake.draco): 12 bits (default) → 24 % of the float file, 47 % of quantize,
+     * RMS error 0.0095 % of the mean DC (the 1024-ray Monte Carlo noise is 0.22 %); each
+     * bit fewer doubles the error (8 bits: 14 %, 0.15 %). Not combinable with quantize.
+     * Positions must be finite; morph targets are refused. */
     int draco;
     int draco_position_bits;  /* 0 = 14 */
     int draco_normal_bits;    /* 0 = 10 (octahedral) */
