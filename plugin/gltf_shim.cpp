@@ -1497,8 +1497,36 @@ json extras_block(const dynem_bake_result* r)
             {"generator", std::string("dynem ") + dynem_version_string()}};
 }
 
-void add_plane(GlbWriter& w, const dynem_bake_result* r, const WriteOptions& opt)
+/* The mesh of an earlier bake's plane node (re-bake), or -1. */
+int old_plane_mesh(const json& doc)
 {
+    if (!doc.contains("nodes") || !doc["nodes"].is_array()) return -1;
+    for (const json& n : doc["nodes"])
+        if (n.is_object() && n.value("name", std::string()) == kPlaneName && n.contains("mesh") && n["mesh"].is_number_integer()) {
+            int m = n["mesh"].get<int>();
+            return m >= 0 && (size_t)m < array_size(doc, "meshes") ? m : -1;
+        }
+    return -1;
+}
+
+/* Re-bake: the old plane's accessor of that attribute (or its indices), if claimable. */
+int claim_old_plane(const json& doc, int old, const std::string& name, Claims* claims)
+{
+    if (old < 0 || !claims) return -1;
+    const json& mesh = doc["meshes"][old];
+    if (!mesh.is_object() || !mesh.contains("primitives") || !mesh["primitives"].is_array() || mesh["primitives"].empty())
+        return -1;
+    const json& p = mesh["primitives"][0];
+    const json* ref = name.empty() ? (p.contains("indices") ? &p["indices"] : nullptr)
+                                   : (p.contains("attributes") && p["attributes"].contains(name) ? &p["attributes"][name] : nullptr);
+    return ref && ref->is_number_integer() ? claims->claim(ref->get<int>()) : -1;
+}
+
+/* The plane as mesh + node `_DYNEM_PLANE`; a re-bake replaces the old plane's mesh in
+ * place (and, for Draco, reuses its accessors). */
+void add_plane(GlbWriter& w, const dynem_bake_result* r, const WriteOptions& opt, Claims* claims)
+{
+    int old = old_plane_mesh(w.doc);
     std::vector<float> up(3 * (size_t)r->plane_vertex_count, 0.0f);
     for (uint32_t i = 0; i < r->plane_vertex_count; ++i) up[3 * i + 1] = 1.0f;
     json prim;
@@ -1510,8 +1538,10 @@ void add_plane(GlbWriter& w, const dynem_bake_result* r, const WriteOptions& opt
         transfer_attrs(attrs, "_DYNEM_T", r->plane_transfer_with, r->plane_vertex_count, r->coeffs, r->coeffs, nullptr, nullptr);
         transfer_attrs(attrs, "_DYNEM_F", r->plane_transfer_without, r->plane_vertex_count, r->coeffs, r->coeffs, nullptr,
                        nullptr);
+        for (DracoAttr& at : attrs) at.reuse = claim_old_plane(w.doc, old, at.name, claims);
         std::vector<uint32_t> idx(r->plane_indices, r->plane_indices + r->plane_index_count);
-        encode_draco(w, prim, attrs, idx, r->plane_vertex_count, -1, opt.bits, "shadow plane");
+        encode_draco(w, prim, attrs, idx, r->plane_vertex_count, claim_old_plane(w.doc, old, "", claims), opt.bits,
+                     "shadow plane");
     } else {
         json attrs;
         attrs["POSITION"] = w.add_accessor(r->plane_positions, r->plane_vertex_count, TINYGLTF_COMPONENT_TYPE_FLOAT,
@@ -1523,10 +1553,15 @@ void add_plane(GlbWriter& w, const dynem_bake_result* r, const WriteOptions& opt
                                  34963, false);
         prim = {{"attributes", attrs}, {"indices", ind}, {"mode", 4}};
     }
+    json mesh = {{"name", kPlaneName}, {"primitives", json::array({prim})}};
+    if (old >= 0) { /* re-bake of a baked file: replace the old plane */
+        w.doc["meshes"][old] = std::move(mesh);
+        return;
+    }
     if (!w.doc.contains("meshes")) w.doc["meshes"] = json::array();
-    w.doc["meshes"].push_back({{"name", kPlaneName}, {"primitives", json::array({prim})}});
+    w.doc["meshes"].push_back(std::move(mesh));
     if (!w.doc.contains("nodes")) w.doc["nodes"] = json::array();
-    for (json& n : w.doc["nodes"]) /* re-bake of a baked file: replace the old plane */
+    for (json& n : w.doc["nodes"]) /* a plane node without a usable mesh */
         if (n.is_object() && n.value("name", std::string()) == kPlaneName) {
             n["mesh"] = (int)w.doc["meshes"].size() - 1;
             return;
@@ -1597,12 +1632,16 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path,
     if (r && r->vertex_count != a->pub.vertex_count)
         fail(DYNEM_ERROR_INVALID_ARGUMENT, "bake result has " + std::to_string(r->vertex_count) +
                                                " vertices, asset has " + std::to_string(a->pub.vertex_count));
+    Claims claims;
     if (opt.draco) {
         std::vector<std::pair<int, int>> ours;
         for (size_t i = 0; i < a->primitives.size(); ++i)
             ours.emplace_back(a->source.has_doc ? a->primitives[i].mesh : 0,
                               a->source.has_doc ? a->primitives[i].primitive : (int)i);
-        Claims claims = make_claims(w.doc, ours);
+        int old_plane = r && r->plane_resolution > 0 ? old_plane_mesh(w.doc) : -1;
+        for (size_t pi = 0; old_plane >= 0 && pi < w.doc["meshes"][old_plane].value("primitives", json::array()).size(); ++pi)
+            ours.emplace_back(old_plane, (int)pi);
+        claims = make_claims(w.doc, ours);
         std::unordered_map<int, int> mesh_owner, node_mesh;
         for (size_t i = 0; i < a->primitives.size(); ++i)
             draco_primitive(w, a, r, i, target_primitive(w, mesh_owner, node_mesh, a->primitives[i], i), claims, opt.bits);
@@ -1621,7 +1660,7 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path,
             for (int ch = 0; ch < r->colour_channels; ++ch)
                 w.add_transfer(prim["attributes"], names[ch], t + ch * r->coeffs, p.vertex_count, r->coeffs, stride);
         }
-        if (r->plane_resolution > 0) add_plane(w, r, opt);
+        if (r->plane_resolution > 0) add_plane(w, r, opt, opt.draco ? &claims : nullptr);
         json& ex = w.doc["extras"];
         if (!ex.is_object()) ex = json::object();
         ex["dynem_transfer"] = extras_block(r);
@@ -1785,16 +1824,16 @@ dynem_status dynem_bake_write_glb_ex(dynem_context* ctx, const dynem_asset* asse
         wo.draco = field(&opts->draco) != 0;
         struct {
             const char* name;
-            int value;
+            int value, min; /* octahedral normals need 2 bits at least */
             int* dst;
-        } bits[] = {{"draco_position_bits", field(&opts->draco_position_bits), &wo.bits.position},
-                    {"draco_normal_bits", field(&opts->draco_normal_bits), &wo.bits.normal},
-                    {"draco_texcoord_bits", field(&opts->draco_texcoord_bits), &wo.bits.texcoord},
-                    {"draco_transfer_bits", field(&opts->draco_transfer_bits), &wo.bits.transfer}};
+        } bits[] = {{"draco_position_bits", field(&opts->draco_position_bits), 1, &wo.bits.position},
+                    {"draco_normal_bits", field(&opts->draco_normal_bits), 2, &wo.bits.normal},
+                    {"draco_texcoord_bits", field(&opts->draco_texcoord_bits), 1, &wo.bits.texcoord},
+                    {"draco_transfer_bits", field(&opts->draco_transfer_bits), 1, &wo.bits.transfer}};
         for (const auto& b : bits) {
-            if (b.value < 0 || b.value > DYNEM_DRACO_MAX_BITS)
-                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s = %d out of range (0 = default, 1 … %d)", fn,
-                                   b.name, b.value, DYNEM_DRACO_MAX_BITS);
+            if (b.value < 0 || (b.value > 0 && b.value < b.min) || b.value > DYNEM_DRACO_MAX_BITS)
+                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s = %d out of range (0 = default, %d … %d)", fn,
+                                   b.name, b.value, b.min, DYNEM_DRACO_MAX_BITS);
             if (b.value && !wo.draco)
                 return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s set without draco", fn, b.name);
             if (b.value) *b.dst = b.value;

@@ -727,6 +727,7 @@ static void test_draco_bad_options(void** s)
         {{.draco = 1, .draco_transfer_bits = 31}, "draco_transfer_bits = 31 out of range"},
         {{.draco = 1, .draco_position_bits = -1}, "draco_position_bits = -1 out of range"},
         {{.draco = 1, .draco_normal_bits = 99}, "draco_normal_bits = 99 out of range"},
+        {{.draco = 1, .draco_normal_bits = 1}, "draco_normal_bits = 1 out of range (0 = default, 2"},
         {{.draco_texcoord_bits = 8}, "draco_texcoord_bits set without draco"},
         {{.draco = 1, .quantize = 1}, "exclusive"},
     };

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # dynem mesh / dynem bake end to end: procedural meshes, real assets (if present), a .gltf
 # with an external .bin, the Draco bunny (.drc); every output passes the Khronos
-# glTF-Validator with 0 errors; same seed → byte-identical files for 1 and 2 threads;
+# glTF-Validator with 0 errors; every --draco output (*.draco.glb) decodes with Google's
+# Draco decoder (draco3dgltf) consistently with its accessors; same seed → byte-identical
+# files for 1 and 2 threads;
 # bad input → a message and exit 1 (never a signal).
 set -uo pipefail
 bin="$DYNEM_BIN/dynem"
@@ -39,14 +41,14 @@ if command -v node >/dev/null; then
 fi
 "$bin" bake "$tmp/disc.glb" -o "$tmp/disc-quant-baked.glb" --rays 16 --plane 4 --quantize >/dev/null || fail "bake --quantize"
 # Draco: procedural meshes, byte-identical re-runs, bad bit depths rejected with a message
-"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-draco-baked.glb" --rays 16 --plane 4 --draco >/dev/null || fail "bake --draco"
-"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-draco8-baked.glb" --rays 16 --plane 4 --draco --draco-bits 8 \
+"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-baked.draco.glb" --rays 16 --plane 4 --draco >/dev/null || fail "bake --draco"
+"$bin" bake "$tmp/disc.glb" -o "$tmp/disc-baked8.draco.glb" --rays 16 --plane 4 --draco --draco-bits 8 \
   --draco-position-bits 12 --draco-normal-bits 8 --draco-texcoord-bits 10 >/dev/null || fail "bake --draco-bits"
 "$bin" bake "$tmp/disc.glb" -o "$tmp/dd.glb" --rays 16 --plane 4 --draco >/dev/null || fail "bake --draco (again)"
-cmp -s "$tmp/disc-draco-baked.glb" "$tmp/dd.glb" || fail "--draco output not deterministic"
+cmp -s "$tmp/disc-baked.draco.glb" "$tmp/dd.glb" || fail "--draco output not deterministic"
 rm -f "$tmp/dd.glb"
-"$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-draco-baked.glb" --rays 8 --plane 2 --draco >/dev/null || fail "bake quantized --draco"
-for badopt in "--draco --draco-bits 31" "--draco --draco-bits 0" "--draco-bits 12" "--draco --quantize" "--draco --draco-normal-bits x"; do
+"$bin" bake "$tmp/quant.gltf" -o "$tmp/quant-baked.draco.glb" --rays 8 --plane 2 --draco >/dev/null || fail "bake quantized --draco"
+for badopt in "--draco --draco-bits 31" "--draco --draco-bits 0" "--draco-bits 12" "--draco --quantize" "--draco --draco-normal-bits x" "--draco --draco-normal-bits 1"; do
   out=$("$bin" bake "$tmp/disc.glb" -o "$tmp/bad-draco.glb" --rays 4 $badopt 2>&1); rc=$?
   [ $rc = 2 ] || fail "bad option '$badopt': exit $rc"
   [[ "$out" == *draco* || "$out" == *quantize* ]] || fail "bad option '$badopt': message '$out'"
@@ -70,11 +72,11 @@ if [ -f "$data/duck.glb" ]; then
   done
   "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
   for f in bunny-draco.glb box-draco.glb duck.glb; do
-    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-draco-baked.glb" --rays 4 --plane 4 --draco >/dev/null || fail "bake $f --draco"
+    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.draco.glb" --rays 4 --plane 4 --draco >/dev/null || fail "bake $f --draco"
   done
-  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-draco-rebaked.glb" --rays 4 --plane 4 --draco >/dev/null ||
+  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.draco.glb" --rays 4 --plane 4 --draco >/dev/null ||
     fail "--draco re-bake of a baked file"
-  "$bin" bake "$tmp/duck-draco-baked.glb" -o "$tmp/duck-draco-plain-rebaked.glb" --rays 4 --plane 4 >/dev/null ||
+  "$bin" bake "$tmp/duck-baked.draco.glb" -o "$tmp/duck-draco-plain-rebaked.glb" --rays 4 --plane 4 >/dev/null ||
     fail "plain re-bake of a Draco file"
   "$bin" bake "$data/duck.glb" -o "$tmp/duck-bounce-baked.glb" --rays 8 --plane 4 --bounces 1 >/dev/null || fail "bounce bake"
   if ((have_node)); then
@@ -122,6 +124,12 @@ fi
 
 if ((have_node)); then
   node "$src/tests/validate_gltf.mjs" "$npm" "$tmp"/*.glb || fail "glTF-Validator reported errors"
+  # the validator does not support KHR_draco_mesh_compression: Google's decoder checks it
+  if [ -d "$npm/draco3dgltf" ]; then
+    node "$src/tests/check_draco_gltf.mjs" "$npm" "$tmp"/*.draco.glb || fail "Draco primitives inconsistent"
+  else
+    echo "skip Draco check: $npm/draco3dgltf absent"
+  fi
 else
   echo "skip validation: node or $npm/gltf-validator absent (run scripts/install-deps)"; exit 77
 fi

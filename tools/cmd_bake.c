@@ -93,7 +93,8 @@ DYNEM_COMMAND(bake,
             wo.draco = 1;
         } else if (!strcmp(a, "--draco-bits") || !strcmp(a, "--draco-position-bits") || !strcmp(a, "--draco-normal-bits") ||
                    !strcmp(a, "--draco-texcoord-bits")) {
-            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 1, DYNEM_DRACO_MAX_BITS, &v)) return 2;
+            long lo = !strcmp(a, "--draco-normal-bits") ? 2 : 1; /* octahedral normals: 2 bits at least */
+            if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), lo, DYNEM_DRACO_MAX_BITS, &v)) return 2;
             int* dst = !strcmp(a, "--draco-bits")            ? &wo.draco_transfer_bits
                        : !strcmp(a, "--draco-position-bits") ? &wo.draco_position_bits
                        : !strcmp(a, "--draco-normal-bits")   ? &wo.draco_normal_bits

@@ -129,7 +129,7 @@ typedef struct dynem_glb_write_options {
      * Positions must be finite; morph targets are refused. */
     int draco;
     int draco_position_bits;  /* 0 = 14 */
-    int draco_normal_bits;    /* 0 = 10 (octahedral) */
+    int draco_normal_bits;    /* 0 = 10 (octahedral: 2 … 30) */
     int draco_texcoord_bits;  /* 0 = 12; also COLOR, TANGENT, WEIGHTS and other float attributes */
     int draco_transfer_bits;  /* 0 = 12: _DYNEM_T*, _DYNEM_TG*, _DYNEM_TB*, _DYNEM_F* */
 } dynem_glb_write_options;
