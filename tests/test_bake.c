@@ -736,6 +736,15 @@ static void test_draco_bad_options(void** s)
         assert_non_null(strstr(dynem_last_error(), bad[i].message));
         assert_int_equal(access(path, F_OK), -1); /* nothing written */
     }
+    /* NaN positions: Draco quantisation needs finite bounds */
+    const float nan_pos[9] = {0, 0, 0, 1, 0, 0, NAN, 0, 1};
+    dynem_asset* na = NULL;
+    assert_int_equal(dynem_asset_from_arrays(NULL, nan_pos, NULL, 3, NULL, 0, &na), DYNEM_OK);
+    dynem_glb_write_options dw = {.draco = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, na, NULL, &dw, path), DYNEM_ERROR_UNSUPPORTED);
+    assert_non_null(strstr(dynem_last_error(), "NaN/Inf positions"));
+    assert_int_equal(access(path, F_OK), -1);
+    dynem_asset_free(na);
     /* an older caller's struct (before the Draco fields) gets a plain file */
     dynem_glb_write_options old = {.struct_size = (uint32_t)offsetof(dynem_glb_write_options, draco), .draco = 1};
     assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &old, path), DYNEM_OK);
