@@ -47,10 +47,12 @@ struct dynem_sh_projector {
     uint8_t* state;   /* per texel: ST_* */
     uint8_t* row_ok;  /* H */
     uint8_t* rowflag; /* H: fill scratch */
-    uint8_t* cols;    /* W: column marks for update() */
     float* scratch;   /* 3W */
     /* incremental state */
     float* used;      /* W*H*3: the colour each texel contributed */
+    uint32_t* list;   /* W*H: texels to refresh in update() */
+    double* rowsum;   /* H × nf × 3: per-row Δ sums of update() */
+    uint8_t* rowdirty; /* H */
     int has_state;
     double acc[DYNEM_SH_MAX_COEFFS][3];
     double drift_bound;
@@ -369,14 +371,16 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->solid = malloc(H * sizeof(double));
     p->row_ok = malloc(H);
     p->rowflag = malloc(H);
-    p->cols = malloc(W);
     p->scratch = malloc(3 * W * sizeof(float));
     p->state = malloc(n);
     int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid ||
-              !p->row_ok || !p->cols || !p->scratch || !p->state;
+              !p->row_ok || !p->scratch || !p->state;
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
-        bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
+        p->list = malloc(n * sizeof *p->list);
+        p->rowsum = calloc(H * (size_t)p->nf * 3, sizeof(double));
+        p->rowdirty = calloc(H, 1);
+        bad = !p->used || !p->list || !p->rowsum || !p->rowdirty || ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
         dynem_sh_projector_destroy(p);
@@ -406,7 +410,8 @@ void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
     free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
-    free(p->row_ok), free(p->rowflag), free(p->cols), free(p->scratch), free(p->state), free(p->used);
+    free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state), free(p->used);
+    free(p->list), free(p->rowsum), free(p->rowdirty);
     free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
@@ -537,6 +542,8 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
     if (p->radius >= 0 && !all_ok)
         fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb,
                     p->rowflag);
+    else if (p->radius >= 0 && p->incremental)
+        memset(p->dist, 0, W * H); /* update() continues from the global fill map */
     return DYNEM_OK;
 }
 
@@ -617,27 +624,6 @@ dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb,
 }
 
 /* ---- incremental update ------------------------------------------------------------------ */
-
-/* The smallest circular arc of columns holding every marked column: start and length. */
-static void column_arc(const uint8_t* cols, int W, int* start, int* len)
-{
-    int best_gap = 0, best_end = 0, gap = 0, first_mark = -1, last_mark = -1;
-    for (int u = 0; u < W; ++u) {
-        if (cols[u]) {
-            if (first_mark < 0) first_mark = u;
-            if (last_mark >= 0 && gap > best_gap) best_gap = gap, best_end = u;
-            last_mark = u, gap = 0;
-        } else {
-            gap++;
-        }
-    }
-    int wrap_gap = (W - 1 - last_mark) + first_mark; /* gap across the seam */
-    if (wrap_gap >= best_gap) {
-        *start = first_mark, *len = last_mark - first_mark + 1;
-    } else {
-        *start = best_end, *len = W - best_gap;
-    }
-}
 
 /* Adds row sums S[f][ch] (Σ over the row's changed texels of Δcolour × factor f) to the
  * accumulators through row v's Legendre weights. */
@@ -725,39 +711,177 @@ static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t*
     p->state[g] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0) | ST_PENDING);
 }
 
-static void update_with_fill(dynem_sh_projector* p, const float* rgb, const uint32_t* changed, size_t n)
+/* Incremental fill (radius ≥ 0): dist/label are kept as the global map of the last
+ * projection (label implicit = own index where dist = 0) and repaired in place, exactly:
+ *  1. raise: every removed source's cell (the texels labelled with it: connected, since
+ *     each such texel at distance d has a neighbour with the same label at d − 1) is
+ *     cleared to UNREACHED;
+ *  2. lower: a layered BFS from the new sources (layer 0) and from the texels bordering
+ *     the cleared cells (layer = their distance) relaxes (dist, label) lexicographically.
+ *     Every value left untouched is the exact distance to a source that still exists, so
+ *     the result is the same fixed point a BFS from scratch reaches;
+ *  3. refresh: the changed texels, every texel whose (dist, label) changed, and the cells
+ *     of recoloured sources; their Δ goes into per-row sums flushed once per row.
+ * Cost O(changes + cells cleared + texels relabelled), independent of the spread of the
+ * changes over the EM. */
+enum { ST_LISTED = 16, ST_QUEUED = 32, ST_CELL = 64, ST_WASSRC = 128 };
+
+static inline uint32_t fill_label(const dynem_sh_projector* p, uint32_t g)
+{
+    return p->dist[g] ? (uint32_t)p->label[g] : g;
+}
+
+static inline int neighbours(int W, int H, uint32_t g, uint32_t nb[4])
+{
+    int u = (int)(g % (uint32_t)W), v = (int)(g / (uint32_t)W), n = 0;
+    if (v > 0) nb[n++] = g - (uint32_t)W;
+    if (v + 1 < H) nb[n++] = g + (uint32_t)W;
+    nb[n++] = u > 0 ? g - 1 : g + (uint32_t)W - 1;
+    nb[n++] = u + 1 < W ? g + 1 : g - (uint32_t)u;
+    return n;
+}
+
+static inline void list_add(dynem_sh_projector* p, uint32_t g, size_t* nl)
+{
+    if (p->state[g] & ST_LISTED) return;
+    p->state[g] |= ST_LISTED;
+    p->list[(*nl)++] = g;
+}
+
+static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
 {
     int W = p->W, H = p->H, R = p->radius;
-    int vmin = H, vmax = -1;
-    memset(p->cols, 0, (size_t)W);
-    for (size_t i = 0; i < n; ++i) {
-        int v = (int)(changed[i] / (uint32_t)W);
-        p->cols[changed[i] % (uint32_t)W] = 1;
-        if (v < vmin) vmin = v;
-        if (v > vmax) vmax = v;
-    }
-    int start, len;
-    column_arc(p->cols, W, &start, &len);
-    /* Sources that can fill a texel within R of a change lie within 2R of it. */
-    region S = {0, W, vmin - 2 * R > 0 ? vmin - 2 * R : 0, 0, 1};
-    S.rows = (vmax + 2 * R < H - 1 ? vmax + 2 * R : H - 1) - S.v0 + 1;
-    if ((long)len + 6L * R + 2 < W) {
-        S.u0 = ((start - 2 * R) % W + W) % W, S.len = len + 4 * R, S.wrap = 0;
-    }
-    fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb, p->rowflag);
-    int a_v0 = vmin - R > 0 ? vmin - R : 0, a_v1 = vmax + R < H - 1 ? vmax + R : H - 1;
-    int a_u0 = S.wrap ? 0 : ((start - R) % W + W) % W, a_len = S.wrap ? W : len + 2 * R;
-    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
-    for (int v = a_v0; v <= a_v1; ++v) {
-        uint64_t before = p->stats.touched;
-        for (int k = 0; k < a_len; ++k) {
-            int u = (a_u0 + k) % W;
-            size_t g = (size_t)v * W + u;
-            size_t li = (size_t)(v - S.v0) * S.len + (size_t)(((u - S.u0) % W + W) % W);
-            refresh_texel(p, rgb, g, 1, li, sums);
+    size_t total = (size_t)W * H, nl = 0, ns = 0;
+    uint8_t* dist = p->dist;
+    int32_t* label = p->label;
+    uint32_t nb[4];
+    /* the unique changed texels are p->list[0 .. nu), with ST_LISTED and their old
+     * source flag ST_WASSRC set. 1. raise (all removals before any insertion: a new source
+     * inside a removed cell must not cut the cell's traversal); cleared texels → qb */
+    size_t nc = 0;
+    nl = nu;
+    for (size_t i = 0; i < nu; ++i) {
+        uint32_t c = p->list[i];
+        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) == ST_SOURCE) continue;
+        size_t q0 = nc;
+        dist[c] = UNREACHED;
+        p->qb[nc++] = c;
+        for (size_t k = q0; k < nc; ++k) {
+            int nn = neighbours(W, H, p->qb[k], nb);
+            for (int j = 0; j < nn; ++j) {
+                uint32_t y = nb[j];
+                if (dist[y] != UNREACHED && dist[y] != 0 && (uint32_t)label[y] == c) {
+                    dist[y] = UNREACHED;
+                    p->qb[nc++] = y;
+                    list_add(p, y, &nl);
+                }
+            }
         }
-        if (p->stats.touched != before) flush_row(p, v, sums);
     }
+    for (size_t i = 0; i < nu; ++i) { /* insertions */
+        uint32_t c = p->list[i];
+        if ((p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
+        dist[c] = 0;
+        if (R > 0) p->qa[ns++] = c, p->state[c] |= ST_QUEUED;
+    }
+    /* seeds around the cleared cells: their reached, non-cleared neighbours */
+    for (size_t k = 0; k < nc; ++k) {
+        int nn = neighbours(W, H, p->qb[k], nb);
+        for (int j = 0; j < nn; ++j) {
+            uint32_t y = nb[j];
+            if (dist[y] < R && !(p->state[y] & ST_QUEUED)) p->qa[ns++] = y, p->state[y] |= ST_QUEUED;
+        }
+    }
+    /* 2. lower: seeds sorted by distance (counting sort into qb), then a ring of layers */
+    if (ns) {
+        size_t count[256] = {0};
+        for (size_t k = 0; k < ns; ++k) count[dist[p->qa[k]]]++;
+        size_t pos = 0;
+        for (int d = 0; d < 256; ++d) {
+            size_t c = count[d];
+            count[d] = pos, pos += c;
+        }
+        size_t start[257];
+        memcpy(start, count, sizeof(size_t) * 256);
+        start[256] = ns;
+        for (size_t k = 0; k < ns; ++k) {
+            uint32_t x = p->qa[k];
+            p->state[x] &= (uint8_t)~ST_QUEUED;
+            p->qb[count[dist[x]]++] = x;
+        }
+        uint32_t* ring = p->qa; /* the seeds now live in qb */
+        size_t head = 0, tail = 0, used = 0;
+        for (int d = 0; d < R; ++d) {
+            for (size_t k = start[d]; k < start[d + 1]; ++k) { /* seeds of layer d join it */
+                uint32_t x = p->qb[k]; /* unless improved (then queued at its new layer) */
+                if (dist[x] != d || (p->state[x] & ST_QUEUED)) continue;
+                p->state[x] |= ST_QUEUED;
+                ring[tail] = x, tail = tail + 1 == total ? 0 : tail + 1, used++;
+            }
+            size_t layer = used;
+            if (!layer) {
+                if (start[d + 1] == ns) break;
+                continue;
+            }
+            for (size_t k = 0; k < layer; ++k) {
+                uint32_t x = ring[head];
+                head = head + 1 == total ? 0 : head + 1, used--;
+                p->state[x] &= (uint8_t)~ST_QUEUED;
+                if (dist[x] != d) continue; /* improved since it was queued: already done */
+                uint32_t L = fill_label(p, x);
+                int nn = neighbours(W, H, x, nb);
+                for (int j = 0; j < nn; ++j) {
+                    uint32_t y = nb[j];
+                    int dy = dist[y];
+                    if (d + 1 < dy || (d + 1 == dy && L < (uint32_t)label[y])) {
+                        dist[y] = (uint8_t)(d + 1), label[y] = (int32_t)L;
+                        list_add(p, y, &nl);
+                        if (d + 1 < R && !(p->state[y] & ST_QUEUED)) {
+                            p->state[y] |= ST_QUEUED;
+                            ring[tail] = y, tail = tail + 1 == total ? 0 : tail + 1, used++;
+                        }
+                    }
+                }
+            }
+        }
+        while (used) { /* only seeds of layer ≥ R can remain: nothing to relax */
+            p->state[ring[head]] &= (uint8_t)~ST_QUEUED;
+            head = head + 1 == total ? 0 : head + 1, used--;
+        }
+    }
+    /* 3a. cells of recoloured sources (labels are final now) */
+    for (size_t i = 0; i < nu; ++i) {
+        uint32_t c = p->list[i];
+        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
+        const float *o = p->used + 3 * (size_t)c, *n = rgb + 3 * (size_t)c;
+        if (o[0] == n[0] && o[1] == n[1] && o[2] == n[2]) continue;
+        size_t q = 0;
+        p->qa[q++] = c;
+        for (size_t k = 0; k < q; ++k) {
+            uint32_t x = p->qa[k];
+            int nn = neighbours(W, H, x, nb);
+            for (int j = 0; j < nn; ++j) {
+                uint32_t y = nb[j];
+                if (dist[y] == dist[x] + 1 && dist[y] <= R && (uint32_t)label[y] == c && !(p->state[y] & ST_CELL)) {
+                    p->state[y] |= ST_CELL;
+                    p->qa[q++] = y;
+                    list_add(p, y, &nl);
+                }
+            }
+        }
+        for (size_t k = 1; k < q; ++k) p->state[p->qa[k]] &= (uint8_t)~ST_CELL;
+    }
+    /* 3b. refresh into per-row sums */
+    for (size_t k = 0; k < nl; ++k) {
+        uint32_t g = p->list[k];
+        p->state[g] &= (uint8_t)~(ST_LISTED | ST_WASSRC);
+        size_t v = g / (uint32_t)W;
+        uint64_t before = p->stats.touched;
+        refresh_texel(p, rgb, g, 1, g, (double (*)[3])(p->rowsum + 3 * v * (size_t)p->nf));
+        if (p->stats.touched != before) p->rowdirty[v] = 1;
+    }
+    for (int v = 0; v < H; ++v)
+        if (p->rowdirty[v]) flush_row(p, v, (double (*)[3])(p->rowsum + 3 * (size_t)v * p->nf)), p->rowdirty[v] = 0;
 }
 
 static double max_abs_acc(const dynem_sh_projector* p)
@@ -791,10 +915,19 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, 
     }
     p->stats.updates_since_resync++;
     p->stats.touched = 0;
-    for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
-    if (n && p->radius >= 0) {
-        update_with_fill(p, rgb, changed, n);
+    if (p->radius >= 0) {
+        size_t nu = 0;
+        for (size_t i = 0; i < n; ++i) {
+            uint32_t g = changed[i];
+            uint8_t st = p->state[g];
+            if (st & ST_PENDING) continue; /* a duplicate */
+            mark_changed(p, rgb, known, g);
+            p->state[g] |= (uint8_t)(ST_LISTED | ((st & ST_MASK) == ST_SOURCE ? ST_WASSRC : 0));
+            p->list[nu++] = g;
+        }
+        if (nu) update_with_fill(p, rgb, nu);
     } else {
+        for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
         for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0, NULL);
     }
     if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {

@@ -315,6 +315,77 @@ static void test_incremental_wide_changes_and_resync(void** state)
     free(rgb), free(known);
 }
 
+/* Changes scattered over the whole EM (a device outside the site sees every direction)
+ * with about half of the EM unknown in large patches: every frame learns, forgets and
+ * recolours texels everywhere, so fill cells are cleared, re-grown and recoloured all
+ * over the map. incremental == full projection (coefficients and counts) every frame. */
+static void test_incremental_spread_changes_large_unknown(void** state)
+{
+    (void)state;
+    enum { W = 128, H = 64, B = 5, R = 9, FRAMES = 120 };
+    float* rgb = random_em(W, H, 41);
+    uint8_t* known = malloc(W * H);
+    uint64_t s = 99;
+    for (int v = 0; v < H; ++v) /* unknown patches of 16×16 in a checkerboard: ~50 % */
+        for (int u = 0; u < W; ++u) known[v * W + u] = ((u / 16) + (v / 16)) % 2 == 0;
+    for (int v = 0; v < 12; ++v) /* and an unknown polar cap (never learned) beyond the radius */
+        for (int u = 0; u < W; ++u) known[v * W + u] = 0;
+    uint32_t* idx = malloc(sizeof(uint32_t) * W * H);
+    dynem_sh_projector* p = make(W, H, B, R, 1);
+    dynem_sh_projector* full = make(W, H, B, R, 0);
+    float inc[B * B][3], ref[B * B][3];
+    assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+    double worst = 0;
+    for (int f = 0; f < FRAMES; ++f) {
+        size_t n = 0;
+        int k = 50 + (int)(tu_uniform(&s) * 400);
+        for (int i = 0; i < k; ++i) { /* scattered single texels and short runs */
+            uint32_t g = (uint32_t)(12 * W + tu_uniform(&s) * W * (H - 12));
+            int run = 1 + (int)(tu_uniform(&s) * 6), mode = (int)(tu_uniform(&s) * 3);
+            for (int r = 0; r < run; ++r) {
+                uint32_t h = (g / W) * W + (g % W + (uint32_t)r) % W; /* runs wrap across the seam */
+                idx[n++] = h;
+                if (mode == 0) known[h] = 1;
+                else if (mode == 1) known[h] = 0;
+                for (int c = 0; c < 3; ++c) rgb[3 * h + c] = (float)(tu_uniform(&s) * 3.0);
+                if (tu_uniform(&s) < 0.002) rgb[3 * h + 1] = NAN;
+            }
+        }
+        if (f % 10 == 9) /* now and then a whole patch is forgotten or learned */
+            for (int v = 20; v < 36; ++v)
+                for (int u = 48; u < 64; ++u) known[v * W + u] = (uint8_t)(f % 20 == 9), idx[n++] = (uint32_t)(v * W + u);
+        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_project(full, rgb, known, ref), DYNEM_OK);
+        double num = 0, den = 0;
+        for (int i = 0; i < B * B; ++i)
+            for (int c = 0; c < 3; ++c) num = fmax(num, fabs(inc[i][c] - ref[i][c])), den = fmax(den, fabs(ref[i][c]));
+        worst = fmax(worst, num / den);
+        dynem_sh_stats a, b;
+        dynem_sh_projector_stats(p, &a), dynem_sh_projector_stats(full, &b);
+        assert_int_equal(a.sources, b.sources);
+        assert_int_equal(a.filled, b.filled);
+        assert_int_equal(a.skipped, b.skipped);
+        assert_int_equal(a.invalid, b.invalid);
+        assert_true(a.filled > 0 && a.skipped > 0);
+        assert_true(fabs(a.covered_solid_angle - b.covered_solid_angle) < 1e-9);
+    }
+    /* the full projection's fill itself against the brute-force nearest search */
+    float* filled = malloc(sizeof(float) * 3 * W * H);
+    int skipped;
+    brute_fill(W, H, R, rgb, known, filled, &skipped);
+    double bref[B * B][3];
+    assert_int_equal(dynem_sh_project_reference(W, H, B, -1, filled, NULL, bref, NULL), DYNEM_OK);
+    assert_true(tu_rel_dev_fd(B * B, (const float (*)[3])inc, (const double (*)[3])bref) < 1e-6);
+    dynem_sh_stats a;
+    dynem_sh_projector_stats(p, &a);
+    assert_int_equal(a.skipped, (uint64_t)skipped);
+    printf("spread changes, ~50 %% unknown: incremental vs full max rel dev %.3g\n", worst);
+    assert_true(worst <= 1e-6);
+    dynem_sh_projector_destroy(p);
+    dynem_sh_projector_destroy(full);
+    free(rgb), free(known), free(idx), free(filled);
+}
+
 static void test_incremental_without_fill(void** state)
 {
     (void)state;
@@ -394,6 +465,7 @@ int main(void)
         cmocka_unit_test(test_float_accumulation_4000x2000),
         cmocka_unit_test(test_incremental_drift_10000_frames),
         cmocka_unit_test(test_incremental_wide_changes_and_resync),
+        cmocka_unit_test(test_incremental_spread_changes_large_unknown),
         cmocka_unit_test(test_incremental_without_fill),
         cmocka_unit_test(test_bad_input),
     };

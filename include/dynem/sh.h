@@ -62,8 +62,8 @@ typedef struct dynem_sh_projector_desc {
     int bands;              /* 1 … DYNEM_SH_MAX_BANDS; 0 = 5 */
     int fill_radius;        /* missing-texel fill radius in px; 0 = 50; < 0 = no fill */
     int incremental;        /* nonzero: keep per-texel state so dynem_sh_projector_update()
-                               works (about 27 bytes per texel: used colour, state, fill
-                               scratch; plus a row copy per full projection); zero:
+                               works (about 31 bytes per texel: used colour, state, fill
+                               map, update list; plus a row copy per full projection); zero:
                                dynem_sh_projector_project only (fastest, ~1 byte/texel
                                until a hole needs the fill, then ~14) */
     int resync_interval;    /* incremental: exact re-projection every N updates; 0 = 1000 */
@@ -96,9 +96,11 @@ DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const f
  * `changed` (n indices v*W+u, duplicates allowed) in its rgb/known arrays — every other
  * texel must be unchanged since the last project/update call. Removes the old
  * contribution of every texel whose used colour changes (the changed texels and the
- * non-source texels whose fill source moved or changed colour, found by a local
- * nearest-source search within 2·fill_radius of the changes) and adds the new one, in
- * double. Cost O(k + area within 2·radius of the changes). Re-projects exactly every
+ * non-source texels whose fill source moved or changed colour) and adds the new one, in
+ * double. The fill map of the last projection is repaired in place, exactly (the cells
+ * of removed sources are cleared and re-grown, new sources relax their neighbourhood,
+ * the cells of recoloured sources are refreshed): cost O(k + texels whose fill source or
+ * colour changes), however the changes are spread over the EM. Re-projects exactly every
  * resync_interval updates or when the drift bound exceeds resync_drift. */
 DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
                                                  const uint32_t* changed, size_t n, float (*coeffs)[3]);
