@@ -51,8 +51,9 @@ struct dynem_sh_projector {
     /* incremental state */
     float* used;      /* W*H*3: the colour each texel contributed */
     uint32_t* list;   /* W*H: texels to refresh in update() */
-    double* rowsum;   /* H × nf × 3: per-row Δ sums of update() */
-    uint8_t* rowdirty; /* H */
+    uint32_t* rowcnt; /* H: texels marked ST_LISTED per row */
+    uint64_t divm;    /* g / W = (g · divm) >> divk */
+    int divk;
     int has_state;
     double acc[DYNEM_SH_MAX_COEFFS][3];
     double drift_bound;
@@ -378,14 +379,18 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
         p->list = malloc(n * sizeof *p->list);
-        p->rowsum = calloc(H * (size_t)p->nf * 3, sizeof(double));
-        p->rowdirty = calloc(H, 1);
-        bad = !p->used || !p->list || !p->rowsum || !p->rowdirty || ensure_fill_scratch(p) != DYNEM_OK;
+        p->rowcnt = calloc(H, sizeof *p->rowcnt);
+        bad = !p->used || !p->list || !p->rowcnt || ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
         dynem_sh_projector_destroy(p);
         return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM", fn, p->W, p->H);
     }
+    /* W ≤ 2^L, k = 29 + L, m = ⌊2^k / W⌋ + 1 = (2^k + e) / W with 0 < e ≤ W: for g < 2^28,
+     * g·e < 2^(28+L) < 2^k, so ⌊g·m / 2^k⌋ = ⌊g / W⌋, and g·m < 2^58 */
+    int L = 0;
+    while ((1u << L) < (unsigned)p->W) L++;
+    p->divk = 29 + L, p->divm = ((uint64_t)1 << p->divk) / (uint64_t)p->W + 1;
     for (int u = 0; u < p->W; ++u) {
         double* t = p->trig + (size_t)u * p->nf;
         column_factors(p->nf, p->W, u, t);
@@ -411,7 +416,7 @@ void dynem_sh_projector_destroy(dynem_sh_projector* p)
     if (!p) return;
     free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
     free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state), free(p->used);
-    free(p->list), free(p->rowsum), free(p->rowdirty);
+    free(p->list), free(p->rowcnt);
     free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
@@ -641,9 +646,8 @@ static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
 }
 
 /* Δ of texel g into its row's sums S (S non-NULL), or straight into the accumulators. */
-static void apply_delta(dynem_sh_projector* p, size_t g, const float* oldc, const float* newc, double (*S)[3])
+static void apply_delta(dynem_sh_projector* p, int u, int v, const float* oldc, const float* newc, double (*S)[3])
 {
-    int u = (int)(g % (size_t)p->W), v = (int)(g / (size_t)p->W);
     double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
     double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
     p->drift_bound += DBL_EPSILON * dm * p->wmax;
@@ -672,11 +676,12 @@ static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
     if (st & ST_INVALID) s->invalid += d;
 }
 
-/* Re-evaluates texel g's used colour and status from the fill labels (local index li)
- * and applies the change of contribution. */
-static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int have_fill, size_t li, double (*S)[3])
+/* Re-evaluates texel g = (u, v)'s used colour and status from the fill map and applies
+ * the change of contribution. */
+static void refresh_texel(dynem_sh_projector* p, const float* rgb, int u, int v, int have_fill, double (*S)[3])
 {
     static const float zero[3] = {0, 0, 0};
+    size_t g = (size_t)v * p->W + u, li = g;
     uint8_t st = p->state[g];
     if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
     const float* c;
@@ -689,12 +694,12 @@ static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int
         c = zero, ns = ST_SKIPPED;
     }
     ns |= st & ST_INVALID;
-    double solid = p->solid[g / (size_t)p->W];
+    double solid = p->solid[v];
     if (!(st & ST_PENDING)) count_status(&p->stats, st, solid, -1);
     count_status(&p->stats, ns, solid, +1);
     float* old = p->used + 3 * g;
     if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, g, old, c, S);
+        apply_delta(p, u, v, old, c, S);
         old[0] = c[0], old[1] = c[1], old[2] = c[2];
         p->stats.touched++;
     }
@@ -731,27 +736,36 @@ static inline uint32_t fill_label(const dynem_sh_projector* p, uint32_t g)
     return p->dist[g] ? (uint32_t)p->label[g] : g;
 }
 
-static inline int neighbours(int W, int H, uint32_t g, uint32_t nb[4])
+/* g / W by a multiply (exact for g < 2^28, see create) */
+static inline uint32_t row_of(const dynem_sh_projector* p, uint32_t g)
 {
-    int u = (int)(g % (uint32_t)W), v = (int)(g / (uint32_t)W), n = 0;
-    if (v > 0) nb[n++] = g - (uint32_t)W;
-    if (v + 1 < H) nb[n++] = g + (uint32_t)W;
-    nb[n++] = u > 0 ? g - 1 : g + (uint32_t)W - 1;
-    nb[n++] = u + 1 < W ? g + 1 : g - (uint32_t)u;
+    return (uint32_t)(((uint64_t)g * p->divm) >> p->divk);
+}
+
+static inline int neighbours(const dynem_sh_projector* p, uint32_t g, uint32_t nb[4])
+{
+    uint32_t W = (uint32_t)p->W, v = row_of(p, g);
+    int u = (int)(g - v * W), n = 0;
+    if (v > 0) nb[n++] = g - W;
+    if (v + 1 < (uint32_t)p->H) nb[n++] = g + W;
+    nb[n++] = u > 0 ? g - 1 : g + W - 1;
+    nb[n++] = u + 1 < (int)W ? g + 1 : g - (uint32_t)u;
     return n;
 }
 
-static inline void list_add(dynem_sh_projector* p, uint32_t g, size_t* nl)
+/* Marks g for the refresh (ST_LISTED, counted per row: the refresh scans the marked rows
+ * in memory order). */
+static inline void list_add(dynem_sh_projector* p, uint32_t g)
 {
     if (p->state[g] & ST_LISTED) return;
     p->state[g] |= ST_LISTED;
-    p->list[(*nl)++] = g;
+    p->rowcnt[row_of(p, g)]++;
 }
 
 static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
 {
     int W = p->W, H = p->H, R = p->radius;
-    size_t total = (size_t)W * H, nl = 0, ns = 0;
+    size_t total = (size_t)W * H, ns = 0;
     uint8_t* dist = p->dist;
     int32_t* label = p->label;
     uint32_t nb[4];
@@ -759,7 +773,6 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
      * source flag ST_WASSRC set. 1. raise (all removals before any insertion: a new source
      * inside a removed cell must not cut the cell's traversal); cleared texels → qb */
     size_t nc = 0;
-    nl = nu;
     for (size_t i = 0; i < nu; ++i) {
         uint32_t c = p->list[i];
         if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) == ST_SOURCE) continue;
@@ -767,13 +780,13 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
         dist[c] = UNREACHED;
         p->qb[nc++] = c;
         for (size_t k = q0; k < nc; ++k) {
-            int nn = neighbours(W, H, p->qb[k], nb);
+            int nn = neighbours(p, p->qb[k], nb);
             for (int j = 0; j < nn; ++j) {
                 uint32_t y = nb[j];
                 if (dist[y] != UNREACHED && dist[y] != 0 && (uint32_t)label[y] == c) {
                     dist[y] = UNREACHED;
                     p->qb[nc++] = y;
-                    list_add(p, y, &nl);
+                    list_add(p, y);
                 }
             }
         }
@@ -786,7 +799,7 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
     }
     /* seeds around the cleared cells: their reached, non-cleared neighbours */
     for (size_t k = 0; k < nc; ++k) {
-        int nn = neighbours(W, H, p->qb[k], nb);
+        int nn = neighbours(p, p->qb[k], nb);
         for (int j = 0; j < nn; ++j) {
             uint32_t y = nb[j];
             if (dist[y] < R && !(p->state[y] & ST_QUEUED)) p->qa[ns++] = y, p->state[y] |= ST_QUEUED;
@@ -829,13 +842,13 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
                 p->state[x] &= (uint8_t)~ST_QUEUED;
                 if (dist[x] != d) continue; /* improved since it was queued: already done */
                 uint32_t L = fill_label(p, x);
-                int nn = neighbours(W, H, x, nb);
+                int nn = neighbours(p, x, nb);
                 for (int j = 0; j < nn; ++j) {
                     uint32_t y = nb[j];
                     int dy = dist[y];
                     if (d + 1 < dy || (d + 1 == dy && L < (uint32_t)label[y])) {
                         dist[y] = (uint8_t)(d + 1), label[y] = (int32_t)L;
-                        list_add(p, y, &nl);
+                        list_add(p, y);
                         if (d + 1 < R && !(p->state[y] & ST_QUEUED)) {
                             p->state[y] |= ST_QUEUED;
                             ring[tail] = y, tail = tail + 1 == total ? 0 : tail + 1, used++;
@@ -859,29 +872,45 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
         p->qa[q++] = c;
         for (size_t k = 0; k < q; ++k) {
             uint32_t x = p->qa[k];
-            int nn = neighbours(W, H, x, nb);
+            int nn = neighbours(p, x, nb);
             for (int j = 0; j < nn; ++j) {
                 uint32_t y = nb[j];
                 if (dist[y] == dist[x] + 1 && dist[y] <= R && (uint32_t)label[y] == c && !(p->state[y] & ST_CELL)) {
                     p->state[y] |= ST_CELL;
                     p->qa[q++] = y;
-                    list_add(p, y, &nl);
+                    list_add(p, y);
                 }
             }
         }
         for (size_t k = 1; k < q; ++k) p->state[p->qa[k]] &= (uint8_t)~ST_CELL;
     }
-    /* 3b. refresh into per-row sums */
-    for (size_t k = 0; k < nl; ++k) {
-        uint32_t g = p->list[k];
-        p->state[g] &= (uint8_t)~(ST_LISTED | ST_WASSRC);
-        size_t v = g / (uint32_t)W;
+    /* 3b. refresh, row by row in memory order (the marked texels are scattered: a list in
+     * BFS order would miss the cache on every colour) */
+    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
+    for (int v = 0; v < H; ++v) {
+        uint32_t cnt = p->rowcnt[v];
+        if (!cnt) continue;
+        p->rowcnt[v] = 0;
+        uint8_t* st = p->state + (size_t)v * W;
         uint64_t before = p->stats.touched;
-        refresh_texel(p, rgb, g, 1, g, (double (*)[3])(p->rowsum + 3 * v * (size_t)p->nf));
-        if (p->stats.touched != before) p->rowdirty[v] = 1;
+        for (int u0 = 0; cnt; u0 += 8) {
+            uint64_t m = 0;
+            if (u0 + 8 <= W) {
+                memcpy(&m, st + u0, 8);
+                m &= 0x1010101010101010ull * (ST_LISTED / 16);
+            } else {
+                for (int j = 0; u0 + j < W; ++j) m |= (uint64_t)(st[u0 + j] & ST_LISTED) << (8 * j);
+            }
+            while (m) {
+                int u = u0 + __builtin_ctzll(m) / 8;
+                m &= m - 1;
+                st[u] &= (uint8_t)~(ST_LISTED | ST_WASSRC);
+                refresh_texel(p, rgb, u, v, 1, sums);
+                cnt--;
+            }
+        }
+        if (p->stats.touched != before) flush_row(p, v, sums);
     }
-    for (int v = 0; v < H; ++v)
-        if (p->rowdirty[v]) flush_row(p, v, (double (*)[3])(p->rowsum + 3 * (size_t)v * p->nf)), p->rowdirty[v] = 0;
 }
 
 static double max_abs_acc(const dynem_sh_projector* p)
@@ -922,13 +951,15 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, 
             uint8_t st = p->state[g];
             if (st & ST_PENDING) continue; /* a duplicate */
             mark_changed(p, rgb, known, g);
-            p->state[g] |= (uint8_t)(ST_LISTED | ((st & ST_MASK) == ST_SOURCE ? ST_WASSRC : 0));
+            p->state[g] |= (uint8_t)((st & ST_MASK) == ST_SOURCE ? ST_WASSRC : 0);
+            list_add(p, g);
             p->list[nu++] = g;
         }
         if (nu) update_with_fill(p, rgb, nu);
     } else {
         for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
-        for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0, NULL);
+        for (size_t i = 0; i < n; ++i)
+            refresh_texel(p, rgb, (int)(changed[i] % (uint32_t)p->W), (int)(changed[i] / (uint32_t)p->W), 0, NULL);
     }
     if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
         uint64_t resyncs = p->stats.resyncs + 1;
