@@ -125,6 +125,33 @@ DYNEM_BENCH(sh_project, "sh.project")
         dynem_sh_project_reference(W, H, B, 0, rgb, known, ref, NULL);
         dynem_bench_sample_error(b, "sh.project.with_fill", "max_rel_dev",
                                  rel_dev(B * B, (const float (*)[3])c, (const double (*)[3])ref));
+        /* about half of the EM unknown in large patches (a device that has seen half of
+         * the room): the fill dominates */
+        memset(known, 1, (size_t)W * H);
+        size_t unknown = 0;
+        while (unknown < (size_t)W * H / 2) {
+            int pw = 100 + (int)(uni(&s) * 300), ph = 50 + (int)(uni(&s) * 150);
+            int cu = (int)(uni(&s) * W), cv = (int)(uni(&s) * H);
+            for (int v = cv; v < cv + ph && v < H; ++v)
+                for (int u = cu; u < cu + pw; ++u) {
+                    uint8_t* k = &known[(size_t)v * W + u % W];
+                    unknown += *k, *k = 0;
+                }
+        }
+        for (int r = 0; r < 7; ++r) {
+            double t0 = dynem_bench_now_ms(), c0 = cpu_ms();
+            dynem_sh_projector_project(p, rgb, known, c);
+            if (r < 2) continue; /* warm-up */
+            dynem_bench_sample(b, "sh.project.half_missing", dynem_bench_now_ms() - t0);
+            dynem_bench_sample(b, "sh.project.half_missing_thread_cpu", cpu_ms() - c0);
+        }
+        dynem_sh_stats hs;
+        dynem_sh_projector_stats(p, &hs);
+        dynem_sh_project_reference(W, H, B, 0, rgb, known, ref, NULL);
+        dynem_bench_sample_error(b, "sh.project.half_missing", "max_rel_dev",
+                                 rel_dev(B * B, (const float (*)[3])c, (const double (*)[3])ref));
+        dynem_bench_sample_error(b, "sh.project.half_missing", "unknown_fraction", (double)unknown / ((double)W * H));
+        dynem_bench_sample_error(b, "sh.project.half_missing", "skipped_fraction", (double)hs.skipped / ((double)W * H));
         free(known);
     }
     dynem_sh_projector_destroy(p);
