@@ -60,10 +60,6 @@ struct dynem_sh_projector {
     dynem_sh_stats stats;
 };
 
-typedef struct region {
-    int u0, len, v0, rows, wrap;
-} region;
-
 static int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
 
 static int texel_valid(const float* c)
@@ -117,9 +113,6 @@ static void column_factors(int nf, int W, int u, double* out)
 
 /* ---- missing-texel fill --------------------------------------------------------------- */
 
-/* Layer-synchronous multi-source BFS over the region, labels = global index of the
- * nearest source with ties to the smallest index (the min over the previous layer's
- * labels is exactly the min over all sources at the current distance). */
 /* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((optimize("O3")))
@@ -135,69 +128,129 @@ static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restric
     return any;
 }
 
-static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* dist, int32_t* label, uint32_t* qa,
-                        uint32_t* qb, uint8_t* rowflag)
+/* Non-source texels of run k = 1 … len between the sources at columns a and b = a + len + 1
+ * (b may be ≥ W: the run wraps) of one row: horizontal distance min(k, len + 1 − k), the
+ * nearer source, ties to the smaller column; only distances ≤ R are written. */
+static void fill_run(uint8_t* d, int32_t* lab, int32_t base, int W, int a, int len, int R)
 {
-    size_t n = 0;
-    /* dist = 0 for sources, UNREACHED otherwise (labels are written only where read:
-     * seeds and reached texels); rowflag = the row holds a non-source */
-    for (int lv = 0; lv < rg.rows; ++lv) {
-        uint8_t* d = dist + (size_t)lv * rg.len;
-        const uint8_t* st = state + (size_t)(rg.v0 + lv) * W;
-        uint8_t any = 0;
-        if (rg.u0 + rg.len <= W) {
-            any = init_dist_row(st + rg.u0, rg.len, d);
-        } else { /* the arc crosses the seam: two pieces */
-            int first = W - rg.u0;
-            any = init_dist_row(st + rg.u0, first, d);
-            any |= init_dist_row(st, rg.len - first, d + first);
+    int b = a + len + 1, ca = a, cb = b >= W ? b - W : b;
+    int tie = ca < cb ? ca : cb;
+    int k1 = len < R ? len : R; /* k ≤ R: near a (or b, in a short run) */
+    int k2 = len + 1 - R > k1 + 1 ? len + 1 - R : k1 + 1;
+    for (int k = 1; k <= len; ++k) {
+        if (k == k1 + 1) {
+            k = k2;
+            if (k > len) break;
         }
-        rowflag[lv] = any;
+        int dl = k, dr = len + 1 - k, col = a + k >= W ? a + k - W : a + k;
+        d[col] = (uint8_t)(dl < dr ? dl : dr);
+        lab[col] = base + (dl < dr ? ca : dr < dl ? cb : tie);
     }
-    /* seeds: sources with a non-source neighbour in the region (only rows next to one) */
-    for (int lv = 0; lv < rg.rows; ++lv) {
-        if (!rowflag[lv] && !(lv > 0 && rowflag[lv - 1]) && !(lv + 1 < rg.rows && rowflag[lv + 1])) continue;
-        for (int lu = 0; lu < rg.len; ++lu) {
-            size_t li = (size_t)lv * rg.len + lu;
-            if (dist[li]) continue;
-            int border = 0;
-            if (lv > 0 && dist[li - rg.len]) border = 1;
-            if (lv + 1 < rg.rows && dist[li + rg.len]) border = 1;
-            if (lu > 0 ? dist[li - 1] != 0 : (rg.wrap && dist[li + rg.len - 1] != 0)) border = 1;
-            if (lu + 1 < rg.len ? dist[li + 1] != 0 : (rg.wrap && dist[li - lu] != 0)) border = 1;
-            if (border) {
-                label[li] = (int32_t)((size_t)(rg.v0 + lv) * W + (size_t)((rg.u0 + lu) % W));
-                qa[n++] = (uint32_t)li;
+}
+
+/* One column step of the separable fill: row `to` takes (dist + 1, label) from row `from`
+ * where that is lexicographically smaller. Sources (dist 0) have the implicit label of
+ * their own index (from_base + u). 8 texels at a time (GCC vector extensions; groups of
+ * sources are skipped). */
+typedef uint32_t dynem__v8u __attribute__((vector_size(32)));
+typedef uint8_t dynem__v8b __attribute__((vector_size(8)));
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#endif
+static void fill_column_step(const uint8_t* restrict df, const int32_t* restrict lf, int32_t from_base,
+                             uint8_t* restrict dt, int32_t* restrict lt, int W, int R)
+{
+    const dynem__v8u iota = {0, 1, 2, 3, 4, 5, 6, 7}, un = iota * 0 + UNREACHED, rv = iota * 0 + (uint32_t)R;
+    int u = 0;
+    for (; u + 8 <= W; u += 8) {
+        uint64_t t8;
+        memcpy(&t8, dt + u, 8);
+        if (!t8) continue; /* eight sources */
+        dynem__v8b db, tb;
+        memcpy(&db, df + u, 8), memcpy(&tb, &t8, 8);
+        dynem__v8u a = __builtin_convertvector(db, dynem__v8u), cur = __builtin_convertvector(tb, dynem__v8u);
+        dynem__v8u lfv, ltv;
+        memcpy(&lfv, lf + u, 32), memcpy(&ltv, lt + u, 32);
+        /* comparisons give all-ones lanes: select = (m & x) | (~m & y) */
+        dynem__v8u m = (dynem__v8u)(a < rv), c = (m & (a + 1)) | (~m & un);
+        m = (dynem__v8u)(a == 0);
+        dynem__v8u lp = (m & (iota + (uint32_t)(from_base + u))) | (~m & lfv);
+        dynem__v8u better =
+            (dynem__v8u)(c < cur) | ((dynem__v8u)(c == cur) & (dynem__v8u)(c != un) & (dynem__v8u)(lp < ltv));
+        dynem__v8u nd = (better & c) | (~better & cur), nl = (better & lp) | (~better & ltv);
+        dynem__v8b ndb = __builtin_convertvector(nd, dynem__v8b);
+        memcpy(dt + u, &ndb, 8), memcpy(lt + u, &nl, 32);
+    }
+    for (; u < W; ++u) {
+        int a = df[u], cur = dt[u];
+        int c = a < R ? a + 1 : UNREACHED;
+        int32_t lp = a == 0 ? from_base + u : lf[u], lc = lt[u];
+        if (c < cur || (c == cur && c != UNREACHED && lp < lc)) dt[u] = (uint8_t)c, lt[u] = lp;
+    }
+}
+
+/* First u ≥ from with d[u] != 0 (a non-source), or W. */
+static int next_nonzero(const uint8_t* d, int from, int W)
+{
+    int u = from;
+    for (; u + 8 <= W; u += 8) {
+        uint64_t w;
+        memcpy(&w, d + u, 8);
+        if (w) return u + __builtin_ctzll(w) / 8;
+    }
+    for (; u < W; ++u)
+        if (d[u]) return u;
+    return W;
+}
+
+/* The fill of the whole EM: dist[g] = 4-connected distance to the nearest source (0 for
+ * sources, UNREACHED beyond R), label[g] = that source's index, ties to the smallest.
+ * Separable and exact for the metric |Δv| + min(|Δu|, W − |Δu|): first the nearest source
+ * within each row (runs between consecutive sources, circular), then min over rows of
+ * |Δv| + row distance by a forward and a backward sweep (each keeps the smaller label on
+ * equal distance; a term that reaches a row through the wrong side is always strictly
+ * longer than the direct one, so the ties are exact too). Rows without a non-source are
+ * skipped (their dist is 0 and their labels implicit). */
+static void fill_full(dynem_sh_projector* p)
+{
+    int W = p->W, H = p->H, R = p->radius;
+    uint8_t* dist = p->dist;
+    int32_t* label = p->label;
+    uint8_t* need = p->rowflag;
+    for (int v = 0; v < H; ++v)
+        need[v] = init_dist_row(p->state + (size_t)v * W, W, dist + (size_t)v * W) != 0;
+    if (R <= 0) return;
+    for (int v = 0; v < H; ++v) {
+        if (!need[v]) continue;
+        uint8_t* d = dist + (size_t)v * W;
+        int32_t* lab = label + (size_t)v * W;
+        const uint8_t* z = memchr(d, 0, (size_t)W);
+        if (!z) continue; /* no source in the row */
+        int32_t base = (int32_t)((size_t)v * W);
+        int first = (int)(z - d), pos = first;
+        for (;;) { /* runs of non-sources: [s, b) after the source s − 1 */
+            int s = next_nonzero(d, pos + 1, W);
+            if (s >= W) { /* the last texel is a source: the wrap run is [0, first) */
+                if (first > 0) fill_run(d, lab, base, W, W - 1, first, R);
+                break;
             }
-        }
-    }
-    for (int d = 1; d <= R && n; ++d) {
-        size_t m = 0;
-        for (size_t k = 0; k < n; ++k) {
-            uint32_t c = qa[k];
-            int lv = (int)(c / rg.len), lu = (int)(c % rg.len);
-            uint32_t nb[4];
-            int nn = 0;
-            if (lv > 0) nb[nn++] = c - rg.len;
-            if (lv + 1 < rg.rows) nb[nn++] = c + rg.len;
-            if (lu > 0) nb[nn++] = c - 1;
-            else if (rg.wrap) nb[nn++] = c + rg.len - 1;
-            if (lu + 1 < rg.len) nb[nn++] = c + 1;
-            else if (rg.wrap) nb[nn++] = c - lu;
-            for (int j = 0; j < nn; ++j) {
-                uint32_t t = nb[j];
-                if (dist[t] == UNREACHED) {
-                    dist[t] = (uint8_t)d;
-                    label[t] = label[c];
-                    qb[m++] = t;
-                } else if (dist[t] == d && label[c] < label[t]) {
-                    label[t] = label[c];
-                }
+            z = memchr(d + s, 0, (size_t)(W - s));
+            if (!z) { /* the run wraps: [s, W) + [0, first) */
+                fill_run(d, lab, base, W, s - 1, W - s + first, R);
+                break;
             }
+            pos = (int)(z - d);
+            fill_run(d, lab, base, W, s - 1, pos - s, R);
         }
-        uint32_t* tmp = qa;
-        qa = qb, qb = tmp, n = m;
     }
+    for (int v = 1; v < H; ++v)
+        if (need[v])
+            fill_column_step(dist + (size_t)(v - 1) * W, label + (size_t)(v - 1) * W, (int32_t)((size_t)(v - 1) * W),
+                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
+    for (int v = H - 2; v >= 0; --v)
+        if (need[v])
+            fill_column_step(dist + (size_t)(v + 1) * W, label + (size_t)(v + 1) * W, (int32_t)((size_t)(v + 1) * W),
+                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
 }
 
 static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
@@ -206,9 +259,11 @@ static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
     size_t n = (size_t)p->W * p->H;
     p->dist = malloc(n);
     p->label = malloc(n * sizeof *p->label);
-    p->qa = malloc(n * sizeof *p->qa);
-    p->qb = malloc(n * sizeof *p->qb);
-    if (!p->dist || !p->label || !p->qa || !p->qb) {
+    if (p->incremental) { /* the queues of update() */
+        p->qa = malloc(n * sizeof *p->qa);
+        p->qb = malloc(n * sizeof *p->qb);
+    }
+    if (!p->dist || !p->label || (p->incremental && (!p->qa || !p->qb))) {
         free(p->dist), free(p->label), free(p->qa), free(p->qb);
         p->dist = NULL, p->label = NULL, p->qa = p->qb = NULL;
         return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_sh_projector: out of memory (fill scratch)");
@@ -438,7 +493,16 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
     size_t W = (size_t)p->W;
     memcpy(out, rgb + 3 * (size_t)v * W, 3 * W * sizeof(float)); /* sources keep their colour */
     uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    const uint8_t* srow = p->state + (size_t)v * W;
     for (size_t u = 0; u < W; ++u) {
+        if ((u & 7) == 0 && u + 8 <= W) { /* eight sources at once */
+            uint64_t w;
+            memcpy(&w, srow + u, 8);
+            if (w == 0x0101010101010101ull * ST_SOURCE) {
+                sources += 8, u += 7;
+                continue;
+            }
+        }
         size_t g = v * W + u;
         uint8_t st = p->state[g];
         invalid += (st & ST_INVALID) != 0;
@@ -506,7 +570,16 @@ static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_s
     size_t W = (size_t)p->W;
     float* P = p->planes;
     uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    const uint8_t* srow = p->state + (size_t)v * W;
     for (size_t u = 0; u < W; ++u) {
+        if ((u & 7) == 0 && u + 8 <= W) { /* eight sources at once */
+            uint64_t w;
+            memcpy(&w, srow + u, 8);
+            if (w == 0x0101010101010101ull * ST_SOURCE) {
+                sources += 8, u += 7;
+                continue;
+            }
+        }
         size_t g = v * W + u;
         uint8_t st = p->state[g];
         invalid += (st & ST_INVALID) != 0;
@@ -545,8 +618,7 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
         else if (!states_done) row_states(p, rgb, known, v);
     }
     if (p->radius >= 0 && !all_ok)
-        fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb,
-                    p->rowflag);
+        fill_full(p);
     else if (p->radius >= 0 && p->incremental)
         memset(p->dist, 0, W * H); /* update() continues from the global fill map */
     return DYNEM_OK;
