@@ -169,14 +169,18 @@ static void fill_column_step(const uint8_t* restrict df, const int32_t* restrict
         dynem__v8b db, tb;
         memcpy(&db, df + u, 8), memcpy(&tb, &t8, 8);
         dynem__v8u a = __builtin_convertvector(db, dynem__v8u), cur = __builtin_convertvector(tb, dynem__v8u);
-        dynem__v8u lfv, ltv;
-        memcpy(&lfv, lf + u, 32), memcpy(&ltv, lt + u, 32);
         /* comparisons give all-ones lanes: select = (m & x) | (~m & y) */
         dynem__v8u m = (dynem__v8u)(a < rv), c = (m & (a + 1)) | (~m & un);
+        dynem__v8u lower = (dynem__v8u)(c < cur), tie = (dynem__v8u)(c == cur) & (dynem__v8u)(c != un);
+        dynem__v8u either = lower | tie;
+        uint64_t any[4];
+        memcpy(any, &either, 32);
+        if (!(any[0] | any[1] | any[2] | any[3])) continue; /* nothing to improve: labels untouched */
+        dynem__v8u lfv, ltv;
+        memcpy(&lfv, lf + u, 32), memcpy(&ltv, lt + u, 32);
         m = (dynem__v8u)(a == 0);
         dynem__v8u lp = (m & (iota + (uint32_t)(from_base + u))) | (~m & lfv);
-        dynem__v8u better =
-            (dynem__v8u)(c < cur) | ((dynem__v8u)(c == cur) & (dynem__v8u)(c != un) & (dynem__v8u)(lp < ltv));
+        dynem__v8u better = lower | (tie & (dynem__v8u)(lp < ltv));
         dynem__v8u nd = (better & c) | (~better & cur), nl = (better & lp) | (~better & ltv);
         dynem__v8b ndb = __builtin_convertvector(nd, dynem__v8b);
         memcpy(dt + u, &ndb, 8), memcpy(lt + u, &nl, 32);
@@ -563,12 +567,13 @@ static void row_states(dynem_sh_projector* p, const float* rgb, const uint8_t* k
     }
 }
 
-/* Non-source texels of row v (already de-interleaved in p->planes) get their fill
- * colour or zero; counts. */
-static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
+/* Row v de-interleaved into p->planes with the used colours: sources their own, filled
+ * texels their source's, skipped zero (one pass over the row); counts. */
+static void patched_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
 {
     size_t W = (size_t)p->W;
     float* P = p->planes;
+    const float* r = rgb + 3 * (size_t)v * W;
     uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
     const uint8_t* srow = p->state + (size_t)v * W;
     for (size_t u = 0; u < W; ++u) {
@@ -576,6 +581,7 @@ static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_s
             uint64_t w;
             memcpy(&w, srow + u, 8);
             if (w == 0x0101010101010101ull * ST_SOURCE) {
+                for (size_t j = u; j < u + 8; ++j) P[j] = r[3 * j], P[W + j] = r[3 * j + 1], P[2 * W + j] = r[3 * j + 2];
                 sources += 8, u += 7;
                 continue;
             }
@@ -584,6 +590,7 @@ static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_s
         uint8_t st = p->state[g];
         invalid += (st & ST_INVALID) != 0;
         if ((st & ST_MASK) == ST_SOURCE) {
+            P[u] = r[3 * u], P[W + u] = r[3 * u + 1], P[2 * W + u] = r[3 * u + 2];
             sources++;
             continue;
         }
@@ -679,8 +686,7 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
                 build_row(p, rgb, (int)v, dst, &s);
                 add_row(p, (int)v, dst, acc, 0);
             } else {
-                deinterleave(rgb + 3 * v * W, p->W, p->planes, NULL);
-                patch_planes(p, rgb, (int)v, &s);
+                patched_planes(p, rgb, (int)v, &s);
                 add_planes(p, (int)v, acc);
             }
         }

@@ -65,7 +65,7 @@ typedef struct dynem_sh_projector_desc {
                                works (about 31 bytes per texel: used colour, state, fill
                                map, update list; plus a row copy per full projection); zero:
                                dynem_sh_projector_project only (fastest, ~1 byte/texel
-                               until a hole needs the fill, then ~14) */
+                               until a hole needs the fill, then ~6) */
     int resync_interval;    /* incremental: exact re-projection every N updates; 0 = 1000 */
     double resync_drift;    /* incremental: re-project when the rounding-drift bound,
                                relative to the largest coefficient, exceeds this; 0 = 1e-9 */
