@@ -809,6 +809,40 @@ static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t*
  * changes over the EM. */
 enum { ST_LISTED = 16, ST_QUEUED = 32, ST_CELL = 64, ST_WASSRC = 128 };
 
+/* refresh_texel for a marked texel of update_with_fill (st = its row's states): clears
+ * the marks, counts the status change into dc (unchanged sources are never marked
+ * without ST_PENDING... but may be: they count −1 +1 = 0). */
+static inline void refresh_fill_texel(dynem_sh_projector* p, const float* rgb, int u, int v, uint8_t* st,
+                                      double (*S)[3], int64_t dc[4])
+{
+    static const float zero[3] = {0, 0, 0};
+    size_t g = (size_t)v * p->W + u;
+    uint8_t o = st[u];
+    const float* c;
+    uint8_t ns;
+    if ((o & ST_MASK) == ST_SOURCE) {
+        if (!(o & ST_PENDING)) { /* an unchanged source: nothing moved */
+            st[u] = o & (uint8_t)~(ST_LISTED | ST_WASSRC);
+            return;
+        }
+        c = rgb + 3 * g, ns = ST_SOURCE;
+    } else if (p->dist[g] != UNREACHED) {
+        c = rgb + 3 * (size_t)p->label[g], ns = ST_FILLED;
+    } else {
+        c = zero, ns = ST_SKIPPED;
+    }
+    ns |= o & ST_INVALID;
+    if (!(o & ST_PENDING)) dc[o & ST_MASK]--, dc[3] -= (o & ST_INVALID) != 0; /* mark_changed did it otherwise */
+    dc[ns & ST_MASK]++, dc[3] += (ns & ST_INVALID) != 0;
+    float* old = p->used + 3 * g;
+    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
+        apply_delta(p, u, v, old, c, S);
+        old[0] = c[0], old[1] = c[1], old[2] = c[2];
+        p->stats.touched++;
+    }
+    st[u] = ns;
+}
+
 static inline uint32_t fill_label(const dynem_sh_projector* p, uint32_t g)
 {
     return p->dist[g] ? (uint32_t)p->label[g] : g;
@@ -965,6 +999,7 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
     /* 3b. refresh, row by row in memory order (the marked texels are scattered: a list in
      * BFS order would miss the cache on every colour) */
     double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
+    int64_t dc[4] = {0};
     for (int v = 0; v < H; ++v) {
         uint32_t cnt = p->rowcnt[v];
         if (!cnt) continue;
@@ -982,11 +1017,15 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
             while (m) {
                 int u = u0 + __builtin_ctzll(m) / 8;
                 m &= m - 1;
-                st[u] &= (uint8_t)~(ST_LISTED | ST_WASSRC);
-                refresh_texel(p, rgb, u, v, 1, sums);
+                refresh_fill_texel(p, rgb, u, v, st, sums, dc);
                 cnt--;
             }
         }
+        /* status counts of the row: ST_SKIPPED, ST_SOURCE, ST_FILLED, invalid */
+        p->stats.skipped += (uint64_t)dc[0], p->stats.sources += (uint64_t)dc[1], p->stats.filled += (uint64_t)dc[2];
+        p->stats.invalid += (uint64_t)dc[3];
+        p->stats.covered_solid_angle += p->solid[v] * (double)(dc[1] + dc[2]);
+        dc[0] = dc[1] = dc[2] = dc[3] = 0;
         if (p->stats.touched != before) flush_row(p, v, sums);
     }
 }

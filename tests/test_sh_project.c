@@ -386,6 +386,56 @@ static void test_incremental_spread_changes_large_unknown(void** state)
     free(rgb), free(known), free(idx), free(filled);
 }
 
+/* Tiny and odd sizes (W = 1, 2: a texel is its own or its only neighbour's neighbour
+ * across the seam): the separable fill and the incremental repair against brute force. */
+static void test_fill_tiny_sizes(void** state)
+{
+    (void)state;
+    static const int Ws[] = {1, 2, 3, 5, 8, 9, 17}, Hs[] = {1, 2, 3, 7};
+    uint64_t s = 5;
+    for (size_t wi = 0; wi < sizeof Ws / sizeof *Ws; ++wi)
+        for (size_t hi = 0; hi < sizeof Hs / sizeof *Hs; ++hi)
+            for (int R = 1; R <= 3; ++R) {
+                int W = Ws[wi], H = Hs[hi], B = 3;
+                float* rgb = random_em(W, H, s++);
+                uint8_t* known = malloc((size_t)W * H);
+                float* filled = malloc(sizeof(float) * 3 * W * H);
+                uint32_t* idx = malloc(sizeof(uint32_t) * W * H);
+                for (int i = 0; i < W * H; ++i) known[i] = tu_uniform(&s) < 0.4;
+                dynem_sh_projector* p = make(W, H, B, R, 1);
+                float inc[9][3];
+                assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+                for (int f = 0; f < 6; ++f) {
+                    if (f > 0) { /* flip a few texels */
+                        size_t n = 0;
+                        for (int i = 0; i < W * H; ++i)
+                            if (tu_uniform(&s) < 0.3) {
+                                known[i] = !known[i];
+                                rgb[3 * i] = (float)tu_uniform(&s);
+                                idx[n++] = (uint32_t)i;
+                            }
+                        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
+                    }
+                    int skipped;
+                    brute_fill(W, H, R, rgb, known, filled, &skipped);
+                    double ref[9][3], bref[9][3];
+                    dynem_sh_stats rs, ps;
+                    assert_int_equal(dynem_sh_project_reference(W, H, B, R, rgb, known, ref, &rs), DYNEM_OK);
+                    assert_int_equal(dynem_sh_project_reference(W, H, B, -1, filled, NULL, bref, NULL), DYNEM_OK);
+                    for (int i = 0; i < B * B; ++i)
+                        for (int c = 0; c < 3; ++c) {
+                            assert_true(fabs(ref[i][c] - bref[i][c]) <= 1e-12);
+                            assert_true(fabs(inc[i][c] - bref[i][c]) <= 1e-5 * (1 + fabs(bref[0][0])));
+                        }
+                    dynem_sh_projector_stats(p, &ps);
+                    assert_int_equal(ps.skipped, (uint64_t)skipped);
+                    assert_int_equal(rs.skipped, (uint64_t)skipped);
+                }
+                dynem_sh_projector_destroy(p);
+                free(rgb), free(known), free(filled), free(idx);
+            }
+}
+
 static void test_incremental_without_fill(void** state)
 {
     (void)state;
@@ -466,6 +516,7 @@ int main(void)
         cmocka_unit_test(test_incremental_drift_10000_frames),
         cmocka_unit_test(test_incremental_wide_changes_and_resync),
         cmocka_unit_test(test_incremental_spread_changes_large_unknown),
+        cmocka_unit_test(test_fill_tiny_sizes),
         cmocka_unit_test(test_incremental_without_fill),
         cmocka_unit_test(test_bad_input),
     };
