@@ -13,7 +13,14 @@
  * Accuracy: the per-row dot products run in float over blocks of 128 texels (8 lanes
  * per sum, so 16 terms per lane) and are added to per-lane double accumulators per
  * block, so the rounding error is O(16 ε_f) per block instead of O(W·H ε_f) for one
- * float sum; everything after the row sums is double. */
+ * float sum; everything after the row sums is double.
+ *
+ * Missing texels: the full projection computes the exact nearest-source map (dist,
+ * label) separably (fill_full: row runs, then a forward and a backward column sweep);
+ * an incremental projector keeps that map and update() repairs it in place (raise the
+ * cells of removed sources, lower from new sources and the cleared cells' borders,
+ * refresh recoloured sources' cells), so an update costs what actually changed, not the
+ * bounding box of the changes. Both give the same map as a BFS from scratch. */
 #include "dynem/sh.h"
 #include "internal.h"
 
