@@ -13,7 +13,14 @@
  * Accuracy: the per-row dot products run in float over blocks of 128 texels (8 lanes
  * per sum, so 16 terms per lane) and are added to per-lane double accumulators per
  * block, so the rounding error is O(16 ε_f) per block instead of O(W·H ε_f) for one
- * float sum; everything after the row sums is double. */
+ * float sum; everything after the row sums is double.
+ *
+ * Missing texels: the full projection computes the exact nearest-source map (dist,
+ * label) separably (fill_full: row runs, then a forward and a backward column sweep);
+ * an incremental projector keeps that map and update() repairs it in place (raise the
+ * cells of removed sources, lower from new sources and the cleared cells' borders,
+ * refresh recoloured sources' cells), so an update costs what actually changed, not the
+ * bounding box of the changes. Both give the same map as a BFS from scratch. */
 #include "dynem/sh.h"
 #include "internal.h"
 
@@ -47,19 +54,18 @@ struct dynem_sh_projector {
     uint8_t* state;   /* per texel: ST_* */
     uint8_t* row_ok;  /* H */
     uint8_t* rowflag; /* H: fill scratch */
-    uint8_t* cols;    /* W: column marks for update() */
     float* scratch;   /* 3W */
     /* incremental state */
     float* used;      /* W*H*3: the colour each texel contributed */
+    uint32_t* list;   /* W*H: texels to refresh in update() */
+    uint32_t* rowcnt; /* H: texels marked ST_LISTED per row */
+    uint64_t divm;    /* g / W = (g · divm) >> divk */
+    int divk;
     int has_state;
     double acc[DYNEM_SH_MAX_COEFFS][3];
     double drift_bound;
     dynem_sh_stats stats;
 };
-
-typedef struct region {
-    int u0, len, v0, rows, wrap;
-} region;
 
 static int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
 
@@ -114,9 +120,6 @@ static void column_factors(int nf, int W, int u, double* out)
 
 /* ---- missing-texel fill --------------------------------------------------------------- */
 
-/* Layer-synchronous multi-source BFS over the region, labels = global index of the
- * nearest source with ties to the smallest index (the min over the previous layer's
- * labels is exactly the min over all sources at the current distance). */
 /* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((optimize("O3")))
@@ -132,69 +135,133 @@ static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restric
     return any;
 }
 
-static void fill_region(int W, int R, const uint8_t* state, region rg, uint8_t* dist, int32_t* label, uint32_t* qa,
-                        uint32_t* qb, uint8_t* rowflag)
+/* Non-source texels of run k = 1 … len between the sources at columns a and b = a + len + 1
+ * (b may be ≥ W: the run wraps) of one row: horizontal distance min(k, len + 1 − k), the
+ * nearer source, ties to the smaller column; only distances ≤ R are written. */
+static void fill_run(uint8_t* d, int32_t* lab, int32_t base, int W, int a, int len, int R)
 {
-    size_t n = 0;
-    /* dist = 0 for sources, UNREACHED otherwise (labels are written only where read:
-     * seeds and reached texels); rowflag = the row holds a non-source */
-    for (int lv = 0; lv < rg.rows; ++lv) {
-        uint8_t* d = dist + (size_t)lv * rg.len;
-        const uint8_t* st = state + (size_t)(rg.v0 + lv) * W;
-        uint8_t any = 0;
-        if (rg.u0 + rg.len <= W) {
-            any = init_dist_row(st + rg.u0, rg.len, d);
-        } else { /* the arc crosses the seam: two pieces */
-            int first = W - rg.u0;
-            any = init_dist_row(st + rg.u0, first, d);
-            any |= init_dist_row(st, rg.len - first, d + first);
+    int b = a + len + 1, ca = a, cb = b >= W ? b - W : b;
+    int tie = ca < cb ? ca : cb;
+    int k1 = len < R ? len : R; /* k ≤ R: near a (or b, in a short run) */
+    int k2 = len + 1 - R > k1 + 1 ? len + 1 - R : k1 + 1;
+    for (int k = 1; k <= len; ++k) {
+        if (k == k1 + 1) {
+            k = k2;
+            if (k > len) break;
         }
-        rowflag[lv] = any;
+        int dl = k, dr = len + 1 - k, col = a + k >= W ? a + k - W : a + k;
+        d[col] = (uint8_t)(dl < dr ? dl : dr);
+        lab[col] = base + (dl < dr ? ca : dr < dl ? cb : tie);
     }
-    /* seeds: sources with a non-source neighbour in the region (only rows next to one) */
-    for (int lv = 0; lv < rg.rows; ++lv) {
-        if (!rowflag[lv] && !(lv > 0 && rowflag[lv - 1]) && !(lv + 1 < rg.rows && rowflag[lv + 1])) continue;
-        for (int lu = 0; lu < rg.len; ++lu) {
-            size_t li = (size_t)lv * rg.len + lu;
-            if (dist[li]) continue;
-            int border = 0;
-            if (lv > 0 && dist[li - rg.len]) border = 1;
-            if (lv + 1 < rg.rows && dist[li + rg.len]) border = 1;
-            if (lu > 0 ? dist[li - 1] != 0 : (rg.wrap && dist[li + rg.len - 1] != 0)) border = 1;
-            if (lu + 1 < rg.len ? dist[li + 1] != 0 : (rg.wrap && dist[li - lu] != 0)) border = 1;
-            if (border) {
-                label[li] = (int32_t)((size_t)(rg.v0 + lv) * W + (size_t)((rg.u0 + lu) % W));
-                qa[n++] = (uint32_t)li;
+}
+
+/* One column step of the separable fill: row `to` takes (dist + 1, label) from row `from`
+ * where that is lexicographically smaller. Sources (dist 0) have the implicit label of
+ * their own index (from_base + u). 8 texels at a time (GCC vector extensions; groups of
+ * sources are skipped). */
+typedef uint32_t dynem__v8u __attribute__((vector_size(32)));
+typedef uint8_t dynem__v8b __attribute__((vector_size(8)));
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#endif
+static void fill_column_step(const uint8_t* restrict df, const int32_t* restrict lf, int32_t from_base,
+                             uint8_t* restrict dt, int32_t* restrict lt, int W, int R)
+{
+    const dynem__v8u iota = {0, 1, 2, 3, 4, 5, 6, 7}, un = iota * 0 + UNREACHED, rv = iota * 0 + (uint32_t)R;
+    int u = 0;
+    for (; u + 8 <= W; u += 8) {
+        uint64_t t8;
+        memcpy(&t8, dt + u, 8);
+        if (!t8) continue; /* eight sources */
+        dynem__v8b db, tb;
+        memcpy(&db, df + u, 8), memcpy(&tb, &t8, 8);
+        dynem__v8u a = __builtin_convertvector(db, dynem__v8u), cur = __builtin_convertvector(tb, dynem__v8u);
+        /* comparisons give all-ones lanes: select = (m & x) | (~m & y) */
+        dynem__v8u m = (dynem__v8u)(a < rv), c = (m & (a + 1)) | (~m & un);
+        dynem__v8u lower = (dynem__v8u)(c < cur), tie = (dynem__v8u)(c == cur) & (dynem__v8u)(c != un);
+        dynem__v8u either = lower | tie;
+        uint64_t any[4];
+        memcpy(any, &either, 32);
+        if (!(any[0] | any[1] | any[2] | any[3])) continue; /* nothing to improve: labels untouched */
+        dynem__v8u lfv, ltv;
+        memcpy(&lfv, lf + u, 32), memcpy(&ltv, lt + u, 32);
+        m = (dynem__v8u)(a == 0);
+        dynem__v8u lp = (m & (iota + (uint32_t)(from_base + u))) | (~m & lfv);
+        dynem__v8u better = lower | (tie & (dynem__v8u)(lp < ltv));
+        dynem__v8u nd = (better & c) | (~better & cur), nl = (better & lp) | (~better & ltv);
+        dynem__v8b ndb = __builtin_convertvector(nd, dynem__v8b);
+        memcpy(dt + u, &ndb, 8), memcpy(lt + u, &nl, 32);
+    }
+    for (; u < W; ++u) {
+        int a = df[u], cur = dt[u];
+        int c = a < R ? a + 1 : UNREACHED;
+        int32_t lp = a == 0 ? from_base + u : lf[u], lc = lt[u];
+        if (c < cur || (c == cur && c != UNREACHED && lp < lc)) dt[u] = (uint8_t)c, lt[u] = lp;
+    }
+}
+
+/* First u ≥ from with d[u] != 0 (a non-source), or W. */
+static int next_nonzero(const uint8_t* d, int from, int W)
+{
+    int u = from;
+    for (; u + 8 <= W; u += 8) {
+        uint64_t w;
+        memcpy(&w, d + u, 8);
+        if (w) return u + __builtin_ctzll(w) / 8;
+    }
+    for (; u < W; ++u)
+        if (d[u]) return u;
+    return W;
+}
+
+/* The fill of the whole EM: dist[g] = 4-connected distance to the nearest source (0 for
+ * sources, UNREACHED beyond R), label[g] = that source's index, ties to the smallest.
+ * Separable and exact for the metric |Δv| + min(|Δu|, W − |Δu|): first the nearest source
+ * within each row (runs between consecutive sources, circular), then min over rows of
+ * |Δv| + row distance by a forward and a backward sweep (each keeps the smaller label on
+ * equal distance; a term that reaches a row through the wrong side is always strictly
+ * longer than the direct one, so the ties are exact too). Rows without a non-source are
+ * skipped (their dist is 0 and their labels implicit). */
+static void fill_full(dynem_sh_projector* p)
+{
+    int W = p->W, H = p->H, R = p->radius;
+    uint8_t* dist = p->dist;
+    int32_t* label = p->label;
+    uint8_t* need = p->rowflag;
+    for (int v = 0; v < H; ++v)
+        need[v] = init_dist_row(p->state + (size_t)v * W, W, dist + (size_t)v * W) != 0;
+    if (R <= 0) return;
+    for (int v = 0; v < H; ++v) {
+        if (!need[v]) continue;
+        uint8_t* d = dist + (size_t)v * W;
+        int32_t* lab = label + (size_t)v * W;
+        const uint8_t* z = memchr(d, 0, (size_t)W);
+        if (!z) continue; /* no source in the row */
+        int32_t base = (int32_t)((size_t)v * W);
+        int first = (int)(z - d), pos = first;
+        for (;;) { /* runs of non-sources: [s, b) after the source s − 1 */
+            int s = next_nonzero(d, pos + 1, W);
+            if (s >= W) { /* the last texel is a source: the wrap run is [0, first) */
+                if (first > 0) fill_run(d, lab, base, W, W - 1, first, R);
+                break;
             }
-        }
-    }
-    for (int d = 1; d <= R && n; ++d) {
-        size_t m = 0;
-        for (size_t k = 0; k < n; ++k) {
-            uint32_t c = qa[k];
-            int lv = (int)(c / rg.len), lu = (int)(c % rg.len);
-            uint32_t nb[4];
-            int nn = 0;
-            if (lv > 0) nb[nn++] = c - rg.len;
-            if (lv + 1 < rg.rows) nb[nn++] = c + rg.len;
-            if (lu > 0) nb[nn++] = c - 1;
-            else if (rg.wrap) nb[nn++] = c + rg.len - 1;
-            if (lu + 1 < rg.len) nb[nn++] = c + 1;
-            else if (rg.wrap) nb[nn++] = c - lu;
-            for (int j = 0; j < nn; ++j) {
-                uint32_t t = nb[j];
-                if (dist[t] == UNREACHED) {
-                    dist[t] = (uint8_t)d;
-                    label[t] = label[c];
-                    qb[m++] = t;
-                } else if (dist[t] == d && label[c] < label[t]) {
-                    label[t] = label[c];
-                }
+            z = memchr(d + s, 0, (size_t)(W - s));
+            if (!z) { /* the run wraps: [s, W) + [0, first) */
+                fill_run(d, lab, base, W, s - 1, W - s + first, R);
+                break;
             }
+            pos = (int)(z - d);
+            fill_run(d, lab, base, W, s - 1, pos - s, R);
         }
-        uint32_t* tmp = qa;
-        qa = qb, qb = tmp, n = m;
     }
+    for (int v = 1; v < H; ++v)
+        if (need[v])
+            fill_column_step(dist + (size_t)(v - 1) * W, label + (size_t)(v - 1) * W, (int32_t)((size_t)(v - 1) * W),
+                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
+    for (int v = H - 2; v >= 0; --v)
+        if (need[v])
+            fill_column_step(dist + (size_t)(v + 1) * W, label + (size_t)(v + 1) * W, (int32_t)((size_t)(v + 1) * W),
+                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
 }
 
 static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
@@ -203,9 +270,11 @@ static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
     size_t n = (size_t)p->W * p->H;
     p->dist = malloc(n);
     p->label = malloc(n * sizeof *p->label);
-    p->qa = malloc(n * sizeof *p->qa);
-    p->qb = malloc(n * sizeof *p->qb);
-    if (!p->dist || !p->label || !p->qa || !p->qb) {
+    if (p->incremental) { /* the queues of update() */
+        p->qa = malloc(n * sizeof *p->qa);
+        p->qb = malloc(n * sizeof *p->qb);
+    }
+    if (!p->dist || !p->label || (p->incremental && (!p->qa || !p->qb))) {
         free(p->dist), free(p->label), free(p->qa), free(p->qb);
         p->dist = NULL, p->label = NULL, p->qa = p->qb = NULL;
         return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_sh_projector: out of memory (fill scratch)");
@@ -369,19 +438,25 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->solid = malloc(H * sizeof(double));
     p->row_ok = malloc(H);
     p->rowflag = malloc(H);
-    p->cols = malloc(W);
     p->scratch = malloc(3 * W * sizeof(float));
     p->state = malloc(n);
     int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid ||
-              !p->row_ok || !p->cols || !p->scratch || !p->state;
+              !p->row_ok || !p->scratch || !p->state;
     if (!bad && p->incremental) {
         p->used = malloc(3 * n * sizeof(float));
-        bad = !p->used || ensure_fill_scratch(p) != DYNEM_OK;
+        p->list = malloc(n * sizeof *p->list);
+        p->rowcnt = calloc(H, sizeof *p->rowcnt);
+        bad = !p->used || !p->list || !p->rowcnt || ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
         dynem_sh_projector_destroy(p);
         return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM", fn, p->W, p->H);
     }
+    /* W ≤ 2^L, k = 29 + L, m = ⌊2^k / W⌋ + 1 = (2^k + e) / W with 0 < e ≤ W: for g < 2^28,
+     * g·e < 2^(28+L) < 2^k, so ⌊g·m / 2^k⌋ = ⌊g / W⌋, and g·m < 2^58 */
+    int L = 0;
+    while ((1u << L) < (unsigned)p->W) L++;
+    p->divk = 29 + L, p->divm = ((uint64_t)1 << p->divk) / (uint64_t)p->W + 1;
     for (int u = 0; u < p->W; ++u) {
         double* t = p->trig + (size_t)u * p->nf;
         column_factors(p->nf, p->W, u, t);
@@ -406,7 +481,8 @@ void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
     free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
-    free(p->row_ok), free(p->rowflag), free(p->cols), free(p->scratch), free(p->state), free(p->used);
+    free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state), free(p->used);
+    free(p->list), free(p->rowcnt);
     free(p->dist), free(p->label), free(p->qa), free(p->qb);
     free(p);
 }
@@ -428,7 +504,16 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
     size_t W = (size_t)p->W;
     memcpy(out, rgb + 3 * (size_t)v * W, 3 * W * sizeof(float)); /* sources keep their colour */
     uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    const uint8_t* srow = p->state + (size_t)v * W;
     for (size_t u = 0; u < W; ++u) {
+        if ((u & 7) == 0 && u + 8 <= W) { /* eight sources at once */
+            uint64_t w;
+            memcpy(&w, srow + u, 8);
+            if (w == 0x0101010101010101ull * ST_SOURCE) {
+                sources += 8, u += 7;
+                continue;
+            }
+        }
         size_t g = v * W + u;
         uint8_t st = p->state[g];
         invalid += (st & ST_INVALID) != 0;
@@ -489,18 +574,30 @@ static void row_states(dynem_sh_projector* p, const float* rgb, const uint8_t* k
     }
 }
 
-/* Non-source texels of row v (already de-interleaved in p->planes) get their fill
- * colour or zero; counts. */
-static void patch_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
+/* Row v de-interleaved into p->planes with the used colours: sources their own, filled
+ * texels their source's, skipped zero (one pass over the row); counts. */
+static void patched_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
 {
     size_t W = (size_t)p->W;
     float* P = p->planes;
+    const float* r = rgb + 3 * (size_t)v * W;
     uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
+    const uint8_t* srow = p->state + (size_t)v * W;
     for (size_t u = 0; u < W; ++u) {
+        if ((u & 7) == 0 && u + 8 <= W) { /* eight sources at once */
+            uint64_t w;
+            memcpy(&w, srow + u, 8);
+            if (w == 0x0101010101010101ull * ST_SOURCE) {
+                for (size_t j = u; j < u + 8; ++j) P[j] = r[3 * j], P[W + j] = r[3 * j + 1], P[2 * W + j] = r[3 * j + 2];
+                sources += 8, u += 7;
+                continue;
+            }
+        }
         size_t g = v * W + u;
         uint8_t st = p->state[g];
         invalid += (st & ST_INVALID) != 0;
         if ((st & ST_MASK) == ST_SOURCE) {
+            P[u] = r[3 * u], P[W + u] = r[3 * u + 1], P[2 * W + u] = r[3 * u + 2];
             sources++;
             continue;
         }
@@ -535,8 +632,9 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
         else if (!states_done) row_states(p, rgb, known, v);
     }
     if (p->radius >= 0 && !all_ok)
-        fill_region(p->W, p->radius, p->state, (region){0, p->W, 0, p->H, 1}, p->dist, p->label, p->qa, p->qb,
-                    p->rowflag);
+        fill_full(p);
+    else if (p->radius >= 0 && p->incremental)
+        memset(p->dist, 0, W * H); /* update() continues from the global fill map */
     return DYNEM_OK;
 }
 
@@ -595,8 +693,7 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
                 build_row(p, rgb, (int)v, dst, &s);
                 add_row(p, (int)v, dst, acc, 0);
             } else {
-                deinterleave(rgb + 3 * v * W, p->W, p->planes, NULL);
-                patch_planes(p, rgb, (int)v, &s);
+                patched_planes(p, rgb, (int)v, &s);
                 add_planes(p, (int)v, acc);
             }
         }
@@ -618,27 +715,6 @@ dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb,
 
 /* ---- incremental update ------------------------------------------------------------------ */
 
-/* The smallest circular arc of columns holding every marked column: start and length. */
-static void column_arc(const uint8_t* cols, int W, int* start, int* len)
-{
-    int best_gap = 0, best_end = 0, gap = 0, first_mark = -1, last_mark = -1;
-    for (int u = 0; u < W; ++u) {
-        if (cols[u]) {
-            if (first_mark < 0) first_mark = u;
-            if (last_mark >= 0 && gap > best_gap) best_gap = gap, best_end = u;
-            last_mark = u, gap = 0;
-        } else {
-            gap++;
-        }
-    }
-    int wrap_gap = (W - 1 - last_mark) + first_mark; /* gap across the seam */
-    if (wrap_gap >= best_gap) {
-        *start = first_mark, *len = last_mark - first_mark + 1;
-    } else {
-        *start = best_end, *len = W - best_gap;
-    }
-}
-
 /* Adds row sums S[f][ch] (Σ over the row's changed texels of Δcolour × factor f) to the
  * accumulators through row v's Legendre weights. */
 static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
@@ -655,9 +731,8 @@ static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
 }
 
 /* Δ of texel g into its row's sums S (S non-NULL), or straight into the accumulators. */
-static void apply_delta(dynem_sh_projector* p, size_t g, const float* oldc, const float* newc, double (*S)[3])
+static void apply_delta(dynem_sh_projector* p, int u, int v, const float* oldc, const float* newc, double (*S)[3])
 {
-    int u = (int)(g % (size_t)p->W), v = (int)(g / (size_t)p->W);
     double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
     double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
     p->drift_bound += DBL_EPSILON * dm * p->wmax;
@@ -686,11 +761,12 @@ static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
     if (st & ST_INVALID) s->invalid += d;
 }
 
-/* Re-evaluates texel g's used colour and status from the fill labels (local index li)
- * and applies the change of contribution. */
-static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int have_fill, size_t li, double (*S)[3])
+/* Re-evaluates texel g = (u, v)'s used colour and status from the fill map and applies
+ * the change of contribution. */
+static void refresh_texel(dynem_sh_projector* p, const float* rgb, int u, int v, int have_fill, double (*S)[3])
 {
     static const float zero[3] = {0, 0, 0};
+    size_t g = (size_t)v * p->W + u, li = g;
     uint8_t st = p->state[g];
     if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
     const float* c;
@@ -703,12 +779,12 @@ static void refresh_texel(dynem_sh_projector* p, const float* rgb, size_t g, int
         c = zero, ns = ST_SKIPPED;
     }
     ns |= st & ST_INVALID;
-    double solid = p->solid[g / (size_t)p->W];
+    double solid = p->solid[v];
     if (!(st & ST_PENDING)) count_status(&p->stats, st, solid, -1);
     count_status(&p->stats, ns, solid, +1);
     float* old = p->used + 3 * g;
     if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, g, old, c, S);
+        apply_delta(p, u, v, old, c, S);
         old[0] = c[0], old[1] = c[1], old[2] = c[2];
         p->stats.touched++;
     }
@@ -725,37 +801,238 @@ static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t*
     p->state[g] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0) | ST_PENDING);
 }
 
-static void update_with_fill(dynem_sh_projector* p, const float* rgb, const uint32_t* changed, size_t n)
+/* Incremental fill (radius ≥ 0): dist/label are kept as the global map of the last
+ * projection (label implicit = own index where dist = 0) and repaired in place, exactly:
+ *  1. raise: every removed source's cell (the texels labelled with it: connected, since
+ *     each such texel at distance d has a neighbour with the same label at d − 1) is
+ *     cleared to UNREACHED;
+ *  2. lower: a layered BFS from the new sources (layer 0) and from the texels bordering
+ *     the cleared cells (layer = their distance) relaxes (dist, label) lexicographically.
+ *     Every value left untouched is the exact distance to a source that still exists, so
+ *     the result is the same fixed point a BFS from scratch reaches;
+ *  3. refresh: the changed texels, every texel whose (dist, label) changed, and the cells
+ *     of recoloured sources; their Δ goes into per-row sums flushed once per row.
+ * Cost O(changes + cells cleared + texels relabelled), independent of the spread of the
+ * changes over the EM. */
+enum { ST_LISTED = 16, ST_QUEUED = 32, ST_CELL = 64, ST_WASSRC = 128 };
+
+/* refresh_texel for a marked texel of update_with_fill (st = its row's states): clears
+ * the marks, counts the status change into dc (unchanged sources are never marked
+ * without ST_PENDING... but may be: they count −1 +1 = 0). */
+static inline void refresh_fill_texel(dynem_sh_projector* p, const float* rgb, int u, int v, uint8_t* st,
+                                      double (*S)[3], int64_t dc[4])
+{
+    static const float zero[3] = {0, 0, 0};
+    size_t g = (size_t)v * p->W + u;
+    uint8_t o = st[u];
+    const float* c;
+    uint8_t ns;
+    if ((o & ST_MASK) == ST_SOURCE) {
+        if (!(o & ST_PENDING)) { /* an unchanged source: nothing moved */
+            st[u] = o & (uint8_t)~(ST_LISTED | ST_WASSRC);
+            return;
+        }
+        c = rgb + 3 * g, ns = ST_SOURCE;
+    } else if (p->dist[g] != UNREACHED) {
+        c = rgb + 3 * (size_t)p->label[g], ns = ST_FILLED;
+    } else {
+        c = zero, ns = ST_SKIPPED;
+    }
+    ns |= o & ST_INVALID;
+    if (!(o & ST_PENDING)) dc[o & ST_MASK]--, dc[3] -= (o & ST_INVALID) != 0; /* mark_changed did it otherwise */
+    dc[ns & ST_MASK]++, dc[3] += (ns & ST_INVALID) != 0;
+    float* old = p->used + 3 * g;
+    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
+        apply_delta(p, u, v, old, c, S);
+        old[0] = c[0], old[1] = c[1], old[2] = c[2];
+        p->stats.touched++;
+    }
+    st[u] = ns;
+}
+
+static inline uint32_t fill_label(const dynem_sh_projector* p, uint32_t g)
+{
+    return p->dist[g] ? (uint32_t)p->label[g] : g;
+}
+
+/* g / W by a multiply (exact for g < 2^28, see create) */
+static inline uint32_t row_of(const dynem_sh_projector* p, uint32_t g)
+{
+    return (uint32_t)(((uint64_t)g * p->divm) >> p->divk);
+}
+
+static inline int neighbours(const dynem_sh_projector* p, uint32_t g, uint32_t nb[4])
+{
+    uint32_t W = (uint32_t)p->W, v = row_of(p, g);
+    int u = (int)(g - v * W), n = 0;
+    if (v > 0) nb[n++] = g - W;
+    if (v + 1 < (uint32_t)p->H) nb[n++] = g + W;
+    nb[n++] = u > 0 ? g - 1 : g + W - 1;
+    nb[n++] = u + 1 < (int)W ? g + 1 : g - (uint32_t)u;
+    return n;
+}
+
+/* Marks g for the refresh (ST_LISTED, counted per row: the refresh scans the marked rows
+ * in memory order). */
+static inline void list_add(dynem_sh_projector* p, uint32_t g)
+{
+    if (p->state[g] & ST_LISTED) return;
+    p->state[g] |= ST_LISTED;
+    p->rowcnt[row_of(p, g)]++;
+}
+
+static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
 {
     int W = p->W, H = p->H, R = p->radius;
-    int vmin = H, vmax = -1;
-    memset(p->cols, 0, (size_t)W);
-    for (size_t i = 0; i < n; ++i) {
-        int v = (int)(changed[i] / (uint32_t)W);
-        p->cols[changed[i] % (uint32_t)W] = 1;
-        if (v < vmin) vmin = v;
-        if (v > vmax) vmax = v;
-    }
-    int start, len;
-    column_arc(p->cols, W, &start, &len);
-    /* Sources that can fill a texel within R of a change lie within 2R of it. */
-    region S = {0, W, vmin - 2 * R > 0 ? vmin - 2 * R : 0, 0, 1};
-    S.rows = (vmax + 2 * R < H - 1 ? vmax + 2 * R : H - 1) - S.v0 + 1;
-    if ((long)len + 6L * R + 2 < W) {
-        S.u0 = ((start - 2 * R) % W + W) % W, S.len = len + 4 * R, S.wrap = 0;
-    }
-    fill_region(W, R, p->state, S, p->dist, p->label, p->qa, p->qb, p->rowflag);
-    int a_v0 = vmin - R > 0 ? vmin - R : 0, a_v1 = vmax + R < H - 1 ? vmax + R : H - 1;
-    int a_u0 = S.wrap ? 0 : ((start - R) % W + W) % W, a_len = S.wrap ? W : len + 2 * R;
-    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
-    for (int v = a_v0; v <= a_v1; ++v) {
-        uint64_t before = p->stats.touched;
-        for (int k = 0; k < a_len; ++k) {
-            int u = (a_u0 + k) % W;
-            size_t g = (size_t)v * W + u;
-            size_t li = (size_t)(v - S.v0) * S.len + (size_t)(((u - S.u0) % W + W) % W);
-            refresh_texel(p, rgb, g, 1, li, sums);
+    size_t total = (size_t)W * H, ns = 0;
+    uint8_t* dist = p->dist;
+    int32_t* label = p->label;
+    uint32_t nb[4];
+    /* the unique changed texels are p->list[0 .. nu), with ST_LISTED and their old
+     * source flag ST_WASSRC set. 1. raise (all removals before any insertion: a new source
+     * inside a removed cell must not cut the cell's traversal); cleared texels → qb */
+    size_t nc = 0;
+    for (size_t i = 0; i < nu; ++i) {
+        uint32_t c = p->list[i];
+        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) == ST_SOURCE) continue;
+        size_t q0 = nc;
+        dist[c] = UNREACHED;
+        p->qb[nc++] = c;
+        for (size_t k = q0; k < nc; ++k) {
+            int nn = neighbours(p, p->qb[k], nb);
+            for (int j = 0; j < nn; ++j) {
+                uint32_t y = nb[j];
+                if (dist[y] != UNREACHED && dist[y] != 0 && (uint32_t)label[y] == c) {
+                    dist[y] = UNREACHED;
+                    p->qb[nc++] = y;
+                    list_add(p, y);
+                }
+            }
         }
+    }
+    for (size_t i = 0; i < nu; ++i) { /* insertions */
+        uint32_t c = p->list[i];
+        if ((p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
+        dist[c] = 0;
+        if (R > 0) p->qa[ns++] = c, p->state[c] |= ST_QUEUED;
+    }
+    /* seeds around the cleared cells: their reached, non-cleared neighbours */
+    for (size_t k = 0; k < nc; ++k) {
+        int nn = neighbours(p, p->qb[k], nb);
+        for (int j = 0; j < nn; ++j) {
+            uint32_t y = nb[j];
+            if (dist[y] < R && !(p->state[y] & ST_QUEUED)) p->qa[ns++] = y, p->state[y] |= ST_QUEUED;
+        }
+    }
+    /* 2. lower: seeds sorted by distance (counting sort into qb), then a ring of layers */
+    if (ns) {
+        size_t count[256] = {0};
+        for (size_t k = 0; k < ns; ++k) count[dist[p->qa[k]]]++;
+        size_t pos = 0;
+        for (int d = 0; d < 256; ++d) {
+            size_t c = count[d];
+            count[d] = pos, pos += c;
+        }
+        size_t start[257];
+        memcpy(start, count, sizeof(size_t) * 256);
+        start[256] = ns;
+        for (size_t k = 0; k < ns; ++k) {
+            uint32_t x = p->qa[k];
+            p->state[x] &= (uint8_t)~ST_QUEUED;
+            p->qb[count[dist[x]]++] = x;
+        }
+        uint32_t* ring = p->qa; /* the seeds now live in qb */
+        size_t head = 0, tail = 0, used = 0;
+        for (int d = 0; d < R; ++d) {
+            for (size_t k = start[d]; k < start[d + 1]; ++k) { /* seeds of layer d join it */
+                uint32_t x = p->qb[k]; /* unless improved (then queued at its new layer) */
+                if (dist[x] != d || (p->state[x] & ST_QUEUED)) continue;
+                p->state[x] |= ST_QUEUED;
+                ring[tail] = x, tail = tail + 1 == total ? 0 : tail + 1, used++;
+            }
+            size_t layer = used;
+            if (!layer) {
+                if (start[d + 1] == ns) break;
+                continue;
+            }
+            for (size_t k = 0; k < layer; ++k) {
+                uint32_t x = ring[head];
+                head = head + 1 == total ? 0 : head + 1, used--;
+                p->state[x] &= (uint8_t)~ST_QUEUED;
+                if (dist[x] != d) continue; /* improved since it was queued: already done */
+                uint32_t L = fill_label(p, x);
+                int nn = neighbours(p, x, nb);
+                for (int j = 0; j < nn; ++j) {
+                    uint32_t y = nb[j];
+                    int dy = dist[y];
+                    if (d + 1 < dy || (d + 1 == dy && L < (uint32_t)label[y])) {
+                        dist[y] = (uint8_t)(d + 1), label[y] = (int32_t)L;
+                        list_add(p, y);
+                        if (d + 1 < R && !(p->state[y] & ST_QUEUED)) {
+                            p->state[y] |= ST_QUEUED;
+                            ring[tail] = y, tail = tail + 1 == total ? 0 : tail + 1, used++;
+                        }
+                    }
+                }
+            }
+        }
+        while (used) { /* only seeds of layer ≥ R can remain: nothing to relax */
+            p->state[ring[head]] &= (uint8_t)~ST_QUEUED;
+            head = head + 1 == total ? 0 : head + 1, used--;
+        }
+    }
+    /* 3a. cells of recoloured sources (labels are final now) */
+    for (size_t i = 0; i < nu; ++i) {
+        uint32_t c = p->list[i];
+        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
+        const float *o = p->used + 3 * (size_t)c, *n = rgb + 3 * (size_t)c;
+        if (o[0] == n[0] && o[1] == n[1] && o[2] == n[2]) continue;
+        size_t q = 0;
+        p->qa[q++] = c;
+        for (size_t k = 0; k < q; ++k) {
+            uint32_t x = p->qa[k];
+            int nn = neighbours(p, x, nb);
+            for (int j = 0; j < nn; ++j) {
+                uint32_t y = nb[j];
+                if (dist[y] == dist[x] + 1 && dist[y] <= R && (uint32_t)label[y] == c && !(p->state[y] & ST_CELL)) {
+                    p->state[y] |= ST_CELL;
+                    p->qa[q++] = y;
+                    list_add(p, y);
+                }
+            }
+        }
+        for (size_t k = 1; k < q; ++k) p->state[p->qa[k]] &= (uint8_t)~ST_CELL;
+    }
+    /* 3b. refresh, row by row in memory order (the marked texels are scattered: a list in
+     * BFS order would miss the cache on every colour) */
+    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
+    int64_t dc[4] = {0};
+    for (int v = 0; v < H; ++v) {
+        uint32_t cnt = p->rowcnt[v];
+        if (!cnt) continue;
+        p->rowcnt[v] = 0;
+        uint8_t* st = p->state + (size_t)v * W;
+        uint64_t before = p->stats.touched;
+        for (int u0 = 0; cnt; u0 += 8) {
+            uint64_t m = 0;
+            if (u0 + 8 <= W) {
+                memcpy(&m, st + u0, 8);
+                m &= 0x1010101010101010ull * (ST_LISTED / 16);
+            } else {
+                for (int j = 0; u0 + j < W; ++j) m |= (uint64_t)(st[u0 + j] & ST_LISTED) << (8 * j);
+            }
+            while (m) {
+                int u = u0 + __builtin_ctzll(m) / 8;
+                m &= m - 1;
+                refresh_fill_texel(p, rgb, u, v, st, sums, dc);
+                cnt--;
+            }
+        }
+        /* status counts of the row: ST_SKIPPED, ST_SOURCE, ST_FILLED, invalid */
+        p->stats.skipped += (uint64_t)dc[0], p->stats.sources += (uint64_t)dc[1], p->stats.filled += (uint64_t)dc[2];
+        p->stats.invalid += (uint64_t)dc[3];
+        p->stats.covered_solid_angle += p->solid[v] * (double)(dc[1] + dc[2]);
+        dc[0] = dc[1] = dc[2] = dc[3] = 0;
         if (p->stats.touched != before) flush_row(p, v, sums);
     }
 }
@@ -791,11 +1068,22 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, 
     }
     p->stats.updates_since_resync++;
     p->stats.touched = 0;
-    for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
-    if (n && p->radius >= 0) {
-        update_with_fill(p, rgb, changed, n);
+    if (p->radius >= 0) {
+        size_t nu = 0;
+        for (size_t i = 0; i < n; ++i) {
+            uint32_t g = changed[i];
+            uint8_t st = p->state[g];
+            if (st & ST_PENDING) continue; /* a duplicate */
+            mark_changed(p, rgb, known, g);
+            p->state[g] |= (uint8_t)((st & ST_MASK) == ST_SOURCE ? ST_WASSRC : 0);
+            list_add(p, g);
+            p->list[nu++] = g;
+        }
+        if (nu) update_with_fill(p, rgb, nu);
     } else {
-        for (size_t i = 0; i < n; ++i) refresh_texel(p, rgb, changed[i], 0, 0, NULL);
+        for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
+        for (size_t i = 0; i < n; ++i)
+            refresh_texel(p, rgb, (int)(changed[i] % (uint32_t)p->W), (int)(changed[i] / (uint32_t)p->W), 0, NULL);
     }
     if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
         uint64_t resyncs = p->stats.resyncs + 1;
