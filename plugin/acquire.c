@@ -128,7 +128,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
     if (!a) return;
     dynem__rgbd* im = &a->im;
     void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
-                    im->run_dist, im->texel, im->range, im->dir, a->em.colour, a->em.depth, a->em.known,
+                    im->run_dist, im->texel, im->range, im->dir, im->pairs, a->em.colour, a->em.depth, a->em.known,
                     a->em.stamp, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
@@ -164,6 +164,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     im->texel = malloc(n * sizeof(int32_t));
     im->range = malloc(n * sizeof(float));
     im->dir = malloc(n * 3 * sizeof(float));
+    im->pairs = malloc(n * 6 * sizeof(float));
     dynem__em* em = &a->em;
     em->width = d.em_width, em->height = d.em_height;
     em->colour = malloc(t * 3 * sizeof(float));
@@ -172,7 +173,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->stamp = malloc(t * sizeof(uint32_t));
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
-        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->dir || !em->colour || !em->depth ||
+        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->dir || !im->pairs || !em->colour || !em->depth ||
         !em->known || !em->stamp || !em->changed) {
         dynem_acquirer_destroy(a);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
@@ -345,7 +346,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     double t3 = now_ms();
     dynem__em_locate(&a->im, &a->em, &g);
     dynem__pair_sums sums;
-    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, NULL, 0, &sums);
+    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high, &sums);
     double t4 = now_ms();
     a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
     a->stage_ms[DYNEM__STAGE_PAIRS] = t4 - t3;
@@ -359,18 +360,18 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
         memcpy(M, identity, sizeof M);
         memcpy(Minv, identity, sizeof Minv);
     } else if (st->pairs >= (uint32_t)d->min_pairs) {
-        /* fit, then refit on the pairs within 3 RMS of the first fit: a few mismatched
-         * pairs (colour edges, chroma subsampling, parallax) otherwise bias the gains,
-         * and the bias compounds through the EM frame after frame */
-        double mse, mse_in;
-        dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
-        dynem__pair_sums inliers;
-        for (int it = 0; it < 1; ++it) {
-            uint32_t n_in = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, M,
-                                                 (float)(ROBUST_K * ROBUST_K * 3 * mse) + 1e-7f, &inliers);
-            if (n_in < (uint32_t)d->min_pairs) break;
-            dynem__solve_correction(&inliers, d->colour_model, a->M, M, &mse_in);
-            mse = mse_in;
+        double mse;
+        if (d->colour_model == DYNEM_COLOUR_MODEL_DIAGONAL) {
+            dynem__robust_gains(a->im.pairs, a->im.pair_count, a->M, M);
+        } else {
+            /* fit, then refit on the pairs within 3 RMS of the first fit: a few mismatched
+             * pairs (colour edges, chroma subsampling, parallax) otherwise bias the matrix,
+             * and the bias compounds through the EM frame after frame */
+            dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
+            dynem__pair_sums inliers;
+            uint32_t n_in = dynem__pair_sums_inliers(a->im.pairs, a->im.pair_count, M,
+                                                     (float)(ROBUST_K * ROBUST_K * 3 * mse) + 1e-7f, &inliers);
+            if (n_in >= (uint32_t)d->min_pairs) dynem__solve_correction(&inliers, d->colour_model, a->M, M, &mse);
         }
         mse = dynem__pair_mse(&sums, M);
         st->mse = (float)mse;

@@ -50,6 +50,9 @@ typedef struct dynem__rgbd {
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
     float* dir;       /* 3 per pixel: unit direction from the origin, world */
+    /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
+    float* pairs;
+    uint32_t pair_count;
 } dynem__rgbd;
 
 /* Geometry of one frame. */
@@ -139,10 +142,19 @@ typedef struct dynem__pair_sums {
     double cr[4][3];  /* Σ c̃ rᵀ */
     double rr;        /* Σ |r|² */
 } dynem__pair_sums;
-/* Accumulates the trusted pairs; returns their count. With M, only pairs whose
- * residual |M c − r|² ≤ max_residual2 (the robust second pass). */
-uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
-                              const float* M, float max_residual2, dynem__pair_sums* sums);
+/* Collects the trusted pairs into im->pairs (and their count) and accumulates their sums;
+ * returns the count. Pairs with a channel above clip (this frame or the EM: a clipped
+ * channel has no ratio) are left out. */
+uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip,
+                              dynem__pair_sums* sums);
+/* Sums of the stored pairs whose residual |M c − r|² ≤ max_residual2 (the robust second
+ * pass of the 3×3 / affine fits); returns their count. */
+uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float M[16], float max_residual2,
+                                  dynem__pair_sums* sums);
+/* Per-channel gains, robustly (the diagonal model): the intensity-weighted median ratio
+ * r/c per channel, then the ratio of sums Σr / Σc over the pairs whose channels all lie
+ * within tol of it, ridge-pulled toward prev. out: diag(g); returns the inlier count. */
+uint32_t dynem__robust_gains(const float* pairs, uint32_t count, const float prev[16], float out[16]);
 /* MSE (per channel) of M on the pairs behind the sums. */
 double dynem__pair_mse(const dynem__pair_sums* s, const float M[16]);
 /* Least squares from the sums, regularised toward prev (column-major 4×4 affine). Writes

@@ -2,10 +2,13 @@
  *
  * Pairs: every reliable RGB-D pixel whose EM texel is known and whose range from the EM
  * origin agrees with the stored depth to max_depth_diff (1 cm) pairs its colour c (this
- * frame, linear) with the stored colour r (reference colour space). Only the sums the
- * normal equations need are kept (no per-pair storage).
+ * frame, linear) with the stored colour r (reference colour space); pairs with a clipped
+ * channel are left out. The pairs are stored (6 floats each, ≤ one per pixel) for the
+ * robust passes, which then need no EM access, and the normal equations' sums kept.
  *
- * Matrix: X = argmin Σ |Xᵀ c̃ − r|² + Σ λ_k (X − X_prev)_k², c̃ = c (diagonal, 3×3) or (c, 1) (affine);
+ * Per-channel gains (the default model): dynem__robust_gains below.
+ *
+ * 3×3 / affine: X = argmin Σ |Xᵀ c̃ − r|² + Σ λ_k (X − X_prev)_k², c̃ = c (diagonal, 3×3) or (c, 1) (affine);
  * the ridge term pulls whatever the pairs do not determine (one colour, few pairs, all
  * saturated) toward the previous accepted matrix, so the result is always finite and
  * bounded (entries also clamped to ±16). On the gains λ = 1e-3 · tr(Σ c cᵀ)/3 + 1e-6 n
@@ -16,59 +19,197 @@
 #include "acquire_internal.h"
 
 #include <math.h>
+#include <stdbool.h>
+#include <stdint.h>
 #include <string.h>
 
-uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
-                              const float* M, float max_residual2, dynem__pair_sums* s)
+static void add_pair(float fcc[10], float fcr[4][3], float* frr, const float* c, const float* r)
 {
-    memset(s, 0, sizeof *s);
-    /* float accumulators per pixel would lose precision over ~40k pairs; double sums
-     * cost little next to the memory traffic. */
-    double cc[4][4] = {{0}}, cr[4][3] = {{0}}, rr = 0;
-    uint32_t pairs = 0;
-    /* float sums over one image row (≤ a few hundred pairs), flushed into double */
-    for (int y = 0; y < im->height; ++y) {
-        float fcc[10] = {0}, fcr[4][3] = {{0}}, frr = 0, fn = 0;
-        for (size_t i = (size_t)y * im->width, end = i + im->width; i < end; ++i) {
-            if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
-            int32_t t = im->texel[i];
-            if (t < 0 || !em->known[t]) continue;
-            if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
-            const float* c = &im->rgb[3 * i];
-            const float* r = &em->colour[3 * (size_t)t];
-            if (M) { /* second, robust pass: only pairs the first fit explains */
-                float e2 = 0;
-                for (int o = 0; o < 3; ++o) {
-                    float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
-                    e2 += e * e;
-                }
-                if (e2 > max_residual2) continue;
-            }
-            fcc[0] += c[0] * c[0], fcc[1] += c[0] * c[1], fcc[2] += c[0] * c[2], fcc[3] += c[0];
-            fcc[4] += c[1] * c[1], fcc[5] += c[1] * c[2], fcc[6] += c[1];
-            fcc[7] += c[2] * c[2], fcc[8] += c[2];
-            for (int o = 0; o < 3; ++o) {
-                fcr[0][o] += c[0] * r[o], fcr[1][o] += c[1] * r[o], fcr[2][o] += c[2] * r[o], fcr[3][o] += r[o];
-            }
-            frr += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-            fn += 1;
-        }
-        if (fn == 0) continue;
-        cc[0][0] += fcc[0], cc[0][1] += fcc[1], cc[0][2] += fcc[2], cc[0][3] += fcc[3];
-        cc[1][1] += fcc[4], cc[1][2] += fcc[5], cc[1][3] += fcc[6];
-        cc[2][2] += fcc[7], cc[2][3] += fcc[8], cc[3][3] += fn;
-        for (int a = 0; a < 4; ++a)
-            for (int o = 0; o < 3; ++o) cr[a][o] += fcr[a][o];
-        rr += frr;
-        pairs += (uint32_t)fn;
+    fcc[0] += c[0] * c[0], fcc[1] += c[0] * c[1], fcc[2] += c[0] * c[2], fcc[3] += c[0];
+    fcc[4] += c[1] * c[1], fcc[5] += c[1] * c[2], fcc[6] += c[1];
+    fcc[7] += c[2] * c[2], fcc[8] += c[2];
+    for (int o = 0; o < 3; ++o) {
+        fcr[0][o] += c[0] * r[o], fcr[1][o] += c[1] * r[o], fcr[2][o] += c[2] * r[o], fcr[3][o] += r[o];
     }
+    *frr += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+}
+
+/* float sums over a block (≤ a few hundred pairs) flushed into double: float
+ * accumulators over ~40k pairs would lose precision. */
+static void flush(double cc[4][4], double cr[4][3], double* rr, float fcc[10], float fcr[4][3], float* frr, float fn)
+{
+    cc[0][0] += fcc[0], cc[0][1] += fcc[1], cc[0][2] += fcc[2], cc[0][3] += fcc[3];
+    cc[1][1] += fcc[4], cc[1][2] += fcc[5], cc[1][3] += fcc[6];
+    cc[2][2] += fcc[7], cc[2][3] += fcc[8], cc[3][3] += fn;
+    for (int a = 0; a < 4; ++a)
+        for (int o = 0; o < 3; ++o) cr[a][o] += fcr[a][o], fcr[a][o] = 0;
+    *rr += *frr;
+    memset(fcc, 0, 10 * sizeof(float));
+    *frr = 0;
+}
+
+static void finish_sums(dynem__pair_sums* s, double cc[4][4], double cr[4][3], double rr, uint32_t n)
+{
     for (int a = 0; a < 4; ++a)
         for (int b = 0; b < a; ++b) cc[a][b] = cc[b][a];
-    s->n = pairs;
-    memcpy(s->cc, cc, sizeof cc);
-    memcpy(s->cr, cr, sizeof cr);
+    s->n = n;
+    memcpy(s->cc, cc, sizeof s->cc);
+    memcpy(s->cr, cr, sizeof s->cr);
     s->rr = rr;
+}
+
+uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip,
+                              dynem__pair_sums* s)
+{
+    double cc[4][4] = {{0}}, cr[4][3] = {{0}}, rr = 0;
+    float fcc[10] = {0}, fcr[4][3] = {{0}}, frr = 0;
+    uint32_t pairs = 0, block = 0;
+    float* out = im->pairs;
+    const size_t n = (size_t)im->width * im->height;
+    for (size_t i = 0; i < n; ++i) {
+        if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
+        int32_t t = im->texel[i];
+        if (t < 0 || !em->known[t]) continue;
+        if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
+        const float* c = &im->rgb[3 * i];
+        const float* r = &em->colour[3 * (size_t)t];
+        if (c[0] > clip || c[1] > clip || c[2] > clip || r[0] > clip || r[1] > clip || r[2] > clip) continue;
+        memcpy(out, c, 3 * sizeof(float));
+        memcpy(out + 3, r, 3 * sizeof(float));
+        out += 6;
+        add_pair(fcc, fcr, &frr, c, r);
+        pairs++;
+        if (++block == 256) flush(cc, cr, &rr, fcc, fcr, &frr, (float)block), block = 0;
+    }
+    flush(cc, cr, &rr, fcc, fcr, &frr, (float)block);
+    im->pair_count = pairs;
+    finish_sums(s, cc, cr, rr, pairs);
     return pairs;
+}
+
+uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float M[16], float max_residual2,
+                                  dynem__pair_sums* s)
+{
+    double cc[4][4] = {{0}}, cr[4][3] = {{0}}, rr = 0;
+    float fcc[10] = {0}, fcr[4][3] = {{0}}, frr = 0;
+    uint32_t n_in = 0, block = 0;
+    for (uint32_t k = 0; k < count; ++k) {
+        const float *c = pairs + 6 * (size_t)k, *r = c + 3;
+        float e2 = 0;
+        for (int o = 0; o < 3; ++o) {
+            float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
+            e2 += e * e;
+        }
+        if (e2 > max_residual2) continue;
+        add_pair(fcc, fcr, &frr, c, r);
+        n_in++;
+        if (++block == 256) flush(cc, cr, &rr, fcc, fcr, &frr, (float)block), block = 0;
+    }
+    flush(cc, cr, &rr, fcc, fcr, &frr, (float)block);
+    finish_sums(s, cc, cr, rr, n_in);
+    return n_in;
+}
+
+/* ---------------------------------------------------------------- robust gains
+ *
+ * Why not least squares for the gains: Σ c r / Σ c² is biased toward 0 by the noise in
+ * c (errors in variables: 8-bit quantisation and chroma subsampling weigh most on dark
+ * channels), and each frame is corrected against an EM written by earlier corrected
+ * frames, so a bias of a fraction of a percent per frame compounds into several percent.
+ * A few mismatched pairs (the far side of an edge, parallax) pull it too. The ratio of
+ * sums Σ r / Σ c (the intensity-weighted mean of the ratios r/c) has no such bias; taking
+ * it over the pairs near the weighted median ratio drops the mismatches.
+ *
+ * The median comes from a histogram of log2(r/c) read off the float bits (exponent and
+ * the top mantissa bits: bins of ~0.5 %), weighted by c: no logarithm per pair. */
+#define RATIO_BINS 1024          /* log2 ratio in [−4, 4), 128 bins per octave */
+#define RATIO_TOL 0.2f           /* inlier: |r − g c| ≤ tol·(r + g c)/2 + floor, every channel */
+#define RATIO_FLOOR 0.006f       /* absolute tolerance: quantisation of dark channels */
+#define RATIO_ITERATIONS 3
+
+/* bin of a positive ratio: its float bits without the low 16 mantissa bits, 1.0 at
+ * bin RATIO_BINS / 2 (0x3F80 = the top bits of 1.0f) */
+static inline int ratio_bin(float ratio)
+{
+    union { float f; uint32_t u; } v = {ratio};
+    return (int)(v.u >> 16) - 0x3F80 + RATIO_BINS / 2;
+}
+
+static float bin_ratio(int bin) /* the bin's centre */
+{
+    union { float f; uint32_t u; } v;
+    v.u = ((uint32_t)(bin - RATIO_BINS / 2 + 0x3F80) << 16) | 0x8000u;
+    return v.f;
+}
+
+/* Σc, Σr per channel over the pairs whose every channel lies in the band around g. */
+static uint32_t band_sums(const float* pairs, uint32_t count, const double g[3], double sc[3], double sr[3])
+{
+    float fc[3] = {0}, fr[3] = {0};
+    uint32_t n_in = 0, block = 0;
+    const float g0 = (float)g[0], g1 = (float)g[1], g2 = (float)g[2];
+    for (int o = 0; o < 3; ++o) sc[o] = sr[o] = 0;
+    for (uint32_t k = 0; k < count; ++k) {
+        const float *c = pairs + 6 * (size_t)k, *r = c + 3;
+        /* symmetric in c and r: a bound on g c alone would keep more of the pairs whose
+         * c is noisy upward, a bias */
+        float e0 = g0 * c[0], e1 = g1 * c[1], e2 = g2 * c[2];
+        if (!(fabsf(r[0] - e0) <= RATIO_TOL * 0.5f * (e0 + r[0]) + RATIO_FLOOR &&
+              fabsf(r[1] - e1) <= RATIO_TOL * 0.5f * (e1 + r[1]) + RATIO_FLOOR &&
+              fabsf(r[2] - e2) <= RATIO_TOL * 0.5f * (e2 + r[2]) + RATIO_FLOOR))
+            continue;
+        for (int o = 0; o < 3; ++o) fc[o] += c[o], fr[o] += r[o];
+        n_in++;
+        if (++block == 256) {
+            for (int o = 0; o < 3; ++o) sc[o] += fc[o], sr[o] += fr[o], fc[o] = fr[o] = 0;
+            block = 0;
+        }
+    }
+    for (int o = 0; o < 3; ++o) sc[o] += fc[o], sr[o] += fr[o];
+    return n_in;
+}
+
+uint32_t dynem__robust_gains(const float* pairs, uint32_t count, const float prev[16], float out[16])
+{
+    static const float min_c = 1e-3f;
+    float hist[3][RATIO_BINS];
+    memset(hist, 0, sizeof hist);
+    for (uint32_t k = 0; k < count; ++k) {
+        const float *c = pairs + 6 * (size_t)k, *r = c + 3;
+        for (int o = 0; o < 3; ++o) {
+            if (!(c[o] > min_c && r[o] > min_c)) continue;
+            int b = ratio_bin(r[o] / c[o]);
+            if (b >= 0 && b < RATIO_BINS) hist[o][b] += c[o];
+        }
+    }
+    float median[3];
+    for (int o = 0; o < 3; ++o) {
+        double total = 0, acc = 0;
+        for (int b = 0; b < RATIO_BINS; ++b) total += hist[o][b];
+        median[o] = prev[o * 5];
+        if (!(total > 0)) continue;
+        for (int b = 0; b < RATIO_BINS; ++b) {
+            acc += hist[o][b];
+            if (acc >= 0.5 * total) { median[o] = bin_ratio(b); break; }
+        }
+    }
+    /* the band is centred on the median, itself biased by noise in c (r/c is skewed):
+     * re-centre it on the ratio of sums until that stops moving */
+    double g[3] = {median[0], median[1], median[2]};
+    uint32_t n_in = 0;
+    for (int it = 0; it < RATIO_ITERATIONS; ++it) {
+        double sc[3], sr[3];
+        n_in = band_sums(pairs, count, g, sc, sr);
+        for (int o = 0; o < 3; ++o) {
+            /* ridge toward the previous gain: λ = 1e-3 Σc (+ a floor for no pairs at all) */
+            double lambda = 1e-3 * sc[o] + 1e-9, v = (sr[o] + lambda * prev[o * 5]) / (sc[o] + lambda);
+            g[o] = !isfinite(v) ? prev[o * 5] : (v > 16 ? 16 : (v < 1.0 / 16 ? 1.0 / 16 : v));
+        }
+    }
+    memset(out, 0, 16 * sizeof(float));
+    for (int o = 0; o < 3; ++o) out[o * 5] = (float)g[o];
+    out[15] = 1;
+    return n_in;
 }
 
 /* Solves A X = B for SPD A (dim ≤ 4), three right-hand sides. Returns false when the

@@ -388,6 +388,60 @@ static void test_one_colour_and_degenerate_pairs(void** state)
     }
 }
 
+
+/* The diagonal model's robust gains: exact on clean pairs; 20 % mismatched pairs and
+ * noise in c (errors in variables, which bias least squares Σcr/Σc² toward 0) leave
+ * them within 0.5 %; no pairs, black pairs: the previous gains; always bounded. */
+static void test_robust_gains(void** state)
+{
+    (void)state;
+    enum { N = 4000 };
+    static float pairs[N][6];
+    const float G[3] = {1.3f, 0.9f, 0.7f}, prev[16] = {2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 1};
+    uint64_t seed = 11;
+#define RND() (seed = seed * 6364136223846793005ull + 1442695040888963407ull, (float)((seed >> 40) * (1.0 / 16777216.0)))
+    for (int i = 0; i < N; ++i)
+        for (int k = 0; k < 3; ++k) pairs[i][k] = 0.02f + 0.6f * RND(), pairs[i][3 + k] = G[k] * pairs[i][k];
+    float M[16];
+    assert_int_equal(dynem__robust_gains(&pairs[0][0], N, prev, M), N);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - G[k]) < 2e-3f * G[k]);
+    for (int i = 0; i < 16; ++i)
+        if (i % 5 && i != 15) assert_true(M[i] == 0);
+    /* mismatched pairs (another surface's colour) and noise in both c and r */
+    double lsn[3] = {0}, lsd[3] = {0};
+    for (int i = 0; i < N; ++i) {
+        for (int k = 0; k < 3; ++k) {
+            float truth = 0.01f + 0.1f * RND();
+            float noise_c = 0.004f * (RND() - 0.5f) * 3.46f, noise_r = 0.004f * (RND() - 0.5f) * 3.46f;
+            pairs[i][k] = truth + noise_c;
+            pairs[i][3 + k] = G[k] * truth + noise_r;
+        }
+        if (i % 5 == 0)
+            for (int k = 0; k < 3; ++k) pairs[i][3 + k] = 0.05f + 0.5f * RND();
+        else
+            for (int k = 0; k < 3; ++k) lsn[k] += pairs[i][k] * pairs[i][3 + k], lsd[k] += pairs[i][k] * pairs[i][k];
+    }
+    uint32_t in = dynem__robust_gains(&pairs[0][0], N, prev, M);
+    assert_true(in > N / 4 && in <= N * 4 / 5 + N / 50); /* the mismatched fifth is out */
+    for (int k = 0; k < 3; ++k) {
+        assert_true(fabsf(M[k * 5] - G[k]) < 5e-3f * G[k]);
+        /* least squares even on the clean pairs only is biased low by the noise in c */
+        print_message("gain %d: robust %.4f least squares %.4f true %.4f\n", k, M[k * 5], lsn[k] / lsd[k], G[k]);
+        assert_true(lsn[k] / lsd[k] < G[k] * 0.998);
+    }
+    /* no pairs, black pairs: previous gains; huge ratios: clamped */
+    assert_int_equal(dynem__robust_gains(NULL, 0, prev, M), 0);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - 2) < 1e-6f);
+    memset(pairs, 0, sizeof pairs);
+    dynem__robust_gains(&pairs[0][0], N, prev, M);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - 2) < 1e-6f);
+    for (int i = 0; i < N; ++i)
+        for (int k = 0; k < 3; ++k) pairs[i][k] = 1e-3f, pairs[i][3 + k] = 0.9f;
+    dynem__robust_gains(&pairs[0][0], N, prev, M);
+    for (int i = 0; i < 16; ++i) assert_true(isfinite(M[i]) && fabsf(M[i]) <= 16);
+#undef RND
+}
+
 /* ------------------------------------------------------------------ ABI hard cases */
 
 static void test_create_defaults_and_bad_desc(void** state)
@@ -859,6 +913,7 @@ int main(void)
         cmocka_unit_test(test_nv21_and_rgba_sampling),
         cmocka_unit_test(test_correction_closed_form),
         cmocka_unit_test(test_one_colour_and_degenerate_pairs),
+        cmocka_unit_test(test_robust_gains),
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_wall_and_trusted_sphere),
         cmocka_unit_test(test_removal_and_backface),

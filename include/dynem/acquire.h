@@ -18,18 +18,25 @@
  *                     (x_n: distance in pixels, w: image width); their colour is then
  *                     sampled at the reconstructed point.
  *   4–5. colour.c     reliable pixels landing on known EM texels whose depths agree to
- *                     pair_depth_diff form the pairs; a least-squares colour correction
- *                     matrix maps this frame into the reference colour space (the first
- *                     accepted frame), ridge-regularised toward the previous accepted
- *                     matrix so degenerate pair sets (few, one colour, saturated) give a
- *                     finite, bounded matrix; then refitted on the pairs within 3 RMS of
- *                     the first fit (mismatched pairs bias the gains, and the bias
- *                     compounds through the EM). Model: per-channel gains by default —
- *                     on the synthetic sweep (`dynem bench`, acquire.frame) it gives 6.7 %
- *                     EM colour error against 13 % (3×3) and 10.5 % (affine), and it
- *                     recovers a known exposure/WB change to 0.8 % (3×3: 7.5 %, affine:
- *                     10 %, acquire.colour_matrix): exposure and white balance are
- *                     per-channel gains, the extra terms mostly fit noise. MSE above
+ *                     pair_depth_diff form the pairs (a channel above exposure_high, in
+ *                     the frame or the EM, has no ratio: such pairs are left out). A
+ *                     colour correction matrix maps this frame into the reference colour
+ *                     space (the first accepted frame). Default model: per-channel gains,
+ *                     estimated robustly — the intensity-weighted median ratio r/c, then
+ *                     the ratio of sums Σr/Σc over the pairs within a band around it
+ *                     (re-centred 3 times), ridge-pulled toward the previous gains: least
+ *                     squares Σcr/Σc² is biased low by the noise in c (errors in
+ *                     variables), and each frame is corrected against an EM written by
+ *                     earlier corrected frames, so a small bias compounds. On the
+ *                     synthetic sweep (`dynem bench`, acquire.frame) the gains give 6.7 %
+ *                     EM colour error against 13 % (3×3) and 10.8 % (affine), and recover
+ *                     a known exposure/WB change to 0.7 % (3×3: 7.4 %, affine: 10 %,
+ *                     acquire.colour_matrix): exposure and white balance are per-channel
+ *                     gains, the extra terms mostly fit noise. The 3×3 and affine models
+ *                     are least squares ridge-regularised toward the previous accepted
+ *                     matrix (degenerate pair sets — few, one colour, saturated — give a
+ *                     finite, bounded matrix), refitted on the pairs within 3 RMS of the
+ *                     first fit. MSE (of the final matrix over all pairs) above
  *                     mse_threshold: the frame is rejected (not projected) and the
  *                     previous matrix stays current. Fewer than min_pairs pairs (a view
  *                     of new ground, the first frame): the previous matrix is used.
