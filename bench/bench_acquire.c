@@ -1,8 +1,15 @@
 /* bench_acquire.c — environment acquisition on the synthetic sweep (plugin/synth.c).
  *
  * acquire.frame: median ms per depth frame (colour copy + stages 1–6), one thread,
- *   224×172 into 2000×1000, 240 frames; acquire.<stage> per stage. Errors against the
+ *   224×172 into 2000×1000, 240 frames; acquire.<stage> per stage; acquire.frame.thread_cpu
+ *   the same frames in thread CPU time (robust on a shared machine). Errors against the
  *   ground truth with correction on (default model) and off (DYNEM_COLOUR_MODEL_NONE).
+ *   The *_floor figures: the same sweep without exposure/WB drift and without correction,
+ *   i.e. what the acquisition gets with a perfect correction: the error left there comes
+ *   from edges (a texel-sized point sample holds one side or the other; NV21 chroma is
+ *   shared by 2×2 pixels) and from texels holding another surface, not from the colour
+ *   correction. colour_rel_rms_smooth leaves those out (right surface, no depth or colour
+ *   edge in the 3×3 neighbourhood, synth.h).
  * acquire.colour_matrix: correction alone. The EM is built from drift-free frames, then
  *   one frame is shown under known exposure/white-balance gains g; the recovered matrix
  *   should be diag(1/g): relative Frobenius error, for the 3×3 and the affine model.
@@ -18,8 +25,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define SWEEP_FRAMES 240
+
+static double thread_cpu_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
 
 typedef struct sequence {
     dynem__synth* s;
@@ -107,12 +122,14 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
                 dynem_bench_sample(b, name, ms[k]);
             }
         }
+        double c0 = thread_cpu_ms();
         if (feed(a, &q, i) != DYNEM_OK) failures++;
+        if (i > 0) dynem_bench_sample(b, "acquire.frame.thread_cpu", thread_cpu_ms() - c0);
         dynem_frame_stats st = {0};
         if (!dynem_acquirer_last_stats(a, &st) && st.accepted) accepted++;
         i++;
     }
-    dynem__em_eval on, off;
+    dynem__em_eval on, off, floor_ev = {0};
     evaluate(&q, a, &on);
     dynem_acquirer_destroy(a);
     a = make_acquirer(ctx, &q, DYNEM_COLOUR_MODEL_NONE, 0);
@@ -128,6 +145,21 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     dynem_bench_error(b, "colour_rel_rms_no_correction", off.colour_rel_rms);
     dynem_bench_error(b, "colour_rel_rms_interior_no_correction", off.colour_rel_rms_interior);
     dynem_bench_error(b, "correction_gain", on.colour_rel_rms > 0 ? off.colour_rel_rms / on.colour_rel_rms : 0);
+    dynem_bench_error(b, "colour_rel_rms_smooth", on.colour_rel_rms_smooth);
+    dynem_bench_error(b, "colour_rel_rms_smooth_no_correction", off.colour_rel_rms_smooth);
+    {
+        sequence flat = {0};
+        if (sequence_make(&flat, SWEEP_FRAMES, false)) {
+            a = make_acquirer(ctx, &flat, DYNEM_COLOUR_MODEL_NONE, 0);
+            for (int k = 0; a && k < flat.n; ++k) feed(a, &flat, k);
+            if (a) evaluate(&flat, a, &floor_ev);
+            dynem_acquirer_destroy(a);
+        }
+        sequence_free(&flat);
+        dynem_bench_error(b, "colour_rel_rms_floor", floor_ev.colour_rel_rms);
+        dynem_bench_error(b, "colour_rel_rms_right_surface_floor", floor_ev.colour_rel_rms_right_surface);
+        dynem_bench_error(b, "colour_rel_rms_smooth_floor", floor_ev.colour_rel_rms_smooth);
+    }
     /* the other models, errors only (the measurement behind the default) */
     static const struct { dynem_colour_model m; const char* key; } others[] = {
         {DYNEM_COLOUR_MODEL_DIAGONAL, "colour_rel_rms_diagonal"},

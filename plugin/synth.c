@@ -442,7 +442,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     free(invs);
     double num = 0, den = 0, num_i = 0, den_i = 0, dd = 0, dd_i = 0;
     uint32_t nd = 0, nd_i = 0, nc = 0, nc_i = 0, wrong = 0, nd_r = 0;
-    double dd_r = 0, num_r = 0, den_r = 0;
+    double dd_r = 0, num_r = 0, den_r = 0, num_s = 0, den_s = 0;
     for (size_t k = 0; k < n; ++k) {
         if (!seen[k]) continue;
         out->seen++;
@@ -453,7 +453,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
         const float* L = &gt[4 * k];
         float r = gt[4 * k + 3];
         /* discontinuity: a neighbouring texel's true range differs by > 3 % */
-        bool edge = false;
+        bool edge = false, colour_edge = false;
         for (int dv = -1; dv <= 1 && !edge; ++dv)
             for (int du = -1; du <= 1 && !edge; ++du) {
                 int uu = (u + du + W) % W, vv = v + dv;
@@ -461,6 +461,8 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
                 float dn[3], Ln[3], rn = 0;
                 dynem__em_texel_dir(W, H, vv * W + uu, dn);
                 if (!dynem__synth_cast(s, em->origin, dn, Ln, &rn, NULL) || fabsf(rn - r) > 0.03f * r) edge = true;
+                for (int ch = 0; ch < 3; ++ch)
+                    if (fabsf(Ln[ch] - L[ch]) > 0.1f * L[ch]) colour_edge = true;
             }
         double e = em->depth[t] - r;
         dd += e * e, nd++;
@@ -476,6 +478,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
         num += ec, den += rc, nc++;
         if (right) num_r += ec, den_r += rc;
         if (!edge) num_i += ec, den_i += rc, nc_i++;
+        if (right && !edge && !colour_edge) num_s += ec, den_s += rc;
     }
     out->coverage = out->seen ? (double)out->covered / out->seen : 0;
     out->colour_rel_rms = den > 0 ? sqrt(num / den) : 0;
@@ -485,6 +488,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     out->wrong_surface = nd ? (double)wrong / nd : 0;
     out->depth_rms_right_surface = nd_r ? sqrt(dd_r / nd_r) : 0;
     out->colour_rel_rms_right_surface = den_r > 0 ? sqrt(num_r / den_r) : 0;
+    out->colour_rel_rms_smooth = den_s > 0 ? sqrt(num_s / den_s) : 0;
 done:
     free(gt);
     free(seen);

@@ -80,6 +80,10 @@ typedef struct dynem__em_eval {
     double wrong_surface;       /* share of covered texels whose depth is off by > 5 cm + 2 % */
     double depth_rms_right_surface; /* depth RMS over the others */
     double colour_rel_rms_right_surface; /* colour error over the others */
+    /* right-surface texels away from depth AND colour edges (no 3×3 neighbour whose true
+     * radiance differs by > 10 % in a channel): what a texel-sized point sample can get
+     * right — at an edge the texel holds one side or the other */
+    double colour_rel_rms_smooth;
 } dynem__em_eval;
 void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int frames, int stride,
                            const float ref_gain[3], dynem__em_eval* out);
