@@ -150,7 +150,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     size_t n = (size_t)d.depth_width * d.depth_height, t = (size_t)d.em_width * d.em_height;
     dynem__rgbd* im = &a->im;
     im->width = d.depth_width, im->height = d.depth_height;
-    im->xyz = malloc(n * 3 * sizeof(float));
+    im->xyz = malloc(n * 2 * sizeof(float));
     im->cam = malloc(n * 3 * sizeof(float));
     im->occ = malloc(n * sizeof(float));
     im->z = calloc(n, sizeof(float));

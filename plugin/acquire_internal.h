@@ -31,7 +31,7 @@ typedef struct dynem__image {
 /* The RGB-D image at the depth resolution. */
 typedef struct dynem__rgbd {
     int width, height;
-    float* xyz;       /* 3 per pixel, depth-sensor frame; valid where z[i] > 0 */
+    float* xyz;       /* planar: x at [i], y at [n + i] (n = pixels; z is z[i]), depth-sensor frame; valid where z[i] > 0 */
     float* z;         /* 0 = no depth */
     float* rgb;       /* 3 per pixel, linear */
     uint8_t* flags;
@@ -49,7 +49,7 @@ typedef struct dynem__rgbd {
     /* EM location of each pixel (envmap.c, dynem__em_locate) */
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
-    float* dir;       /* 3 per pixel: unit direction from the origin, world */
+    float* dir;       /* planar (x at [i], y at [n + i], z at [2n + i]): unit direction from the origin, world */
     /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
     float* pairs;
     uint32_t pair_count;

@@ -29,13 +29,12 @@ static inline float fast_atan2(float y, float x)
 {
     float ax = fabsf(x), ay = fabsf(y);
     float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
-    if (mx == 0) return 0;
-    float a = mn / mx, s = a * a;
+    float a = mn / (mx > 0 ? mx : 1.f), s = a * a;
     float r = a * (1.f + s * (-0.3333314528f + s * (0.1999355085f + s * (-0.1420889944f +
               s * (0.1065626393f + s * (-0.0752896400f + s * (0.0429096138f + s * (-0.0161657367f +
               s * 0.0028662257f))))))));
-    if (ay > ax) r = 0.5f * PI_F - r;
-    if (x < 0) r = PI_F - r;
+    r = ay > ax ? 0.5f * PI_F - r : r;
+    r = x < 0 ? PI_F - r : r;
     return y < 0 ? -r : r;
 }
 
@@ -79,24 +78,47 @@ void dynem__em_clear(dynem__em* em)
     em->frame_stamp = 0;
 }
 
+/* Branch-free over every pixel (a select keeps the invalid ones harmless) so that the
+ * compiler vectorises it: atan2, sqrt and the division for 4–8 pixels at once. In:
+ * texel[i] = 1 where the pixel has depth and colour; out: its texel or −1. */
+__attribute__((optimize("O3")))
+static void locate(int n, const float* restrict xyz, const float* restrict depth, const float m[16], const float o[3],
+                   int W, int H, float* restrict dir, float* restrict range, int32_t* restrict texel)
+{
+    const float m0 = m[0], m1 = m[1], m2 = m[2], m4 = m[4], m5 = m[5], m6 = m[6], m8 = m[8], m9 = m[9], m10 = m[10];
+    const float tx = m[12] - o[0], ty = m[13] - o[1], tz = m[14] - o[2];
+    const float su = W / (2 * PI_F), sv = H / PI_F;
+    for (int i = 0; i < n; ++i) {
+        int valid = texel[i];
+        /* xyz of other pixels may hold anything (NaN included): select, then compute */
+        float x = xyz[i], y = xyz[n + i], z = depth[i];
+        x = valid ? x : 0, y = valid ? y : 0, z = valid ? z : 0;
+        float dx = m0 * x + m4 * y + m8 * z + tx, dy = m1 * x + m5 * y + m9 * z + ty, dz = m2 * x + m6 * y + m10 * z + tz;
+        float r = sqrtf(dx * dx + dy * dy + dz * dz);
+        valid &= r >= 1e-3f; /* at the origin: no direction */
+        float inv = 1 / (valid ? r : 1.f);
+        float ux = dx * inv, uy = dy * inv, uz = dz * inv;
+        dir[i] = ux, dir[n + i] = uy, dir[2 * n + i] = uz;
+        range[i] = r;
+        float phi = fast_atan2(ux, uz);
+        phi = phi < 0 ? phi + 2 * PI_F : phi;
+        float theta = fast_atan2(sqrtf(ux * ux + uz * uz), uy);
+        int u = (int)(phi * su), v = (int)(theta * sv);
+        u = u >= W ? u - W : u;
+        u = u < 0 ? 0 : u;
+        v = v >= H ? H - 1 : (v < 0 ? 0 : v);
+        texel[i] = valid ? v * W + u : -1;
+    }
+}
+
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g)
 {
-    size_t n = (size_t)im->width * im->height;
-    for (size_t i = 0; i < n; ++i) {
-        im->texel[i] = -1;
-        uint8_t f = im->flags[i];
-        if (!(f & DYNEM__PX_COLOUR) || !(f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED))) continue;
-        float w[3];
-        dynem__mat4_apply(g->depth_to_world, &im->xyz[3 * i], w);
-        float d[3] = {w[0] - em->origin[0], w[1] - em->origin[1], w[2] - em->origin[2]};
-        float r = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        if (!(r >= 1e-3f)) continue; /* at the origin: no direction */
-        float inv = 1 / r;
-        float* u = &im->dir[3 * i];
-        u[0] = d[0] * inv, u[1] = d[1] * inv, u[2] = d[2] * inv;
-        im->range[i] = r;
-        im->texel[i] = texel_of(em->width, em->height, u);
+    const int n = im->width * im->height;
+    for (int i = 0; i < n; ++i) {
+        int f = im->flags[i];
+        im->texel[i] = ((f & DYNEM__PX_COLOUR) != 0) & ((f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED)) != 0);
     }
+    locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->dir, im->range, im->texel);
 }
 
 static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float depth)
@@ -134,7 +156,7 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
             write_texel(em, t, cc, em->known[t] ? 0.5f * (em->depth[t] + r) : r);
             continue;
         }
-        const float* u = &im->dir[3 * i];
+        const float u[3] = {im->dir[i], im->dir[n + i], im->dir[2 * n + i]};
         float s = D[0] * u[0] + D[1] * u[1] + D[2] * u[2];
         if (s > r) continue; /* backface of the current observation */
         if (!em->known[t]) {

@@ -265,7 +265,7 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         if (im->z[px] > 0 && im->z[px] <= p[2]) continue; /* a closer point holds the pixel */
         if (im->z[px] == 0) placed++;
         im->z[px] = p[2];
-        memcpy(&im->xyz[3 * px], p, 3 * sizeof(float));
+        im->xyz[px] = p[0], im->xyz[n + px] = p[1];
     }
     /* colour only for the winners: one sample per pixel, skipping points the colour
      * camera cannot see (hidden behind a nearer point from its viewpoint: the baseline
@@ -274,7 +274,8 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         float pc[3], *c = &im->cam[3 * px]; /* (u, v, z) in the colour image */
-        dynem__mat4_apply(g->depth_to_colour, &im->xyz[3 * px], pc);
+        const float q[3] = {im->xyz[px], im->xyz[n + px], im->z[px]};
+        dynem__mat4_apply(g->depth_to_colour, q, pc);
         if (!project(ck, pc, &c[0], &c[1])) c[0] = c[1] = -1e9f;
         c[2] = pc[2];
         colour_occlusion_add(im, img, c);
@@ -295,10 +296,8 @@ void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, cons
     size_t n = (size_t)im->width * im->height;
     for (size_t px = 0; px < n; ++px) {
         if (!(im->flags[px] & DYNEM__PX_FILLED)) continue;
-        float* p = &im->xyz[3 * px];
-        p[0] = im->rays[2 * px] * im->z[px];
-        p[1] = im->rays[2 * px + 1] * im->z[px];
-        p[2] = im->z[px];
+        float p[3] = {im->rays[2 * px] * im->z[px], im->rays[2 * px + 1] * im->z[px], im->z[px]};
+        im->xyz[px] = p[0], im->xyz[n + px] = p[1];
         float pc[3];
         dynem__mat4_apply(g->depth_to_colour, p, pc);
         if (dynem__sample_colour(img, ck, pc, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;

@@ -1,0 +1,10 @@
+# Acquisition stages (plugin/frame.c, envmap.c, ...): their per-pixel loops are written
+# branch-free so the compiler vectorises them (functions marked optimize("O3")). sqrtf
+# only vectorises without errno (-fno-math-errno; the function attribute cannot set it)
+# and selects of FP results only if-convert without -ftrapping-math (no FP traps used);
+# no code here reads errno after maths.
+set_source_files_properties(
+  ${CMAKE_SOURCE_DIR}/plugin/frame.c ${CMAKE_SOURCE_DIR}/plugin/envmap.c
+  ${CMAKE_SOURCE_DIR}/plugin/colour.c ${CMAKE_SOURCE_DIR}/plugin/reliability.c
+  ${CMAKE_SOURCE_DIR}/plugin/holes.c
+  PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
