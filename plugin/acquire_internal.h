@@ -35,7 +35,7 @@ typedef struct dynem__rgbd {
     float* z;         /* 0 = no depth */
     float* rgb;       /* 3 per pixel, linear */
     uint8_t* flags;
-    float* cam;       /* 3 per pixel: the point in the colour camera frame */
+    float* cam;       /* planar u, v, z (at [i], [n + i], [2n + i]): the point in the colour image */
     float* occ;       /* colour-camera z-buffer (depth-image-sized grid over the colour image) */
     float occ_sx, occ_sy; /* colour pixel → grid cell scale */
     float* rays;      /* 2 per pixel: undistorted normalised (x/z, y/z) of the pixel centre */

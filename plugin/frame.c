@@ -189,6 +189,63 @@ bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, c
     return project(ck, pc, &u, &v) && sample_at(img, u, v, rgb);
 }
 
+/* ---------------------------------------------------------------- batches
+ * The same projection for many points at once, branch-free so the compiler vectorises
+ * it (cmake/parts/acquire.cmake): one form covers 0, 3 and 5 coefficients (the missing
+ * ones are zero, which leaves the values of distort() unchanged). Points at z ≤ 1e-6 get
+ * u = v = −1e9 (outside every image). */
+typedef struct lens {
+    float fx, fy, cx, cy, k1, k2, k3, p1, p2;
+} lens;
+
+static lens lens_of(const dynem_intrinsics* k)
+{
+    lens l = {k->fx, k->fy, k->cx, k->cy, 0, 0, 0, 0, 0};
+    const float* c = k->distortion;
+    if (k->distortion_count == 3) l.k1 = c[0], l.k2 = c[1], l.k3 = c[2];
+    if (k->distortion_count == 5) l.k1 = c[0], l.k2 = c[1], l.p1 = c[2], l.p2 = c[3], l.k3 = c[4];
+    return l;
+}
+
+static inline void lens_apply(const lens* l, float X, float Y, float Z, float* u, float* v)
+{
+    int ok = Z > 1e-6f;
+    float inv = 1 / (ok ? Z : 1.f), x = X * inv, y = Y * inv;
+    float r2 = x * x + y * y, radial = 1 + r2 * (l->k1 + r2 * (l->k2 + r2 * l->k3));
+    float xd = x * radial + 2 * l->p1 * x * y + l->p2 * (r2 + 2 * x * x);
+    float yd = y * radial + l->p1 * (r2 + 2 * y * y) + 2 * l->p2 * x * y;
+    *u = ok ? l->fx * xd + l->cx : -1e9f;
+    *v = ok ? l->fy * yd + l->cy : -1e9f;
+}
+
+/* points: stride floats apart (x, y, z first) */
+__attribute__((optimize("O3")))
+static void project_points(const lens* restrict l, const float* restrict p, int stride, int count, float* restrict u,
+                           float* restrict v)
+{
+    const lens L = *l;
+    for (int i = 0; i < count; ++i) lens_apply(&L, p[stride * i], p[stride * i + 1], p[stride * i + 2], &u[i], &v[i]);
+}
+
+/* every pixel's point (planar x, y; z = 0: none) into the colour camera: (u, v, z) planes */
+__attribute__((optimize("O3")))
+static void project_pixels(const lens* restrict l, const float m[16], int n, const float* restrict xyz,
+                           const float* restrict depth, float* restrict cu, float* restrict cv, float* restrict cz)
+{
+    const lens L = *l;
+    const float m0 = m[0], m1 = m[1], m2 = m[2], m4 = m[4], m5 = m[5], m6 = m[6], m8 = m[8], m9 = m[9], m10 = m[10];
+    const float tx = m[12], ty = m[13], tz = m[14];
+    for (int i = 0; i < n; ++i) {
+        float z = depth[i];
+        int has = z > 0;
+        float x = xyz[i], y = xyz[n + i]; /* 0 where no point (rgbd_build clears them) */
+        float X = m0 * x + m4 * y + m8 * z + tx, Y = m1 * x + m5 * y + m9 * z + ty, Z = m2 * x + m6 * y + m10 * z + tz;
+        Z = has ? Z : 0;
+        lens_apply(&L, X, Y, Z, &cu[i], &cv[i]);
+        cz[i] = Z;
+    }
+}
+
 /* ---------------------------------------------------------------- RGB-D image */
 
 void dynem__rgbd_prepare_rays(dynem__rgbd* im, const dynem_intrinsics* dk)
@@ -251,39 +308,42 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     ensure_tables();
     size_t n = (size_t)im->width * im->height;
     memset(im->z, 0, n * sizeof *im->z);
+    memset(im->xyz, 0, 2 * n * sizeof *im->xyz);
     memset(im->flags, 0, n);
     uint32_t placed = 0;
     const float W = (float)im->width, H = (float)im->height;
-    for (uint32_t i = 0; i < count; ++i) {
-        const float* p = points + 4 * (size_t)i;
-        if (p[3] < conf_thr || !(p[2] > 1e-6f)) continue;
-        float u, v;
-        if (!project(dk, p, &u, &v)) continue;
-        u += 0.5f, v += 0.5f;
-        if (!(u >= 0 && v >= 0 && u < W && v < H)) continue;
-        size_t px = (size_t)(int)v * im->width + (size_t)(int)u;
-        if (im->z[px] > 0 && im->z[px] <= p[2]) continue; /* a closer point holds the pixel */
-        if (im->z[px] == 0) placed++;
-        im->z[px] = p[2];
-        im->xyz[px] = p[0], im->xyz[n + px] = p[1];
+    const lens dl = lens_of(dk), cl = lens_of(ck);
+    enum { CHUNK = 256 };
+    float pu[CHUNK], pv[CHUNK];
+    for (uint32_t i0 = 0; i0 < count; i0 += CHUNK) {
+        int m = count - i0 < CHUNK ? (int)(count - i0) : CHUNK;
+        project_points(&dl, points + 4 * (size_t)i0, 4, m, pu, pv);
+        for (int k = 0; k < m; ++k) {
+            const float* p = points + 4 * ((size_t)i0 + k);
+            if (p[3] < conf_thr || !(p[2] > 1e-6f)) continue;
+            float u = pu[k] + 0.5f, v = pv[k] + 0.5f;
+            if (!(u >= 0 && v >= 0 && u < W && v < H)) continue; /* NaN / Inf fail too */
+            size_t px = (size_t)(int)v * im->width + (size_t)(int)u;
+            if (im->z[px] > 0 && im->z[px] <= p[2]) continue; /* a closer point holds the pixel */
+            if (im->z[px] == 0) placed++;
+            im->z[px] = p[2];
+            im->xyz[px] = p[0], im->xyz[n + px] = p[1];
+        }
     }
     /* colour only for the winners: one sample per pixel, skipping points the colour
      * camera cannot see (hidden behind a nearer point from its viewpoint: the baseline
      * between the sensors makes it see behind depth edges differently) */
     colour_occlusion_begin(im, img);
+    project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n); /* (u, v, z) planes */
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
-        float pc[3], *c = &im->cam[3 * px]; /* (u, v, z) in the colour image */
-        const float q[3] = {im->xyz[px], im->xyz[n + px], im->z[px]};
-        dynem__mat4_apply(g->depth_to_colour, q, pc);
-        if (!project(ck, pc, &c[0], &c[1])) c[0] = c[1] = -1e9f;
-        c[2] = pc[2];
+        const float c[3] = {im->cam[px], im->cam[n + px], im->cam[2 * n + px]};
         colour_occlusion_add(im, img, c);
     }
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
-        const float* c = &im->cam[3 * px];
+        const float c[3] = {im->cam[px], im->cam[n + px], im->cam[2 * n + px]};
         if (!colour_occluded(im, img, c) && sample_at(img, c[0], c[1], &im->rgb[3 * px]))
             im->flags[px] |= DYNEM__PX_COLOUR;
     }
