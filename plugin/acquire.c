@@ -345,8 +345,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     dynem__rgbd_colour_filled(&a->im, &g, &col->img, &col->k);
     double t3 = now_ms();
     dynem__em_locate(&a->im, &a->em, &g);
-    dynem__pair_sums sums;
-    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high, &sums);
+    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high);
     double t4 = now_ms();
     a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
     a->stage_ms[DYNEM__STAGE_PAIRS] = t4 - t3;
@@ -367,13 +366,14 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
             /* fit, then refit on the pairs within 3 RMS of the first fit: a few mismatched
              * pairs (colour edges, chroma subsampling, parallax) otherwise bias the matrix,
              * and the bias compounds through the EM frame after frame */
+            dynem__pair_sums sums, inliers;
+            dynem__pair_sums_inliers(a->im.pairs, a->im.pair_count, NULL, 0, &sums);
             dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
-            dynem__pair_sums inliers;
             uint32_t n_in = dynem__pair_sums_inliers(a->im.pairs, a->im.pair_count, M,
                                                      (float)(ROBUST_K * ROBUST_K * 3 * mse) + 1e-7f, &inliers);
             if (n_in >= (uint32_t)d->min_pairs) dynem__solve_correction(&inliers, d->colour_model, a->M, M, &mse);
         }
-        mse = dynem__pair_mse(&sums, M);
+        mse = dynem__pairs_mse(a->im.pairs, a->im.pair_count, M);
         st->mse = (float)mse;
         if (mse > d->mse_threshold) {
             st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;

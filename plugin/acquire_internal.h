@@ -142,15 +142,17 @@ typedef struct dynem__pair_sums {
     double cr[4][3];  /* Σ c̃ rᵀ */
     double rr;        /* Σ |r|² */
 } dynem__pair_sums;
-/* Collects the trusted pairs into im->pairs (and their count) and accumulates their sums;
- * returns the count. Pairs with a channel above clip (this frame or the EM: a clipped
- * channel has no ratio) are left out. */
-uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip,
-                              dynem__pair_sums* sums);
-/* Sums of the stored pairs whose residual |M c − r|² ≤ max_residual2 (the robust second
- * pass of the 3×3 / affine fits); returns their count. */
-uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float M[16], float max_residual2,
+/* Collects the trusted pairs into im->pairs (and im->pair_count); returns the count.
+ * Pairs with a channel above clip (this frame or the EM: a clipped channel has no
+ * ratio) are left out. */
+uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip);
+/* Normal-equation sums of the stored pairs; with M, only those whose residual
+ * |M c − r|² ≤ max_residual2 (the robust second pass of the 3×3 / affine fits). Returns
+ * their count. */
+uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float* M, float max_residual2,
                                   dynem__pair_sums* sums);
+/* MSE (per channel) of M on the stored pairs. */
+double dynem__pairs_mse(const float* pairs, uint32_t count, const float M[16]);
 /* Per-channel gains, robustly (the diagonal model): the intensity-weighted median ratio
  * r/c per channel, then the ratio of sums Σr / Σc over the pairs whose channels all lie
  * within tol of it, ridge-pulled toward prev. out: diag(g); returns the inlier count. */

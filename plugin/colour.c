@@ -58,12 +58,9 @@ static void finish_sums(dynem__pair_sums* s, double cc[4][4], double cr[4][3], d
     s->rr = rr;
 }
 
-uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip,
-                              dynem__pair_sums* s)
+uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip)
 {
-    double cc[4][4] = {{0}}, cr[4][3] = {{0}}, rr = 0;
-    float fcc[10] = {0}, fcr[4][3] = {{0}}, frr = 0;
-    uint32_t pairs = 0, block = 0;
+    uint32_t pairs = 0;
     float* out = im->pairs;
     const size_t n = (size_t)im->width * im->height;
     for (size_t i = 0; i < n; ++i) {
@@ -74,20 +71,36 @@ uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_de
         const float* c = &im->rgb[3 * i];
         const float* r = &em->colour[3 * (size_t)t];
         if (c[0] > clip || c[1] > clip || c[2] > clip || r[0] > clip || r[1] > clip || r[2] > clip) continue;
-        memcpy(out, c, 3 * sizeof(float));
-        memcpy(out + 3, r, 3 * sizeof(float));
+        out[0] = c[0], out[1] = c[1], out[2] = c[2], out[3] = r[0], out[4] = r[1], out[5] = r[2];
         out += 6;
-        add_pair(fcc, fcr, &frr, c, r);
         pairs++;
-        if (++block == 256) flush(cc, cr, &rr, fcc, fcr, &frr, (float)block), block = 0;
     }
-    flush(cc, cr, &rr, fcc, fcr, &frr, (float)block);
     im->pair_count = pairs;
-    finish_sums(s, cc, cr, rr, pairs);
     return pairs;
 }
 
-uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float M[16], float max_residual2,
+double dynem__pairs_mse(const float* restrict pairs, uint32_t count, const float M[16])
+{
+    if (count == 0) return 0;
+    const float m0 = M[0], m1 = M[1], m2 = M[2], m4 = M[4], m5 = M[5], m6 = M[6], m8 = M[8], m9 = M[9], m10 = M[10],
+                t0 = M[12], t1 = M[13], t2 = M[14];
+    double e = 0;
+    for (uint32_t k0 = 0; k0 < count; k0 += 256) { /* float per block, double across */
+        uint32_t k1 = count - k0 < 256 ? count : k0 + 256;
+        float f = 0;
+        for (uint32_t k = k0; k < k1; ++k) {
+            const float* c = pairs + 6 * (size_t)k;
+            float e0 = m0 * c[0] + m4 * c[1] + m8 * c[2] + t0 - c[3];
+            float e1 = m1 * c[0] + m5 * c[1] + m9 * c[2] + t1 - c[4];
+            float e2 = m2 * c[0] + m6 * c[1] + m10 * c[2] + t2 - c[5];
+            f += e0 * e0 + e1 * e1 + e2 * e2;
+        }
+        e += f;
+    }
+    return e / (3.0 * count);
+}
+
+uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float* M, float max_residual2,
                                   dynem__pair_sums* s)
 {
     double cc[4][4] = {{0}}, cr[4][3] = {{0}}, rr = 0;
@@ -95,12 +108,14 @@ uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const floa
     uint32_t n_in = 0, block = 0;
     for (uint32_t k = 0; k < count; ++k) {
         const float *c = pairs + 6 * (size_t)k, *r = c + 3;
-        float e2 = 0;
-        for (int o = 0; o < 3; ++o) {
-            float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
-            e2 += e * e;
+        if (M) {
+            float e2 = 0;
+            for (int o = 0; o < 3; ++o) {
+                float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
+                e2 += e * e;
+            }
+            if (e2 > max_residual2) continue;
         }
-        if (e2 > max_residual2) continue;
         add_pair(fcc, fcr, &frr, c, r);
         n_in++;
         if (++block == 256) flush(cc, cr, &rr, fcc, fcr, &frr, (float)block), block = 0;
