@@ -10,6 +10,18 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+/* For the branch-free per-pixel loops (vectorised; cmake/parts/acquire.cmake gives
+ * these files -fno-math-errno -fno-trapping-math): O3, and on x86-64 an AVX2 clone
+ * picked at load time (as the SH kernels; not under ASan, whose instrumentation and
+ * ifuncs do not mix). */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#elif defined(__GNUC__) && !defined(__clang__)
+#define DYNEM__VECTOR_LOOP __attribute__((optimize("O3")))
+#else
+#define DYNEM__VECTOR_LOOP
+#endif
+
 /* RGB-D pixel flags */
 enum {
     DYNEM__PX_DEPTH = 1,     /* confident measured depth */
@@ -49,7 +61,7 @@ typedef struct dynem__rgbd {
     /* EM location of each pixel (envmap.c, dynem__em_locate) */
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
-    float* dir;       /* planar (x at [i], y at [n + i], z at [2n + i]): unit direction from the origin, world */
+    float* along;     /* (device − origin)·û, û the unit direction origin → point (backface / removal tests) */
     /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
     float* pairs;
     uint32_t pair_count;
@@ -172,7 +184,7 @@ int32_t dynem__em_texel(int width, int height, const float d[3]);
 /* Direction of a texel centre (unit). */
 void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
 float dynem__atan2(float y, float x);
-/* World position, range, direction and texel of every pixel with depth and colour. */
+/* Range, texel and (device − origin)·direction of every pixel with depth and colour. */
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
 /* Applies the update rules; returns the number of distinct texels changed. */
 uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float correction[16],

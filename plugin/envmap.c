@@ -81,10 +81,11 @@ void dynem__em_clear(dynem__em* em)
 /* Branch-free over every pixel (a select keeps the invalid ones harmless) so that the
  * compiler vectorises it: atan2, sqrt and the division for 4–8 pixels at once. In:
  * texel[i] = 1 where the pixel has depth and colour; out: its texel or −1. */
-__attribute__((optimize("O3")))
+DYNEM__VECTOR_LOOP
 static void locate(int n, const float* restrict xyz, const float* restrict depth, const float m[16], const float o[3],
-                   int W, int H, float* restrict dir, float* restrict range, int32_t* restrict texel)
+                   int W, int H, float* restrict along, float* restrict range, int32_t* restrict texel)
 {
+    const float Dx = m[12] - o[0], Dy = m[13] - o[1], Dz = m[14] - o[2]; /* the device, from the origin */
     const float m0 = m[0], m1 = m[1], m2 = m[2], m4 = m[4], m5 = m[5], m6 = m[6], m8 = m[8], m9 = m[9], m10 = m[10];
     const float tx = m[12] - o[0], ty = m[13] - o[1], tz = m[14] - o[2];
     const float su = W / (2 * PI_F), sv = H / PI_F;
@@ -98,7 +99,7 @@ static void locate(int n, const float* restrict xyz, const float* restrict depth
         valid &= r >= 1e-3f; /* at the origin: no direction */
         float inv = 1 / (valid ? r : 1.f);
         float ux = dx * inv, uy = dy * inv, uz = dz * inv;
-        dir[i] = ux, dir[n + i] = uy, dir[2 * n + i] = uz;
+        along[i] = Dx * ux + Dy * uy + Dz * uz;
         range[i] = r;
         float phi = fast_atan2(ux, uz);
         phi = phi < 0 ? phi + 2 * PI_F : phi;
@@ -118,7 +119,7 @@ void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_g
         int f = im->flags[i];
         im->texel[i] = ((f & DYNEM__PX_COLOUR) != 0) & ((f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED)) != 0);
     }
-    locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->dir, im->range, im->texel);
+    locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel);
 }
 
 static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float depth)
@@ -141,6 +142,7 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
     const float D[3] = {g->device[0] - em->origin[0], g->device[1] - em->origin[1], g->device[2] - em->origin[2]};
     const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;
     const float rem2 = rules->removal_distance * rules->removal_distance;
+    const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
     size_t n = (size_t)im->width * im->height;
     for (size_t i = 0; i < n; ++i) {
         int32_t t = im->texel[i];
@@ -156,8 +158,7 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
             write_texel(em, t, cc, em->known[t] ? 0.5f * (em->depth[t] + r) : r);
             continue;
         }
-        const float u[3] = {im->dir[i], im->dir[n + i], im->dir[2 * n + i]};
-        float s = D[0] * u[0] + D[1] * u[1] + D[2] * u[2];
+        float s = im->along[i];
         if (s > r) continue; /* backface of the current observation */
         if (!em->known[t]) {
             write_texel(em, t, cc, r);
@@ -170,9 +171,9 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
             write_texel(em, t, cc, 0.5f * (p + r));
             continue;
         }
+        /* distance² of the device from the ray o + t·û, t ≥ 0: |D|² − s² (s > 0), else |D|² */
         float sp = s > 0 ? s : 0;
-        float e0 = D[0] - sp * u[0], e1 = D[1] - sp * u[1], e2 = D[2] - sp * u[2];
-        if (e0 * e0 + e1 * e1 + e2 * e2 <= rem2) write_texel(em, t, cc, r); /* removal */
+        if (D2 - sp * sp <= rem2) write_texel(em, t, cc, r); /* removal */
     }
     return em->changed_count;
 }

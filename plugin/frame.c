@@ -219,7 +219,7 @@ static inline void lens_apply(const lens* l, float X, float Y, float Z, float* u
 }
 
 /* points: stride floats apart (x, y, z first) */
-__attribute__((optimize("O3")))
+DYNEM__VECTOR_LOOP
 static void project_points(const lens* restrict l, const float* restrict p, int stride, int count, float* restrict u,
                            float* restrict v)
 {
@@ -228,7 +228,7 @@ static void project_points(const lens* restrict l, const float* restrict p, int 
 }
 
 /* every pixel's point (planar x, y; z = 0: none) into the colour camera: (u, v, z) planes */
-__attribute__((optimize("O3")))
+DYNEM__VECTOR_LOOP
 static void project_pixels(const lens* restrict l, const float m[16], int n, const float* restrict xyz,
                            const float* restrict depth, float* restrict cu, float* restrict cv, float* restrict cz)
 {
