@@ -12,22 +12,27 @@
 /* Least squares on the fixed 3×3 grid du, dv ∈ {−1, 0, 1}: the design is orthogonal, so
  * a = mean, b = Σ du z / 6, c = Σ dv z / 6 and the residual sum of squares is
  * Σ z² − 9a² − 6b² − 6c². Depths are taken relative to the centre for precision.
- * Returns a negative value when a neighbour has no depth. (z > 0 ⇔ confident depth
- * before hole filling.) */
-static inline float plane_rss(const float* z, int W)
+ * (z > 0 ⇔ confident depth before hole filling.) */
+/* χ² flatness of the pixels 1..W−2 of one inner row, branch-free (vectorised): out[x] =
+ * 1 when all 9 have depth and RSS ≤ chi2 σ², else 0. */
+DYNEM__VECTOR_LOOP
+static void flat_row(const float* restrict z, int W, float chi2, float noise_a, float noise_b, float* restrict out)
 {
-    const float* r0 = z - W - 1;
-    const float* r1 = z - 1;
-    const float* r2 = z + W - 1;
-    if (!(r0[0] > 0 && r0[1] > 0 && r0[2] > 0 && r1[0] > 0 && r1[2] > 0 && r2[0] > 0 && r2[1] > 0 && r2[2] > 0))
-        return -1;
-    float c = r1[1];
-    float d0 = r0[0] - c, d1 = r0[1] - c, d2 = r0[2] - c, d3 = r1[0] - c, d5 = r1[2] - c, d6 = r2[0] - c,
-          d7 = r2[1] - c, d8 = r2[2] - c;
-    float sum = d0 + d1 + d2 + d3 + d5 + d6 + d7 + d8;
-    float sq = d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d5 * d5 + d6 * d6 + d7 * d7 + d8 * d8;
-    float b = d2 + d5 + d8 - d0 - d3 - d6, v = d6 + d7 + d8 - d0 - d1 - d2;
-    return sq - sum * sum * (1.f / 9) - (b * b + v * v) * (1.f / 6);
+    const float* r0 = z - W;
+    const float* r2 = z + W;
+    for (int x = 1; x < W - 1; ++x) {
+        float c = z[x];
+        float a0 = r0[x - 1], a1 = r0[x], a2 = r0[x + 1], a3 = z[x - 1], a5 = z[x + 1], a6 = r2[x - 1], a7 = r2[x],
+              a8 = r2[x + 1];
+        int all = (a0 > 0) & (a1 > 0) & (a2 > 0) & (a3 > 0) & (a5 > 0) & (a6 > 0) & (a7 > 0) & (a8 > 0) & (c > 0);
+        float d0 = a0 - c, d1 = a1 - c, d2 = a2 - c, d3 = a3 - c, d5 = a5 - c, d6 = a6 - c, d7 = a7 - c, d8 = a8 - c;
+        float sum = d0 + d1 + d2 + d3 + d5 + d6 + d7 + d8;
+        float sq = d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d5 * d5 + d6 * d6 + d7 * d7 + d8 * d8;
+        float b = d2 + d5 + d8 - d0 - d3 - d6, v = d6 + d7 + d8 - d0 - d1 - d2;
+        float rss = sq - sum * sum * (1.f / 9) - (b * b + v * v) * (1.f / 6);
+        float sigma = noise_a + noise_b * c * c;
+        out[x] = (all & (rss >= 0) & (rss <= chi2 * sigma * sigma)) ? 1.f : 0.f;
+    }
 }
 
 uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, float noise_a, float noise_b,
@@ -35,8 +40,10 @@ uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, 
 {
     const int W = im->width, H = im->height;
     uint32_t reliable = 0, exposed = 0, coloured = 0;
+    float* flat = im->run_dist; /* scratch: one row of flatness (hole filling reuses it later) */
     for (int y = 0; y < H; ++y) {
         bool inner_row = y > 0 && y < H - 1;
+        if (inner_row) flat_row(&im->z[(size_t)y * W], W, chi2, noise_a, noise_b, flat);
         for (int x = 0; x < W; ++x) {
             size_t i = (size_t)y * W + x;
             uint8_t f = im->flags[i];
@@ -48,11 +55,7 @@ uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, 
                 bool over = c[0] > hi && c[1] > hi && c[2] > hi;
                 if (!under && !over) f |= DYNEM__PX_EXPOSED, exposed++;
             }
-            if (inner_row && x > 0 && x < W - 1) {
-                float zc = im->z[i], sigma = noise_a + noise_b * zc * zc;
-                float rss = plane_rss(&im->z[i], W);
-                if (rss >= 0 && rss <= chi2 * sigma * sigma) f |= DYNEM__PX_FLAT;
-            }
+            if (inner_row && x > 0 && x < W - 1 && flat[x] > 0) f |= DYNEM__PX_FLAT;
             if ((f & (DYNEM__PX_COLOUR | DYNEM__PX_EXPOSED | DYNEM__PX_FLAT)) ==
                 (DYNEM__PX_COLOUR | DYNEM__PX_EXPOSED | DYNEM__PX_FLAT))
                 f |= DYNEM__PX_RELIABLE, reliable++;
