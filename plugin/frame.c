@@ -163,23 +163,49 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 
 /* ---------------------------------------------------------------- sampling */
 
-static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
+/* Nearest pixel (centres at integer coordinates). NV21: with gamma_out, rgb gets the
+ * decoded R'G'B' on the 0–255 scale (linearised later for the whole image at once, see
+ * linearise_255), else linear values; RGBA: always linear. */
+static inline bool sample_at_(const dynem__image* img, float u, float v, float rgb[3], bool gamma_out)
 {
-    /* nearest pixel; centres at integer coordinates */
-    if (!(u >= -0.5f && v >= -0.5f)) return false;
+    /* the upper bounds before the cast: a float beyond int range must not be converted */
+    if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
     int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-    if (x < 0 || y < 0 || x >= img->width || y >= img->height) return false;
+    if (x >= img->width || y >= img->height) return false;
     if (img->format == DYNEM_PIXEL_NV21) {
         float Y = img->planes[0][(size_t)y * img->strides[0] + x];
         const uint8_t* vu = img->planes[1] + (size_t)(y >> 1) * img->strides[1] + (size_t)(x & ~1);
         float c[3];
         dynem__yuv_to_rgb(Y, vu[1], vu[0], c);
-        rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
+        if (gamma_out) rgb[0] = c[0], rgb[1] = c[1], rgb[2] = c[2];
+        else rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
     } else {
         const uint8_t* px = img->planes[0] + (size_t)y * img->strides[0] + (size_t)x * 4;
         rgb[0] = lin8_table[px[0]], rgb[1] = lin8_table[px[1]], rgb[2] = lin8_table[px[2]];
     }
     return true;
+}
+
+static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
+{
+    return sample_at_(img, u, v, rgb, false);
+}
+
+/* lin_from_255 over a whole array, branch-free (vectorised, table gathers on AVX2); NaN
+ * and out-of-range values clamp into [0, 255] first, so any content is safe. */
+DYNEM__VECTOR_LOOP
+static void linearise_255(float* restrict v, int count)
+{
+    for (int i = 0; i < count; ++i) {
+        float a = v[i];
+        a = a >= 0 ? a : 0; /* NaN too */
+        a = a <= 255 ? a : 255;
+        float x = a * (LIN_N / 255.f);
+        int k = (int)x;
+        float f = x - (float)k;
+        float l0 = lin_table[k], l1 = lin_table[k + 1];
+        v[i] = l0 + f * (l1 - l0);
+    }
 }
 
 bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
@@ -288,17 +314,44 @@ static void colour_occlusion_add(dynem__rgbd* im, const dynem__image* img, const
     if (c[2] < *z) *z = c[2];
 }
 
-static bool colour_occluded(const dynem__rgbd* im, const dynem__image* img, const float c[3])
+/* occ_min[cell] = min of occ over the cell's 3×3 neighbourhood (clamped at the grid's
+ * edges), two separable passes: the occlusion test then reads one cell, not nine. */
+DYNEM__VECTOR_LOOP
+static void min3_rows(const float* restrict in, float* restrict out, int W, int H)
+{
+    for (int y = 0; y < H; ++y) {
+        const float* r = in + (size_t)y * W;
+        float* o = out + (size_t)y * W;
+        o[0] = W > 1 ? fminf(r[0], r[1]) : r[0];
+        for (int x = 1; x < W - 1; ++x) {
+            float m = r[x - 1] < r[x] ? r[x - 1] : r[x];
+            o[x] = m < r[x + 1] ? m : r[x + 1];
+        }
+        if (W > 1) o[W - 1] = fminf(r[W - 2], r[W - 1]);
+    }
+}
+
+DYNEM__VECTOR_LOOP
+static void min3_cols(const float* restrict in, float* restrict out, int W, int H)
+{
+    for (int y = 0; y < H; ++y) {
+        const float* a = in + (size_t)(y > 0 ? y - 1 : y) * W;
+        const float* b = in + (size_t)y * W;
+        const float* c = in + (size_t)(y < H - 1 ? y + 1 : y) * W;
+        float* o = out + (size_t)y * W;
+        for (int x = 0; x < W; ++x) {
+            float m = a[x] < b[x] ? a[x] : b[x];
+            o[x] = m < c[x] ? m : c[x];
+        }
+    }
+}
+
+static bool colour_occluded(const dynem__rgbd* im, const float* occ_min, const dynem__image* img, const float c[3])
 {
     int cx, cy;
     if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return false;
     float limit = c[2] * 0.97f - 0.01f; /* a nearer surface, beyond the noise */
-    int x0 = cx > 0 ? cx - 1 : 0, x1 = cx < im->width - 1 ? cx + 1 : cx;
-    int y0 = cy > 0 ? cy - 1 : 0, y1 = cy < im->height - 1 ? cy + 1 : cy;
-    for (int y = y0; y <= y1; ++y)
-        for (int x = x0; x <= x1; ++x)
-            if (im->occ[(size_t)y * im->width + x] < limit) return true;
-    return false;
+    return occ_min[(size_t)cy * im->width + cx] < limit;
 }
 
 uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float conf_thr,
@@ -333,6 +386,7 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     /* colour only for the winners: one sample per pixel, skipping points the colour
      * camera cannot see (hidden behind a nearer point from its viewpoint: the baseline
      * between the sensors makes it see behind depth edges differently) */
+    const bool nv21 = img->format == DYNEM_PIXEL_NV21;
     colour_occlusion_begin(im, img);
     project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n); /* (u, v, z) planes */
     for (size_t px = 0; px < n; ++px) {
@@ -340,13 +394,18 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         const float c[3] = {im->cam[px], im->cam[n + px], im->cam[2 * n + px]};
         colour_occlusion_add(im, img, c);
     }
+    /* scratch: the hole-filling sums, which fill_holes reinitialises */
+    float* occ_min = im->fill_den;
+    min3_rows(im->occ, im->fill_num, im->width, im->height);
+    min3_cols(im->fill_num, occ_min, im->width, im->height);
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
         const float c[3] = {im->cam[px], im->cam[n + px], im->cam[2 * n + px]};
-        if (!colour_occluded(im, img, c) && sample_at(img, c[0], c[1], &im->rgb[3 * px]))
+        if (!colour_occluded(im, occ_min, img, c) && sample_at_(img, c[0], c[1], &im->rgb[3 * px], nv21))
             im->flags[px] |= DYNEM__PX_COLOUR;
     }
+    if (nv21) linearise_255(im->rgb, (int)(3 * n)); /* pixels without colour hold anything: harmless */
     return placed;
 }
 
