@@ -140,7 +140,8 @@ uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const floa
 #define RATIO_BINS 1024          /* log2 ratio in [−4, 4), 128 bins per octave */
 #define RATIO_TOL 0.2f           /* inlier: |r − g c| ≤ tol·(r + g c)/2 + floor, every channel */
 #define RATIO_FLOOR 0.006f       /* absolute tolerance: quantisation of dark channels */
-#define RATIO_ITERATIONS 3
+#define RATIO_ITERATIONS 2
+#define HIST_STEP 4
 
 /* bin of a positive ratio: its float bits without the low 16 mantissa bits, 1.0 at
  * bin RATIO_BINS / 2 (0x3F80 = the top bits of 1.0f) */
@@ -189,7 +190,8 @@ uint32_t dynem__robust_gains(const float* pairs, uint32_t count, const float pre
     static const float min_c = 1e-3f;
     float hist[3][RATIO_BINS];
     memset(hist, 0, sizeof hist);
-    for (uint32_t k = 0; k < count; ++k) {
+    /* every HIST_STEP-th pair: the median only centres the first band */
+    for (uint32_t k = 0; k < count; k += HIST_STEP) {
         const float *c = pairs + 6 * (size_t)k, *r = c + 3;
         for (int o = 0; o < 3; ++o) {
             if (!(c[o] > min_c && r[o] > min_c)) continue;
@@ -209,7 +211,8 @@ uint32_t dynem__robust_gains(const float* pairs, uint32_t count, const float pre
         }
     }
     /* the band is centred on the median, itself biased by noise in c (r/c is skewed):
-     * re-centre it on the ratio of sums until that stops moving */
+     * re-centre it on the ratio of sums (twice: a third pass moves the sweep's EM error by
+     * < 0.01 %) */
     double g[3] = {median[0], median[1], median[2]};
     uint32_t n_in = 0;
     for (int it = 0; it < RATIO_ITERATIONS; ++it) {

@@ -24,7 +24,7 @@
  *                     space (the first accepted frame). Default model: per-channel gains,
  *                     estimated robustly — the intensity-weighted median ratio r/c, then
  *                     the ratio of sums Σr/Σc over the pairs within a band around it
- *                     (re-centred 3 times), ridge-pulled toward the previous gains: least
+ *                     (re-centred twice), ridge-pulled toward the previous gains: least
  *                     squares Σcr/Σc² is biased low by the noise in c (errors in
  *                     variables), and each frame is corrected against an EM written by
  *                     earlier corrected frames, so a small bias compounds. On the
