@@ -170,7 +170,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->colour = malloc(t * 3 * sizeof(float));
     em->depth = malloc(t * sizeof(float));
     em->known = malloc(t);
-    em->stamp = malloc(t * sizeof(uint32_t));
+    em->stamp = malloc(t);
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
         !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->along || !im->pairs || !em->colour || !em->depth ||

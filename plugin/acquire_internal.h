@@ -80,7 +80,8 @@ typedef struct dynem__em {
     float* colour;    /* 3 per texel */
     float* depth;
     uint8_t* known;
-    uint32_t* stamp;  /* frame stamp of the last write, to list changed texels once */
+    uint8_t* stamp;   /* frame stamp (1..255, cleared on wrap) of the last write, to list changed
+                       * texels once; a byte, not a word: 4× fewer cache lines in the update */
     uint32_t* changed;
     uint32_t changed_count;
     uint32_t known_count;

@@ -72,7 +72,7 @@ void dynem__em_clear(dynem__em* em)
     memset(em->colour, 0, n * 3 * sizeof(float));
     memset(em->depth, 0, n * sizeof(float));
     memset(em->known, 0, n);
-    memset(em->stamp, 0, n * sizeof(uint32_t));
+    memset(em->stamp, 0, n);
     em->changed_count = 0;
     em->known_count = 0;
     em->frame_stamp = 0;
@@ -137,7 +137,10 @@ static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float
 uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
-    em->frame_stamp++;
+    if (++em->frame_stamp > 255) { /* wrap: every 255 frames, one clear (2 MB at 2000×1000) */
+        memset(em->stamp, 0, (size_t)em->width * em->height);
+        em->frame_stamp = 1;
+    }
     em->changed_count = 0;
     const float D[3] = {g->device[0] - em->origin[0], g->device[1] - em->origin[1], g->device[2] - em->origin[2]};
     const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;

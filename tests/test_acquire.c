@@ -509,6 +509,42 @@ static void test_wall_and_trusted_sphere(void** state)
     rig_free(r);
 }
 
+/* The changed-texel list (for the SH update) lists each written texel once per frame,
+ * also after the per-texel frame stamps wrap (a byte: every 255 frames). */
+static void test_changed_list_over_stamp_wrap(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    /* a coarse EM: ~20 pixels per texel, so a texel is written many times per frame */
+    enum { CW_ = 40, CH_ = 20 };
+    dynem_acquirer_destroy(r->acq);
+    dynem_acquirer_desc d = {.depth_width = DW, .depth_height = DH, .em_width = CW_, .em_height = CH_};
+    assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.05f); /* trusted sphere: every frame rewrites the wall */
+    const uint8_t grey[3] = {128, 128, 128};
+    static uint8_t seen[CW_ * CH_];
+    uint32_t first = 0;
+    for (int k = 0; k < 600; ++k) {
+        make_wall(r, pose, 1.0f, grey, 0.2 * k);
+        dynem_frame_stats st = submit(r);
+        assert_true(st.accepted);
+        uint32_t count;
+        const uint32_t* changed = dynem__acquirer_changed_texels(r->acq, &count);
+        assert_int_equal(count, st.em_pixels_changed);
+        if (k == 0) first = count;
+        assert_true(count > 10 && count * 5 < st.reliable);
+        assert_int_equal(count, first);
+        memset(seen, 0, sizeof seen);
+        for (uint32_t i = 0; i < count; ++i) {
+            assert_true(changed[i] < CW_ * CH_);
+            assert_int_equal(seen[changed[i]], 0);
+            seen[changed[i]] = 1;
+        }
+    }
+    rig_free(r);
+}
+
 static void test_removal_and_backface(void** state)
 {
     (void)state;
@@ -916,6 +952,7 @@ int main(void)
         cmocka_unit_test(test_robust_gains),
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_wall_and_trusted_sphere),
+        cmocka_unit_test(test_changed_list_over_stamp_wrap),
         cmocka_unit_test(test_removal_and_backface),
         cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
         cmocka_unit_test(test_bad_input_leaves_em_untouched),
