@@ -296,22 +296,22 @@ static void colour_occlusion_begin(dynem__rgbd* im, const dynem__image* img)
     for (size_t i = 0; i < n; ++i) im->occ[i] = INFINITY;
 }
 
-static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, float u, float v, int* cx, int* cy)
+/* The occlusion-grid cell of every pixel's colour-image position, branch-free
+ * (vectorised); −1: no point, or outside the colour image. */
+DYNEM__VECTOR_LOOP
+static void occ_cells(int n, const float* restrict cu, const float* restrict cv, const float* restrict depth, int iw,
+                      int ih, float sx, float sy, int gw, int gh, int32_t* restrict cell)
 {
-    if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
-    *cx = (int)((u + 0.5f) * im->occ_sx);
-    *cy = (int)((v + 0.5f) * im->occ_sy);
-    if (*cx >= im->width) *cx = im->width - 1;
-    if (*cy >= im->height) *cy = im->height - 1;
-    return true;
-}
-
-static void colour_occlusion_add(dynem__rgbd* im, const dynem__image* img, const float c[3])
-{
-    int cx, cy;
-    if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return;
-    float* z = &im->occ[(size_t)cy * im->width + cx];
-    if (c[2] < *z) *z = c[2];
+    const float umax = iw - 0.5f, vmax = ih - 0.5f;
+    for (int i = 0; i < n; ++i) {
+        float u = cu[i], v = cv[i];
+        int in = (depth[i] > 0) & (u >= -0.5f) & (v >= -0.5f) & (u < umax) & (v < vmax); /* NaN fails */
+        u = in ? u : 0, v = in ? v : 0; /* no cast of an out-of-range float */
+        int cx = (int)((u + 0.5f) * sx), cy = (int)((v + 0.5f) * sy);
+        cx = cx < gw ? cx : gw - 1;
+        cy = cy < gh ? cy : gh - 1;
+        cell[i] = in ? cy * gw + cx : -1;
+    }
 }
 
 /* occ_min[cell] = min of occ over the cell's 3×3 neighbourhood (clamped at the grid's
@@ -344,14 +344,6 @@ static void min3_cols(const float* restrict in, float* restrict out, int W, int 
             o[x] = m < c[x] ? m : c[x];
         }
     }
-}
-
-static bool colour_occluded(const dynem__rgbd* im, const float* occ_min, const dynem__image* img, const float c[3])
-{
-    int cx, cy;
-    if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return false;
-    float limit = c[2] * 0.97f - 0.01f; /* a nearer surface, beyond the noise */
-    return occ_min[(size_t)cy * im->width + cx] < limit;
 }
 
 uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float conf_thr,
@@ -389,10 +381,15 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     const bool nv21 = img->format == DYNEM_PIXEL_NV21;
     colour_occlusion_begin(im, img);
     project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n); /* (u, v, z) planes */
+    /* scratch: the EM texel array, which dynem__em_locate fills later */
+    int32_t* cell = im->texel;
+    occ_cells((int)n, im->cam, im->cam + n, im->z, img->width, img->height, im->occ_sx, im->occ_sy, im->width,
+              im->height, cell);
     for (size_t px = 0; px < n; ++px) {
-        if (im->z[px] == 0) continue;
-        const float c[3] = {im->cam[px], im->cam[n + px], im->cam[2 * n + px]};
-        colour_occlusion_add(im, img, c);
+        int32_t k = cell[px];
+        if (k < 0) continue;
+        float z = im->cam[2 * n + px];
+        im->occ[k] = im->occ[k] < z ? im->occ[k] : z;
     }
     /* scratch: the hole-filling sums, which fill_holes reinitialises */
     float* occ_min = im->fill_den;
@@ -401,9 +398,11 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
-        const float c[3] = {im->cam[px], im->cam[n + px], im->cam[2 * n + px]};
-        if (!colour_occluded(im, occ_min, img, c) && sample_at_(img, c[0], c[1], &im->rgb[3 * px], nv21))
-            im->flags[px] |= DYNEM__PX_COLOUR;
+        int32_t k = cell[px];
+        if (k < 0) continue; /* outside the colour image */
+        const float u = im->cam[px], v = im->cam[n + px], z = im->cam[2 * n + px];
+        if (occ_min[k] < z * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
+        if (sample_at_(img, u, v, &im->rgb[3 * px], nv21)) im->flags[px] |= DYNEM__PX_COLOUR;
     }
     if (nv21) linearise_255(im->rgb, (int)(3 * n)); /* pixels without colour hold anything: harmless */
     return placed;
