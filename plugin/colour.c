@@ -58,12 +58,21 @@ static void finish_sums(dynem__pair_sums* s, double cc[4][4], double cr[4][3], d
     s->rr = rr;
 }
 
+#define PREFETCH_AHEAD 16
+
 uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip)
 {
     uint32_t pairs = 0;
     float* out = im->pairs;
     const size_t n = (size_t)im->width * im->height;
     for (size_t i = 0; i < n; ++i) {
+        /* the EM is far bigger than the caches and a frame's texels are scattered over
+         * it: fetch a few pixels ahead */
+        if (i + PREFETCH_AHEAD < n) {
+            int32_t ta = im->texel[i + PREFETCH_AHEAD];
+            if (ta >= 0) __builtin_prefetch(&em->depth[ta]), __builtin_prefetch(&em->colour[3 * (size_t)ta]),
+                __builtin_prefetch(&em->known[ta]);
+        }
         if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
         int32_t t = im->texel[i];
         if (t < 0 || !em->known[t]) continue;

@@ -148,6 +148,11 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
     const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
     size_t n = (size_t)im->width * im->height;
     for (size_t i = 0; i < n; ++i) {
+        if (i + 16 < n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
+            int32_t ta = im->texel[i + 16];
+            if (ta >= 0) __builtin_prefetch(&em->colour[3 * (size_t)ta], 1), __builtin_prefetch(&em->depth[ta], 1),
+                __builtin_prefetch(&em->stamp[ta], 1), __builtin_prefetch(&em->known[ta], 1);
+        }
         int32_t t = im->texel[i];
         if (t < 0) continue;
         const float* c = &im->rgb[3 * i];
