@@ -4,6 +4,7 @@
  * frame never fails half-way: validation first, then the stages, which cannot fail. */
 #include "acquire_internal.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -261,6 +262,19 @@ dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_
 
 /* ---------------------------------------------------------------- depth frames */
 
+/* All coordinates finite and every confidence in [0, 1], branch-free: the test runs
+ * over every point of every frame. |x| ≤ FLT_MAX is false for NaN and ±Inf. */
+DYNEM__VECTOR_LOOP
+static bool points_all_valid(const float* restrict p, uint32_t count)
+{
+    int ok = 1;
+    for (uint32_t i = 0; i < count; ++i) {
+        float x = p[4 * (size_t)i], y = p[4 * (size_t)i + 1], z = p[4 * (size_t)i + 2], c = p[4 * (size_t)i + 3];
+        ok &= (fabsf(x) <= FLT_MAX) & (fabsf(y) <= FLT_MAX) & (fabsf(z) <= FLT_MAX) & (c >= 0) & (c <= 1);
+    }
+    return ok != 0;
+}
+
 static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, dynem_depth_frame* c)
 {
     const char* fn = "dynem_acquirer_submit_depth";
@@ -280,7 +294,8 @@ static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, d
     p = dynem__intrinsics_problem(&c->intrinsics);
     if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
     if (!isfinite(c->timestamp)) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: timestamp is not finite", fn);
-    for (uint32_t i = 0; i < c->point_count; ++i) {
+    if (points_all_valid(c->points, c->point_count)) return DYNEM_OK; /* the usual case, vectorised */
+    for (uint32_t i = 0; i < c->point_count; ++i) { /* which point is bad, for the message */
         const float* q = c->points + 4 * (size_t)i;
         if (!isfinite(q[0]) || !isfinite(q[1]) || !isfinite(q[2]))
             return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: point %u has a NaN or Inf coordinate", fn, i);

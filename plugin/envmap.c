@@ -146,6 +146,8 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
     const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;
     const float rem2 = rules->removal_distance * rules->removal_distance;
     const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
+    float Mc[16]; /* a local copy: the EM stores below could alias M, forcing reloads */
+    memcpy(Mc, M, sizeof Mc);
     size_t n = (size_t)im->width * im->height;
     for (size_t i = 0; i < n; ++i) {
         if (i + 16 < n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
@@ -158,7 +160,7 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
         const float* c = &im->rgb[3 * i];
         float cc[3];
         for (int o = 0; o < 3; ++o) {
-            float v = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o];
+            float v = Mc[o] * c[0] + Mc[4 + o] * c[1] + Mc[8 + o] * c[2] + Mc[12 + o];
             cc[o] = v > 0 ? v : 0;
         }
         float r = im->range[i];

@@ -6,5 +6,5 @@
 set_source_files_properties(
   ${CMAKE_SOURCE_DIR}/plugin/frame.c ${CMAKE_SOURCE_DIR}/plugin/envmap.c
   ${CMAKE_SOURCE_DIR}/plugin/colour.c ${CMAKE_SOURCE_DIR}/plugin/reliability.c
-  ${CMAKE_SOURCE_DIR}/plugin/holes.c
+  ${CMAKE_SOURCE_DIR}/plugin/holes.c ${CMAKE_SOURCE_DIR}/plugin/acquire.c
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
