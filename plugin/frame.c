@@ -411,13 +411,18 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
 void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, const dynem__image* img,
                                const dynem_intrinsics* ck)
 {
-    size_t n = (size_t)im->width * im->height;
+    ensure_tables();
+    size_t n = (size_t)im->width * im->height, filled = 0;
     for (size_t px = 0; px < n; ++px) {
         if (!(im->flags[px] & DYNEM__PX_FILLED)) continue;
-        float p[3] = {im->rays[2 * px] * im->z[px], im->rays[2 * px + 1] * im->z[px], im->z[px]};
-        im->xyz[px] = p[0], im->xyz[n + px] = p[1];
-        float pc[3];
-        dynem__mat4_apply(g->depth_to_colour, p, pc);
-        if (dynem__sample_colour(img, ck, pc, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
+        im->xyz[px] = im->rays[2 * px] * im->z[px], im->xyz[n + px] = im->rays[2 * px + 1] * im->z[px];
+        filled++;
     }
+    if (!filled) return;
+    /* every pixel again, vectorised (cheaper than the filled ones one by one) */
+    const lens cl = lens_of(ck);
+    project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n);
+    for (size_t px = 0; px < n; ++px)
+        if ((im->flags[px] & DYNEM__PX_FILLED) && sample_at(img, im->cam[px], im->cam[n + px], &im->rgb[3 * px]))
+            im->flags[px] |= DYNEM__PX_COLOUR;
 }
