@@ -244,13 +244,22 @@ static inline void lens_apply(const lens* l, float X, float Y, float Z, float* u
     *v = ok ? l->fy * yd + l->cy : -1e9f;
 }
 
-/* points: stride floats apart (x, y, z first) */
+/* The RGB-D pixel of each point (x, y, z, confidence), or −1: below the confidence
+ * threshold, at or behind the sensor, or outside the image (NaN / Inf fail too). */
 DYNEM__VECTOR_LOOP
-static void project_points(const lens* restrict l, const float* restrict p, int stride, int count, float* restrict u,
-                           float* restrict v)
+static void pixels_of_points(const lens* restrict l, const float* restrict p, int count, float conf_thr, int W, int H,
+                             int32_t* restrict px)
 {
     const lens L = *l;
-    for (int i = 0; i < count; ++i) lens_apply(&L, p[stride * i], p[stride * i + 1], p[stride * i + 2], &u[i], &v[i]);
+    const float fw = (float)W, fh = (float)H;
+    for (int i = 0; i < count; ++i) {
+        float x = p[4 * i], y = p[4 * i + 1], z = p[4 * i + 2], c = p[4 * i + 3], u, v;
+        lens_apply(&L, x, y, z, &u, &v);
+        u += 0.5f, v += 0.5f;
+        int in = (c >= conf_thr) & (z > 1e-6f) & (u >= 0) & (v >= 0) & (u < fw) & (v < fh);
+        u = in ? u : 0, v = in ? v : 0; /* no cast of an out-of-range float */
+        px[i] = in ? (int)v * W + (int)u : -1;
+    }
 }
 
 /* every pixel's point (planar x, y; z = 0: none) into the colour camera: (u, v, z) planes */
@@ -356,21 +365,19 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     memset(im->xyz, 0, 2 * n * sizeof *im->xyz);
     memset(im->flags, 0, n);
     uint32_t placed = 0;
-    const float W = (float)im->width, H = (float)im->height;
     const lens dl = lens_of(dk), cl = lens_of(ck);
     enum { CHUNK = 256 };
-    float pu[CHUNK], pv[CHUNK];
+    int32_t pix[CHUNK];
     for (uint32_t i0 = 0; i0 < count; i0 += CHUNK) {
         int m = count - i0 < CHUNK ? (int)(count - i0) : CHUNK;
-        project_points(&dl, points + 4 * (size_t)i0, 4, m, pu, pv);
+        pixels_of_points(&dl, points + 4 * (size_t)i0, m, conf_thr, im->width, im->height, pix);
         for (int k = 0; k < m; ++k) {
+            int32_t px = pix[k];
+            if (px < 0) continue;
             const float* p = points + 4 * ((size_t)i0 + k);
-            if (p[3] < conf_thr || !(p[2] > 1e-6f)) continue;
-            float u = pu[k] + 0.5f, v = pv[k] + 0.5f;
-            if (!(u >= 0 && v >= 0 && u < W && v < H)) continue; /* NaN / Inf fail too */
-            size_t px = (size_t)(int)v * im->width + (size_t)(int)u;
-            if (im->z[px] > 0 && im->z[px] <= p[2]) continue; /* a closer point holds the pixel */
-            if (im->z[px] == 0) placed++;
+            float zo = im->z[px];
+            if (zo > 0 && zo <= p[2]) continue; /* a closer point holds the pixel */
+            placed += zo == 0;
             im->z[px] = p[2];
             im->xyz[px] = p[0], im->xyz[n + px] = p[1];
         }
