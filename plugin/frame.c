@@ -166,7 +166,8 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 /* Nearest pixel (centres at integer coordinates). NV21: with gamma_out, rgb gets the
  * decoded R'G'B' on the 0–255 scale (linearised later for the whole image at once, see
  * linearise_255), else linear values; RGBA: always linear. */
-static inline bool sample_at_(const dynem__image* img, float u, float v, float rgb[3], bool gamma_out)
+__attribute__((always_inline)) static inline bool sample_at_(const dynem__image* img, float u, float v, float rgb[3],
+                                                             bool gamma_out)
 {
     /* the upper bounds before the cast: a float beyond int range must not be converted */
     if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
