@@ -122,14 +122,18 @@ typedef struct dynem_acquirer_desc {
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
 } dynem_acquirer_desc;
 
-/* Chosen from the sweep in `dynem bench` (acquire.mse_gate): good frames of the drifting
- * synthetic sweep have MSE up to 3–4.5e-3 (median 4–6e-4); at 5e-3 none is rejected, at
- * 2e-3 7–15 % would be. Frames with a subtle tracking error (1.5°, 3 cm) on that smooth
- * scene are NOT separable by MSE (median 6–7e-4; > 90 % pass at 5e-3): the gate catches
- * gross mismatches only. The paper's value (5e-2) accepts every frame of both kinds. On
- * the real 7-Scenes frames (Kinect, KinectFusion poses) MSE runs 1e-3–4e-2, so 5e-3
- * rejects 22 of 50 frames there: raise it for noisier sensors. */
-#define DYNEM_DEFAULT_MSE_THRESHOLD 5e-3f
+/* Chosen from the sweep in `dynem bench` (acquire.mse_gate) by the rule "no good frame of
+ * the drifting synthetic sweep rejected": good frames have MSE up to 7.8e-3 (one frame;
+ * the next ones below 5e-3, median 2.4e-4 — the robust gains fit the inlier pairs, so
+ * the few mismatched pairs weigh more in the MSE over all pairs than under the earlier
+ * least-squares fit, whose good frames stayed below 3e-3 and whose default was 5e-3);
+ * at 1e-2 none is rejected, at 5e-3 0.6 %, at 2e-3 8 %. Frames with a subtle tracking
+ * error (1.5°, 3 cm) on that smooth scene are NOT separable by MSE (median 3.5e-4;
+ * > 90 % pass at 5e-3): the gate catches gross mismatches only. The paper's value (5e-2)
+ * accepts every frame of both kinds. On the real 7-Scenes frames (Kinect, KinectFusion
+ * poses) MSE runs 1e-3–2.5e-2 (median 3.3e-3), so 1e-2 rejects 21 of the first 50 frames
+ * there (the earlier fit at 5e-3: 22): raise it for noisier sensors. */
+#define DYNEM_DEFAULT_MSE_THRESHOLD 1e-2f
 
 typedef struct dynem_depth_frame {
     uint32_t struct_size;          /* 0 or sizeof(dynem_depth_frame) */
