@@ -64,25 +64,38 @@ static void walk(dynem__rgbd* im, size_t i)
     im->fill_num[i] = num, im->fill_den[i] = den;
 }
 
+DYNEM__VECTOR_LOOP
+static size_t count_holes(const uint8_t* restrict flags, size_t n)
+{
+    size_t holes = 0;
+    for (size_t i = 0; i < n; ++i) holes += !(flags[i] & DYNEM__PX_DEPTH);
+    return holes;
+}
+
+static inline bool take_fill(dynem__rgbd* im, size_t i)
+{
+    if (!(im->fill_den[i] > 0)) return false;
+    im->z[i] = im->fill_num[i] / im->fill_den[i];
+    im->flags[i] = DYNEM__PX_FILLED;
+    return true;
+}
+
 uint32_t dynem__fill_holes(dynem__rgbd* im)
 {
-    size_t n = (size_t)im->width * im->height, holes = 0;
-    for (size_t i = 0; i < n; ++i) holes += !(im->flags[i] & DYNEM__PX_DEPTH);
+    size_t n = (size_t)im->width * im->height, holes = count_holes(im->flags, n);
+    uint32_t filled = 0;
     if (holes == 0) return 0;
     if (holes * 16 < n) {
+        /* walks see only depth-reliable sources (never a filled pixel), so each hole can
+         * take its depth at once */
         for (size_t i = 0; i < n; ++i)
-            if (!(im->flags[i] & DYNEM__PX_DEPTH)) walk(im, i);
-    } else {
-        memset(im->fill_num, 0, n * sizeof(float));
-        memset(im->fill_den, 0, n * sizeof(float));
-        for (int d = 0; d < 8; ++d) sweep(im, dirs[d][0], dirs[d][1]);
+            if (!(im->flags[i] & DYNEM__PX_DEPTH)) walk(im, i), filled += take_fill(im, i);
+        return filled;
     }
-    uint32_t filled = 0;
-    for (size_t i = 0; i < n; ++i) {
-        if ((im->flags[i] & DYNEM__PX_DEPTH) || !(im->fill_den[i] > 0)) continue;
-        im->z[i] = im->fill_num[i] / im->fill_den[i];
-        im->flags[i] = DYNEM__PX_FILLED;
-        filled++;
-    }
+    memset(im->fill_num, 0, n * sizeof(float));
+    memset(im->fill_den, 0, n * sizeof(float));
+    for (int d = 0; d < 8; ++d) sweep(im, dirs[d][0], dirs[d][1]);
+    for (size_t i = 0; i < n; ++i)
+        if (!(im->flags[i] & DYNEM__PX_DEPTH)) filled += take_fill(im, i);
     return filled;
 }
