@@ -187,7 +187,8 @@ void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
 float dynem__atan2(float y, float x);
 /* Range, texel and (device − origin)·direction of every pixel with depth and colour. */
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
-/* Applies the update rules; returns the number of distinct texels changed. */
+/* Applies the update rules; returns the number of distinct texels changed. Uses im->cam
+ * as scratch (the corrected colours). */
 uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float correction[16],
                           const dynem__frame_geom* g, const dynem__em_rules* rules);
 void dynem__em_clear(dynem__em* em);

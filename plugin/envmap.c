@@ -134,6 +134,19 @@ static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float
     }
 }
 
+/* M c, clamped at 0, for every pixel (planar out), branch-free (vectorised). */
+DYNEM__VECTOR_LOOP
+static void correct_all(int n, const float* restrict rgb, const float M[16], float* restrict out)
+{
+    const float m0 = M[0], m1 = M[1], m2 = M[2], m4 = M[4], m5 = M[5], m6 = M[6], m8 = M[8], m9 = M[9], m10 = M[10],
+                t0 = M[12], t1 = M[13], t2 = M[14];
+    for (int i = 0; i < n; ++i) {
+        float r = rgb[3 * i], g = rgb[3 * i + 1], b = rgb[3 * i + 2];
+        float o0 = m0 * r + m4 * g + m8 * b + t0, o1 = m1 * r + m5 * g + m9 * b + t1, o2 = m2 * r + m6 * g + m10 * b + t2;
+        out[i] = o0 > 0 ? o0 : 0, out[n + i] = o1 > 0 ? o1 : 0, out[2 * n + i] = o2 > 0 ? o2 : 0;
+    }
+}
+
 uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
@@ -146,9 +159,10 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
     const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;
     const float rem2 = rules->removal_distance * rules->removal_distance;
     const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
-    float Mc[16]; /* a local copy: the EM stores below could alias M, forcing reloads */
-    memcpy(Mc, M, sizeof Mc);
+    /* scratch: the colour-camera planes of frame.c, no longer needed */
     size_t n = (size_t)im->width * im->height;
+    float* corrected = im->cam;
+    correct_all((int)n, im->rgb, M, corrected);
     for (size_t i = 0; i < n; ++i) {
         if (i + 16 < n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
             int32_t ta = im->texel[i + 16];
@@ -157,12 +171,7 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
         }
         int32_t t = im->texel[i];
         if (t < 0) continue;
-        const float* c = &im->rgb[3 * i];
-        float cc[3];
-        for (int o = 0; o < 3; ++o) {
-            float v = Mc[o] * c[0] + Mc[4 + o] * c[1] + Mc[8 + o] * c[2] + Mc[12 + o];
-            cc[o] = v > 0 ? v : 0;
-        }
+        const float cc[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
         float r = im->range[i];
         if (trusted) {
             write_texel(em, t, cc, em->known[t] ? 0.5f * (em->depth[t] + r) : r);
