@@ -112,13 +112,20 @@ static void locate(int n, const float* restrict xyz, const float* restrict depth
     }
 }
 
+/* 1 where the pixel has colour and depth (measured or filled), else 0 */
+DYNEM__VECTOR_LOOP
+static void locate_mask(int n, const uint8_t* restrict flags, int32_t* restrict mask)
+{
+    for (int i = 0; i < n; ++i) {
+        int f = flags[i];
+        mask[i] = ((f & DYNEM__PX_COLOUR) != 0) & ((f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED)) != 0);
+    }
+}
+
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g)
 {
     const int n = im->width * im->height;
-    for (int i = 0; i < n; ++i) {
-        int f = im->flags[i];
-        im->texel[i] = ((f & DYNEM__PX_COLOUR) != 0) & ((f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED)) != 0);
-    }
+    locate_mask(n, im->flags, im->texel);
     locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel);
 }
 
