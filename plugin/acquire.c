@@ -4,6 +4,7 @@
  * frame never fails half-way: validation first, then the stages, which cannot fail. */
 #include "acquire_internal.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -128,7 +129,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
     if (!a) return;
     dynem__rgbd* im = &a->im;
     void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
-                    im->run_dist, im->texel, im->range, im->dir, a->em.colour, a->em.depth, a->em.known,
+                    im->run_dist, im->texel, im->range, im->along, im->pairs, a->em.colour, a->em.depth, a->em.known,
                     a->em.stamp, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
@@ -150,7 +151,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     size_t n = (size_t)d.depth_width * d.depth_height, t = (size_t)d.em_width * d.em_height;
     dynem__rgbd* im = &a->im;
     im->width = d.depth_width, im->height = d.depth_height;
-    im->xyz = malloc(n * 3 * sizeof(float));
+    im->xyz = malloc(n * 2 * sizeof(float));
     im->cam = malloc(n * 3 * sizeof(float));
     im->occ = malloc(n * sizeof(float));
     im->z = calloc(n, sizeof(float));
@@ -163,16 +164,17 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     im->run_dist = malloc(n * sizeof(float));
     im->texel = malloc(n * sizeof(int32_t));
     im->range = malloc(n * sizeof(float));
-    im->dir = malloc(n * 3 * sizeof(float));
+    im->along = malloc(n * sizeof(float));
+    im->pairs = malloc(n * 6 * sizeof(float));
     dynem__em* em = &a->em;
     em->width = d.em_width, em->height = d.em_height;
     em->colour = malloc(t * 3 * sizeof(float));
     em->depth = malloc(t * sizeof(float));
     em->known = malloc(t);
-    em->stamp = malloc(t * sizeof(uint32_t));
+    em->stamp = malloc(t);
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
-        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->dir || !em->colour || !em->depth ||
+        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->along || !im->pairs || !em->colour || !em->depth ||
         !em->known || !em->stamp || !em->changed) {
         dynem_acquirer_destroy(a);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
@@ -260,6 +262,19 @@ dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_
 
 /* ---------------------------------------------------------------- depth frames */
 
+/* All coordinates finite and every confidence in [0, 1], branch-free: the test runs
+ * over every point of every frame. |x| ≤ FLT_MAX is false for NaN and ±Inf. */
+DYNEM__VECTOR_LOOP
+static bool points_all_valid(const float* restrict p, uint32_t count)
+{
+    int ok = 1;
+    for (uint32_t i = 0; i < count; ++i) {
+        float x = p[4 * (size_t)i], y = p[4 * (size_t)i + 1], z = p[4 * (size_t)i + 2], c = p[4 * (size_t)i + 3];
+        ok &= (fabsf(x) <= FLT_MAX) & (fabsf(y) <= FLT_MAX) & (fabsf(z) <= FLT_MAX) & (c >= 0) & (c <= 1);
+    }
+    return ok != 0;
+}
+
 static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, dynem_depth_frame* c)
 {
     const char* fn = "dynem_acquirer_submit_depth";
@@ -279,7 +294,8 @@ static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, d
     p = dynem__intrinsics_problem(&c->intrinsics);
     if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
     if (!isfinite(c->timestamp)) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: timestamp is not finite", fn);
-    for (uint32_t i = 0; i < c->point_count; ++i) {
+    if (points_all_valid(c->points, c->point_count)) return DYNEM_OK; /* the usual case, vectorised */
+    for (uint32_t i = 0; i < c->point_count; ++i) { /* which point is bad, for the message */
         const float* q = c->points + 4 * (size_t)i;
         if (!isfinite(q[0]) || !isfinite(q[1]) || !isfinite(q[2]))
             return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: point %u has a NaN or Inf coordinate", fn, i);
@@ -344,8 +360,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     dynem__rgbd_colour_filled(&a->im, &g, &col->img, &col->k);
     double t3 = now_ms();
     dynem__em_locate(&a->im, &a->em, &g);
-    dynem__pair_sums sums;
-    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, NULL, 0, &sums);
+    st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high);
     double t4 = now_ms();
     a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
     a->stage_ms[DYNEM__STAGE_PAIRS] = t4 - t3;
@@ -359,20 +374,21 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
         memcpy(M, identity, sizeof M);
         memcpy(Minv, identity, sizeof Minv);
     } else if (st->pairs >= (uint32_t)d->min_pairs) {
-        /* fit, then refit on the pairs within 3 RMS of the first fit: a few mismatched
-         * pairs (colour edges, chroma subsampling, parallax) otherwise bias the gains,
-         * and the bias compounds through the EM frame after frame */
-        double mse, mse_in;
-        dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
-        dynem__pair_sums inliers;
-        for (int it = 0; it < 1; ++it) {
-            uint32_t n_in = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, M,
-                                                 (float)(ROBUST_K * ROBUST_K * 3 * mse) + 1e-7f, &inliers);
-            if (n_in < (uint32_t)d->min_pairs) break;
-            dynem__solve_correction(&inliers, d->colour_model, a->M, M, &mse_in);
-            mse = mse_in;
+        double mse;
+        if (d->colour_model == DYNEM_COLOUR_MODEL_DIAGONAL) {
+            dynem__robust_gains(a->im.pairs, a->im.pair_count, a->M, M);
+        } else {
+            /* fit, then refit on the pairs within 3 RMS of the first fit: a few mismatched
+             * pairs (colour edges, chroma subsampling, parallax) otherwise bias the matrix,
+             * and the bias compounds through the EM frame after frame */
+            dynem__pair_sums sums, inliers;
+            dynem__pair_sums_inliers(a->im.pairs, a->im.pair_count, NULL, 0, &sums);
+            dynem__solve_correction(&sums, d->colour_model, a->M, M, &mse);
+            uint32_t n_in = dynem__pair_sums_inliers(a->im.pairs, a->im.pair_count, M,
+                                                     (float)(ROBUST_K * ROBUST_K * 3 * mse) + 1e-7f, &inliers);
+            if (n_in >= (uint32_t)d->min_pairs) dynem__solve_correction(&inliers, d->colour_model, a->M, M, &mse);
         }
-        mse = dynem__pair_mse(&sums, M);
+        mse = dynem__pairs_mse(a->im.pairs, a->im.pair_count, M);
         st->mse = (float)mse;
         if (mse > d->mse_threshold) {
             st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;

@@ -10,6 +10,18 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+/* For the branch-free per-pixel loops (vectorised; cmake/parts/acquire.cmake gives
+ * these files -fno-math-errno -fno-trapping-math): O3, and on x86-64 an AVX2 clone
+ * picked at load time (as the SH kernels; not under ASan, whose instrumentation and
+ * ifuncs do not mix). */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#elif defined(__GNUC__) && !defined(__clang__)
+#define DYNEM__VECTOR_LOOP __attribute__((optimize("O3")))
+#else
+#define DYNEM__VECTOR_LOOP
+#endif
+
 /* RGB-D pixel flags */
 enum {
     DYNEM__PX_DEPTH = 1,     /* confident measured depth */
@@ -31,11 +43,11 @@ typedef struct dynem__image {
 /* The RGB-D image at the depth resolution. */
 typedef struct dynem__rgbd {
     int width, height;
-    float* xyz;       /* 3 per pixel, depth-sensor frame; valid where z[i] > 0 */
+    float* xyz;       /* planar: x at [i], y at [n + i] (n = pixels; z is z[i]), depth-sensor frame; valid where z[i] > 0 */
     float* z;         /* 0 = no depth */
     float* rgb;       /* 3 per pixel, linear */
     uint8_t* flags;
-    float* cam;       /* 3 per pixel: the point in the colour camera frame */
+    float* cam;       /* planar u, v, z (at [i], [n + i], [2n + i]): the point in the colour image */
     float* occ;       /* colour-camera z-buffer (depth-image-sized grid over the colour image) */
     float occ_sx, occ_sy; /* colour pixel → grid cell scale */
     float* rays;      /* 2 per pixel: undistorted normalised (x/z, y/z) of the pixel centre */
@@ -49,7 +61,10 @@ typedef struct dynem__rgbd {
     /* EM location of each pixel (envmap.c, dynem__em_locate) */
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
-    float* dir;       /* 3 per pixel: unit direction from the origin, world */
+    float* along;     /* (device − origin)·û, û the unit direction origin → point (backface / removal tests) */
+    /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
+    float* pairs;
+    uint32_t pair_count;
 } dynem__rgbd;
 
 /* Geometry of one frame. */
@@ -65,7 +80,8 @@ typedef struct dynem__em {
     float* colour;    /* 3 per texel */
     float* depth;
     uint8_t* known;
-    uint32_t* stamp;  /* frame stamp of the last write, to list changed texels once */
+    uint8_t* stamp;   /* frame stamp (1..255, cleared on wrap) of the last write, to list changed
+                       * texels once; a byte, not a word: 4× fewer cache lines in the update */
     uint32_t* changed;
     uint32_t changed_count;
     uint32_t known_count;
@@ -139,10 +155,21 @@ typedef struct dynem__pair_sums {
     double cr[4][3];  /* Σ c̃ rᵀ */
     double rr;        /* Σ |r|² */
 } dynem__pair_sums;
-/* Accumulates the trusted pairs; returns their count. With M, only pairs whose
- * residual |M c − r|² ≤ max_residual2 (the robust second pass). */
-uint32_t dynem__collect_pairs(const dynem__rgbd* im, const dynem__em* em, float max_depth_diff,
-                              const float* M, float max_residual2, dynem__pair_sums* sums);
+/* Collects the trusted pairs into im->pairs (and im->pair_count); returns the count.
+ * Pairs with a channel above clip (this frame or the EM: a clipped channel has no
+ * ratio) are left out. */
+uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip);
+/* Normal-equation sums of the stored pairs; with M, only those whose residual
+ * |M c − r|² ≤ max_residual2 (the robust second pass of the 3×3 / affine fits). Returns
+ * their count. */
+uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const float* M, float max_residual2,
+                                  dynem__pair_sums* sums);
+/* MSE (per channel) of M on the stored pairs. */
+double dynem__pairs_mse(const float* pairs, uint32_t count, const float M[16]);
+/* Per-channel gains, robustly (the diagonal model): the intensity-weighted median ratio
+ * r/c per channel, then the ratio of sums Σr / Σc over the pairs whose channels all lie
+ * within tol of it, ridge-pulled toward prev. out: diag(g); returns the inlier count. */
+uint32_t dynem__robust_gains(const float* pairs, uint32_t count, const float prev[16], float out[16]);
 /* MSE (per channel) of M on the pairs behind the sums. */
 double dynem__pair_mse(const dynem__pair_sums* s, const float M[16]);
 /* Least squares from the sums, regularised toward prev (column-major 4×4 affine). Writes
@@ -158,9 +185,10 @@ int32_t dynem__em_texel(int width, int height, const float d[3]);
 /* Direction of a texel centre (unit). */
 void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
 float dynem__atan2(float y, float x);
-/* World position, range, direction and texel of every pixel with depth and colour. */
+/* Range, texel and (device − origin)·direction of every pixel with depth and colour. */
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
-/* Applies the update rules; returns the number of distinct texels changed. */
+/* Applies the update rules; returns the number of distinct texels changed. Uses im->cam
+ * as scratch (the corrected colours). */
 uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float correction[16],
                           const dynem__frame_geom* g, const dynem__em_rules* rules);
 void dynem__em_clear(dynem__em* em);

@@ -29,13 +29,12 @@ static inline float fast_atan2(float y, float x)
 {
     float ax = fabsf(x), ay = fabsf(y);
     float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
-    if (mx == 0) return 0;
-    float a = mn / mx, s = a * a;
+    float a = mn / (mx > 0 ? mx : 1.f), s = a * a;
     float r = a * (1.f + s * (-0.3333314528f + s * (0.1999355085f + s * (-0.1420889944f +
               s * (0.1065626393f + s * (-0.0752896400f + s * (0.0429096138f + s * (-0.0161657367f +
               s * 0.0028662257f))))))));
-    if (ay > ax) r = 0.5f * PI_F - r;
-    if (x < 0) r = PI_F - r;
+    r = ay > ax ? 0.5f * PI_F - r : r;
+    r = x < 0 ? PI_F - r : r;
     return y < 0 ? -r : r;
 }
 
@@ -73,30 +72,61 @@ void dynem__em_clear(dynem__em* em)
     memset(em->colour, 0, n * 3 * sizeof(float));
     memset(em->depth, 0, n * sizeof(float));
     memset(em->known, 0, n);
-    memset(em->stamp, 0, n * sizeof(uint32_t));
+    memset(em->stamp, 0, n);
     em->changed_count = 0;
     em->known_count = 0;
     em->frame_stamp = 0;
 }
 
+/* Branch-free over every pixel (a select keeps the invalid ones harmless) so that the
+ * compiler vectorises it: atan2, sqrt and the division for 4–8 pixels at once. In:
+ * texel[i] = 1 where the pixel has depth and colour; out: its texel or −1. */
+DYNEM__VECTOR_LOOP
+static void locate(int n, const float* restrict xyz, const float* restrict depth, const float m[16], const float o[3],
+                   int W, int H, float* restrict along, float* restrict range, int32_t* restrict texel)
+{
+    const float Dx = m[12] - o[0], Dy = m[13] - o[1], Dz = m[14] - o[2]; /* the device, from the origin */
+    const float m0 = m[0], m1 = m[1], m2 = m[2], m4 = m[4], m5 = m[5], m6 = m[6], m8 = m[8], m9 = m[9], m10 = m[10];
+    const float tx = m[12] - o[0], ty = m[13] - o[1], tz = m[14] - o[2];
+    const float su = W / (2 * PI_F), sv = H / PI_F;
+    for (int i = 0; i < n; ++i) {
+        int valid = texel[i];
+        /* xyz of other pixels may hold anything (NaN included): select, then compute */
+        float x = xyz[i], y = xyz[n + i], z = depth[i];
+        x = valid ? x : 0, y = valid ? y : 0, z = valid ? z : 0;
+        float dx = m0 * x + m4 * y + m8 * z + tx, dy = m1 * x + m5 * y + m9 * z + ty, dz = m2 * x + m6 * y + m10 * z + tz;
+        float r = sqrtf(dx * dx + dy * dy + dz * dz);
+        valid &= r >= 1e-3f; /* at the origin: no direction */
+        float inv = 1 / (valid ? r : 1.f);
+        float ux = dx * inv, uy = dy * inv, uz = dz * inv;
+        along[i] = Dx * ux + Dy * uy + Dz * uz;
+        range[i] = r;
+        float phi = fast_atan2(ux, uz);
+        phi = phi < 0 ? phi + 2 * PI_F : phi;
+        float theta = fast_atan2(sqrtf(ux * ux + uz * uz), uy);
+        int u = (int)(phi * su), v = (int)(theta * sv);
+        u = u >= W ? u - W : u;
+        u = u < 0 ? 0 : u;
+        v = v >= H ? H - 1 : (v < 0 ? 0 : v);
+        texel[i] = valid ? v * W + u : -1;
+    }
+}
+
+/* 1 where the pixel has colour and depth (measured or filled), else 0 */
+DYNEM__VECTOR_LOOP
+static void locate_mask(int n, const uint8_t* restrict flags, int32_t* restrict mask)
+{
+    for (int i = 0; i < n; ++i) {
+        int f = flags[i];
+        mask[i] = ((f & DYNEM__PX_COLOUR) != 0) & ((f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED)) != 0);
+    }
+}
+
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g)
 {
-    size_t n = (size_t)im->width * im->height;
-    for (size_t i = 0; i < n; ++i) {
-        im->texel[i] = -1;
-        uint8_t f = im->flags[i];
-        if (!(f & DYNEM__PX_COLOUR) || !(f & (DYNEM__PX_DEPTH | DYNEM__PX_FILLED))) continue;
-        float w[3];
-        dynem__mat4_apply(g->depth_to_world, &im->xyz[3 * i], w);
-        float d[3] = {w[0] - em->origin[0], w[1] - em->origin[1], w[2] - em->origin[2]};
-        float r = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        if (!(r >= 1e-3f)) continue; /* at the origin: no direction */
-        float inv = 1 / r;
-        float* u = &im->dir[3 * i];
-        u[0] = d[0] * inv, u[1] = d[1] * inv, u[2] = d[2] * inv;
-        im->range[i] = r;
-        im->texel[i] = texel_of(em->width, em->height, u);
-    }
+    const int n = im->width * im->height;
+    locate_mask(n, im->flags, im->texel);
+    locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel);
 }
 
 static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float depth)
@@ -111,31 +141,50 @@ static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float
     }
 }
 
+/* M c, clamped at 0, for every pixel (planar out), branch-free (vectorised). */
+DYNEM__VECTOR_LOOP
+static void correct_all(int n, const float* restrict rgb, const float M[16], float* restrict out)
+{
+    const float m0 = M[0], m1 = M[1], m2 = M[2], m4 = M[4], m5 = M[5], m6 = M[6], m8 = M[8], m9 = M[9], m10 = M[10],
+                t0 = M[12], t1 = M[13], t2 = M[14];
+    for (int i = 0; i < n; ++i) {
+        float r = rgb[3 * i], g = rgb[3 * i + 1], b = rgb[3 * i + 2];
+        float o0 = m0 * r + m4 * g + m8 * b + t0, o1 = m1 * r + m5 * g + m9 * b + t1, o2 = m2 * r + m6 * g + m10 * b + t2;
+        out[i] = o0 > 0 ? o0 : 0, out[n + i] = o1 > 0 ? o1 : 0, out[2 * n + i] = o2 > 0 ? o2 : 0;
+    }
+}
+
 uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
-    em->frame_stamp++;
+    if (++em->frame_stamp > 255) { /* wrap: every 255 frames, one clear (2 MB at 2000×1000) */
+        memset(em->stamp, 0, (size_t)em->width * em->height);
+        em->frame_stamp = 1;
+    }
     em->changed_count = 0;
     const float D[3] = {g->device[0] - em->origin[0], g->device[1] - em->origin[1], g->device[2] - em->origin[2]};
     const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;
     const float rem2 = rules->removal_distance * rules->removal_distance;
+    const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
+    /* scratch: the colour-camera planes of frame.c, no longer needed */
     size_t n = (size_t)im->width * im->height;
+    float* corrected = im->cam;
+    correct_all((int)n, im->rgb, M, corrected);
     for (size_t i = 0; i < n; ++i) {
+        if (i + 16 < n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
+            int32_t ta = im->texel[i + 16];
+            if (ta >= 0) __builtin_prefetch(&em->colour[3 * (size_t)ta], 1), __builtin_prefetch(&em->depth[ta], 1),
+                __builtin_prefetch(&em->stamp[ta], 1), __builtin_prefetch(&em->known[ta], 1);
+        }
         int32_t t = im->texel[i];
         if (t < 0) continue;
-        const float* c = &im->rgb[3 * i];
-        float cc[3];
-        for (int o = 0; o < 3; ++o) {
-            float v = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o];
-            cc[o] = v > 0 ? v : 0;
-        }
+        const float cc[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
         float r = im->range[i];
         if (trusted) {
             write_texel(em, t, cc, em->known[t] ? 0.5f * (em->depth[t] + r) : r);
             continue;
         }
-        const float* u = &im->dir[3 * i];
-        float s = D[0] * u[0] + D[1] * u[1] + D[2] * u[2];
+        float s = im->along[i];
         if (s > r) continue; /* backface of the current observation */
         if (!em->known[t]) {
             write_texel(em, t, cc, r);
@@ -148,9 +197,9 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
             write_texel(em, t, cc, 0.5f * (p + r));
             continue;
         }
+        /* distance² of the device from the ray o + t·û, t ≥ 0: |D|² − s² (s > 0), else |D|² */
         float sp = s > 0 ? s : 0;
-        float e0 = D[0] - sp * u[0], e1 = D[1] - sp * u[1], e2 = D[2] - sp * u[2];
-        if (e0 * e0 + e1 * e1 + e2 * e2 <= rem2) write_texel(em, t, cc, r); /* removal */
+        if (D2 - sp * sp <= rem2) write_texel(em, t, cc, r); /* removal */
     }
     return em->changed_count;
 }

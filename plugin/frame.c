@@ -163,18 +163,23 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 
 /* ---------------------------------------------------------------- sampling */
 
-static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
+/* Nearest pixel (centres at integer coordinates). NV21: with gamma_out, rgb gets the
+ * decoded R'G'B' on the 0–255 scale (linearised later for the whole image at once, see
+ * linearise_255), else linear values; RGBA: always linear. */
+__attribute__((always_inline)) static inline bool sample_at_(const dynem__image* img, float u, float v, float rgb[3],
+                                                             bool gamma_out)
 {
-    /* nearest pixel; centres at integer coordinates */
-    if (!(u >= -0.5f && v >= -0.5f)) return false;
+    /* the upper bounds before the cast: a float beyond int range must not be converted */
+    if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
     int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-    if (x < 0 || y < 0 || x >= img->width || y >= img->height) return false;
+    if (x >= img->width || y >= img->height) return false;
     if (img->format == DYNEM_PIXEL_NV21) {
         float Y = img->planes[0][(size_t)y * img->strides[0] + x];
         const uint8_t* vu = img->planes[1] + (size_t)(y >> 1) * img->strides[1] + (size_t)(x & ~1);
         float c[3];
         dynem__yuv_to_rgb(Y, vu[1], vu[0], c);
-        rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
+        if (gamma_out) rgb[0] = c[0], rgb[1] = c[1], rgb[2] = c[2];
+        else rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
     } else {
         const uint8_t* px = img->planes[0] + (size_t)y * img->strides[0] + (size_t)x * 4;
         rgb[0] = lin8_table[px[0]], rgb[1] = lin8_table[px[1]], rgb[2] = lin8_table[px[2]];
@@ -182,11 +187,99 @@ static inline bool sample_at(const dynem__image* img, float u, float v, float rg
     return true;
 }
 
+static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
+{
+    return sample_at_(img, u, v, rgb, false);
+}
+
+/* lin_from_255 over a whole array, branch-free (vectorised, table gathers on AVX2); NaN
+ * and out-of-range values clamp into [0, 255] first, so any content is safe. */
+DYNEM__VECTOR_LOOP
+static void linearise_255(float* restrict v, int count)
+{
+    for (int i = 0; i < count; ++i) {
+        float a = v[i];
+        a = a >= 0 ? a : 0; /* NaN too */
+        a = a <= 255 ? a : 255;
+        float x = a * (LIN_N / 255.f);
+        int k = (int)x;
+        float f = x - (float)k;
+        float l0 = lin_table[k], l1 = lin_table[k + 1];
+        v[i] = l0 + f * (l1 - l0);
+    }
+}
+
 bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
 {
     float u, v;
     ensure_tables();
     return project(ck, pc, &u, &v) && sample_at(img, u, v, rgb);
+}
+
+/* ---------------------------------------------------------------- batches
+ * The same projection for many points at once, branch-free so the compiler vectorises
+ * it (cmake/parts/acquire.cmake): one form covers 0, 3 and 5 coefficients (the missing
+ * ones are zero, which leaves the values of distort() unchanged). Points at z ≤ 1e-6 get
+ * u = v = −1e9 (outside every image). */
+typedef struct lens {
+    float fx, fy, cx, cy, k1, k2, k3, p1, p2;
+} lens;
+
+static lens lens_of(const dynem_intrinsics* k)
+{
+    lens l = {k->fx, k->fy, k->cx, k->cy, 0, 0, 0, 0, 0};
+    const float* c = k->distortion;
+    if (k->distortion_count == 3) l.k1 = c[0], l.k2 = c[1], l.k3 = c[2];
+    if (k->distortion_count == 5) l.k1 = c[0], l.k2 = c[1], l.p1 = c[2], l.p2 = c[3], l.k3 = c[4];
+    return l;
+}
+
+static inline void lens_apply(const lens* l, float X, float Y, float Z, float* u, float* v)
+{
+    int ok = Z > 1e-6f;
+    float inv = 1 / (ok ? Z : 1.f), x = X * inv, y = Y * inv;
+    float r2 = x * x + y * y, radial = 1 + r2 * (l->k1 + r2 * (l->k2 + r2 * l->k3));
+    float xd = x * radial + 2 * l->p1 * x * y + l->p2 * (r2 + 2 * x * x);
+    float yd = y * radial + l->p1 * (r2 + 2 * y * y) + 2 * l->p2 * x * y;
+    *u = ok ? l->fx * xd + l->cx : -1e9f;
+    *v = ok ? l->fy * yd + l->cy : -1e9f;
+}
+
+/* The RGB-D pixel of each point (x, y, z, confidence), or −1: below the confidence
+ * threshold, at or behind the sensor, or outside the image (NaN / Inf fail too). */
+DYNEM__VECTOR_LOOP
+static void pixels_of_points(const lens* restrict l, const float* restrict p, int count, float conf_thr, int W, int H,
+                             int32_t* restrict px)
+{
+    const lens L = *l;
+    const float fw = (float)W, fh = (float)H;
+    for (int i = 0; i < count; ++i) {
+        float x = p[4 * i], y = p[4 * i + 1], z = p[4 * i + 2], c = p[4 * i + 3], u, v;
+        lens_apply(&L, x, y, z, &u, &v);
+        u += 0.5f, v += 0.5f;
+        int in = (c >= conf_thr) & (z > 1e-6f) & (u >= 0) & (v >= 0) & (u < fw) & (v < fh);
+        u = in ? u : 0, v = in ? v : 0; /* no cast of an out-of-range float */
+        px[i] = in ? (int)v * W + (int)u : -1;
+    }
+}
+
+/* every pixel's point (planar x, y; z = 0: none) into the colour camera: (u, v, z) planes */
+DYNEM__VECTOR_LOOP
+static void project_pixels(const lens* restrict l, const float m[16], int n, const float* restrict xyz,
+                           const float* restrict depth, float* restrict cu, float* restrict cv, float* restrict cz)
+{
+    const lens L = *l;
+    const float m0 = m[0], m1 = m[1], m2 = m[2], m4 = m[4], m5 = m[5], m6 = m[6], m8 = m[8], m9 = m[9], m10 = m[10];
+    const float tx = m[12], ty = m[13], tz = m[14];
+    for (int i = 0; i < n; ++i) {
+        float z = depth[i];
+        int has = z > 0;
+        float x = xyz[i], y = xyz[n + i]; /* 0 where no point (rgbd_build clears them) */
+        float X = m0 * x + m4 * y + m8 * z + tx, Y = m1 * x + m5 * y + m9 * z + ty, Z = m2 * x + m6 * y + m10 * z + tz;
+        Z = has ? Z : 0;
+        lens_apply(&L, X, Y, Z, &cu[i], &cv[i]);
+        cz[i] = Z;
+    }
 }
 
 /* ---------------------------------------------------------------- RGB-D image */
@@ -213,35 +306,54 @@ static void colour_occlusion_begin(dynem__rgbd* im, const dynem__image* img)
     for (size_t i = 0; i < n; ++i) im->occ[i] = INFINITY;
 }
 
-static inline bool occ_cell(const dynem__rgbd* im, const dynem__image* img, float u, float v, int* cx, int* cy)
+/* The occlusion-grid cell of every pixel's colour-image position, branch-free
+ * (vectorised); −1: no point, or outside the colour image. */
+DYNEM__VECTOR_LOOP
+static void occ_cells(int n, const float* restrict cu, const float* restrict cv, const float* restrict depth, int iw,
+                      int ih, float sx, float sy, int gw, int gh, int32_t* restrict cell)
 {
-    if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
-    *cx = (int)((u + 0.5f) * im->occ_sx);
-    *cy = (int)((v + 0.5f) * im->occ_sy);
-    if (*cx >= im->width) *cx = im->width - 1;
-    if (*cy >= im->height) *cy = im->height - 1;
-    return true;
+    const float umax = iw - 0.5f, vmax = ih - 0.5f;
+    for (int i = 0; i < n; ++i) {
+        float u = cu[i], v = cv[i];
+        int in = (depth[i] > 0) & (u >= -0.5f) & (v >= -0.5f) & (u < umax) & (v < vmax); /* NaN fails */
+        u = in ? u : 0, v = in ? v : 0; /* no cast of an out-of-range float */
+        int cx = (int)((u + 0.5f) * sx), cy = (int)((v + 0.5f) * sy);
+        cx = cx < gw ? cx : gw - 1;
+        cy = cy < gh ? cy : gh - 1;
+        cell[i] = in ? cy * gw + cx : -1;
+    }
 }
 
-static void colour_occlusion_add(dynem__rgbd* im, const dynem__image* img, const float c[3])
+/* occ_min[cell] = min of occ over the cell's 3×3 neighbourhood (clamped at the grid's
+ * edges), two separable passes: the occlusion test then reads one cell, not nine. */
+DYNEM__VECTOR_LOOP
+static void min3_rows(const float* restrict in, float* restrict out, int W, int H)
 {
-    int cx, cy;
-    if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return;
-    float* z = &im->occ[(size_t)cy * im->width + cx];
-    if (c[2] < *z) *z = c[2];
+    for (int y = 0; y < H; ++y) {
+        const float* r = in + (size_t)y * W;
+        float* o = out + (size_t)y * W;
+        o[0] = W > 1 ? fminf(r[0], r[1]) : r[0];
+        for (int x = 1; x < W - 1; ++x) {
+            float m = r[x - 1] < r[x] ? r[x - 1] : r[x];
+            o[x] = m < r[x + 1] ? m : r[x + 1];
+        }
+        if (W > 1) o[W - 1] = fminf(r[W - 2], r[W - 1]);
+    }
 }
 
-static bool colour_occluded(const dynem__rgbd* im, const dynem__image* img, const float c[3])
+DYNEM__VECTOR_LOOP
+static void min3_cols(const float* restrict in, float* restrict out, int W, int H)
 {
-    int cx, cy;
-    if (!occ_cell(im, img, c[0], c[1], &cx, &cy)) return false;
-    float limit = c[2] * 0.97f - 0.01f; /* a nearer surface, beyond the noise */
-    int x0 = cx > 0 ? cx - 1 : 0, x1 = cx < im->width - 1 ? cx + 1 : cx;
-    int y0 = cy > 0 ? cy - 1 : 0, y1 = cy < im->height - 1 ? cy + 1 : cy;
-    for (int y = y0; y <= y1; ++y)
-        for (int x = x0; x <= x1; ++x)
-            if (im->occ[(size_t)y * im->width + x] < limit) return true;
-    return false;
+    for (int y = 0; y < H; ++y) {
+        const float* a = in + (size_t)(y > 0 ? y - 1 : y) * W;
+        const float* b = in + (size_t)y * W;
+        const float* c = in + (size_t)(y < H - 1 ? y + 1 : y) * W;
+        float* o = out + (size_t)y * W;
+        for (int x = 0; x < W; ++x) {
+            float m = a[x] < b[x] ? a[x] : b[x];
+            o[x] = m < c[x] ? m : c[x];
+        }
+    }
 }
 
 uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float conf_thr,
@@ -251,56 +363,74 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     ensure_tables();
     size_t n = (size_t)im->width * im->height;
     memset(im->z, 0, n * sizeof *im->z);
+    memset(im->xyz, 0, 2 * n * sizeof *im->xyz);
     memset(im->flags, 0, n);
     uint32_t placed = 0;
-    const float W = (float)im->width, H = (float)im->height;
-    for (uint32_t i = 0; i < count; ++i) {
-        const float* p = points + 4 * (size_t)i;
-        if (p[3] < conf_thr || !(p[2] > 1e-6f)) continue;
-        float u, v;
-        if (!project(dk, p, &u, &v)) continue;
-        u += 0.5f, v += 0.5f;
-        if (!(u >= 0 && v >= 0 && u < W && v < H)) continue;
-        size_t px = (size_t)(int)v * im->width + (size_t)(int)u;
-        if (im->z[px] > 0 && im->z[px] <= p[2]) continue; /* a closer point holds the pixel */
-        if (im->z[px] == 0) placed++;
-        im->z[px] = p[2];
-        memcpy(&im->xyz[3 * px], p, 3 * sizeof(float));
+    const lens dl = lens_of(dk), cl = lens_of(ck);
+    enum { CHUNK = 256 };
+    int32_t pix[CHUNK];
+    for (uint32_t i0 = 0; i0 < count; i0 += CHUNK) {
+        int m = count - i0 < CHUNK ? (int)(count - i0) : CHUNK;
+        pixels_of_points(&dl, points + 4 * (size_t)i0, m, conf_thr, im->width, im->height, pix);
+        for (int k = 0; k < m; ++k) {
+            int32_t px = pix[k];
+            if (px < 0) continue;
+            const float* p = points + 4 * ((size_t)i0 + k);
+            float zo = im->z[px];
+            if (zo > 0 && zo <= p[2]) continue; /* a closer point holds the pixel */
+            placed += zo == 0;
+            im->z[px] = p[2];
+            im->xyz[px] = p[0], im->xyz[n + px] = p[1];
+        }
     }
     /* colour only for the winners: one sample per pixel, skipping points the colour
      * camera cannot see (hidden behind a nearer point from its viewpoint: the baseline
      * between the sensors makes it see behind depth edges differently) */
+    const bool nv21 = img->format == DYNEM_PIXEL_NV21;
     colour_occlusion_begin(im, img);
+    project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n); /* (u, v, z) planes */
+    /* scratch: the EM texel array, which dynem__em_locate fills later */
+    int32_t* cell = im->texel;
+    occ_cells((int)n, im->cam, im->cam + n, im->z, img->width, img->height, im->occ_sx, im->occ_sy, im->width,
+              im->height, cell);
     for (size_t px = 0; px < n; ++px) {
-        if (im->z[px] == 0) continue;
-        float pc[3], *c = &im->cam[3 * px]; /* (u, v, z) in the colour image */
-        dynem__mat4_apply(g->depth_to_colour, &im->xyz[3 * px], pc);
-        if (!project(ck, pc, &c[0], &c[1])) c[0] = c[1] = -1e9f;
-        c[2] = pc[2];
-        colour_occlusion_add(im, img, c);
+        int32_t k = cell[px];
+        if (k < 0) continue;
+        float z = im->cam[2 * n + px];
+        im->occ[k] = im->occ[k] < z ? im->occ[k] : z;
     }
+    /* scratch: the hole-filling sums, which fill_holes reinitialises */
+    float* occ_min = im->fill_den;
+    min3_rows(im->occ, im->fill_num, im->width, im->height);
+    min3_cols(im->fill_num, occ_min, im->width, im->height);
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
-        const float* c = &im->cam[3 * px];
-        if (!colour_occluded(im, img, c) && sample_at(img, c[0], c[1], &im->rgb[3 * px]))
-            im->flags[px] |= DYNEM__PX_COLOUR;
+        int32_t k = cell[px];
+        if (k < 0) continue; /* outside the colour image */
+        const float u = im->cam[px], v = im->cam[n + px], z = im->cam[2 * n + px];
+        if (occ_min[k] < z * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
+        if (sample_at_(img, u, v, &im->rgb[3 * px], nv21)) im->flags[px] |= DYNEM__PX_COLOUR;
     }
+    if (nv21) linearise_255(im->rgb, (int)(3 * n)); /* pixels without colour hold anything: harmless */
     return placed;
 }
 
 void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, const dynem__image* img,
                                const dynem_intrinsics* ck)
 {
-    size_t n = (size_t)im->width * im->height;
+    ensure_tables();
+    size_t n = (size_t)im->width * im->height, filled = 0;
     for (size_t px = 0; px < n; ++px) {
         if (!(im->flags[px] & DYNEM__PX_FILLED)) continue;
-        float* p = &im->xyz[3 * px];
-        p[0] = im->rays[2 * px] * im->z[px];
-        p[1] = im->rays[2 * px + 1] * im->z[px];
-        p[2] = im->z[px];
-        float pc[3];
-        dynem__mat4_apply(g->depth_to_colour, p, pc);
-        if (dynem__sample_colour(img, ck, pc, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
+        im->xyz[px] = im->rays[2 * px] * im->z[px], im->xyz[n + px] = im->rays[2 * px + 1] * im->z[px];
+        filled++;
     }
+    if (!filled) return;
+    /* every pixel again, vectorised (cheaper than the filled ones one by one) */
+    const lens cl = lens_of(ck);
+    project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n);
+    for (size_t px = 0; px < n; ++px)
+        if ((im->flags[px] & DYNEM__PX_FILLED) && sample_at(img, im->cam[px], im->cam[n + px], &im->rgb[3 * px]))
+            im->flags[px] |= DYNEM__PX_COLOUR;
 }

@@ -388,6 +388,60 @@ static void test_one_colour_and_degenerate_pairs(void** state)
     }
 }
 
+
+/* The diagonal model's robust gains: exact on clean pairs; 20 % mismatched pairs and
+ * noise in c (errors in variables, which bias least squares Σcr/Σc² toward 0) leave
+ * them within 0.5 %; no pairs, black pairs: the previous gains; always bounded. */
+static void test_robust_gains(void** state)
+{
+    (void)state;
+    enum { N = 4000 };
+    static float pairs[N][6];
+    const float G[3] = {1.3f, 0.9f, 0.7f}, prev[16] = {2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 1};
+    uint64_t seed = 11;
+#define RND() (seed = seed * 6364136223846793005ull + 1442695040888963407ull, (float)((seed >> 40) * (1.0 / 16777216.0)))
+    for (int i = 0; i < N; ++i)
+        for (int k = 0; k < 3; ++k) pairs[i][k] = 0.02f + 0.6f * RND(), pairs[i][3 + k] = G[k] * pairs[i][k];
+    float M[16];
+    assert_int_equal(dynem__robust_gains(&pairs[0][0], N, prev, M), N);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - G[k]) < 2e-3f * G[k]);
+    for (int i = 0; i < 16; ++i)
+        if (i % 5 && i != 15) assert_true(M[i] == 0);
+    /* mismatched pairs (another surface's colour) and noise in both c and r */
+    double lsn[3] = {0}, lsd[3] = {0};
+    for (int i = 0; i < N; ++i) {
+        for (int k = 0; k < 3; ++k) {
+            float truth = 0.01f + 0.1f * RND();
+            float noise_c = 0.004f * (RND() - 0.5f) * 3.46f, noise_r = 0.004f * (RND() - 0.5f) * 3.46f;
+            pairs[i][k] = truth + noise_c;
+            pairs[i][3 + k] = G[k] * truth + noise_r;
+        }
+        if (i % 5 == 0)
+            for (int k = 0; k < 3; ++k) pairs[i][3 + k] = 0.05f + 0.5f * RND();
+        else
+            for (int k = 0; k < 3; ++k) lsn[k] += pairs[i][k] * pairs[i][3 + k], lsd[k] += pairs[i][k] * pairs[i][k];
+    }
+    uint32_t in = dynem__robust_gains(&pairs[0][0], N, prev, M);
+    assert_true(in > N / 4 && in <= N * 4 / 5 + N / 50); /* the mismatched fifth is out */
+    for (int k = 0; k < 3; ++k) {
+        assert_true(fabsf(M[k * 5] - G[k]) < 5e-3f * G[k]);
+        /* least squares even on the clean pairs only is biased low by the noise in c */
+        print_message("gain %d: robust %.4f least squares %.4f true %.4f\n", k, M[k * 5], lsn[k] / lsd[k], G[k]);
+        assert_true(lsn[k] / lsd[k] < G[k] * 0.998);
+    }
+    /* no pairs, black pairs: previous gains; huge ratios: clamped */
+    assert_int_equal(dynem__robust_gains(NULL, 0, prev, M), 0);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - 2) < 1e-6f);
+    memset(pairs, 0, sizeof pairs);
+    dynem__robust_gains(&pairs[0][0], N, prev, M);
+    for (int k = 0; k < 3; ++k) assert_true(fabsf(M[k * 5] - 2) < 1e-6f);
+    for (int i = 0; i < N; ++i)
+        for (int k = 0; k < 3; ++k) pairs[i][k] = 1e-3f, pairs[i][3 + k] = 0.9f;
+    dynem__robust_gains(&pairs[0][0], N, prev, M);
+    for (int i = 0; i < 16; ++i) assert_true(isfinite(M[i]) && fabsf(M[i]) <= 16);
+#undef RND
+}
+
 /* ------------------------------------------------------------------ ABI hard cases */
 
 static void test_create_defaults_and_bad_desc(void** state)
@@ -452,6 +506,42 @@ static void test_wall_and_trusted_sphere(void** state)
     st = submit(r);
     assert_true(st.accepted);
     assert_true(fabsf(v.depth[t] - (1.05f + 0.55f) / 2) < 0.01f);
+    rig_free(r);
+}
+
+/* The changed-texel list (for the SH update) lists each written texel once per frame,
+ * also after the per-texel frame stamps wrap (a byte: every 255 frames). */
+static void test_changed_list_over_stamp_wrap(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    /* a coarse EM: ~20 pixels per texel, so a texel is written many times per frame */
+    enum { CW_ = 40, CH_ = 20 };
+    dynem_acquirer_destroy(r->acq);
+    dynem_acquirer_desc d = {.depth_width = DW, .depth_height = DH, .em_width = CW_, .em_height = CH_};
+    assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.05f); /* trusted sphere: every frame rewrites the wall */
+    const uint8_t grey[3] = {128, 128, 128};
+    static uint8_t seen[CW_ * CH_];
+    uint32_t first = 0;
+    for (int k = 0; k < 600; ++k) {
+        make_wall(r, pose, 1.0f, grey, 0.2 * k);
+        dynem_frame_stats st = submit(r);
+        assert_true(st.accepted);
+        uint32_t count;
+        const uint32_t* changed = dynem__acquirer_changed_texels(r->acq, &count);
+        assert_int_equal(count, st.em_pixels_changed);
+        if (k == 0) first = count;
+        assert_true(count > 10 && count * 5 < st.reliable);
+        assert_int_equal(count, first);
+        memset(seen, 0, sizeof seen);
+        for (uint32_t i = 0; i < count; ++i) {
+            assert_true(changed[i] < CW_ * CH_);
+            assert_int_equal(seen[changed[i]], 0);
+            seen[changed[i]] = 1;
+        }
+    }
     rig_free(r);
 }
 
@@ -859,8 +949,10 @@ int main(void)
         cmocka_unit_test(test_nv21_and_rgba_sampling),
         cmocka_unit_test(test_correction_closed_form),
         cmocka_unit_test(test_one_colour_and_degenerate_pairs),
+        cmocka_unit_test(test_robust_gains),
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_wall_and_trusted_sphere),
+        cmocka_unit_test(test_changed_list_over_stamp_wrap),
         cmocka_unit_test(test_removal_and_backface),
         cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
         cmocka_unit_test(test_bad_input_leaves_em_untouched),

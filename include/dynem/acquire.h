@@ -18,18 +18,25 @@
  *                     (x_n: distance in pixels, w: image width); their colour is then
  *                     sampled at the reconstructed point.
  *   4–5. colour.c     reliable pixels landing on known EM texels whose depths agree to
- *                     pair_depth_diff form the pairs; a least-squares colour correction
- *                     matrix maps this frame into the reference colour space (the first
- *                     accepted frame), ridge-regularised toward the previous accepted
- *                     matrix so degenerate pair sets (few, one colour, saturated) give a
- *                     finite, bounded matrix; then refitted on the pairs within 3 RMS of
- *                     the first fit (mismatched pairs bias the gains, and the bias
- *                     compounds through the EM). Model: per-channel gains by default —
- *                     on the synthetic sweep (`dynem bench`, acquire.frame) it gives 6.7 %
- *                     EM colour error against 13 % (3×3) and 10.5 % (affine), and it
- *                     recovers a known exposure/WB change to 0.8 % (3×3: 7.5 %, affine:
- *                     10 %, acquire.colour_matrix): exposure and white balance are
- *                     per-channel gains, the extra terms mostly fit noise. MSE above
+ *                     pair_depth_diff form the pairs (a channel above exposure_high, in
+ *                     the frame or the EM, has no ratio: such pairs are left out). A
+ *                     colour correction matrix maps this frame into the reference colour
+ *                     space (the first accepted frame). Default model: per-channel gains,
+ *                     estimated robustly — the intensity-weighted median ratio r/c, then
+ *                     the ratio of sums Σr/Σc over the pairs within a band around it
+ *                     (re-centred twice), ridge-pulled toward the previous gains: least
+ *                     squares Σcr/Σc² is biased low by the noise in c (errors in
+ *                     variables), and each frame is corrected against an EM written by
+ *                     earlier corrected frames, so a small bias compounds. On the
+ *                     synthetic sweep (`dynem bench`, acquire.frame) the gains give 6.7 %
+ *                     EM colour error against 13 % (3×3) and 10.8 % (affine), and recover
+ *                     a known exposure/WB change to 0.7 % (3×3: 7.4 %, affine: 10 %,
+ *                     acquire.colour_matrix): exposure and white balance are per-channel
+ *                     gains, the extra terms mostly fit noise. The 3×3 and affine models
+ *                     are least squares ridge-regularised toward the previous accepted
+ *                     matrix (degenerate pair sets — few, one colour, saturated — give a
+ *                     finite, bounded matrix), refitted on the pairs within 3 RMS of the
+ *                     first fit. MSE (of the final matrix over all pairs) above
  *                     mse_threshold: the frame is rejected (not projected) and the
  *                     previous matrix stays current. Fewer than min_pairs pairs (a view
  *                     of new ground, the first frame): the previous matrix is used.
@@ -115,14 +122,18 @@ typedef struct dynem_acquirer_desc {
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
 } dynem_acquirer_desc;
 
-/* Chosen from the sweep in `dynem bench` (acquire.mse_gate): good frames of the drifting
- * synthetic sweep have MSE up to 3–4.5e-3 (median 4–6e-4); at 5e-3 none is rejected, at
- * 2e-3 7–15 % would be. Frames with a subtle tracking error (1.5°, 3 cm) on that smooth
- * scene are NOT separable by MSE (median 6–7e-4; > 90 % pass at 5e-3): the gate catches
- * gross mismatches only. The paper's value (5e-2) accepts every frame of both kinds. On
- * the real 7-Scenes frames (Kinect, KinectFusion poses) MSE runs 1e-3–4e-2, so 5e-3
- * rejects 22 of 50 frames there: raise it for noisier sensors. */
-#define DYNEM_DEFAULT_MSE_THRESHOLD 5e-3f
+/* Chosen from the sweep in `dynem bench` (acquire.mse_gate) by the rule "no good frame of
+ * the drifting synthetic sweep rejected": good frames have MSE up to 7.8e-3 (one frame;
+ * the next ones below 5e-3, median 2.4e-4 — the robust gains fit the inlier pairs, so
+ * the few mismatched pairs weigh more in the MSE over all pairs than under the earlier
+ * least-squares fit, whose good frames stayed below 3e-3 and whose default was 5e-3);
+ * at 1e-2 none is rejected, at 5e-3 0.6 %, at 2e-3 8 %. Frames with a subtle tracking
+ * error (1.5°, 3 cm) on that smooth scene are NOT separable by MSE (median 3.5e-4;
+ * > 90 % pass at 5e-3): the gate catches gross mismatches only. The paper's value (5e-2)
+ * accepts every frame of both kinds. On the real 7-Scenes frames (Kinect, KinectFusion
+ * poses) MSE runs 1e-3–2.5e-2 (median 3.3e-3), so 1e-2 rejects 21 of the first 50 frames
+ * there (the earlier fit at 5e-3: 22): raise it for noisier sensors. */
+#define DYNEM_DEFAULT_MSE_THRESHOLD 1e-2f
 
 typedef struct dynem_depth_frame {
     uint32_t struct_size;          /* 0 or sizeof(dynem_depth_frame) */
