@@ -30,8 +30,11 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 option(DYNEM_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 add_compile_options(-Wall -Wextra -D_GNU_SOURCE)
 if(DYNEM_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
+  # float-cast-overflow is not part of GCC's "undefined" group: float → int casts of
+  # out-of-range values (pixel coordinates from wild points) must be caught too.
+  add_compile_options(-fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined,float-cast-overflow)
 endif()
 
 include(GNUInstallDirs)

@@ -507,4 +507,12 @@ const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* a, uint32_t
     return a->em.changed;
 }
 
+dynem_status dynem_acquirer_changed_texels(const dynem_acquirer* a, const uint32_t** texels, uint32_t* count)
+{
+    if (!a || !texels || !count)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_changed_texels: NULL argument");
+    *texels = dynem__acquirer_changed_texels(a, count);
+    return DYNEM_OK;
+}
+
 void dynem__acquirer_set_mse_threshold(dynem_acquirer* a, float threshold) { a->d.mse_threshold = threshold; }

@@ -496,10 +496,14 @@ static void test_wall_and_trusted_sphere(void** state)
     assert_true(fabsf(v.depth[t] - 1.05f) < 0.01f);
     assert_true(fabsf(v.colour[3 * t] - dynem__srgb_to_linear(128 / 255.f)) < 1e-3f);
     uint32_t count;
-    const uint32_t* changed = dynem__acquirer_changed_texels(r->acq, &count);
+    const uint32_t* changed = NULL;
+    assert_int_equal(dynem_acquirer_changed_texels(r->acq, &changed, &count), DYNEM_OK); /* the public view */
+    assert_ptr_equal(changed, dynem__acquirer_changed_texels(r->acq, &count));
     assert_int_equal(count, st.em_pixels_changed);
     assert_int_equal(count, v.known_count);
     for (uint32_t i = 0; i < count; ++i) assert_true(v.known[changed[i]]);
+    assert_int_equal(dynem_acquirer_changed_texels(r->acq, NULL, &count), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_acquirer_changed_texels(NULL, &changed, &count), DYNEM_ERROR_INVALID_ARGUMENT);
     /* trusted: a nearer wall replaces the colour, depth averaged */
     const uint8_t dark[3] = {90, 90, 90};
     make_wall(r, pose, 0.5f, dark, 0.2);

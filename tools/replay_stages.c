@@ -126,8 +126,9 @@ static int update_lighting(replay_stages* rs, dynem_acquirer* acq, const dynem_f
             s = dynem_sh_projector_project(rs->projector, em.colour, em.known, rs->coeffs);
     } else {
         uint32_t n = 0;
-        const uint32_t* changed = dynem__acquirer_changed_texels(acq, &n);
-        s = dynem_sh_projector_update(rs->projector, em.colour, em.known, changed, n, rs->coeffs);
+        const uint32_t* changed = NULL;
+        if ((s = dynem_acquirer_changed_texels(acq, &changed, &n)) == DYNEM_OK)
+            s = dynem_sh_projector_update(rs->projector, em.colour, em.known, changed, n, rs->coeffs);
     }
     if (s != DYNEM_OK) {
         fprintf(stderr, "dynem replay: SH: %s\n", dynem_last_error());

@@ -212,6 +212,13 @@ DYNEM_API dynem_status dynem_acquirer_submit_colour(dynem_acquirer* acq, const d
 /* Runs stages 1–6 for one depth frame; stats via dynem_acquirer_last_stats(). */
 DYNEM_API dynem_status dynem_acquirer_submit_depth(dynem_acquirer* acq, const dynem_depth_frame* frame);
 
+/* The EM texel indices (row-major, v·W + u) that the last depth frame wrote; count 0
+ * when it was rejected. Feed them to dynem_sh_projector_update() for O(changed) SH
+ * lighting. The array belongs to the acquirer and stays valid until the next
+ * submit_depth, set_origin, reset or destroy. */
+DYNEM_API dynem_status dynem_acquirer_changed_texels(const dynem_acquirer* acq, const uint32_t** texels,
+                                                     uint32_t* count);
+
 /* Moves the EM origin: the EM is cleared (its depths are relative to the old origin);
  * the correction matrix and reference colour space are kept. */
 DYNEM_API dynem_status dynem_acquirer_set_origin(dynem_acquirer* acq, const float origin[3]);
