@@ -777,7 +777,7 @@ static void test_missing_and_late_colour(void** state)
     dynem_frame_stats st = {0};
     dynem_acquirer_last_stats(r->acq, &st);
     assert_int_equal(st.outcome, DYNEM_FRAME_NO_COLOUR);
-    assert_int_equal(st.colour_timestamp, -1);
+    assert_true(st.colour_timestamp == -1);
     /* a colour frame 0.5 s away: too far */
     r->colour.timestamp = 10.5;
     assert_int_equal(dynem_acquirer_submit_colour(r->acq, &r->colour), DYNEM_OK);
