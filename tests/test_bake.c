@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "dynem/bake.h"
+#include "dynem/sh.h"
 #include "meshgen.h"
 
 #define PI 3.14159265358979323846
@@ -32,6 +33,16 @@ static dynem_bake_result* bake(const dynem_asset* a, dynem_bake_desc d)
     return r;
 }
 
+/* The closed form from the SH basis itself: T_lm = Â_l/π · Y_lm(n), Y in double from
+ * dynem_sh_eval_basis_d (a wrong axis or a mirror in the baker gets it wrong). */
+static void expected_free(int bands, const float nf[3], double* out)
+{
+    double n[3] = {nf[0], nf[1], nf[2]}, y[DYNEM_SH_MAX_COEFFS];
+    assert_int_equal(dynem_sh_eval_basis_d(bands, n, y), DYNEM_OK);
+    for (int l = 0; l < bands; ++l)
+        for (int m = -l; m <= l; ++m) out[l * (l + 1) + m] = dynem_sh_cosine_lobe(l) / PI * y[l * (l + 1) + m];
+}
+
 static double band_energy(const float* t, int l)
 {
     double e = 0;
@@ -46,14 +57,24 @@ static void check_convex(const char* kind, int detail)
     dynem_bake_desc d = {.rays = 2048, .plane_resolution = -1, .estimator = DYNEM_BAKE_ESTIMATOR_PLAIN, .bands = 3};
     dynem_bake_result* r = bake(a, d);
     assert_int_equal(r->stats.rays_occluded, 0); /* no self-shadowing acne at all */
-    double worst1 = 0, worst2 = 0, worst_dc = 0;
+    double worst1 = 0, worst2 = 0, worst_dc = 0, worst_c = 0;
+    uint32_t oblique = 0; /* normals away from every axis */
     for (uint32_t i = 0; i < a->vertex_count; ++i) {
         const float* t = r->transfer + (size_t)i * r->coeffs;
+        const float* nv = a->normals + 3 * (size_t)i;
+        double ref[9];
+        expected_free(3, nv, ref);
+        for (int c = 0; c < 9; ++c) worst_c = fmax(worst_c, fabs(t[c] - ref[c]));
+        oblique += fabsf(nv[0]) > 0.2f && fabsf(nv[1]) > 0.2f && fabsf(nv[2]) > 0.2f;
         double e0 = band_energy(t, 0);
         worst1 = fmax(worst1, fabs(band_energy(t, 1) / e0 - 4.0 / 3.0));
         worst2 = fmax(worst2, fabs(band_energy(t, 2) / e0 - 5.0 / 16.0));
         worst_dc = fmax(worst_dc, fabs(t[0] - 0.5 / sqrt(PI)));
     }
+    fprintf(stderr, "%s plain: worst coefficient error %.2e (%.4f of Y00), %u oblique normals\n", kind, worst_c,
+            worst_c / (0.5 / sqrt(PI)), oblique);
+    assert_true(worst_c < 0.02 * 0.5 / sqrt(PI)); /* every coefficient, per vertex */
+    if (!strcmp(kind, "sphere")) assert_true(oblique >= 20);
     assert_true(worst_dc < 2e-3);
     assert_true(worst1 < 0.02);
     assert_true(worst2 < 0.02);
@@ -82,6 +103,17 @@ static void test_free_transfer_is_albedo(void** s)
     float n[3] = {0.3f, -0.5f, 0.8f}, t[64];
     assert_int_equal(dynem_bake_free_transfer(8, n, t), DYNEM_OK);
     assert_true(fabs(t[0] * 2 * sqrt(PI) - 1.0) < 1e-6);
+    /* every coefficient against Â_l/π · Y_lm(n), for normals off every axis and plane */
+    const float normals[][3] = {{0.3f, -0.5f, 0.8f}, {-0.7f, 0.2f, 0.1f}, {0.15f, 0.9f, -0.4f}, {-0.5f, -0.45f, -0.7f},
+                                {0.6f, 0.6f, 0.52f}};
+    for (size_t k = 0; k < sizeof normals / sizeof normals[0]; ++k) {
+        float len = sqrtf(normals[k][0] * normals[k][0] + normals[k][1] * normals[k][1] + normals[k][2] * normals[k][2]);
+        float u[3] = {normals[k][0] / len, normals[k][1] / len, normals[k][2] / len};
+        double ref[64];
+        expected_free(8, u, ref);
+        assert_int_equal(dynem_bake_free_transfer(8, normals[k], t), DYNEM_OK); /* any length */
+        for (int c = 0; c < 64; ++c) assert_true(fabs(t[c] - ref[c]) < 1e-6);
+    }
     float zero[3] = {0, 0, 0};
     assert_int_equal(dynem_bake_free_transfer(8, zero, t), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_int_equal(dynem_bake_free_transfer(9, n, t), DYNEM_ERROR_INVALID_ARGUMENT);
