@@ -372,6 +372,15 @@ static char* data_path(const char* name)
     return access(buf, R_OK) == 0 ? buf : NULL;
 }
 
+/* For the skip message: where the file was looked for. */
+static const char* missing_path(const char* name)
+{
+    static char buf[1024];
+    const char* dir = getenv("DYNEM_DATA_DIR");
+    snprintf(buf, sizeof buf, "%s/meshes/%s", dir ? dir : DYNEM_DATA_DIR, name);
+    return buf;
+}
+
 static unsigned char* slurp(const char* path, size_t* n)
 {
     FILE* f = fopen(path, "rb");
@@ -465,7 +474,10 @@ static void test_truncated_and_corrupt_glb(void** s)
 {
     (void)s;
     const char* p = data_path("bunny-draco.glb");
-    if (!p) { fprintf(stderr, "skip: ../shared/data/meshes/bunny-draco.glb absent\n"); return; }
+    if (!p) {
+        fprintf(stderr, "SKIP: %s absent\n", missing_path("bunny-draco.glb"));
+        skip();
+    }
     size_t n;
     unsigned char* b = slurp(p, &n);
     dynem_asset* a = NULL;
@@ -491,9 +503,14 @@ static void test_real_assets(void** s)
 {
     (void)s;
     const char* names[] = {"bunny.glb", "bunny-draco.glb", "box-draco.glb", "duck.glb"};
+    int absent = 0;
     for (int i = 0; i < 4; ++i) {
         const char* p = data_path(names[i]);
-        if (!p) { fprintf(stderr, "skip: ../shared/data/meshes/%s absent\n", names[i]); continue; }
+        if (!p) {
+            fprintf(stderr, "SKIP: %s absent\n", missing_path(names[i]));
+            absent++;
+            continue;
+        }
         dynem_asset* a = NULL;
         assert_int_equal(dynem_asset_load(NULL, p, NULL, &a), DYNEM_OK);
         assert_true(a->vertex_count > 0 && a->index_count % 3 == 0);
@@ -518,6 +535,7 @@ static void test_real_assets(void** s)
         }
         dynem_asset_free(a);
     }
+    if (absent) skip(); /* the present ones were checked; the test is incomplete */
 }
 
 /* Bunny ears: thin geometry near the top; the tips must see most of the sky. */
@@ -525,7 +543,10 @@ static void test_bunny_ears_no_acne(void** s)
 {
     (void)s;
     const char* p = data_path("bunny.glb");
-    if (!p) { fprintf(stderr, "skip: bunny.glb absent\n"); return; }
+    if (!p) {
+        fprintf(stderr, "SKIP: %s absent\n", missing_path("bunny.glb"));
+        skip();
+    }
     dynem_asset* a = NULL;
     assert_int_equal(dynem_asset_load(NULL, p, NULL, &a), DYNEM_OK);
     dynem_bake_desc d = {.rays = 64, .plane_resolution = -1, .bands = 1};
@@ -796,9 +817,9 @@ static void test_draco_real_assets(void** s)
 {
     (void)s;
     char* path = data_path("duck.glb");
-    if (access(path, R_OK) != 0) {
-        fprintf(stderr, "skip: %s absent\n", path);
-        return;
+    if (!path) {
+        fprintf(stderr, "SKIP: %s absent\n", missing_path("duck.glb"));
+        skip();
     }
     dynem_asset* a = NULL;
     assert_int_equal(dynem_asset_load(NULL, path, NULL, &a), DYNEM_OK);

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# dynem mesh / dynem bake end to end: procedural meshes, real assets (if present), a .gltf
-# with an external .bin, the Draco bunny (.drc); every output passes the Khronos
+# dynem mesh / dynem bake end to end: procedural meshes, the Draco bunny (.drc) of the
+# draco3dgltf package (real assets: tests/test_bake_cli_assets.sh); every output passes the Khronos
 # glTF-Validator with 0 errors; every --draco output (*.draco.glb) decodes with Google's
 # Draco decoder (draco3dgltf) consistently with its accessors; same seed → byte-identical
 # files for 1 and 2 threads;
@@ -63,44 +63,10 @@ line=$("$bin" bake "$tmp/sphere.glb" -o "$tmp/s.glb" --rays 16 --bands 3 --plane
 echo "$line"
 [[ "$line" == *"vertices"*"Mrays/s"* ]] || fail "summary line: $line"
 
+# the real assets (../shared/data/meshes) are tests/test_bake_cli_assets.sh: it reports
+# SKIP (77) when they are absent instead of passing here without them
 have_node=0
 command -v node >/dev/null && [ -d "$npm/gltf-validator" ] && have_node=1
-if [ -f "$data/duck.glb" ]; then
-  for f in bunny.glb bunny-draco.glb box-draco.glb duck.glb; do
-    [ -f "$data/$f" ] || continue
-    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.glb" --rays $rays --plane 8 || fail "bake $f"
-  done
-  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.glb" --rays 4 --plane 4 >/dev/null || fail "re-bake of a baked file"
-  for f in bunny-draco.glb box-draco.glb duck.glb; do
-    "$bin" bake "$data/$f" -o "$tmp/${f%.glb}-baked.draco.glb" --rays 4 --plane 4 --draco >/dev/null || fail "bake $f --draco"
-  done
-  "$bin" bake "$tmp/duck-baked.glb" -o "$tmp/duck-rebaked.draco.glb" --rays 4 --plane 4 --draco >/dev/null ||
-    fail "--draco re-bake of a baked file"
-  "$bin" bake "$tmp/duck-baked.draco.glb" -o "$tmp/duck-draco-plain-rebaked.glb" --rays 4 --plane 4 >/dev/null ||
-    fail "plain re-bake of a Draco file"
-  "$bin" bake "$data/duck.glb" -o "$tmp/duck-bounce-baked.glb" --rays 8 --plane 4 --bounces 1 >/dev/null || fail "bounce bake"
-  if ((have_node)); then
-    # a .gltf with an external .bin and an external (percent-encoded) image, made from duck.glb
-    node -e '
-      const fs=require("fs"); const b=fs.readFileSync(process.argv[1]);
-      const jl=b.readUInt32LE(12); const j=JSON.parse(b.slice(20,20+jl).toString());
-      const bl=j.buffers[0].byteLength; fs.writeFileSync(process.argv[2]+"/duck.bin", b.slice(28+jl,28+jl+bl));
-      const bin=b.slice(28+jl,28+jl+bl);
-      if (j.images && j.images.length && j.images[0].bufferView !== undefined) {
-        const v=j.bufferViews[j.images[0].bufferView], o=v.byteOffset||0;
-        fs.writeFileSync(process.argv[2]+"/duck image.png", bin.slice(o,o+v.byteLength));
-        delete j.images[0].bufferView; delete j.images[0].mimeType; j.images[0].uri="duck%20image.png"; }
-      j.buffers[0].uri="duck.bin"; fs.writeFileSync(process.argv[2]+"/duck.gltf", JSON.stringify(j));' "$data/duck.glb" "$tmp" \
-      || fail "making duck.gltf"
-    "$bin" bake "$tmp/duck.gltf" -o "$tmp/duck-gltf-baked.glb" --rays 4 --plane 4 >/dev/null || fail "bake .gltf + .bin"
-    node -e '
-      const fs=require("fs"); const b=fs.readFileSync(process.argv[1]); const j=JSON.parse(b.slice(20,20+b.readUInt32LE(12)));
-      const im=j.images[0]; if (im.uri || im.bufferView === undefined || im.mimeType !== "image/png") process.exit(1);' \
-      "$tmp/duck-gltf-baked.glb" || fail "external image not embedded in the glb"
-  fi
-else
-  echo "skip: real assets absent in $data"
-fi
 drc="$DYNEM_SOURCE_DIR/build/npm/node_modules/draco3dgltf/bunny.drc"
 if [ -f "$drc" ]; then
   "$bin" bake "$drc" -o "$tmp/bunny-drc.glb" --rays 4 --plane 4 || fail "bake bunny.drc"
@@ -115,11 +81,6 @@ for bad in "$tmp/bad/trunc.glb" "$tmp/bad/magic.glb" "$tmp/bad/missing.glb"; do
   [ $rc = 1 ] || fail "bad input $bad: exit $rc ($out)"
   [ -n "$out" ] || fail "bad input $bad: no message"
 done
-if [ -f "$data/bunny.glb" ]; then
-  head -c 600000 "$data/bunny.glb" > "$tmp/bad/cut.glb"
-  out=$("$bin" bake "$tmp/bad/cut.glb" -o "$tmp/bad/x.glb" 2>&1); rc=$?
-  [ $rc = 1 ] || fail "truncated bunny: exit $rc ($out)"
-fi
 "$bin" bake "$tmp/disc.glb" -o "$tmp/bad/x.glb" --bands 9 2>/dev/null && fail "--bands 9 accepted"
 
 if ((have_node)); then
