@@ -204,15 +204,59 @@ static void test_convergence_with_rays(void** s)
     dynem_asset_free(a);
 }
 
+/* RMS over the coefficients of one target's error against ref, in units of free T_00;
+ * returns the RMS over all targets (vertices and plane), *worst the largest. */
+static double adaptive_error(const dynem_bake_result* r, const dynem_bake_result* ref, double tol, double* worst,
+                             uint32_t* over)
+{
+    const double t00 = 0.5 / sqrt(PI);
+    double sum2 = 0;
+    uint32_t n = 0;
+    *worst = 0, *over = 0;
+    for (int set = 0; set < 2; ++set) {
+        uint32_t count = set ? r->plane_vertex_count : r->vertex_count;
+        const float* got = set ? r->plane_transfer_with : r->transfer;
+        const float* want = set ? ref->plane_transfer_with : ref->transfer;
+        for (uint32_t v = 0; v < count; ++v) {
+            double e2 = 0;
+            for (int c = 0; c < r->coeffs; ++c)
+                e2 += pow((double)got[(size_t)v * r->coeffs + c] - want[(size_t)v * r->coeffs + c], 2);
+            double rms = sqrt(e2 / r->coeffs) / t00;
+            sum2 += rms * rms, *worst = fmax(*worst, rms), n++, *over += rms > tol;
+        }
+    }
+    return sqrt(sum2 / n);
+}
+
 static void test_adaptive_saves_rays(void** s)
 {
     (void)s;
     dynem_asset* a = gen("disc", 32);
-    dynem_bake_desc d = {.rays = 2048, .plane_resolution = 10, .plane_margin = 1.0f, .adaptive = 1, .tolerance = 0.01f};
-    dynem_bake_result* r = bake(a, d);
-    assert_true(r->stats.rays_saved > 0);
-    assert_true(r->stats.rays_skipped > 0); /* plane rays that miss the disc's box */
-    dynem_bake_result_free(r);
+    /* the promise: RMS coefficient error ≲ tolerance · free T_00, against a fixed-count
+     * bake at 8× the maximum (another seed: independent points) */
+    dynem_bake_desc fd = {.rays = 16384, .plane_resolution = 10, .plane_margin = 1.0f, .seed = 99};
+    dynem_bake_result* ref = bake(a, fd);
+    const float tols[2] = {0.01f, 0.003f};
+    uint64_t saved[2];
+    for (int k = 0; k < 2; ++k) {
+        dynem_bake_desc d = {.rays = 2048, .plane_resolution = 10, .plane_margin = 1.0f, .adaptive = 1, .tolerance = tols[k]};
+        dynem_bake_result* r = bake(a, d);
+        assert_true(r->stats.rays_saved > 0);
+        assert_true(r->stats.rays_skipped > 0); /* plane rays that miss the disc's box */
+        assert_int_equal(ref->coeffs, r->coeffs);
+        double worst;
+        uint32_t over;
+        double all = adaptive_error(r, ref, tols[k], &worst, &over);
+        saved[k] = r->stats.rays_saved;
+        fprintf(stderr, "adaptive tol %.3f: RMS error %.4f of T00 (worst %.4f, %u targets above tol), %.0f%% rays saved\n",
+                tols[k], all, worst, over,
+                100.0 * r->stats.rays_saved / (double)(r->stats.rays_saved + r->stats.rays_traced + r->stats.rays_skipped));
+        assert_true(all <= tols[k]);
+        assert_true(worst <= 3 * tols[k]);
+        dynem_bake_result_free(r);
+    }
+    assert_true(saved[1] < saved[0]); /* a tighter tolerance spends more */
+    dynem_bake_result_free(ref);
     dynem_asset_free(a);
 }
 
