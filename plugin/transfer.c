@@ -959,12 +959,42 @@ static uint32_t* unique_vertices(const dynem_asset* a, uint32_t* out_unique)
     return rep;
 }
 
+/* dynem_asset's fields are public: a hand-built asset is checked before anything reads
+ * through its indices (the loaders' assets pass by construction). */
+static dynem_status validate_asset(dynem_context* ctx, const dynem_asset* a)
+{
+    if (!a->positions || !a->normals || !a->indices)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: asset has NULL positions, normals or indices");
+    if (a->index_count % 3)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: index_count %u is not a multiple of 3",
+                           a->index_count);
+    /* the vertex hash table has 2·vertex_count slots (power of two), the results
+     * vertex_count · bands² · 3 floats */
+    int too_many = a->vertex_count > (UINT32_MAX >> 2);
+#if SIZE_MAX < UINT64_MAX
+    too_many |= (uint64_t)a->vertex_count * sizeof(float) * 3 * DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS > SIZE_MAX;
+#endif
+    if (too_many)
+        return dynem__fail(ctx, DYNEM_ERROR_OVERFLOW, "dynem_bake: vertex_count %u too large", a->vertex_count);
+    if (a->primitive_count && !a->primitives)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: primitive_count %u with NULL primitives",
+                           a->primitive_count);
+    for (uint32_t i = 0; i < a->index_count; ++i)
+        if (a->indices[i] >= a->vertex_count)
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "dynem_bake: indices[%u] = %u out of range (vertex_count %u)", i, a->indices[i],
+                               a->vertex_count);
+    return DYNEM_OK;
+}
+
 dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_desc* desc_in,
                         dynem_bake_result** out)
 {
     if (!asset || !out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake: NULL asset or out");
     if (asset->vertex_count == 0 || asset->index_count < 3)
         return dynem__fail(ctx, DYNEM_ERROR_NO_DATA, "dynem_bake: empty asset");
+    dynem_status vst = validate_asset(ctx, asset);
+    if (vst) return vst;
     dynem_bake_desc d;
     dynem_status st = fill_defaults(ctx, desc_in, &d);
     if (st) return st;

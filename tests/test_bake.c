@@ -356,6 +356,51 @@ static void test_cavity_interreflection(void** s)
     dynem_asset_free(a);
 }
 
+/* dynem_asset's fields are public: a hand-built one with a bad index, count or array is
+ * refused before any read through it (ASan would catch an out-of-bounds read). */
+static void test_bad_hand_built_asset(void** s)
+{
+    (void)s;
+    dynem_asset* good = gen("triangle", 0); /* 3 vertices */
+    uint32_t idx_far[3] = {0, 1, 7}, idx_huge[3] = {0, 0x40000000u, 2}, idx_tail[6] = {0, 1, 2, 0, 2, 3};
+    struct {
+        const uint32_t* indices;
+        uint32_t index_count, vertex_count;
+        int null_positions;
+        dynem_status want;
+        const char* message;
+    } bad[] = {
+        {idx_far, 3, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "indices[2] = 7 out of range (vertex_count 3)"},
+        {idx_huge, 3, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "indices[1] = 1073741824 out of range"},
+        {idx_tail, 6, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "indices[5] = 3 out of range"}, /* in the 2nd triangle */
+        {idx_tail, 4, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "index_count 4 is not a multiple of 3"},
+        {idx_tail, 3, 3, 1, DYNEM_ERROR_INVALID_ARGUMENT, "NULL positions"},
+        {idx_tail, 3, 0x80000000u, 0, DYNEM_ERROR_OVERFLOW, "vertex_count 2147483648 too large"},
+        {NULL, 3, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "NULL"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+        dynem_asset a = *good; /* same arrays, other indices/counts */
+        a.indices = bad[i].indices, a.index_count = bad[i].index_count, a.vertex_count = bad[i].vertex_count;
+        if (bad[i].null_positions) a.positions = NULL;
+        dynem_bake_result* r = NULL;
+        dynem_bake_desc d = {.rays = 8, .plane_resolution = 2, .bands = 2};
+        dynem_status st = dynem_bake(NULL, &a, &d, &r);
+        if (st != bad[i].want) fprintf(stderr, "case %zu: status %d: %s\n", i, (int)st, dynem_last_error());
+        assert_int_equal(st, bad[i].want);
+        assert_null(r);
+        if (!strstr(dynem_last_error(), bad[i].message)) fprintf(stderr, "case %zu: '%s'\n", i, dynem_last_error());
+        assert_non_null(strstr(dynem_last_error(), bad[i].message));
+    }
+    /* the same struct with valid indices bakes */
+    uint32_t ok_idx[3] = {0, 1, 2};
+    dynem_asset a = *good;
+    a.indices = ok_idx;
+    dynem_bake_result* r = bake(&a, (dynem_bake_desc){.rays = 8, .plane_resolution = 2, .bands = 2});
+    assert_true(fabsf(r->transfer[0] - 0.2821f) < 1e-3f);
+    dynem_bake_result_free(r);
+    dynem_asset_free(good);
+}
+
 /* ---- import --------------------------------------------------------------------- */
 static const char* kTri =
     "{\"asset\":{\"version\":\"2.0\"},\"buffers\":[{\"byteLength\":36,\"uri\":"
@@ -902,6 +947,7 @@ int main(void)
         cmocka_unit_test(test_convergence_with_rays),
         cmocka_unit_test(test_adaptive_saves_rays),
         cmocka_unit_test(test_bad_desc),
+        cmocka_unit_test(test_bad_hand_built_asset),
         cmocka_unit_test(test_cavity_interreflection),
         cmocka_unit_test(test_import_data_uri_transform),
         cmocka_unit_test(test_import_bad_inputs),

@@ -23,7 +23,9 @@
  * result (and the written file) is byte-identical for any thread count.
  *
  * CONTRACT: dynem_bake() returns a new result or a status + message; the asset is
- * only read. The progress callback runs on the calling thread (~10 times a second) and
+ * only read, and checked first (its fields are public): NULL arrays, index_count not a
+ * multiple of 3 or an index >= vertex_count give DYNEM_ERROR_INVALID_ARGUMENT,
+ * vertex_count > 2^30 DYNEM_ERROR_OVERFLOW. The progress callback runs on the calling thread (~10 times a second) and
  * returning non-zero from it cancels the bake (DYNEM_ERROR_STATE).
  */
 #ifndef DYNEM_BAKE_H
