@@ -342,11 +342,61 @@ void validate_document(const json& doc)
     });
 }
 
+/* The bytes of doc.buffers[i], resolved the way tinygltf resolves them (so that what is
+ * checked is what it will decode): in a GLB a buffer without uri is the BIN chunk; a
+ * data: URI is decoded (tinygltf's decoder, size checked against byteLength); anything
+ * else is an external file relative to base_dir (percent-decoded, tinygltf's loader).
+ * A buffer that cannot be resolved fails here (tinygltf would fail on it too). */
+struct BufferCache {
+    const json& doc;
+    const uint8_t* bin;
+    size_t bin_size;
+    bool glb;
+    const std::string& base_dir;
+    std::map<size_t, std::vector<unsigned char>> loaded;
+
+    std::pair<const uint8_t*, size_t> get(size_t i)
+    {
+        const json& buf = doc["buffers"][i];
+        uint64_t blen = buf.value("byteLength", (uint64_t)0);
+        const std::string at = "buffers[" + std::to_string(i) + "]";
+        if (!buf.contains("uri")) {
+            if (!glb) fail(DYNEM_ERROR_FORMAT, at + " has no uri (and this is not a GLB)");
+            if (!bin || blen > bin_size) fail(DYNEM_ERROR_FORMAT, at + ": byteLength exceeds the GLB BIN chunk");
+            return {bin, (size_t)blen};
+        }
+        if (!buf["uri"].is_string()) fail(DYNEM_ERROR_FORMAT, at + ".uri is not a string");
+        auto it = loaded.find(i);
+        if (it == loaded.end()) {
+            const std::string uri = buf["uri"].get<std::string>();
+            std::vector<unsigned char> bytes;
+            if (tinygltf::IsDataURI(uri)) {
+                std::string mime;
+                if (!tinygltf::DecodeDataURI(&bytes, mime, uri, (size_t)blen, true))
+                    fail(DYNEM_ERROR_FORMAT, at + ": data URI does not decode to byteLength " + std::to_string(blen) + " bytes");
+            } else {
+                if (uri.rfind("data:", 0) == 0) fail(DYNEM_ERROR_FORMAT, at + ": unsupported data URI (need base64 octet-stream)");
+                tinygltf::FsCallbacks fs = {&tinygltf::FileExists, &tinygltf::ExpandFilePath, &tinygltf::ReadWholeFile,
+                                            &tinygltf::WriteWholeFile, nullptr};
+                std::string err;
+                if (!tinygltf::LoadExternalFile(&bytes, &err, nullptr, tinygltf::dlib::urldecode(uri), base_dir, true,
+                                                (size_t)blen, true, &fs)) {
+                    while (!err.empty() && err.back() == '\n') err.pop_back();
+                    fail(DYNEM_ERROR_FORMAT, at + ": cannot load '" + uri + "'" + (err.empty() ? "" : ": " + err));
+                }
+            }
+            it = loaded.emplace(i, std::move(bytes)).first;
+        }
+        return {it->second.data(), it->second.size()};
+    }
+};
+
 /* Draco attribute ids must exist in the decoded mesh (tinygltf dereferences them
- * unchecked). Checked here for buffers we can see before tinygltf runs (the GLB chunk). */
-void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size)
+ * unchecked). Checked for every Draco primitive, whatever holds its buffer. */
+void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size, bool glb, const std::string& base_dir)
 {
-    if (!doc.contains("meshes") || !bin) return;
+    if (!doc.contains("meshes")) return;
+    BufferCache buffers{doc, bin, bin_size, glb, base_dir, {}};
     for (const json& mesh : doc["meshes"])
         for (const json& p : mesh["primitives"]) {
             if (!p.contains("extensions") || !p["extensions"].is_object() ||
@@ -354,17 +404,18 @@ void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size)
                 continue;
             const json& dr = p["extensions"]["KHR_draco_mesh_compression"];
             const json& bv = doc["bufferViews"][dr["bufferView"].get<size_t>()];
-            if (bv.value("buffer", 0) != 0 || (doc["buffers"][0].contains("uri"))) continue;
+            auto data = buffers.get(bv.value("buffer", (size_t)0));
             uint64_t off = bv.value("byteOffset", (uint64_t)0), len = bv.value("byteLength", (uint64_t)0);
-            if (off > bin_size || len > bin_size - off) fail(DYNEM_ERROR_FORMAT, "Draco bufferView exceeds the GLB chunk");
+            if (off > data.second || len > data.second - off) fail(DYNEM_ERROR_FORMAT, "Draco bufferView exceeds its buffer");
             draco::DecoderBuffer db;
-            db.Init(reinterpret_cast<const char*>(bin + off), len);
+            db.Init(reinterpret_cast<const char*>(data.first + off), len);
             draco::Decoder dec;
             auto res = dec.DecodeMeshFromBuffer(&db);
             if (!res.ok()) fail(DYNEM_ERROR_FORMAT, std::string("Draco decode failed: ") + res.status().error_msg());
             for (auto& kv : dr["attributes"].items())
                 if (!res.value()->GetAttributeByUniqueId(kv.value().get<uint32_t>()))
-                    fail(DYNEM_ERROR_FORMAT, "Draco attribute " + kv.key() + " id not in the compressed mesh");
+                    fail(DYNEM_ERROR_FORMAT, "Draco attribute " + kv.key() + " id " + std::to_string(kv.value().get<uint32_t>()) +
+                                                 " not in the compressed mesh");
         }
 }
 
@@ -706,7 +757,7 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
     }
     if (doc.is_discarded()) fail(DYNEM_ERROR_FORMAT, "not a glTF file (JSON parse error or wrong magic)");
     validate_document(doc);
-    validate_draco_ids(doc, bin, bin_size);
+    validate_draco_ids(doc, bin, bin_size, is_glb(data, size), base_dir);
 
     tinygltf::TinyGLTF loader;
     loader.SetImageLoader(keep_image_bytes, nullptr);

@@ -11,6 +11,8 @@
 #include <string.h>
 #include <unistd.h>
 
+#include <cjson/cJSON.h>
+
 #include "dynem/bake.h"
 #include "dynem/sh.h"
 #include "meshgen.h"
@@ -935,6 +937,139 @@ static void test_draco_real_assets(void** s)
     dynem_asset_free(a);
 }
 
+/* ---- Draco in a .gltf: data: URI and external buffers ---------------------------- */
+static char* base64(const unsigned char* p, size_t n)
+{
+    static const char abc[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    char* out = malloc(4 * ((n + 2) / 3) + 1);
+    size_t o = 0;
+    for (size_t i = 0; i < n; i += 3) {
+        uint32_t v = (uint32_t)p[i] << 16 | (i + 1 < n ? (uint32_t)p[i + 1] << 8 : 0) | (i + 2 < n ? p[i + 2] : 0);
+        out[o++] = abc[v >> 18 & 63], out[o++] = abc[v >> 12 & 63];
+        out[o++] = i + 1 < n ? abc[v >> 6 & 63] : '=';
+        out[o++] = i + 2 < n ? abc[v & 63] : '=';
+    }
+    out[o] = 0;
+    return out;
+}
+
+/* Our Draco writer's GLB turned into .gltf JSON with buffer 0 at uri (NULL: a data: URI
+ * of the BIN chunk) and the Draco POSITION id replaced by position_id (-1: kept). */
+static char* draco_gltf(const unsigned char* glb, size_t n, const char* uri, int position_id, uint32_t* position_was)
+{
+    uint32_t json_len, bin_len;
+    memcpy(&json_len, glb + 12, 4);
+    assert_true(20 + (size_t)json_len + 8 <= n);
+    memcpy(&bin_len, glb + 20 + json_len, 4);
+    const unsigned char* bin = glb + 28 + json_len;
+    cJSON* doc = cJSON_ParseWithLength((const char*)glb + 20, json_len);
+    assert_non_null(doc);
+    cJSON* buf = cJSON_GetArrayItem(cJSON_GetObjectItem(doc, "buffers"), 0);
+    assert_non_null(buf);
+    uint32_t blen = (uint32_t)cJSON_GetObjectItem(buf, "byteLength")->valuedouble;
+    assert_true(blen <= bin_len && bin_len - blen < 4); /* the chunk is padded to 4 */
+    if (uri) {
+        cJSON_AddStringToObject(buf, "uri", uri);
+    } else {
+        char* b64 = base64(bin, blen);
+        char* data = malloc(strlen(b64) + 64);
+        sprintf(data, "data:application/octet-stream;base64,%s", b64);
+        cJSON_AddStringToObject(buf, "uri", data);
+        free(b64), free(data);
+    }
+    int draco = 0;
+    cJSON* mesh;
+    cJSON_ArrayForEach(mesh, cJSON_GetObjectItem(doc, "meshes"))
+    {
+        cJSON* prim;
+        cJSON_ArrayForEach(prim, cJSON_GetObjectItem(mesh, "primitives"))
+        {
+            cJSON* dr = cJSON_GetObjectItem(cJSON_GetObjectItem(prim, "extensions"), "KHR_draco_mesh_compression");
+            if (!dr) continue;
+            cJSON* pos = cJSON_GetObjectItem(cJSON_GetObjectItem(dr, "attributes"), "POSITION");
+            assert_non_null(pos);
+            *position_was = (uint32_t)pos->valuedouble;
+            if (position_id >= 0) cJSON_SetNumberValue(pos, position_id);
+            draco++;
+        }
+    }
+    assert_int_equal(draco, 1);
+    char* text = cJSON_PrintUnformatted(doc);
+    cJSON_Delete(doc);
+    return text;
+}
+
+static void test_draco_gltf_buffers(void** s)
+{
+    (void)s;
+    dynem_asset* a = bumpy_grid(6);
+    char glb_path[128];
+    dynem_glb_write_options wo = {.draco = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, a, NULL, &wo, temp_path(glb_path, sizeof glb_path, "gltfsrc")), DYNEM_OK);
+    size_t n = 0;
+    unsigned char* glb = slurp(glb_path, &n);
+    unlink(glb_path);
+    uint32_t pos_id = 0;
+    /* data: URI, the ids as written: loads, same mesh */
+    char* text = draco_gltf(glb, n, NULL, -1, &pos_id);
+    dynem_asset* b = NULL;
+    assert_int_equal(dynem_asset_load_memory(NULL, text, strlen(text), NULL, &b), DYNEM_OK);
+    assert_int_equal(b->report.draco_primitives, 1);
+    assert_int_equal(b->vertex_count, a->vertex_count);
+    assert_int_equal(b->index_count, a->index_count);
+    dynem_asset_free(b), b = NULL;
+    free(text);
+    /* a Draco POSITION id that the compressed mesh lacks: a clear error, not a crash */
+    text = draco_gltf(glb, n, NULL, 99, &pos_id);
+    assert_int_equal(dynem_asset_load_memory(NULL, text, strlen(text), NULL, &b), DYNEM_ERROR_FORMAT);
+    assert_null(b);
+    assert_non_null(strstr(dynem_last_error(), "Draco attribute POSITION id 99 not in the compressed mesh"));
+    free(text);
+    /* the same with an external (percent-encoded) .bin beside a .gltf file */
+    char dir[] = "/tmp/dynem_test_gltfbuf_XXXXXX", path[256], bin_path[256];
+    assert_non_null(mkdtemp(dir));
+    uint32_t json_len, bin_len;
+    memcpy(&json_len, glb + 12, 4);
+    memcpy(&bin_len, glb + 20 + json_len, 4);
+    snprintf(bin_path, sizeof bin_path, "%s/draco mesh.bin", dir);
+    FILE* f = fopen(bin_path, "wb");
+    assert_non_null(f);
+    text = draco_gltf(glb, n, "x", -1, &pos_id); /* the buffer's byteLength */
+    cJSON* doc = cJSON_Parse(text);
+    uint32_t blen = (uint32_t)cJSON_GetObjectItem(cJSON_GetArrayItem(cJSON_GetObjectItem(doc, "buffers"), 0), "byteLength")->valuedouble;
+    cJSON_Delete(doc), free(text);
+    assert_true(blen <= bin_len);
+    assert_int_equal(fwrite(glb + 28 + json_len, 1, blen, f), blen);
+    fclose(f);
+    snprintf(path, sizeof path, "%s/mesh.gltf", dir);
+    for (int bad = 0; bad < 2; ++bad) {
+        text = draco_gltf(glb, n, "draco%20mesh.bin", bad ? 99 : -1, &pos_id);
+        f = fopen(path, "wb");
+        assert_non_null(f);
+        fputs(text, f);
+        fclose(f);
+        free(text);
+        dynem_status st = dynem_asset_load(NULL, path, NULL, &b);
+        if (bad) {
+            assert_int_equal(st, DYNEM_ERROR_FORMAT);
+            assert_null(b);
+            assert_non_null(strstr(dynem_last_error(), "Draco attribute POSITION id 99 not in the compressed mesh"));
+        } else {
+            assert_int_equal(st, DYNEM_OK);
+            assert_int_equal(b->vertex_count, a->vertex_count);
+            dynem_asset_free(b), b = NULL;
+        }
+    }
+    /* the external buffer missing: an error naming it */
+    unlink(bin_path);
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &b), DYNEM_ERROR_FORMAT);
+    assert_non_null(strstr(dynem_last_error(), "draco%20mesh.bin"));
+    unlink(path);
+    rmdir(dir);
+    free(glb);
+    dynem_asset_free(a);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -960,6 +1095,7 @@ int main(void)
         cmocka_unit_test(test_draco_round_trip),
         cmocka_unit_test(test_draco_bad_options),
         cmocka_unit_test(test_draco_real_assets),
+        cmocka_unit_test(test_draco_gltf_buffers),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
