@@ -11,7 +11,10 @@
 #include <string.h>
 #include <unistd.h>
 
+#include <cjson/cJSON.h>
+
 #include "dynem/bake.h"
+#include "dynem/sh.h"
 #include "meshgen.h"
 
 #define PI 3.14159265358979323846
@@ -32,6 +35,16 @@ static dynem_bake_result* bake(const dynem_asset* a, dynem_bake_desc d)
     return r;
 }
 
+/* The closed form from the SH basis itself: T_lm = Â_l/π · Y_lm(n), Y in double from
+ * dynem_sh_eval_basis_d (a wrong axis or a mirror in the baker gets it wrong). */
+static void expected_free(int bands, const float nf[3], double* out)
+{
+    double n[3] = {nf[0], nf[1], nf[2]}, y[DYNEM_SH_MAX_COEFFS];
+    assert_int_equal(dynem_sh_eval_basis_d(bands, n, y), DYNEM_OK);
+    for (int l = 0; l < bands; ++l)
+        for (int m = -l; m <= l; ++m) out[l * (l + 1) + m] = dynem_sh_cosine_lobe(l) / PI * y[l * (l + 1) + m];
+}
+
 static double band_energy(const float* t, int l)
 {
     double e = 0;
@@ -46,14 +59,24 @@ static void check_convex(const char* kind, int detail)
     dynem_bake_desc d = {.rays = 2048, .plane_resolution = -1, .estimator = DYNEM_BAKE_ESTIMATOR_PLAIN, .bands = 3};
     dynem_bake_result* r = bake(a, d);
     assert_int_equal(r->stats.rays_occluded, 0); /* no self-shadowing acne at all */
-    double worst1 = 0, worst2 = 0, worst_dc = 0;
+    double worst1 = 0, worst2 = 0, worst_dc = 0, worst_c = 0;
+    uint32_t oblique = 0; /* normals away from every axis */
     for (uint32_t i = 0; i < a->vertex_count; ++i) {
         const float* t = r->transfer + (size_t)i * r->coeffs;
+        const float* nv = a->normals + 3 * (size_t)i;
+        double ref[9];
+        expected_free(3, nv, ref);
+        for (int c = 0; c < 9; ++c) worst_c = fmax(worst_c, fabs(t[c] - ref[c]));
+        oblique += fabsf(nv[0]) > 0.2f && fabsf(nv[1]) > 0.2f && fabsf(nv[2]) > 0.2f;
         double e0 = band_energy(t, 0);
         worst1 = fmax(worst1, fabs(band_energy(t, 1) / e0 - 4.0 / 3.0));
         worst2 = fmax(worst2, fabs(band_energy(t, 2) / e0 - 5.0 / 16.0));
         worst_dc = fmax(worst_dc, fabs(t[0] - 0.5 / sqrt(PI)));
     }
+    fprintf(stderr, "%s plain: worst coefficient error %.2e (%.4f of Y00), %u oblique normals\n", kind, worst_c,
+            worst_c / (0.5 / sqrt(PI)), oblique);
+    assert_true(worst_c < 0.02 * 0.5 / sqrt(PI)); /* every coefficient, per vertex */
+    if (!strcmp(kind, "sphere")) assert_true(oblique >= 20);
     assert_true(worst_dc < 2e-3);
     assert_true(worst1 < 0.02);
     assert_true(worst2 < 0.02);
@@ -82,6 +105,17 @@ static void test_free_transfer_is_albedo(void** s)
     float n[3] = {0.3f, -0.5f, 0.8f}, t[64];
     assert_int_equal(dynem_bake_free_transfer(8, n, t), DYNEM_OK);
     assert_true(fabs(t[0] * 2 * sqrt(PI) - 1.0) < 1e-6);
+    /* every coefficient against Â_l/π · Y_lm(n), for normals off every axis and plane */
+    const float normals[][3] = {{0.3f, -0.5f, 0.8f}, {-0.7f, 0.2f, 0.1f}, {0.15f, 0.9f, -0.4f}, {-0.5f, -0.45f, -0.7f},
+                                {0.6f, 0.6f, 0.52f}};
+    for (size_t k = 0; k < sizeof normals / sizeof normals[0]; ++k) {
+        float len = sqrtf(normals[k][0] * normals[k][0] + normals[k][1] * normals[k][1] + normals[k][2] * normals[k][2]);
+        float u[3] = {normals[k][0] / len, normals[k][1] / len, normals[k][2] / len};
+        double ref[64];
+        expected_free(8, u, ref);
+        assert_int_equal(dynem_bake_free_transfer(8, normals[k], t), DYNEM_OK); /* any length */
+        for (int c = 0; c < 64; ++c) assert_true(fabs(t[c] - ref[c]) < 1e-6);
+    }
     float zero[3] = {0, 0, 0};
     assert_int_equal(dynem_bake_free_transfer(8, zero, t), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_int_equal(dynem_bake_free_transfer(9, n, t), DYNEM_ERROR_INVALID_ARGUMENT);
@@ -172,15 +206,59 @@ static void test_convergence_with_rays(void** s)
     dynem_asset_free(a);
 }
 
+/* RMS over the coefficients of one target's error against ref, in units of free T_00;
+ * returns the RMS over all targets (vertices and plane), *worst the largest. */
+static double adaptive_error(const dynem_bake_result* r, const dynem_bake_result* ref, double tol, double* worst,
+                             uint32_t* over)
+{
+    const double t00 = 0.5 / sqrt(PI);
+    double sum2 = 0;
+    uint32_t n = 0;
+    *worst = 0, *over = 0;
+    for (int set = 0; set < 2; ++set) {
+        uint32_t count = set ? r->plane_vertex_count : r->vertex_count;
+        const float* got = set ? r->plane_transfer_with : r->transfer;
+        const float* want = set ? ref->plane_transfer_with : ref->transfer;
+        for (uint32_t v = 0; v < count; ++v) {
+            double e2 = 0;
+            for (int c = 0; c < r->coeffs; ++c)
+                e2 += pow((double)got[(size_t)v * r->coeffs + c] - want[(size_t)v * r->coeffs + c], 2);
+            double rms = sqrt(e2 / r->coeffs) / t00;
+            sum2 += rms * rms, *worst = fmax(*worst, rms), n++, *over += rms > tol;
+        }
+    }
+    return sqrt(sum2 / n);
+}
+
 static void test_adaptive_saves_rays(void** s)
 {
     (void)s;
     dynem_asset* a = gen("disc", 32);
-    dynem_bake_desc d = {.rays = 2048, .plane_resolution = 10, .plane_margin = 1.0f, .adaptive = 1, .tolerance = 0.01f};
-    dynem_bake_result* r = bake(a, d);
-    assert_true(r->stats.rays_saved > 0);
-    assert_true(r->stats.rays_skipped > 0); /* plane rays that miss the disc's box */
-    dynem_bake_result_free(r);
+    /* the promise: RMS coefficient error ≲ tolerance · free T_00, against a fixed-count
+     * bake at 8× the maximum (another seed: independent points) */
+    dynem_bake_desc fd = {.rays = 16384, .plane_resolution = 10, .plane_margin = 1.0f, .seed = 99};
+    dynem_bake_result* ref = bake(a, fd);
+    const float tols[2] = {0.01f, 0.003f};
+    uint64_t saved[2];
+    for (int k = 0; k < 2; ++k) {
+        dynem_bake_desc d = {.rays = 2048, .plane_resolution = 10, .plane_margin = 1.0f, .adaptive = 1, .tolerance = tols[k]};
+        dynem_bake_result* r = bake(a, d);
+        assert_true(r->stats.rays_saved > 0);
+        assert_true(r->stats.rays_skipped > 0); /* plane rays that miss the disc's box */
+        assert_int_equal(ref->coeffs, r->coeffs);
+        double worst;
+        uint32_t over;
+        double all = adaptive_error(r, ref, tols[k], &worst, &over);
+        saved[k] = r->stats.rays_saved;
+        fprintf(stderr, "adaptive tol %.3f: RMS error %.4f of T00 (worst %.4f, %u targets above tol), %.0f%% rays saved\n",
+                tols[k], all, worst, over,
+                100.0 * r->stats.rays_saved / (double)(r->stats.rays_saved + r->stats.rays_traced + r->stats.rays_skipped));
+        assert_true(all <= tols[k]);
+        assert_true(worst <= 3 * tols[k]);
+        dynem_bake_result_free(r);
+    }
+    assert_true(saved[1] < saved[0]); /* a tighter tolerance spends more */
+    dynem_bake_result_free(ref);
     dynem_asset_free(a);
 }
 
@@ -280,6 +358,51 @@ static void test_cavity_interreflection(void** s)
     dynem_asset_free(a);
 }
 
+/* dynem_asset's fields are public: a hand-built one with a bad index, count or array is
+ * refused before any read through it (ASan would catch an out-of-bounds read). */
+static void test_bad_hand_built_asset(void** s)
+{
+    (void)s;
+    dynem_asset* good = gen("triangle", 0); /* 3 vertices */
+    uint32_t idx_far[3] = {0, 1, 7}, idx_huge[3] = {0, 0x40000000u, 2}, idx_tail[6] = {0, 1, 2, 0, 2, 3};
+    struct {
+        const uint32_t* indices;
+        uint32_t index_count, vertex_count;
+        int null_positions;
+        dynem_status want;
+        const char* message;
+    } bad[] = {
+        {idx_far, 3, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "indices[2] = 7 out of range (vertex_count 3)"},
+        {idx_huge, 3, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "indices[1] = 1073741824 out of range"},
+        {idx_tail, 6, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "indices[5] = 3 out of range"}, /* in the 2nd triangle */
+        {idx_tail, 4, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "index_count 4 is not a multiple of 3"},
+        {idx_tail, 3, 3, 1, DYNEM_ERROR_INVALID_ARGUMENT, "NULL positions"},
+        {idx_tail, 3, 0x80000000u, 0, DYNEM_ERROR_OVERFLOW, "vertex_count 2147483648 too large"},
+        {NULL, 3, 3, 0, DYNEM_ERROR_INVALID_ARGUMENT, "NULL"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+        dynem_asset a = *good; /* same arrays, other indices/counts */
+        a.indices = bad[i].indices, a.index_count = bad[i].index_count, a.vertex_count = bad[i].vertex_count;
+        if (bad[i].null_positions) a.positions = NULL;
+        dynem_bake_result* r = NULL;
+        dynem_bake_desc d = {.rays = 8, .plane_resolution = 2, .bands = 2};
+        dynem_status st = dynem_bake(NULL, &a, &d, &r);
+        if (st != bad[i].want) fprintf(stderr, "case %zu: status %d: %s\n", i, (int)st, dynem_last_error());
+        assert_int_equal(st, bad[i].want);
+        assert_null(r);
+        if (!strstr(dynem_last_error(), bad[i].message)) fprintf(stderr, "case %zu: '%s'\n", i, dynem_last_error());
+        assert_non_null(strstr(dynem_last_error(), bad[i].message));
+    }
+    /* the same struct with valid indices bakes */
+    uint32_t ok_idx[3] = {0, 1, 2};
+    dynem_asset a = *good;
+    a.indices = ok_idx;
+    dynem_bake_result* r = bake(&a, (dynem_bake_desc){.rays = 8, .plane_resolution = 2, .bands = 2});
+    assert_true(fabsf(r->transfer[0] - 0.2821f) < 1e-3f);
+    dynem_bake_result_free(r);
+    dynem_asset_free(good);
+}
+
 /* ---- import --------------------------------------------------------------------- */
 static const char* kTri =
     "{\"asset\":{\"version\":\"2.0\"},\"buffers\":[{\"byteLength\":36,\"uri\":"
@@ -338,6 +461,15 @@ static char* data_path(const char* name)
     const char* dir = getenv("DYNEM_DATA_DIR");
     snprintf(buf, sizeof buf, "%s/meshes/%s", dir ? dir : DYNEM_DATA_DIR, name);
     return access(buf, R_OK) == 0 ? buf : NULL;
+}
+
+/* For the skip message: where the file was looked for. */
+static const char* missing_path(const char* name)
+{
+    static char buf[1024];
+    const char* dir = getenv("DYNEM_DATA_DIR");
+    snprintf(buf, sizeof buf, "%s/meshes/%s", dir ? dir : DYNEM_DATA_DIR, name);
+    return buf;
 }
 
 static unsigned char* slurp(const char* path, size_t* n)
@@ -433,7 +565,10 @@ static void test_truncated_and_corrupt_glb(void** s)
 {
     (void)s;
     const char* p = data_path("bunny-draco.glb");
-    if (!p) { fprintf(stderr, "skip: ../shared/data/meshes/bunny-draco.glb absent\n"); return; }
+    if (!p) {
+        fprintf(stderr, "SKIP: %s absent\n", missing_path("bunny-draco.glb"));
+        skip();
+    }
     size_t n;
     unsigned char* b = slurp(p, &n);
     dynem_asset* a = NULL;
@@ -459,9 +594,14 @@ static void test_real_assets(void** s)
 {
     (void)s;
     const char* names[] = {"bunny.glb", "bunny-draco.glb", "box-draco.glb", "duck.glb"};
+    int absent = 0;
     for (int i = 0; i < 4; ++i) {
         const char* p = data_path(names[i]);
-        if (!p) { fprintf(stderr, "skip: ../shared/data/meshes/%s absent\n", names[i]); continue; }
+        if (!p) {
+            fprintf(stderr, "SKIP: %s absent\n", missing_path(names[i]));
+            absent++;
+            continue;
+        }
         dynem_asset* a = NULL;
         assert_int_equal(dynem_asset_load(NULL, p, NULL, &a), DYNEM_OK);
         assert_true(a->vertex_count > 0 && a->index_count % 3 == 0);
@@ -486,6 +626,7 @@ static void test_real_assets(void** s)
         }
         dynem_asset_free(a);
     }
+    if (absent) skip(); /* the present ones were checked; the test is incomplete */
 }
 
 /* Bunny ears: thin geometry near the top; the tips must see most of the sky. */
@@ -493,7 +634,10 @@ static void test_bunny_ears_no_acne(void** s)
 {
     (void)s;
     const char* p = data_path("bunny.glb");
-    if (!p) { fprintf(stderr, "skip: bunny.glb absent\n"); return; }
+    if (!p) {
+        fprintf(stderr, "SKIP: %s absent\n", missing_path("bunny.glb"));
+        skip();
+    }
     dynem_asset* a = NULL;
     assert_int_equal(dynem_asset_load(NULL, p, NULL, &a), DYNEM_OK);
     dynem_bake_desc d = {.rays = 64, .plane_resolution = -1, .bands = 1};
@@ -764,9 +908,9 @@ static void test_draco_real_assets(void** s)
 {
     (void)s;
     char* path = data_path("duck.glb");
-    if (access(path, R_OK) != 0) {
-        fprintf(stderr, "skip: %s absent\n", path);
-        return;
+    if (!path) {
+        fprintf(stderr, "SKIP: %s absent\n", missing_path("duck.glb"));
+        skip();
     }
     dynem_asset* a = NULL;
     assert_int_equal(dynem_asset_load(NULL, path, NULL, &a), DYNEM_OK);
@@ -793,6 +937,139 @@ static void test_draco_real_assets(void** s)
     dynem_asset_free(a);
 }
 
+/* ---- Draco in a .gltf: data: URI and external buffers ---------------------------- */
+static char* base64(const unsigned char* p, size_t n)
+{
+    static const char abc[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    char* out = malloc(4 * ((n + 2) / 3) + 1);
+    size_t o = 0;
+    for (size_t i = 0; i < n; i += 3) {
+        uint32_t v = (uint32_t)p[i] << 16 | (i + 1 < n ? (uint32_t)p[i + 1] << 8 : 0) | (i + 2 < n ? p[i + 2] : 0);
+        out[o++] = abc[v >> 18 & 63], out[o++] = abc[v >> 12 & 63];
+        out[o++] = i + 1 < n ? abc[v >> 6 & 63] : '=';
+        out[o++] = i + 2 < n ? abc[v & 63] : '=';
+    }
+    out[o] = 0;
+    return out;
+}
+
+/* Our Draco writer's GLB turned into .gltf JSON with buffer 0 at uri (NULL: a data: URI
+ * of the BIN chunk) and the Draco POSITION id replaced by position_id (-1: kept). */
+static char* draco_gltf(const unsigned char* glb, size_t n, const char* uri, int position_id, uint32_t* position_was)
+{
+    uint32_t json_len, bin_len;
+    memcpy(&json_len, glb + 12, 4);
+    assert_true(20 + (size_t)json_len + 8 <= n);
+    memcpy(&bin_len, glb + 20 + json_len, 4);
+    const unsigned char* bin = glb + 28 + json_len;
+    cJSON* doc = cJSON_ParseWithLength((const char*)glb + 20, json_len);
+    assert_non_null(doc);
+    cJSON* buf = cJSON_GetArrayItem(cJSON_GetObjectItem(doc, "buffers"), 0);
+    assert_non_null(buf);
+    uint32_t blen = (uint32_t)cJSON_GetObjectItem(buf, "byteLength")->valuedouble;
+    assert_true(blen <= bin_len && bin_len - blen < 4); /* the chunk is padded to 4 */
+    if (uri) {
+        cJSON_AddStringToObject(buf, "uri", uri);
+    } else {
+        char* b64 = base64(bin, blen);
+        char* data = malloc(strlen(b64) + 64);
+        sprintf(data, "data:application/octet-stream;base64,%s", b64);
+        cJSON_AddStringToObject(buf, "uri", data);
+        free(b64), free(data);
+    }
+    int draco = 0;
+    cJSON* mesh;
+    cJSON_ArrayForEach(mesh, cJSON_GetObjectItem(doc, "meshes"))
+    {
+        cJSON* prim;
+        cJSON_ArrayForEach(prim, cJSON_GetObjectItem(mesh, "primitives"))
+        {
+            cJSON* dr = cJSON_GetObjectItem(cJSON_GetObjectItem(prim, "extensions"), "KHR_draco_mesh_compression");
+            if (!dr) continue;
+            cJSON* pos = cJSON_GetObjectItem(cJSON_GetObjectItem(dr, "attributes"), "POSITION");
+            assert_non_null(pos);
+            *position_was = (uint32_t)pos->valuedouble;
+            if (position_id >= 0) cJSON_SetNumberValue(pos, position_id);
+            draco++;
+        }
+    }
+    assert_int_equal(draco, 1);
+    char* text = cJSON_PrintUnformatted(doc);
+    cJSON_Delete(doc);
+    return text;
+}
+
+static void test_draco_gltf_buffers(void** s)
+{
+    (void)s;
+    dynem_asset* a = bumpy_grid(6);
+    char glb_path[128];
+    dynem_glb_write_options wo = {.draco = 1};
+    assert_int_equal(dynem_bake_write_glb_ex(NULL, a, NULL, &wo, temp_path(glb_path, sizeof glb_path, "gltfsrc")), DYNEM_OK);
+    size_t n = 0;
+    unsigned char* glb = slurp(glb_path, &n);
+    unlink(glb_path);
+    uint32_t pos_id = 0;
+    /* data: URI, the ids as written: loads, same mesh */
+    char* text = draco_gltf(glb, n, NULL, -1, &pos_id);
+    dynem_asset* b = NULL;
+    assert_int_equal(dynem_asset_load_memory(NULL, text, strlen(text), NULL, &b), DYNEM_OK);
+    assert_int_equal(b->report.draco_primitives, 1);
+    assert_int_equal(b->vertex_count, a->vertex_count);
+    assert_int_equal(b->index_count, a->index_count);
+    dynem_asset_free(b), b = NULL;
+    free(text);
+    /* a Draco POSITION id that the compressed mesh lacks: a clear error, not a crash */
+    text = draco_gltf(glb, n, NULL, 99, &pos_id);
+    assert_int_equal(dynem_asset_load_memory(NULL, text, strlen(text), NULL, &b), DYNEM_ERROR_FORMAT);
+    assert_null(b);
+    assert_non_null(strstr(dynem_last_error(), "Draco attribute POSITION id 99 not in the compressed mesh"));
+    free(text);
+    /* the same with an external (percent-encoded) .bin beside a .gltf file */
+    char dir[] = "/tmp/dynem_test_gltfbuf_XXXXXX", path[256], bin_path[256];
+    assert_non_null(mkdtemp(dir));
+    uint32_t json_len, bin_len;
+    memcpy(&json_len, glb + 12, 4);
+    memcpy(&bin_len, glb + 20 + json_len, 4);
+    snprintf(bin_path, sizeof bin_path, "%s/draco mesh.bin", dir);
+    FILE* f = fopen(bin_path, "wb");
+    assert_non_null(f);
+    text = draco_gltf(glb, n, "x", -1, &pos_id); /* the buffer's byteLength */
+    cJSON* doc = cJSON_Parse(text);
+    uint32_t blen = (uint32_t)cJSON_GetObjectItem(cJSON_GetArrayItem(cJSON_GetObjectItem(doc, "buffers"), 0), "byteLength")->valuedouble;
+    cJSON_Delete(doc), free(text);
+    assert_true(blen <= bin_len);
+    assert_int_equal(fwrite(glb + 28 + json_len, 1, blen, f), blen);
+    fclose(f);
+    snprintf(path, sizeof path, "%s/mesh.gltf", dir);
+    for (int bad = 0; bad < 2; ++bad) {
+        text = draco_gltf(glb, n, "draco%20mesh.bin", bad ? 99 : -1, &pos_id);
+        f = fopen(path, "wb");
+        assert_non_null(f);
+        fputs(text, f);
+        fclose(f);
+        free(text);
+        dynem_status st = dynem_asset_load(NULL, path, NULL, &b);
+        if (bad) {
+            assert_int_equal(st, DYNEM_ERROR_FORMAT);
+            assert_null(b);
+            assert_non_null(strstr(dynem_last_error(), "Draco attribute POSITION id 99 not in the compressed mesh"));
+        } else {
+            assert_int_equal(st, DYNEM_OK);
+            assert_int_equal(b->vertex_count, a->vertex_count);
+            dynem_asset_free(b), b = NULL;
+        }
+    }
+    /* the external buffer missing: an error naming it */
+    unlink(bin_path);
+    assert_int_equal(dynem_asset_load(NULL, path, NULL, &b), DYNEM_ERROR_FORMAT);
+    assert_non_null(strstr(dynem_last_error(), "draco%20mesh.bin"));
+    unlink(path);
+    rmdir(dir);
+    free(glb);
+    dynem_asset_free(a);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -805,6 +1082,7 @@ int main(void)
         cmocka_unit_test(test_convergence_with_rays),
         cmocka_unit_test(test_adaptive_saves_rays),
         cmocka_unit_test(test_bad_desc),
+        cmocka_unit_test(test_bad_hand_built_asset),
         cmocka_unit_test(test_cavity_interreflection),
         cmocka_unit_test(test_import_data_uri_transform),
         cmocka_unit_test(test_import_bad_inputs),
@@ -817,6 +1095,7 @@ int main(void)
         cmocka_unit_test(test_draco_round_trip),
         cmocka_unit_test(test_draco_bad_options),
         cmocka_unit_test(test_draco_real_assets),
+        cmocka_unit_test(test_draco_gltf_buffers),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
