@@ -140,9 +140,11 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     dynem_bench_error(b, "accepted_frames", accepted);
     dynem_bench_error(b, "coverage", on.coverage);
     dynem_bench_error(b, "colour_rel_rms", on.colour_rel_rms);
+    dynem_bench_error(b, "colour_rel_rms_texel_mean", on.colour_rel_rms_texel_mean);
     dynem_bench_error(b, "colour_rel_rms_interior", on.colour_rel_rms_interior);
     dynem_bench_error(b, "colour_rel_rms_right_surface", on.colour_rel_rms_right_surface);
     dynem_bench_error(b, "colour_rel_rms_no_correction", off.colour_rel_rms);
+    dynem_bench_error(b, "colour_rel_rms_texel_mean_no_correction", off.colour_rel_rms_texel_mean);
     dynem_bench_error(b, "colour_rel_rms_interior_no_correction", off.colour_rel_rms_interior);
     dynem_bench_error(b, "correction_gain", on.colour_rel_rms > 0 ? off.colour_rel_rms / on.colour_rel_rms : 0);
     dynem_bench_error(b, "colour_rel_rms_smooth", on.colour_rel_rms_smooth);
@@ -157,6 +159,7 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
         }
         sequence_free(&flat);
         dynem_bench_error(b, "colour_rel_rms_floor", floor_ev.colour_rel_rms);
+        dynem_bench_error(b, "colour_rel_rms_texel_mean_floor", floor_ev.colour_rel_rms_texel_mean);
         dynem_bench_error(b, "colour_rel_rms_right_surface_floor", floor_ev.colour_rel_rms_right_surface);
         dynem_bench_error(b, "colour_rel_rms_smooth_floor", floor_ev.colour_rel_rms_smooth);
     }

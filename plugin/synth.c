@@ -459,7 +459,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     free(invs);
     double num = 0, den = 0, num_i = 0, den_i = 0, dd = 0, dd_i = 0;
     uint32_t nd = 0, nd_i = 0, nc = 0, nc_i = 0, wrong = 0, nd_r = 0;
-    double dd_r = 0, num_r = 0, den_r = 0, num_s = 0, den_s = 0;
+    double dd_r = 0, num_r = 0, den_r = 0, num_s = 0, den_s = 0, num_m = 0, den_m = 0;
     for (size_t k = 0; k < n; ++k) {
         if (!seen[k]) continue;
         out->seen++;
@@ -496,6 +496,20 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
         if (right) num_r += ec, den_r += rc;
         if (!edge) num_i += ec, den_i += rc, nc_i++;
         if (right && !edge && !colour_edge) num_s += ec, den_s += rc;
+        /* texel mean: 4×4 stratified rays, each clipped at 1 (the sensor clips) */
+        double mean[3] = {0, 0, 0};
+        enum { SS = 4 };
+        for (int j = 0; j < SS * SS; ++j) {
+            double phi = 2 * 3.14159265358979323846 * (u + (j % SS + 0.5) / SS) / W;
+            double theta = 3.14159265358979323846 * (v + (j / SS + 0.5) / SS) / H;
+            float dj[3] = {(float)(sin(theta) * sin(phi)), (float)cos(theta), (float)(sin(theta) * cos(phi))};
+            float Lj[3] = {0, 0, 0}, rj = 0;
+            if (!dynem__synth_cast(s, em->origin, dj, Lj, &rj, NULL)) continue;
+            for (int ch = 0; ch < 3; ++ch) mean[ch] += fmin(g[ch] * Lj[ch], 1.0) / (SS * SS);
+        }
+        double em_m = 0, rm = 0;
+        for (int ch = 0; ch < 3; ++ch) em_m += (c[ch] - mean[ch]) * (c[ch] - mean[ch]), rm += mean[ch] * mean[ch];
+        num_m += em_m, den_m += rm;
     }
     out->coverage = out->seen ? (double)out->covered / out->seen : 0;
     out->colour_rel_rms = den > 0 ? sqrt(num / den) : 0;
@@ -506,6 +520,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     out->depth_rms_right_surface = nd_r ? sqrt(dd_r / nd_r) : 0;
     out->colour_rel_rms_right_surface = den_r > 0 ? sqrt(num_r / den_r) : 0;
     out->colour_rel_rms_smooth = den_s > 0 ? sqrt(num_s / den_s) : 0;
+    out->colour_rel_rms_texel_mean = den_m > 0 ? sqrt(num_m / den_m) : 0;
 done:
     free(gt);
     free(seen);

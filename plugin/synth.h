@@ -87,6 +87,12 @@ typedef struct dynem__em_eval {
      * radiance differs by > 10 % in a channel): what a texel-sized point sample can get
      * right — at an edge the texel holds one side or the other */
     double colour_rel_rms_smooth;
+    /* the same texels (colour_rel_rms's set) against the texel's mean radiance: 4×4
+     * stratified rays over the texel's (φ, θ) cell, each clipped at 1 as the sensor clips,
+     * instead of the centre ray alone. An EM texel stands for the radiance over its solid
+     * angle (what the SH projection integrates), and a sample landing anywhere in the
+     * texel is an unbiased estimate of that mean, not of the centre ray's value. */
+    double colour_rel_rms_texel_mean;
 } dynem__em_eval;
 void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int frames, int stride,
                            const float ref_gain[3], dynem__em_eval* out);
