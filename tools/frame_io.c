@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static int fail(char* err, size_t err_size, const char* fmt, ...)
+int dynem_tool_fail(char* err, size_t err_size, const char* fmt, ...)
 {
     if (err && err_size) {
         va_list ap;
@@ -22,7 +22,7 @@ static int fail(char* err, size_t err_size, const char* fmt, ...)
 int dynem_frame_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size)
 {
     if (!path || !rgba || width <= 0 || height <= 0 || width > 65535 || height > 65535)
-        return fail(err, err_size, "png_write: bad arguments (%dx%d)", width, height);
+        return dynem_tool_fail(err, err_size, "png_write: bad arguments (%dx%d)", width, height);
     png_image image;
     memset(&image, 0, sizeof image);
     image.version = PNG_IMAGE_VERSION;
@@ -30,7 +30,7 @@ int dynem_frame_png_write(const char* path, int width, int height, const uint8_t
     image.height = (png_uint_32)height;
     image.format = PNG_FORMAT_RGBA;
     if (!png_image_write_to_file(&image, path, 0, rgba, width * 4, NULL)) {
-        int r = fail(err, err_size, "png_write %s: %s", path, image.message);
+        int r = dynem_tool_fail(err, err_size, "png_write %s: %s", path, image.message);
         png_image_free(&image);
         return r;
     }
@@ -39,26 +39,26 @@ int dynem_frame_png_write(const char* path, int width, int height, const uint8_t
 
 int dynem_frame_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size)
 {
-    if (!path || !width || !height || !out_rgba) return fail(err, err_size, "png_read: NULL argument");
+    if (!path || !width || !height || !out_rgba) return dynem_tool_fail(err, err_size, "png_read: NULL argument");
     *out_rgba = NULL;
     png_image image;
     memset(&image, 0, sizeof image);
     image.version = PNG_IMAGE_VERSION;
     if (!png_image_begin_read_from_file(&image, path))
-        return fail(err, err_size, "png_read %s: %s", path, image.message);
+        return dynem_tool_fail(err, err_size, "png_read %s: %s", path, image.message);
     image.format = PNG_FORMAT_RGBA;
     if (image.width == 0 || image.height == 0 || image.width > 65535 || image.height > 65535) {
         png_image_free(&image);
-        return fail(err, err_size, "png_read %s: size %ux%u", path, image.width, image.height);
+        return dynem_tool_fail(err, err_size, "png_read %s: size %ux%u", path, image.width, image.height);
     }
     uint8_t* pixels = malloc(PNG_IMAGE_SIZE(image));
     if (!pixels) {
         png_image_free(&image);
-        return fail(err, err_size, "png_read %s: out of memory", path);
+        return dynem_tool_fail(err, err_size, "png_read %s: out of memory", path);
     }
     if (!png_image_finish_read(&image, NULL, pixels, 0, NULL)) {
         free(pixels);
-        int r = fail(err, err_size, "png_read %s: %s", path, image.message);
+        int r = dynem_tool_fail(err, err_size, "png_read %s: %s", path, image.message);
         png_image_free(&image);
         return r;
     }
@@ -73,9 +73,9 @@ int dynem_contact_sheet(const uint8_t* const* frames, int count, int width, int 
                         char* err, size_t err_size)
 {
     if (!frames || count <= 0 || width <= 0 || height <= 0 || !out_rgba || !out_width || !out_height)
-        return fail(err, err_size, "contact_sheet: bad arguments");
+        return dynem_tool_fail(err, err_size, "contact_sheet: bad arguments");
     for (int i = 0; i < count; ++i)
-        if (!frames[i]) return fail(err, err_size, "contact_sheet: frame %d is NULL", i);
+        if (!frames[i]) return dynem_tool_fail(err, err_size, "contact_sheet: frame %d is NULL", i);
     dynem_contact_sheet_desc d = desc ? *desc : (dynem_contact_sheet_desc){0};
     int columns = d.columns > 0 ? d.columns : (int)ceil(sqrt((double)count));
     int tw = d.thumb_width > 0 ? d.thumb_width : 320;
@@ -85,9 +85,9 @@ int dynem_contact_sheet(const uint8_t* const* frames, int count, int width, int 
     int gap = d.gap > 0 ? d.gap : 4;
     int rows = (count + columns - 1) / columns;
     long sw = (long)columns * (tw + gap) + gap, sh = (long)rows * (th + gap) + gap;
-    if (sw > 32768 || sh > 32768) return fail(err, err_size, "contact_sheet: %ldx%ld is too large", sw, sh);
+    if (sw > 32768 || sh > 32768) return dynem_tool_fail(err, err_size, "contact_sheet: %ldx%ld is too large", sw, sh);
     uint8_t* sheet = malloc((size_t)sw * sh * 4);
-    if (!sheet) return fail(err, err_size, "contact_sheet: out of memory");
+    if (!sheet) return dynem_tool_fail(err, err_size, "contact_sheet: out of memory");
     for (long i = 0; i < sw * sh; ++i) sheet[4 * i] = sheet[4 * i + 1] = sheet[4 * i + 2] = 96, sheet[4 * i + 3] = 255;
     for (int f = 0; f < count; ++f) {
         long ox = gap + (long)(f % columns) * (tw + gap), oy = gap + (long)(f / columns) * (th + gap);

@@ -8,6 +8,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* The tools' error convention: formats into err (if err and err_size) and returns -1, so
+ * a function can `return dynem_tool_fail(err, err_size, "...", ...);`. */
+int dynem_tool_fail(char* err, size_t err_size, const char* fmt, ...) __attribute__((format(printf, 3, 4)));
+
 int dynem_frame_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size);
 /* *out_rgba is malloc'd (free it); any PNG colour type is converted to RGBA8. */
 int dynem_frame_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size);

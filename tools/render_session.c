@@ -1,9 +1,9 @@
 /* render_session.c — headless context + renderer + asset, one call per frame. */
 #include "render_session.h"
+#include "frame_io.h"
 
 #include "headless.h"
 
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -18,17 +18,6 @@ struct dynem_render_session {
     char info[320];
 };
 
-static int fail(char* err, size_t err_size, const char* fmt, ...)
-{
-    if (err && err_size) {
-        va_list ap;
-        va_start(ap, fmt);
-        vsnprintf(err, err_size, fmt, ap);
-        va_end(ap);
-    }
-    return -1;
-}
-
 static void log_to_stderr(dynem_log_level level, const char* message, void* user)
 {
     (void)user;
@@ -39,32 +28,32 @@ int dynem_render_session_open(const dynem_render_session_desc* d, dynem_render_s
                               size_t err_size)
 {
     *out = NULL;
-    if (!d || (!d->asset == !d->procedural)) return fail(err, err_size, "render session: give an asset or a procedural mesh");
+    if (!d || (!d->asset == !d->procedural)) return dynem_tool_fail(err, err_size, "render session: give an asset or a procedural mesh");
     if (!d->width || !d->height || d->width > 8192 || d->height > 8192)
-        return fail(err, err_size, "render session: size %ux%u not in 1..8192", d->width, d->height);
+        return dynem_tool_fail(err, err_size, "render session: size %ux%u not in 1..8192", d->width, d->height);
     dynem_render_session* s = calloc(1, sizeof *s);
-    if (!s) return fail(err, err_size, "out of memory");
+    if (!s) return dynem_tool_fail(err, err_size, "out of memory");
     s->width = d->width, s->height = d->height;
     s->ctx = d->ctx;
     if (!s->ctx) {
         dynem_context_desc cd = {.logger = {.func = log_to_stderr}};
         if (dynem_context_create(&cd, &s->ctx) != DYNEM_OK) {
             free(s);
-            return fail(err, err_size, "%s", dynem_last_error());
+            return dynem_tool_fail(err, err_size, "%s", dynem_last_error());
         }
         s->own_ctx = 1;
     }
     int rc = dynem_headless_create((int)d->width, (int)d->height, &s->headless, err, err_size);
     if (!rc) {
         dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = s->headless};
-        if (dynem_renderer_create(s->ctx, &rd, &s->renderer) != DYNEM_OK) rc = fail(err, err_size, "%s", dynem_last_error());
+        if (dynem_renderer_create(s->ctx, &rd, &s->renderer) != DYNEM_OK) rc = dynem_tool_fail(err, err_size, "%s", dynem_last_error());
     }
     if (!rc && d->procedural) {
         rc = dynem_tool_procedural_asset(s->renderer, d->procedural, &s->asset, err, err_size);
     } else if (!rc) {
         dynem_render_asset_desc ad = {.path = d->asset, .cosine_fallback = d->cosine_fallback};
         if (dynem_render_asset_load(s->renderer, &ad, &s->asset) != DYNEM_OK)
-            rc = fail(err, err_size, "%s", dynem_last_error());
+            rc = dynem_tool_fail(err, err_size, "%s", dynem_last_error());
     }
     if (rc) {
         dynem_render_session_close(s);
@@ -78,11 +67,11 @@ int dynem_render_session_open(const dynem_render_session_desc* d, dynem_render_s
 int dynem_render_session_frame(dynem_render_session* s, const dynem_render_frame_desc* d, uint8_t* out_rgba, char* err,
                                size_t err_size)
 {
-    if (!s || !d) return fail(err, err_size, "render session: NULL argument");
+    if (!s || !d) return dynem_tool_fail(err, err_size, "render session: NULL argument");
     dynem_render_frame_desc f = *d;
     f.clear = 1;
     if (!f.camera.width) f.camera.width = s->width, f.camera.height = s->height;
-    if (dynem_render_asset_draw(s->renderer, s->asset, &f) != DYNEM_OK) return fail(err, err_size, "%s", dynem_last_error());
+    if (dynem_render_asset_draw(s->renderer, s->asset, &f) != DYNEM_OK) return dynem_tool_fail(err, err_size, "%s", dynem_last_error());
     if (out_rgba) dynem_headless_read_rgba(s->headless, out_rgba);
     return 0;
 }

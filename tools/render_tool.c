@@ -1,25 +1,14 @@
 /* render_tool.c — procedural assets, SH JSON files, default camera (render_tool.h). */
 #include "render_tool.h"
+#include "frame_io.h"
 
 #include "render_scene.h"
 
 #include <cjson/cJSON.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-
-static int fail(char* err, size_t err_size, const char* fmt, ...)
-{
-    if (err && err_size) {
-        va_list ap;
-        va_start(ap, fmt);
-        vsnprintf(err, err_size, fmt, ap);
-        va_end(ap);
-    }
-    return -1;
-}
 
 int dynem_tool_procedural_asset(dynem_renderer* r, const char* name, dynem_render_asset** out, char* err,
                                 size_t err_size)
@@ -29,15 +18,15 @@ int dynem_tool_procedural_asset(dynem_renderer* r, const char* name, dynem_rende
     const float centre[3] = {0, 0.1f, 0};
     const int bands = 5;
     if (!strcmp(name, "sphere")) {
-        if (dynem_scene_sphere(96, 48, 0.1f, centre, bands, &mesh)) return fail(err, err_size, "out of memory");
+        if (dynem_scene_sphere(96, 48, 0.1f, centre, bands, &mesh)) return dynem_tool_fail(err, err_size, "out of memory");
     } else if (!strcmp(name, "blob")) {
-        if (dynem_scene_blob(bands, &mesh)) return fail(err, err_size, "out of memory");
+        if (dynem_scene_blob(bands, &mesh)) return dynem_tool_fail(err, err_size, "out of memory");
     } else {
-        return fail(err, err_size, "unknown procedural mesh '%s' (sphere or blob)", name);
+        return dynem_tool_fail(err, err_size, "unknown procedural mesh '%s' (sphere or blob)", name);
     }
     if (dynem_scene_plane(48, 0.3f, 0.0f, 0, 0, 0.12f, bands, &plane)) {
         dynem_scene_mesh_free(&mesh);
-        return fail(err, err_size, "out of memory");
+        return dynem_tool_fail(err, err_size, "out of memory");
     }
     dynem_render_mesh_desc md = {.vertex_count = mesh.vertex_count, .positions = mesh.positions,
                                  .normals = mesh.normals, .index_count = mesh.index_count, .indices = mesh.indices,
@@ -51,7 +40,7 @@ int dynem_tool_procedural_asset(dynem_renderer* r, const char* name, dynem_rende
     int rc = 0;
     if (dynem_render_mesh_create(r, &md, &m) != DYNEM_OK || dynem_render_plane_create(r, &pd, &p) != DYNEM_OK ||
         dynem_render_asset_from_meshes(r, &m, 1, p, out) != DYNEM_OK) {
-        rc = fail(err, err_size, "upload: %s", dynem_last_error());
+        rc = dynem_tool_fail(err, err_size, "upload: %s", dynem_last_error());
         dynem_render_mesh_destroy(m);
         dynem_render_plane_destroy(p);
     }
@@ -64,20 +53,20 @@ int dynem_sh_json_read(const char* path, int* bands, float** coeffs, char* err, 
 {
     *coeffs = NULL;
     FILE* fp = fopen(path, "rb");
-    if (!fp) return fail(err, err_size, "cannot open %s", path);
+    if (!fp) return dynem_tool_fail(err, err_size, "cannot open %s", path);
     fseek(fp, 0, SEEK_END);
     long size = ftell(fp);
     fseek(fp, 0, SEEK_SET);
     if (size <= 0 || size > (64L << 20)) {
         fclose(fp);
-        return fail(err, err_size, "%s: empty or too large", path);
+        return dynem_tool_fail(err, err_size, "%s: empty or too large", path);
     }
     char* text = malloc((size_t)size + 1);
     size_t got = text ? fread(text, 1, (size_t)size, fp) : 0;
     fclose(fp);
     if (!text || got != (size_t)size) {
         free(text);
-        return fail(err, err_size, "%s: read failed", path);
+        return dynem_tool_fail(err, err_size, "%s: read failed", path);
     }
     text[size] = 0;
     cJSON* root = cJSON_Parse(text);
@@ -85,28 +74,28 @@ int dynem_sh_json_read(const char* path, int* bands, float** coeffs, char* err, 
     int rc = 0;
     const cJSON* jb = root ? cJSON_GetObjectItemCaseSensitive(root, "bands") : NULL;
     const cJSON* jc = root ? cJSON_GetObjectItemCaseSensitive(root, "coeffs") : NULL;
-    if (!root) rc = fail(err, err_size, "%s: not JSON", path);
+    if (!root) rc = dynem_tool_fail(err, err_size, "%s: not JSON", path);
     else if (!cJSON_IsNumber(jb) || jb->valuedouble < 1 || jb->valuedouble > 16 || jb->valuedouble != (int)jb->valuedouble)
-        rc = fail(err, err_size, "%s: \"bands\" must be an integer in 1..16", path);
+        rc = dynem_tool_fail(err, err_size, "%s: \"bands\" must be an integer in 1..16", path);
     else if (!cJSON_IsArray(jc) || cJSON_GetArraySize(jc) != jb->valueint * jb->valueint)
-        rc = fail(err, err_size, "%s: \"coeffs\" must hold bands² = %d [r, g, b] triples", path,
+        rc = dynem_tool_fail(err, err_size, "%s: \"coeffs\" must hold bands² = %d [r, g, b] triples", path,
                   jb->valueint * jb->valueint);
     if (!rc) {
         int n = jb->valueint * jb->valueint, k = 0;
         float* c = malloc(sizeof *c * 3 * (size_t)n);
-        if (!c) rc = fail(err, err_size, "out of memory");
+        if (!c) rc = dynem_tool_fail(err, err_size, "out of memory");
         const cJSON* triple = NULL;
         cJSON_ArrayForEach(triple, jc)
         {
             if (rc) break;
             if (!cJSON_IsArray(triple) || cJSON_GetArraySize(triple) != 3) {
-                rc = fail(err, err_size, "%s: coeffs[%d] is not [r, g, b]", path, k);
+                rc = dynem_tool_fail(err, err_size, "%s: coeffs[%d] is not [r, g, b]", path, k);
                 break;
             }
             for (int ch = 0; ch < 3; ++ch) {
                 const cJSON* v = cJSON_GetArrayItem(triple, ch);
                 if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
-                    rc = fail(err, err_size, "%s: coeffs[%d][%d] is not a finite number", path, k, ch);
+                    rc = dynem_tool_fail(err, err_size, "%s: coeffs[%d][%d] is not a finite number", path, k, ch);
                     break;
                 }
                 c[3 * k + ch] = (float)v->valuedouble;
