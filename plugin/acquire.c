@@ -129,7 +129,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
     if (!a) return;
     dynem__rgbd* im = &a->im;
     void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
-                    im->run_dist, im->texel, im->range, im->along, im->pairs, a->em.colour, a->em.depth, a->em.known,
+                    im->run_dist, im->texel, im->range, im->links, im->along, im->pairs, a->em.colour, a->em.depth, a->em.known,
                     a->em.stamp, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
@@ -165,6 +165,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     im->texel = malloc(n * sizeof(int32_t));
     im->range = malloc(n * sizeof(float));
     im->along = malloc(n * sizeof(float));
+    im->links = malloc(n);
     im->pairs = malloc(n * 6 * sizeof(float));
     dynem__em* em = &a->em;
     em->width = d.em_width, em->height = d.em_height;
@@ -174,7 +175,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->stamp = malloc(t);
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
-        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->along || !im->pairs || !em->colour || !em->depth ||
+        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->links || !im->along || !im->pairs || !em->colour || !em->depth ||
         !em->known || !em->stamp || !em->changed) {
         dynem_acquirer_destroy(a);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
@@ -401,7 +402,8 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     if (!accept) return;
     memcpy(a->M, M, sizeof M);
     memcpy(a->Minv, Minv, sizeof Minv);
-    dynem__em_rules rules = {d->trusted_radius, d->removal_distance, d->depth_noise_a, d->depth_noise_b};
+    dynem__em_rules rules = {d->trusted_radius, d->removal_distance, d->depth_noise_a, d->depth_noise_b,
+                             d->exposure_high};
     st->em_pixels_changed = dynem__em_update(&a->em, &a->im, M, &g, &rules);
     a->stage_ms[DYNEM__STAGE_ENVMAP] = now_ms() - t5;
     st->accepted = 1;

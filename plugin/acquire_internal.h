@@ -61,6 +61,7 @@ typedef struct dynem__rgbd {
     /* EM location of each pixel (envmap.c, dynem__em_locate) */
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
+    uint8_t* links;   /* DYNEM__LINK_* bits: which grid neighbours lie on the same surface (envmap.c) */
     float* along;     /* (device − origin)·û, û the unit direction origin → point (backface / removal tests) */
     /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
     float* pairs;
@@ -92,7 +93,12 @@ typedef struct dynem__em {
 typedef struct dynem__em_rules {
     float trusted_radius, removal_distance;
     float noise_a, noise_b;   /* same-surface tolerance 3σ(range) */
+    float clip;               /* a channel above it is clipped (exposure_high) */
 } dynem__em_rules;
+
+/* links of an RGB-D pixel to its right / lower neighbour: both have EM locations, their
+ * depths agree and both or neither clip (envmap.c) */
+enum { DYNEM__LINK_RIGHT = 1, DYNEM__LINK_DOWN = 2 };
 
 /* ---- small maths (frame.c) ---- */
 void dynem__mat4_mul(const float a[16], const float b[16], float out[16]);
@@ -187,9 +193,10 @@ void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
 float dynem__atan2(float y, float x);
 /* Range, texel and (device − origin)·direction of every pixel with depth and colour. */
 void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
-/* Applies the update rules; returns the number of distinct texels changed. Uses im->cam
- * as scratch (the corrected colours). */
-uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float correction[16],
+/* Writes the frame's pixels inside surfaces into the EM through the update rules;
+ * returns the number of distinct texels changed. Uses im->cam and im->occ as scratch
+ * and fills im->links. */
+uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float correction[16],
                           const dynem__frame_geom* g, const dynem__em_rules* rules);
 void dynem__em_clear(dynem__em* em);
 

@@ -1,9 +1,11 @@
 /* colour.c — stages 4–5 (paper §5): paired samples and the colour correction matrix.
  *
- * Pairs: every reliable RGB-D pixel whose EM texel is known and whose range from the EM
- * origin agrees with the stored depth to max_depth_diff (1 cm) pairs its colour c (this
- * frame, linear) with the stored colour r (reference colour space); pairs with a clipped
- * channel are left out. The pairs are stored (6 floats each, ≤ one per pixel) for the
+ * Pairs: every other reliable RGB-D pixel (a checkerboard) whose EM texel is known and
+ * whose range from the EM origin agrees with the stored depth to max_depth_diff (1 cm)
+ * pairs its colour c (this frame, linear) with the stored colour r (reference colour
+ * space); pairs with a clipped channel are left out. Half the pixels: the gathers from
+ * the EM are the stage's cost (0.43 → 0.30 ms), and ~5–10k pairs a frame pin three gains
+ * far below their bias (acquire.frame's colour error is the same to 1e-5). The pairs are stored (6 floats each, ≤ one per pixel) for the
  * robust passes, which then need no EM access, and the normal equations' sums kept.
  *
  * Per-channel gains (the default model): dynem__robust_gains below.
@@ -64,26 +66,26 @@ uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_de
 {
     uint32_t pairs = 0;
     float* out = im->pairs;
-    const size_t n = (size_t)im->width * im->height;
-    for (size_t i = 0; i < n; ++i) {
-        /* the EM is far bigger than the caches and a frame's texels are scattered over
-         * it: fetch a few pixels ahead */
-        if (i + PREFETCH_AHEAD < n) {
-            int32_t ta = im->texel[i + PREFETCH_AHEAD];
-            if (ta >= 0) __builtin_prefetch(&em->depth[ta]), __builtin_prefetch(&em->colour[3 * (size_t)ta]),
-                __builtin_prefetch(&em->known[ta]);
+    const int w = im->width, h = im->height;
+    for (int y = 0; y < h; ++y)
+        for (int x = y & 1; x < w; x += 2) {
+            const size_t i = (size_t)y * w + x;
+            if (x + 2 * PREFETCH_AHEAD < w) {
+                int32_t ta = im->texel[i + 2 * PREFETCH_AHEAD];
+                if (ta >= 0) __builtin_prefetch(&em->depth[ta]), __builtin_prefetch(&em->colour[3 * (size_t)ta]),
+                    __builtin_prefetch(&em->known[ta]);
+            }
+            if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
+            int32_t t = im->texel[i];
+            if (t < 0 || !em->known[t]) continue;
+            if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
+            const float* c = &im->rgb[3 * i];
+            const float* r = &em->colour[3 * (size_t)t];
+            if (c[0] > clip || c[1] > clip || c[2] > clip || r[0] > clip || r[1] > clip || r[2] > clip) continue;
+            out[0] = c[0], out[1] = c[1], out[2] = c[2], out[3] = r[0], out[4] = r[1], out[5] = r[2];
+            out += 6;
+            pairs++;
         }
-        if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
-        int32_t t = im->texel[i];
-        if (t < 0 || !em->known[t]) continue;
-        if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
-        const float* c = &im->rgb[3 * i];
-        const float* r = &em->colour[3 * (size_t)t];
-        if (c[0] > clip || c[1] > clip || c[2] > clip || r[0] > clip || r[1] > clip || r[2] > clip) continue;
-        out[0] = c[0], out[1] = c[1], out[2] = c[2], out[3] = r[0], out[4] = r[1], out[5] = r[2];
-        out += 6;
-        pairs++;
-    }
     im->pair_count = pairs;
     return pairs;
 }

@@ -4,14 +4,29 @@
  * φ = atan2(x, z) wrapped to [0, 2π); texel (u, v) = (⌊φ W / 2π⌋, ⌊θ H / π⌋), u wraps
  * at the seam (φ = 0 = +Z), v clamps at the poles. Depth = range from the origin.
  *
+ * Which pixels are written: those linked to all four grid neighbours, i.e. inside one
+ * surface: each neighbour has an EM location, the sensor depths agree (3 % + 1 cm) and
+ * both or neither clip (a channel above exposure_high). A pixel on a depth edge or on
+ * the border of a clipped region samples a colour that may belong to the other side
+ * (the colour pixel is up to half a pixel off, and a clipped light is 4–5× brighter than
+ * its surround), and its direction from the origin is the least certain; the pixels
+ * around it still cover the texels near the edge in other frames. Measured on
+ * acquire.frame (synthetic sweep, same seen set): colour error 6.3 → 4.4 %, texels
+ * holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 95.6 %, for ~0.1 ms. Drawing
+ * the RGB-D image as triangles instead (every texel between linked pixels filled, no
+ * triangle across an edge) gets 3.8 % and 99 % coverage, but took 2.7–3.7 ms a frame in
+ * scalar C, past the 2 ms budget (see the closing note of issue 3).
+ *
  * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
  * s = (D − o)·û its projection on the ray, stored depth p:
  *  - trusted sphere |D − o| ≤ trusted_radius: replace colour, average depth (no checks);
  *  - backface: s > r, or s > p, means the device sits beyond the surface along the ray
  *    and sees its back (the side the origin does not see): skipped;
  *  - unknown texel: written;
- *  - closest surface: r ≤ p + 3σ(r) (σ the depth noise model, so noisy re-observations
- *    of the same surface still update): colour replaced, depth = (p + r)/2;
+ *  - nearer surface r < p − 3σ(r): it hides the stored one: colour and depth replaced;
+ *  - same surface |r − p| ≤ 3σ(r) (σ the depth noise model, so noisy re-observations
+ *    still update): colour replaced, depth = (p + r)/2 (the paper's mean; averaging a
+ *    nearer surface's depth with the one it hides would leave neither's);
  *  - farther surface: removal only when the device is within removal_distance of the ray
  *    o + t·û (t ≥ 0), i.e. the sensor's frustum really contains the old surface: colour
  *    and depth replaced (the old surface is gone, averaging would keep half of it);
@@ -129,21 +144,11 @@ void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_g
     locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel);
 }
 
-static inline void write_texel(dynem__em* em, int32_t t, const float c[3], float depth)
-{
-    float* dst = &em->colour[3 * (size_t)t];
-    dst[0] = c[0], dst[1] = c[1], dst[2] = c[2];
-    em->depth[t] = depth;
-    if (!em->known[t]) em->known[t] = 1, em->known_count++;
-    if (em->stamp[t] != em->frame_stamp) {
-        em->stamp[t] = em->frame_stamp;
-        em->changed[em->changed_count++] = (uint32_t)t;
-    }
-}
-
-/* M c, clamped at 0, for every pixel (planar out), branch-free (vectorised). */
+/* M c, clamped at 0, for every pixel (planar out), and whether a channel clips (above
+ * clip before correction), branch-free (vectorised). */
 DYNEM__VECTOR_LOOP
-static void correct_all(int n, const float* restrict rgb, const float M[16], float* restrict out)
+static void correct_all(int n, const float* restrict rgb, const float M[16], float clip, float* restrict out,
+                        uint8_t* restrict clipped)
 {
     const float m0 = M[0], m1 = M[1], m2 = M[2], m4 = M[4], m5 = M[5], m6 = M[6], m8 = M[8], m9 = M[9], m10 = M[10],
                 t0 = M[12], t1 = M[13], t2 = M[14];
@@ -151,10 +156,68 @@ static void correct_all(int n, const float* restrict rgb, const float M[16], flo
         float r = rgb[3 * i], g = rgb[3 * i + 1], b = rgb[3 * i + 2];
         float o0 = m0 * r + m4 * g + m8 * b + t0, o1 = m1 * r + m5 * g + m9 * b + t1, o2 = m2 * r + m6 * g + m10 * b + t2;
         out[i] = o0 > 0 ? o0 : 0, out[n + i] = o1 > 0 ? o1 : 0, out[2 * n + i] = o2 > 0 ? o2 : 0;
+        clipped[i] = (uint8_t)((r > clip) | (g > clip) | (b > clip));
     }
 }
 
-uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
+/* Links (DYNEM__LINK_*) of one row of pixels, branch-free (vectorised): two neighbours
+ * lie on one surface when both have EM locations, both or neither clip, and their sensor
+ * depths differ by at most 3 % + 1 cm (a plane at 80° incidence changes depth by ~3 % per
+ * pixel; the noise at 4 m is 3.4 cm, 0.85 %; a depth edge jumps by many times either). */
+#define LINK_RELATIVE 0.03f
+#define LINK_ABSOLUTE 0.01f
+DYNEM__VECTOR_LOOP
+static void link_row(int w, const int32_t* restrict texel, const float* restrict z, const uint8_t* restrict clipped,
+                     bool last_row, uint8_t* restrict links)
+{
+    for (int x = 0; x < w; ++x) {
+        /* out-of-grid neighbours read the pixel itself; the masks drop those links */
+        const int right = x + 1 < w ? x + 1 : x, down = last_row ? x : x + w;
+        const float za = z[x], zb = z[right], zd = z[down];
+        const int va = texel[x] >= 0, vb = texel[right] >= 0, vd = texel[down] >= 0;
+        const float mb = za < zb ? za : zb, md = za < zd ? za : zd;
+        int lr = va & vb & (clipped[x] == clipped[right]) & (fabsf(za - zb) <= LINK_RELATIVE * mb + LINK_ABSOLUTE);
+        int ld = va & vd & (clipped[x] == clipped[down]) & (fabsf(za - zd) <= LINK_RELATIVE * md + LINK_ABSOLUTE);
+        lr &= x + 1 < w;
+        ld &= !last_row;
+        links[x] = (uint8_t)(lr * DYNEM__LINK_RIGHT | ld * DYNEM__LINK_DOWN);
+    }
+}
+
+/* One pixel through the rules at the top of the file. Known ⇔ depth > 0 (ranges are
+ * ≥ 1 mm, see locate), which spares the known array a cache line per pixel. */
+static inline void apply_rules(dynem__em* em, const dynem__em_rules* rules, bool trusted, float D2, float rem2,
+                               int32_t t, const float c[3], float r, float s)
+{
+    const float p = em->depth[t];
+    float depth = r;
+    if (trusted) {
+        depth = p > 0 ? 0.5f * (p + r) : r;
+    } else {
+        if (s > r) return;     /* backface of the current observation */
+        if (p > 0) {
+            if (s > p) return; /* backface of the stored surface */
+            const float tol = 3 * (rules->noise_a + rules->noise_b * r * r);
+            if (r > p + tol) { /* farther: removal, or nothing */
+                /* distance² of the device from the ray o + t·û, t ≥ 0: |D|² − s² (s > 0), else |D|² */
+                const float sp = s > 0 ? s : 0;
+                if (D2 - sp * sp > rem2) return;
+            } else if (r >= p - tol) {
+                depth = 0.5f * (p + r); /* the same surface (a nearer one replaces) */
+            }
+        }
+    }
+    float* dst = &em->colour[3 * (size_t)t];
+    dst[0] = c[0], dst[1] = c[1], dst[2] = c[2];
+    em->depth[t] = depth;
+    if (!(p > 0)) em->known[t] = 1, em->known_count++;
+    if (em->stamp[t] != em->frame_stamp) {
+        em->stamp[t] = (uint8_t)em->frame_stamp;
+        em->changed[em->changed_count++] = (uint32_t)t;
+    }
+}
+
+uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
     if (++em->frame_stamp > 255) { /* wrap: every 255 frames, one clear (2 MB at 2000×1000) */
@@ -163,43 +226,32 @@ uint32_t dynem__em_update(dynem__em* em, const dynem__rgbd* im, const float M[16
     }
     em->changed_count = 0;
     const float D[3] = {g->device[0] - em->origin[0], g->device[1] - em->origin[1], g->device[2] - em->origin[2]};
-    const bool trusted = sqrtf(D[0] * D[0] + D[1] * D[1] + D[2] * D[2]) <= rules->trusted_radius;
-    const float rem2 = rules->removal_distance * rules->removal_distance;
     const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
-    /* scratch: the colour-camera planes of frame.c, no longer needed */
-    size_t n = (size_t)im->width * im->height;
+    const bool trusted = sqrtf(D2) <= rules->trusted_radius;
+    const float rem2 = rules->removal_distance * rules->removal_distance;
+    const int w = im->width, h = im->height;
+    const size_t n = (size_t)w * h;
+    /* scratch: frame.c's colour-camera planes and z-buffer, no longer needed */
     float* corrected = im->cam;
-    correct_all((int)n, im->rgb, M, corrected);
-    for (size_t i = 0; i < n; ++i) {
-        if (i + 16 < n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
-            int32_t ta = im->texel[i + 16];
-            if (ta >= 0) __builtin_prefetch(&em->colour[3 * (size_t)ta], 1), __builtin_prefetch(&em->depth[ta], 1),
-                __builtin_prefetch(&em->stamp[ta], 1), __builtin_prefetch(&em->known[ta], 1);
+    uint8_t* clipped = (uint8_t*)im->occ;
+    correct_all((int)n, im->rgb, M, rules->clip, corrected, clipped);
+    for (int y = 0; y < h; ++y)
+        link_row(w, im->texel + (size_t)y * w, im->z + (size_t)y * w, clipped + (size_t)y * w, y + 1 == h,
+                 im->links + (size_t)y * w);
+    const int all = DYNEM__LINK_RIGHT | DYNEM__LINK_DOWN;
+    for (int y = 1; y + 1 < h; ++y) {
+        const uint8_t* L = im->links + (size_t)y * w;
+        for (int x = 1; x + 1 < w; ++x) {
+            const int i = y * w + x;
+            if (i + 16 < (int)n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
+                int32_t ta = im->texel[i + 16];
+                if (ta >= 0) __builtin_prefetch(&em->colour[3 * (size_t)ta], 1), __builtin_prefetch(&em->depth[ta], 1),
+                    __builtin_prefetch(&em->stamp[ta], 1);
+            }
+            if ((L[x] & all) != all || !(L[x - 1] & DYNEM__LINK_RIGHT) || !(L[x - w] & DYNEM__LINK_DOWN)) continue;
+            const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
+            apply_rules(em, rules, trusted, D2, rem2, im->texel[i], c, im->range[i], im->along[i]);
         }
-        int32_t t = im->texel[i];
-        if (t < 0) continue;
-        const float cc[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
-        float r = im->range[i];
-        if (trusted) {
-            write_texel(em, t, cc, em->known[t] ? 0.5f * (em->depth[t] + r) : r);
-            continue;
-        }
-        float s = im->along[i];
-        if (s > r) continue; /* backface of the current observation */
-        if (!em->known[t]) {
-            write_texel(em, t, cc, r);
-            continue;
-        }
-        float p = em->depth[t];
-        if (s > p) continue; /* backface of the stored surface */
-        float sigma = rules->noise_a + rules->noise_b * r * r;
-        if (r <= p + 3 * sigma) {
-            write_texel(em, t, cc, 0.5f * (p + r));
-            continue;
-        }
-        /* distance² of the device from the ray o + t·û, t ≥ 0: |D|² − s² (s > 0), else |D|² */
-        float sp = s > 0 ? s : 0;
-        if (D2 - sp * sp <= rem2) write_texel(em, t, cc, r); /* removal */
     }
     return em->changed_count;
 }

@@ -426,9 +426,13 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     uint8_t* seen = calloc(n, 1);
     float(*poses)[16] = malloc(sizeof(float[16]) * (frames > 0 ? frames : 1));
     if (!gt || !seen || !poses) goto done;
-    float(*invs)[16] = malloc(sizeof(float[16]) * (frames > 0 ? frames : 1));
+    float(*invs)[16] = malloc(sizeof(float[16]) * (frames > 0 ? frames : 1) * 3);
     if (!invs) goto done;
-    for (int i = 0; i < frames; ++i) path_pose(s, i, poses[i]), dynem__mat4_rigid_inverse(poses[i], invs[i]);
+    float(*cposes)[16] = invs + (frames > 0 ? frames : 1), (*cinvs)[16] = cposes + (frames > 0 ? frames : 1);
+    for (int i = 0; i < frames; ++i) {
+        path_pose(s, i, poses[i]), dynem__mat4_rigid_inverse(poses[i], invs[i]);
+        dynem__mat4_mul(poses[i], s->depth_to_colour_rig, cposes[i]), dynem__mat4_rigid_inverse(cposes[i], cinvs[i]);
+    }
     for (size_t k = 0; k < n; ++k) {
         int u = (int)(k % sw) * stride, v = (int)(k / sw) * stride;
         float d[3], L[3] = {0, 0, 0}, r = 0;
@@ -449,7 +453,17 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
             if (len < 0.15f || len > 4.5f) continue;
             float Lh[3], t;
             if (!dynem__synth_cast(s, &poses[i][12], dv, Lh, &t, NULL)) continue;
-            if (fabsf(t * len - len) <= 0.01f + 0.005f * len) seen[k] = 1; /* not occluded */
+            if (!(fabsf(t * len - len) <= 0.01f + 0.005f * len)) continue; /* occluded */
+            /* and the colour camera: the EM cannot know the colour of a point it never saw */
+            float cp[3], cx, cy;
+            dynem__mat4_apply(cinvs[i], X, cp);
+            if (cp[2] <= 0 || !dynem__project(&s->colour_k, cp, &cx, &cy)) continue;
+            if (cx < -0.5f || cy < -0.5f || cx > s->d.colour_width - 0.5f || cy > s->d.colour_height - 0.5f) continue;
+            float cv[3] = {X[0] - cposes[i][12], X[1] - cposes[i][13], X[2] - cposes[i][14]};
+            float clen = sqrtf(cv[0] * cv[0] + cv[1] * cv[1] + cv[2] * cv[2]), tc;
+            if (!dynem__synth_cast(s, &cposes[i][12], cv, Lh, &tc, NULL) || fabsf(tc * clen - clen) > 0.01f + 0.005f * clen)
+                continue;
+            seen[k] = 1;
             /* a device beyond the surface along the origin ray sees its back: not "seen" */
             float s_d = (poses[i][12] - em->origin[0]) * d[0] + (poses[i][13] - em->origin[1]) * d[1] +
                         (poses[i][14] - em->origin[2]) * d[2];

@@ -69,8 +69,8 @@ void dynem__synth_colour_desc(const dynem__synth* s, const dynem__synth_frame* f
 
 
 /* EM quality against the ground truth, on every stride-th texel in u and v.
- * seen: the texel's true surface point lies in the depth frustum (range 0.15–4.5 m) of
- * one of the first `frames` frames and is visible from that device position.
+ * seen: the texel's true surface point lies in the depth frustum (range 0.15–4.5 m) and
+ * in the colour image of one of the first `frames` frames, visible from both cameras.
  * coverage = known ∩ seen / seen. Colour: relative RMS ‖EM − g⊙L‖ / ‖g⊙L‖ over known ∩
  * seen texels, g = the reference frame's exposure·white balance, excluding texels whose
  * reference value clips (any channel > 0.95: the light); "interior" also excludes texels

@@ -549,6 +549,133 @@ static void test_changed_list_over_stamp_wrap(void** state)
     rig_free(r);
 }
 
+/* Which pixels reach the EM: those inside one surface (all four neighbours linked: depth
+ * within 3 % + 1 cm, both or neither clipped); an edge pixel's texel stays unknown unless
+ * an interior pixel lands there too. The pose is outside the trusted sphere. EMW = 360:
+ * one texel per degree, a depth pixel spans ~1.9°, so no two pixels share a texel here. */
+typedef struct texel_sets {
+    int32_t texel[DW * DH];
+    float range[DW * DH];
+    bool interior[DW * DH];
+    bool maybe[DW * DH]; /* interior, but next to the far side of a depth edge: the colour
+                            camera's occlusion test (frame.c, 3×3 cells) may drop it */
+} texel_sets;
+
+static void expected_texels(const rig* r, const bool* split, texel_sets* out)
+{
+    const float* P = r->points;
+    for (int i = 0; i < DW * DH; ++i) {
+        float w[3];
+        dynem__mat4_apply(r->depth.pose, &P[4 * i], w);
+        out->texel[i] = dynem__em_texel(EMW, EMH, w);
+        out->range[i] = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    }
+    for (int y = 0; y < DH; ++y)
+        for (int x = 0; x < DW; ++x) {
+            int i = y * DW + x;
+            bool in = x > 0 && y > 0 && x + 1 < DW && y + 1 < DH;
+            for (int k = 0; in && k < 4; ++k) {
+                int j = k == 0 ? i - 1 : k == 1 ? i + 1 : k == 2 ? i - DW : i + DW;
+                in = split[j] == split[i];
+            }
+            out->interior[i] = in;
+            out->maybe[i] = false;
+        }
+}
+
+static void check_written(const rig* r, const texel_sets* e, uint32_t* interior_count)
+{
+    dynem_em_view v;
+    assert_int_equal(dynem_acquirer_em(r->acq, &v), DYNEM_OK);
+    uint32_t n_in = 0, n_maybe = 0;
+    for (int i = 0; i < DW * DH; ++i) {
+        int32_t t = e->texel[i];
+        bool shared = false; /* an interior pixel on the same texel */
+        for (int j = 0; j < DW * DH && !e->interior[i]; ++j) shared |= e->interior[j] && e->texel[j] == t;
+        if (e->interior[i] && e->maybe[i] && !v.known[t]) {
+            n_maybe++;
+        } else if (e->interior[i]) {
+            n_in++;
+            assert_true(v.known[t]);
+            assert_float_equal(v.depth[t], e->range[i], 1e-4f);
+        } else if (!shared) {
+            assert_false(v.known[t]);
+        }
+    }
+    assert_int_equal(v.known_count, n_in);
+    *interior_count = n_in + n_maybe;
+}
+
+static void test_surface_interior_and_nearer_depth(void** state)
+{
+    (void)state;
+    rig* r = rig_new(NULL);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.2f);
+    const uint8_t grey[3] = {128, 128, 128};
+    /* a depth step: the right half of the wall 1 m farther (a depth edge between columns
+     * 15 and 16) */
+    make_wall(r, pose, 1.0f, grey, 0);
+    bool split[DW * DH];
+    for (int i = 0; i < DW * DH; ++i) {
+        split[i] = i % DW >= DW / 2;
+        if (split[i]) for (int k = 0; k < 3; ++k) r->points[4 * i + k] *= 2;
+    }
+    texel_sets e;
+    expected_texels(r, split, &e);
+    for (int i = 0; i < DW * DH; ++i) e.maybe[i] = i % DW == DW / 2 + 1;
+    assert_true(submit(r).accepted);
+    uint32_t n_in;
+    check_written(r, &e, &n_in);
+    assert_int_equal(n_in, (DW - 4) * (DH - 2)); /* the border and columns 15, 16 left out */
+    /* a nearer surface replaces the depth (it hides the stored one: a mean would be
+     * neither's); the same surface again is averaged */
+    dynem_em_view v;
+    dynem_acquirer_em(r->acq, &v);
+    const int left = 11 * DW + 8, right = 11 * DW + 24; /* interior pixels of both halves */
+    const int32_t tr = e.texel[right];
+    assert_float_equal(v.depth[tr], e.range[right], 1e-4f); /* the far half, ~2.2 m */
+    /* the nearer wall at 0.6 m: depth replaced (a mean with 2.2 m would be neither) */
+    make_wall(r, pose, 0.6f, grey, 0.2);
+    float wl[3], wr[3];
+    dynem__mat4_apply(pose, &r->points[4 * left], wl);
+    dynem__mat4_apply(pose, &r->points[4 * right], wr);
+    const float rl = sqrtf(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2]);
+    const float rr = sqrtf(wr[0] * wr[0] + wr[1] * wr[1] + wr[2] * wr[2]);
+    const int32_t nl = dynem__em_texel(EMW, EMH, wl), nr = dynem__em_texel(EMW, EMH, wr);
+    assert_true(v.known[nl] && v.depth[nl] > 1.1f && v.known[nr] && v.depth[nr] > 2.1f); /* hidden from now on */
+    assert_true(submit(r).accepted);
+    assert_float_equal(v.depth[nr], rr, 1e-4f);
+    assert_float_equal(v.depth[nl], rl, 1e-4f);
+    /* the same surface again, 2 mm farther (within 3σ): the mean */
+    make_wall(r, pose, 0.602f, grey, 0.4);
+    assert_true(submit(r).accepted);
+    float wl2[3];
+    dynem__mat4_apply(pose, &r->points[4 * left], wl2);
+    const int32_t nl2 = dynem__em_texel(EMW, EMH, wl2);
+    const float rl2 = sqrtf(wl2[0] * wl2[0] + wl2[1] * wl2[1] + wl2[2] * wl2[2]);
+    assert_int_equal(nl2, nl);
+    assert_float_equal(v.depth[nl], (rl + rl2) / 2, 1e-4f);
+    rig_free(r);
+
+    /* a clipped region (the right part of the colour image white): the pixels on its
+     * border are left out, its interior is written (clipped lights belong in the EM) */
+    r = rig_new(NULL);
+    make_wall(r, pose, 1.0f, grey, 0);
+    /* depth column x samples colour column 2x + 1 (same pose, fx 30 → 60): x ≥ 20 clips */
+    for (int y = 0; y < CH; ++y)
+        for (int x = 41; x < CW; ++x) memset(&r->rgba[4 * (y * CW + x)], 255, 3);
+    for (int i = 0; i < DW * DH; ++i) split[i] = i % DW >= 20;
+    expected_texels(r, split, &e);
+    assert_true(submit(r).accepted);
+    check_written(r, &e, &n_in);
+    assert_int_equal(n_in, (DW - 4) * (DH - 2));
+    dynem_acquirer_em(r->acq, &v);
+    for (int i = 0; i < DW * DH; ++i)
+        if (e.interior[i]) assert_float_equal(v.colour[3 * e.texel[i]], split[i] ? 1.0f : dynem__srgb_to_linear(128 / 255.f), 1e-3f);
+    rig_free(r);
+}
+
 static void test_removal_and_backface(void** state)
 {
     (void)state;
@@ -957,6 +1084,7 @@ int main(void)
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_wall_and_trusted_sphere),
         cmocka_unit_test(test_changed_list_over_stamp_wrap),
+        cmocka_unit_test(test_surface_interior_and_nearer_depth),
         cmocka_unit_test(test_removal_and_backface),
         cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
         cmocka_unit_test(test_bad_input_leaves_em_untouched),
