@@ -1,12 +1,14 @@
 /* colour.c — stages 4–5 (paper §5): paired samples and the colour correction matrix.
  *
- * Pairs: every other reliable RGB-D pixel (a checkerboard) whose EM texel is known and
- * whose range from the EM origin agrees with the stored depth to max_depth_diff (1 cm)
- * pairs its colour c (this frame, linear) with the stored colour r (reference colour
- * space); pairs with a clipped channel are left out. Half the pixels: the gathers from
- * the EM are the stage's cost (0.43 → 0.30 ms), and ~5–10k pairs a frame pin three gains
- * far below their bias (acquire.frame's colour error is the same to 1e-5). The pairs are stored (6 floats each, ≤ one per pixel) for the
- * robust passes, which then need no EM access, and the normal equations' sums kept.
+ * Pairs: one reliable RGB-D pixel in four (every other row, every other pixel of it,
+ * shifted by one from one such row to the next) whose EM texel is known and whose range
+ * from the EM origin agrees with the stored depth to max_depth_diff (1 cm) pairs its
+ * colour c (this frame, linear) with the stored colour r (reference colour space); pairs
+ * with a clipped channel are left out. One in four: the gathers from the EM are the
+ * stage's cost (all pixels 0.43 ms, one in four 0.23 ms), and 3–5k pairs a frame still
+ * pin three gains far below their bias (acquire.frame's colour error: 4.22 % with all,
+ * 4.21 % with a quarter; acquire.colour_matrix: 0.69 % / 0.72 % mean). The pairs are
+ * stored (6 floats each) for the robust passes, which then need no EM access.
  *
  * Per-channel gains (the default model): dynem__robust_gains below.
  *
@@ -67,8 +69,8 @@ uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_de
     uint32_t pairs = 0;
     float* out = im->pairs;
     const int w = im->width, h = im->height;
-    for (int y = 0; y < h; ++y)
-        for (int x = y & 1; x < w; x += 2) {
+    for (int y = 0; y < h; y += 2)
+        for (int x = (y & 2) >> 1; x < w; x += 2) {
             const size_t i = (size_t)y * w + x;
             if (x + 2 * PREFETCH_AHEAD < w) {
                 int32_t ta = im->texel[i + 2 * PREFETCH_AHEAD];

@@ -10,12 +10,19 @@
  * the border of a clipped region samples a colour that may belong to the other side
  * (the colour pixel is up to half a pixel off, and a clipped light is 4–5× brighter than
  * its surround), and its direction from the origin is the least certain; the pixels
- * around it still cover the texels near the edge in other frames. Measured on
- * acquire.frame (synthetic sweep, same seen set): colour error 6.3 → 4.4 %, texels
- * holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 95.6 %, for ~0.1 ms. Drawing
- * the RGB-D image as triangles instead (every texel between linked pixels filled, no
- * triangle across an edge) gets 3.8 % and 99 % coverage, but took 2.7–3.7 ms a frame in
- * scalar C, past the 2 ms budget (see the closing note of issue 3).
+ * around it still cover the texels near the edge in other frames.
+ *
+ * Gaps: a depth pixel spans ~1.6 texels on a wall 2 m away, so one frame's pixels leave
+ * one-texel gaps between their texels; a farther surface seen from the device through
+ * such a gap (the wall over a panel's top edge, hidden from the origin) would land there
+ * and stay. When a written pixel's linked right (lower) neighbour lands exactly two
+ * texels to the right (below), the texel between gets their mean, through the same rules.
+ *
+ * Measured on acquire.frame (synthetic sweep, the same seen set): colour error
+ * 6.3 → 4.2 %, texels holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 96.1 %,
+ * for ~0.3 ms. Drawing the RGB-D image as triangles instead (every texel between linked
+ * pixels filled) gets 3.8 % and 99 % coverage, but took 2.7–3.7 ms a frame in scalar C,
+ * past the 2 ms budget (see the closing note of issue 3).
  *
  * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
  * s = (D − o)·û its projection on the ray, stored depth p:
@@ -250,7 +257,19 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
             }
             if ((L[x] & all) != all || !(L[x - 1] & DYNEM__LINK_RIGHT) || !(L[x - w] & DYNEM__LINK_DOWN)) continue;
             const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
-            apply_rules(em, rules, trusted, D2, rem2, im->texel[i], c, im->range[i], im->along[i]);
+            const int32_t t = im->texel[i];
+            apply_rules(em, rules, trusted, D2, rem2, t, c, im->range[i], im->along[i]);
+            /* a one-texel gap to the linked right / lower neighbour's texel: their mean */
+            const int j[2] = {i + 1, i + w};
+            const int32_t step[2] = {1, em->width};
+            for (int k = 0; k < 2; ++k) {
+                const int q = j[k];
+                if (im->texel[q] - t != 2 * step[k]) continue;
+                const float m[3] = {0.5f * (c[0] + corrected[q]), 0.5f * (c[1] + corrected[n + q]),
+                                    0.5f * (c[2] + corrected[2 * n + q])};
+                apply_rules(em, rules, trusted, D2, rem2, t + step[k], m, 0.5f * (im->range[i] + im->range[q]),
+                            0.5f * (im->along[i] + im->along[q]));
+            }
         }
     }
     return em->changed_count;

@@ -550,25 +550,27 @@ static void test_changed_list_over_stamp_wrap(void** state)
 }
 
 /* Which pixels reach the EM: those inside one surface (all four neighbours linked: depth
- * within 3 % + 1 cm, both or neither clipped); an edge pixel's texel stays unknown unless
- * an interior pixel lands there too. The pose is outside the trusted sphere. EMW = 360:
- * one texel per degree, a depth pixel spans ~1.9°, so no two pixels share a texel here. */
-typedef struct texel_sets {
+ * within 3 % + 1 cm, both or neither clipped), plus the texel between a written pixel's
+ * texel and its linked right (lower) neighbour's when they lie exactly two texels apart
+ * (their mean). The pose is outside the trusted sphere. EMW = 360: one texel per degree,
+ * a depth pixel spans ~1.9°, so neighbours' texels are often two apart. */
+typedef struct expected_em {
     int32_t texel[DW * DH];
     float range[DW * DH];
     bool interior[DW * DH];
-    bool maybe[DW * DH]; /* interior, but next to the far side of a depth edge: the colour
-                            camera's occlusion test (frame.c, 3×3 cells) may drop it */
-} texel_sets;
+    float depth[EMW * EMH]; /* expected depth, 0 = unknown */
+    float colour[EMW * EMH];  /* expected red channel */
+} expected_em;
 
-static void expected_texels(const rig* r, const bool* split, texel_sets* out)
+static void expect_em(const rig* r, const bool* split, const float* red, expected_em* e)
 {
     const float* P = r->points;
+    memset(e->depth, 0, sizeof e->depth);
     for (int i = 0; i < DW * DH; ++i) {
         float w[3];
         dynem__mat4_apply(r->depth.pose, &P[4 * i], w);
-        out->texel[i] = dynem__em_texel(EMW, EMH, w);
-        out->range[i] = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+        e->texel[i] = dynem__em_texel(EMW, EMH, w);
+        e->range[i] = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     }
     for (int y = 0; y < DH; ++y)
         for (int x = 0; x < DW; ++x) {
@@ -578,64 +580,103 @@ static void expected_texels(const rig* r, const bool* split, texel_sets* out)
                 int j = k == 0 ? i - 1 : k == 1 ? i + 1 : k == 2 ? i - DW : i + DW;
                 in = split[j] == split[i];
             }
-            out->interior[i] = in;
-            out->maybe[i] = false;
+            e->interior[i] = in;
         }
+    /* in pixel order, as the update: the pixel, then its gaps (one wall: no overlaps) */
+    for (int i = 0; i < DW * DH; ++i) {
+        if (!e->interior[i]) continue;
+        int32_t t = e->texel[i];
+        e->depth[t] = e->range[i], e->colour[t] = red[i];
+        const int nb[2] = {i + 1, i + DW}, step[2] = {1, EMW};
+        for (int k = 0; k < 2; ++k)
+            if (split[nb[k]] == split[i] && e->texel[nb[k]] - t == 2 * step[k] && !e->depth[t + step[k]])
+                e->depth[t + step[k]] = 0.5f * (e->range[i] + e->range[nb[k]]),
+                e->colour[t + step[k]] = 0.5f * (red[i] + red[nb[k]]);
+    }
 }
 
-static void check_written(const rig* r, const texel_sets* e, uint32_t* interior_count)
+static void check_em(const rig* r, const expected_em* e, uint32_t* gaps)
 {
     dynem_em_view v;
     assert_int_equal(dynem_acquirer_em(r->acq, &v), DYNEM_OK);
-    uint32_t n_in = 0, n_maybe = 0;
-    for (int i = 0; i < DW * DH; ++i) {
-        int32_t t = e->texel[i];
-        bool shared = false; /* an interior pixel on the same texel */
-        for (int j = 0; j < DW * DH && !e->interior[i]; ++j) shared |= e->interior[j] && e->texel[j] == t;
-        if (e->interior[i] && e->maybe[i] && !v.known[t]) {
-            n_maybe++;
-        } else if (e->interior[i]) {
-            n_in++;
-            assert_true(v.known[t]);
-            assert_float_equal(v.depth[t], e->range[i], 1e-4f);
-        } else if (!shared) {
-            assert_false(v.known[t]);
-        }
+    uint32_t known = 0, n_gaps = 0;
+    for (int t = 0; t < EMW * EMH; ++t) {
+        assert_int_equal(v.known[t] != 0, e->depth[t] > 0);
+        if (!v.known[t]) continue;
+        known++;
+        assert_float_equal(v.depth[t], e->depth[t], 1e-4f);
+        assert_float_equal(v.colour[3 * t], e->colour[t], 1e-3f);
     }
-    assert_int_equal(v.known_count, n_in);
-    *interior_count = n_in + n_maybe;
+    assert_int_equal(v.known_count, known);
+    for (int t = 0; t < EMW * EMH; ++t) {
+        bool pixel = false;
+        for (int i = 0; i < DW * DH && !pixel; ++i) pixel = e->interior[i] && e->texel[i] == t;
+        n_gaps += e->depth[t] > 0 && !pixel;
+    }
+    *gaps = n_gaps;
 }
 
-static void test_surface_interior_and_nearer_depth(void** state)
+static void test_surface_interior_gaps_and_nearer_depth(void** state)
 {
     (void)state;
-    rig* r = rig_new(NULL);
     float pose[16];
     pose_at(pose, 0, 0, 0.2f);
     const uint8_t grey[3] = {128, 128, 128};
-    /* a depth step: the right half of the wall 1 m farther (a depth edge between columns
-     * 15 and 16) */
-    make_wall(r, pose, 1.0f, grey, 0);
+    static expected_em e;
     bool split[DW * DH];
+    float red[DW * DH];
+    /* one wall, its colour a horizontal ramp (gaps take the neighbours' mean), the right
+     * part of the colour image white: depth column x samples colour column 2x + 1 (same
+     * pose, fx 30 → 60), so columns ≥ 20 clip. The clip border (columns 19, 20) is left
+     * out, the clipped interior written (clipped lights belong in the EM). */
+    rig* r = rig_new(NULL);
+    make_wall(r, pose, 1.0f, grey, 0);
+    for (int y = 0; y < CH; ++y)
+        for (int x = 0; x < CW; ++x) memset(&r->rgba[4 * (y * CW + x)], x >= 41 ? 255 : 40 + 3 * x, 3);
+    for (int i = 0; i < DW * DH; ++i) {
+        int x = i % DW, cx = 2 * x + 1;
+        split[i] = x >= 20;
+        red[i] = dynem__srgb_to_linear((cx >= 41 ? 255 : 40 + 3 * cx) / 255.f);
+    }
+    expect_em(r, split, red, &e);
+    assert_true(submit(r).accepted);
+    uint32_t gaps;
+    check_em(r, &e, &gaps);
+    assert_true(gaps > 50); /* the gap rule did something here */
+    rig_free(r);
+
+    /* a depth step: the right half of the wall 1 m farther. No texel takes a depth
+     * between the two surfaces, and the near side's edge column (15) stays out. (The far
+     * side next to the edge is also hidden from the colour camera's 3×3 occlusion cells,
+     * frame.c, so it is not checked pixel by pixel.) */
+    r = rig_new(NULL);
+    make_wall(r, pose, 1.0f, grey, 0);
     for (int i = 0; i < DW * DH; ++i) {
         split[i] = i % DW >= DW / 2;
         if (split[i]) for (int k = 0; k < 3; ++k) r->points[4 * i + k] *= 2;
     }
-    texel_sets e;
-    expected_texels(r, split, &e);
-    for (int i = 0; i < DW * DH; ++i) e.maybe[i] = i % DW == DW / 2 + 1;
+    expect_em(r, split, red, &e);
     assert_true(submit(r).accepted);
-    uint32_t n_in;
-    check_written(r, &e, &n_in);
-    assert_int_equal(n_in, (DW - 4) * (DH - 2)); /* the border and columns 15, 16 left out */
-    /* a nearer surface replaces the depth (it hides the stored one: a mean would be
-     * neither's); the same surface again is averaged */
     dynem_em_view v;
     dynem_acquirer_em(r->acq, &v);
+    for (int t = 0; t < EMW * EMH; ++t) {
+        if (!v.known[t]) continue;
+        float d[3];
+        dynem__em_texel_dir(EMW, EMH, t, d);
+        const float near = 1.2f / d[2], far = 2.2f / d[2]; /* the planes z = 1.2, 2.2 */
+        assert_true(fabsf(v.depth[t] - near) < 0.03f * near || fabsf(v.depth[t] - far) < 0.03f * far);
+    }
+    for (int y = 1; y + 1 < DH; ++y) {
+        const int i = y * DW + DW / 2 - 1; /* near side, next to the edge */
+        if (!(e.depth[e.texel[i]] > 0)) assert_false(v.known[e.texel[i]]); /* unless an interior pixel or gap */
+        const int j = y * DW + 8; /* well inside the near side */
+        assert_true(v.known[e.texel[j]]);
+        assert_float_equal(v.depth[e.texel[j]], e.range[j], 1e-4f);
+    }
+    /* a nearer surface replaces the depth (it hides the stored one: a mean with the
+     * stored range would be neither's); the same surface again is averaged */
     const int left = 11 * DW + 8, right = 11 * DW + 24; /* interior pixels of both halves */
-    const int32_t tr = e.texel[right];
-    assert_float_equal(v.depth[tr], e.range[right], 1e-4f); /* the far half, ~2.2 m */
-    /* the nearer wall at 0.6 m: depth replaced (a mean with 2.2 m would be neither) */
+    assert_float_equal(v.depth[e.texel[right]], e.range[right], 1e-4f); /* the far half, ~2.2 m */
     make_wall(r, pose, 0.6f, grey, 0.2);
     float wl[3], wr[3];
     dynem__mat4_apply(pose, &r->points[4 * left], wl);
@@ -652,27 +693,9 @@ static void test_surface_interior_and_nearer_depth(void** state)
     assert_true(submit(r).accepted);
     float wl2[3];
     dynem__mat4_apply(pose, &r->points[4 * left], wl2);
-    const int32_t nl2 = dynem__em_texel(EMW, EMH, wl2);
+    assert_int_equal(dynem__em_texel(EMW, EMH, wl2), nl);
     const float rl2 = sqrtf(wl2[0] * wl2[0] + wl2[1] * wl2[1] + wl2[2] * wl2[2]);
-    assert_int_equal(nl2, nl);
     assert_float_equal(v.depth[nl], (rl + rl2) / 2, 1e-4f);
-    rig_free(r);
-
-    /* a clipped region (the right part of the colour image white): the pixels on its
-     * border are left out, its interior is written (clipped lights belong in the EM) */
-    r = rig_new(NULL);
-    make_wall(r, pose, 1.0f, grey, 0);
-    /* depth column x samples colour column 2x + 1 (same pose, fx 30 → 60): x ≥ 20 clips */
-    for (int y = 0; y < CH; ++y)
-        for (int x = 41; x < CW; ++x) memset(&r->rgba[4 * (y * CW + x)], 255, 3);
-    for (int i = 0; i < DW * DH; ++i) split[i] = i % DW >= 20;
-    expected_texels(r, split, &e);
-    assert_true(submit(r).accepted);
-    check_written(r, &e, &n_in);
-    assert_int_equal(n_in, (DW - 4) * (DH - 2));
-    dynem_acquirer_em(r->acq, &v);
-    for (int i = 0; i < DW * DH; ++i)
-        if (e.interior[i]) assert_float_equal(v.colour[3 * e.texel[i]], split[i] ? 1.0f : dynem__srgb_to_linear(128 / 255.f), 1e-3f);
     rig_free(r);
 }
 
@@ -1084,7 +1107,7 @@ int main(void)
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_wall_and_trusted_sphere),
         cmocka_unit_test(test_changed_list_over_stamp_wrap),
-        cmocka_unit_test(test_surface_interior_and_nearer_depth),
+        cmocka_unit_test(test_surface_interior_gaps_and_nearer_depth),
         cmocka_unit_test(test_removal_and_backface),
         cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
         cmocka_unit_test(test_bad_input_leaves_em_untouched),

@@ -28,8 +28,8 @@
  *                     squares Σcr/Σc² is biased low by the noise in c (errors in
  *                     variables), and each frame is corrected against an EM written by
  *                     earlier corrected frames, so a small bias compounds. Pairs come
- *                     from every other pixel (a checkerboard). On the synthetic sweep
- *                     (`dynem bench`, acquire.frame) the gains give 4.4 % EM colour
+ *                     from one pixel in four. On the synthetic sweep
+ *                     (`dynem bench`, acquire.frame) the gains give 4.2 % EM colour
  *                     error against 19 % (3×3) and 16 % (affine), and recover
  *                     a known exposure/WB change to 0.7 % (3×3: 7.4 %, affine: 10 %,
  *                     acquire.colour_matrix): exposure and white balance are per-channel
@@ -45,14 +45,15 @@
  *                     have depth and colour, their depths agree to 3 % + 1 cm, and all
  *                     or none clip) is corrected and updates its texel; pixels on depth
  *                     edges and clip borders are left out (their colour may belong to
- *                     the other side). Rules: trusted sphere (device within
- *                     trusted_radius of the origin): replace; backface (device projects
- *                     beyond the surface on the origin→texel ray): skip; nearer surface
- *                     (range < stored − 3σ(range)): replace colour and depth; same
- *                     surface (within ±3σ): replace the colour, average the depth;
- *                     farther: only when the device lies within removal_distance of the
- *                     ray origin→texel (removal: colour and depth replaced, the old
- *                     surface being gone).
+ *                     the other side). A one-texel gap between a pixel's texel and its
+ *                     linked right / lower neighbour's gets their mean. Rules: trusted
+ *                     sphere (device within trusted_radius of the origin): replace;
+ *                     backface (device projects beyond the surface on the origin→texel
+ *                     ray): skip; nearer surface (range < stored − 3σ(range)): replace
+ *                     colour and depth; same surface (within ±3σ): replace the colour,
+ *                     average the depth; farther: only when the device lies within
+ *                     removal_distance of the ray origin→texel (removal: colour and
+ *                     depth replaced, the old surface being gone).
  *
  * CONTRACT (see also dynem/dynem.h)
  * - Frames are validated completely before anything changes: on any failure the EM, the
