@@ -128,9 +128,9 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
 {
     if (!a) return;
     dynem__rgbd* im = &a->im;
-    void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den, im->run_depth,
-                    im->run_dist, im->texel, im->range, im->links, im->along, im->pairs, a->em.colour, a->em.depth, a->em.known,
-                    a->em.stamp, a->em.changed};
+    void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den,
+                    im->run_depth, im->run_dist, im->texel, im->range, im->links, im->along, im->pairs,
+                    a->em.colour, a->em.depth, a->em.known, a->em.stamp, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
     free(a);
@@ -175,8 +175,8 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->stamp = malloc(t);
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
-        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->links || !im->along || !im->pairs || !em->colour || !em->depth ||
-        !em->known || !em->stamp || !em->changed) {
+        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->links || !im->along || !im->pairs ||
+        !em->colour || !em->depth || !em->known || !em->stamp || !em->changed) {
         dynem_acquirer_destroy(a);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
                            d.em_width, d.em_height);
