@@ -64,13 +64,19 @@ static void sequence_free(sequence* q)
     dynem__synth_destroy(q->s);
 }
 
-static dynem_acquirer* make_acquirer(dynem_context* ctx, const sequence* q, dynem_colour_model model, float mse)
+static dynem_acquirer* make_acquirer_splat(dynem_context* ctx, const sequence* q, dynem_colour_model model, float mse,
+                                          dynem_em_splat splat)
 {
-    dynem_acquirer_desc d = {.struct_size = sizeof d, .colour_model = model, .mse_threshold = mse};
+    dynem_acquirer_desc d = {.struct_size = sizeof d, .colour_model = model, .mse_threshold = mse, .em_splat = splat};
     dynem__synth_origin(q->s, d.origin);
     dynem_acquirer* a = NULL;
     if (dynem_acquirer_create(ctx, &d, &a) != DYNEM_OK) return NULL;
     return a;
+}
+
+static dynem_acquirer* make_acquirer(dynem_context* ctx, const sequence* q, dynem_colour_model model, float mse)
+{
+    return make_acquirer_splat(ctx, q, model, mse, DYNEM_EM_SPLAT_DEFAULT);
 }
 
 static dynem_status feed(dynem_acquirer* a, const sequence* q, int i)
@@ -173,6 +179,27 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
         a = make_acquirer(ctx, &q, others[m].m, 0);
         for (int k = 0; a && k < q.n; ++k) feed(a, &q, k);
         if (a) evaluate(&q, a, &ev), dynem_bench_error(b, others[m].key, ev.colour_rel_rms);
+        dynem_acquirer_destroy(a);
+    }
+    {
+        /* DYNEM_EM_SPLAT_TRIANGLES on the same sweep: acquire.frame.triangles (ms per frame,
+         * timed like acquire.frame) and its errors */
+        dynem__em_eval tri;
+        a = make_acquirer_splat(ctx, &q, DYNEM_COLOUR_MODEL_DEFAULT, 0, DYNEM_EM_SPLAT_TRIANGLES);
+        for (int k = 0; a && k < q.n; ++k) {
+            double t0 = dynem_bench_now_ms();
+            feed(a, &q, k);
+            if (k > 0) dynem_bench_sample(b, "acquire.frame.triangles", dynem_bench_now_ms() - t0);
+        }
+        if (a) {
+            evaluate(&q, a, &tri);
+            const char* e = "acquire.frame.triangles";
+            dynem_bench_sample_error(b, e, "coverage", tri.coverage);
+            dynem_bench_sample_error(b, e, "colour_rel_rms", tri.colour_rel_rms);
+            dynem_bench_sample_error(b, e, "colour_rel_rms_texel_mean", tri.colour_rel_rms_texel_mean);
+            dynem_bench_sample_error(b, e, "wrong_surface_share", tri.wrong_surface);
+            dynem_bench_sample_error(b, e, "depth_rms_m", tri.depth_rms);
+        }
         dynem_acquirer_destroy(a);
     }
     dynem_bench_error(b, "depth_rms_m", on.depth_rms);

@@ -92,6 +92,7 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
     DEF(max_pose_jump, 1.0f);
     DEF(colour_buffer, 3);
     if (d->colour_model == DYNEM_COLOUR_MODEL_DEFAULT) d->colour_model = DYNEM_COLOUR_MODEL_DIAGONAL;
+    if (d->em_splat == DYNEM_EM_SPLAT_DEFAULT) d->em_splat = DYNEM_EM_SPLAT_POINTS;
 #undef DEF
     const char* bad = NULL;
     if (d->depth_width < 3 || d->depth_height < 3 || d->depth_width > 4096 || d->depth_height > 4096)
@@ -112,6 +113,8 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
         bad = "pair_depth_diff, removal_distance, trusted_radius, mse_threshold must be finite and > 0";
     else if ((unsigned)d->colour_model > DYNEM_COLOUR_MODEL_DIAGONAL)
         bad = "colour_model out of range";
+    else if ((unsigned)d->em_splat > DYNEM_EM_SPLAT_TRIANGLES)
+        bad = "em_splat out of range";
     else if (d->min_pairs < 1 || !(d->min_exposed_fraction > 0 && d->min_exposed_fraction <= 1))
         bad = "min_pairs must be >= 1 and min_exposed_fraction in (0, 1]";
     else if (!(d->max_colour_dt > 0 && isfinite(d->max_colour_dt)) || !(d->max_pose_jump > 0 && isfinite(d->max_pose_jump)))
@@ -129,7 +132,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
     if (!a) return;
     dynem__rgbd* im = &a->im;
     void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den,
-                    im->run_depth, im->run_dist, im->texel, im->range, im->links, im->along, im->pairs,
+                    im->run_depth, im->run_dist, im->texel, im->range, im->links, im->uv, im->along, im->pairs,
                     a->em.colour, a->em.depth, a->em.known, a->em.stamp, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
@@ -166,6 +169,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     im->range = malloc(n * sizeof(float));
     im->along = malloc(n * sizeof(float));
     im->links = malloc(n);
+    im->uv = malloc(n * 2 * sizeof(float));
     im->pairs = malloc(n * 6 * sizeof(float));
     dynem__em* em = &a->em;
     em->width = d.em_width, em->height = d.em_height;
@@ -175,7 +179,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->stamp = malloc(t);
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
-        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->links || !im->along || !im->pairs ||
+        !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->links || !im->uv || !im->along || !im->pairs ||
         !em->colour || !em->depth || !em->known || !em->stamp || !em->changed) {
         dynem_acquirer_destroy(a);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
@@ -360,7 +364,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     st->filled = dynem__fill_holes(&a->im);
     dynem__rgbd_colour_filled(&a->im, &g, &col->img, &col->k);
     double t3 = now_ms();
-    dynem__em_locate(&a->im, &a->em, &g);
+    dynem__em_locate(&a->im, &a->em, &g, d->em_splat == DYNEM_EM_SPLAT_TRIANGLES);
     st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high);
     double t4 = now_ms();
     a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
@@ -403,7 +407,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     memcpy(a->M, M, sizeof M);
     memcpy(a->Minv, Minv, sizeof Minv);
     dynem__em_rules rules = {d->trusted_radius, d->removal_distance, d->depth_noise_a, d->depth_noise_b,
-                             d->exposure_high};
+                             d->exposure_high, d->em_splat == DYNEM_EM_SPLAT_TRIANGLES};
     st->em_pixels_changed = dynem__em_update(&a->em, &a->im, M, &g, &rules);
     a->stage_ms[DYNEM__STAGE_ENVMAP] = now_ms() - t5;
     st->accepted = 1;

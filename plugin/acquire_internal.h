@@ -62,6 +62,7 @@ typedef struct dynem__rgbd {
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
     uint8_t* links;   /* DYNEM__LINK_* bits: which grid neighbours lie on the same surface (envmap.c) */
+    float* uv;        /* planar continuous EM coordinates: u (texel units) at [i], v at [n + i] */
     float* along;     /* (device − origin)·û, û the unit direction origin → point (backface / removal tests) */
     /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
     float* pairs;
@@ -94,11 +95,12 @@ typedef struct dynem__em_rules {
     float trusted_radius, removal_distance;
     float noise_a, noise_b;   /* same-surface tolerance 3σ(range) */
     float clip;               /* a channel above it is clipped (exposure_high) */
+    bool triangles;           /* DYNEM_EM_SPLAT_TRIANGLES */
 } dynem__em_rules;
 
 /* links of an RGB-D pixel to its right / lower neighbour: both have EM locations, their
  * depths agree and both or neither clip (envmap.c) */
-enum { DYNEM__LINK_RIGHT = 1, DYNEM__LINK_DOWN = 2 };
+enum { DYNEM__LINK_RIGHT = 1, DYNEM__LINK_DOWN = 2, DYNEM__LINK_DIAG = 4 };
 
 /* ---- small maths (frame.c) ---- */
 void dynem__mat4_mul(const float a[16], const float b[16], float out[16]);
@@ -192,7 +194,8 @@ int32_t dynem__em_texel(int width, int height, const float d[3]);
 void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
 float dynem__atan2(float y, float x);
 /* Range, texel and (device − origin)·direction of every pixel with depth and colour. */
-void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
+/* triangles: also the continuous (u, v) of each pixel, im->uv (DYNEM_EM_SPLAT_TRIANGLES). */
+void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g, bool triangles);
 /* Writes the frame's pixels inside surfaces into the EM through the update rules;
  * returns the number of distinct texels changed. Uses im->cam and im->occ as scratch
  * and fills im->links. */

@@ -18,11 +18,22 @@
  * and stay. When a written pixel's linked right (lower) neighbour lands exactly two
  * texels to the right (below), the texel between gets their mean, through the same rules.
  *
- * Measured on acquire.frame (synthetic sweep, the same seen set): colour error
+ * Triangles (DYNEM_EM_SPLAT_TRIANGLES): the RGB-D image as a surface. Each 2×2 block of
+ * pixels is split along its a+1 — a+w diagonal into two triangles; a triangle whose three
+ * corners are linked (and none on a clip border: clipped next to unclipped, where the
+ * colour is half a colour pixel from either side) is drawn at its corners' EM (u, v),
+ * and every texel centre inside takes the barycentric blend of their colour and range,
+ * through the same rules. No gaps are left on a surface, and nothing is drawn across a
+ * depth edge. Blocks whose box of texel centres is at most 3×3 (most: a pixel spans
+ * ~1.6 texels) are tested 8 at a time with vector extensions; larger ones (grazing
+ * surfaces, near the poles: at most SLOW_MAX_TEXELS, else the corners alone) and those
+ * across the seam take a scalar path.
+ *
+ * Measured on acquire.frame (synthetic sweep, the same seen set), points: colour error
  * 6.3 → 4.2 %, texels holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 96.1 %,
- * for ~0.3 ms. Drawing the RGB-D image as triangles instead (every texel between linked
- * pixels filled) gets 3.8 % and 99 % coverage, but took 2.7–3.7 ms a frame in scalar C,
- * past the 2 ms budget (see the closing note of issue 3).
+ * ~0.3 ms of the 1.8–2.0 ms frame; triangles: colour error 3.2 % (2.9 % against the texel
+ * means), wrong surface 0.08 %, coverage 99.4 %, 3.1–4.2 ms a frame. Points are the
+ * default because the frame budget is 2 ms.
  *
  * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
  * s = (D − o)·û its projection on the ray, stored depth p:
@@ -105,7 +116,8 @@ void dynem__em_clear(dynem__em* em)
  * texel[i] = 1 where the pixel has depth and colour; out: its texel or −1. */
 DYNEM__VECTOR_LOOP
 static void locate(int n, const float* restrict xyz, const float* restrict depth, const float m[16], const float o[3],
-                   int W, int H, float* restrict along, float* restrict range, int32_t* restrict texel)
+                   int W, int H, float* restrict along, float* restrict range, int32_t* restrict texel,
+                   float* restrict uv)
 {
     const float Dx = m[12] - o[0], Dy = m[13] - o[1], Dz = m[14] - o[2]; /* the device, from the origin */
     const float m0 = m[0], m1 = m[1], m2 = m[2], m4 = m[4], m5 = m[5], m6 = m[6], m8 = m[8], m9 = m[9], m10 = m[10];
@@ -126,7 +138,9 @@ static void locate(int n, const float* restrict xyz, const float* restrict depth
         float phi = fast_atan2(ux, uz);
         phi = phi < 0 ? phi + 2 * PI_F : phi;
         float theta = fast_atan2(sqrtf(ux * ux + uz * uz), uy);
-        int u = (int)(phi * su), v = (int)(theta * sv);
+        const float uf = phi * su, vf = theta * sv;
+        uv[i] = uf, uv[n + i] = vf;
+        int u = (int)uf, v = (int)vf;
         u = u >= W ? u - W : u;
         u = u < 0 ? 0 : u;
         v = v >= H ? H - 1 : (v < 0 ? 0 : v);
@@ -144,11 +158,13 @@ static void locate_mask(int n, const uint8_t* restrict flags, int32_t* restrict 
     }
 }
 
-void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g)
+void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g, bool triangles)
 {
     const int n = im->width * im->height;
     locate_mask(n, im->flags, im->texel);
-    locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel);
+    locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel,
+           im->uv);
+    (void)triangles;
 }
 
 /* M c, clamped at 0, for every pixel (planar out), and whether a channel clips (above
@@ -175,7 +191,7 @@ static void correct_all(int n, const float* restrict rgb, const float M[16], flo
 #define LINK_ABSOLUTE 0.01f
 DYNEM__VECTOR_LOOP
 static void link_row(int w, const int32_t* restrict texel, const float* restrict z, const uint8_t* restrict clipped,
-                     bool last_row, uint8_t* restrict links)
+                     bool last_row, bool diag, uint8_t* restrict links)
 {
     for (int x = 0; x < w; ++x) {
         /* out-of-grid neighbours read the pixel itself; the masks drop those links */
@@ -185,9 +201,12 @@ static void link_row(int w, const int32_t* restrict texel, const float* restrict
         const float mb = za < zb ? za : zb, md = za < zd ? za : zd;
         int lr = va & vb & (clipped[x] == clipped[right]) & (fabsf(za - zb) <= LINK_RELATIVE * mb + LINK_ABSOLUTE);
         int ld = va & vd & (clipped[x] == clipped[down]) & (fabsf(za - zd) <= LINK_RELATIVE * md + LINK_ABSOLUTE);
+        const float mx = zb < zd ? zb : zd;
+        int lx = vb & vd & (clipped[right] == clipped[down]) & (fabsf(zb - zd) <= LINK_RELATIVE * mx + LINK_ABSOLUTE);
         lr &= x + 1 < w;
         ld &= !last_row;
-        links[x] = (uint8_t)(lr * DYNEM__LINK_RIGHT | ld * DYNEM__LINK_DOWN);
+        lx &= (x + 1 < w) & !last_row & diag;
+        links[x] = (uint8_t)(lr * DYNEM__LINK_RIGHT | ld * DYNEM__LINK_DOWN | lx * DYNEM__LINK_DIAG);
     }
 }
 
@@ -224,6 +243,243 @@ static inline void apply_rules(dynem__em* em, const dynem__em_rules* rules, bool
     }
 }
 
+/* ---------------------------------------------------------------- triangles */
+
+typedef struct update_ctx {
+    dynem__em* em;
+    const dynem__em_rules* rules;
+    bool trusted;
+    float D2, rem2;
+} update_ctx;
+
+static inline float min3(float a, float b, float c) { float m = a < b ? a : b; return m < c ? m : c; }
+static inline float max3(float a, float b, float c) { float m = a > b ? a : b; return m > c ? m : c; }
+
+#define SLOW_MAX_TEXELS 32 /* and at most 32 per row: one 32-bit mask */
+
+/* The slow path: one triangle (pa, pb, pc are pixel indices) with a box of texel centres
+ * bigger than 3×3 (grazing surfaces, near the poles) or across the seam. */
+static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const float* corrected, int pa, int pb, int pc)
+{
+    const int W = x->em->width, H = x->em->height;
+    const size_t n = (size_t)im->width * im->height;
+    float au = im->uv[pa], bu = im->uv[pb], cu = im->uv[pc];
+    const float av = im->uv[n + pa], bv = im->uv[n + pb], cv = im->uv[n + pc];
+    float umin = min3(au, bu, cu), umax = max3(au, bu, cu);
+    if (umax - umin > 0.5f * W) { /* across the seam: unwrap to u ∈ [W/2, 3W/2) */
+        au += au < 0.5f * W ? W : 0, bu += bu < 0.5f * W ? W : 0, cu += cu < 0.5f * W ? W : 0;
+        umin = min3(au, bu, cu), umax = max3(au, bu, cu);
+    }
+    const float vmin = min3(av, bv, cv), vmax = max3(av, bv, cv);
+    const int x0 = (int)(umin + 0.5f), x1 = (int)(umax + 0.5f) - 1;
+    const int y0 = (int)(vmin + 0.5f), y1 = (int)(vmax + 0.5f) - 1;
+    if (x1 < x0 || y1 < y0) return;
+    const int nx = x1 - x0 + 1, ny = y1 - y0 + 1;
+    const float e1u = bu - au, e1v = bv - av, e2u = cu - au, e2v = cv - av;
+    const float area = e1u * e2v - e2u * e1v;
+    const int corners[3] = {pa, pb, pc};
+    if (nx > SLOW_MAX_TEXELS || nx * ny > SLOW_MAX_TEXELS || !(fabsf(area) > 1e-9f)) {
+        for (int k = 0; k < 3; ++k) { /* next to a pole (φ changes fast) or degenerate: the corners alone */
+            const int i = corners[k];
+            const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
+            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, im->texel[i], c, im->range[i], im->along[i]);
+        }
+        return;
+    }
+    const float inv = 1 / area, kbu = e2v * inv, kbv = -e2u * inv, kcu = -e1v * inv, kcv = e1u * inv;
+    const float eps = -1e-5f, px0 = x0 + 0.5f - au, s = (im->along[pa] + im->along[pb] + im->along[pc]) * (1.f / 3);
+    for (int j = 0; j < ny; ++j) {
+        const int y = y0 + j;
+        if (y >= H) break;
+        const float py = y + 0.5f - av, wb0 = kbu * px0 + kbv * py, wc0 = kcu * px0 + kcv * py;
+        uint32_t inside = 0;
+        for (int i = 0; i < nx; ++i) {
+            const float wb = wb0 + kbu * i, wc = wc0 + kcu * i;
+            inside |= (uint32_t)((wb >= eps) & (wc >= eps) & (1 - wb - wc >= eps)) << i;
+        }
+        while (inside) {
+            const int i = __builtin_ctz(inside), k = x0 + i;
+            inside &= inside - 1;
+            const float wb = wb0 + kbu * i, wc = wc0 + kcu * i, wa = 1 - wb - wc;
+            float c[3];
+            for (int ch = 0; ch < 3; ++ch)
+                c[ch] = wa * corrected[ch * n + pa] + wb * corrected[ch * n + pb] + wc * corrected[ch * n + pc];
+            const float r = wa * im->range[pa] + wb * im->range[pb] + wc * im->range[pc];
+            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, y * W + (k < W ? k : k - W), c, r, s);
+        }
+    }
+}
+
+/* Phase 1 of a row of 2×2 blocks, branch-free (vectorised): each block's box of texel
+ * centres from (x0, y0), which of the 3×3 centres from there lie inside the upper
+ * triangle (a, b, c) or the lower one (d, b, c), and the affine coefficients of their
+ * weights in the offset p − b: upper w_a = K0·pu + K1·pv, w_c = K2·pu + K3·pv; lower
+ * w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv (w_b = 1 − the others). inside = −1: the slow
+ * path (a box over 3×3, the seam, the bottom row). */
+DYNEM__VECTOR_LOOP
+static void block_row(int m, const float* restrict U0, const float* restrict V0, const float* restrict U1,
+                      const float* restrict V1, const int32_t* restrict tris, float W, float H, int32_t* restrict X0,
+                      int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower, float* restrict K, int first)
+{
+    float *K0 = K, *K1 = K + m, *K2 = K + 2 * m, *K3 = K + 3 * m, *K4 = K + 4 * m, *K5 = K + 5 * m, *K6 = K + 6 * m,
+          *K7 = K + 7 * m;
+    for (int q = first; q < m; ++q) {
+        const int up = tris[q] & 1, lo = tris[q] >> 1;
+        const float ua = U0[q], ub = U0[q + 1], uc = U1[q], ud = U1[q + 1];
+        const float va = V0[q], vb = V0[q + 1], vc = V1[q], vd = V1[q + 1];
+        float umin = ua < ub ? ua : ub, umax = ua < ub ? ub : ua;
+        umin = umin < uc ? umin : uc, umax = umax > uc ? umax : uc;
+        umin = umin < ud ? umin : ud, umax = umax > ud ? umax : ud;
+        float vmin = va < vb ? va : vb, vmax = va < vb ? vb : va;
+        vmin = vmin < vc ? vmin : vc, vmax = vmax > vc ? vmax : vc;
+        vmin = vmin < vd ? vmin : vd, vmax = vmax > vd ? vmax : vd;
+        const int x0 = (int)(umin + 0.5f), nx = (int)(umax + 0.5f) - x0;
+        const int y0 = (int)(vmin + 0.5f), ny = (int)(vmax + 0.5f) - y0;
+        const int slow = (umax - umin > 0.5f * W) | (nx > 3) | (ny > 3) | ((float)(y0 + ny) > H);
+        const float eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
+        const float det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
+        const int ok1 = up & (fabsf(det1) > 1e-9f), ok2 = lo & (fabsf(det2) > 1e-9f);
+        const float inv1 = 1 / (ok1 ? det1 : 1.f), inv2 = 1 / (ok2 ? det2 : 1.f);
+        const float k0 = fv * inv1, k1 = -fu * inv1, k2 = -ev * inv1, k3 = eu * inv1;
+        const float k4 = fv * inv2, k5 = -fu * inv2, k6 = -gv * inv2, k7 = gu * inv2;
+        const float pu0 = x0 + 0.5f - ub, pv0 = y0 + 0.5f - vb;
+        int in = 0, lw = 0;
+#pragma GCC unroll 9
+        for (int k = 0; k < 9; ++k) {
+            const int i = k % 3, j = k / 3;
+            const float pu = pu0 + i, pv = pv0 + j;
+            const float a1 = k0 * pu + k1 * pv, g1 = k2 * pu + k3 * pv, a2 = k4 * pu + k5 * pv, g2 = k6 * pu + k7 * pv;
+            const int box = (i < nx) & (j < ny);
+            const int in1 = box & ok1 & (a1 >= -1e-5f) & (g1 >= -1e-5f) & (1 - a1 - g1 >= -1e-5f);
+            const int in2 = box & ok2 & !in1 & (a2 >= -1e-5f) & (g2 >= -1e-5f) & (1 - a2 - g2 >= -1e-5f);
+            in |= (in1 | in2) << k;
+            lw |= in2 << k;
+        }
+        X0[q] = x0, Y0[q] = y0;
+        inside[q] = slow ? -1 : in;
+        lower[q] = lw;
+        K0[q] = k0, K1[q] = k1, K2[q] = k2, K3[q] = k3, K4[q] = k4, K5[q] = k5, K6[q] = k6, K7[q] = k7;
+    }
+}
+
+/* The same for 8 blocks at once, with GCC vector extensions (the auto-vectoriser gives
+ * up on the 9 candidates): AVX2 in the x86-64-v3 clone, SSE2 pairs in the default one. */
+typedef float vf8 __attribute__((vector_size(32)));
+typedef int32_t vi8 __attribute__((vector_size(32)));
+#define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
+#define VSEL(m, a, b) ((vf8)(((vi8)(a) & (m)) | ((vi8)(b) & ~(m))))
+#define VMIN(a, b) VSEL((a) < (b), a, b)
+#define VMAX(a, b) VSEL((a) > (b), a, b)
+
+DYNEM__VECTOR_LOOP
+static void block_row8(int q, const float* restrict U0, const float* restrict V0, const float* restrict U1,
+                       const float* restrict V1, const int32_t* restrict tris, float W, float H, int m,
+                       int32_t* restrict X0, int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower,
+                       float* restrict K)
+{
+    const vf8 half = {0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f};
+    const vf8 eps = half * 0 - 1e-5f, one = half * 2;
+    vi8 t;
+    vf8 ua, ub, uc, ud, va, vb, vc, vd;
+    VLOAD(t, tris + q);
+    VLOAD(ua, U0 + q), VLOAD(ub, U0 + q + 1), VLOAD(uc, U1 + q), VLOAD(ud, U1 + q + 1);
+    VLOAD(va, V0 + q), VLOAD(vb, V0 + q + 1), VLOAD(vc, V1 + q), VLOAD(vd, V1 + q + 1);
+    const vi8 up = -(t & 1), lo = -((t >> 1) & 1);
+    const vf8 umin = VMIN(VMIN(ua, ub), VMIN(uc, ud)), umax = VMAX(VMAX(ua, ub), VMAX(uc, ud));
+    const vf8 vmin = VMIN(VMIN(va, vb), VMIN(vc, vd)), vmax = VMAX(VMAX(va, vb), VMAX(vc, vd));
+    const vi8 x0 = __builtin_convertvector(umin + half, vi8), nx = __builtin_convertvector(umax + half, vi8) - x0;
+    const vi8 y0 = __builtin_convertvector(vmin + half, vi8), ny = __builtin_convertvector(vmax + half, vi8) - y0;
+    const vi8 slow = (umax - umin > half * W) | (nx > 3) | (ny > 3) | (__builtin_convertvector(y0 + ny, vf8) > half * 2 * H);
+    const vf8 eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
+    const vf8 det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
+    const vi8 absmask = {0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff};
+    const vi8 ok1 = up & ((vf8)((vi8)det1 & absmask) > 1e-9f), ok2 = lo & ((vf8)((vi8)det2 & absmask) > 1e-9f);
+    const vf8 inv1 = one / VSEL(ok1, det1, one), inv2 = one / VSEL(ok2, det2, one);
+    const vf8 k0 = fv * inv1, k1 = -fu * inv1, k2 = -ev * inv1, k3 = eu * inv1;
+    const vf8 k4 = fv * inv2, k5 = -fu * inv2, k6 = -gv * inv2, k7 = gu * inv2;
+    const vf8 pu0 = __builtin_convertvector(x0, vf8) + half - ub, pv0 = __builtin_convertvector(y0, vf8) + half - vb;
+    vi8 in = {0}, lw = {0};
+    for (int k = 0; k < 9; ++k) {
+        const int i = k % 3, j = k / 3;
+        const vf8 pu = pu0 + (float)i, pv = pv0 + (float)j;
+        const vf8 a1 = k0 * pu + k1 * pv, g1 = k2 * pu + k3 * pv, a2 = k4 * pu + k5 * pv, g2 = k6 * pu + k7 * pv;
+        const vi8 box = (nx > i) & (ny > j);
+        const vi8 in1 = box & ok1 & (a1 >= eps) & (g1 >= eps) & (one - a1 - g1 >= eps);
+        const vi8 in2 = box & ok2 & ~in1 & (a2 >= eps) & (g2 >= eps) & (one - a2 - g2 >= eps);
+        in |= ((in1 | in2) & 1) << k;
+        lw |= (in2 & 1) << k;
+    }
+    in = (in & ~slow) | slow; /* −1 where slow */
+    memcpy(X0 + q, &x0, sizeof x0), memcpy(Y0 + q, &y0, sizeof y0);
+    memcpy(inside + q, &in, sizeof in), memcpy(lower + q, &lw, sizeof lw);
+    const vf8 ks[8] = {k0, k1, k2, k3, k4, k5, k6, k7};
+    for (int c = 0; c < 8; ++c) memcpy(K + c * m + q, &ks[c], sizeof ks[c]);
+}
+
+__attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected, float* scratch)
+{
+    const int w = im->width, h = im->height, m = w - 1, W = x->em->width, H = x->em->height;
+    const size_t n = (size_t)w * h;
+    int32_t* X0 = (int32_t*)scratch;
+    int32_t *Y0 = X0 + m, *inside = Y0 + m, *lower = inside + m, *tris = lower + m;
+    float* K = (float*)(tris + m);
+    for (int y = 0; y + 1 < h; ++y) {
+        const size_t r0 = (size_t)y * w, r1 = r0 + w;
+        const uint8_t *L0 = im->links + r0, *L1 = im->links + r1;
+        for (int q = 0; q < m; ++q) /* which of the block's triangles are linked all round */
+            tris[q] = ((L0[q] & 7) == 7) | (((L0[q] & DYNEM__LINK_DIAG) && (L0[q + 1] & DYNEM__LINK_DOWN) &&
+                                              (L1[q] & DYNEM__LINK_RIGHT)) << 1);
+        int q8 = 0;
+        for (; q8 + 8 < m; q8 += 8)
+            block_row8(q8, im->uv + r0, im->uv + n + r0, im->uv + r1, im->uv + n + r1, tris, (float)W, (float)H, m, X0,
+                       Y0, inside, lower, K);
+        block_row(m, im->uv + r0, im->uv + n + r0, im->uv + r1, im->uv + n + r1, tris, (float)W, (float)H, X0, Y0,
+                  inside, lower, K, q8);
+        for (int q = 0; q < m; ++q) {
+            int bits = inside[q];
+            if (!bits) continue;
+            const int a = (int)r0 + q, b = a + 1, c = a + w, d = c + 1;
+            if (bits < 0) { /* the slow path */
+                if (tris[q] & 1) draw_triangle(x, im, corrected, a, b, c);
+                if (tris[q] & 2) draw_triangle(x, im, corrected, b, d, c);
+                continue;
+            }
+            const float s = im->along[b], ub = im->uv[b], vb = im->uv[n + b];
+            while (bits) {
+                const int k = __builtin_ctz(bits), i = k % 3, j = k / 3;
+                bits &= bits - 1;
+                const int tx = X0[q] + i, ty = Y0[q] + j, lw = (lower[q] >> k) & 1;
+                const float pu = tx + 0.5f - ub, pv = ty + 0.5f - vb;
+                const float* Kq = K + (lw ? 4 : 0) * m + q;
+                const float wp = Kq[0] * pu + Kq[m] * pv, wc = Kq[2 * m] * pu + Kq[3 * m] * pv, wb = 1 - wp - wc;
+                const int p = lw ? d : a; /* the triangle's corner opposite the diagonal */
+                float col[3];
+                for (int ch = 0; ch < 3; ++ch)
+                    col[ch] = wp * corrected[ch * n + p] + wb * corrected[ch * n + b] + wc * corrected[ch * n + c];
+                const float r = wp * im->range[p] + wb * im->range[b] + wc * im->range[c];
+                apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, ty * W + tx, col, r, s);
+            }
+        }
+    }
+}
+
+/* Drops every link of a pixel on a clip border (clipped next to unclipped, or the
+ * reverse): the colour there is half a colour pixel from either side. */
+__attribute__((noinline)) static void erode_clip_borders(dynem__rgbd* im, const uint8_t* clipped)
+{
+    const int w = im->width, h = im->height;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const int i = y * w + x, c = clipped[i];
+            const bool border = (x > 0 && clipped[i - 1] != c) || (x + 1 < w && clipped[i + 1] != c) ||
+                                (y > 0 && clipped[i - w] != c) || (y + 1 < h && clipped[i + w] != c);
+            if (!border) continue;
+            im->links[i] = 0;
+            if (x > 0) im->links[i - 1] &= (uint8_t)~(DYNEM__LINK_RIGHT | DYNEM__LINK_DIAG);
+            if (y > 0) im->links[i - w] &= (uint8_t)~(DYNEM__LINK_DOWN | DYNEM__LINK_DIAG);
+        }
+}
+
 uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
@@ -243,8 +499,14 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
     uint8_t* clipped = (uint8_t*)im->occ;
     correct_all((int)n, im->rgb, M, rules->clip, corrected, clipped);
     for (int y = 0; y < h; ++y)
-        link_row(w, im->texel + (size_t)y * w, im->z + (size_t)y * w, clipped + (size_t)y * w, y + 1 == h,
+        link_row(w, im->texel + (size_t)y * w, im->z + (size_t)y * w, clipped + (size_t)y * w, y + 1 == h, rules->triangles,
                  im->links + (size_t)y * w);
+    if (rules->triangles) {
+        erode_clip_borders(im, clipped);
+        const update_ctx x = {em, rules, trusted, D2, rem2};
+        draw_blocks(&x, im, corrected, im->pairs); /* scratch: the pairs are consumed */
+        return em->changed_count;
+    }
     const int all = DYNEM__LINK_RIGHT | DYNEM__LINK_DOWN;
     for (int y = 1; y + 1 < h; ++y) {
         const uint8_t* L = im->links + (size_t)y * w;

@@ -699,6 +699,112 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
     rig_free(r);
 }
 
+/* DYNEM_EM_SPLAT_TRIANGLES against a brute force in double precision: every EM texel
+ * centre is looked up in every triangle of the pixel grid (in EM coordinates), and takes
+ * the barycentric blend of its corners' colour and range. A triangle counts when its three
+ * corners are linked (depth within 3 % + 1 cm, none on a clip border). The frame looks
+ * along +Z, so its triangles straddle the seam (φ = 0); at 720×360 (0.5° per texel) a
+ * pixel spans ~4 texels, so the blocks take the slow path, at 360×180 the 3×3 one. */
+static void check_triangles(int emw, bool clip_region)
+{
+    const int emh = emw / 2;
+    rig* r = calloc(1, sizeof *r);
+    assert_int_equal(dynem_context_create(NULL, &r->ctx), DYNEM_OK);
+    dynem_acquirer_desc d = {.struct_size = sizeof d, .depth_width = DW, .depth_height = DH, .em_width = emw,
+                             .em_height = emh, .em_splat = DYNEM_EM_SPLAT_TRIANGLES};
+    assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
+    float pose[16];
+    pose_at(pose, 0, 0, 0.2f);
+    const uint8_t grey[3] = {128, 128, 128};
+    make_wall(r, pose, 1.0f, grey, 0);
+    for (int y = 0; y < CH; ++y)
+        for (int x = 0; x < CW; ++x) memset(&r->rgba[4 * (y * CW + x)], clip_region && x >= 41 ? 255 : 40 + 3 * x, 3);
+    double U[DW * DH], V[DW * DH], R[DW * DH], C[DW * DH];
+    bool clipped[DW * DH], border[DW * DH];
+    for (int i = 0; i < DW * DH; ++i) {
+        const double px = r->points[4 * i], py = r->points[4 * i + 1], pz = r->points[4 * i + 2] + 0.2;
+        R[i] = sqrt(px * px + py * py + pz * pz);
+        U[i] = atan2(px, pz) * emw / (2 * M_PI); /* in (−W/2, W/2]: the frame is around +Z */
+        V[i] = acos(py / R[i]) * emh / M_PI;
+        const int cx = 2 * (i % DW) + 1; /* the colour column the pixel samples (fx 30 → 60) */
+        const int code = clip_region && cx >= 41 ? 255 : 40 + 3 * cx;
+        C[i] = dynem__srgb_to_linear(code / 255.f);
+        clipped[i] = code == 255;
+    }
+    for (int i = 0; i < DW * DH; ++i) {
+        const int x = i % DW, y = i / DW;
+        border[i] = (x > 0 && clipped[i - 1] != clipped[i]) || (x + 1 < DW && clipped[i + 1] != clipped[i]) ||
+                    (y > 0 && clipped[i - DW] != clipped[i]) || (y + 1 < DH && clipped[i + DW] != clipped[i]);
+    }
+    assert_true(submit(r).accepted);
+    dynem_em_view v;
+    assert_int_equal(dynem_acquirer_em(r->acq, &v), DYNEM_OK);
+    int tested = 0, known = 0;
+    double umin = 1e9, umax = -1e9, vmin = 1e9, vmax = -1e9;
+    for (int i = 0; i < DW * DH; ++i)
+        umin = fmin(umin, U[i]), umax = fmax(umax, U[i]), vmin = fmin(vmin, V[i]), vmax = fmax(vmax, V[i]);
+    for (int t = 0; t < emw * emh; ++t) { /* nothing outside the frame's box */
+        const int tu = t % emw, tv = t / emw, su = tu >= emw / 2 ? tu - emw : tu;
+        if (su + 1 < umin - 1 || su > umax + 1 || tv + 1 < vmin - 1 || tv > vmax + 1) assert_false(v.known[t]);
+    }
+    for (int tv = (int)vmin - 1; tv <= (int)vmax + 1; ++tv)
+        for (int tu = (int)floor(umin) - 1; tu <= (int)umax + 1; ++tu) {
+            const double cu = tu + 0.5, cv = tv + 0.5;
+            int hits = 0;
+            double col = 0, rng = 0, wmin = 1;
+            for (int y = 0; y + 1 < DH; ++y)
+                for (int x = 0; x + 1 < DW; ++x)
+                    for (int tri = 0; tri < 2; ++tri) {
+                        const int a = y * DW + x, p[3] = {tri ? a + 1 : a, tri ? a + DW + 1 : a + 1, a + DW};
+                        bool ok = true;
+                        for (int k = 0; k < 3; ++k)
+                            ok &= !border[p[k]] && clipped[p[k]] == clipped[p[0]];
+                        if (!ok) continue;
+                        const double e1u = U[p[1]] - U[p[0]], e1v = V[p[1]] - V[p[0]], e2u = U[p[2]] - U[p[0]],
+                                     e2v = V[p[2]] - V[p[0]], det = e1u * e2v - e2u * e1v;
+                        const double w1 = ((cu - U[p[0]]) * e2v - e2u * (cv - V[p[0]])) / det;
+                        const double w2 = (e1u * (cv - V[p[0]]) - (cu - U[p[0]]) * e1v) / det, w0 = 1 - w1 - w2;
+                        const double m = fmin(w0, fmin(w1, w2));
+                        if (m < -1e-9) continue;
+                        hits++;
+                        wmin = fmin(wmin, m);
+                        col = w0 * C[p[0]] + w1 * C[p[1]] + w2 * C[p[2]];
+                        rng = w0 * R[p[0]] + w1 * R[p[1]] + w2 * R[p[2]];
+                    }
+            const int t = tv * emw + (tu < 0 ? tu + emw : tu);
+            if (hits == 0) {
+                assert_false(v.known[t]);
+                continue;
+            }
+            if (hits > 1 || wmin < 1e-4) continue; /* on a shared edge: either triangle */
+            tested++;
+            known += v.known[t] != 0;
+            assert_true(v.known[t]);
+            assert_float_equal(v.colour[3 * t], col, 1e-4);
+            assert_float_equal(v.depth[t], rng, 1e-4);
+        }
+    printf("triangles %dx%d%s: %d texels checked\n", emw, emh, clip_region ? " (clipped region)" : "", tested);
+    assert_true(tested > (emw == 360 ? 1300 : 6000));
+    assert_int_equal(known, tested);
+    rig_free(r);
+}
+
+static void test_triangles_against_brute_force(void** state)
+{
+    (void)state;
+    check_triangles(360, false);
+    check_triangles(720, false);
+    check_triangles(360, true);
+    /* a bad em_splat value is refused */
+    dynem_context* ctx = NULL;
+    assert_int_equal(dynem_context_create(NULL, &ctx), DYNEM_OK);
+    dynem_acquirer_desc d = {.struct_size = sizeof d, .em_splat = (dynem_em_splat)7};
+    dynem_acquirer* a = NULL;
+    assert_int_equal(dynem_acquirer_create(ctx, &d, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(a);
+    dynem_context_destroy(ctx);
+}
+
 static void test_removal_and_backface(void** state)
 {
     (void)state;
@@ -1108,6 +1214,7 @@ int main(void)
         cmocka_unit_test(test_wall_and_trusted_sphere),
         cmocka_unit_test(test_changed_list_over_stamp_wrap),
         cmocka_unit_test(test_surface_interior_gaps_and_nearer_depth),
+        cmocka_unit_test(test_triangles_against_brute_force),
         cmocka_unit_test(test_removal_and_backface),
         cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
         cmocka_unit_test(test_bad_input_leaves_em_untouched),

@@ -11,6 +11,7 @@
  *    camera-intrinsics.txt; each depth frame takes the nearest colour and pose (≤ 20 ms).
  * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000);
  * --mse-threshold the colour-correction gate (noisier sensors need more than the default).
+ * --splat triangles draws the RGB-D image into the EM as triangles (dynem/acquire.h).
  * Real sequences become point clouds (depth subsampled 2× to a 320×240 RGB-D image,
  * confidence 1) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
  * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).
@@ -474,7 +475,7 @@ static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* ou
 
 #define REPLAY_USAGE                                                                                    \
     "replay SEQ --out DIR [--frames N] [--origin X,Y,Z] [--bands N] [--depth-scale U] [--mse-threshold T] " \
-    "[--mesh BAKED.glb "                                                                                    \
+    "[--splat points|triangles] [--mesh BAKED.glb "                                                         \
     "[--object-at X,Y,Z] [--band-tolerance T] [--gl egl|osmesa]]"
 
 DYNEM_COMMAND(replay, REPLAY_USAGE,
@@ -483,6 +484,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     const char *seq = NULL, *out = NULL, *origin_text = NULL;
     long max_frames = -1, bands = 5;
     double depth_scale = 0, mse_threshold = 0;
+    dynem_em_splat splat = DYNEM_EM_SPLAT_DEFAULT;
     replay_options ro = {0};
     float object_at[3];
     for (int i = 1; i < argc; ++i) {
@@ -503,6 +505,15 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
                 return 2;
             }
             *(is_scale ? &depth_scale : &mse_threshold) = x;
+        } else if (!strcmp(argv[i], "--splat")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v) return 2;
+            if (!strcmp(v, "points")) splat = DYNEM_EM_SPLAT_POINTS;
+            else if (!strcmp(v, "triangles")) splat = DYNEM_EM_SPLAT_TRIANGLES;
+            else {
+                fprintf(stderr, "dynem replay: --splat expects points or triangles\n");
+                return 2;
+            }
         } else if (!strcmp(argv[i], "--bands")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--bands", v, 1, 16, &bands)) return 2;
@@ -594,7 +605,8 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         }
         if (!acq) {
             dynem_acquirer_desc desc = {.struct_size = sizeof desc, .depth_width = s.depth_width,
-                                        .depth_height = s.depth_height, .mse_threshold = (float)mse_threshold};
+                                        .depth_height = s.depth_height, .mse_threshold = (float)mse_threshold,
+                                        .em_splat = splat};
             if (origin_text) memcpy(desc.origin, origin, sizeof origin);
             else if (s.has_origin) memcpy(desc.origin, s.origin, sizeof origin);
             else for (int k = 0; k < 3; ++k) desc.origin[k] = d.pose[8 + k] + d.pose[12 + k]; /* 1 m ahead */

@@ -53,7 +53,9 @@
  *                     colour and depth; same surface (within ±3σ): replace the colour,
  *                     average the depth; farther: only when the device lies within
  *                     removal_distance of the ray origin→texel (removal: colour and
- *                     depth replaced, the old surface being gone).
+ *                     depth replaced, the old surface being gone). em_splat =
+ *                     DYNEM_EM_SPLAT_TRIANGLES draws the image as triangles between
+ *                     linked pixels instead (no gaps; more accurate, slower).
  *
  * CONTRACT (see also dynem/dynem.h)
  * - Frames are validated completely before anything changes: on any failure the EM, the
@@ -107,6 +109,16 @@ typedef enum dynem_colour_model {
     DYNEM_COLOUR_MODEL_DIAGONAL     /* c' = diag(g) c: per-channel gains only */
 } dynem_colour_model;
 
+/* How the RGB-D image goes into the EM (plugin/envmap.c). */
+typedef enum dynem_em_splat {
+    DYNEM_EM_SPLAT_DEFAULT = 0, /* = POINTS */
+    DYNEM_EM_SPLAT_POINTS,      /* each pixel inside a surface writes its texel (+ one-texel gaps):
+                                   acquire.frame 1.8–2.0 ms, colour error 4.2 %, coverage 96 % */
+    DYNEM_EM_SPLAT_TRIANGLES    /* the image drawn as triangles between linked pixels: every
+                                   texel centre inside gets the barycentric blend; acquire.frame
+                                   3.1–4.2 ms, colour error 3.2 %, coverage 99.4 % */
+} dynem_em_splat;
+
 typedef struct dynem_acquirer_desc {
     uint32_t struct_size;          /* 0 or sizeof(dynem_acquirer_desc) */
     int depth_width, depth_height; /* RGB-D image size; 0 = 224 × 172 */
@@ -126,6 +138,7 @@ typedef struct dynem_acquirer_desc {
     float max_pose_jump;           /* metres between consecutive depth frames; 0 = 1.0 */
     int colour_buffer;             /* colour frames kept for pairing; 0 = 3 */
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
+    dynem_em_splat em_splat;       /* 0 = POINTS */
 } dynem_acquirer_desc;
 
 /* Chosen from the sweep in `dynem bench` (acquire.mse_gate) by the rule "no good frame of
