@@ -189,9 +189,10 @@ static void correct_all(int n, const float* restrict rgb, const float M[16], flo
  * pixel; the noise at 4 m is 3.4 cm, 0.85 %; a depth edge jumps by many times either). */
 #define LINK_RELATIVE 0.03f
 #define LINK_ABSOLUTE 0.01f
-DYNEM__VECTOR_LOOP
-static void link_row(int w, const int32_t* restrict texel, const float* restrict z, const uint8_t* restrict clipped,
-                     bool last_row, bool diag, uint8_t* restrict links)
+static inline __attribute__((always_inline)) void link_row_impl(int w, const int32_t* restrict texel,
+                                                                const float* restrict z,
+                                                                const uint8_t* restrict clipped, bool last_row,
+                                                                bool diag, uint8_t* restrict links)
 {
     for (int x = 0; x < w; ++x) {
         /* out-of-grid neighbours read the pixel itself; the masks drop those links */
@@ -212,8 +213,10 @@ static void link_row(int w, const int32_t* restrict texel, const float* restrict
 
 /* One pixel through the rules at the top of the file. Known ⇔ depth > 0 (ranges are
  * ≥ 1 mm, see locate), which spares the known array a cache line per pixel. */
-static inline void apply_rules(dynem__em* em, const dynem__em_rules* rules, bool trusted, float D2, float rem2,
-                               int32_t t, const float c[3], float r, float s)
+/* (always inlined: the triangle path's calls would otherwise take it out of the point loop) */
+static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, const dynem__em_rules* rules,
+                                                              bool trusted, float D2, float rem2,
+                                                              int32_t t, const float c[3], float r, float s)
 {
     const float p = em->depth[t];
     float depth = r;
@@ -254,6 +257,21 @@ typedef struct update_ctx {
 
 static inline float min3(float a, float b, float c) { float m = a < b ? a : b; return m < c ? m : c; }
 static inline float max3(float a, float b, float c) { float m = a > b ? a : b; return m > c ? m : c; }
+
+/* Two clones: the diagonal link (triangles only) costs the point path ~0.05 ms otherwise. */
+DYNEM__VECTOR_LOOP
+static void link_row(int w, const int32_t* restrict texel, const float* restrict z, const uint8_t* restrict clipped,
+                     bool last_row, uint8_t* restrict links)
+{
+    link_row_impl(w, texel, z, clipped, last_row, false, links);
+}
+
+DYNEM__VECTOR_LOOP
+static void link_row_diag(int w, const int32_t* restrict texel, const float* restrict z,
+                          const uint8_t* restrict clipped, bool last_row, uint8_t* restrict links)
+{
+    link_row_impl(w, texel, z, clipped, last_row, true, links);
+}
 
 #define SLOW_MAX_TEXELS 32 /* and at most 32 per row: one 32-bit mask */
 
@@ -319,7 +337,8 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
 DYNEM__VECTOR_LOOP
 static void block_row(int m, const float* restrict U0, const float* restrict V0, const float* restrict U1,
                       const float* restrict V1, const int32_t* restrict tris, float W, float H, int32_t* restrict X0,
-                      int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower, float* restrict K, int first)
+                      int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower, float* restrict K,
+                      int first)
 {
     float *K0 = K, *K1 = K + m, *K2 = K + 2 * m, *K3 = K + 3 * m, *K4 = K + 4 * m, *K5 = K + 5 * m, *K6 = K + 6 * m,
           *K7 = K + 7 * m;
@@ -389,10 +408,12 @@ static void block_row8(int q, const float* restrict U0, const float* restrict V0
     const vf8 vmin = VMIN(VMIN(va, vb), VMIN(vc, vd)), vmax = VMAX(VMAX(va, vb), VMAX(vc, vd));
     const vi8 x0 = __builtin_convertvector(umin + half, vi8), nx = __builtin_convertvector(umax + half, vi8) - x0;
     const vi8 y0 = __builtin_convertvector(vmin + half, vi8), ny = __builtin_convertvector(vmax + half, vi8) - y0;
-    const vi8 slow = (umax - umin > half * W) | (nx > 3) | (ny > 3) | (__builtin_convertvector(y0 + ny, vf8) > half * 2 * H);
+    const vi8 slow =
+        (umax - umin > half * W) | (nx > 3) | (ny > 3) | (__builtin_convertvector(y0 + ny, vf8) > half * 2 * H);
     const vf8 eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
     const vf8 det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
-    const vi8 absmask = {0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff};
+    const vi8 absmask = {0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff,
+                         0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff};
     const vi8 ok1 = up & ((vf8)((vi8)det1 & absmask) > 1e-9f), ok2 = lo & ((vf8)((vi8)det2 & absmask) > 1e-9f);
     const vf8 inv1 = one / VSEL(ok1, det1, one), inv2 = one / VSEL(ok2, det2, one);
     const vf8 k0 = fv * inv1, k1 = -fu * inv1, k2 = -ev * inv1, k3 = eu * inv1;
@@ -416,7 +437,8 @@ static void block_row8(int q, const float* restrict U0, const float* restrict V0
     for (int c = 0; c < 8; ++c) memcpy(K + c * m + q, &ks[c], sizeof ks[c]);
 }
 
-__attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected, float* scratch)
+__attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected,
+                                                  float* scratch)
 {
     const int w = im->width, h = im->height, m = w - 1, W = x->em->width, H = x->em->height;
     const size_t n = (size_t)w * h;
@@ -499,8 +521,8 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
     uint8_t* clipped = (uint8_t*)im->occ;
     correct_all((int)n, im->rgb, M, rules->clip, corrected, clipped);
     for (int y = 0; y < h; ++y)
-        link_row(w, im->texel + (size_t)y * w, im->z + (size_t)y * w, clipped + (size_t)y * w, y + 1 == h, rules->triangles,
-                 im->links + (size_t)y * w);
+        (rules->triangles ? link_row_diag : link_row)(w, im->texel + (size_t)y * w, im->z + (size_t)y * w,
+                                                       clipped + (size_t)y * w, y + 1 == h, im->links + (size_t)y * w);
     if (rules->triangles) {
         erode_clip_borders(im, clipped);
         const update_ctx x = {em, rules, trusted, D2, rem2};
