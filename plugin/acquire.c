@@ -364,7 +364,7 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     st->filled = dynem__fill_holes(&a->im);
     dynem__rgbd_colour_filled(&a->im, &g, &col->img, &col->k);
     double t3 = now_ms();
-    dynem__em_locate(&a->im, &a->em, &g, d->em_splat == DYNEM_EM_SPLAT_TRIANGLES);
+    dynem__em_locate(&a->im, &a->em, &g);
     st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high);
     double t4 = now_ms();
     a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;

@@ -193,9 +193,9 @@ int32_t dynem__em_texel(int width, int height, const float d[3]);
 /* Direction of a texel centre (unit). */
 void dynem__em_texel_dir(int width, int height, int32_t texel, float d[3]);
 float dynem__atan2(float y, float x);
-/* Range, texel and (device − origin)·direction of every pixel with depth and colour. */
-/* triangles: also the continuous (u, v) of each pixel, im->uv (DYNEM_EM_SPLAT_TRIANGLES). */
-void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g, bool triangles);
+/* Range, texel, continuous (u, v) (im->uv, for the triangles) and (device − origin)·
+ * direction of every pixel with depth and colour. */
+void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g);
 /* Writes the frame's pixels inside surfaces into the EM through the update rules;
  * returns the number of distinct texels changed. Uses im->cam and im->occ as scratch
  * and fills im->links. */

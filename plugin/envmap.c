@@ -158,13 +158,12 @@ static void locate_mask(int n, const uint8_t* restrict flags, int32_t* restrict 
     }
 }
 
-void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g, bool triangles)
+void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_geom* g)
 {
     const int n = im->width * im->height;
     locate_mask(n, im->flags, im->texel);
     locate(n, im->xyz, im->z, g->depth_to_world, em->origin, em->width, em->height, im->along, im->range, im->texel,
            im->uv);
-    (void)triangles;
 }
 
 /* M c, clamped at 0, for every pixel (planar out), and whether a channel clips (above
@@ -328,61 +327,14 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
     }
 }
 
-/* Phase 1 of a row of 2×2 blocks, branch-free (vectorised): each block's box of texel
- * centres from (x0, y0), which of the 3×3 centres from there lie inside the upper
- * triangle (a, b, c) or the lower one (d, b, c), and the affine coefficients of their
- * weights in the offset p − b: upper w_a = K0·pu + K1·pv, w_c = K2·pu + K3·pv; lower
- * w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv (w_b = 1 − the others). inside = −1: the slow
- * path (a box over 3×3, the seam, the bottom row). */
-DYNEM__VECTOR_LOOP
-static void block_row(int m, const float* restrict U0, const float* restrict V0, const float* restrict U1,
-                      const float* restrict V1, const int32_t* restrict tris, float W, float H, int32_t* restrict X0,
-                      int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower, float* restrict K,
-                      int first)
-{
-    float *K0 = K, *K1 = K + m, *K2 = K + 2 * m, *K3 = K + 3 * m, *K4 = K + 4 * m, *K5 = K + 5 * m, *K6 = K + 6 * m,
-          *K7 = K + 7 * m;
-    for (int q = first; q < m; ++q) {
-        const int up = tris[q] & 1, lo = tris[q] >> 1;
-        const float ua = U0[q], ub = U0[q + 1], uc = U1[q], ud = U1[q + 1];
-        const float va = V0[q], vb = V0[q + 1], vc = V1[q], vd = V1[q + 1];
-        float umin = ua < ub ? ua : ub, umax = ua < ub ? ub : ua;
-        umin = umin < uc ? umin : uc, umax = umax > uc ? umax : uc;
-        umin = umin < ud ? umin : ud, umax = umax > ud ? umax : ud;
-        float vmin = va < vb ? va : vb, vmax = va < vb ? vb : va;
-        vmin = vmin < vc ? vmin : vc, vmax = vmax > vc ? vmax : vc;
-        vmin = vmin < vd ? vmin : vd, vmax = vmax > vd ? vmax : vd;
-        const int x0 = (int)(umin + 0.5f), nx = (int)(umax + 0.5f) - x0;
-        const int y0 = (int)(vmin + 0.5f), ny = (int)(vmax + 0.5f) - y0;
-        const int slow = (umax - umin > 0.5f * W) | (nx > 3) | (ny > 3) | ((float)(y0 + ny) > H);
-        const float eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
-        const float det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
-        const int ok1 = up & (fabsf(det1) > 1e-9f), ok2 = lo & (fabsf(det2) > 1e-9f);
-        const float inv1 = 1 / (ok1 ? det1 : 1.f), inv2 = 1 / (ok2 ? det2 : 1.f);
-        const float k0 = fv * inv1, k1 = -fu * inv1, k2 = -ev * inv1, k3 = eu * inv1;
-        const float k4 = fv * inv2, k5 = -fu * inv2, k6 = -gv * inv2, k7 = gu * inv2;
-        const float pu0 = x0 + 0.5f - ub, pv0 = y0 + 0.5f - vb;
-        int in = 0, lw = 0;
-#pragma GCC unroll 9
-        for (int k = 0; k < 9; ++k) {
-            const int i = k % 3, j = k / 3;
-            const float pu = pu0 + i, pv = pv0 + j;
-            const float a1 = k0 * pu + k1 * pv, g1 = k2 * pu + k3 * pv, a2 = k4 * pu + k5 * pv, g2 = k6 * pu + k7 * pv;
-            const int box = (i < nx) & (j < ny);
-            const int in1 = box & ok1 & (a1 >= -1e-5f) & (g1 >= -1e-5f) & (1 - a1 - g1 >= -1e-5f);
-            const int in2 = box & ok2 & !in1 & (a2 >= -1e-5f) & (g2 >= -1e-5f) & (1 - a2 - g2 >= -1e-5f);
-            in |= (in1 | in2) << k;
-            lw |= in2 << k;
-        }
-        X0[q] = x0, Y0[q] = y0;
-        inside[q] = slow ? -1 : in;
-        lower[q] = lw;
-        K0[q] = k0, K1[q] = k1, K2[q] = k2, K3[q] = k3, K4[q] = k4, K5[q] = k5, K6[q] = k6, K7[q] = k7;
-    }
-}
-
-/* The same for 8 blocks at once, with GCC vector extensions (the auto-vectoriser gives
- * up on the 9 candidates): AVX2 in the x86-64-v3 clone, SSE2 pairs in the default one. */
+/* Phase 1 of 2×2 blocks, 8 of a row at once (pointers at the first; U/V read at 0..8;
+ * K's rows kstride apart): each block's box of texel centres from (x0, y0), which of the
+ * 3×3 centres from there lie inside the upper triangle (a, b, c) or the lower one
+ * (d, b, c), and the affine coefficients of their weights in the offset p − b: upper
+ * w_a = K0·pu + K1·pv, w_c = K2·pu + K3·pv; lower w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv
+ * (w_b = 1 − the others). inside = −1: the slow path (a box over 3×3, the seam, the
+ * bottom row). GCC vector extensions, since the auto-vectoriser gives up on the 9
+ * candidates: AVX2 in the x86-64-v3 clone, SSE2 pairs in the default one. */
 typedef float vf8 __attribute__((vector_size(32)));
 typedef int32_t vi8 __attribute__((vector_size(32)));
 #define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
@@ -391,18 +343,18 @@ typedef int32_t vi8 __attribute__((vector_size(32)));
 #define VMAX(a, b) VSEL((a) > (b), a, b)
 
 DYNEM__VECTOR_LOOP
-static void block_row8(int q, const float* restrict U0, const float* restrict V0, const float* restrict U1,
-                       const float* restrict V1, const int32_t* restrict tris, float W, float H, int m,
-                       int32_t* restrict X0, int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower,
-                       float* restrict K)
+static void block_row8(const float* restrict U0, const float* restrict V0, const float* restrict U1,
+                       const float* restrict V1, const int32_t* restrict tris, float W, float H, int32_t* restrict X0,
+                       int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower, float* restrict K,
+                       int kstride)
 {
     const vf8 half = {0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f};
     const vf8 eps = half * 0 - 1e-5f, one = half * 2;
     vi8 t;
     vf8 ua, ub, uc, ud, va, vb, vc, vd;
-    VLOAD(t, tris + q);
-    VLOAD(ua, U0 + q), VLOAD(ub, U0 + q + 1), VLOAD(uc, U1 + q), VLOAD(ud, U1 + q + 1);
-    VLOAD(va, V0 + q), VLOAD(vb, V0 + q + 1), VLOAD(vc, V1 + q), VLOAD(vd, V1 + q + 1);
+    VLOAD(t, tris);
+    VLOAD(ua, U0), VLOAD(ub, U0 + 1), VLOAD(uc, U1), VLOAD(ud, U1 + 1);
+    VLOAD(va, V0), VLOAD(vb, V0 + 1), VLOAD(vc, V1), VLOAD(vd, V1 + 1);
     const vi8 up = -(t & 1), lo = -((t >> 1) & 1);
     const vf8 umin = VMIN(VMIN(ua, ub), VMIN(uc, ud)), umax = VMAX(VMAX(ua, ub), VMAX(uc, ud));
     const vf8 vmin = VMIN(VMIN(va, vb), VMIN(vc, vd)), vmax = VMAX(VMAX(va, vb), VMAX(vc, vd));
@@ -431,10 +383,10 @@ static void block_row8(int q, const float* restrict U0, const float* restrict V0
         lw |= (in2 & 1) << k;
     }
     in = (in & ~slow) | slow; /* −1 where slow */
-    memcpy(X0 + q, &x0, sizeof x0), memcpy(Y0 + q, &y0, sizeof y0);
-    memcpy(inside + q, &in, sizeof in), memcpy(lower + q, &lw, sizeof lw);
+    memcpy(X0, &x0, sizeof x0), memcpy(Y0, &y0, sizeof y0);
+    memcpy(inside, &in, sizeof in), memcpy(lower, &lw, sizeof lw);
     const vf8 ks[8] = {k0, k1, k2, k3, k4, k5, k6, k7};
-    for (int c = 0; c < 8; ++c) memcpy(K + c * m + q, &ks[c], sizeof ks[c]);
+    for (int c = 0; c < 8; ++c) memcpy(K + c * kstride, &ks[c], sizeof ks[c]);
 }
 
 __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected,
@@ -451,12 +403,25 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
         for (int q = 0; q < m; ++q) /* which of the block's triangles are linked all round */
             tris[q] = ((L0[q] & 7) == 7) | (((L0[q] & DYNEM__LINK_DIAG) && (L0[q + 1] & DYNEM__LINK_DOWN) &&
                                               (L1[q] & DYNEM__LINK_RIGHT)) << 1);
+        const float *U0 = im->uv + r0, *V0 = im->uv + n + r0, *U1 = im->uv + r1, *V1 = im->uv + n + r1;
         int q8 = 0;
         for (; q8 + 8 < m; q8 += 8)
-            block_row8(q8, im->uv + r0, im->uv + n + r0, im->uv + r1, im->uv + n + r1, tris, (float)W, (float)H, m, X0,
-                       Y0, inside, lower, K);
-        block_row(m, im->uv + r0, im->uv + n + r0, im->uv + r1, im->uv + n + r1, tris, (float)W, (float)H, X0, Y0,
-                  inside, lower, K, q8);
+            block_row8(U0 + q8, V0 + q8, U1 + q8, V1 + q8, tris + q8, (float)W, (float)H, X0 + q8, Y0 + q8,
+                       inside + q8, lower + q8, K + q8, m);
+        /* the last 1–8 blocks: the same on copies padded past the row's end */
+        const int rest = m - q8;
+        float pu0[9], pv0[9], pu1[9], pv1[9], pk[8 * 8];
+        int32_t ptris[8] = {0}, px0[8], py0[8], pin[8], plw[8];
+        for (int j = 0; j < 9; ++j) {
+            const int k = q8 + (j < rest ? j : rest); /* ≤ m = w − 1 */
+            pu0[j] = U0[k], pv0[j] = V0[k], pu1[j] = U1[k], pv1[j] = V1[k];
+        }
+        memcpy(ptris, tris + q8, (size_t)rest * sizeof *ptris);
+        block_row8(pu0, pv0, pu1, pv1, ptris, (float)W, (float)H, px0, py0, pin, plw, pk, 8);
+        for (int j = 0; j < rest; ++j) {
+            X0[q8 + j] = px0[j], Y0[q8 + j] = py0[j], inside[q8 + j] = pin[j], lower[q8 + j] = plw[j];
+            for (int c = 0; c < 8; ++c) K[c * m + q8 + j] = pk[c * 8 + j];
+        }
         for (int q = 0; q < m; ++q) {
             int bits = inside[q];
             if (!bits) continue;
