@@ -149,12 +149,43 @@ uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const floa
  * it over the pairs near the weighted median ratio drops the mismatches.
  *
  * The median comes from a histogram of log2(r/c) read off the float bits (exponent and
- * the top mantissa bits: bins of ~0.5 %), weighted by c: no logarithm per pair. */
+ * the top mantissa bits: bins of ~0.5 %), weighted by c: no logarithm per pair.
+ *
+ * Shared colours: n pairs with the same quantised colour c (a textureless ceiling, a
+ * panel: 8-bit input rounds every one of them the same way) share one rounding error,
+ * which no number of them averages out, and each frame's gain error is inherited by the
+ * EM it writes. Such a group counts with weight n^(-1/3) per pair (n^(2/3) in all), so
+ * many distinct colours, each rounded its own way, outweigh one large flat one. Measured
+ * on acquire.frame over seeds 1–4 (colour error, points / triangles): exponent 0: 4.12 /
+ * 3.19 %, 1/3: 4.04 / 3.06 %, 1/2: 4.08 / 3.12 %; 3/4 and 1 (one vote per colour) are
+ * worse (4.33 / 3.52 %, 5.07 % on seed 1), as is a cap of 8 or 32 pairs per colour: the
+ * large flat regions also carry the most reliable pairs. Groups come from a hash of the
+ * colour's float bits (GROUP_BITS buckets: a collision only merges two groups). */
 #define RATIO_BINS 1024          /* log2 ratio in [−4, 4), 128 bins per octave */
 #define RATIO_TOL 0.2f           /* inlier: |r − g c| ≤ tol·(r + g c)/2 + floor, every channel */
 #define RATIO_FLOOR 0.006f       /* absolute tolerance: quantisation of dark channels */
 #define RATIO_ITERATIONS 2
 #define HIST_STEP 4
+#define GROUP_BITS 12
+
+static const float group_weight_table[33] = {0.0f, 1.0000000f, 0.7937005f, 0.6933613f, 0.6299605f, 0.5848035f, 0.5503212f, 0.5227580f, 0.5000000f, 0.4807499f, 0.4641589f, 0.4496443f, 0.4367902f, 0.4252904f, 0.4149133f, 0.4054801f, 0.3968503f, 0.3889111f, 0.3815714f, 0.3747562f, 0.3684031f, 0.3624601f, 0.3568829f, 0.3516339f, 0.3466806f, 0.3419952f, 0.3375532f, 0.3333333f, 0.3293169f, 0.3254873f, 0.3218298f, 0.3183314f, 0.3149803f};
+
+static inline uint32_t group_of(const float c[3])
+{
+    uint32_t u[3];
+    memcpy(u, c, sizeof u);
+    return ((u[0] * 0x9E3779B1u) ^ (u[1] * 0x85EBCA77u) ^ (u[2] * 0xC2B2AE3Du)) >> (32 - GROUP_BITS);
+}
+
+/* n^(-1/3) for each group's pair count n */
+static void group_weights(const float* pairs, uint32_t count, float weight[1 << GROUP_BITS])
+{
+    uint32_t n[1 << GROUP_BITS];
+    memset(n, 0, sizeof n);
+    for (uint32_t k = 0; k < count; ++k) n[group_of(pairs + 6 * (size_t)k)]++;
+    for (int g = 0; g < 1 << GROUP_BITS; ++g)
+        weight[g] = n[g] <= 32 ? group_weight_table[n[g]] : 1.0f / cbrtf((float)n[g]);
+}
 
 /* bin of a positive ratio: its float bits without the low 16 mantissa bits, 1.0 at
  * bin RATIO_BINS / 2 (0x3F80 = the top bits of 1.0f) */
@@ -171,8 +202,10 @@ static float bin_ratio(int bin) /* the bin's centre */
     return v.f;
 }
 
-/* Σc, Σr per channel over the pairs whose every channel lies in the band around g. */
-static uint32_t band_sums(const float* pairs, uint32_t count, const double g[3], double sc[3], double sr[3])
+/* Σwc, Σwr per channel over the pairs whose every channel lies in the band around g
+ * (w: the pair's group weight). */
+static uint32_t band_sums(const float* pairs, uint32_t count, const float* weight, const double g[3], double sc[3],
+                          double sr[3])
 {
     float fc[3] = {0}, fr[3] = {0};
     uint32_t n_in = 0, block = 0;
@@ -187,7 +220,8 @@ static uint32_t band_sums(const float* pairs, uint32_t count, const double g[3],
               fabsf(r[1] - e1) <= RATIO_TOL * 0.5f * (e1 + r[1]) + RATIO_FLOOR &&
               fabsf(r[2] - e2) <= RATIO_TOL * 0.5f * (e2 + r[2]) + RATIO_FLOOR))
             continue;
-        for (int o = 0; o < 3; ++o) fc[o] += c[o], fr[o] += r[o];
+        const float w = weight[group_of(c)];
+        for (int o = 0; o < 3; ++o) fc[o] += w * c[o], fr[o] += w * r[o];
         n_in++;
         if (++block == 256) {
             for (int o = 0; o < 3; ++o) sc[o] += fc[o], sr[o] += fr[o], fc[o] = fr[o] = 0;
@@ -228,11 +262,13 @@ uint32_t dynem__robust_gains(const float* pairs, uint32_t count, const float pre
      * < 0.01 %) */
     double g[3] = {median[0], median[1], median[2]};
     uint32_t n_in = 0;
+    float weight[1 << GROUP_BITS];
+    group_weights(pairs, count, weight);
     for (int it = 0; it < RATIO_ITERATIONS; ++it) {
         double sc[3], sr[3];
-        n_in = band_sums(pairs, count, g, sc, sr);
+        n_in = band_sums(pairs, count, weight, g, sc, sr);
         for (int o = 0; o < 3; ++o) {
-            /* ridge toward the previous gain: λ = 1e-3 Σc (+ a floor for no pairs at all) */
+            /* ridge toward the previous gain: λ = 1e-3 Σwc (+ a floor for no pairs at all) */
             double lambda = 1e-3 * sc[o] + 1e-9, v = (sr[o] + lambda * prev[o * 5]) / (sc[o] + lambda);
             g[o] = !isfinite(v) ? prev[o * 5] : (v > 16 ? 16 : (v < 1.0 / 16 ? 1.0 / 16 : v));
         }

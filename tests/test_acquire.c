@@ -391,7 +391,8 @@ static void test_one_colour_and_degenerate_pairs(void** state)
 
 /* The diagonal model's robust gains: exact on clean pairs; 20 % mismatched pairs and
  * noise in c (errors in variables, which bias least squares Σcr/Σc² toward 0) leave
- * them within 0.5 %; no pairs, black pairs: the previous gains; always bounded. */
+ * them within 0.5 %; a large group sharing one rounding error is down-weighted; no
+ * pairs, black pairs: the previous gains; always bounded. */
 static void test_robust_gains(void** state)
 {
     (void)state;
@@ -428,6 +429,25 @@ static void test_robust_gains(void** state)
         /* least squares even on the clean pairs only is biased low by the noise in c */
         print_message("gain %d: robust %.4f least squares %.4f true %.4f\n", k, M[k * 5], lsn[k] / lsd[k], G[k]);
         assert_true(lsn[k] / lsd[k] < G[k] * 0.998);
+    }
+    /* a flat region: 1500 pairs of one quantised colour, all rounded 1 % off the same
+     * way, beside 1000 distinct clean colours. Unweighted, the ratio of sums inherits
+     * ~0.6 % of the shared error; the group's n^(-1/3) weight leaves ~0.1 %. */
+    enum { FLAT = 1500 };
+    double plain_c[3] = {0}, plain_r[3] = {0};
+    for (int i = 0; i < FLAT + 1000; ++i)
+        for (int k = 0; k < 3; ++k) {
+            const float c = i < FLAT ? 0.3f : 0.02f + 0.6f * RND();
+            pairs[i][k] = c, pairs[i][3 + k] = G[k] * c * (i < FLAT ? 1.01f : 1.0f);
+            plain_c[k] += pairs[i][k], plain_r[k] += pairs[i][3 + k];
+        }
+    const float identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}; /* a small ridge pull */
+    dynem__robust_gains(&pairs[0][0], FLAT + 1000, identity, M);
+    for (int k = 0; k < 3; ++k) {
+        print_message("gain %d with a flat region: %.5f, unweighted %.5f, true %.5f\n", k, M[k * 5],
+                      plain_r[k] / plain_c[k], G[k]);
+        assert_true(plain_r[k] / plain_c[k] > G[k] * 1.005);  /* the case tells the two apart */
+        assert_true(fabsf(M[k * 5] - G[k]) < 2.5e-3f * G[k]);
     }
     /* no pairs, black pairs: previous gains; huge ratios: clamped */
     assert_int_equal(dynem__robust_gains(NULL, 0, prev, M), 0);
