@@ -188,26 +188,32 @@ static void correct_all(int n, const float* restrict rgb, const float M[16], flo
  * pixel; the noise at 4 m is 3.4 cm, 0.85 %; a depth edge jumps by many times either). */
 #define LINK_RELATIVE 0.03f
 #define LINK_ABSOLUTE 0.01f
+/* One link: both have EM locations, both or neither clip, depths within the tolerance. */
+static inline __attribute__((always_inline)) int linked(int va, int vb, int ca, int cb, float za, float zb)
+{
+    const float m = za < zb ? za : zb;
+    return va & vb & (ca == cb) & (fabsf(za - zb) <= LINK_RELATIVE * m + LINK_ABSOLUTE);
+}
+
+/* Row y's links; the row below is at +w (the last row passes has_down = false and gets
+ * no down or diagonal links). The last pixel of the row is done apart, so that the loop
+ * reads its neighbours contiguously (a select of the index made the compiler gather). */
 static inline __attribute__((always_inline)) void link_row_impl(int w, const int32_t* restrict texel,
                                                                 const float* restrict z,
                                                                 const uint8_t* restrict clipped, bool last_row,
                                                                 bool diag, uint8_t* restrict links)
 {
-    for (int x = 0; x < w; ++x) {
-        /* out-of-grid neighbours read the pixel itself; the masks drop those links */
-        const int right = x + 1 < w ? x + 1 : x, down = last_row ? x : x + w;
-        const float za = z[x], zb = z[right], zd = z[down];
-        const int va = texel[x] >= 0, vb = texel[right] >= 0, vd = texel[down] >= 0;
-        const float mb = za < zb ? za : zb, md = za < zd ? za : zd;
-        int lr = va & vb & (clipped[x] == clipped[right]) & (fabsf(za - zb) <= LINK_RELATIVE * mb + LINK_ABSOLUTE);
-        int ld = va & vd & (clipped[x] == clipped[down]) & (fabsf(za - zd) <= LINK_RELATIVE * md + LINK_ABSOLUTE);
-        const float mx = zb < zd ? zb : zd;
-        int lx = vb & vd & (clipped[right] == clipped[down]) & (fabsf(zb - zd) <= LINK_RELATIVE * mx + LINK_ABSOLUTE);
-        lr &= x + 1 < w;
-        ld &= !last_row;
-        lx &= (x + 1 < w) & !last_row & diag;
+    const int dn = last_row ? 0 : w, has_down = !last_row;
+    for (int x = 0; x + 1 < w; ++x) {
+        const int va = texel[x] >= 0, vb = texel[x + 1] >= 0, vd = texel[x + dn] >= 0;
+        const int lr = linked(va, vb, clipped[x], clipped[x + 1], z[x], z[x + 1]);
+        const int ld = has_down & linked(va, vd, clipped[x], clipped[x + dn], z[x], z[x + dn]);
+        const int lx = has_down & diag & linked(vb, vd, clipped[x + 1], clipped[x + dn], z[x + 1], z[x + dn]);
         links[x] = (uint8_t)(lr * DYNEM__LINK_RIGHT | ld * DYNEM__LINK_DOWN | lx * DYNEM__LINK_DIAG);
     }
+    const int x = w - 1; /* no right or diagonal neighbour */
+    const int ld = has_down & linked(texel[x] >= 0, texel[x + dn] >= 0, clipped[x], clipped[x + dn], z[x], z[x + dn]);
+    links[x] = (uint8_t)(ld * DYNEM__LINK_DOWN);
 }
 
 /* One pixel through the rules at the top of the file. Known ⇔ depth > 0 (ranges are
@@ -215,7 +221,8 @@ static inline __attribute__((always_inline)) void link_row_impl(int w, const int
 /* (always inlined: the triangle path's calls would otherwise take it out of the point loop) */
 static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, const dynem__em_rules* rules,
                                                               bool trusted, float D2, float rem2,
-                                                              int32_t t, const float c[3], float r, float s)
+                                                              int32_t t, float c0, float c1, float c2, float r,
+                                                              float s)
 {
     const float p = em->depth[t];
     float depth = r;
@@ -236,7 +243,7 @@ static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, con
         }
     }
     float* dst = &em->colour[3 * (size_t)t];
-    dst[0] = c[0], dst[1] = c[1], dst[2] = c[2];
+    dst[0] = c0, dst[1] = c1, dst[2] = c2; /* scalars, not an array: a stack round trip stalled */
     em->depth[t] = depth;
     if (!(p > 0)) em->known[t] = 1, em->known_count++;
     if (em->stamp[t] != em->frame_stamp) {
@@ -299,7 +306,8 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
         for (int k = 0; k < 3; ++k) { /* next to a pole (φ changes fast) or degenerate: the corners alone */
             const int i = corners[k];
             const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
-            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, im->texel[i], c, im->range[i], im->along[i]);
+            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, im->texel[i], c[0], c[1], c[2], im->range[i],
+                        im->along[i]);
         }
         return;
     }
@@ -318,23 +326,24 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
             const int i = __builtin_ctz(inside), k = x0 + i;
             inside &= inside - 1;
             const float wb = wb0 + kbu * i, wc = wc0 + kcu * i, wa = 1 - wb - wc;
-            float c[3];
-            for (int ch = 0; ch < 3; ++ch)
-                c[ch] = wa * corrected[ch * n + pa] + wb * corrected[ch * n + pb] + wc * corrected[ch * n + pc];
+            const float* C = corrected;
+            const float c0 = wa * C[pa] + wb * C[pb] + wc * C[pc];
+            const float c1 = wa * C[n + pa] + wb * C[n + pb] + wc * C[n + pc];
+            const float c2 = wa * C[2 * n + pa] + wb * C[2 * n + pb] + wc * C[2 * n + pc];
             const float r = wa * im->range[pa] + wb * im->range[pb] + wc * im->range[pc];
-            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, y * W + (k < W ? k : k - W), c, r, s);
+            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
         }
     }
 }
 
-/* Phase 1 of 2×2 blocks, 8 of a row at once (pointers at the first; U/V read at 0..8;
- * K's rows kstride apart): each block's box of texel centres from (x0, y0), which of the
- * 3×3 centres from there lie inside the upper triangle (a, b, c) or the lower one
+/* Phase 1 of 2×2 blocks, 8 at once (corners a, b = a + 1, c = a + w, d = c + 1; their
+ * U/V in A..D, window N = 3 or 4): each block's box of texel centres from (x0, y0), which
+ * of the N×N centres from there lie inside the upper triangle (a, b, c) or the lower one
  * (d, b, c), and the affine coefficients of their weights in the offset p − b: upper
  * w_a = K0·pu + K1·pv, w_c = K2·pu + K3·pv; lower w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv
- * (w_b = 1 − the others). inside = −1: the slow path (a box over 3×3, the seam, the
- * bottom row). GCC vector extensions, since the auto-vectoriser gives up on the 9
- * candidates: AVX2 in the x86-64-v3 clone, SSE2 pairs in the default one. */
+ * (w_b = 1 − the others); K's rows kstride apart. inside = −1: not for this window (a box
+ * over N×N, the seam, the bottom row). GCC vector extensions, since the auto-vectoriser
+ * gives up on the candidates: AVX2 in the x86-64-v3 clone, SSE2 pairs in the default one. */
 typedef float vf8 __attribute__((vector_size(32)));
 typedef int32_t vi8 __attribute__((vector_size(32)));
 #define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
@@ -342,61 +351,209 @@ typedef int32_t vi8 __attribute__((vector_size(32)));
 #define VMIN(a, b) VSEL((a) < (b), a, b)
 #define VMAX(a, b) VSEL((a) > (b), a, b)
 
-DYNEM__VECTOR_LOOP
-static void block_row8(const float* restrict U0, const float* restrict V0, const float* restrict U1,
-                       const float* restrict V1, const int32_t* restrict tris, float W, float H, int32_t* restrict X0,
-                       int32_t* restrict Y0, int32_t* restrict inside, int32_t* restrict lower, float* restrict K,
-                       int kstride)
+typedef struct block8_in {
+    const float *ua, *ub, *uc, *ud, *va, *vb, *vc, *vd;
+    const int32_t* tris; /* bit 0: the upper triangle is drawn, bit 1: the lower one */
+} block8_in;
+
+typedef struct block8_out {
+    int32_t *x0, *y0, *inside, *lower;
+    float* k;
+    int kstride;
+} block8_out;
+
+/* The geometry of 8 blocks: boxes, refusals, weight coefficients. */
+typedef struct block8_geom {
+    vi8 x0, y0, nx, ny, slow, up, lo, ok1, ok2;
+    vf8 k[8], pu0, pv0;
+} block8_geom;
+
+static inline __attribute__((always_inline)) void block8_setup(const block8_in* in_, float W, float H, const int N,
+                                                               block8_geom* g)
 {
     const vf8 half = {0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f};
-    const vf8 eps = half * 0 - 1e-5f, one = half * 2;
+    const vf8 one = half * 2;
     vi8 t;
     vf8 ua, ub, uc, ud, va, vb, vc, vd;
-    VLOAD(t, tris);
-    VLOAD(ua, U0), VLOAD(ub, U0 + 1), VLOAD(uc, U1), VLOAD(ud, U1 + 1);
-    VLOAD(va, V0), VLOAD(vb, V0 + 1), VLOAD(vc, V1), VLOAD(vd, V1 + 1);
-    const vi8 up = -(t & 1), lo = -((t >> 1) & 1);
+    VLOAD(t, in_->tris);
+    VLOAD(ua, in_->ua), VLOAD(ub, in_->ub), VLOAD(uc, in_->uc), VLOAD(ud, in_->ud);
+    VLOAD(va, in_->va), VLOAD(vb, in_->vb), VLOAD(vc, in_->vc), VLOAD(vd, in_->vd);
+    g->up = -(t & 1), g->lo = -((t >> 1) & 1);
     const vf8 umin = VMIN(VMIN(ua, ub), VMIN(uc, ud)), umax = VMAX(VMAX(ua, ub), VMAX(uc, ud));
     const vf8 vmin = VMIN(VMIN(va, vb), VMIN(vc, vd)), vmax = VMAX(VMAX(va, vb), VMAX(vc, vd));
-    const vi8 x0 = __builtin_convertvector(umin + half, vi8), nx = __builtin_convertvector(umax + half, vi8) - x0;
-    const vi8 y0 = __builtin_convertvector(vmin + half, vi8), ny = __builtin_convertvector(vmax + half, vi8) - y0;
-    const vi8 slow =
-        (umax - umin > half * W) | (nx > 3) | (ny > 3) | (__builtin_convertvector(y0 + ny, vf8) > half * 2 * H);
+    g->x0 = __builtin_convertvector(umin + half, vi8), g->nx = __builtin_convertvector(umax + half, vi8) - g->x0;
+    g->y0 = __builtin_convertvector(vmin + half, vi8), g->ny = __builtin_convertvector(vmax + half, vi8) - g->y0;
+    g->slow = ((umax - umin > half * W) | (g->nx > N) | (g->ny > N) |
+               (__builtin_convertvector(g->y0 + g->ny, vf8) > half * 2 * H)) & (g->up | g->lo);
     const vf8 eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
     const vf8 det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
     const vi8 absmask = {0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff,
                          0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff};
-    const vi8 ok1 = up & ((vf8)((vi8)det1 & absmask) > 1e-9f), ok2 = lo & ((vf8)((vi8)det2 & absmask) > 1e-9f);
-    const vf8 inv1 = one / VSEL(ok1, det1, one), inv2 = one / VSEL(ok2, det2, one);
-    const vf8 k0 = fv * inv1, k1 = -fu * inv1, k2 = -ev * inv1, k3 = eu * inv1;
-    const vf8 k4 = fv * inv2, k5 = -fu * inv2, k6 = -gv * inv2, k7 = gu * inv2;
-    const vf8 pu0 = __builtin_convertvector(x0, vf8) + half - ub, pv0 = __builtin_convertvector(y0, vf8) + half - vb;
+    g->ok1 = g->up & ((vf8)((vi8)det1 & absmask) > 1e-9f), g->ok2 = g->lo & ((vf8)((vi8)det2 & absmask) > 1e-9f);
+    const vf8 inv1 = one / VSEL(g->ok1, det1, one), inv2 = one / VSEL(g->ok2, det2, one);
+    g->k[0] = fv * inv1, g->k[1] = -fu * inv1, g->k[2] = -ev * inv1, g->k[3] = eu * inv1;
+    g->k[4] = fv * inv2, g->k[5] = -fu * inv2, g->k[6] = -gv * inv2, g->k[7] = gu * inv2;
+    g->pu0 = __builtin_convertvector(g->x0, vf8) + half - ub, g->pv0 = __builtin_convertvector(g->y0, vf8) + half - vb;
+}
+
+/* candidate k of the N×N window: inside the upper (in1) or the lower (in2) triangle, and
+ * the weights of the corner opposite the diagonal (wp) and of c (wc) */
+static inline __attribute__((always_inline)) void block8_candidate(const block8_geom* g, const int N, int k, vi8* in1,
+                                                                   vi8* in2, vf8* wp, vf8* wc)
+{
+    const vf8 eps = g->pu0 * 0 - 1e-5f, one = g->pu0 * 0 + 1;
+    const int i = k % N, j = k / N;
+    const vf8 pu = g->pu0 + (float)i, pv = g->pv0 + (float)j;
+    const vf8 a1 = g->k[0] * pu + g->k[1] * pv, g1 = g->k[2] * pu + g->k[3] * pv;
+    const vf8 a2 = g->k[4] * pu + g->k[5] * pv, g2 = g->k[6] * pu + g->k[7] * pv;
+    const vi8 box = (g->nx > i) & (g->ny > j);
+    *in1 = box & g->ok1 & (a1 >= eps) & (g1 >= eps) & (one - a1 - g1 >= eps);
+    *in2 = box & g->ok2 & ~*in1 & (a2 >= eps) & (g2 >= eps) & (one - a2 - g2 >= eps);
+    *wp = VSEL(*in2, a2, a1), *wc = VSEL(*in2, g2, g1);
+}
+
+/* inside bits and the weight coefficients K (for the scalar blend) */
+static inline __attribute__((always_inline)) void block8(const block8_in* in_, float W, float H, const int N,
+                                                         const block8_out* out)
+{
+    block8_geom g;
+    block8_setup(in_, W, H, N, &g);
     vi8 in = {0}, lw = {0};
-    for (int k = 0; k < 9; ++k) {
-        const int i = k % 3, j = k / 3;
-        const vf8 pu = pu0 + (float)i, pv = pv0 + (float)j;
-        const vf8 a1 = k0 * pu + k1 * pv, g1 = k2 * pu + k3 * pv, a2 = k4 * pu + k5 * pv, g2 = k6 * pu + k7 * pv;
-        const vi8 box = (nx > i) & (ny > j);
-        const vi8 in1 = box & ok1 & (a1 >= eps) & (g1 >= eps) & (one - a1 - g1 >= eps);
-        const vi8 in2 = box & ok2 & ~in1 & (a2 >= eps) & (g2 >= eps) & (one - a2 - g2 >= eps);
+    for (int k = 0; k < N * N; ++k) {
+        vi8 in1, in2;
+        vf8 wp, wc;
+        block8_candidate(&g, N, k, &in1, &in2, &wp, &wc);
         in |= ((in1 | in2) & 1) << k;
         lw |= (in2 & 1) << k;
     }
-    in = (in & ~slow) | slow; /* −1 where slow */
-    memcpy(X0, &x0, sizeof x0), memcpy(Y0, &y0, sizeof y0);
-    memcpy(inside, &in, sizeof in), memcpy(lower, &lw, sizeof lw);
-    const vf8 ks[8] = {k0, k1, k2, k3, k4, k5, k6, k7};
-    for (int c = 0; c < 8; ++c) memcpy(K + c * kstride, &ks[c], sizeof ks[c]);
+    in = (in & ~g.slow) | g.slow; /* −1 where slow */
+    memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0);
+    memcpy(out->inside, &in, sizeof in), memcpy(out->lower, &lw, sizeof lw);
+    for (int c = 0; c < 8; ++c) memcpy(out->k + c * out->kstride, &g.k[c], sizeof g.k[c]);
 }
 
+/* 8 consecutive blocks of a row through the 3×3 window, with the blended colour and
+ * range of every candidate (vectors: the blend was the scalar loop's main cost). Corner
+ * a of block j is pixel a0 + j; planes[0..3] are the corrected r, g, b and the range. */
+typedef struct block8_blend {
+    int32_t x0[8], y0[8], inside[8];
+    float value[9][4][8]; /* candidate, channel (r, g, b, range), block */
+} block8_blend;
+
+DYNEM__VECTOR_LOOP
+static void block8_window3_blend(const block8_in* in_, const float* const planes[4], size_t a0, int w, float W,
+                                 float H, block8_blend* out)
+{
+    block8_geom g;
+    block8_setup(in_, W, H, 3, &g);
+    vf8 A[4], B[4], C[4], D[4];
+    for (int ch = 0; ch < 4; ++ch) {
+        const float* P = planes[ch] + a0;
+        VLOAD(A[ch], P), VLOAD(B[ch], P + 1), VLOAD(C[ch], P + w), VLOAD(D[ch], P + w + 1);
+    }
+    vi8 in = {0};
+    for (int k = 0; k < 9; ++k) {
+        vi8 in1, in2;
+        vf8 wp, wc;
+        block8_candidate(&g, 3, k, &in1, &in2, &wp, &wc);
+        const vi8 any = in1 | in2;
+        in |= (any & 1) << k;
+        uint64_t lanes[4];
+        memcpy(lanes, &any, sizeof lanes);
+        if (!(lanes[0] | lanes[1] | lanes[2] | lanes[3])) continue; /* no block has this texel: no blend */
+        const vf8 wb = (wp * 0 + 1) - wp - wc;
+        for (int ch = 0; ch < 4; ++ch) {
+            const vf8 v = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;
+            memcpy(out->value[k][ch], &v, sizeof v);
+        }
+    }
+    in = (in & ~g.slow) | g.slow;
+    memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0), memcpy(out->inside, &in, sizeof in);
+}
+
+/* wider boxes (near the poles φ stretches: at θ = 30° a pixel spans twice as many
+ * texels across as down): 4×4, run only on the blocks the first window refused */
+DYNEM__VECTOR_LOOP
+static void block8_window4(const block8_in* in, float W, float H, const block8_out* out) { block8(in, W, H, 4, out); }
+
+/* The texels of one block (its phase-1 results at index q) through the rules. */
+static inline __attribute__((always_inline)) void draw_block(const update_ctx* x, const dynem__rgbd* im,
+                                                             const float* corrected, int bits, const int N,
+                                                             int x0, int y0, int lower, const float* Kq, int ks,
+                                                             int a, int w)
+{
+    const size_t n = (size_t)im->width * im->height;
+    const int W = x->em->width, b = a + 1, c = a + w, d = c + 1;
+    const float s = im->along[b], ub = im->uv[b], vb = im->uv[n + b];
+    while (bits) {
+        const int k = __builtin_ctz(bits), i = k % N, j = k / N;
+        bits &= bits - 1;
+        const int tx = x0 + i, ty = y0 + j, lw = (lower >> k) & 1;
+        const float pu = tx + 0.5f - ub, pv = ty + 0.5f - vb;
+        const float* K = Kq + (lw ? 4 : 0) * ks;
+        const float wp = K[0] * pu + K[ks] * pv, wc = K[2 * ks] * pu + K[3 * ks] * pv, wb = 1 - wp - wc;
+        const int p = lw ? d : a; /* the triangle's corner opposite the diagonal */
+        const float* C = corrected;
+        const float c0 = wp * C[p] + wb * C[b] + wc * C[c];
+        const float c1 = wp * C[n + p] + wb * C[n + b] + wc * C[n + c];
+        const float c2 = wp * C[2 * n + p] + wb * C[2 * n + b] + wc * C[2 * n + c];
+        const float r = wp * im->range[p] + wb * im->range[b] + wc * im->range[c];
+        apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, ty * W + tx, c0, c1, c2, r, s);
+    }
+}
+
+#define PREFETCH_BLOCKS 16 /* blocks ahead: the EM far bigger than the caches */
+
+static inline void prefetch_texel(const dynem__em* em, int32_t t)
+{
+    if (t < 0) return;
+    __builtin_prefetch(&em->colour[3 * (size_t)t], 1), __builtin_prefetch(&em->depth[t], 1);
+    __builtin_prefetch(&em->stamp[t], 1);
+}
+
+/* Blocks of a row the 3×3 pass did not take (a bigger box, the seam, the bottom row, the
+ * row's last 1–7 blocks), 8 at a time through the 4×4 window; what it refuses too takes
+ * the scalar path. */
+static void draw_wide_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected, const int32_t* wide,
+                             int nw, const int32_t* tris, size_t r0)
+{
+    const int w = im->width, W = x->em->width, H = x->em->height;
+    const size_t n = (size_t)w * im->height;
+    const float *U0 = im->uv + r0, *V0 = im->uv + n + r0, *U1 = U0 + w, *V1 = V0 + w;
+    float pu[4][8], pv[4][8], pk[8 * 8];
+    int32_t ptris[8], px0[8], py0[8], pin[8], plw[8];
+    for (int k0 = 0; k0 < nw; k0 += 8) {
+        const int cnt = nw - k0 < 8 ? nw - k0 : 8;
+        for (int j = 0; j < 8; ++j) {
+            const int q = wide[k0 + (j < cnt ? j : cnt - 1)];
+            pu[0][j] = U0[q], pu[1][j] = U0[q + 1], pu[2][j] = U1[q], pu[3][j] = U1[q + 1];
+            pv[0][j] = V0[q], pv[1][j] = V0[q + 1], pv[2][j] = V1[q], pv[3][j] = V1[q + 1];
+            ptris[j] = j < cnt ? tris[q] : 0;
+        }
+        const block8_in in = {pu[0], pu[1], pu[2], pu[3], pv[0], pv[1], pv[2], pv[3], ptris};
+        const block8_out out = {px0, py0, pin, plw, pk, 8};
+        block8_window4(&in, (float)W, (float)H, &out);
+        for (int j = 0; j < cnt; ++j) {
+            const int q = wide[k0 + j], a = (int)r0 + q;
+            if (pin[j] >= 0) {
+                draw_block(x, im, corrected, pin[j], 4, px0[j], py0[j], plw[j], pk + j, 8, a, w);
+            } else {
+                if (tris[q] & 1) draw_triangle(x, im, corrected, a, a + 1, a + w);
+                if (tris[q] & 2) draw_triangle(x, im, corrected, a + 1, a + w + 1, a + w);
+            }
+        }
+    }
+}
+
+/* Scratch: 2 ints per block of a row. */
 __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected,
-                                                  float* scratch)
+                                                  int32_t* scratch)
 {
     const int w = im->width, h = im->height, m = w - 1, W = x->em->width, H = x->em->height;
     const size_t n = (size_t)w * h;
-    int32_t* X0 = (int32_t*)scratch;
-    int32_t *Y0 = X0 + m, *inside = Y0 + m, *lower = inside + m, *tris = lower + m;
-    float* K = (float*)(tris + m);
+    int32_t *tris = scratch, *wide = scratch + m;
+    const float* planes[4] = {corrected, corrected + n, corrected + 2 * n, im->range};
+    block8_blend bl;
     for (int y = 0; y + 1 < h; ++y) {
         const size_t r0 = (size_t)y * w, r1 = r0 + w;
         const uint8_t *L0 = im->links + r0, *L1 = im->links + r1;
@@ -404,49 +561,34 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
             tris[q] = ((L0[q] & 7) == 7) | (((L0[q] & DYNEM__LINK_DIAG) && (L0[q + 1] & DYNEM__LINK_DOWN) &&
                                               (L1[q] & DYNEM__LINK_RIGHT)) << 1);
         const float *U0 = im->uv + r0, *V0 = im->uv + n + r0, *U1 = im->uv + r1, *V1 = im->uv + n + r1;
-        int q8 = 0;
-        for (; q8 + 8 < m; q8 += 8)
-            block_row8(U0 + q8, V0 + q8, U1 + q8, V1 + q8, tris + q8, (float)W, (float)H, X0 + q8, Y0 + q8,
-                       inside + q8, lower + q8, K + q8, m);
-        /* the last 1–8 blocks: the same on copies padded past the row's end */
-        const int rest = m - q8;
-        float pu0[9], pv0[9], pu1[9], pv1[9], pk[8 * 8];
-        int32_t ptris[8] = {0}, px0[8], py0[8], pin[8], plw[8];
-        for (int j = 0; j < 9; ++j) {
-            const int k = q8 + (j < rest ? j : rest); /* ≤ m = w − 1 */
-            pu0[j] = U0[k], pv0[j] = V0[k], pu1[j] = U1[k], pv1[j] = V1[k];
-        }
-        memcpy(ptris, tris + q8, (size_t)rest * sizeof *ptris);
-        block_row8(pu0, pv0, pu1, pv1, ptris, (float)W, (float)H, px0, py0, pin, plw, pk, 8);
-        for (int j = 0; j < rest; ++j) {
-            X0[q8 + j] = px0[j], Y0[q8 + j] = py0[j], inside[q8 + j] = pin[j], lower[q8 + j] = plw[j];
-            for (int c = 0; c < 8; ++c) K[c * m + q8 + j] = pk[c * 8 + j];
-        }
-        for (int q = 0; q < m; ++q) {
-            int bits = inside[q];
-            if (!bits) continue;
-            const int a = (int)r0 + q, b = a + 1, c = a + w, d = c + 1;
-            if (bits < 0) { /* the slow path */
-                if (tris[q] & 1) draw_triangle(x, im, corrected, a, b, c);
-                if (tris[q] & 2) draw_triangle(x, im, corrected, b, d, c);
-                continue;
-            }
-            const float s = im->along[b], ub = im->uv[b], vb = im->uv[n + b];
-            while (bits) {
-                const int k = __builtin_ctz(bits), i = k % 3, j = k / 3;
-                bits &= bits - 1;
-                const int tx = X0[q] + i, ty = Y0[q] + j, lw = (lower[q] >> k) & 1;
-                const float pu = tx + 0.5f - ub, pv = ty + 0.5f - vb;
-                const float* Kq = K + (lw ? 4 : 0) * m + q;
-                const float wp = Kq[0] * pu + Kq[m] * pv, wc = Kq[2 * m] * pu + Kq[3 * m] * pv, wb = 1 - wp - wc;
-                const int p = lw ? d : a; /* the triangle's corner opposite the diagonal */
-                float col[3];
-                for (int ch = 0; ch < 3; ++ch)
-                    col[ch] = wp * corrected[ch * n + p] + wb * corrected[ch * n + b] + wc * corrected[ch * n + c];
-                const float r = wp * im->range[p] + wb * im->range[b] + wc * im->range[c];
-                apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, ty * W + tx, col, r, s);
+        int nw = 0, q8 = 0;
+        for (; q8 + 8 <= m; q8 += 8) {
+            const block8_in in = {U0 + q8, U0 + q8 + 1, U1 + q8, U1 + q8 + 1,
+                                  V0 + q8, V0 + q8 + 1, V1 + q8, V1 + q8 + 1, tris + q8};
+            block8_window3_blend(&in, planes, r0 + q8, w, (float)W, (float)H, &bl);
+            for (int j = 0; j < 8; ++j) {
+                const int q = q8 + j;
+                if (q + PREFETCH_BLOCKS < m) {
+                    prefetch_texel(x->em, im->texel[r0 + q + PREFETCH_BLOCKS]);
+                    prefetch_texel(x->em, im->texel[r1 + q + PREFETCH_BLOCKS]);
+                }
+                int bits = bl.inside[j];
+                if (bits < 0) {
+                    wide[nw++] = q;
+                    continue;
+                }
+                const float s = im->along[r0 + q + 1];
+                while (bits) {
+                    const int k = __builtin_ctz(bits);
+                    bits &= bits - 1;
+                    const float* v = &bl.value[k][0][j];
+                    apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2,
+                                (bl.y0[j] + k / 3) * W + bl.x0[j] + k % 3, v[0], v[8], v[16], v[24], s);
+                }
             }
         }
+        for (; q8 < m; ++q8) wide[nw++] = q8; /* the last 1–7 */
+        draw_wide_blocks(x, im, corrected, wide, nw, tris, r0);
     }
 }
 
@@ -491,7 +633,7 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
     if (rules->triangles) {
         erode_clip_borders(im, clipped);
         const update_ctx x = {em, rules, trusted, D2, rem2};
-        draw_blocks(&x, im, corrected, im->pairs); /* scratch: the pairs are consumed */
+        draw_blocks(&x, im, corrected, (int32_t*)im->pairs); /* scratch: the pairs are consumed */
         return em->changed_count;
     }
     const int all = DYNEM__LINK_RIGHT | DYNEM__LINK_DOWN;
@@ -507,7 +649,7 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
             if ((L[x] & all) != all || !(L[x - 1] & DYNEM__LINK_RIGHT) || !(L[x - w] & DYNEM__LINK_DOWN)) continue;
             const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
             const int32_t t = im->texel[i];
-            apply_rules(em, rules, trusted, D2, rem2, t, c, im->range[i], im->along[i]);
+            apply_rules(em, rules, trusted, D2, rem2, t, c[0], c[1], c[2], im->range[i], im->along[i]);
             /* a one-texel gap to the linked right / lower neighbour's texel: their mean */
             const int j[2] = {i + 1, i + w};
             const int32_t step[2] = {1, em->width};
@@ -516,7 +658,7 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
                 if (im->texel[q] - t != 2 * step[k]) continue;
                 const float m[3] = {0.5f * (c[0] + corrected[q]), 0.5f * (c[1] + corrected[n + q]),
                                     0.5f * (c[2] + corrected[2 * n + q])};
-                apply_rules(em, rules, trusted, D2, rem2, t + step[k], m, 0.5f * (im->range[i] + im->range[q]),
+                apply_rules(em, rules, trusted, D2, rem2, t + step[k], m[0], m[1], m[2], 0.5f * (im->range[i] + im->range[q]),
                             0.5f * (im->along[i] + im->along[q]));
             }
         }
