@@ -100,7 +100,12 @@ typedef struct dynem__em_rules {
 
 /* links of an RGB-D pixel to its right / lower neighbour: both have EM locations, their
  * depths agree and both or neither clip (envmap.c) */
-enum { DYNEM__LINK_RIGHT = 1, DYNEM__LINK_DOWN = 2, DYNEM__LINK_DIAG = 4 };
+enum {
+    DYNEM__LINK_RIGHT = 1, DYNEM__LINK_DOWN = 2, DYNEM__LINK_DIAG = 4,
+    /* depth steps (both pixels located, depths beyond the link tolerance): this pixel is
+     * the nearer of it and its right / lower neighbour, or that neighbour is */
+    DYNEM__STEP_RIGHT_NEAR = 8, DYNEM__STEP_RIGHT_FAR = 16, DYNEM__STEP_DOWN_NEAR = 32, DYNEM__STEP_DOWN_FAR = 64
+};
 
 /* ---- small maths (frame.c) ---- */
 void dynem__mat4_mul(const float a[16], const float b[16], float out[16]);

@@ -24,15 +24,17 @@
  * colour is half a colour pixel from either side) is drawn at its corners' EM (u, v),
  * and every texel centre inside takes the barycentric blend of their colour and range,
  * through the same rules. No gaps are left on a surface, and nothing is drawn across a
- * depth edge. Blocks whose box of texel centres is at most 3×3 (most: a pixel spans
- * ~1.6 texels) are tested 8 at a time with vector extensions; larger ones (grazing
- * surfaces, near the poles: at most SLOW_MAX_TEXELS, else the corners alone) and those
- * across the seam take a scalar path.
+ * depth edge. A pixel on the near side of a depth step draws with the colour of its
+ * neighbour across from the step (colour_from_inside). Blocks whose box of texel centres
+ * is at most 3×3 (most: a pixel spans ~1.6 texels) are tested and blended 8 at a time
+ * with vector extensions; the others, and the row's last 1–7, 8 at a time in a 4×4
+ * window; what is larger still (grazing surfaces, near the poles: at most
+ * SLOW_MAX_TEXELS, else the corners alone) and what crosses the seam take a scalar path.
  *
  * Measured on acquire.frame (synthetic sweep, the same seen set), points: colour error
- * 6.3 → 4.2 %, texels holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 96.1 %,
- * ~0.3 ms of the 1.8–2.0 ms frame; triangles: colour error 3.2 % (2.9 % against the texel
- * means), wrong surface 0.08 %, coverage 99.4 %, 3.1–4.2 ms a frame. Points are the
+ * 6.3 → 4.1 %, texels holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 96.1 %,
+ * ~0.5 ms of the 1.7–1.8 ms frame; triangles: colour error 2.99 % (2.7 % against the
+ * texel means), wrong surface 0.08 %, coverage 99.4 %, 2.7–2.8 ms a frame. Points are the
  * default because the frame budget is 2 ms.
  *
  * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
@@ -189,31 +191,40 @@ static void correct_all(int n, const float* restrict rgb, const float M[16], flo
 #define LINK_RELATIVE 0.03f
 #define LINK_ABSOLUTE 0.01f
 /* One link: both have EM locations, both or neither clip, depths within the tolerance. */
-static inline __attribute__((always_inline)) int linked(int va, int vb, int ca, int cb, float za, float zb)
+static inline __attribute__((always_inline)) int within(float za, float zb)
 {
     const float m = za < zb ? za : zb;
-    return va & vb & (ca == cb) & (fabsf(za - zb) <= LINK_RELATIVE * m + LINK_ABSOLUTE);
+    return fabsf(za - zb) <= LINK_RELATIVE * m + LINK_ABSOLUTE;
 }
 
-/* Row y's links; the row below is at +w (the last row passes has_down = false and gets
- * no down or diagonal links). The last pixel of the row is done apart, so that the loop
- * reads its neighbours contiguously (a select of the index made the compiler gather). */
+/* Row y's links and depth steps; the row below is at +w (the last row passes last_row
+ * and gets no down or diagonal links). The last pixel of the row is done apart, so that
+ * the loop reads its neighbours contiguously (a select of the index made the compiler
+ * gather). Diagonal links and depth steps only for the triangles. */
 static inline __attribute__((always_inline)) void link_row_impl(int w, const int32_t* restrict texel,
                                                                 const float* restrict z,
                                                                 const uint8_t* restrict clipped, bool last_row,
-                                                                bool diag, uint8_t* restrict links)
+                                                                bool triangles, uint8_t* restrict links)
 {
     const int dn = last_row ? 0 : w, has_down = !last_row;
     for (int x = 0; x + 1 < w; ++x) {
         const int va = texel[x] >= 0, vb = texel[x + 1] >= 0, vd = texel[x + dn] >= 0;
-        const int lr = linked(va, vb, clipped[x], clipped[x + 1], z[x], z[x + 1]);
-        const int ld = has_down & linked(va, vd, clipped[x], clipped[x + dn], z[x], z[x + dn]);
-        const int lx = has_down & diag & linked(vb, vd, clipped[x + 1], clipped[x + dn], z[x + 1], z[x + dn]);
-        links[x] = (uint8_t)(lr * DYNEM__LINK_RIGHT | ld * DYNEM__LINK_DOWN | lx * DYNEM__LINK_DIAG);
+        const float za = z[x], zb = z[x + 1], zd = z[x + dn];
+        const int wr = within(za, zb), wd = within(za, zd);
+        const int lr = va & vb & (clipped[x] == clipped[x + 1]) & wr;
+        const int ld = has_down & va & vd & (clipped[x] == clipped[x + dn]) & wd;
+        const int lx = has_down & triangles & vb & vd & (clipped[x + 1] == clipped[x + dn]) & within(zb, zd);
+        const int sr = triangles & va & vb & !wr, sd = triangles & has_down & va & vd & !wd;
+        links[x] = (uint8_t)(lr * DYNEM__LINK_RIGHT | ld * DYNEM__LINK_DOWN | lx * DYNEM__LINK_DIAG |
+                             (sr & (za < zb)) * DYNEM__STEP_RIGHT_NEAR | (sr & (zb < za)) * DYNEM__STEP_RIGHT_FAR |
+                             (sd & (za < zd)) * DYNEM__STEP_DOWN_NEAR | (sd & (zd < za)) * DYNEM__STEP_DOWN_FAR);
     }
     const int x = w - 1; /* no right or diagonal neighbour */
-    const int ld = has_down & linked(texel[x] >= 0, texel[x + dn] >= 0, clipped[x], clipped[x + dn], z[x], z[x + dn]);
-    links[x] = (uint8_t)(ld * DYNEM__LINK_DOWN);
+    const int va = texel[x] >= 0, vd = texel[x + dn] >= 0, wd = within(z[x], z[x + dn]);
+    const int ld = has_down & va & vd & (clipped[x] == clipped[x + dn]) & wd;
+    const int sd = triangles & has_down & va & vd & !wd;
+    links[x] = (uint8_t)(ld * DYNEM__LINK_DOWN | (sd & (z[x] < z[x + dn])) * DYNEM__STEP_DOWN_NEAR |
+                         (sd & (z[x + dn] < z[x])) * DYNEM__STEP_DOWN_FAR);
 }
 
 /* One pixel through the rules at the top of the file. Known ⇔ depth > 0 (ranges are
@@ -609,6 +620,57 @@ __attribute__((noinline)) static void erode_clip_borders(dynem__rgbd* im, const 
         }
 }
 
+/* Triangles: a pixel on the near side of a depth step takes the (corrected) colour of
+ * its neighbour on the other side from the step, when that one lies on the same surface
+ * and is on no step itself. Its own sample lies within half a colour pixel of the
+ * silhouette, where the colour camera may see the background (and its chroma, 2×2
+ * subsampled, mixes both); the triangles draw the surface up to it. Measured on
+ * acquire.frame.triangles over seeds 1–4: colour error 3.06 → 3.01 % (seed 1: 3.05 →
+ * 2.99 %), every seed lower. With steps on two sides, the last in scan order wins. The
+ * points do not draw such pixels (they are not linked all round); the far side of a step
+ * lands behind the near surface from the origin and gains nothing from the same. */
+static inline bool near_side(const uint8_t* L, int w, int j)
+{
+    const int x = j % w;
+    return (L[j] & (DYNEM__STEP_RIGHT_NEAR | DYNEM__STEP_DOWN_NEAR)) || (x > 0 && (L[j - 1] & DYNEM__STEP_RIGHT_FAR)) ||
+           (j >= w && (L[j - w] & DYNEM__STEP_DOWN_FAR));
+}
+
+/* pixel i on the near side of a step toward `across`: the colour of the pixel `from` on
+ * its other side, when linked to i (link bit of the pair's left / upper one) and on no
+ * near side itself */
+static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, int i, int from, bool linked)
+{
+    const size_t n = (size_t)im->width * im->height;
+    if (!linked || near_side(im->links, im->width, from)) return;
+    corrected[i] = corrected[from], corrected[n + i] = corrected[n + from], corrected[2 * n + i] = corrected[2 * n + from];
+}
+
+__attribute__((noinline)) static void colour_from_inside(const dynem__rgbd* im, float* corrected)
+{
+    const int w = im->width, h = im->height, n = w * h;
+    const uint8_t* L = im->links;
+    const uint64_t steps = 0x0101010101010101ull * (DYNEM__STEP_RIGHT_NEAR | DYNEM__STEP_RIGHT_FAR |
+                                                    DYNEM__STEP_DOWN_NEAR | DYNEM__STEP_DOWN_FAR);
+    for (int i0 = 0; i0 < n; i0 += 8) { /* steps are rare: 8 pixels' bits at a time */
+        uint64_t word = 0;
+        memcpy(&word, L + i0, (size_t)(n - i0 < 8 ? n - i0 : 8));
+        if (!(word & steps)) continue;
+        for (int i = i0; i < i0 + 8 && i < n; ++i) {
+            const int x = i % w, y = i / w, l = L[i];
+            /* the near pixel of each step at i, and the one across from the step */
+            if (l & DYNEM__STEP_RIGHT_NEAR)
+                take_inside_colour(im, corrected, i, i - 1, x > 0 && (L[i - 1] & DYNEM__LINK_RIGHT));
+            if (l & DYNEM__STEP_RIGHT_FAR)
+                take_inside_colour(im, corrected, i + 1, i + 2, x + 2 < w && (L[i + 1] & DYNEM__LINK_RIGHT));
+            if (l & DYNEM__STEP_DOWN_NEAR)
+                take_inside_colour(im, corrected, i, i - w, y > 0 && (L[i - w] & DYNEM__LINK_DOWN));
+            if (l & DYNEM__STEP_DOWN_FAR)
+                take_inside_colour(im, corrected, i + w, i + 2 * w, y + 2 < h && (L[i + w] & DYNEM__LINK_DOWN));
+        }
+    }
+}
+
 uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
@@ -632,6 +694,7 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
                                                        clipped + (size_t)y * w, y + 1 == h, im->links + (size_t)y * w);
     if (rules->triangles) {
         erode_clip_borders(im, clipped);
+        colour_from_inside(im, corrected);
         const update_ctx x = {em, rules, trusted, D2, rem2};
         draw_blocks(&x, im, corrected, (int32_t*)im->pairs); /* scratch: the pairs are consumed */
         return em->changed_count;

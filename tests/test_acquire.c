@@ -725,7 +725,12 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
  * corners are linked (depth within 3 % + 1 cm, none on a clip border). The frame looks
  * along +Z, so its triangles straddle the seam (φ = 0); at 720×360 (0.5° per texel) a
  * pixel spans ~4 texels, so the blocks take the slow path, at 360×180 the 3×3 one. */
-static void check_triangles(int emw, bool clip_region)
+/* step: the right half of the wall 1 m farther (2 m) and the colour camera 11 cm to the
+ * right, so that it sees the far wall next to the step: the near side's last pixels
+ * then take the colour of their inward neighbours (colour_from_inside). */
+static bool depth_within(double za, double zb) { return fabs(za - zb) <= 0.03 * fmin(za, zb) + 0.01; }
+
+static void check_triangles(int emw, bool clip_region, bool step)
 {
     const int emh = emw / 2;
     rig* r = calloc(1, sizeof *r);
@@ -737,19 +742,58 @@ static void check_triangles(int emw, bool clip_region)
     pose_at(pose, 0, 0, 0.2f);
     const uint8_t grey[3] = {128, 128, 128};
     make_wall(r, pose, 1.0f, grey, 0);
+    const double colour_dx = step ? 0.11 : 0; /* 6.6 / 3.3 colour pixels: no ties in the rounding */
+    if (step) {
+        for (int i = 0; i < DW * DH; ++i)
+            if (i % DW >= DW / 2)
+                for (int k = 0; k < 3; ++k) r->points[4 * i + k] *= 2;
+        r->colour.pose[12] += (float)colour_dx;
+    }
     for (int y = 0; y < CH; ++y)
         for (int x = 0; x < CW; ++x) memset(&r->rgba[4 * (y * CW + x)], clip_region && x >= 41 ? 255 : 40 + 3 * x, 3);
-    double U[DW * DH], V[DW * DH], R[DW * DH], C[DW * DH];
-    bool clipped[DW * DH], border[DW * DH];
+    double U[DW * DH], V[DW * DH], R[DW * DH], C[DW * DH], Z[DW * DH];
+    bool clipped[DW * DH], border[DW * DH], located[DW * DH], near_step[DW * DH];
     for (int i = 0; i < DW * DH; ++i) {
         const double px = r->points[4 * i], py = r->points[4 * i + 1], pz = r->points[4 * i + 2] + 0.2;
+        Z[i] = r->points[4 * i + 2];
         R[i] = sqrt(px * px + py * py + pz * pz);
         U[i] = atan2(px, pz) * emw / (2 * M_PI); /* in (−W/2, W/2]: the frame is around +Z */
         V[i] = acos(py / R[i]) * emh / M_PI;
-        const int cx = 2 * (i % DW) + 1; /* the colour column the pixel samples (fx 30 → 60) */
+        /* the colour column the pixel samples (fx 30 → 60; nearest) */
+        const double cu = 60 * (px - colour_dx) / Z[i] + 31.5;
+        located[i] = cu >= -0.5 && cu < CW - 0.5;
+        /* without the step, centres fall on ties (2x + 0.5): the implementation's float
+         * rounding gives 2x + 1 */
+        const int cx = !step ? 2 * (i % DW) + 1 : located[i] ? (int)floor(cu + 0.5) : 0;
         const int code = clip_region && cx >= 41 ? 255 : 40 + 3 * cx;
         C[i] = dynem__srgb_to_linear(code / 255.f);
         clipped[i] = code == 255;
+    }
+    /* near side of a depth step: a located 4-neighbour beyond the tolerance and farther */
+    for (int i = 0; i < DW * DH; ++i) {
+        const int x = i % DW, y = i / DW, nb[4] = {x > 0 ? i - 1 : -1, x + 1 < DW ? i + 1 : -1,
+                                                   y > 0 ? i - DW : -1, y + 1 < DH ? i + DW : -1};
+        near_step[i] = false;
+        for (int k = 0; k < 4; ++k)
+            near_step[i] |= located[i] && nb[k] >= 0 && located[nb[k]] && !depth_within(Z[i], Z[nb[k]]) &&
+                            Z[nb[k]] > Z[i];
+    }
+    double C0[DW * DH]; /* the colours before, to show that the test tells them apart */
+    memcpy(C0, C, sizeof C0);
+    for (int i = 0; i < DW * DH; ++i) {
+        if (!near_step[i]) continue;
+        const int x = i % DW, y = i / DW;
+        /* the neighbour across from the step (left of a step to the right, etc.) */
+        const int nb[4] = {x > 0 ? i - 1 : -1, x + 1 < DW ? i + 1 : -1, y > 0 ? i - DW : -1, y + 1 < DH ? i + DW : -1};
+        const int across[4] = {nb[1], nb[0], nb[3], nb[2]};
+        for (int k = 0; k < 4; ++k) {
+            const int j = across[k], o = nb[k];
+            if (j < 0 || !located[j] || depth_within(Z[i], Z[j]) || Z[j] < Z[i]) continue; /* no step there */
+            if (o < 0 || !located[o] || near_step[o] || !depth_within(Z[i], Z[o]) || clipped[o] != clipped[i])
+                continue;
+            C[i] = C0[o];
+            break;
+        }
     }
     for (int i = 0; i < DW * DH; ++i) {
         const int x = i % DW, y = i / DW;
@@ -759,7 +803,7 @@ static void check_triangles(int emw, bool clip_region)
     assert_true(submit(r).accepted);
     dynem_em_view v;
     assert_int_equal(dynem_acquirer_em(r->acq, &v), DYNEM_OK);
-    int tested = 0, known = 0;
+    int tested = 0, known = 0, moved = 0;
     double umin = 1e9, umax = -1e9, vmin = 1e9, vmax = -1e9;
     for (int i = 0; i < DW * DH; ++i)
         umin = fmin(umin, U[i]), umax = fmax(umax, U[i]), vmin = fmin(vmin, V[i]), vmax = fmax(vmax, V[i]);
@@ -771,14 +815,15 @@ static void check_triangles(int emw, bool clip_region)
         for (int tu = (int)floor(umin) - 1; tu <= (int)umax + 1; ++tu) {
             const double cu = tu + 0.5, cv = tv + 0.5;
             int hits = 0;
-            double col = 0, rng = 0, wmin = 1;
+            double col = 0, col_before = 0, rng = 0, wmin = 1;
             for (int y = 0; y + 1 < DH; ++y)
                 for (int x = 0; x + 1 < DW; ++x)
                     for (int tri = 0; tri < 2; ++tri) {
                         const int a = y * DW + x, p[3] = {tri ? a + 1 : a, tri ? a + DW + 1 : a + 1, a + DW};
                         bool ok = true;
                         for (int k = 0; k < 3; ++k)
-                            ok &= !border[p[k]] && clipped[p[k]] == clipped[p[0]];
+                            ok &= located[p[k]] && !border[p[k]] && clipped[p[k]] == clipped[p[0]] &&
+                                  depth_within(Z[p[k]], Z[p[(k + 1) % 3]]);
                         if (!ok) continue;
                         const double e1u = U[p[1]] - U[p[0]], e1v = V[p[1]] - V[p[0]], e2u = U[p[2]] - U[p[0]],
                                      e2v = V[p[2]] - V[p[0]], det = e1u * e2v - e2u * e1v;
@@ -789,6 +834,7 @@ static void check_triangles(int emw, bool clip_region)
                         hits++;
                         wmin = fmin(wmin, m);
                         col = w0 * C[p[0]] + w1 * C[p[1]] + w2 * C[p[2]];
+                        col_before = w0 * C0[p[0]] + w1 * C0[p[1]] + w2 * C0[p[2]];
                         rng = w0 * R[p[0]] + w1 * R[p[1]] + w2 * R[p[2]];
                     }
             const int t = tv * emw + (tu < 0 ? tu + emw : tu);
@@ -802,9 +848,12 @@ static void check_triangles(int emw, bool clip_region)
             assert_true(v.known[t]);
             assert_float_equal(v.colour[3 * t], col, 1e-4);
             assert_float_equal(v.depth[t], rng, 1e-4);
+            moved += fabs(col - col_before) > 1e-3;
         }
-    printf("triangles %dx%d%s: %d texels checked\n", emw, emh, clip_region ? " (clipped region)" : "", tested);
-    assert_true(tested > (emw == 360 ? 1300 : 6000));
+    printf("triangles %dx%d%s: %d texels checked, %d with an inward colour\n", emw, emh,
+           clip_region ? " (clipped region)" : (step ? " (depth step)" : ""), tested, moved);
+    assert_true(tested > (step ? 1000 : emw == 360 ? 1300 : 6000));
+    if (step) assert_true(moved > 20);
     assert_int_equal(known, tested);
     rig_free(r);
 }
@@ -812,9 +861,10 @@ static void check_triangles(int emw, bool clip_region)
 static void test_triangles_against_brute_force(void** state)
 {
     (void)state;
-    check_triangles(360, false);
-    check_triangles(720, false);
-    check_triangles(360, true);
+    check_triangles(360, false, false);
+    check_triangles(720, false, false);
+    check_triangles(360, true, false);
+    check_triangles(360, false, true);
     /* a bad em_splat value is refused */
     dynem_context* ctx = NULL;
     assert_int_equal(dynem_context_create(NULL, &ctx), DYNEM_OK);
