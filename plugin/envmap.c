@@ -447,9 +447,22 @@ static inline __attribute__((always_inline)) void block8(const block8_in* in_, f
  * range of every candidate (vectors: the blend was the scalar loop's main cost). Corner
  * a of block j is pixel a0 + j; planes[0..3] are the corrected r, g, b and the range. */
 typedef struct block8_blend {
-    int32_t x0[8], y0[8], inside[8];
+    int32_t x0[8], y0[8];
+    uint64_t inside;      /* bit 8k + j: candidate k of block j (k < 8) */
+    uint32_t inside8, slow; /* bit j: candidate 8 of block j; block j refused */
     float value[9][4][8]; /* candidate, channel (r, g, b, range), block */
 } block8_blend;
+
+/* bit j set where lane j is set (lanes all-ones or zero) */
+static inline __attribute__((always_inline)) uint32_t lane_bits(vi8 mask)
+{
+    const vi8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
+    vi8 v = mask & bit;
+    v |= __builtin_shuffle(v, (vi8){4, 5, 6, 7, 0, 1, 2, 3});
+    v |= __builtin_shuffle(v, (vi8){2, 3, 0, 1, 6, 7, 4, 5});
+    v |= __builtin_shuffle(v, (vi8){1, 0, 3, 2, 5, 4, 7, 6});
+    return (uint32_t)v[0];
+}
 
 DYNEM__VECTOR_LOOP
 static void block8_window3_blend(const block8_in* in_, const float* const planes[4], size_t a0, int w, float W,
@@ -462,24 +475,31 @@ static void block8_window3_blend(const block8_in* in_, const float* const planes
         const float* P = planes[ch] + a0;
         VLOAD(A[ch], P), VLOAD(B[ch], P + 1), VLOAD(C[ch], P + w), VLOAD(D[ch], P + w + 1);
     }
-    vi8 in = {0};
+    /* the candidates some block's box reaches (most boxes are 2×2 or less) */
+    const vi8 drawn = (g.up | g.lo) & ~g.slow, nxd = g.nx & drawn, nyd = g.ny & drawn;
+    int32_t nx[8], ny[8];
+    memcpy(nx, &nxd, sizeof nx), memcpy(ny, &nyd, sizeof ny);
+    int mx = 0, my = 0;
+    for (int j = 0; j < 8; ++j) mx = nx[j] > mx ? nx[j] : mx, my = ny[j] > my ? ny[j] : my;
+    uint64_t inside = 0;
+    uint32_t inside8 = 0;
     for (int k = 0; k < 9; ++k) {
+        if (k % 3 >= mx || k / 3 >= my) continue;
         vi8 in1, in2;
         vf8 wp, wc;
         block8_candidate(&g, 3, k, &in1, &in2, &wp, &wc);
-        const vi8 any = in1 | in2;
-        in |= (any & 1) << k;
-        uint64_t lanes[4];
-        memcpy(lanes, &any, sizeof lanes);
-        if (!(lanes[0] | lanes[1] | lanes[2] | lanes[3])) continue; /* no block has this texel: no blend */
+        const uint32_t lanes = lane_bits((in1 | in2) & ~g.slow);
+        if (!lanes) continue; /* no block has this texel: no blend */
+        if (k < 8) inside |= (uint64_t)lanes << (8 * k);
+        else inside8 = lanes;
         const vf8 wb = (wp * 0 + 1) - wp - wc;
         for (int ch = 0; ch < 4; ++ch) {
             const vf8 v = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;
             memcpy(out->value[k][ch], &v, sizeof v);
         }
     }
-    in = (in & ~g.slow) | g.slow;
-    memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0), memcpy(out->inside, &in, sizeof in);
+    out->inside = inside, out->inside8 = inside8, out->slow = lane_bits(g.slow);
+    memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0);
 }
 
 /* wider boxes (near the poles φ stretches: at θ = 30° a pixel spans twice as many
@@ -511,15 +531,6 @@ static inline __attribute__((always_inline)) void draw_block(const update_ctx* x
         const float r = wp * im->range[p] + wb * im->range[b] + wc * im->range[c];
         apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, ty * W + tx, c0, c1, c2, r, s);
     }
-}
-
-#define PREFETCH_BLOCKS 16 /* blocks ahead: the EM far bigger than the caches */
-
-static inline void prefetch_texel(const dynem__em* em, int32_t t)
-{
-    if (t < 0) return;
-    __builtin_prefetch(&em->colour[3 * (size_t)t], 1), __builtin_prefetch(&em->depth[t], 1);
-    __builtin_prefetch(&em->stamp[t], 1);
 }
 
 /* Blocks of a row the 3×3 pass did not take (a bigger box, the seam, the bottom row, the
@@ -556,6 +567,8 @@ static void draw_wide_blocks(const update_ctx* x, const dynem__rgbd* im, const f
     }
 }
 
+static const int8_t window3_dx[8] = {0, 1, 2, 0, 1, 2, 0, 1}, window3_dy[8] = {0, 0, 0, 1, 1, 1, 2, 2};
+
 /* Scratch: 2 ints per block of a row. */
 __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected,
                                                   int32_t* scratch)
@@ -577,26 +590,22 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
             const block8_in in = {U0 + q8, U0 + q8 + 1, U1 + q8, U1 + q8 + 1,
                                   V0 + q8, V0 + q8 + 1, V1 + q8, V1 + q8 + 1, tris + q8};
             block8_window3_blend(&in, planes, r0 + q8, w, (float)W, (float)H, &bl);
-            for (int j = 0; j < 8; ++j) {
-                const int q = q8 + j;
-                if (q + PREFETCH_BLOCKS < m) {
-                    prefetch_texel(x->em, im->texel[r0 + q + PREFETCH_BLOCKS]);
-                    prefetch_texel(x->em, im->texel[r1 + q + PREFETCH_BLOCKS]);
-                }
-                int bits = bl.inside[j];
-                if (bits < 0) {
-                    wide[nw++] = q;
-                    continue;
-                }
-                const float s = im->along[r0 + q + 1];
-                while (bits) {
-                    const int k = __builtin_ctz(bits);
-                    bits &= bits - 1;
-                    const float* v = &bl.value[k][0][j];
-                    apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2,
-                                (bl.y0[j] + k / 3) * W + bl.x0[j] + k % 3, v[0], v[8], v[16], v[24], s);
-                }
+            /* one loop over the group's texels, not one per block: its exit is the only
+             * branch that depends on how many texels a block has */
+            const float* s = im->along + r0 + q8 + 1;
+            for (uint64_t bits = bl.inside; bits; bits &= bits - 1) {
+                const int b = __builtin_ctzll(bits), k = b >> 3, j = b & 7;
+                const float* v = &bl.value[k][0][j];
+                apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2,
+                            (bl.y0[j] + window3_dy[k]) * W + bl.x0[j] + window3_dx[k], v[0], v[8], v[16], v[24], s[j]);
             }
+            for (uint32_t bits = bl.inside8; bits; bits &= bits - 1) {
+                const int j = __builtin_ctz(bits);
+                const float* v = &bl.value[8][0][j];
+                apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, (bl.y0[j] + 2) * W + bl.x0[j] + 2, v[0],
+                            v[8], v[16], v[24], s[j]);
+            }
+            for (uint32_t bits = bl.slow; bits; bits &= bits - 1) wide[nw++] = q8 + __builtin_ctz(bits);
         }
         for (; q8 < m; ++q8) wide[nw++] = q8; /* the last 1–7 */
         draw_wide_blocks(x, im, corrected, wide, nw, tris, r0);
