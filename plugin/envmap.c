@@ -454,10 +454,10 @@ typedef struct block8_blend {
 } block8_blend;
 
 /* bit j set where lane j is set (lanes all-ones or zero) */
-static inline __attribute__((always_inline)) uint32_t lane_bits(vi8 mask)
+static inline __attribute__((always_inline)) uint32_t lane_bits(const vi8* mask)
 {
     const vi8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
-    vi8 v = mask & bit;
+    vi8 v = *mask & bit;
     v |= __builtin_shuffle(v, (vi8){4, 5, 6, 7, 0, 1, 2, 3});
     v |= __builtin_shuffle(v, (vi8){2, 3, 0, 1, 6, 7, 4, 5});
     v |= __builtin_shuffle(v, (vi8){1, 0, 3, 2, 5, 4, 7, 6});
@@ -488,7 +488,8 @@ static void block8_window3_blend(const block8_in* in_, const float* const planes
         vi8 in1, in2;
         vf8 wp, wc;
         block8_candidate(&g, 3, k, &in1, &in2, &wp, &wc);
-        const uint32_t lanes = lane_bits((in1 | in2) & ~g.slow);
+        const vi8 any = (in1 | in2) & ~g.slow;
+        const uint32_t lanes = lane_bits(&any);
         if (!lanes) continue; /* no block has this texel: no blend */
         if (k < 8) inside |= (uint64_t)lanes << (8 * k);
         else inside8 = lanes;
@@ -498,7 +499,7 @@ static void block8_window3_blend(const block8_in* in_, const float* const planes
             memcpy(out->value[k][ch], &v, sizeof v);
         }
     }
-    out->inside = inside, out->inside8 = inside8, out->slow = lane_bits(g.slow);
+    out->inside = inside, out->inside8 = inside8, out->slow = lane_bits(&g.slow);
     memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0);
 }
 
