@@ -413,17 +413,23 @@ void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, cons
                                const dynem_intrinsics* ck)
 {
     ensure_tables();
-    size_t n = (size_t)im->width * im->height, filled = 0;
-    for (size_t px = 0; px < n; ++px) {
-        if (!(im->flags[px] & DYNEM__PX_FILLED)) continue;
-        im->xyz[px] = im->rays[2 * px] * im->z[px], im->xyz[n + px] = im->rays[2 * px + 1] * im->z[px];
-        filled++;
+    const int n = im->width * im->height;
+    /* the filled pixels (a few percent) in a list, projected together (vectorised) */
+    int32_t* list = im->texel; /* scratch: dynem__em_locate fills it later */
+    float* xyz = im->pairs;    /* scratch (3 per listed pixel): the pairs are collected later */
+    int count = 0;
+    for (int px = 0; px < n; ++px) list[count] = px, count += (im->flags[px] & DYNEM__PX_FILLED) != 0;
+    if (!count) return;
+    float* depth = xyz + 2 * (size_t)count;
+    for (int k = 0; k < count; ++k) {
+        const int px = list[k];
+        const float z = im->z[px], x = im->rays[2 * (size_t)px] * z, y = im->rays[2 * (size_t)px + 1] * z;
+        im->xyz[px] = x, im->xyz[n + px] = y;
+        xyz[k] = x, xyz[count + k] = y, depth[k] = z;
     }
-    if (!filled) return;
-    /* every pixel again, vectorised (cheaper than the filled ones one by one) */
     const lens cl = lens_of(ck);
-    project_pixels(&cl, g->depth_to_colour, (int)n, im->xyz, im->z, im->cam, im->cam + n, im->cam + 2 * n);
-    for (size_t px = 0; px < n; ++px)
-        if ((im->flags[px] & DYNEM__PX_FILLED) && sample_at(img, im->cam[px], im->cam[n + px], &im->rgb[3 * px]))
-            im->flags[px] |= DYNEM__PX_COLOUR;
+    project_pixels(&cl, g->depth_to_colour, count, xyz, depth, im->cam, im->cam + n, im->cam + 2 * (size_t)n);
+    for (int k = 0; k < count; ++k)
+        if (sample_at(img, im->cam[k], im->cam[n + k], &im->rgb[3 * (size_t)list[k]]))
+            im->flags[list[k]] |= DYNEM__PX_COLOUR;
 }
