@@ -87,7 +87,7 @@ float dynem__linear_to_srgb(float v)
 /* Linearisation of an 8-bit-scale value in [0, 255] (NV21 → RGB gives fractions): the
  * sRGB curve's linear segment, and above it a degree-8 polynomial fitted (least squares
  * in relative error, Chebyshev nodes) to ((x + 0.055) / 1.055)^2.4 on [0.04045, 1]: max
- * error 7.9e-6 absolute, 1.7e-5 relative. Branch-free, so linearise_255 vectorises with
+ * error 7.9e-6 absolute, 1.7e-5 relative. Branch-free, so yuv_to_linear vectorises with
  * no table gathers (0.13 → 0.05 ms for a 224×172 image's 116k values). NaN and
  * out-of-range values clamp into [0, 255] first. 8-bit RGBA goes through lin8_table. */
 static float lin8_table[256];
@@ -166,11 +166,9 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 
 /* ---------------------------------------------------------------- sampling */
 
-/* Nearest pixel (centres at integer coordinates). NV21: with gamma_out, rgb gets the
- * decoded R'G'B' on the 0–255 scale (linearised later for the whole image at once, see
- * linearise_255), else linear values; RGBA: always linear. */
-__attribute__((always_inline)) static inline bool sample_at_(const dynem__image* img, float u, float v, float rgb[3],
-                                                             bool gamma_out)
+/* Nearest pixel (centres at integer coordinates), linear RGB. (rgbd_build samples NV21
+ * images in bulk: nv21_offsets, yuv_to_linear.) */
+static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
 {
     /* the upper bounds before the cast: a float beyond int range must not be converted */
     if (!(u >= -0.5f && v >= -0.5f && u < img->width - 0.5f && v < img->height - 0.5f)) return false;
@@ -181,25 +179,12 @@ __attribute__((always_inline)) static inline bool sample_at_(const dynem__image*
         const uint8_t* vu = img->planes[1] + (size_t)(y >> 1) * img->strides[1] + (size_t)(x & ~1);
         float c[3];
         dynem__yuv_to_rgb(Y, vu[1], vu[0], c);
-        if (gamma_out) rgb[0] = c[0], rgb[1] = c[1], rgb[2] = c[2];
-        else rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
+        rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
     } else {
         const uint8_t* px = img->planes[0] + (size_t)y * img->strides[0] + (size_t)x * 4;
         rgb[0] = lin8_table[px[0]], rgb[1] = lin8_table[px[1]], rgb[2] = lin8_table[px[2]];
     }
     return true;
-}
-
-static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
-{
-    return sample_at_(img, u, v, rgb, false);
-}
-
-/* lin_from_255 over a whole array (vectorised) */
-DYNEM__VECTOR_LOOP
-static void linearise_255(float* restrict v, int count)
-{
-    for (int i = 0; i < count; ++i) v[i] = lin_from_255(v[i]);
 }
 
 bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float pc[3], float rgb[3])
@@ -349,6 +334,38 @@ static void min3_cols(const float* restrict in, float* restrict out, int W, int 
     }
 }
 
+/* NV21: the byte offsets of every pixel's nearest luma and chroma sample (−1: none: no
+ * depth, outside the colour image (cell −1), or hidden from the colour camera by a nearer
+ * surface beyond the noise), and its flags; branch-free (vectorised). The cell's bounds
+ * are sample_at's. */
+DYNEM__VECTOR_LOOP
+static void nv21_offsets(int n, const float* restrict cu, const float* restrict cv, const float* restrict cz,
+                         const float* restrict depth, const int32_t* restrict cell, const float* restrict occ_min,
+                         int luma_stride, int chroma_stride, int32_t* restrict luma, int32_t* restrict chroma,
+                         uint8_t* restrict flags)
+{
+    for (int i = 0; i < n; ++i) {
+        const int k = cell[i], in = k >= 0;
+        const int seen = in & !(occ_min[in ? k : 0] < cz[i] * 0.97f - 0.01f);
+        const float u = seen ? cu[i] : 0, v = seen ? cv[i] : 0; /* no cast of an out-of-range float */
+        const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
+        luma[i] = seen ? y * luma_stride + x : -1;
+        chroma[i] = (y >> 1) * chroma_stride + (x & ~1);
+        flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH | seen * DYNEM__PX_COLOUR);
+    }
+}
+
+/* (Y, Cb, Cr) on the 0–255 scale, 3 per pixel, to linear RGB in place (vectorised) */
+DYNEM__VECTOR_LOOP
+static void yuv_to_linear(float* restrict v, int n)
+{
+    for (int i = 0; i < n; ++i) {
+        float c[3];
+        dynem__yuv_to_rgb(v[3 * i], v[3 * i + 1], v[3 * i + 2], c);
+        v[3 * i] = lin_from_255(c[0]), v[3 * i + 1] = lin_from_255(c[1]), v[3 * i + 2] = lin_from_255(c[2]);
+    }
+}
+
 uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count, float conf_thr,
                            const dynem_intrinsics* dk, const dynem__frame_geom* g, const dynem__image* img,
                            const dynem_intrinsics* ck)
@@ -396,6 +413,20 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     float* occ_min = im->fill_den;
     min3_rows(im->occ, im->fill_num, im->width, im->height);
     min3_cols(im->fill_num, occ_min, im->width, im->height);
+    if (nv21) { /* three passes: which sample (vectorised), the byte loads, the conversion (vectorised) */
+        int32_t* luma = (int32_t*)im->run_depth; /* scratch: hole filling's, later */
+        int32_t* chroma = (int32_t*)im->run_dist;
+        nv21_offsets((int)n, im->cam, im->cam + n, im->cam + 2 * n, im->z, cell, occ_min, img->strides[0],
+                     img->strides[1], luma, chroma, im->flags);
+        const uint8_t *Y = img->planes[0], *VU = img->planes[1];
+        for (size_t px = 0; px < n; ++px) {
+            if (luma[px] < 0) continue;
+            float* c = &im->rgb[3 * px];
+            c[0] = Y[luma[px]], c[1] = VU[chroma[px] + 1], c[2] = VU[chroma[px]]; /* Y, U (Cb), V (Cr) */
+        }
+        yuv_to_linear(im->rgb, (int)n); /* pixels without colour hold anything: harmless */
+        return placed;
+    }
     for (size_t px = 0; px < n; ++px) {
         if (im->z[px] == 0) continue;
         im->flags[px] = DYNEM__PX_DEPTH;
@@ -403,9 +434,8 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         if (k < 0) continue; /* outside the colour image */
         const float u = im->cam[px], v = im->cam[n + px], z = im->cam[2 * n + px];
         if (occ_min[k] < z * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
-        if (sample_at_(img, u, v, &im->rgb[3 * px], nv21)) im->flags[px] |= DYNEM__PX_COLOUR;
+        if (sample_at(img, u, v, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
     }
-    if (nv21) linearise_255(im->rgb, (int)(3 * n)); /* pixels without colour hold anything: harmless */
     return placed;
 }
 
