@@ -614,20 +614,30 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
 }
 
 /* Drops every link of a pixel on a clip border (clipped next to unclipped, or the
- * reverse): the colour there is half a colour pixel from either side. */
+ * reverse): the colour there is half a colour pixel from either side. Clipped pixels are
+ * few (the light): 8 flags at a time are skipped while none is set. */
+static inline void drop_links(uint8_t* links, int w, int i)
+{
+    links[i] = 0;
+    if (i % w > 0) links[i - 1] &= (uint8_t)~(DYNEM__LINK_RIGHT | DYNEM__LINK_DIAG);
+    if (i >= w) links[i - w] &= (uint8_t)~(DYNEM__LINK_DOWN | DYNEM__LINK_DIAG);
+}
+
 __attribute__((noinline)) static void erode_clip_borders(dynem__rgbd* im, const uint8_t* clipped)
 {
-    const int w = im->width, h = im->height;
-    for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) {
-            const int i = y * w + x, c = clipped[i];
-            const bool border = (x > 0 && clipped[i - 1] != c) || (x + 1 < w && clipped[i + 1] != c) ||
-                                (y > 0 && clipped[i - w] != c) || (y + 1 < h && clipped[i + w] != c);
-            if (!border) continue;
-            im->links[i] = 0;
-            if (x > 0) im->links[i - 1] &= (uint8_t)~(DYNEM__LINK_RIGHT | DYNEM__LINK_DIAG);
-            if (y > 0) im->links[i - w] &= (uint8_t)~(DYNEM__LINK_DOWN | DYNEM__LINK_DIAG);
+    const int w = im->width, h = im->height, n = w * h;
+    for (int i0 = 0; i0 < n; i0 += 8) {
+        uint64_t word = 0;
+        memcpy(&word, clipped + i0, (size_t)(n - i0 < 8 ? n - i0 : 8));
+        if (!word) continue;
+        for (int i = i0; i < i0 + 8 && i < n; ++i) {
+            if (!clipped[i]) continue;
+            const int x = i % w, y = i / w;
+            const int nb[4] = {x > 0 ? i - 1 : -1, x + 1 < w ? i + 1 : -1, y > 0 ? i - w : -1, y + 1 < h ? i + w : -1};
+            for (int k = 0; k < 4; ++k)
+                if (nb[k] >= 0 && !clipped[nb[k]]) drop_links(im->links, w, i), drop_links(im->links, w, nb[k]);
         }
+    }
 }
 
 /* Triangles: a pixel on the near side of a depth step takes the (corrected) colour of
