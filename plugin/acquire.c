@@ -133,7 +133,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
     dynem__rgbd* im = &a->im;
     void* bufs[] = {im->cam, im->occ, im->xyz, im->z, im->rgb, im->flags, im->rays, im->fill_num, im->fill_den,
                     im->run_depth, im->run_dist, im->texel, im->range, im->links, im->uv, im->along, im->pairs,
-                    a->em.colour, a->em.depth, a->em.known, a->em.stamp, a->em.changed};
+                    a->em.colour, a->em.depth, a->em.known, a->em.written, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
     free(a);
@@ -176,11 +176,11 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     em->colour = malloc(t * 3 * sizeof(float));
     em->depth = malloc(t * sizeof(float));
     em->known = malloc(t);
-    em->stamp = malloc(t);
+    em->written = malloc((t + 63) / 64 * sizeof(uint64_t));
     em->changed = malloc(t * sizeof(uint32_t));
     if (!im->cam || !im->occ || !im->xyz || !im->z || !im->rgb || !im->flags || !im->rays || !im->fill_num || !im->fill_den ||
         !im->run_depth || !im->run_dist || !im->texel || !im->range || !im->links || !im->uv || !im->along || !im->pairs ||
-        !em->colour || !em->depth || !em->known || !em->stamp || !em->changed) {
+        !em->colour || !em->depth || !em->known || !em->written || !em->changed) {
         dynem_acquirer_destroy(a);
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_create: out of memory (EM %dx%d)",
                            d.em_width, d.em_height);
@@ -423,7 +423,7 @@ dynem_status dynem_acquirer_submit_depth(dynem_acquirer* a, const dynem_depth_fr
     dynem_frame_stats st = {.struct_size = sizeof st, .index = a->frames, .timestamp = f.timestamp,
                             .colour_timestamp = -1, .points = f.point_count, .mse = -1};
     memset(a->stage_ms, 0, sizeof a->stage_ms);
-    a->em.changed_count = 0;
+    dynem__em_forget_changes(&a->em);
     const float* dev = &f.pose[12];
     bool jump = false;
     if (a->have_prev_device) {

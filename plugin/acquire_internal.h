@@ -82,12 +82,12 @@ typedef struct dynem__em {
     float* colour;    /* 3 per texel */
     float* depth;
     uint8_t* known;
-    uint8_t* stamp;   /* frame stamp (1..255, cleared on wrap) of the last write, to list changed
-                       * texels once; a byte, not a word: 4× fewer cache lines in the update */
+    uint64_t* written; /* one bit per texel: written in this frame, to list changed texels once
+                        * (250 KB at 2000×1000: stays in the cache, where a byte per texel did
+                        * not); cleared through the list */
     uint32_t* changed;
     uint32_t changed_count;
     uint32_t known_count;
-    uint32_t frame_stamp;
     float origin[3];
 } dynem__em;
 
@@ -207,6 +207,8 @@ void dynem__em_locate(dynem__rgbd* im, const dynem__em* em, const dynem__frame_g
 uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float correction[16],
                           const dynem__frame_geom* g, const dynem__em_rules* rules);
 void dynem__em_clear(dynem__em* em);
+/* Empties the list of texels written in the last frame (and their bits). */
+void dynem__em_forget_changes(dynem__em* em);
 
 /* ---- acquire.c ---- */
 enum { DYNEM__STAGE_FRAME, DYNEM__STAGE_RELIABILITY, DYNEM__STAGE_HOLES, DYNEM__STAGE_PAIRS,

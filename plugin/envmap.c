@@ -107,10 +107,9 @@ void dynem__em_clear(dynem__em* em)
     memset(em->colour, 0, n * 3 * sizeof(float));
     memset(em->depth, 0, n * sizeof(float));
     memset(em->known, 0, n);
-    memset(em->stamp, 0, n);
+    memset(em->written, 0, (n + 63) / 64 * sizeof(uint64_t));
     em->changed_count = 0;
     em->known_count = 0;
-    em->frame_stamp = 0;
 }
 
 /* Branch-free over every pixel (a select keeps the invalid ones harmless) so that the
@@ -257,8 +256,10 @@ static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, con
     dst[0] = c0, dst[1] = c1, dst[2] = c2; /* scalars, not an array: a stack round trip stalled */
     em->depth[t] = depth;
     if (!(p > 0)) em->known[t] = 1, em->known_count++;
-    if (em->stamp[t] != em->frame_stamp) {
-        em->stamp[t] = (uint8_t)em->frame_stamp;
+    uint64_t* word = &em->written[t >> 6];
+    const uint64_t bit = (uint64_t)1 << (t & 63);
+    if (!(*word & bit)) {
+        *word |= bit;
         em->changed[em->changed_count++] = (uint32_t)t;
     }
 }
@@ -691,14 +692,16 @@ __attribute__((noinline)) static void colour_from_inside(const dynem__rgbd* im, 
     }
 }
 
+void dynem__em_forget_changes(dynem__em* em)
+{
+    for (uint32_t k = 0; k < em->changed_count; ++k) em->written[em->changed[k] >> 6] = 0;
+    em->changed_count = 0;
+}
+
 uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], const dynem__frame_geom* g,
                           const dynem__em_rules* rules)
 {
-    if (++em->frame_stamp > 255) { /* wrap: every 255 frames, one clear (2 MB at 2000×1000) */
-        memset(em->stamp, 0, (size_t)em->width * em->height);
-        em->frame_stamp = 1;
-    }
-    em->changed_count = 0;
+    dynem__em_forget_changes(em);
     const float D[3] = {g->device[0] - em->origin[0], g->device[1] - em->origin[1], g->device[2] - em->origin[2]};
     const float D2 = D[0] * D[0] + D[1] * D[1] + D[2] * D[2];
     const bool trusted = sqrtf(D2) <= rules->trusted_radius;
@@ -726,8 +729,7 @@ uint32_t dynem__em_update(dynem__em* em, dynem__rgbd* im, const float M[16], con
             const int i = y * w + x;
             if (i + 16 < (int)n) { /* scattered texels, an EM far bigger than the caches: fetch ahead */
                 int32_t ta = im->texel[i + 16];
-                if (ta >= 0) __builtin_prefetch(&em->colour[3 * (size_t)ta], 1), __builtin_prefetch(&em->depth[ta], 1),
-                    __builtin_prefetch(&em->stamp[ta], 1);
+                if (ta >= 0) __builtin_prefetch(&em->colour[3 * (size_t)ta], 1), __builtin_prefetch(&em->depth[ta], 1);
             }
             if ((L[x] & all) != all || !(L[x - 1] & DYNEM__LINK_RIGHT) || !(L[x - w] & DYNEM__LINK_DOWN)) continue;
             const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
