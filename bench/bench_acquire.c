@@ -44,7 +44,7 @@ typedef struct sequence {
 
 static bool sequence_make(sequence* q, int frames, bool drift)
 {
-    dynem__synth_desc sd = {.seed = getenv("BSEED") ? atoi(getenv("BSEED")) : 1, .frames = frames, .no_drift = !drift};
+    dynem__synth_desc sd = {.seed = 1, .frames = frames, .no_drift = !drift};
     q->s = dynem__synth_create(&sd);
     q->f = calloc(frames, sizeof *q->f);
     q->n = frames;
