@@ -569,6 +569,15 @@ static void draw_wide_blocks(const update_ctx* x, const dynem__rgbd* im, const f
     }
 }
 
+/* which of each block's triangles are linked all round (bit 0 upper, bit 1 lower),
+ * branch-free (vectorised) */
+DYNEM__VECTOR_LOOP
+static void block_triangles(int m, const uint8_t* restrict L0, const uint8_t* restrict L1, int32_t* restrict tris)
+{
+    for (int q = 0; q < m; ++q)
+        tris[q] = ((L0[q] & 7) == 7) | (((L0[q] >> 2) & (L0[q + 1] >> 1) & L1[q] & 1) << 1); /* DIAG, DOWN, RIGHT */
+}
+
 static const int8_t window3_dx[8] = {0, 1, 2, 0, 1, 2, 0, 1}, window3_dy[8] = {0, 0, 0, 1, 1, 1, 2, 2};
 
 /* Scratch: 2 ints per block of a row. */
@@ -583,9 +592,7 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
     for (int y = 0; y + 1 < h; ++y) {
         const size_t r0 = (size_t)y * w, r1 = r0 + w;
         const uint8_t *L0 = im->links + r0, *L1 = im->links + r1;
-        for (int q = 0; q < m; ++q) /* which of the block's triangles are linked all round */
-            tris[q] = ((L0[q] & 7) == 7) | (((L0[q] & DYNEM__LINK_DIAG) && (L0[q + 1] & DYNEM__LINK_DOWN) &&
-                                              (L1[q] & DYNEM__LINK_RIGHT)) << 1);
+        block_triangles(m, L0, L1, tris);
         const float *U0 = im->uv + r0, *V0 = im->uv + n + r0, *U1 = im->uv + r1, *V1 = im->uv + n + r1;
         int nw = 0, q8 = 0;
         for (; q8 + 8 <= m; q8 += 8) {
@@ -694,7 +701,12 @@ __attribute__((noinline)) static void colour_from_inside(const dynem__rgbd* im, 
 
 void dynem__em_forget_changes(dynem__em* em)
 {
-    for (uint32_t k = 0; k < em->changed_count; ++k) em->written[em->changed[k] >> 6] = 0;
+    const size_t words = ((size_t)em->width * em->height + 63) / 64;
+    if (em->changed_count > words / 4) { /* many: one sweep is cheaper than scattered stores */
+        memset(em->written, 0, words * sizeof(uint64_t));
+    } else {
+        for (uint32_t k = 0; k < em->changed_count; ++k) em->written[em->changed[k] >> 6] = 0;
+    }
     em->changed_count = 0;
 }
 
