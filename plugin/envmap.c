@@ -363,16 +363,21 @@ typedef int32_t vi8 __attribute__((vector_size(32)));
 #define VMIN(a, b) VSEL((a) < (b), a, b)
 #define VMAX(a, b) VSEL((a) > (b), a, b)
 
+/* bit j set where lane j is set (lanes all-ones or zero) */
+static inline __attribute__((always_inline)) uint32_t lane_bits(const vi8* mask)
+{
+    const vi8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
+    vi8 v = *mask & bit;
+    v |= __builtin_shuffle(v, (vi8){4, 5, 6, 7, 0, 1, 2, 3});
+    v |= __builtin_shuffle(v, (vi8){2, 3, 0, 1, 6, 7, 4, 5});
+    v |= __builtin_shuffle(v, (vi8){1, 0, 3, 2, 5, 4, 7, 6});
+    return (uint32_t)v[0];
+}
+
 typedef struct block8_in {
     const float *ua, *ub, *uc, *ud, *va, *vb, *vc, *vd;
     const int32_t* tris; /* bit 0: the upper triangle is drawn, bit 1: the lower one */
 } block8_in;
-
-typedef struct block8_out {
-    int32_t *x0, *y0, *inside, *lower;
-    float* k;
-    int kstride;
-} block8_out;
 
 /* The geometry of 8 blocks: boxes, refusals, weight coefficients. */
 typedef struct block8_geom {
@@ -424,149 +429,55 @@ static inline __attribute__((always_inline)) void block8_candidate(const block8_
     *wp = VSEL(*in2, a2, a1), *wc = VSEL(*in2, g2, g1);
 }
 
-/* inside bits and the weight coefficients K (for the scalar blend) */
-static inline __attribute__((always_inline)) void block8(const block8_in* in_, float W, float H, const int N,
-                                                         const block8_out* out)
-{
-    block8_geom g;
-    block8_setup(in_, W, H, N, &g);
-    vi8 in = {0}, lw = {0};
-    for (int k = 0; k < N * N; ++k) {
-        vi8 in1, in2;
-        vf8 wp, wc;
-        block8_candidate(&g, N, k, &in1, &in2, &wp, &wc);
-        in |= ((in1 | in2) & 1) << k;
-        lw |= (in2 & 1) << k;
-    }
-    in = (in & ~g.slow) | g.slow; /* −1 where slow */
-    memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0);
-    memcpy(out->inside, &in, sizeof in), memcpy(out->lower, &lw, sizeof lw);
-    for (int c = 0; c < 8; ++c) memcpy(out->k + c * out->kstride, &g.k[c], sizeof g.k[c]);
-}
-
-/* 8 consecutive blocks of a row through the 3×3 window, with the blended colour and
- * range of every candidate (vectors: the blend was the scalar loop's main cost). Corner
- * a of block j is pixel a0 + j; planes[0..3] are the corrected r, g, b and the range. */
+/* 8 blocks through the 4×4 window, with the blended colour and range of every candidate
+ * some box reaches (vectors: the blend was the scalar loop's main cost). Corner a of block
+ * j is planes[ch][a0 + j], c is w further; planes 0..3: the corrected r, g, b and the
+ * range. A pixel spans ~1.6 texels, so most boxes are 2×2 or 3×3; 4 takes the wider ones
+ * near the poles (φ stretches: at θ = 30° a pixel spans twice as many texels across as
+ * down), which then cost only the groups they are in. */
+#define WINDOW 4
 typedef struct block8_blend {
     int32_t x0[8], y0[8];
-    uint64_t inside;      /* bit 8k + j: candidate k of block j (k < 8) */
-    uint32_t inside8, slow; /* bit j: candidate 8 of block j; block j refused */
-    float value[9][4][8]; /* candidate, channel (r, g, b, range), block */
+    uint64_t inside[2]; /* bit 8(k mod 8) + j of word k / 8: candidate k of block j */
+    uint32_t slow;      /* bit j: block j refused (a bigger box, the seam, the bottom row) */
+    float value[WINDOW * WINDOW][4][8]; /* candidate, channel (r, g, b, range), block */
 } block8_blend;
 
-/* bit j set where lane j is set (lanes all-ones or zero) */
-static inline __attribute__((always_inline)) uint32_t lane_bits(const vi8* mask)
-{
-    const vi8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
-    vi8 v = *mask & bit;
-    v |= __builtin_shuffle(v, (vi8){4, 5, 6, 7, 0, 1, 2, 3});
-    v |= __builtin_shuffle(v, (vi8){2, 3, 0, 1, 6, 7, 4, 5});
-    v |= __builtin_shuffle(v, (vi8){1, 0, 3, 2, 5, 4, 7, 6});
-    return (uint32_t)v[0];
-}
-
 DYNEM__VECTOR_LOOP
-static void block8_window3_blend(const block8_in* in_, const float* const planes[4], size_t a0, int w, float W,
-                                 float H, block8_blend* out)
+static void block8_blend_window(const block8_in* in_, const float* const planes[4], size_t a0, int w, float W,
+                                float H, block8_blend* out)
 {
     block8_geom g;
-    block8_setup(in_, W, H, 3, &g);
+    block8_setup(in_, W, H, WINDOW, &g);
     vf8 A[4], B[4], C[4], D[4];
     for (int ch = 0; ch < 4; ++ch) {
         const float* P = planes[ch] + a0;
         VLOAD(A[ch], P), VLOAD(B[ch], P + 1), VLOAD(C[ch], P + w), VLOAD(D[ch], P + w + 1);
     }
-    /* the candidates some block's box reaches (most boxes are 2×2 or less) */
+    /* the candidates some drawn block's box reaches */
     const vi8 drawn = (g.up | g.lo) & ~g.slow, nxd = g.nx & drawn, nyd = g.ny & drawn;
     int32_t nx[8], ny[8];
     memcpy(nx, &nxd, sizeof nx), memcpy(ny, &nyd, sizeof ny);
     int mx = 0, my = 0;
     for (int j = 0; j < 8; ++j) mx = nx[j] > mx ? nx[j] : mx, my = ny[j] > my ? ny[j] : my;
-    uint64_t inside = 0;
-    uint32_t inside8 = 0;
-    for (int k = 0; k < 9; ++k) {
-        if (k % 3 >= mx || k / 3 >= my) continue;
+    uint64_t inside[2] = {0, 0};
+    for (int k = 0; k < WINDOW * WINDOW; ++k) {
+        if (k % WINDOW >= mx || k / WINDOW >= my) continue;
         vi8 in1, in2;
         vf8 wp, wc;
-        block8_candidate(&g, 3, k, &in1, &in2, &wp, &wc);
+        block8_candidate(&g, WINDOW, k, &in1, &in2, &wp, &wc);
         const vi8 any = (in1 | in2) & ~g.slow;
         const uint32_t lanes = lane_bits(&any);
         if (!lanes) continue; /* no block has this texel: no blend */
-        if (k < 8) inside |= (uint64_t)lanes << (8 * k);
-        else inside8 = lanes;
+        inside[k >> 3] |= (uint64_t)lanes << (8 * (k & 7));
         const vf8 wb = (wp * 0 + 1) - wp - wc;
         for (int ch = 0; ch < 4; ++ch) {
             const vf8 v = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;
             memcpy(out->value[k][ch], &v, sizeof v);
         }
     }
-    out->inside = inside, out->inside8 = inside8, out->slow = lane_bits(&g.slow);
+    out->inside[0] = inside[0], out->inside[1] = inside[1], out->slow = lane_bits(&g.slow);
     memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0);
-}
-
-/* wider boxes (near the poles φ stretches: at θ = 30° a pixel spans twice as many
- * texels across as down): 4×4, run only on the blocks the first window refused */
-DYNEM__VECTOR_LOOP
-static void block8_window4(const block8_in* in, float W, float H, const block8_out* out) { block8(in, W, H, 4, out); }
-
-/* The texels of one block (its phase-1 results at index q) through the rules. */
-static inline __attribute__((always_inline)) void draw_block(const update_ctx* x, const dynem__rgbd* im,
-                                                             const float* corrected, int bits, const int N,
-                                                             int x0, int y0, int lower, const float* Kq, int ks,
-                                                             int a, int w)
-{
-    const size_t n = (size_t)im->width * im->height;
-    const int W = x->em->width, b = a + 1, c = a + w, d = c + 1;
-    const float s = im->along[b], ub = im->uv[b], vb = im->uv[n + b];
-    while (bits) {
-        const int k = __builtin_ctz(bits), i = k % N, j = k / N;
-        bits &= bits - 1;
-        const int tx = x0 + i, ty = y0 + j, lw = (lower >> k) & 1;
-        const float pu = tx + 0.5f - ub, pv = ty + 0.5f - vb;
-        const float* K = Kq + (lw ? 4 : 0) * ks;
-        const float wp = K[0] * pu + K[ks] * pv, wc = K[2 * ks] * pu + K[3 * ks] * pv, wb = 1 - wp - wc;
-        const int p = lw ? d : a; /* the triangle's corner opposite the diagonal */
-        const float* C = corrected;
-        const float c0 = wp * C[p] + wb * C[b] + wc * C[c];
-        const float c1 = wp * C[n + p] + wb * C[n + b] + wc * C[n + c];
-        const float c2 = wp * C[2 * n + p] + wb * C[2 * n + b] + wc * C[2 * n + c];
-        const float r = wp * im->range[p] + wb * im->range[b] + wc * im->range[c];
-        apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, ty * W + tx, c0, c1, c2, r, s);
-    }
-}
-
-/* Blocks of a row the 3×3 pass did not take (a bigger box, the seam, the bottom row, the
- * row's last 1–7 blocks), 8 at a time through the 4×4 window; what it refuses too takes
- * the scalar path. */
-static void draw_wide_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected, const int32_t* wide,
-                             int nw, const int32_t* tris, size_t r0)
-{
-    const int w = im->width, W = x->em->width, H = x->em->height;
-    const size_t n = (size_t)w * im->height;
-    const float *U0 = im->uv + r0, *V0 = im->uv + n + r0, *U1 = U0 + w, *V1 = V0 + w;
-    float pu[4][8], pv[4][8], pk[8 * 8];
-    int32_t ptris[8], px0[8], py0[8], pin[8], plw[8];
-    for (int k0 = 0; k0 < nw; k0 += 8) {
-        const int cnt = nw - k0 < 8 ? nw - k0 : 8;
-        for (int j = 0; j < 8; ++j) {
-            const int q = wide[k0 + (j < cnt ? j : cnt - 1)];
-            pu[0][j] = U0[q], pu[1][j] = U0[q + 1], pu[2][j] = U1[q], pu[3][j] = U1[q + 1];
-            pv[0][j] = V0[q], pv[1][j] = V0[q + 1], pv[2][j] = V1[q], pv[3][j] = V1[q + 1];
-            ptris[j] = j < cnt ? tris[q] : 0;
-        }
-        const block8_in in = {pu[0], pu[1], pu[2], pu[3], pv[0], pv[1], pv[2], pv[3], ptris};
-        const block8_out out = {px0, py0, pin, plw, pk, 8};
-        block8_window4(&in, (float)W, (float)H, &out);
-        for (int j = 0; j < cnt; ++j) {
-            const int q = wide[k0 + j], a = (int)r0 + q;
-            if (pin[j] >= 0) {
-                draw_block(x, im, corrected, pin[j], 4, px0[j], py0[j], plw[j], pk + j, 8, a, w);
-            } else {
-                if (tris[q] & 1) draw_triangle(x, im, corrected, a, a + 1, a + w);
-                if (tris[q] & 2) draw_triangle(x, im, corrected, a + 1, a + w + 1, a + w);
-            }
-        }
-    }
 }
 
 /* which of each block's triangles are linked all round (bit 0 upper, bit 1 lower),
@@ -578,46 +489,66 @@ static void block_triangles(int m, const uint8_t* restrict L0, const uint8_t* re
         tris[q] = ((L0[q] & 7) == 7) | (((L0[q] >> 2) & (L0[q + 1] >> 1) & L1[q] & 1) << 1); /* DIAG, DOWN, RIGHT */
 }
 
-static const int8_t window3_dx[8] = {0, 1, 2, 0, 1, 2, 0, 1}, window3_dy[8] = {0, 0, 0, 1, 1, 1, 2, 2};
+/* The texels of `cnt` blocks (corner a of block j: pixel a0 + j; tris their triangles)
+ * through the rules, in one loop over the group's texels, not one per block: its exit is
+ * the only branch that depends on how many texels a block has. The refused take the
+ * scalar path. */
+static inline __attribute__((always_inline)) void apply_group(const update_ctx* x, const dynem__rgbd* im,
+                                                              const float* corrected, const block8_blend* bl,
+                                                              const int32_t* tris, int a0, int cnt)
+{
+    const int W = x->em->width, w = im->width;
+    const float* s = im->along + a0 + 1;
+    for (int word = 0; word < 2; ++word)
+        for (uint64_t bits = bl->inside[word]; bits; bits &= bits - 1) {
+            const int b = __builtin_ctzll(bits), k = 8 * word + (b >> 3), j = b & 7;
+            const float* v = &bl->value[k][0][j];
+            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2,
+                        (bl->y0[j] + k / WINDOW) * W + bl->x0[j] + k % WINDOW, v[0], v[8], v[16], v[24], s[j]);
+        }
+    for (uint32_t bits = bl->slow & ((1u << cnt) - 1); bits; bits &= bits - 1) {
+        const int j = __builtin_ctz(bits), a = a0 + j;
+        if (tris[j] & 1) draw_triangle(x, im, corrected, a, a + 1, a + w);
+        if (tris[j] & 2) draw_triangle(x, im, corrected, a + 1, a + w + 1, a + w);
+    }
+}
 
-/* Scratch: 2 ints per block of a row. */
+/* Scratch: 1 int per block of a row. */
 __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dynem__rgbd* im, const float* corrected,
                                                   int32_t* scratch)
 {
     const int w = im->width, h = im->height, m = w - 1, W = x->em->width, H = x->em->height;
     const size_t n = (size_t)w * h;
-    int32_t *tris = scratch, *wide = scratch + m;
+    int32_t* tris = scratch;
     const float* planes[4] = {corrected, corrected + n, corrected + 2 * n, im->range};
     block8_blend bl;
     for (int y = 0; y + 1 < h; ++y) {
         const size_t r0 = (size_t)y * w, r1 = r0 + w;
-        const uint8_t *L0 = im->links + r0, *L1 = im->links + r1;
-        block_triangles(m, L0, L1, tris);
+        block_triangles(m, im->links + r0, im->links + r1, tris);
         const float *U0 = im->uv + r0, *V0 = im->uv + n + r0, *U1 = im->uv + r1, *V1 = im->uv + n + r1;
-        int nw = 0, q8 = 0;
+        int q8 = 0;
         for (; q8 + 8 <= m; q8 += 8) {
             const block8_in in = {U0 + q8, U0 + q8 + 1, U1 + q8, U1 + q8 + 1,
                                   V0 + q8, V0 + q8 + 1, V1 + q8, V1 + q8 + 1, tris + q8};
-            block8_window3_blend(&in, planes, r0 + q8, w, (float)W, (float)H, &bl);
-            /* one loop over the group's texels, not one per block: its exit is the only
-             * branch that depends on how many texels a block has */
-            const float* s = im->along + r0 + q8 + 1;
-            for (uint64_t bits = bl.inside; bits; bits &= bits - 1) {
-                const int b = __builtin_ctzll(bits), k = b >> 3, j = b & 7;
-                const float* v = &bl.value[k][0][j];
-                apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2,
-                            (bl.y0[j] + window3_dy[k]) * W + bl.x0[j] + window3_dx[k], v[0], v[8], v[16], v[24], s[j]);
-            }
-            for (uint32_t bits = bl.inside8; bits; bits &= bits - 1) {
-                const int j = __builtin_ctz(bits);
-                const float* v = &bl.value[8][0][j];
-                apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, (bl.y0[j] + 2) * W + bl.x0[j] + 2, v[0],
-                            v[8], v[16], v[24], s[j]);
-            }
-            for (uint32_t bits = bl.slow; bits; bits &= bits - 1) wide[nw++] = q8 + __builtin_ctz(bits);
+            block8_blend_window(&in, planes, r0 + q8, w, (float)W, (float)H, &bl);
+            apply_group(x, im, corrected, &bl, tris + q8, (int)r0 + q8, 8);
         }
-        for (; q8 < m; ++q8) wide[nw++] = q8; /* the last 1–7 */
-        draw_wide_blocks(x, im, corrected, wide, nw, tris, r0);
+        if (q8 == m) continue;
+        /* the last 1–7 blocks: the same on copies padded past the row's end (2 rows of 9) */
+        const int rest = m - q8;
+        float pu[18], pv[18], pp[4][18];
+        int32_t ptris[8] = {0};
+        for (int row = 0; row < 2; ++row)
+            for (int j = 0; j < 9; ++j) {
+                const size_t i = (row ? r1 : r0) + (size_t)q8 + (size_t)(j <= rest ? j : rest); /* ≤ the row's end */
+                pu[9 * row + j] = im->uv[i], pv[9 * row + j] = im->uv[n + i];
+                for (int ch = 0; ch < 4; ++ch) pp[ch][9 * row + j] = planes[ch][i];
+            }
+        memcpy(ptris, tris + q8, (size_t)rest * sizeof *ptris);
+        const block8_in in = {pu, pu + 1, pu + 9, pu + 10, pv, pv + 1, pv + 9, pv + 10, ptris};
+        const float* const pplanes[4] = {pp[0], pp[1], pp[2], pp[3]};
+        block8_blend_window(&in, pplanes, 0, 9, (float)W, (float)H, &bl);
+        apply_group(x, im, corrected, &bl, ptris, (int)r0 + q8, rest);
     }
 }
 
