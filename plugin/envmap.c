@@ -26,16 +26,16 @@
  * through the same rules. No gaps are left on a surface, and nothing is drawn across a
  * depth edge. A pixel on the near side of a depth step draws with the colour of its
  * neighbour across from the step (colour_from_inside). Blocks whose box of texel centres
- * is at most 3×3 (most: a pixel spans ~1.6 texels) are tested and blended 8 at a time
- * with vector extensions; the others, and the row's last 1–7, 8 at a time in a 4×4
- * window; what is larger still (grazing surfaces, near the poles: at most
- * SLOW_MAX_TEXELS, else the corners alone) and what crosses the seam take a scalar path.
+ * is at most 4×4 (most: a pixel spans ~1.6 texels) are tested and blended 8 at a time
+ * with vector extensions (the row's last 1–7 on padded copies); what is larger (grazing
+ * surfaces, near the poles: at most SLOW_MAX_TEXELS, else the corners alone) and what
+ * crosses the seam take a scalar path, triangle by triangle.
  *
  * Measured on acquire.frame (synthetic sweep, the same seen set), points: colour error
  * 6.3 → 4.1 %, texels holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 96.1 %,
- * ~0.5 ms of the 1.7–1.8 ms frame; triangles: colour error 2.99 % (2.7 % against the
- * texel means), wrong surface 0.08 %, coverage 99.4 %, 2.7–2.8 ms a frame. Points are the
- * default because the frame budget is 2 ms.
+ * ~0.5 ms of the ~1.5 ms frame; triangles: colour error 2.98 % (2.7 % against the texel
+ * means), wrong surface 0.08 %, coverage 99.4 %, ~2.2 ms a frame. Points are the default
+ * because the frame budget is 2 ms.
  *
  * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
  * s = (D − o)·û its projection on the ray, stored depth p:
@@ -294,7 +294,7 @@ static void link_row_diag(int w, const int32_t* restrict texel, const float* res
 #define SLOW_MAX_TEXELS 32 /* and at most 32 per row: one 32-bit mask */
 
 /* The slow path: one triangle (pa, pb, pc are pixel indices) with a box of texel centres
- * bigger than 3×3 (grazing surfaces, near the poles) or across the seam. */
+ * bigger than 4×4 (grazing surfaces, near the poles) or across the seam. */
 static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const float* corrected, int pa, int pb, int pc)
 {
     const int W = x->em->width, H = x->em->height;
@@ -348,14 +348,14 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
     }
 }
 
-/* Phase 1 of 2×2 blocks, 8 at once (corners a, b = a + 1, c = a + w, d = c + 1; their
- * U/V in A..D, window N = 3 or 4): each block's box of texel centres from (x0, y0), which
- * of the N×N centres from there lie inside the upper triangle (a, b, c) or the lower one
- * (d, b, c), and the affine coefficients of their weights in the offset p − b: upper
- * w_a = K0·pu + K1·pv, w_c = K2·pu + K3·pv; lower w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv
- * (w_b = 1 − the others); K's rows kstride apart. inside = −1: not for this window (a box
- * over N×N, the seam, the bottom row). GCC vector extensions, since the auto-vectoriser
- * gives up on the candidates: AVX2 in the x86-64-v3 clone, SSE2 pairs in the default one. */
+/* 2×2 blocks, 8 at once (corners a, b = a + 1, c = a + w, d = c + 1; their U/V in A..D,
+ * an N×N window): each block's box of texel centres from (x0, y0), which of the N×N
+ * centres from there lie inside the upper triangle (a, b, c) or the lower one (d, b, c),
+ * and their weights, affine in the offset p − b: upper w_a = K0·pu + K1·pv,
+ * w_c = K2·pu + K3·pv; lower w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv (w_b = 1 − the
+ * others). Refused ("slow"): a box over N×N, the seam, the bottom row. GCC vector
+ * extensions, since the auto-vectoriser gives up on the candidates: AVX2 in the
+ * x86-64-v3 clone, SSE2 pairs in the default one. */
 typedef float vf8 __attribute__((vector_size(32)));
 typedef int32_t vi8 __attribute__((vector_size(32)));
 #define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))

@@ -28,11 +28,12 @@
  *                     squares Σcr/Σc² is biased low by the noise in c (errors in
  *                     variables), and each frame is corrected against an EM written by
  *                     earlier corrected frames, so a small bias compounds. Pairs come
- *                     from one pixel in four. On the synthetic sweep
- *                     (`dynem bench`, acquire.frame) the gains give 4.2 % EM colour
- *                     error against 19 % (3×3) and 16 % (affine), and recover
- *                     a known exposure/WB change to 0.7 % (3×3: 7.4 %, affine: 10 %,
- *                     acquire.colour_matrix): exposure and white balance are per-channel
+ *                     from one pixel in four; pairs sharing one quantised colour (a flat
+ *                     region, rounded the same way) count n^(-1/3) each. On the
+ *                     synthetic sweep (`dynem bench`, acquire.frame) the gains give
+ *                     4.1 % EM colour error against 18 % (3×3) and 15 % (affine), and
+ *                     recover a known exposure/WB change to 0.37 % (3×3: 6.9 %, affine:
+ *                     8.8 %, acquire.colour_matrix): exposure and white balance are per-channel
  *                     gains, the extra terms mostly fit noise. The 3×3 and affine models
  *                     are least squares ridge-regularised toward the previous accepted
  *                     matrix (degenerate pair sets — few, one colour, saturated — give a
@@ -55,7 +56,9 @@
  *                     removal_distance of the ray origin→texel (removal: colour and
  *                     depth replaced, the old surface being gone). em_splat =
  *                     DYNEM_EM_SPLAT_TRIANGLES draws the image as triangles between
- *                     linked pixels instead (no gaps; more accurate, slower).
+ *                     linked pixels instead (no gaps; a pixel on the near side of a
+ *                     depth step draws with its inward neighbour's colour; more
+ *                     accurate, slower).
  *
  * CONTRACT (see also dynem/dynem.h)
  * - Frames are validated completely before anything changes: on any failure the EM, the
@@ -113,10 +116,10 @@ typedef enum dynem_colour_model {
 typedef enum dynem_em_splat {
     DYNEM_EM_SPLAT_DEFAULT = 0, /* = POINTS */
     DYNEM_EM_SPLAT_POINTS,      /* each pixel inside a surface writes its texel (+ one-texel gaps):
-                                   acquire.frame 1.8–2.0 ms, colour error 4.2 %, coverage 96 % */
+                                   acquire.frame ~1.5 ms, colour error 4.1 %, coverage 96 % */
     DYNEM_EM_SPLAT_TRIANGLES    /* the image drawn as triangles between linked pixels: every
                                    texel centre inside gets the barycentric blend; acquire.frame
-                                   3.1–4.2 ms, colour error 3.2 %, coverage 99.4 % */
+                                   ~2.2 ms, colour error 3.0 %, coverage 99.4 % */
 } dynem_em_splat;
 
 typedef struct dynem_acquirer_desc {
