@@ -335,23 +335,20 @@ static void min3_cols(const float* restrict in, float* restrict out, int W, int 
 }
 
 /* NV21: the byte offsets of every pixel's nearest luma and chroma sample (−1: none: no
- * depth, outside the colour image (cell −1), or hidden from the colour camera by a nearer
- * surface beyond the noise), and its flags; branch-free (vectorised). The cell's bounds
- * are sample_at's. */
+ * depth or outside the colour image, cell −1; the cell's bounds are sample_at's), and its
+ * depth flag; branch-free (vectorised). */
 DYNEM__VECTOR_LOOP
-static void nv21_offsets(int n, const float* restrict cu, const float* restrict cv, const float* restrict cz,
-                         const float* restrict depth, const int32_t* restrict cell, const float* restrict occ_min,
-                         int luma_stride, int chroma_stride, int32_t* restrict luma, int32_t* restrict chroma,
-                         uint8_t* restrict flags)
+static void nv21_offsets(int n, const float* restrict cu, const float* restrict cv, const float* restrict depth,
+                         const int32_t* restrict cell, int luma_stride, int chroma_stride, int32_t* restrict luma,
+                         int32_t* restrict chroma, uint8_t* restrict flags)
 {
     for (int i = 0; i < n; ++i) {
-        const int k = cell[i], in = k >= 0;
-        const int seen = in & !(occ_min[in ? k : 0] < cz[i] * 0.97f - 0.01f);
-        const float u = seen ? cu[i] : 0, v = seen ? cv[i] : 0; /* no cast of an out-of-range float */
+        const int in = cell[i] >= 0;
+        const float u = in ? cu[i] : 0, v = in ? cv[i] : 0; /* no cast of an out-of-range float */
         const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-        luma[i] = seen ? y * luma_stride + x : -1;
+        luma[i] = in ? y * luma_stride + x : -1;
         chroma[i] = (y >> 1) * chroma_stride + (x & ~1);
-        flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH | seen * DYNEM__PX_COLOUR);
+        flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH);
     }
 }
 
@@ -413,14 +410,17 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
     float* occ_min = im->fill_den;
     min3_rows(im->occ, im->fill_num, im->width, im->height);
     min3_cols(im->fill_num, occ_min, im->width, im->height);
-    if (nv21) { /* three passes: which sample (vectorised), the byte loads, the conversion (vectorised) */
+    if (nv21) { /* three passes: where to sample (vectorised), the visible ones' bytes, the conversion (vectorised) */
         int32_t* luma = (int32_t*)im->run_depth; /* scratch: hole filling's, later */
         int32_t* chroma = (int32_t*)im->run_dist;
-        nv21_offsets((int)n, im->cam, im->cam + n, im->cam + 2 * n, im->z, cell, occ_min, img->strides[0],
-                     img->strides[1], luma, chroma, im->flags);
+        nv21_offsets((int)n, im->cam, im->cam + n, im->z, cell, img->strides[0], img->strides[1], luma, chroma,
+                     im->flags);
         const uint8_t *Y = img->planes[0], *VU = img->planes[1];
+        const float* cz = im->cam + 2 * n;
         for (size_t px = 0; px < n; ++px) {
             if (luma[px] < 0) continue;
+            if (occ_min[cell[px]] < cz[px] * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
+            im->flags[px] |= DYNEM__PX_COLOUR;
             float* c = &im->rgb[3 * px];
             c[0] = Y[luma[px]], c[1] = VU[chroma[px] + 1], c[2] = VU[chroma[px]]; /* Y, U (Cb), V (Cr) */
         }
