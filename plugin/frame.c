@@ -352,14 +352,15 @@ static void nv21_offsets(int n, const float* restrict cu, const float* restrict 
     }
 }
 
-/* (Y, Cb, Cr) on the 0–255 scale, 3 per pixel, to linear RGB in place (vectorised) */
+/* planar Y, Cb, Cr on the 0–255 scale to linear RGB, 3 per pixel (vectorised) */
 DYNEM__VECTOR_LOOP
-static void yuv_to_linear(float* restrict v, int n)
+static void yuv_to_linear(int n, const float* restrict Y, const float* restrict U, const float* restrict V,
+                          float* restrict rgb)
 {
     for (int i = 0; i < n; ++i) {
         float c[3];
-        dynem__yuv_to_rgb(v[3 * i], v[3 * i + 1], v[3 * i + 2], c);
-        v[3 * i] = lin_from_255(c[0]), v[3 * i + 1] = lin_from_255(c[1]), v[3 * i + 2] = lin_from_255(c[2]);
+        dynem__yuv_to_rgb(Y[i], U[i], V[i], c);
+        rgb[3 * i] = lin_from_255(c[0]), rgb[3 * i + 1] = lin_from_255(c[1]), rgb[3 * i + 2] = lin_from_255(c[2]);
     }
 }
 
@@ -417,14 +418,15 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
                      im->flags);
         const uint8_t *Y = img->planes[0], *VU = img->planes[1];
         const float* cz = im->cam + 2 * n;
+        float *py = im->pairs, *pu = py + n, *pv = pu + n; /* scratch: the pairs are collected later */
         for (size_t px = 0; px < n; ++px) {
+            py[px] = pu[px] = pv[px] = 0; /* pixels without colour: anything harmless */
             if (luma[px] < 0) continue;
             if (occ_min[cell[px]] < cz[px] * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
             im->flags[px] |= DYNEM__PX_COLOUR;
-            float* c = &im->rgb[3 * px];
-            c[0] = Y[luma[px]], c[1] = VU[chroma[px] + 1], c[2] = VU[chroma[px]]; /* Y, U (Cb), V (Cr) */
+            py[px] = Y[luma[px]], pu[px] = VU[chroma[px] + 1], pv[px] = VU[chroma[px]]; /* Y, U (Cb), V (Cr) */
         }
-        yuv_to_linear(im->rgb, (int)n); /* pixels without colour hold anything: harmless */
+        yuv_to_linear((int)n, py, pu, pv, im->rgb);
         return placed;
     }
     for (size_t px = 0; px < n; ++px) {
