@@ -226,13 +226,33 @@ static inline __attribute__((always_inline)) void link_row_impl(int w, const int
                          (sd & (z[x + dn] < z[x])) * DYNEM__STEP_DOWN_FAR);
 }
 
+/* The EM's planes and counters for a run of writes, in locals: stores through the byte
+ * planes may alias anything whose address escapes, so through em the compiler reloaded
+ * every pointer and kept the counters in memory (a store-to-load chain per texel). */
+typedef struct em_cursor {
+    float *colour, *depth;
+    uint8_t* known;
+    uint64_t* written;
+    uint32_t* changed;
+    uint32_t changed_count, known_count;
+} em_cursor;
+
+static inline __attribute__((always_inline)) em_cursor cursor_begin(const dynem__em* em)
+{
+    return (em_cursor){em->colour, em->depth, em->known, em->written, em->changed, em->changed_count, em->known_count};
+}
+
+static inline __attribute__((always_inline)) void cursor_end(dynem__em* em, const em_cursor* c)
+{
+    em->changed_count = c->changed_count, em->known_count = c->known_count;
+}
+
 /* One pixel through the rules at the top of the file. Known ⇔ depth > 0 (ranges are
  * ≥ 1 mm, see locate), which spares the known array a cache line per pixel. */
 /* (always inlined: the triangle path's calls would otherwise take it out of the point loop) */
-static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, const dynem__em_rules* rules,
-                                                              bool trusted, float D2, float rem2,
-                                                              int32_t t, float c0, float c1, float c2, float r,
-                                                              float s)
+static inline __attribute__((always_inline)) void apply_rules_at(em_cursor* em, float noise_a, float noise_b,
+                                                                 bool trusted, float D2, float rem2, int32_t t,
+                                                                 float c0, float c1, float c2, float r, float s)
 {
     const float p = em->depth[t];
     float depth = r;
@@ -242,7 +262,7 @@ static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, con
         if (s > r) return;     /* backface of the current observation */
         if (p > 0) {
             if (s > p) return; /* backface of the stored surface */
-            const float tol = 3 * (rules->noise_a + rules->noise_b * r * r);
+            const float tol = 3 * (noise_a + noise_b * r * r);
             if (r > p + tol) { /* farther: removal, or nothing */
                 /* distance² of the device from the ray o + t·û, t ≥ 0: |D|² − s² (s > 0), else |D|² */
                 const float sp = s > 0 ? s : 0;
@@ -262,6 +282,16 @@ static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, con
         *word |= bit;
         em->changed[em->changed_count++] = (uint32_t)t;
     }
+}
+
+static inline __attribute__((always_inline)) void apply_rules(dynem__em* em, const dynem__em_rules* rules,
+                                                              bool trusted, float D2, float rem2,
+                                                              int32_t t, float c0, float c1, float c2, float r,
+                                                              float s)
+{
+    em_cursor c = cursor_begin(em);
+    apply_rules_at(&c, rules->noise_a, rules->noise_b, trusted, D2, rem2, t, c0, c1, c2, r, s);
+    cursor_end(em, &c);
 }
 
 /* ---------------------------------------------------------------- triangles */
@@ -499,13 +529,17 @@ static inline __attribute__((always_inline)) void apply_group(const update_ctx* 
 {
     const int W = x->em->width, w = im->width;
     const float* s = im->along + a0 + 1;
+    const float na = x->rules->noise_a, nb = x->rules->noise_b, D2 = x->D2, rem2 = x->rem2;
+    const bool trusted = x->trusted;
+    em_cursor c = cursor_begin(x->em);
     for (int word = 0; word < 2; ++word)
         for (uint64_t bits = bl->inside[word]; bits; bits &= bits - 1) {
             const int b = __builtin_ctzll(bits), k = 8 * word + (b >> 3), j = b & 7;
             const float* v = &bl->value[k][0][j];
-            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2,
-                        (bl->y0[j] + k / WINDOW) * W + bl->x0[j] + k % WINDOW, v[0], v[8], v[16], v[24], s[j]);
+            apply_rules_at(&c, na, nb, trusted, D2, rem2, (bl->y0[j] + k / WINDOW) * W + bl->x0[j] + k % WINDOW, v[0],
+                           v[8], v[16], v[24], s[j]);
         }
+    cursor_end(x->em, &c);
     for (uint32_t bits = bl->slow & ((1u << cnt) - 1); bits; bits &= bits - 1) {
         const int j = __builtin_ctz(bits), a = a0 + j;
         if (tris[j] & 1) draw_triangle(x, im, corrected, a, a + 1, a + w);
