@@ -75,13 +75,13 @@ uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_de
             const size_t i = (size_t)y * w + x;
             if (x + 2 * PREFETCH_AHEAD < w) {
                 int32_t ta = im->texel[i + 2 * PREFETCH_AHEAD];
-                if (ta >= 0) __builtin_prefetch(&em->depth[ta]), __builtin_prefetch(&em->colour[3 * (size_t)ta]),
-                    __builtin_prefetch(&em->known[ta]);
+                if (ta >= 0) __builtin_prefetch(&em->depth[ta]), __builtin_prefetch(&em->colour[3 * (size_t)ta]);
             }
             if (!(im->flags[i] & DYNEM__PX_RELIABLE)) continue;
             int32_t t = im->texel[i];
-            if (t < 0 || !em->known[t]) continue;
-            if (fabsf(em->depth[t] - im->range[i]) > max_depth_diff) continue;
+            if (t < 0) continue;
+            const float p = em->depth[t]; /* known ⇔ depth > 0: the known plane is one more cache line */
+            if (!(p > 0) || fabsf(p - im->range[i]) > max_depth_diff) continue;
             const float* c = &im->rgb[3 * i];
             const float* r = &em->colour[3 * (size_t)t];
             if (c[0] > clip || c[1] > clip || c[2] > clip || r[0] > clip || r[1] > clip || r[2] > clip) continue;
