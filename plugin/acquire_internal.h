@@ -47,7 +47,9 @@ typedef struct dynem__rgbd {
     float* z;         /* 0 = no depth */
     float* rgb;       /* 3 per pixel, linear */
     uint8_t* flags;
-    float* cam;       /* planar u, v, z (at [i], [n + i], [2n + i]): the point in the colour image */
+    float* cam;       /* planar u, v, z (at [i], [n + i], [2n + i]): the point in the colour image
+                       * (after dynem__rgbd_colour_filled: of the filled pixels' list; then
+                       * envmap.c's scratch) */
     float* occ;       /* colour-camera z-buffer (depth-image-sized grid over the colour image) */
     float occ_sx, occ_sy; /* colour pixel → grid cell scale */
     float* rays;      /* 2 per pixel: undistorted normalised (x/z, y/z) of the pixel centre */
@@ -61,7 +63,8 @@ typedef struct dynem__rgbd {
     /* EM location of each pixel (envmap.c, dynem__em_locate) */
     int32_t* texel;   /* -1 = not projected */
     float* range;     /* distance from the EM origin */
-    uint8_t* links;   /* DYNEM__LINK_* bits: which grid neighbours lie on the same surface (envmap.c) */
+    uint8_t* links;   /* DYNEM__LINK_* bits: which grid neighbours lie on the same surface, and
+                       * DYNEM__STEP_* bits: depth steps to them (envmap.c) */
     float* uv;        /* planar continuous EM coordinates: u (texel units) at [i], v at [n + i] */
     float* along;     /* (device − origin)·û, û the unit direction origin → point (backface / removal tests) */
     /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */

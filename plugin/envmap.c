@@ -189,7 +189,7 @@ static void correct_all(int n, const float* restrict rgb, const float M[16], flo
  * pixel; the noise at 4 m is 3.4 cm, 0.85 %; a depth edge jumps by many times either). */
 #define LINK_RELATIVE 0.03f
 #define LINK_ABSOLUTE 0.01f
-/* One link: both have EM locations, both or neither clip, depths within the tolerance. */
+/* Depths within the link tolerance. */
 static inline __attribute__((always_inline)) int within(float za, float zb)
 {
     const float m = za < zb ? za : zb;
@@ -398,9 +398,15 @@ static inline __attribute__((always_inline)) uint32_t lane_bits(const vi8* mask)
 {
     const vi8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
     vi8 v = *mask & bit;
+#if defined(__clang__)
+    v |= __builtin_shufflevector(v, v, 4, 5, 6, 7, 0, 1, 2, 3);
+    v |= __builtin_shufflevector(v, v, 2, 3, 0, 1, 6, 7, 4, 5);
+    v |= __builtin_shufflevector(v, v, 1, 0, 3, 2, 5, 4, 7, 6);
+#else
     v |= __builtin_shuffle(v, (vi8){4, 5, 6, 7, 0, 1, 2, 3});
     v |= __builtin_shuffle(v, (vi8){2, 3, 0, 1, 6, 7, 4, 5});
     v |= __builtin_shuffle(v, (vi8){1, 0, 3, 2, 5, 4, 7, 6});
+#endif
     return (uint32_t)v[0];
 }
 
@@ -591,7 +597,7 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
  * few (the light): 8 flags at a time are skipped while none is set. */
 static inline void drop_links(uint8_t* links, int w, int i)
 {
-    links[i] = 0;
+    links[i] &= (uint8_t)~(DYNEM__LINK_RIGHT | DYNEM__LINK_DOWN | DYNEM__LINK_DIAG); /* the steps stay */
     if (i % w > 0) links[i - 1] &= (uint8_t)~(DYNEM__LINK_RIGHT | DYNEM__LINK_DIAG);
     if (i >= w) links[i - w] &= (uint8_t)~(DYNEM__LINK_DOWN | DYNEM__LINK_DIAG);
 }
@@ -629,9 +635,9 @@ static inline bool near_side(const uint8_t* L, int w, int j)
            (j >= w && (L[j - w] & DYNEM__STEP_DOWN_FAR));
 }
 
-/* pixel i on the near side of a step toward `across`: the colour of the pixel `from` on
- * its other side, when linked to i (link bit of the pair's left / upper one) and on no
- * near side itself */
+/* pixel i on the near side of a step: the colour of the pixel `from` across from the
+ * step, when linked to i (`linked`: the link bit of the pair's left / upper pixel) and on
+ * no near side itself */
 static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, int i, int from, bool linked)
 {
     const size_t n = (size_t)im->width * im->height;

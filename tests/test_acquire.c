@@ -534,22 +534,21 @@ static void test_wall_and_trusted_sphere(void** state)
 }
 
 /* The changed-texel list (for the SH update) lists each written texel once per frame,
- * also after the per-texel frame stamps wrap (a byte: every 255 frames). */
-static void test_changed_list_over_stamp_wrap(void** state)
+ * frame after frame (the written-texel bits are cleared between frames): on a coarse EM
+ * (~20 pixels per texel: each texel written many times a frame; the bits cleared by one
+ * sweep) and on a fine one (a few hundred of 2M texels: cleared through the list). */
+static void check_changed_list(int emw, int emh, int frames)
 {
-    (void)state;
     rig* r = rig_new(NULL);
-    /* a coarse EM: ~20 pixels per texel, so a texel is written many times per frame */
-    enum { CW_ = 40, CH_ = 20 };
     dynem_acquirer_destroy(r->acq);
-    dynem_acquirer_desc d = {.depth_width = DW, .depth_height = DH, .em_width = CW_, .em_height = CH_};
+    dynem_acquirer_desc d = {.depth_width = DW, .depth_height = DH, .em_width = emw, .em_height = emh};
     assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
     float pose[16];
     pose_at(pose, 0, 0, 0.05f); /* trusted sphere: every frame rewrites the wall */
     const uint8_t grey[3] = {128, 128, 128};
-    static uint8_t seen[CW_ * CH_];
+    uint8_t* seen = calloc((size_t)emw * emh, 1);
     uint32_t first = 0;
-    for (int k = 0; k < 600; ++k) {
+    for (int k = 0; k < frames; ++k) {
         make_wall(r, pose, 1.0f, grey, 0.2 * k);
         dynem_frame_stats st = submit(r);
         assert_true(st.accepted);
@@ -557,16 +556,25 @@ static void test_changed_list_over_stamp_wrap(void** state)
         const uint32_t* changed = dynem__acquirer_changed_texels(r->acq, &count);
         assert_int_equal(count, st.em_pixels_changed);
         if (k == 0) first = count;
-        assert_true(count > 10 && count * 5 < st.reliable);
+        assert_true(count > 10);
+        if (emw * emh < 10000) assert_true(count * 5 < st.reliable); /* coarse: many writes per texel */
         assert_int_equal(count, first);
-        memset(seen, 0, sizeof seen);
         for (uint32_t i = 0; i < count; ++i) {
-            assert_true(changed[i] < CW_ * CH_);
+            assert_true(changed[i] < (uint32_t)(emw * emh));
             assert_int_equal(seen[changed[i]], 0);
             seen[changed[i]] = 1;
         }
+        for (uint32_t i = 0; i < count; ++i) seen[changed[i]] = 0;
     }
+    free(seen);
     rig_free(r);
+}
+
+static void test_changed_list_each_texel_once(void** state)
+{
+    (void)state;
+    check_changed_list(40, 20, 600);
+    check_changed_list(2000, 1000, 20);
 }
 
 /* Which pixels reach the EM: those inside one surface (all four neighbours linked: depth
@@ -724,7 +732,8 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
  * the barycentric blend of its corners' colour and range. A triangle counts when its three
  * corners are linked (depth within 3 % + 1 cm, none on a clip border). The frame looks
  * along +Z, so its triangles straddle the seam (φ = 0); at 720×360 (0.5° per texel) a
- * pixel spans ~4 texels, so the blocks take the slow path, at 360×180 the 3×3 one. */
+ * pixel spans ~4 texels, so many blocks are refused by the 4×4 window and take the
+ * scalar path, at 360×180 they fit it. */
 /* step: the right half of the wall 1 m farther (2 m) and the colour camera 11 cm to the
  * right, so that it sees the far wall next to the step: the near side's last pixels
  * then take the colour of their inward neighbours (colour_from_inside). */
@@ -1282,7 +1291,7 @@ int main(void)
         cmocka_unit_test(test_robust_gains),
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_wall_and_trusted_sphere),
-        cmocka_unit_test(test_changed_list_over_stamp_wrap),
+        cmocka_unit_test(test_changed_list_each_texel_once),
         cmocka_unit_test(test_surface_interior_gaps_and_nearer_depth),
         cmocka_unit_test(test_triangles_against_brute_force),
         cmocka_unit_test(test_removal_and_backface),
