@@ -355,6 +355,8 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
     }
     const float inv = 1 / area, kbu = e2v * inv, kbv = -e2u * inv, kcu = -e1v * inv, kcv = e1u * inv;
     const float eps = -1e-5f, px0 = x0 + 0.5f - au, s = (im->along[pa] + im->along[pb] + im->along[pc]) * (1.f / 3);
+    const float na = x->rules->noise_a, nb = x->rules->noise_b;
+    em_cursor cur = cursor_begin(x->em);
     for (int j = 0; j < ny; ++j) {
         const int y = y0 + j;
         if (y >= H) break;
@@ -373,9 +375,10 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
             const float c1 = wa * C[n + pa] + wb * C[n + pb] + wc * C[n + pc];
             const float c2 = wa * C[2 * n + pa] + wb * C[2 * n + pb] + wc * C[2 * n + pc];
             const float r = wa * im->range[pa] + wb * im->range[pb] + wc * im->range[pc];
-            apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
+            apply_rules_at(&cur, na, nb, x->trusted, x->D2, x->rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
         }
     }
+    cursor_end(x->em, &cur);
 }
 
 /* 2×2 blocks, 8 at once (corners a, b = a + 1, c = a + w, d = c + 1; their U/V in A..D,
