@@ -595,9 +595,18 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
     }
 }
 
+/* Whether any of the bytes i0..i0+7 (those below n) has a bit of mask (repeated in every
+ * byte): rare flags are skipped 8 at a time. */
+static inline bool any_of_8(const uint8_t* bytes, int i0, int n, uint64_t mask)
+{
+    uint64_t word = 0;
+    memcpy(&word, bytes + i0, (size_t)(n - i0 < 8 ? n - i0 : 8));
+    return (word & mask) != 0;
+}
+
 /* Drops every link of a pixel on a clip border (clipped next to unclipped, or the
  * reverse): the colour there is half a colour pixel from either side. Clipped pixels are
- * few (the light): 8 flags at a time are skipped while none is set. */
+ * few (the light). */
 static inline void drop_links(uint8_t* links, int w, int i)
 {
     links[i] &= (uint8_t)~(DYNEM__LINK_RIGHT | DYNEM__LINK_DOWN | DYNEM__LINK_DIAG); /* the steps stay */
@@ -609,9 +618,7 @@ __attribute__((noinline)) static void erode_clip_borders(dynem__rgbd* im, const 
 {
     const int w = im->width, h = im->height, n = w * h;
     for (int i0 = 0; i0 < n; i0 += 8) {
-        uint64_t word = 0;
-        memcpy(&word, clipped + i0, (size_t)(n - i0 < 8 ? n - i0 : 8));
-        if (!word) continue;
+        if (!any_of_8(clipped, i0, n, ~(uint64_t)0)) continue;
         for (int i = i0; i < i0 + 8 && i < n; ++i) {
             if (!clipped[i]) continue;
             const int x = i % w, y = i / w;
@@ -622,15 +629,8 @@ __attribute__((noinline)) static void erode_clip_borders(dynem__rgbd* im, const 
     }
 }
 
-/* Triangles: a pixel on the near side of a depth step takes the (corrected) colour of
- * its neighbour on the other side from the step, when that one lies on the same surface
- * and is on no step itself. Its own sample lies within half a colour pixel of the
- * silhouette, where the colour camera may see the background (and its chroma, 2×2
- * subsampled, mixes both); the triangles draw the surface up to it. Measured on
- * acquire.frame.triangles over seeds 1–4: colour error 3.06 → 3.01 % (seed 1: 3.05 →
- * 2.99 %), every seed lower. With steps on two sides, the last in scan order wins. The
- * points do not draw such pixels (they are not linked all round); the far side of a step
- * lands behind the near surface from the origin and gains nothing from the same. */
+/* pixel j on the near side of a depth step (recorded in its own byte, or in its left /
+ * upper neighbour's) */
 static inline bool near_side(const uint8_t* L, int w, int j)
 {
     const int x = j % w;
@@ -648,16 +648,23 @@ static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, i
     corrected[i] = corrected[from], corrected[n + i] = corrected[n + from], corrected[2 * n + i] = corrected[2 * n + from];
 }
 
+/* Triangles: a pixel on the near side of a depth step takes the (corrected) colour of
+ * its neighbour on the other side from the step, when that one lies on the same surface
+ * and is on no step itself. Its own sample lies within half a colour pixel of the
+ * silhouette, where the colour camera may see the background (and its chroma, 2×2
+ * subsampled, mixes both); the triangles draw the surface up to it. Measured on
+ * acquire.frame.triangles over seeds 1–4: colour error 3.06 → 3.01 % (seed 1: 3.05 →
+ * 2.99 %), every seed lower. With steps on two sides, the last in scan order wins. The
+ * points do not draw such pixels (they are not linked all round); the far side of a step
+ * lands behind the near surface from the origin and gains nothing from the same. */
 __attribute__((noinline)) static void colour_from_inside(const dynem__rgbd* im, float* corrected)
 {
     const int w = im->width, h = im->height, n = w * h;
     const uint8_t* L = im->links;
     const uint64_t steps = 0x0101010101010101ull * (DYNEM__STEP_RIGHT_NEAR | DYNEM__STEP_RIGHT_FAR |
                                                     DYNEM__STEP_DOWN_NEAR | DYNEM__STEP_DOWN_FAR);
-    for (int i0 = 0; i0 < n; i0 += 8) { /* steps are rare: 8 pixels' bits at a time */
-        uint64_t word = 0;
-        memcpy(&word, L + i0, (size_t)(n - i0 < 8 ? n - i0 : 8));
-        if (!(word & steps)) continue;
+    for (int i0 = 0; i0 < n; i0 += 8) { /* steps are rare */
+        if (!any_of_8(L, i0, n, steps)) continue;
         for (int i = i0; i < i0 + 8 && i < n; ++i) {
             const int x = i % w, y = i / w, l = L[i];
             /* the near pixel of each step at i, and the one across from the step */

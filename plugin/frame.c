@@ -166,6 +166,13 @@ void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, flo
 
 /* ---------------------------------------------------------------- sampling */
 
+/* NV21 byte offsets of pixel (x, y): its luma, and its 2×2 block's V (Cr; U follows) */
+static inline __attribute__((always_inline)) int nv21_luma(int x, int y, int luma_stride) { return y * luma_stride + x; }
+static inline __attribute__((always_inline)) int nv21_chroma(int x, int y, int chroma_stride)
+{
+    return (y >> 1) * chroma_stride + (x & ~1);
+}
+
 /* Nearest pixel (centres at integer coordinates), linear RGB. (rgbd_build samples NV21
  * images in bulk: nv21_offsets, yuv_to_linear.) */
 static inline bool sample_at(const dynem__image* img, float u, float v, float rgb[3])
@@ -175,8 +182,8 @@ static inline bool sample_at(const dynem__image* img, float u, float v, float rg
     int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
     if (x >= img->width || y >= img->height) return false;
     if (img->format == DYNEM_PIXEL_NV21) {
-        float Y = img->planes[0][(size_t)y * img->strides[0] + x];
-        const uint8_t* vu = img->planes[1] + (size_t)(y >> 1) * img->strides[1] + (size_t)(x & ~1);
+        float Y = img->planes[0][nv21_luma(x, y, img->strides[0])];
+        const uint8_t* vu = img->planes[1] + nv21_chroma(x, y, img->strides[1]);
         float c[3];
         dynem__yuv_to_rgb(Y, vu[1], vu[0], c);
         rgb[0] = lin_from_255(c[0]), rgb[1] = lin_from_255(c[1]), rgb[2] = lin_from_255(c[2]);
@@ -334,6 +341,10 @@ static void min3_cols(const float* restrict in, float* restrict out, int W, int 
     }
 }
 
+/* A point at colour-camera depth z whose occlusion cell holds a nearer surface, beyond
+ * the noise, is hidden from the colour camera. */
+static inline bool hidden_from_colour(float occ_min, float z) { return occ_min < z * 0.97f - 0.01f; }
+
 /* NV21: the byte offsets of every pixel's nearest luma and chroma sample (−1: none: no
  * depth or outside the colour image, cell −1; the cell's bounds are sample_at's), and its
  * depth flag; branch-free (vectorised). */
@@ -346,8 +357,8 @@ static void nv21_offsets(int n, const float* restrict cu, const float* restrict 
         const int in = cell[i] >= 0;
         const float u = in ? cu[i] : 0, v = in ? cv[i] : 0; /* no cast of an out-of-range float */
         const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-        luma[i] = in ? y * luma_stride + x : -1;
-        chroma[i] = (y >> 1) * chroma_stride + (x & ~1);
+        luma[i] = in ? nv21_luma(x, y, luma_stride) : -1;
+        chroma[i] = nv21_chroma(x, y, chroma_stride);
         flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH);
     }
 }
@@ -422,7 +433,7 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         for (size_t px = 0; px < n; ++px) {
             py[px] = pu[px] = pv[px] = 0; /* pixels without colour: anything harmless */
             if (luma[px] < 0) continue;
-            if (occ_min[cell[px]] < cz[px] * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
+            if (hidden_from_colour(occ_min[cell[px]], cz[px])) continue;
             im->flags[px] |= DYNEM__PX_COLOUR;
             py[px] = Y[luma[px]], pu[px] = VU[chroma[px] + 1], pv[px] = VU[chroma[px]]; /* Y, U (Cb), V (Cr) */
         }
@@ -435,7 +446,7 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         int32_t k = cell[px];
         if (k < 0) continue; /* outside the colour image */
         const float u = im->cam[px], v = im->cam[n + px], z = im->cam[2 * n + px];
-        if (occ_min[k] < z * 0.97f - 0.01f) continue; /* a nearer surface, beyond the noise, hides it */
+        if (hidden_from_colour(occ_min[k], z)) continue;
         if (sample_at(img, u, v, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
     }
     return placed;
