@@ -11,11 +11,13 @@
 #include <stdint.h>
 
 /* For the branch-free per-pixel loops (vectorised; cmake/parts/acquire.cmake gives
- * these files -fno-math-errno -fno-trapping-math): O3, and on x86-64 an AVX2 clone
- * picked at load time (as the SH kernels; not under ASan, whose instrumentation and
- * ifuncs do not mix). */
+ * these files -fno-math-errno -fno-trapping-math -ffp-contract=fast): O3, and on x86-64
+ * AVX-512 and AVX2 clones picked at load time (as the SH kernels, which have AVX2 only;
+ * not under ASan, whose instrumentation and ifuncs do not mix). The AVX-512 clone took
+ * acquire.frame from 1.90 to 1.76 ms with triangles on this machine (AMD EPYC, Zen 4):
+ * 32 vector registers for the triangle kernel, wider loops elsewhere. */
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
-#define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
+#define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"), optimize("O3")))
 #elif defined(__GNUC__) && !defined(__clang__)
 #define DYNEM__VECTOR_LOOP __attribute__((optimize("O3")))
 #else
