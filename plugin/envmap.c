@@ -25,11 +25,11 @@
  * and every texel centre inside takes the barycentric blend of their colour and range,
  * through the same rules. No gaps are left on a surface, and nothing is drawn across a
  * depth edge. A pixel on the near side of a depth step draws with the colour of its
- * neighbour across from the step (colour_from_inside). Blocks whose box of texel centres
- * is at most 4×4 (most: a pixel spans ~1.6 texels) are tested and blended 8 at a time
- * with vector extensions (the row's last 1–7 on padded copies); what is larger (grazing
- * surfaces, near the poles: at most SLOW_MAX_TEXELS, else the corners alone) and what
- * crosses the seam take a scalar path, triangle by triangle.
+ * neighbour across from the step (colour_from_inside). Blocks are tested and blended 8 at
+ * a time with vector extensions, over a window the size of the group's largest box of
+ * texel centres (up to WINDOW_MAX; the row's last 1–7 blocks on padded copies); what is
+ * larger (grazing surfaces next to the poles: at most SLOW_MAX_TEXELS, else the corners
+ * alone) and what crosses the seam take a scalar path, triangle by triangle.
  *
  * Measured on acquire.frame (synthetic sweep, the same seen set), points: colour error
  * 6.3 → 4.1 %, texels holding the wrong surface 1.5 → 0.3 %, coverage 96.2 → 96.1 %,
@@ -355,7 +355,13 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
     }
     const float inv = 1 / area, kbu = e2v * inv, kbv = -e2u * inv, kcu = -e1v * inv, kcv = e1u * inv;
     const float eps = -1e-5f, px0 = x0 + 0.5f - au, s = (im->along[pa] + im->along[pb] + im->along[pc]) * (1.f / 3);
-    const float na = x->rules->noise_a, nb = x->rules->noise_b;
+    const float na = x->rules->noise_a, nb = x->rules->noise_b, D2 = x->D2, rem2 = x->rem2;
+    const bool trusted = x->trusted;
+    /* the corners' values, loaded once (the EM stores may alias them) */
+    const float* C = corrected;
+    const float ra = C[pa], rb = C[pb], rc = C[pc], ga = C[n + pa], gb = C[n + pb], gc = C[n + pc];
+    const float ba = C[2 * n + pa], bb = C[2 * n + pb], bc = C[2 * n + pc];
+    const float da = im->range[pa], db = im->range[pb], dc = im->range[pc];
     em_cursor cur = cursor_begin(x->em);
     for (int j = 0; j < ny; ++j) {
         const int y = y0 + j;
@@ -370,27 +376,28 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
             const int i = __builtin_ctz(inside), k = x0 + i;
             inside &= inside - 1;
             const float wb = wb0 + kbu * i, wc = wc0 + kcu * i, wa = 1 - wb - wc;
-            const float* C = corrected;
-            const float c0 = wa * C[pa] + wb * C[pb] + wc * C[pc];
-            const float c1 = wa * C[n + pa] + wb * C[n + pb] + wc * C[n + pc];
-            const float c2 = wa * C[2 * n + pa] + wb * C[2 * n + pb] + wc * C[2 * n + pc];
-            const float r = wa * im->range[pa] + wb * im->range[pb] + wc * im->range[pc];
-            apply_rules_at(&cur, na, nb, x->trusted, x->D2, x->rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
+            const float c0 = wa * ra + wb * rb + wc * rc, c1 = wa * ga + wb * gb + wc * gc;
+            const float c2 = wa * ba + wb * bb + wc * bc, r = wa * da + wb * db + wc * dc;
+            apply_rules_at(&cur, na, nb, trusted, D2, rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
         }
     }
     cursor_end(x->em, &cur);
 }
 
-/* 2×2 blocks, 8 at once (corners a, b = a + 1, c = a + w, d = c + 1; their U/V in A..D,
- * an N×N window): each block's box of texel centres from (x0, y0), which of the N×N
- * centres from there lie inside the upper triangle (a, b, c) or the lower one (d, b, c),
+/* 2×2 blocks, 8 at once (corners a, b = a + 1, c = a + w, d = c + 1; their U/V in A..D):
+ * each block's box of texel centres from (x0, y0), which of the window's centres from
+ * there lie inside the upper triangle (a, b, c) or the lower one (d, b, c),
  * and their weights, affine in the offset p − b: upper w_a = K0·pu + K1·pv,
  * w_c = K2·pu + K3·pv; lower w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv (w_b = 1 − the
- * others). Refused ("slow"): a box over N×N, the seam, the bottom row. GCC vector
- * extensions, since the auto-vectoriser gives up on the candidates: AVX2 in the
- * x86-64-v3 clone, SSE2 pairs in the default one. */
+ * others). Refused ("slow"): a box over WINDOW_MAX centres, the seam, the bottom row.
+ * GCC vector extensions, since the auto-vectoriser gives up on the candidates: AVX-512VL
+ * (32 vector registers) in the x86-64-v4 clone, AVX2 in the v3 one, SSE2 pairs in the
+ * default one. */
 typedef float vf8 __attribute__((vector_size(32)));
 typedef int32_t vi8 __attribute__((vector_size(32)));
+typedef uint32_t vu8 __attribute__((vector_size(32)));
+#define WINDOW_MAX 32     /* candidate texel centres a group's window may have */
+#define WINDOW_FALLBACK 4 /* the largest box in a group that would need more */
 #define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
 #define VSEL(m, a, b) ((vf8)(((vi8)(a) & (m)) | ((vi8)(b) & ~(m))))
 #define VMIN(a, b) VSEL((a) < (b), a, b)
@@ -424,8 +431,7 @@ typedef struct block8_geom {
     vf8 k[8], pu0, pv0;
 } block8_geom;
 
-static inline __attribute__((always_inline)) void block8_setup(const block8_in* in_, float W, float H, const int N,
-                                                               block8_geom* g)
+static inline __attribute__((always_inline)) void block8_setup(const block8_in* in_, float W, float H, block8_geom* g)
 {
     const vf8 half = {0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f};
     const vf8 one = half * 2;
@@ -439,7 +445,9 @@ static inline __attribute__((always_inline)) void block8_setup(const block8_in* 
     const vf8 vmin = VMIN(VMIN(va, vb), VMIN(vc, vd)), vmax = VMAX(VMAX(va, vb), VMAX(vc, vd));
     g->x0 = __builtin_convertvector(umin + half, vi8), g->nx = __builtin_convertvector(umax + half, vi8) - g->x0;
     g->y0 = __builtin_convertvector(vmin + half, vi8), g->ny = __builtin_convertvector(vmax + half, vi8) - g->y0;
-    g->slow = ((umax - umin > half * W) | (g->nx > N) | (g->ny > N) |
+    /* boxes over WINDOW_MAX centres: refused (unsigned: a garbage lane's negative size is big too) */
+    const vu8 nxu = (vu8)g->nx, nyu = (vu8)g->ny, cap = nxu * 0 + WINDOW_MAX;
+    g->slow = ((umax - umin > half * W) | (vi8)(nxu > cap) | (vi8)(nyu > cap) | (vi8)(nxu * nyu > cap) |
                (__builtin_convertvector(g->y0 + g->ny, vf8) > half * 2 * H)) & (g->up | g->lo);
     const vf8 eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
     const vf8 det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
@@ -454,11 +462,10 @@ static inline __attribute__((always_inline)) void block8_setup(const block8_in* 
 
 /* candidate k of the N×N window: inside the upper (in1) or the lower (in2) triangle, and
  * the weights of the corner opposite the diagonal (wp) and of c (wc) */
-static inline __attribute__((always_inline)) void block8_candidate(const block8_geom* g, const int N, int k, vi8* in1,
+static inline __attribute__((always_inline)) void block8_candidate(const block8_geom* g, int i, int j, vi8* in1,
                                                                    vi8* in2, vf8* wp, vf8* wc)
 {
     const vf8 eps = g->pu0 * 0 - 1e-5f, one = g->pu0 * 0 + 1;
-    const int i = k % N, j = k / N;
     const vf8 pu = g->pu0 + (float)i, pv = g->pv0 + (float)j;
     const vf8 a1 = g->k[0] * pu + g->k[1] * pv, g1 = g->k[2] * pu + g->k[3] * pv;
     const vf8 a2 = g->k[4] * pu + g->k[5] * pv, g2 = g->k[6] * pu + g->k[7] * pv;
@@ -468,55 +475,71 @@ static inline __attribute__((always_inline)) void block8_candidate(const block8_
     *wp = VSEL(*in2, a2, a1), *wc = VSEL(*in2, g2, g1);
 }
 
-/* 8 blocks through the 4×4 window, with the blended colour and range of every candidate
- * some box reaches (vectors: the blend was the scalar loop's main cost). Corner a of block
- * j is planes[ch][a0 + j], c is w further; planes 0..3: the corrected r, g, b and the
- * range. A pixel spans ~1.6 texels, so most boxes are 2×2 or 3×3; 4 takes the wider ones
- * near the poles (φ stretches: at θ = 30° a pixel spans twice as many texels across as
- * down), which then cost only the groups they are in. */
-#define WINDOW 4
+/* 8 blocks through one window of candidate texel centres, with the blended colour and
+ * range of every candidate some box reaches (vectors: the blend was the scalar loop's
+ * main cost). Corner a of block j is planes[ch][a0 + j], c is w further; planes 0..3: the
+ * corrected r, g, b and the range. The window is the group's largest box, mx × my (a
+ * pixel spans ~1.6 texels: most are 2×2 or 3×2), up to WINDOW_MAX centres: near the poles
+ * φ stretches (at θ = 30° a pixel spans twice as many texels across as down) and boxes
+ * grow to 6×2 or 8×3, which then cost only their groups instead of two scalar triangles
+ * each. A group whose boxes together would need more (a 16×1 beside a 2×8) refuses those
+ * over 4×4. Each lane gathers its block's candidates in a 32-bit mask (one AND and OR a
+ * candidate; reducing the lanes to bits for every candidate cost more than the blend). */
 typedef struct block8_blend {
-    int32_t x0[8], y0[8];
-    uint64_t inside[2]; /* bit 8(k mod 8) + j of word k / 8: candidate k of block j */
-    uint32_t slow;      /* bit j: block j refused (a bigger box, the seam, the bottom row) */
-    float value[WINDOW * WINDOW][4][8]; /* candidate, channel (r, g, b, range), block */
+    int32_t base[8];    /* block j's first candidate's texel: y0 W + x0 */
+    int32_t offset[WINDOW_MAX]; /* candidate k's texel from there */
+    uint64_t inside[4]; /* bit 32(j mod 2) + k of word j / 2: candidate k of block j */
+    uint32_t slow;      /* bit j: block j refused (a box too big, the seam, the bottom row) */
+    float value[WINDOW_MAX][4][8]; /* candidate, channel (r, g, b, range), block */
 } block8_blend;
 
+/* the window of the drawn blocks: their largest box */
+static inline __attribute__((always_inline)) void window_of(const block8_geom* g, const vi8* drawn, int* mx, int* my)
+{
+    const vi8 nxd = g->nx & *drawn, nyd = g->ny & *drawn;
+    int32_t nx[8], ny[8];
+    memcpy(nx, &nxd, sizeof nx), memcpy(ny, &nyd, sizeof ny);
+    *mx = 0, *my = 0;
+    for (int j = 0; j < 8; ++j) *mx = nx[j] > *mx ? nx[j] : *mx, *my = ny[j] > *my ? ny[j] : *my;
+}
+
 DYNEM__VECTOR_LOOP
-static void block8_blend_window(const block8_in* in_, const float* const planes[4], size_t a0, int w, float W,
-                                float H, block8_blend* out)
+static void block8_blend_window(const block8_in* in_, const float* const planes[4], size_t a0, int w, int W, int H,
+                                block8_blend* out)
 {
     block8_geom g;
-    block8_setup(in_, W, H, WINDOW, &g);
+    block8_setup(in_, (float)W, (float)H, &g);
     vf8 A[4], B[4], C[4], D[4];
     for (int ch = 0; ch < 4; ++ch) {
         const float* P = planes[ch] + a0;
         VLOAD(A[ch], P), VLOAD(B[ch], P + 1), VLOAD(C[ch], P + w), VLOAD(D[ch], P + w + 1);
     }
-    /* the candidates some drawn block's box reaches */
-    const vi8 drawn = (g.up | g.lo) & ~g.slow, nxd = g.nx & drawn, nyd = g.ny & drawn;
-    int32_t nx[8], ny[8];
-    memcpy(nx, &nxd, sizeof nx), memcpy(ny, &nyd, sizeof ny);
-    int mx = 0, my = 0;
-    for (int j = 0; j < 8; ++j) mx = nx[j] > mx ? nx[j] : mx, my = ny[j] > my ? ny[j] : my;
-    uint64_t inside[2] = {0, 0};
-    for (int k = 0; k < WINDOW * WINDOW; ++k) {
-        if (k % WINDOW >= mx || k / WINDOW >= my) continue;
-        vi8 in1, in2;
-        vf8 wp, wc;
-        block8_candidate(&g, WINDOW, k, &in1, &in2, &wp, &wc);
-        const vi8 any = (in1 | in2) & ~g.slow;
-        const uint32_t lanes = lane_bits(&any);
-        if (!lanes) continue; /* no block has this texel: no blend */
-        inside[k >> 3] |= (uint64_t)lanes << (8 * (k & 7));
-        const vf8 wb = (wp * 0 + 1) - wp - wc;
-        for (int ch = 0; ch < 4; ++ch) {
-            const vf8 v = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;
-            memcpy(out->value[k][ch], &v, sizeof v);
-        }
+    vi8 drawn = (g.up | g.lo) & ~g.slow;
+    int mx, my;
+    window_of(&g, &drawn, &mx, &my);
+    if (mx * my > WINDOW_MAX) { /* rare: boxes of different shapes */
+        g.slow |= ((g.nx > WINDOW_FALLBACK) | (g.ny > WINDOW_FALLBACK)) & drawn;
+        drawn &= ~g.slow;
+        window_of(&g, &drawn, &mx, &my);
     }
-    out->inside[0] = inside[0], out->inside[1] = inside[1], out->slow = lane_bits(&g.slow);
-    memcpy(out->x0, &g.x0, sizeof g.x0), memcpy(out->y0, &g.y0, sizeof g.y0);
+    vi8 cand = drawn & 0;
+    for (int jy = 0, k = 0; jy < my; ++jy)
+        for (int ix = 0; ix < mx; ++ix, ++k) {
+            vi8 in1, in2;
+            vf8 wp, wc;
+            block8_candidate(&g, ix, jy, &in1, &in2, &wp, &wc);
+            cand |= (in1 | in2) & drawn & (int32_t)(1u << k);
+            const vf8 wb = (wp * 0 + 1) - wp - wc;
+            for (int ch = 0; ch < 4; ++ch) {
+                const vf8 v = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;
+                memcpy(out->value[k][ch], &v, sizeof v);
+            }
+            out->offset[k] = jy * W + ix;
+        }
+    const vi8 base = g.y0 * W + g.x0;
+    memcpy(out->inside, &cand, sizeof cand);
+    memcpy(out->base, &base, sizeof base);
+    out->slow = lane_bits(&g.slow);
 }
 
 /* which of each block's triangles are linked all round (bit 0 upper, bit 1 lower),
@@ -536,17 +559,16 @@ static inline __attribute__((always_inline)) void apply_group(const update_ctx* 
                                                               const float* corrected, const block8_blend* bl,
                                                               const int32_t* tris, int a0, int cnt)
 {
-    const int W = x->em->width, w = im->width;
+    const int w = im->width;
     const float* s = im->along + a0 + 1;
     const float na = x->rules->noise_a, nb = x->rules->noise_b, D2 = x->D2, rem2 = x->rem2;
     const bool trusted = x->trusted;
     em_cursor c = cursor_begin(x->em);
-    for (int word = 0; word < 2; ++word)
+    for (int word = 0; word < 4; ++word)
         for (uint64_t bits = bl->inside[word]; bits; bits &= bits - 1) {
-            const int b = __builtin_ctzll(bits), k = 8 * word + (b >> 3), j = b & 7;
+            const int b = __builtin_ctzll(bits), j = 2 * word + (b >> 5), k = b & 31;
             const float* v = &bl->value[k][0][j];
-            apply_rules_at(&c, na, nb, trusted, D2, rem2, (bl->y0[j] + k / WINDOW) * W + bl->x0[j] + k % WINDOW, v[0],
-                           v[8], v[16], v[24], s[j]);
+            apply_rules_at(&c, na, nb, trusted, D2, rem2, bl->base[j] + bl->offset[k], v[0], v[8], v[16], v[24], s[j]);
         }
     cursor_end(x->em, &c);
     for (uint32_t bits = bl->slow & ((1u << cnt) - 1); bits; bits &= bits - 1) {
@@ -573,7 +595,7 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
         for (; q8 + 8 <= m; q8 += 8) {
             const block8_in in = {U0 + q8, U0 + q8 + 1, U1 + q8, U1 + q8 + 1,
                                   V0 + q8, V0 + q8 + 1, V1 + q8, V1 + q8 + 1, tris + q8};
-            block8_blend_window(&in, planes, r0 + q8, w, (float)W, (float)H, &bl);
+            block8_blend_window(&in, planes, r0 + q8, w, W, H, &bl);
             apply_group(x, im, corrected, &bl, tris + q8, (int)r0 + q8, 8);
         }
         if (q8 == m) continue;
@@ -590,7 +612,7 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
         memcpy(ptris, tris + q8, (size_t)rest * sizeof *ptris);
         const block8_in in = {pu, pu + 1, pu + 9, pu + 10, pv, pv + 1, pv + 9, pv + 10, ptris};
         const float* const pplanes[4] = {pp[0], pp[1], pp[2], pp[3]};
-        block8_blend_window(&in, pplanes, 0, 9, (float)W, (float)H, &bl);
+        block8_blend_window(&in, pplanes, 0, 9, W, H, &bl);
         apply_group(x, im, corrected, &bl, ptris, (int)r0 + q8, rest);
     }
 }
