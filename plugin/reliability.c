@@ -4,7 +4,15 @@
  *  - Flatness (Mitsunaga & Nayar's χ² test, depth only): fit a plane z = a + b·du + c·dv
  *    to the 3×3 neighbourhood (all 9 must have depth) and compare the residuals with the
  *    sensor noise σ(z) = noise_a + noise_b·z²: χ² = Σ r²/σ² over 9 samples with 6
- *    degrees of freedom; χ² > threshold marks a depth discontinuity (or a crease). */
+ *    degrees of freedom; χ² > threshold marks a depth discontinuity (or a crease).
+ *  - Depth of a flat pixel: the fitted plane's value at its centre (the mean of the 9),
+ *    which has 1/3 of the sensor noise; the point moves along its own ray. Beyond the
+ *    paper. Why: a surface seen at a grazing angle from the EM origin (the table the
+ *    object stands on) turns depth noise along the device's ray into a shift of
+ *    direction from the origin, several texels for 1 cm at 1 m, and the 1 cm pair
+ *    test then drops good pairs and keeps bad ones. Measured on acquire.frame: colour
+ *    error 4.11 → 3.80 % (points) and 2.98 → 2.86 % (triangles); the colour matrix's
+ *    gain error over the sweep 1.5 → 1.0 %. Pixels that fail the test keep their depth. */
 #include "acquire_internal.h"
 
 #include <stddef.h>
@@ -14,9 +22,10 @@
  * Σ z² − 9a² − 6b² − 6c². Depths are taken relative to the centre for precision.
  * (z > 0 ⇔ confident depth before hole filling.) */
 /* χ² flatness of the pixels 1..W−2 of one inner row, branch-free (vectorised): out[x] =
- * 1 when all 9 have depth and RSS ≤ chi2 σ², else 0. */
+ * 1 when all 9 have depth and RSS ≤ chi2 σ², else 0; plane[x] the fit's depth there. */
 DYNEM__VECTOR_LOOP
-static void flat_row(const float* restrict z, int W, float chi2, float noise_a, float noise_b, float* restrict out)
+static void flat_row(const float* restrict z, int W, float chi2, float noise_a, float noise_b, float* restrict out,
+                     float* restrict plane)
 {
     const float* r0 = z - W;
     const float* r2 = z + W;
@@ -32,6 +41,20 @@ static void flat_row(const float* restrict z, int W, float chi2, float noise_a, 
         float rss = sq - sum * sum * (1.f / 9) - (b * b + v * v) * (1.f / 6);
         float sigma = noise_a + noise_b * c * c;
         out[x] = (all & (rss >= 0) & (rss <= chi2 * sigma * sigma)) ? 1.f : 0.f;
+        plane[x] = c + sum * (1.f / 9);
+    }
+}
+
+/* flat pixels take their plane's depth (x, y scaled with it: the same ray), branch-free
+ * (vectorised) */
+DYNEM__VECTOR_LOOP
+static void take_plane_depth(int n, const uint8_t* restrict flags, const float* restrict plane, float* restrict z,
+                             float* restrict x, float* restrict y)
+{
+    for (int i = 0; i < n; ++i) {
+        const int flat = (flags[i] & DYNEM__PX_FLAT) != 0;
+        const float zi = z[i], k = flat ? plane[i] / (flat ? zi : 1.f) : 1.f;
+        z[i] = flat ? plane[i] : zi, x[i] *= k, y[i] *= k;
     }
 }
 
@@ -41,9 +64,10 @@ uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, 
     const int W = im->width, H = im->height;
     uint32_t reliable = 0, exposed = 0, coloured = 0;
     float* flat = im->run_dist; /* scratch: one row of flatness (hole filling reuses it later) */
+    float* plane = im->fill_num; /* scratch: the planes' depths (hole filling's sums, later) */
     for (int y = 0; y < H; ++y) {
         bool inner_row = y > 0 && y < H - 1;
-        if (inner_row) flat_row(&im->z[(size_t)y * W], W, chi2, noise_a, noise_b, flat);
+        if (inner_row) flat_row(&im->z[(size_t)y * W], W, chi2, noise_a, noise_b, flat, plane + (size_t)y * W);
         for (int x = 0; x < W; ++x) {
             size_t i = (size_t)y * W + x;
             uint8_t f = im->flags[i];
@@ -62,6 +86,8 @@ uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, 
             im->flags[i] = f;
         }
     }
+    /* after all the tests, which read the measured depths */
+    take_plane_depth(W * H, im->flags, plane, im->z, im->xyz, im->xyz + (size_t)W * H);
     *exposed_out = exposed;
     *coloured_out = coloured;
     return reliable;

@@ -156,14 +156,14 @@ static dynem__rgbd* small_rgbd(int W, int H)
     dynem__rgbd* im = calloc(1, sizeof *im);
     size_t n = (size_t)W * H;
     im->width = W, im->height = H;
-    im->z = calloc(n, 4), im->flags = calloc(n, 1), im->rgb = calloc(n * 3, 4);
+    im->z = calloc(n, 4), im->flags = calloc(n, 1), im->rgb = calloc(n * 3, 4), im->xyz = calloc(2 * n, 4);
     im->fill_num = calloc(n, 4), im->fill_den = calloc(n, 4), im->run_depth = calloc(n, 4), im->run_dist = calloc(n, 4);
     return im;
 }
 
 static void free_rgbd(dynem__rgbd* im)
 {
-    free(im->z), free(im->flags), free(im->rgb), free(im->fill_num), free(im->fill_den), free(im->run_depth),
+    free(im->z), free(im->flags), free(im->rgb), free(im->xyz), free(im->fill_num), free(im->fill_den), free(im->run_depth),
         free(im->run_dist), free(im);
 }
 
@@ -194,6 +194,60 @@ static void test_flatness_and_exposure(void** state)
     assert_false(im->flags[4 * W + 3] & DYNEM__PX_EXPOSED);
     assert_false(im->flags[5 * W + 3] & DYNEM__PX_RELIABLE);
     assert_true(im->flags[2 * W + 2] & DYNEM__PX_RELIABLE);
+    assert_float_equal(im->z[2 * W + 2], 1.0f + 0.02f + 0.04f, 1e-6); /* a plane's own depth */
+    assert_float_equal(im->z[2 * W + 5], 1.0f + 0.05f + 0.04f, 0);    /* not flat: as measured */
+    free_rgbd(im);
+}
+
+/* Flat pixels take the depth of their 3×3 plane fit (the mean of the 9 measured depths,
+ * in double here), their x, y scaled along the same ray; the rest keep theirs. On a
+ * noisy slanted plane the error against the true plane falls by about 3. */
+static void test_flat_pixels_take_plane_depth(void** state)
+{
+    (void)state;
+    const int W = 40, H = 30;
+    const size_t n = (size_t)W * H;
+    dynem__rgbd* im = small_rgbd(W, H);
+    float *z0 = malloc(n * sizeof(float)), *truth = malloc(n * sizeof(float));
+    uint32_t rng = 12345;
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            const size_t i = (size_t)y * W + x;
+            rng = rng * 1664525u + 1013904223u;
+            truth[i] = 1.5f + 0.01f * x + 0.005f * y;
+            const float noise = 0.004f * ((float)(rng >> 8) / (1 << 24) - 0.5f); /* ±2 mm */
+            im->z[i] = z0[i] = x == 25 && y == 12 ? truth[i] + 0.3f : truth[i] + noise; /* one outlier */
+            im->xyz[i] = 0.1f * im->z[i], im->xyz[n + i] = -0.2f * im->z[i];
+            im->flags[i] = DYNEM__PX_DEPTH | DYNEM__PX_COLOUR;
+            im->rgb[3 * i] = im->rgb[3 * i + 1] = im->rgb[3 * i + 2] = 0.4f;
+        }
+    uint32_t exposed, coloured;
+    dynem__label_reliable(im, 0.05f, 0.95f, 16.8f, 0.0015f, 0.002f, &exposed, &coloured);
+    double raw = 0, fitted = 0;
+    int flat = 0;
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            const size_t i = (size_t)y * W + x;
+            double want = z0[i];
+            if (im->flags[i] & DYNEM__PX_FLAT) {
+                want = 0;
+                for (int dy = -1; dy <= 1; ++dy)
+                    for (int dx = -1; dx <= 1; ++dx) want += z0[i + dy * W + dx] / 9.0;
+                raw += (z0[i] - truth[i]) * (double)(z0[i] - truth[i]);
+                fitted += (im->z[i] - truth[i]) * (double)(im->z[i] - truth[i]);
+                flat++;
+            }
+            assert_float_equal(im->z[i], want, 1e-5);
+            assert_float_equal(im->xyz[i], 0.1 * want, 1e-5);
+            assert_float_equal(im->xyz[n + i], -0.2 * want, 1e-5);
+        }
+    for (int dy = -1; dy <= 1; ++dy) /* around the outlier: no plane */
+        for (int dx = -1; dx <= 1; ++dx) assert_false(im->flags[(12 + dy) * W + 25 + dx] & DYNEM__PX_FLAT);
+    printf("plane depth: %d flat pixels, rms %.2f mm measured, %.2f mm fitted\n", flat, 1e3 * sqrt(raw / flat),
+           1e3 * sqrt(fitted / flat));
+    assert_true(flat > (W - 2) * (H - 2) - 9 - 50);
+    assert_true(fitted < 0.45 * raw); /* variance; 1/9 for independent noise, minus neighbours' overlap at the borders */
+    free(z0), free(truth);
     free_rgbd(im);
 }
 
@@ -1284,6 +1338,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_equirect_seam_and_poles),
         cmocka_unit_test(test_flatness_and_exposure),
+        cmocka_unit_test(test_flat_pixels_take_plane_depth),
         cmocka_unit_test(test_hole_filling_brute_force),
         cmocka_unit_test(test_nv21_and_rgba_sampling),
         cmocka_unit_test(test_correction_closed_form),
