@@ -2,8 +2,10 @@
  *
  * acquire.frame: median ms per depth frame (colour copy + stages 1–6), one thread,
  *   224×172 into 2000×1000, 240 frames; acquire.<stage> per stage; acquire.frame.thread_cpu
- *   the same frames in thread CPU time (robust on a shared machine). Errors against the
- *   ground truth with correction on (default model) and off (DYNEM_COLOUR_MODEL_NONE).
+ *   the same frames in thread CPU time (robust on a shared machine), all with the default
+ *   splat (triangles); acquire.frame.points the same sweep with DYNEM_EM_SPLAT_POINTS.
+ *   Errors against the ground truth with correction on (default model) and off
+ *   (DYNEM_COLOUR_MODEL_NONE).
  *   The *_floor figures: the same sweep without exposure/WB drift and without correction,
  *   i.e. what the acquisition gets with a perfect correction: the error left there comes
  *   from edges (a texel-sized point sample holds one side or the other; NV21 chroma is
@@ -182,23 +184,23 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
         dynem_acquirer_destroy(a);
     }
     {
-        /* DYNEM_EM_SPLAT_TRIANGLES on the same sweep: acquire.frame.triangles (ms per frame,
-         * timed like acquire.frame) and its errors */
-        dynem__em_eval tri;
-        a = make_acquirer_splat(ctx, &q, DYNEM_COLOUR_MODEL_DEFAULT, 0, DYNEM_EM_SPLAT_TRIANGLES);
+        /* DYNEM_EM_SPLAT_POINTS (the default is triangles) on the same sweep:
+         * acquire.frame.points (ms per frame, timed like acquire.frame) and its errors */
+        dynem__em_eval pts;
+        a = make_acquirer_splat(ctx, &q, DYNEM_COLOUR_MODEL_DEFAULT, 0, DYNEM_EM_SPLAT_POINTS);
         for (int k = 0; a && k < q.n; ++k) {
             double t0 = dynem_bench_now_ms();
             feed(a, &q, k);
-            if (k > 0) dynem_bench_sample(b, "acquire.frame.triangles", dynem_bench_now_ms() - t0);
+            if (k > 0) dynem_bench_sample(b, "acquire.frame.points", dynem_bench_now_ms() - t0);
         }
         if (a) {
-            evaluate(&q, a, &tri);
-            const char* e = "acquire.frame.triangles";
-            dynem_bench_sample_error(b, e, "coverage", tri.coverage);
-            dynem_bench_sample_error(b, e, "colour_rel_rms", tri.colour_rel_rms);
-            dynem_bench_sample_error(b, e, "colour_rel_rms_texel_mean", tri.colour_rel_rms_texel_mean);
-            dynem_bench_sample_error(b, e, "wrong_surface_share", tri.wrong_surface);
-            dynem_bench_sample_error(b, e, "depth_rms_m", tri.depth_rms);
+            evaluate(&q, a, &pts);
+            const char* e = "acquire.frame.points";
+            dynem_bench_sample_error(b, e, "coverage", pts.coverage);
+            dynem_bench_sample_error(b, e, "colour_rel_rms", pts.colour_rel_rms);
+            dynem_bench_sample_error(b, e, "colour_rel_rms_texel_mean", pts.colour_rel_rms_texel_mean);
+            dynem_bench_sample_error(b, e, "wrong_surface_share", pts.wrong_surface);
+            dynem_bench_sample_error(b, e, "depth_rms_m", pts.depth_rms);
         }
         dynem_acquirer_destroy(a);
     }

@@ -92,7 +92,7 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
     DEF(max_pose_jump, 1.0f);
     DEF(colour_buffer, 3);
     if (d->colour_model == DYNEM_COLOUR_MODEL_DEFAULT) d->colour_model = DYNEM_COLOUR_MODEL_DIAGONAL;
-    if (d->em_splat == DYNEM_EM_SPLAT_DEFAULT) d->em_splat = DYNEM_EM_SPLAT_POINTS;
+    if (d->em_splat == DYNEM_EM_SPLAT_DEFAULT) d->em_splat = DYNEM_EM_SPLAT_TRIANGLES;
 #undef DEF
     const char* bad = NULL;
     if (d->depth_width < 3 || d->depth_height < 3 || d->depth_width > 4096 || d->depth_height > 4096)

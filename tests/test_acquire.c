@@ -59,12 +59,17 @@ static void make_wall(rig* r, const float pose[16], float dist, const uint8_t sr
     memcpy(r->colour.pose, pose, 64);
 }
 
+/* The splat the rig-based tests run with: main runs them with points (whose exact
+ * texels test_surface_interior_gaps_and_nearer_depth predicts) and again with the
+ * default, triangles (test_triangles_against_brute_force checks those texels). */
+static dynem_em_splat splat = DYNEM_EM_SPLAT_POINTS;
+
 static rig* rig_new(const float origin[3])
 {
     rig* r = calloc(1, sizeof *r);
     assert_int_equal(dynem_context_create(NULL, &r->ctx), DYNEM_OK);
     dynem_acquirer_desc d = {.struct_size = sizeof d, .depth_width = DW, .depth_height = DH, .em_width = EMW,
-                             .em_height = EMH};
+                             .em_height = EMH, .em_splat = splat};
     if (origin) memcpy(d.origin, origin, sizeof d.origin);
     assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
     return r;
@@ -595,7 +600,7 @@ static void check_changed_list(int emw, int emh, int frames)
 {
     rig* r = rig_new(NULL);
     dynem_acquirer_destroy(r->acq);
-    dynem_acquirer_desc d = {.depth_width = DW, .depth_height = DH, .em_width = emw, .em_height = emh};
+    dynem_acquirer_desc d = {.depth_width = DW, .depth_height = DH, .em_width = emw, .em_height = emh, .em_splat = splat};
     assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
     float pose[16];
     pose_at(pose, 0, 0, 0.05f); /* trusted sphere: every frame rewrites the wall */
@@ -1281,7 +1286,7 @@ static void run_synth(dynem_colour_model model, dynem__em_eval* ev, int* accepte
     assert_non_null(s);
     dynem_context* ctx;
     dynem_context_create(NULL, &ctx);
-    dynem_acquirer_desc d = {.em_width = 1000, .em_height = 500, .colour_model = model};
+    dynem_acquirer_desc d = {.em_width = 1000, .em_height = 500, .colour_model = model, .em_splat = splat};
     dynem__synth_origin(s, d.origin);
     dynem_acquirer* a;
     assert_int_equal(dynem_acquirer_create(ctx, &d, &a), DYNEM_OK);
@@ -1333,6 +1338,13 @@ static void test_synthetic_sweep(void** state)
     assert_true(on.depth_rms_interior < 0.3);
 }
 
+static int with_triangles(void** state)
+{
+    (void)state;
+    splat = DYNEM_EM_SPLAT_DEFAULT; /* = TRIANGLES */
+    return 0;
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1360,5 +1372,21 @@ int main(void)
         cmocka_unit_test(test_em_exr_round_trip),
         cmocka_unit_test(test_synthetic_sweep),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    /* the tests through the acquirer, again with the default splat */
+    const struct CMUnitTest default_splat[] = {
+        cmocka_unit_test(test_wall_and_trusted_sphere),
+        cmocka_unit_test(test_changed_list_each_texel_once),
+        cmocka_unit_test(test_removal_and_backface),
+        cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
+        cmocka_unit_test(test_bad_input_leaves_em_untouched),
+        cmocka_unit_test(test_empty_black_white_frames),
+        cmocka_unit_test(test_one_colour_scene_through_abi),
+        cmocka_unit_test(test_missing_and_late_colour),
+        cmocka_unit_test(test_pose_jump),
+        cmocka_unit_test(test_set_origin_and_reset),
+        cmocka_unit_test(test_em_exr_round_trip),
+        cmocka_unit_test(test_synthetic_sweep),
+    };
+    int failed = cmocka_run_group_tests_name("points", tests, NULL, NULL);
+    return failed + cmocka_run_group_tests_name("triangles (default)", default_splat, with_triangles, NULL);
 }

@@ -11,7 +11,7 @@
  *    camera-intrinsics.txt; each depth frame takes the nearest colour and pose (≤ 20 ms).
  * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000);
  * --mse-threshold the colour-correction gate (noisier sensors need more than the default).
- * --splat triangles draws the RGB-D image into the EM as triangles (dynem/acquire.h).
+ * --splat points writes pixels instead of the default triangles (dynem/acquire.h).
  * Real sequences become point clouds (depth subsampled 2× to a 320×240 RGB-D image,
  * confidence 1) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
  * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).

@@ -13,6 +13,8 @@
  *   2. reliability.c  a pixel is *reliable* when it has confident depth, is well exposed
  *                     (not all RGB < exposure_low, not all > exposure_high) and passes a
  *                     χ² flatness test on its 8 neighbours' depths (Mitsunaga & Nayar).
+ *                     A flat pixel then takes the depth of its fitted 3×3 plane (1/3
+ *                     of the sensor noise; beyond the paper, see reliability.c).
  *   3. holes.c        holes get the weighted mean depth of the nearest depth-reliable
  *                     (confident + flat) pixel along the 8 directions, w_n = 1 − x_n/w
  *                     (x_n: distance in pixels, w: image width); their colour is then
@@ -42,23 +44,24 @@
  *                     mse_threshold: the frame is rejected (not projected) and the
  *                     previous matrix stays current. Fewer than min_pairs pairs (a view
  *                     of new ground, the first frame): the previous matrix is used.
- *   6. envmap.c       every pixel inside one surface (linked to its 4 neighbours: they
- *                     have depth and colour, their depths agree to 3 % + 1 cm, and all
- *                     or none clip) is corrected and updates its texel; pixels on depth
- *                     edges and clip borders are left out (their colour may belong to
- *                     the other side). A one-texel gap between a pixel's texel and its
- *                     linked right / lower neighbour's gets their mean. Rules: trusted
- *                     sphere (device within trusted_radius of the origin): replace;
- *                     backface (device projects beyond the surface on the origin→texel
- *                     ray): skip; nearer surface (range < stored − 3σ(range)): replace
- *                     colour and depth; same surface (within ±3σ): replace the colour,
- *                     average the depth; farther: only when the device lies within
- *                     removal_distance of the ray origin→texel (removal: colour and
- *                     depth replaced, the old surface being gone). em_splat =
- *                     DYNEM_EM_SPLAT_TRIANGLES draws the image as triangles between
- *                     linked pixels instead (no gaps; a pixel on the near side of a
- *                     depth step draws with its inward neighbour's colour; more
- *                     accurate, slower).
+ *   6. envmap.c       neighbouring pixels are linked when they lie on one surface (both
+ *                     have depth and colour, their depths agree to 3 % + 1 cm, both or
+ *                     neither clip). By default (DYNEM_EM_SPLAT_TRIANGLES) the image is
+ *                     drawn as triangles between linked pixels: every texel centre
+ *                     inside takes the barycentric blend of the corners' corrected
+ *                     colour and range (no gaps; nothing drawn across a depth edge or a
+ *                     clip border; a pixel on the near side of a depth step draws with
+ *                     its inward neighbour's colour). DYNEM_EM_SPLAT_POINTS (cheaper,
+ *                     less accurate) writes the texel of each pixel linked to its 4
+ *                     neighbours, and the texel between it and its linked right / lower
+ *                     neighbour's, when one texel lies between, gets their mean. Rules
+ *                     for each write: trusted sphere (device within trusted_radius of
+ *                     the origin): replace; backface (device projects beyond the surface
+ *                     on the origin→texel ray): skip; nearer surface (range < stored −
+ *                     3σ(range)): replace colour and depth; same surface (within ±3σ):
+ *                     replace the colour, average the depth; farther: only when the
+ *                     device lies within removal_distance of the ray origin→texel
+ *                     (removal: colour and depth replaced, the old surface being gone).
  *
  * CONTRACT (see also dynem/dynem.h)
  * - Frames are validated completely before anything changes: on any failure the EM, the
@@ -114,12 +117,12 @@ typedef enum dynem_colour_model {
 
 /* How the RGB-D image goes into the EM (plugin/envmap.c). */
 typedef enum dynem_em_splat {
-    DYNEM_EM_SPLAT_DEFAULT = 0, /* = POINTS */
+    DYNEM_EM_SPLAT_DEFAULT = 0, /* = TRIANGLES */
     DYNEM_EM_SPLAT_POINTS,      /* each pixel inside a surface writes its texel (+ one-texel gaps):
-                                   acquire.frame ~1.5 ms, colour error 4.1 %, coverage 96 % */
+                                   acquire.frame.points ~1.3 ms, colour error 3.8 %, coverage 96 % */
     DYNEM_EM_SPLAT_TRIANGLES    /* the image drawn as triangles between linked pixels: every
                                    texel centre inside gets the barycentric blend; acquire.frame
-                                   ~2.2 ms, colour error 3.0 %, coverage 99.4 % */
+                                   ~1.5 ms, colour error 2.9 %, coverage 99.4 % */
 } dynem_em_splat;
 
 typedef struct dynem_acquirer_desc {
@@ -141,7 +144,7 @@ typedef struct dynem_acquirer_desc {
     float max_pose_jump;           /* metres between consecutive depth frames; 0 = 1.0 */
     int colour_buffer;             /* colour frames kept for pairing; 0 = 3 */
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
-    dynem_em_splat em_splat;       /* 0 = POINTS */
+    dynem_em_splat em_splat;       /* 0 = TRIANGLES */
 } dynem_acquirer_desc;
 
 /* Chosen from the sweep in `dynem bench` (acquire.mse_gate) by the rule "no good frame of
