@@ -33,10 +33,18 @@
  *                     from one pixel in four; pairs sharing one quantised colour (a flat
  *                     region, rounded the same way) count n^(-1/3) each. On the
  *                     synthetic sweep (`dynem bench`, acquire.frame) the gains give
- *                     4.1 % EM colour error against 18 % (3×3) and 15 % (affine), and
- *                     recover a known exposure/WB change to 0.37 % (3×3: 6.9 %, affine:
- *                     8.8 %, acquire.colour_matrix): exposure and white balance are per-channel
- *                     gains, the extra terms mostly fit noise. The 3×3 and affine models
+ *                     2.9 % EM colour error against 13 % (3×3) and 17 % (affine), and
+ *                     recover a known exposure/WB change to 0.30 % (3×3: 7.7 %, affine:
+ *                     9.9 %, acquire.colour_matrix). Exposure and white balance are
+ *                     per-channel gains; the 3×3's extra terms fit noise, and least
+ *                     squares with noise in c (8 bits, NV21 chroma shared by 2×2 pixels)
+ *                     against the small chroma spread of a near-grey scene mixes the
+ *                     channels: after 60 frames with no drift at all its diagonal is
+ *                     0.96 / 0.98 / 0.94 and its cross terms ~0.02, a desaturation each
+ *                     frame inherits from the EM it is fitted against. Taking an 8-bit
+ *                     quantisation noise model off the normal equations cuts that drift
+ *                     to ~1 % but not the sweep's error (21 %): the chroma noise depends
+ *                     on the texture and couples the channels. The 3×3 and affine models
  *                     are least squares ridge-regularised toward the previous accepted
  *                     matrix (degenerate pair sets — few, one colour, saturated — give a
  *                     finite, bounded matrix), refitted on the pairs within 3 RMS of the
