@@ -8,9 +8,9 @@
  *   (DYNEM_COLOUR_MODEL_NONE).
  *   The *_floor figures: the same sweep without exposure/WB drift and without correction,
  *   i.e. what the acquisition gets with a perfect correction: the error left there comes
- *   from edges (a texel-sized point sample holds one side or the other; NV21 chroma is
- *   shared by 2×2 pixels) and from texels holding another surface, not from the colour
- *   correction. colour_rel_rms_smooth leaves those out (right surface, no depth or colour
+ *   from edges (a texel next to a colour edge holds a blend of both sides or the other
+ *   one; NV21 chroma is shared by 2×2 pixels) and from texels holding another surface,
+ *   not from the colour correction. colour_rel_rms_smooth leaves those out (right surface, no depth or colour
  *   edge in the 3×3 neighbourhood, synth.h).
  * acquire.colour_matrix: correction alone. The EM is built from drift-free frames, then
  *   one frame is shown under known exposure/white-balance gains g; the recovered matrix

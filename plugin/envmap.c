@@ -28,8 +28,8 @@
  * neighbour across from the step (colour_from_inside). Blocks are tested and blended 8 at
  * a time with vector extensions, over a window the size of the group's largest box of
  * texel centres (up to WINDOW_MAX; the row's last 1–7 blocks on padded copies); what is
- * larger (grazing surfaces next to the poles: at most SLOW_MAX_TEXELS, else the corners
- * alone) and what crosses the seam take a scalar path, triangle by triangle.
+ * larger (next to the poles; at most SLOW_MAX_TEXELS, else the corners alone) and what
+ * crosses the seam take a scalar path, triangle by triangle.
  *
  * Measured on the synthetic sweep (`dynem bench`, the same seen set). Triangles
  * (acquire.frame, the default): colour error 2.86 % (2.54 % against the texel means),
@@ -323,10 +323,12 @@ static void link_row_diag(int w, const int32_t* restrict texel, const float* res
     link_row_impl(w, texel, z, clipped, last_row, true, links);
 }
 
-#define SLOW_MAX_TEXELS 32 /* and at most 32 per row: one 32-bit mask */
+#define SLOW_MAX_TEXELS 4096 /* a pixel 1° from a pole spans ~100 texels across at 2000 × 1000 */
 
-/* The slow path: one triangle (pa, pb, pc are pixel indices) with a box of texel centres
- * bigger than 4×4 (grazing surfaces, near the poles) or across the seam. */
+/* The slow path: one triangle (pa, pb, pc are pixel indices) of a block the window
+ * refused: a box over WINDOW_MAX centres (next to the poles, where φ stretches; grazing
+ * surfaces), over 4×4 in a group whose boxes together need more, across the seam, or on
+ * the bottom row. Rows are tested 32 centres at a time. */
 static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const float* corrected, int pa, int pb, int pc)
 {
     const int W = x->em->width, H = x->em->height;
@@ -346,8 +348,8 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
     const float e1u = bu - au, e1v = bv - av, e2u = cu - au, e2v = cv - av;
     const float area = e1u * e2v - e2u * e1v;
     const int corners[3] = {pa, pb, pc};
-    if (nx > SLOW_MAX_TEXELS || nx * ny > SLOW_MAX_TEXELS || !(fabsf(area) > 1e-9f)) {
-        for (int k = 0; k < 3; ++k) { /* next to a pole (φ changes fast) or degenerate: the corners alone */
+    if (nx > W / 2 || nx * ny > SLOW_MAX_TEXELS || !(fabsf(area) > 1e-9f)) {
+        for (int k = 0; k < 3; ++k) { /* around a pole or degenerate: the corners alone */
             const int i = corners[k];
             const float c[3] = {corrected[i], corrected[n + i], corrected[2 * n + i]};
             apply_rules(x->em, x->rules, x->trusted, x->D2, x->rem2, im->texel[i], c[0], c[1], c[2], im->range[i],
@@ -369,18 +371,20 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
         const int y = y0 + j;
         if (y >= H) break;
         const float py = y + 0.5f - av, wb0 = kbu * px0 + kbv * py, wc0 = kcu * px0 + kcv * py;
-        uint32_t inside = 0;
-        for (int i = 0; i < nx; ++i) {
-            const float wb = wb0 + kbu * i, wc = wc0 + kcu * i;
-            inside |= (uint32_t)((wb >= eps) & (wc >= eps) & (1 - wb - wc >= eps)) << i;
-        }
-        while (inside) {
-            const int i = __builtin_ctz(inside), k = x0 + i;
-            inside &= inside - 1;
-            const float wb = wb0 + kbu * i, wc = wc0 + kcu * i, wa = 1 - wb - wc;
-            const float c0 = wa * ra + wb * rb + wc * rc, c1 = wa * ga + wb * gb + wc * gc;
-            const float c2 = wa * ba + wb * bb + wc * bc, r = wa * da + wb * db + wc * dc;
-            apply_rules_at(&cur, na, nb, trusted, D2, rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
+        for (int i0 = 0; i0 < nx; i0 += 32) {
+            uint32_t inside = 0;
+            for (int q = 0; q < 32 && i0 + q < nx; ++q) {
+                const float wb = wb0 + kbu * (i0 + q), wc = wc0 + kcu * (i0 + q);
+                inside |= (uint32_t)((wb >= eps) & (wc >= eps) & (1 - wb - wc >= eps)) << q;
+            }
+            while (inside) {
+                const int i = i0 + __builtin_ctz(inside), k = x0 + i;
+                inside &= inside - 1;
+                const float wb = wb0 + kbu * i, wc = wc0 + kcu * i, wa = 1 - wb - wc;
+                const float c0 = wa * ra + wb * rb + wc * rc, c1 = wa * ga + wb * gb + wc * gc;
+                const float c2 = wa * ba + wb * bb + wc * bc, r = wa * da + wb * db + wc * dc;
+                apply_rules_at(&cur, na, nb, trusted, D2, rem2, y * W + (k < W ? k : k - W), c0, c1, c2, r, s);
+            }
         }
     }
     cursor_end(x->em, &cur);
@@ -462,7 +466,7 @@ static inline __attribute__((always_inline)) void block8_setup(const block8_in* 
     g->pu0 = __builtin_convertvector(g->x0, vf8) + half - ub, g->pv0 = __builtin_convertvector(g->y0, vf8) + half - vb;
 }
 
-/* candidate k of the N×N window: inside the upper (in1) or the lower (in2) triangle, and
+/* candidate (i, j) of the window: inside the upper (in1) or the lower (in2) triangle, and
  * the weights of the corner opposite the diagonal (wp) and of c (wc) */
 static inline __attribute__((always_inline)) void block8_candidate(const block8_geom* g, int i, int j, vi8* in1,
                                                                    vi8* in2, vf8* wp, vf8* wc)
@@ -487,6 +491,7 @@ static inline __attribute__((always_inline)) void block8_candidate(const block8_
  * each. A group whose boxes together would need more (a 16×1 beside a 2×8) refuses those
  * over 4×4. Each lane gathers its block's candidates in a 32-bit mask (one AND and OR a
  * candidate; reducing the lanes to bits for every candidate cost more than the blend). */
+_Static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "block8_blend.inside: lane j's mask in bytes 4j..4j+3");
 typedef struct block8_blend {
     int32_t base[8];    /* block j's first candidate's texel: y0 W + x0 */
     int32_t offset[WINDOW_MAX]; /* candidate k's texel from there */
@@ -524,13 +529,13 @@ static void block8_blend_window(const block8_in* in_, const float* const planes[
         drawn &= ~g.slow;
         window_of(&g, &drawn, &mx, &my);
     }
-    vi8 cand = drawn & 0;
+    vu8 cand = (vu8)drawn & 0;
     for (int jy = 0, k = 0; jy < my; ++jy)
         for (int ix = 0; ix < mx; ++ix, ++k) {
             vi8 in1, in2;
             vf8 wp, wc;
             block8_candidate(&g, ix, jy, &in1, &in2, &wp, &wc);
-            cand |= (in1 | in2) & drawn & (int32_t)(1u << k);
+            cand |= (vu8)(in1 | in2) & (vu8)drawn & (1u << k);
             const vf8 wb = (wp * 0 + 1) - wp - wc;
             for (int ch = 0; ch < 4; ++ch) {
                 const vf8 v = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;

@@ -39,8 +39,9 @@ static void flat_row(const float* restrict z, int W, float chi2, float noise_a, 
         float sq = d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d5 * d5 + d6 * d6 + d7 * d7 + d8 * d8;
         float b = d2 + d5 + d8 - d0 - d3 - d6, v = d6 + d7 + d8 - d0 - d1 - d2;
         float rss = sq - sum * sum * (1.f / 9) - (b * b + v * v) * (1.f / 6);
+        rss = rss < 0 ? 0 : rss; /* an exact plane rounds to ±ε (more so with fused multiply-adds) */
         float sigma = noise_a + noise_b * c * c;
-        out[x] = (all & (rss >= 0) & (rss <= chi2 * sigma * sigma)) ? 1.f : 0.f;
+        out[x] = (all & (rss <= chi2 * sigma * sigma)) ? 1.f : 0.f; /* NaN fails */
         plane[x] = c + sum * (1.f / 9);
     }
 }

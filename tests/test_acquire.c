@@ -186,11 +186,13 @@ static void test_flatness_and_exposure(void** state)
             im->rgb[3 * i] = im->rgb[3 * i + 1] = im->rgb[3 * i + 2] = c;
         }
     im->rgb[3 * (4 * W + 2) + 1] = 0.2f; /* one channel above: not under-exposed */
+    const float z5 = im->z[2 * W + 5];
     uint32_t exposed, coloured;
     dynem__label_reliable(im, 0.05f, 0.95f, 16.8f, 0.0015f, 0.002f, &exposed, &coloured);
     assert_int_equal(coloured, W * H);
     assert_int_equal(exposed, W * H - 2 * W + 1);
-    assert_true(im->flags[2 * W + 2] & DYNEM__PX_FLAT);   /* interior of the plane */
+    for (int y = 1; y < H - 1; ++y) /* interior of the plane: exact, every pixel flat */
+        for (int x = 1; x <= 4; ++x) assert_true(im->flags[y * W + x] & DYNEM__PX_FLAT);
     assert_false(im->flags[2 * W + 5] & DYNEM__PX_FLAT);  /* next to the step */
     assert_false(im->flags[2 * W + 6] & DYNEM__PX_FLAT);
     assert_true(im->flags[2 * W + 8] & DYNEM__PX_FLAT);   /* flat far side */
@@ -200,7 +202,7 @@ static void test_flatness_and_exposure(void** state)
     assert_false(im->flags[5 * W + 3] & DYNEM__PX_RELIABLE);
     assert_true(im->flags[2 * W + 2] & DYNEM__PX_RELIABLE);
     assert_float_equal(im->z[2 * W + 2], 1.0f + 0.02f + 0.04f, 1e-6); /* a plane's own depth */
-    assert_float_equal(im->z[2 * W + 5], 1.0f + 0.05f + 0.04f, 0);    /* not flat: as measured */
+    assert_true(im->z[2 * W + 5] == z5);                               /* not flat: as measured */
     free_rgbd(im);
 }
 
@@ -790,15 +792,17 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
  * centre is looked up in every triangle of the pixel grid (in EM coordinates), and takes
  * the barycentric blend of its corners' colour and range. A triangle counts when its three
  * corners are linked (depth within 3 % + 1 cm, none on a clip border). The frame looks
- * along +Z, so its triangles straddle the seam (φ = 0); at 720×360 (0.5° per texel) a
- * pixel spans ~4 texels, so many blocks are refused by the 4×4 window and take the
- * scalar path, at 360×180 they fit it. */
+ * along +Z, so its triangles straddle the seam (φ = 0); at 360×180 a pixel spans ~2 texels,
+ * at 720×360 ~4. Pitched 1.2 rad toward a pole (its top row passes within 1° of it), φ
+ * stretches: boxes grow to 11 (360) and 20 (720) texels across, which takes the windows
+ * over 16 centres (23 / 68 of the 92 groups), groups whose boxes together need over 32
+ * (2 at 360: those over 4×4 refused) and the scalar path (76 / 630 triangles). */
 /* step: the right half of the wall 1 m farther (2 m) and the colour camera 11 cm to the
  * right, so that it sees the far wall next to the step: the near side's last pixels
  * then take the colour of their inward neighbours (colour_from_inside). */
 static bool depth_within(double za, double zb) { return fabs(za - zb) <= 0.03 * fmin(za, zb) + 0.01; }
 
-static void check_triangles(int emw, bool clip_region, bool step)
+static void check_triangles(int emw, bool clip_region, bool step, double pitch)
 {
     const int emh = emw / 2;
     rig* r = calloc(1, sizeof *r);
@@ -808,6 +812,8 @@ static void check_triangles(int emw, bool clip_region, bool step)
     assert_int_equal(dynem_acquirer_create(r->ctx, &d, &r->acq), DYNEM_OK);
     float pose[16];
     pose_at(pose, 0, 0, 0.2f);
+    const double cp = cos(pitch), sp = sin(pitch); /* about x: forward (0, 0, 1) → (0, −sin, cos) */
+    pose[5] = (float)cp, pose[6] = (float)sp, pose[9] = (float)-sp, pose[10] = (float)cp;
     const uint8_t grey[3] = {128, 128, 128};
     make_wall(r, pose, 1.0f, grey, 0);
     const double colour_dx = step ? 0.11 : 0; /* 6.6 / 3.3 colour pixels: no ties in the rounding */
@@ -822,13 +828,14 @@ static void check_triangles(int emw, bool clip_region, bool step)
     double U[DW * DH], V[DW * DH], R[DW * DH], C[DW * DH], Z[DW * DH];
     bool clipped[DW * DH], border[DW * DH], located[DW * DH], near_step[DW * DH];
     for (int i = 0; i < DW * DH; ++i) {
-        const double px = r->points[4 * i], py = r->points[4 * i + 1], pz = r->points[4 * i + 2] + 0.2;
+        const double sx = r->points[4 * i], sy = r->points[4 * i + 1];
         Z[i] = r->points[4 * i + 2];
+        const double px = sx, py = cp * sy - sp * Z[i], pz = sp * sy + cp * Z[i] + 0.2; /* world = EM frame */
         R[i] = sqrt(px * px + py * py + pz * pz);
         U[i] = atan2(px, pz) * emw / (2 * M_PI); /* in (−W/2, W/2]: the frame is around +Z */
         V[i] = acos(py / R[i]) * emh / M_PI;
         /* the colour column the pixel samples (fx 30 → 60; nearest) */
-        const double cu = 60 * (px - colour_dx) / Z[i] + 31.5;
+        const double cu = 60 * (sx - colour_dx) / Z[i] + 31.5;
         located[i] = cu >= -0.5 && cu < CW - 0.5;
         /* without the step, centres fall on ties (2x + 0.5): the implementation's float
          * rounding gives 2x + 1 */
@@ -919,8 +926,8 @@ static void check_triangles(int emw, bool clip_region, bool step)
             moved += fabs(col - col_before) > 1e-3;
         }
     printf("triangles %dx%d%s: %d texels checked, %d with an inward colour\n", emw, emh,
-           clip_region ? " (clipped region)" : (step ? " (depth step)" : ""), tested, moved);
-    assert_true(tested > (step ? 1000 : emw == 360 ? 1300 : 6000));
+           clip_region ? " (clipped region)" : step ? " (depth step)" : pitch != 0 ? " (pitched)" : "", tested, moved);
+    assert_true(tested > (step ? 1000 : pitch != 0 ? 3000 : emw == 360 ? 1300 : 6000));
     if (step) assert_true(moved > 20);
     assert_int_equal(known, tested);
     rig_free(r);
@@ -929,10 +936,12 @@ static void check_triangles(int emw, bool clip_region, bool step)
 static void test_triangles_against_brute_force(void** state)
 {
     (void)state;
-    check_triangles(360, false, false);
-    check_triangles(720, false, false);
-    check_triangles(360, true, false);
-    check_triangles(360, false, true);
+    check_triangles(360, false, false, 0);
+    check_triangles(720, false, false, 0);
+    check_triangles(360, true, false, 0);
+    check_triangles(360, false, true, 0);
+    check_triangles(360, false, false, 1.2);
+    check_triangles(720, false, false, 1.2);
     /* a bad em_splat value is refused */
     dynem_context* ctx = NULL;
     assert_int_equal(dynem_context_create(NULL, &ctx), DYNEM_OK);
@@ -1338,6 +1347,31 @@ static void test_synthetic_sweep(void** state)
     assert_true(on.depth_rms_interior < 0.3);
 }
 
+/* The default splat is the triangles: the same EM as DYNEM_EM_SPLAT_TRIANGLES, another
+ * than DYNEM_EM_SPLAT_POINTS (a tilted wall, outside the trusted sphere). */
+static void test_default_splat_is_triangles(void** state)
+{
+    (void)state;
+    const dynem_em_splat kinds[3] = {DYNEM_EM_SPLAT_DEFAULT, DYNEM_EM_SPLAT_TRIANGLES, DYNEM_EM_SPLAT_POINTS};
+    uint64_t hash[3];
+    const dynem_em_splat saved = splat;
+    for (int k = 0; k < 3; ++k) {
+        splat = kinds[k];
+        rig* r = rig_new(NULL);
+        float pose[16];
+        pose_at(pose, 0.05f, 0.02f, 0.2f);
+        pose[0] = pose[10] = 0.8f, pose[2] = -0.6f, pose[8] = 0.6f; /* 37° about y */
+        const uint8_t c[3] = {180, 120, 60};
+        make_wall(r, pose, 1.2f, c, 0);
+        assert_true(submit(r).accepted);
+        hash[k] = em_hash(r);
+        rig_free(r);
+    }
+    splat = saved;
+    assert_true(hash[0] == hash[1]);
+    assert_true(hash[0] != hash[2]);
+}
+
 static int with_triangles(void** state)
 {
     (void)state;
@@ -1357,6 +1391,7 @@ int main(void)
         cmocka_unit_test(test_one_colour_and_degenerate_pairs),
         cmocka_unit_test(test_robust_gains),
         cmocka_unit_test(test_create_defaults_and_bad_desc),
+        cmocka_unit_test(test_default_splat_is_triangles),
         cmocka_unit_test(test_wall_and_trusted_sphere),
         cmocka_unit_test(test_changed_list_each_texel_once),
         cmocka_unit_test(test_surface_interior_gaps_and_nearer_depth),
