@@ -2,7 +2,8 @@
  *
  * acquire.frame: median ms per depth frame (colour copy + stages 1–6), one thread,
  *   224×172 into 2000×1000, 240 frames; acquire.<stage> per stage; acquire.frame.thread_cpu
- *   the same frames in thread CPU time (robust on a shared machine), all with the default
+ *   the same frames in thread CPU time, acquire.frame.best_of_3 the median over frames of
+ *   each frame's least time in three passes (robust on a shared machine), all with the default
  *   splat (triangles); acquire.frame.points the same sweep with DYNEM_EM_SPLAT_POINTS.
  *   Errors against the ground truth with correction on (default model) and off
  *   (DYNEM_COLOUR_MODEL_NONE).
@@ -121,6 +122,7 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     dynem_bench_set_reps(b, SWEEP_FRAMES, 0);
     int i = 0, failures = 0, accepted = 0;
     char name[64];
+    static double best[SWEEP_FRAMES]; /* per frame: the least over the passes (acquire.frame.best_of_3) */
     while (dynem_bench_iterate(b)) {
         if (i > 0) {
             double ms[DYNEM__STAGE_COUNT];
@@ -130,8 +132,9 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
                 dynem_bench_sample(b, name, ms[k]);
             }
         }
-        double c0 = thread_cpu_ms();
+        double c0 = thread_cpu_ms(), t0 = dynem_bench_now_ms();
         if (feed(a, &q, i) != DYNEM_OK) failures++;
+        if (i < SWEEP_FRAMES) best[i] = dynem_bench_now_ms() - t0;
         if (i > 0) dynem_bench_sample(b, "acquire.frame.thread_cpu", thread_cpu_ms() - c0);
         dynem_frame_stats st = {0};
         if (!dynem_acquirer_last_stats(a, &st) && st.accepted) accepted++;
@@ -140,6 +143,20 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     dynem__em_eval on, off, floor_ev = {0};
     evaluate(&q, a, &on);
     dynem_acquirer_destroy(a);
+    /* Two more passes over the same frames (fresh acquirers: the same work, frame by
+     * frame): the median over frames of each frame's least time. On this shared 2-core
+     * machine the plain median moved by up to 1.85× between runs of one binary (every
+     * stage alike); the least of three passes filters most of that. */
+    for (int pass = 1; pass < 3; ++pass) {
+        a = make_acquirer(ctx, &q, DYNEM_COLOUR_MODEL_DEFAULT, 0);
+        for (int k = 0; a && k < q.n && k < SWEEP_FRAMES; ++k) {
+            const double t0 = dynem_bench_now_ms();
+            feed(a, &q, k);
+            best[k] = fmin(best[k], dynem_bench_now_ms() - t0);
+        }
+        dynem_acquirer_destroy(a);
+    }
+    for (int k = 1; k < q.n && k < SWEEP_FRAMES; ++k) dynem_bench_sample(b, "acquire.frame.best_of_3", best[k]);
     a = make_acquirer(ctx, &q, DYNEM_COLOUR_MODEL_NONE, 0);
     for (int k = 0; a && k < q.n; ++k) feed(a, &q, k);
     if (a) evaluate(&q, a, &off);
