@@ -15,8 +15,11 @@
  * AVX-512 and AVX2 clones picked at load time (as the SH kernels, which have AVX2 only;
  * not under ASan, whose instrumentation and ifuncs do not mix). The AVX-512 clone took
  * acquire.frame from 1.90 to 1.76 ms with triangles on this machine (AMD EPYC, Zen 4):
- * 32 vector registers for the triangle kernel, wider loops elsewhere. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+ * 32 vector registers for the triangle kernel, wider loops elsewhere. A build for AVX2 or
+ * more (-march=native, -march=x86-64-v3) takes its own target instead: clones below the
+ * build's target are of no use, and GCC 12 crashes (internal compiler error) on the
+ * triangle kernel's v3 clone under -march=native on an AVX-512 machine. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__AVX2__)
 #define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"), optimize("O3")))
 #elif defined(__GNUC__) && !defined(__clang__)
 #define DYNEM__VECTOR_LOOP __attribute__((optimize("O3")))
