@@ -92,6 +92,16 @@ static dynem_status feed(dynem_acquirer* a, const sequence* q, int i)
     return st ? st : dynem_acquirer_submit_depth(a, &d);
 }
 
+/* Feeds the whole sequence; ms[k]: frame k's time (colour copy + stages 1–6). */
+static void feed_timed(dynem_acquirer* a, const sequence* q, double* ms)
+{
+    for (int k = 0; k < q->n; ++k) {
+        const double t0 = dynem_bench_now_ms();
+        feed(a, q, k);
+        ms[k] = dynem_bench_now_ms() - t0;
+    }
+}
+
 static void evaluate(const sequence* q, dynem_acquirer* a, dynem__em_eval* ev)
 {
     dynem_em_view em;
@@ -122,7 +132,7 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     dynem_bench_set_reps(b, SWEEP_FRAMES, 0);
     int i = 0, failures = 0, accepted = 0;
     char name[64];
-    static double best[SWEEP_FRAMES]; /* per frame: the least over the passes (acquire.frame.best_of_3) */
+    double best[SWEEP_FRAMES], ms[SWEEP_FRAMES]; /* best: per frame, the least over the passes */
     while (dynem_bench_iterate(b)) {
         if (i > 0) {
             double ms[DYNEM__STAGE_COUNT];
@@ -149,14 +159,11 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
      * stage alike); the least of three passes filters most of that. */
     for (int pass = 1; pass < 3; ++pass) {
         a = make_acquirer(ctx, &q, DYNEM_COLOUR_MODEL_DEFAULT, 0);
-        for (int k = 0; a && k < q.n && k < SWEEP_FRAMES; ++k) {
-            const double t0 = dynem_bench_now_ms();
-            feed(a, &q, k);
-            best[k] = fmin(best[k], dynem_bench_now_ms() - t0);
-        }
+        if (a) feed_timed(a, &q, ms);
+        for (int k = 0; a && k < q.n; ++k) best[k] = fmin(best[k], ms[k]);
         dynem_acquirer_destroy(a);
     }
-    for (int k = 1; k < q.n && k < SWEEP_FRAMES; ++k) dynem_bench_sample(b, "acquire.frame.best_of_3", best[k]);
+    for (int k = 1; k < q.n; ++k) dynem_bench_sample(b, "acquire.frame.best_of_3", best[k]);
     a = make_acquirer(ctx, &q, DYNEM_COLOUR_MODEL_NONE, 0);
     for (int k = 0; a && k < q.n; ++k) feed(a, &q, k);
     if (a) evaluate(&q, a, &off);
@@ -205,12 +212,9 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
          * acquire.frame.points (ms per frame, timed like acquire.frame) and its errors */
         dynem__em_eval pts;
         a = make_acquirer_splat(ctx, &q, DYNEM_COLOUR_MODEL_DEFAULT, 0, DYNEM_EM_SPLAT_POINTS);
-        for (int k = 0; a && k < q.n; ++k) {
-            double t0 = dynem_bench_now_ms();
-            feed(a, &q, k);
-            if (k > 0) dynem_bench_sample(b, "acquire.frame.points", dynem_bench_now_ms() - t0);
-        }
         if (a) {
+            feed_timed(a, &q, ms);
+            for (int k = 1; k < q.n; ++k) dynem_bench_sample(b, "acquire.frame.points", ms[k]);
             evaluate(&q, a, &pts);
             const char* e = "acquire.frame.points";
             dynem_bench_sample_error(b, e, "coverage", pts.coverage);

@@ -59,9 +59,10 @@ static void make_wall(rig* r, const float pose[16], float dist, const uint8_t sr
     memcpy(r->colour.pose, pose, 64);
 }
 
-/* The splat the rig-based tests run with: main runs them with points (whose exact
- * texels test_surface_interior_gaps_and_nearer_depth predicts) and again with the
- * default, triangles (test_triangles_against_brute_force checks those texels). */
+/* The splat the rig-based tests run with, set by main's groups: points for the stage
+ * tests (test_surface_interior_gaps_and_nearer_depth predicts the points' texels;
+ * test_triangles_against_brute_force sets its own), and each of points and the default,
+ * triangles, for the tests through the acquirer. */
 static dynem_em_splat splat = DYNEM_EM_SPLAT_POINTS;
 
 static rig* rig_new(const float origin[3])
@@ -1372,6 +1373,13 @@ static void test_default_splat_is_triangles(void** state)
     assert_true(hash[0] != hash[2]);
 }
 
+static int with_points(void** state)
+{
+    (void)state;
+    splat = DYNEM_EM_SPLAT_POINTS;
+    return 0;
+}
+
 static int with_triangles(void** state)
 {
     (void)state;
@@ -1381,7 +1389,8 @@ static int with_triangles(void** state)
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
+    /* the stages one by one, and the splats' own texels (points, then triangles) */
+    const struct CMUnitTest stages[] = {
         cmocka_unit_test(test_equirect_seam_and_poles),
         cmocka_unit_test(test_flatness_and_exposure),
         cmocka_unit_test(test_flat_pixels_take_plane_depth),
@@ -1392,23 +1401,11 @@ int main(void)
         cmocka_unit_test(test_robust_gains),
         cmocka_unit_test(test_create_defaults_and_bad_desc),
         cmocka_unit_test(test_default_splat_is_triangles),
-        cmocka_unit_test(test_wall_and_trusted_sphere),
-        cmocka_unit_test(test_changed_list_each_texel_once),
         cmocka_unit_test(test_surface_interior_gaps_and_nearer_depth),
         cmocka_unit_test(test_triangles_against_brute_force),
-        cmocka_unit_test(test_removal_and_backface),
-        cmocka_unit_test(test_points_at_and_behind_origin_and_zero),
-        cmocka_unit_test(test_bad_input_leaves_em_untouched),
-        cmocka_unit_test(test_empty_black_white_frames),
-        cmocka_unit_test(test_one_colour_scene_through_abi),
-        cmocka_unit_test(test_missing_and_late_colour),
-        cmocka_unit_test(test_pose_jump),
-        cmocka_unit_test(test_set_origin_and_reset),
-        cmocka_unit_test(test_em_exr_round_trip),
-        cmocka_unit_test(test_synthetic_sweep),
     };
-    /* the tests through the acquirer, again with the default splat */
-    const struct CMUnitTest default_splat[] = {
+    /* through the acquirer: run with each splat */
+    const struct CMUnitTest acquirer[] = {
         cmocka_unit_test(test_wall_and_trusted_sphere),
         cmocka_unit_test(test_changed_list_each_texel_once),
         cmocka_unit_test(test_removal_and_backface),
@@ -1422,6 +1419,7 @@ int main(void)
         cmocka_unit_test(test_em_exr_round_trip),
         cmocka_unit_test(test_synthetic_sweep),
     };
-    int failed = cmocka_run_group_tests_name("points", tests, NULL, NULL);
-    return failed + cmocka_run_group_tests_name("triangles (default)", default_splat, with_triangles, NULL);
+    int failed = cmocka_run_group_tests_name("stages", stages, with_points, NULL);
+    failed += cmocka_run_group_tests_name("acquirer, points", acquirer, with_points, NULL);
+    return failed + cmocka_run_group_tests_name("acquirer, triangles (default)", acquirer, with_triangles, NULL);
 }
