@@ -64,13 +64,8 @@ const char* dynem_frame_outcome_string(dynem_frame_outcome o)
 
 static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* in, dynem_acquirer_desc* d)
 {
-    memset(d, 0, sizeof *d);
-    if (in) {
-        dynem_status st = dynem__check_struct_size(ctx, in->struct_size, sizeof *d, "dynem_acquirer_desc");
-        if (st != DYNEM_OK) return st;
-        memcpy(d, in, in->struct_size ? in->struct_size : sizeof *d);
-    }
-    d->struct_size = sizeof *d;
+    dynem_status st = dynem__read_desc(ctx, d, sizeof *d, in, "dynem_acquirer_desc");
+    if (st != DYNEM_OK) return st;
 #define DEF(field, value) if (d->field == 0) d->field = (value)
     DEF(depth_width, 224);
     DEF(depth_height, 172);
@@ -200,10 +195,8 @@ static dynem_status check_colour(dynem_acquirer* a, const dynem_colour_frame* f,
     const char* fn = "dynem_acquirer_submit_colour";
     if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: acquirer is NULL", fn);
     if (!f) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: frame is NULL", fn);
-    dynem_status st = dynem__check_struct_size(a->ctx, f->struct_size, sizeof *c, "dynem_colour_frame");
+    dynem_status st = dynem__read_desc(a->ctx, c, sizeof *c, f, "dynem_colour_frame");
     if (st != DYNEM_OK) return st;
-    memset(c, 0, sizeof *c);
-    memcpy(c, f, f->struct_size ? f->struct_size : sizeof *c);
     if (c->format != DYNEM_PIXEL_NV21 && c->format != DYNEM_PIXEL_RGBA8)
         return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: unknown pixel format %d", fn, (int)c->format);
     if (c->width < 2 || c->height < 2 || c->width > 16384 || c->height > 16384)
@@ -285,10 +278,8 @@ static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, d
     const char* fn = "dynem_acquirer_submit_depth";
     if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: acquirer is NULL", fn);
     if (!f) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: frame is NULL", fn);
-    dynem_status st = dynem__check_struct_size(a->ctx, f->struct_size, sizeof *c, "dynem_depth_frame");
+    dynem_status st = dynem__read_desc(a->ctx, c, sizeof *c, f, "dynem_depth_frame");
     if (st != DYNEM_OK) return st;
-    memset(c, 0, sizeof *c);
-    memcpy(c, f, f->struct_size ? f->struct_size : sizeof *c);
     if (c->point_count && !c->points)
         return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: points is NULL with point_count %u", fn,
                            c->point_count);

@@ -78,17 +78,31 @@ dynem_status dynem__check_struct_size(dynem_context* ctx, uint32_t given, size_t
     return DYNEM_OK;
 }
 
+dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const void* src, const char* what)
+{
+    memset(dst, 0, known);
+    uint32_t given = 0;
+    if (src) {
+        memcpy(&given, src, sizeof given);
+        dynem_status st = dynem__check_struct_size(ctx, given, known, what);
+        if (st != DYNEM_OK) return st;
+        if (given != 0 && given < sizeof given)
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "%s: struct_size %u is smaller than the struct_size field itself", what, given);
+        memcpy(dst, src, given ? given : known);
+    }
+    given = (uint32_t)known;
+    memcpy(dst, &given, sizeof given);
+    return DYNEM_OK;
+}
+
 dynem_status dynem_context_create(const dynem_context_desc* desc, dynem_context** out_ctx)
 {
     if (!out_ctx) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_context_create: out_ctx is NULL");
     *out_ctx = NULL;
-    dynem_context_desc d = {0};
-    if (desc) {
-        dynem_status st = dynem__check_struct_size(NULL, desc->struct_size, sizeof d, "dynem_context_desc");
-        if (st != DYNEM_OK) return st;
-        size_t n = desc->struct_size ? desc->struct_size : sizeof d;
-        memcpy(&d, desc, n);
-    }
+    dynem_context_desc d;
+    dynem_status st = dynem__read_desc(NULL, &d, sizeof d, desc, "dynem_context_desc");
+    if (st != DYNEM_OK) return st;
     if ((unsigned)d.logger.min_level > DYNEM_LOG_ERROR)
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_context_create: logger.min_level %d out of range",
                            (int)d.logger.min_level);

@@ -27,4 +27,11 @@ void dynem__logf(dynem_context* ctx, dynem_log_level level, const char* fmt, ...
  * whose missing tail is treated as zero). Returns DYNEM_OK or a failure. */
 dynem_status dynem__check_struct_size(dynem_context* ctx, uint32_t given, size_t known, const char* what);
 
+/* Reads a caller's desc (whose first field is `uint32_t struct_size`) into *dst, `known`
+ * bytes: only the bytes within the caller's struct_size are read (an older, smaller
+ * struct's missing tail stays zero = the defaults); struct_size 0 means `known`. Rejects
+ * a size larger than `known`, or one too small to hold the struct_size field itself.
+ * src == NULL leaves *dst all zero. dst->struct_size is set to `known` on success. */
+dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const void* src, const char* what);
+
 #endif

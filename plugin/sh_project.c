@@ -402,10 +402,9 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     if (!out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: out is NULL", fn);
     *out = NULL;
     if (!desc) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc is NULL", fn);
-    dynem_status st = dynem__check_struct_size(NULL, desc->struct_size, sizeof *desc, "dynem_sh_projector_desc");
+    dynem_sh_projector_desc d;
+    dynem_status st = dynem__read_desc(NULL, &d, sizeof d, desc, "dynem_sh_projector_desc");
     if (st) return st;
-    dynem_sh_projector_desc d = {0};
-    memcpy(&d, desc, desc->struct_size ? desc->struct_size : sizeof d);
     if (d.width < 1 || d.height < 1 || d.width > 65536 || d.height > 65536 ||
         (uint64_t)d.width * (uint64_t)d.height > (1u << 28))
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: EM size %dx%d outside [1, 65536]² / 2^28 texels", fn,

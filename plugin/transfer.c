@@ -618,14 +618,8 @@ static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RT
 
 static dynem_status fill_defaults(dynem_context* ctx, const dynem_bake_desc* in, dynem_bake_desc* d)
 {
-    memset(d, 0, sizeof *d);
-    if (in) {
-        dynem_status st = dynem__check_struct_size(ctx, in->struct_size, sizeof *in, "dynem_bake_desc");
-        if (st) return st;
-        size_t n = in->struct_size ? in->struct_size : sizeof *in;
-        memcpy(d, in, n);
-    }
-    d->struct_size = sizeof *d;
+    dynem_status st = dynem__read_desc(ctx, d, sizeof *d, in, "dynem_bake_desc");
+    if (st) return st;
     if (!d->bands) d->bands = 5;
     if (!d->rays) d->rays = 1024;
     if (!d->plane_resolution) d->plane_resolution = 32;
