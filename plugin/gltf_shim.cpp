@@ -29,14 +29,23 @@ extern "C" {
 #include "internal.h"
 }
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cfloat>
+#include <climits>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <map>
 #include <memory>
 #include <new>
+#include <set>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -46,7 +55,7 @@ using json = nlohmann::json;
 namespace {
 
 constexpr uint32_t kDefaultMaxVertices = 50000000u;
-constexpr uint64_t kMaxFileBytes = 2000000000ull;
+constexpr uint64_t kMaxFileBytes = DYNEM_ASSET_MAX_FILE_BYTES;
 const char* const kPlaneName = "_DYNEM_PLANE";
 
 struct Failure {
@@ -55,6 +64,186 @@ struct Failure {
 };
 
 [[noreturn]] void fail(dynem_status st, const std::string& msg) { throw Failure{st, msg}; }
+
+/* ---- files: regular files only, read whole, size-capped --------------------------- */
+
+/* The bytes of the regular file at path; `what` names it in messages. Directories,
+ * FIFOs, devices and files that report size 0 (/proc) are refused before reading:
+ * O_NONBLOCK keeps a FIFO from blocking the open, fstat's size bounds the read. */
+std::vector<uint8_t> read_regular_file(const std::string& path, const std::string& what)
+{
+    int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) fail(DYNEM_ERROR_IO, "cannot open " + what + ": " + std::strerror(errno));
+    std::unique_ptr<int, void (*)(int*)> guard(&fd, [](int* f) { ::close(*f); });
+    struct stat st;
+    if (::fstat(fd, &st) != 0) fail(DYNEM_ERROR_IO, "cannot stat " + what + ": " + std::strerror(errno));
+    if (S_ISDIR(st.st_mode)) fail(DYNEM_ERROR_IO, what + " is a directory, not a file");
+    if (!S_ISREG(st.st_mode)) fail(DYNEM_ERROR_IO, what + " is not a regular file (a FIFO, device or socket)");
+    if (st.st_size == 0) fail(DYNEM_ERROR_FORMAT, what + " is empty (or a special file that reports size 0, e.g. in /proc)");
+    if ((uint64_t)st.st_size > kMaxFileBytes)
+        fail(DYNEM_ERROR_OVERFLOW, what + " has " + std::to_string((uint64_t)st.st_size) + " bytes, more than the limit of " +
+                                       std::to_string(kMaxFileBytes));
+    std::vector<uint8_t> bytes((size_t)st.st_size);
+    size_t got = 0;
+    while (got < bytes.size()) {
+        ssize_t n = ::read(fd, bytes.data() + got, bytes.size() - got);
+        if (n < 0 && errno == EINTR) continue;
+        if (n < 0) fail(DYNEM_ERROR_IO, "cannot read " + what + ": " + std::strerror(errno));
+        if (n == 0) fail(DYNEM_ERROR_IO, "cannot read " + what + ": it shrank while being read");
+        got += (size_t)n;
+    }
+    return bytes;
+}
+
+/* ---- external resources: only files inside the asset's own directory -------------- */
+
+/* realpath() as a string, "" when it cannot be resolved (errno set). */
+std::string real_path(const std::string& path)
+{
+    char* r = ::realpath(path.c_str(), nullptr);
+    if (!r) return std::string();
+    std::string s(r);
+    std::free(r);
+    return s;
+}
+
+bool is_inside(const std::string& real, const std::string& dir_real)
+{
+    if (dir_real.empty() || real.size() <= dir_real.size() || real.compare(0, dir_real.size(), dir_real) != 0) return false;
+    return dir_real.back() == '/' || real[dir_real.size()] == '/'; /* on a path-component boundary */
+}
+
+/* The directory external uris resolve in (realpath'd once); empty for memory loads,
+ * where no external uri resolves. */
+struct AssetDir {
+    std::string path, real;
+};
+
+/* What a glTF uri names, after percent-decoding (glTF uris are URI-encoded, so
+ * %2e%2e is ".."), joining to the asset's directory and resolving "..", "." and
+ * symlinks: the real path of a regular file inside that directory, or a failure naming
+ * the uri. `missing_ok`: a file that does not exist gives "" (images: tinygltf warns). */
+std::string resolve_uri(const AssetDir& dir, const std::string& uri, const std::string& at, bool missing_ok)
+{
+    const std::string what = at + " '" + uri + "'";
+    std::string decoded = tinygltf::dlib::urldecode(uri);
+    if (decoded.empty()) fail(DYNEM_ERROR_FORMAT, what + " is empty");
+    if (decoded[0] == '/' || decoded[0] == '\\') fail(DYNEM_ERROR_FORMAT, what + " is an absolute path (external files must be relative to the asset)");
+    size_t colon = decoded.find(':'), slash = decoded.find('/');
+    if (colon != std::string::npos && (slash == std::string::npos || colon < slash))
+        fail(DYNEM_ERROR_UNSUPPORTED, what + " has a scheme; only data: URIs and relative paths are supported");
+    if (dir.real.empty()) fail(DYNEM_ERROR_FORMAT, what + ": an external file needs the asset loaded from a file (dynem_asset_load)");
+    std::string real = real_path(dir.path + "/" + decoded);
+    if (real.empty()) {
+        if (errno == ENOENT && missing_ok) return std::string();
+        fail(DYNEM_ERROR_FORMAT, "cannot load " + what + ": " + std::strerror(errno));
+    }
+    if (real == dir.real) fail(DYNEM_ERROR_FORMAT, what + " names the asset's directory, not a file");
+    if (!is_inside(real, dir.real))
+        fail(DYNEM_ERROR_FORMAT, what + " resolves to '" + real + "', outside the asset's directory '" + dir.real + "'");
+    struct stat st;
+    if (::stat(real.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
+        fail(DYNEM_ERROR_FORMAT, what + " is not a regular file");
+    return real;
+}
+
+/* Every external buffer and image uri of the document, checked before tinygltf reads
+ * any (its own messages would not say why, and it would read outside). */
+void check_external_uris(const json& doc, const AssetDir& dir)
+{
+    for (const char* key : {"buffers", "images"}) {
+        auto arr = doc.find(key);
+        if (arr == doc.end() || !arr->is_array()) continue;
+        for (size_t i = 0; i < arr->size(); ++i) {
+            const json& o = (*arr)[i];
+            if (!o.is_object() || !o.contains("uri")) continue;
+            std::string at = std::string(key) + "[" + std::to_string(i) + "].uri";
+            if (!o["uri"].is_string()) fail(DYNEM_ERROR_FORMAT, at + " is not a string");
+            const std::string uri = o["uri"].get<std::string>();
+            if (uri.rfind("data:", 0) == 0) continue;
+            resolve_uri(dir, uri, at, std::strcmp(key, "images") == 0);
+        }
+    }
+}
+
+/* tinygltf's file system, confined: it sees only regular files inside the asset's
+ * directory (its FindFile also tries the working directory; that resolves outside and
+ * is refused here too), read by read_regular_file. */
+bool fs_exists(const std::string& path, void* user)
+{
+    const AssetDir* dir = static_cast<const AssetDir*>(user);
+    std::string real = real_path(path);
+    return !real.empty() && is_inside(real, dir->real);
+}
+std::string fs_expand(const std::string& path, void*) { return path; } /* no ~ or $VAR expansion */
+bool fs_read(std::vector<unsigned char>* out, std::string* err, const std::string& path, void* user)
+{
+    const AssetDir* dir = static_cast<const AssetDir*>(user);
+    try {
+        std::string real = real_path(path);
+        if (real.empty() || !is_inside(real, dir->real)) fail(DYNEM_ERROR_FORMAT, "'" + path + "' is outside the asset's directory");
+        *out = read_regular_file(real, "'" + path + "'");
+        return true;
+    } catch (const Failure& f) {
+        if (err) *err += f.message;
+    } catch (const std::bad_alloc&) {
+        if (err) *err += "out of memory";
+    }
+    return false;
+}
+bool fs_write(std::string* err, const std::string&, const std::vector<unsigned char>&, void*)
+{
+    if (err) *err += "the importer writes no files";
+    return false;
+}
+tinygltf::FsCallbacks confined_fs(const AssetDir& dir)
+{
+    return tinygltf::FsCallbacks{&fs_exists, &fs_expand, &fs_read, &fs_write, const_cast<AssetDir*>(&dir)};
+}
+
+/* ---- JSON nesting bound ----------------------------------------------------------- */
+
+/* nlohmann (our parse and tinygltf's) recurses once per nesting level without a bound:
+ * deep input would exhaust the stack. Returns the byte offset where the nesting first
+ * exceeds max_depth, or SIZE_MAX. Brackets inside strings (escapes included) do not
+ * count; whether the text is valid JSON is left to the parser. */
+size_t json_too_deep_at(const uint8_t* p, size_t n, int max_depth)
+{
+    int depth = 0;
+    bool in_string = false;
+    for (size_t i = 0; i < n; ++i) {
+        uint8_t c = p[i];
+        if (in_string) {
+            if (c == '\\') ++i;
+            else if (c == '"') in_string = false;
+        } else if (c == '"') {
+            in_string = true;
+        } else if (c == '[' || c == '{') {
+            if (++depth > max_depth) return i;
+        } else if ((c == ']' || c == '}') && depth > 0) { /* a stray closer cannot buy depth */
+            --depth;
+        }
+    }
+    return SIZE_MAX;
+}
+
+/* A glTF JSON starts with '{' after an optional UTF-8 BOM and white space (so a binary
+ * file is "not a glTF file", not "nested too deep"). */
+bool starts_like_json_object(const uint8_t* p, size_t n)
+{
+    size_t i = n >= 3 && std::memcmp(p, "\xEF\xBB\xBF", 3) == 0 ? 3 : 0;
+    while (i < n && (p[i] == ' ' || p[i] == '\t' || p[i] == '\n' || p[i] == '\r')) ++i;
+    return i < n && p[i] == '{';
+}
+
+json parse_json_bounded(const uint8_t* p, size_t n, const char* what)
+{
+    size_t at = json_too_deep_at(p, n, DYNEM_ASSET_MAX_JSON_DEPTH);
+    if (at != SIZE_MAX)
+        fail(DYNEM_ERROR_FORMAT, std::string(what) + " nests deeper than " + std::to_string(DYNEM_ASSET_MAX_JSON_DEPTH) +
+                                     " levels (at byte " + std::to_string(at) + ")");
+    return json::parse(p, p + n, nullptr, false);
+}
 
 /* The parsed source, kept for the writer. */
 struct Source {
@@ -210,7 +399,13 @@ AccessorView view_accessor(const tinygltf::Model& m, int index, const char* what
     v.comps = comps;
     v.count = a.count;
     if (a.count == 0) return v;
-    if (a.bufferView < 0) return v; /* zeros, per the spec */
+    if (a.bufferView < 0) { /* zeros, per the spec: nothing in the file bounds the count */
+        if (a.count > DYNEM_ASSET_MAX_ZERO_ACCESSOR_COUNT)
+            fail(DYNEM_ERROR_OVERFLOW, std::string(what) + ": accessor " + std::to_string(index) + " has no bufferView and count " +
+                                           std::to_string(a.count) + " (more than the limit of " +
+                                           std::to_string(DYNEM_ASSET_MAX_ZERO_ACCESSOR_COUNT) + " for all-zero accessors)");
+        return v;
+    }
     if ((size_t)a.bufferView >= m.bufferViews.size())
         fail(DYNEM_ERROR_FORMAT, std::string(what) + ": bufferView out of range");
     const tinygltf::BufferView& bv = m.bufferViews[a.bufferView];
@@ -236,6 +431,22 @@ AccessorView view_accessor(const tinygltf::Model& m, int index, const char* what
 }
 
 /* ---- structural checks before tinygltf sees the document ------------------------ */
+
+/* o[key] as an int in [lo, hi] (fallback when absent). JSON numbers may be any double
+ * (1e20, -1e20, 2.5): checked as finite integers in range before converting. */
+int json_int_in(const json& o, const char* key, int fallback, int lo, int hi, const std::string& what)
+{
+    auto it = o.find(key);
+    if (it == o.end()) {
+        if (fallback >= lo && fallback <= hi) return fallback;
+        fail(DYNEM_ERROR_FORMAT, what + " is missing");
+    }
+    double v = it->is_number() ? it->get<double>() : NAN;
+    if (!(v >= lo && v <= hi) || v != std::floor(v))
+        fail(DYNEM_ERROR_FORMAT, what + " = " + it->dump() + " is not an integer in " + std::to_string(lo) + " … " +
+                                     std::to_string(hi));
+    return (int)v;
+}
 bool is_index(const json& o, const char* key, size_t limit)
 {
     auto it = o.find(key);
@@ -345,14 +556,14 @@ void validate_document(const json& doc)
 /* The bytes of doc.buffers[i], resolved the way tinygltf resolves them (so that what is
  * checked is what it will decode): in a GLB a buffer without uri is the BIN chunk; a
  * data: URI is decoded (tinygltf's decoder, size checked against byteLength); anything
- * else is an external file relative to base_dir (percent-decoded, tinygltf's loader).
- * A buffer that cannot be resolved fails here (tinygltf would fail on it too). */
+ * else is an external file inside the asset's directory (resolve_uri), whose size must
+ * be byteLength. A buffer that cannot be resolved fails here (tinygltf would fail too). */
 struct BufferCache {
     const json& doc;
     const uint8_t* bin;
     size_t bin_size;
     bool glb;
-    const std::string& base_dir;
+    const AssetDir& dir;
     std::map<size_t, std::vector<unsigned char>> loaded;
 
     std::pair<const uint8_t*, size_t> get(size_t i)
@@ -376,14 +587,11 @@ struct BufferCache {
                     fail(DYNEM_ERROR_FORMAT, at + ": data URI does not decode to byteLength " + std::to_string(blen) + " bytes");
             } else {
                 if (uri.rfind("data:", 0) == 0) fail(DYNEM_ERROR_FORMAT, at + ": unsupported data URI (need base64 octet-stream)");
-                tinygltf::FsCallbacks fs = {&tinygltf::FileExists, &tinygltf::ExpandFilePath, &tinygltf::ReadWholeFile,
-                                            &tinygltf::WriteWholeFile, nullptr};
-                std::string err;
-                if (!tinygltf::LoadExternalFile(&bytes, &err, nullptr, tinygltf::dlib::urldecode(uri), base_dir, true,
-                                                (size_t)blen, true, &fs)) {
-                    while (!err.empty() && err.back() == '\n') err.pop_back();
-                    fail(DYNEM_ERROR_FORMAT, at + ": cannot load '" + uri + "'" + (err.empty() ? "" : ": " + err));
-                }
+                const std::string what = at + ".uri '" + uri + "'";
+                bytes = read_regular_file(resolve_uri(dir, uri, at + ".uri", false), what);
+                if (bytes.size() != blen)
+                    fail(DYNEM_ERROR_FORMAT, what + " has " + std::to_string(bytes.size()) + " bytes, byteLength says " +
+                                                 std::to_string(blen));
             }
             it = loaded.emplace(i, std::move(bytes)).first;
         }
@@ -393,10 +601,11 @@ struct BufferCache {
 
 /* Draco attribute ids must exist in the decoded mesh (tinygltf dereferences them
  * unchecked). Checked for every Draco primitive, whatever holds its buffer. */
-void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size, bool glb, const std::string& base_dir)
+void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size, bool glb, const AssetDir& dir,
+                        uint32_t max_vertices)
 {
     if (!doc.contains("meshes")) return;
-    BufferCache buffers{doc, bin, bin_size, glb, base_dir, {}};
+    BufferCache buffers{doc, bin, bin_size, glb, dir, {}};
     for (const json& mesh : doc["meshes"])
         for (const json& p : mesh["primitives"]) {
             if (!p.contains("extensions") || !p["extensions"].is_object() ||
@@ -412,6 +621,11 @@ void validate_draco_ids(const json& doc, const uint8_t* bin, size_t bin_size, bo
             draco::Decoder dec;
             auto res = dec.DecodeMeshFromBuffer(&db);
             if (!res.ok()) fail(DYNEM_ERROR_FORMAT, std::string("Draco decode failed: ") + res.status().error_msg());
+            /* before tinygltf decodes it again and sizes its buffers from these counts */
+            if (res.value()->num_points() > max_vertices || (uint64_t)res.value()->num_faces() * 3 > UINT32_MAX)
+                fail(DYNEM_ERROR_OVERFLOW, "Draco mesh with " + std::to_string(res.value()->num_points()) + " points and " +
+                                               std::to_string(res.value()->num_faces()) + " faces exceeds the limit of " +
+                                               std::to_string(max_vertices) + " vertices");
             for (auto& kv : dr["attributes"].items())
                 if (!res.value()->GetAttributeByUniqueId(kv.value().get<uint32_t>()))
                     fail(DYNEM_ERROR_FORMAT, "Draco attribute " + kv.key() + " id " + std::to_string(kv.value().get<uint32_t>()) +
@@ -547,8 +761,7 @@ struct Builder {
         if (n % 3) fail(DYNEM_ERROR_FORMAT, "triangle primitive with " + std::to_string(n) + " indices (not a multiple of 3)");
         if (a->indices.size() + n > (uint64_t)UINT32_MAX) fail(DYNEM_ERROR_OVERFLOW, "too many indices");
         prim->first_index = (uint32_t)a->indices.size();
-        prim->index_count = (uint32_t)n;
-        a->indices.reserve(a->indices.size() + n);
+        prim->index_count = (uint32_t)n; /* push_back grows geometrically: linear over many primitives */
         for (uint64_t i = 0; i < n; ++i) {
             uint64_t k = iv ? (uint64_t)iv->get(i, 0) : i;
             if (k >= vertex_count)
@@ -557,6 +770,17 @@ struct Builder {
         }
     }
 };
+
+/* glTF indices are UNSIGNED_BYTE, UNSIGNED_SHORT or UNSIGNED_INT, not normalized;
+ * anything else (a signed -1 would become a huge index) is refused. */
+void check_index_type(const AccessorView& iv, const std::string& what)
+{
+    bool is_unsigned = iv.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE || iv.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT ||
+                       iv.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
+    if (!is_unsigned || iv.normalized)
+        fail(DYNEM_ERROR_FORMAT, what + ": componentType " + std::to_string(iv.ctype) + (iv.normalized ? " normalized" : "") +
+                                     " is not an index type (glTF allows only unsigned byte 5121, short 5123, int 5125)");
+}
 
 int find_attribute(const tinygltf::Primitive& p, const char* name)
 {
@@ -630,8 +854,7 @@ void import_primitive(Builder& b, const tinygltf::Model& m, int node, int mesh, 
     }
     if (p.indices >= 0) {
         AccessorView iv = view_accessor(m, p.indices, (where + " indices").c_str(), 1, 1);
-        if (iv.ctype == TINYGLTF_COMPONENT_TYPE_FLOAT || iv.normalized)
-            fail(DYNEM_ERROR_FORMAT, where + ": indices must be unsigned integers");
+        check_index_type(iv, where + " indices");
         b.add_indices(&iv, n, v0, &prim);
     } else {
         b.add_indices(nullptr, n, v0, &prim);
@@ -671,6 +894,7 @@ void read_plane(AssetImpl* a, const tinygltf::Model& m, int mesh, const Mat4& wo
     if (ipos < 0 || p.indices < 0 || bands <= 0) return;
     AccessorView pos = view_accessor(m, ipos, "plane POSITION", 3, 3);
     AccessorView iv = view_accessor(m, p.indices, "plane indices", 1, 1);
+    check_index_type(iv, "plane indices");
     uint32_t n = (uint32_t)pos.count;
     int coeffs = bands * bands, groups = (coeffs + 3) / 4;
     a->plane_positions.resize(3 * (size_t)n);
@@ -699,9 +923,76 @@ void read_plane(AssetImpl* a, const tinygltf::Model& m, int mesh, const Mat4& wo
         }
 }
 
-void walk_nodes(Builder& b, const tinygltf::Model& m, int node, const Mat4& parent, int depth)
+/* The scene's node trees, flattened. glTF requires disjoint strict trees (a node has at
+ * most one parent, a scene lists a root once); a node reached twice (shared child,
+ * repeated root, cycle) is refused, so each node is visited once and flattening is
+ * linear in the node count. plan_scene checks that on the JSON and counts the primitive
+ * instances (many nodes may share one mesh of many primitives) before tinygltf builds
+ * its model; build_node then walks the same roots in tinygltf's model. */
+
+/* The default scene's root nodes (scene "scene", else 0); without scenes, every node
+ * that is nobody's child. validate_document has checked the nodes' children. */
+std::vector<int> scene_roots(const json& doc)
 {
-    if (depth > 64) fail(DYNEM_ERROR_FORMAT, "node hierarchy deeper than 64 (or cyclic)");
+    size_t nnodes = array_size(doc, "nodes"), nscenes = array_size(doc, "scenes");
+    int64_t scene = doc.contains("scene") && doc["scene"].is_number_integer() ? doc["scene"].get<int64_t>() : 0;
+    if (scene < 0) scene = 0;
+    std::vector<int> roots;
+    if ((uint64_t)scene < nscenes) {
+        const json& sc = doc["scenes"][(size_t)scene];
+        if (!sc.is_object() || !sc.contains("nodes")) return roots;
+        if (!sc["nodes"].is_array()) fail(DYNEM_ERROR_FORMAT, "scenes[" + std::to_string(scene) + "].nodes is not an array");
+        for (const json& r : sc["nodes"]) {
+            if (!r.is_number_integer() || r.get<int64_t>() < 0 || (uint64_t)r.get<int64_t>() >= nnodes)
+                fail(DYNEM_ERROR_FORMAT, "scenes[" + std::to_string(scene) + "].nodes: node " + r.dump() + " out of range");
+            roots.push_back(r.get<int>());
+        }
+        return roots;
+    }
+    std::vector<char> child(nnodes, 0);
+    for (size_t i = 0; i < nnodes; ++i) {
+        const json& n = doc["nodes"][i];
+        if (n.contains("children"))
+            for (const json& c : n["children"]) child[c.get<size_t>()] = 1;
+    }
+    for (size_t i = 0; i < nnodes; ++i)
+        if (!child[i]) roots.push_back((int)i);
+    return roots;
+}
+
+struct ScenePlan {
+    const json& doc;
+    std::vector<char> reached;
+    uint64_t instances = 0;
+
+    void visit(size_t node, int depth)
+    {
+        if (depth > DYNEM_ASSET_MAX_NODE_DEPTH)
+            fail(DYNEM_ERROR_FORMAT, "node hierarchy deeper than " + std::to_string(DYNEM_ASSET_MAX_NODE_DEPTH) + " levels");
+        if (reached[node])
+            fail(DYNEM_ERROR_FORMAT, "nodes[" + std::to_string(node) +
+                                         "] is reached twice in the scene (shared child, repeated root or cycle; glTF "
+                                         "requires disjoint node trees)");
+        reached[node] = 1;
+        const json& n = doc["nodes"][node];
+        bool plane = n.contains("name") && n["name"].is_string() && n["name"].get<std::string>() == kPlaneName;
+        if (n.contains("mesh") && !plane) instances += doc["meshes"][n["mesh"].get<size_t>()]["primitives"].size();
+        if (instances > DYNEM_ASSET_MAX_PRIMITIVE_INSTANCES)
+            fail(DYNEM_ERROR_OVERFLOW, "the scene has more than " + std::to_string(DYNEM_ASSET_MAX_PRIMITIVE_INSTANCES) +
+                                           " primitive instances (nodes × their mesh's primitives)");
+        if (n.contains("children"))
+            for (const json& c : n["children"]) visit(c.get<size_t>(), depth + 1);
+    }
+};
+
+void plan_scene(const json& doc, const std::vector<int>& roots)
+{
+    ScenePlan plan{doc, std::vector<char>(array_size(doc, "nodes"), 0)};
+    for (int r : roots) plan.visit((size_t)r, 0);
+}
+
+void build_node(Builder& b, const tinygltf::Model& m, int node, const Mat4& parent)
+{
     const tinygltf::Node& n = m.nodes[node];
     Mat4 world = mul(parent, node_matrix(n));
     if (n.mesh >= 0) {
@@ -713,7 +1004,7 @@ void walk_nodes(Builder& b, const tinygltf::Model& m, int node, const Mat4& pare
                 import_primitive(b, m, node, n.mesh, (int)pi, world);
         }
     }
-    for (int c : n.children) walk_nodes(b, m, c, world, depth + 1);
+    for (int c : n.children) build_node(b, m, c, world);
 }
 
 bool keep_image_bytes(tinygltf::Image* img, const int, std::string*, std::string*, int, int, const unsigned char* bytes,
@@ -727,7 +1018,7 @@ bool keep_image_bytes(tinygltf::Image* img, const int, std::string*, std::string
 bool is_glb(const uint8_t* d, size_t n) { return n >= 4 && std::memcmp(d, "glTF", 4) == 0; }
 bool is_draco(const uint8_t* d, size_t n) { return n >= 5 && std::memcmp(d, "DRACO", 5) == 0; }
 
-void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, const std::string& base_dir)
+void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, const AssetDir& dir)
 {
     json doc;
     const uint8_t* bin = nullptr;
@@ -744,7 +1035,7 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
                                                         " bytes, file has " + std::to_string(size));
         if (json_type != 0x4E4F534Au || (uint64_t)json_len + 20 > length)
             fail(DYNEM_ERROR_FORMAT, "GLB JSON chunk malformed");
-        doc = json::parse(data + 20, data + 20 + json_len, nullptr, false);
+        doc = parse_json_bounded(data + 20, json_len, "GLB JSON chunk");
         uint64_t next = 20 + (uint64_t)json_len;
         if (next + 8 <= length) {
             uint32_t blen, btype;
@@ -753,20 +1044,25 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
             if (btype == 0x004E4942u && next + 8 + blen <= length) bin = data + next + 8, bin_size = blen;
         }
     } else {
-        doc = json::parse(data, data + size, nullptr, false);
+        if (!starts_like_json_object(data, size)) fail(DYNEM_ERROR_FORMAT, "not a glTF file (neither JSON nor a known magic)");
+        doc = parse_json_bounded(data, size, "glTF JSON");
     }
     if (doc.is_discarded()) fail(DYNEM_ERROR_FORMAT, "not a glTF file (JSON parse error or wrong magic)");
     validate_document(doc);
-    validate_draco_ids(doc, bin, bin_size, is_glb(data, size), base_dir);
+    const std::vector<int> roots = scene_roots(doc);
+    plan_scene(doc, roots);
+    check_external_uris(doc, dir);
+    validate_draco_ids(doc, bin, bin_size, is_glb(data, size), dir, b.max_vertices);
 
     tinygltf::TinyGLTF loader;
     loader.SetImageLoader(keep_image_bytes, nullptr);
+    loader.SetFsCallbacks(confined_fs(dir));
     tinygltf::Model m;
     std::string err, warn;
     if (size > UINT32_MAX) fail(DYNEM_ERROR_OVERFLOW, "file larger than 4 GiB");
     bool ok = is_glb(data, size)
-                  ? loader.LoadBinaryFromMemory(&m, &err, &warn, data, (unsigned)size, base_dir)
-                  : loader.LoadASCIIFromString(&m, &err, &warn, reinterpret_cast<const char*>(data), (unsigned)size, base_dir);
+                  ? loader.LoadBinaryFromMemory(&m, &err, &warn, data, (unsigned)size, dir.path)
+                  : loader.LoadASCIIFromString(&m, &err, &warn, reinterpret_cast<const char*>(data), (unsigned)size, dir.path);
     if (!ok) {
         while (!err.empty() && err.back() == '\n') err.pop_back();
         fail(DYNEM_ERROR_FORMAT, "glTF load failed: " + (err.empty() ? std::string("unknown error") : err));
@@ -776,16 +1072,15 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
     /* baked transfer metadata */
     if (doc.contains("extras") && doc["extras"].is_object() && doc["extras"].contains("dynem_transfer")) {
         const json& t = doc["extras"]["dynem_transfer"];
-        int bands = t.is_object() ? t.value("bands", 0) : 0;
-        if (bands < 1 || bands > DYNEM_BAKE_MAX_BANDS) fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.bands out of range");
-        a->pub.transfer_bands = bands;
-        a->pub.transfer_channels = t.value("colour_channels", 1);
-        if (a->pub.transfer_channels != 1 && a->pub.transfer_channels != 3)
-            fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.colour_channels must be 1 or 3");
+        if (!t.is_object()) fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer is not an object");
+        a->pub.transfer_bands = json_int_in(t, "bands", 0, 1, DYNEM_BAKE_MAX_BANDS, "extras.dynem_transfer.bands");
+        a->pub.transfer_channels = json_int_in(t, "colour_channels", 1, 1, 3, "extras.dynem_transfer.colour_channels");
+        if (a->pub.transfer_channels == 2) fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.colour_channels must be 1 or 3");
         if (t.contains("quantization_scale") && t["quantization_scale"].is_number()) {
-            a->quant_scale = t["quantization_scale"].get<float>();
-            if (!(a->quant_scale > 0) || !std::isfinite(a->quant_scale))
-                fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.quantization_scale must be > 0");
+            double q = t["quantization_scale"].get<double>();
+            if (!(q > 0) || !(q <= FLT_MAX))
+                fail(DYNEM_ERROR_FORMAT, "extras.dynem_transfer.quantization_scale must be a finite number > 0");
+            a->quant_scale = (float)q;
         }
     }
     /* images: encoded bytes + uri + mime */
@@ -795,21 +1090,9 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
         a->image_bytes.push_back(img.image);
         a->image_present.push_back(!img.image.empty());
     }
-    int scene = m.defaultScene >= 0 ? m.defaultScene : 0;
-    std::vector<int> roots;
-    if (scene < (int)m.scenes.size()) {
-        roots = m.scenes[scene].nodes;
-    } else {
-        std::vector<char> child(m.nodes.size(), 0);
-        for (const auto& n : m.nodes)
-            for (int c : n.children) child[c] = 1;
-        for (size_t i = 0; i < m.nodes.size(); ++i)
-            if (!child[i]) roots.push_back((int)i);
-    }
-    for (int r : roots) {
-        if (r < 0 || (size_t)r >= m.nodes.size()) fail(DYNEM_ERROR_FORMAT, "scene node out of range");
-        walk_nodes(b, m, r, identity(), 0);
-    }
+    if (m.nodes.size() != array_size(doc, "nodes") || m.meshes.size() != array_size(doc, "meshes"))
+        fail(DYNEM_ERROR_INTERNAL, "tinygltf's nodes/meshes differ from the JSON's");
+    for (int r : roots) build_node(b, m, r, identity());
     if (a->primitives.empty()) fail(DYNEM_ERROR_NO_DATA, "no triangle meshes in the scene");
 
     a->source.has_doc = true;
@@ -905,11 +1188,13 @@ void publish(AssetImpl* a)
     p.internal_ = a;
 }
 
-dynem_status check_opts(dynem_context* ctx, const dynem_asset_options* opts, dynem_asset** out, const char* fn)
+/* The caller's options, read within their struct_size (an older, smaller struct's
+ * missing fields are the defaults). */
+dynem_status read_opts(dynem_context* ctx, const dynem_asset_options* opts, dynem_asset** out, const char* fn,
+                       dynem_asset_options* dst)
 {
     if (!out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: out is NULL", fn);
-    if (opts) return dynem__check_struct_size(ctx, opts->struct_size, sizeof *opts, "dynem_asset_options");
-    return DYNEM_OK;
+    return dynem__read_desc(ctx, dst, sizeof *dst, opts, "dynem_asset_options");
 }
 
 template <class F>
@@ -929,20 +1214,21 @@ dynem_status guarded(dynem_context* ctx, const char* fn, F&& body)
     }
 }
 
-dynem_status load_common(dynem_context* ctx, const uint8_t* data, size_t size, const std::string& base_dir,
-                         const dynem_asset_options* opts, dynem_asset** out, const char* fn)
+/* fn: the entry point and the input, as messages name them ("dynem_asset_load: 'x.glb'"). */
+dynem_status load_common(dynem_context* ctx, const uint8_t* data, size_t size, const AssetDir& dir,
+                         const dynem_asset_options& opts, dynem_asset** out, const char* fn)
 {
     std::unique_ptr<AssetImpl> a;
     dynem_status st = guarded(ctx, fn, [&] {
         a.reset(new AssetImpl());
         Builder b{a.get(), kDefaultMaxVertices, false};
-        if (opts && opts->max_vertices) b.max_vertices = opts->max_vertices;
-        if (opts && opts->force_smooth_normals) b.force_smooth = true;
+        if (opts.max_vertices) b.max_vertices = opts.max_vertices;
+        if (opts.force_smooth_normals) b.force_smooth = true;
         if (size == 0) fail(DYNEM_ERROR_FORMAT, "empty file");
         if (is_draco(data, size))
             import_drc(a.get(), b, data, size);
         else
-            import_gltf(a.get(), b, data, size, base_dir);
+            import_gltf(a.get(), b, data, size, dir);
         publish(a.get());
     });
     if (st == DYNEM_OK) *out = &a.release()->pub;
@@ -1138,11 +1424,11 @@ Claims make_claims(const json& doc, const std::vector<std::pair<int, int>>& reen
     size_t n = array_size(doc, "accessors");
     c.total.assign(n, 0), c.ours.assign(n, 0), c.taken.assign(n, 0);
     c.enabled = known_extensions_only(doc);
+    const std::set<std::pair<int, int>> ours(reencoded.begin(), reencoded.end()); /* linear in many primitives */
     for_each_accessor_ref(doc, [&](int acc, int mesh, int prim) {
         if (acc < 0 || (size_t)acc >= n) return;
         c.total[acc]++;
-        if (mesh >= 0 && std::find(reencoded.begin(), reencoded.end(), std::make_pair(mesh, prim)) != reencoded.end())
-            c.ours[acc]++;
+        if (mesh >= 0 && ours.count(std::make_pair(mesh, prim))) c.ours[acc]++;
     });
     return c;
 }
@@ -1631,8 +1917,9 @@ void add_plane(GlbWriter& w, const dynem_bake_result* r, const WriteOptions& opt
         w.doc["scenes"] = json::array({{{"nodes", roots}}});
         w.doc["scene"] = 0;
     }
-    int scene = w.doc.value("scene", 0);
-    if (scene < 0 || (size_t)scene >= w.doc["scenes"].size()) scene = 0;
+    size_t scene = 0; /* the importer's default scene (tinygltf: an integer "scene", else 0) */
+    if (w.doc.contains("scene") && w.doc["scene"].is_number_unsigned() && w.doc["scene"].get<uint64_t>() < w.doc["scenes"].size())
+        scene = w.doc["scene"].get<size_t>();
     w.doc["scenes"][scene]["nodes"].push_back(node);
 }
 
@@ -1670,8 +1957,27 @@ void draco_primitive(GlbWriter& w, const AssetImpl* a, const dynem_bake_result* 
     encode_draco(w, prim, attrs, idx, p.vertex_count, reuse_indices, bits, where);
 }
 
+/* The writer reads the result's arrays by its sizes: it must be dynem_bake's, unchanged
+ * (dynem__bake_result_problem), made for this asset (its vertex count, kept privately in
+ * the AssetImpl, not the caller-visible field), with plane indices in range (the one array
+ * whose values address memory). */
+void check_result(const AssetImpl* a, const dynem_bake_result* r)
+{
+    const std::string at = "bake result: ";
+    if (const char* problem = dynem__bake_result_problem(r)) fail(DYNEM_ERROR_INVALID_ARGUMENT, at + problem);
+    uint64_t vertices = a->positions.size() / 3;
+    if (r->vertex_count != vertices)
+        fail(DYNEM_ERROR_INVALID_ARGUMENT, at + std::to_string(r->vertex_count) + " vertices, the asset has " +
+                                               std::to_string(vertices));
+    for (uint32_t i = 0; i < r->plane_index_count; ++i)
+        if (r->plane_indices[i] >= r->plane_vertex_count)
+            fail(DYNEM_ERROR_INVALID_ARGUMENT, at + "plane_indices[" + std::to_string(i) + "] = " +
+                                                   std::to_string(r->plane_indices[i]) + " out of range");
+}
+
 void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path, const WriteOptions& opt)
 {
+    if (r) check_result(a, r);
     GlbWriter w;
     if (r && opt.quantize) w.quant_scale = max_abs_transfer(r);
     if (a->source.has_doc)
@@ -1680,9 +1986,6 @@ void write_glb(const AssetImpl* a, const dynem_bake_result* r, const char* path,
         build_fresh(w, a);
     if (!w.doc.contains("bufferViews")) w.doc["bufferViews"] = json::array();
     if (!w.doc.contains("accessors")) w.doc["accessors"] = json::array();
-    if (r && r->vertex_count != a->pub.vertex_count)
-        fail(DYNEM_ERROR_INVALID_ARGUMENT, "bake result has " + std::to_string(r->vertex_count) +
-                                               " vertices, asset has " + std::to_string(a->pub.vertex_count));
     Claims claims;
     if (opt.draco) {
         std::vector<std::pair<int, int>> ours;
@@ -1765,42 +2068,36 @@ extern "C" {
 dynem_status dynem_asset_load(dynem_context* ctx, const char* path, const dynem_asset_options* opts, dynem_asset** out)
 {
     const char* fn = "dynem_asset_load";
-    dynem_status st = check_opts(ctx, opts, out, fn);
+    dynem_asset_options o;
+    dynem_status st = read_opts(ctx, opts, out, fn, &o);
     if (st) return st;
     if (!path) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: path is NULL", fn);
     std::vector<uint8_t> bytes;
-    std::string base_dir;
+    AssetDir dir;
     st = guarded(ctx, fn, [&] {
-        FILE* f = std::fopen(path, "rb");
-        if (!f) fail(DYNEM_ERROR_IO, std::string("cannot open '") + path + "': " + std::strerror(errno));
-        std::unique_ptr<FILE, int (*)(FILE*)> guard(f, std::fclose);
-        if (std::fseek(f, 0, SEEK_END) != 0) fail(DYNEM_ERROR_IO, std::string("cannot seek '") + path + "'");
-        long len = std::ftell(f);
-        if (len < 0) fail(DYNEM_ERROR_IO, std::string("'") + path + "' is not a regular file");
-        if ((uint64_t)len > kMaxFileBytes) fail(DYNEM_ERROR_OVERFLOW, std::string("'") + path + "' larger than 2 GB");
-        std::rewind(f);
-        bytes.resize((size_t)len);
-        if (len && std::fread(bytes.data(), 1, (size_t)len, f) != (size_t)len)
-            fail(DYNEM_ERROR_IO, std::string("cannot read '") + path + "'");
+        bytes = read_regular_file(path, std::string("'") + path + "'");
         std::string p(path);
         size_t slash = p.find_last_of('/');
-        base_dir = slash == std::string::npos ? std::string(".") : p.substr(0, slash);
+        dir.path = slash == std::string::npos ? std::string(".") : slash == 0 ? std::string("/") : p.substr(0, slash);
+        dir.real = real_path(dir.path);
+        if (dir.real.empty()) fail(DYNEM_ERROR_IO, "cannot resolve the directory of '" + p + "': " + std::strerror(errno));
     });
     if (st) return st;
-    return load_common(ctx, bytes.data(), bytes.size(), base_dir, opts, out, fn);
+    const std::string label = std::string(fn) + ": '" + path + "'";
+    return load_common(ctx, bytes.data(), bytes.size(), dir, o, out, label.c_str());
 }
 
 dynem_status dynem_asset_load_memory(dynem_context* ctx, const void* data, size_t size, const dynem_asset_options* opts,
                                      dynem_asset** out)
 {
     const char* fn = "dynem_asset_load_memory";
-    dynem_status st = check_opts(ctx, opts, out, fn);
+    dynem_asset_options o;
+    dynem_status st = read_opts(ctx, opts, out, fn, &o);
     if (st) return st;
     if (!data && size) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: data is NULL", fn);
     static const uint8_t empty = 0;
-    /* no base dir: external uris resolve nowhere (tinygltf reports them) */
-    return load_common(ctx, data ? static_cast<const uint8_t*>(data) : &empty, size, "/nonexistent-dynem-base", opts,
-                       out, fn);
+    /* no directory: external uris resolve nowhere (resolve_uri says so) */
+    return load_common(ctx, data ? static_cast<const uint8_t*>(data) : &empty, size, AssetDir{}, o, out, fn);
 }
 
 dynem_status dynem_asset_from_arrays(dynem_context* ctx, const float* positions, const float* normals,
@@ -1862,37 +2159,32 @@ dynem_status dynem_bake_write_glb_ex(dynem_context* ctx, const dynem_asset* asse
     const char* fn = "dynem_bake_write_glb_ex";
     if (!asset || !path || !asset->internal_)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL asset or path", fn);
-    if (opts) {
-        dynem_status st = dynem__check_struct_size(ctx, opts->struct_size, sizeof *opts, "dynem_glb_write_options");
-        if (st) return st;
-    }
+    /* fields past an older caller's struct_size read as 0 (defaults) */
+    dynem_glb_write_options o;
+    dynem_status st = dynem__read_desc(ctx, &o, sizeof o, opts, "dynem_glb_write_options");
+    if (st) return st;
     WriteOptions wo;
-    if (opts) {
-        /* fields past an older caller's struct_size read as 0 (defaults) */
-        size_t known = opts->struct_size ? opts->struct_size : sizeof *opts;
-        auto field = [&](const int* f) { return (size_t)((const char*)(f + 1) - (const char*)opts) <= known ? *f : 0; };
-        wo.quantize = field(&opts->quantize) != 0;
-        wo.draco = field(&opts->draco) != 0;
-        struct {
-            const char* name;
-            int value, min; /* octahedral normals need 2 bits at least */
-            int* dst;
-        } bits[] = {{"draco_position_bits", field(&opts->draco_position_bits), 1, &wo.bits.position},
-                    {"draco_normal_bits", field(&opts->draco_normal_bits), 2, &wo.bits.normal},
-                    {"draco_texcoord_bits", field(&opts->draco_texcoord_bits), 1, &wo.bits.texcoord},
-                    {"draco_transfer_bits", field(&opts->draco_transfer_bits), 1, &wo.bits.transfer}};
-        for (const auto& b : bits) {
-            if (b.value < 0 || (b.value > 0 && b.value < b.min) || b.value > DYNEM_DRACO_MAX_BITS)
-                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s = %d out of range (0 = default, %d … %d)", fn,
-                                   b.name, b.value, b.min, DYNEM_DRACO_MAX_BITS);
-            if (b.value && !wo.draco)
-                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s set without draco", fn, b.name);
-            if (b.value) *b.dst = b.value;
-        }
-        if (wo.draco && wo.quantize)
-            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
-                               "%s: quantize and draco are exclusive (Draco quantises the transfer itself)", fn);
+    wo.quantize = o.quantize != 0;
+    wo.draco = o.draco != 0;
+    struct {
+        const char* name;
+        int value, min; /* octahedral normals need 2 bits at least */
+        int* dst;
+    } bits[] = {{"draco_position_bits", o.draco_position_bits, 1, &wo.bits.position},
+                {"draco_normal_bits", o.draco_normal_bits, 2, &wo.bits.normal},
+                {"draco_texcoord_bits", o.draco_texcoord_bits, 1, &wo.bits.texcoord},
+                {"draco_transfer_bits", o.draco_transfer_bits, 1, &wo.bits.transfer}};
+    for (const auto& b : bits) {
+        if (b.value < 0 || (b.value > 0 && b.value < b.min) || b.value > DYNEM_DRACO_MAX_BITS)
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s = %d out of range (0 = default, %d … %d)", fn,
+                               b.name, b.value, b.min, DYNEM_DRACO_MAX_BITS);
+        if (b.value && !wo.draco)
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s set without draco", fn, b.name);
+        if (b.value) *b.dst = b.value;
     }
+    if (wo.draco && wo.quantize)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                           "%s: quantize and draco are exclusive (Draco quantises the transfer itself)", fn);
     return guarded(ctx, fn, [&] { write_glb(static_cast<const AssetImpl*>(asset->internal_), result, path, wo); });
 }
 

@@ -8,14 +8,20 @@
 
 #include <ctype.h>
 #include <errno.h>
+#include <fcntl.h>
+#include <float.h>
 #include <math.h>
 #include <openexr.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #define MAX_SIDE 65536
 #define MAX_PIXELS (1u << 28)
+#define MIN_EXPOSURE 1e-30
+#define MAX_EXPOSURE 1e30
 
 static dynem_status check_size(long w, long h, const char* what)
 {
@@ -74,14 +80,20 @@ static int next_line(cursor* c, char* buf, size_t cap)
     return (int)k;
 }
 
-static void rgbe_to_float(const unsigned char* e, float* out, double scale)
+/* 0, or -1 when a channel exceeds the float range after the EXPOSURE division. */
+static int rgbe_to_float(const unsigned char* e, float* out, double scale)
 {
     if (e[3] == 0) {
         out[0] = out[1] = out[2] = 0.0f;
-        return;
+        return 0;
     }
     double f = ldexp(1.0, (int)e[3] - (128 + 8)) * scale;
-    out[0] = (float)(e[0] * f), out[1] = (float)(e[1] * f), out[2] = (float)(e[2] * f);
+    for (int ch = 0; ch < 3; ++ch) {
+        double v = e[ch] * f;
+        if (v > FLT_MAX) return -1; /* checked in double: the float cast would be UB */
+        out[ch] = (float)v;
+    }
+    return 0;
 }
 
 /* One scanline of W RGBE pixels into line (4W bytes). */
@@ -160,6 +172,12 @@ static dynem_status decode_radiance(const unsigned char* data, size_t size, dyne
             if (!(e > 0.0) || !isfinite(e))
                 return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "%s: bad EXPOSURE '%s'", what, line + 9);
             exposure *= e;
+            /* the pixels are divided by the product: keep it where that cannot turn every
+             * pixel into Inf or 0 */
+            if (!(exposure >= MIN_EXPOSURE && exposure <= MAX_EXPOSURE))
+                return dynem__fail(NULL, DYNEM_ERROR_FORMAT,
+                                   "%s: the product of the EXPOSURE lines (%g after '%s') is outside [1e-30, 1e30]",
+                                   what, exposure, line + 9);
         }
     }
     if (next_line(&c, line, sizeof line) < 0)
@@ -193,7 +211,14 @@ static dynem_status decode_radiance(const unsigned char* data, size_t size, dyne
         }
         int dst = ys == '-' ? y : (int)h - 1 - y; /* "+Y" stores the bottom row first */
         float* o = out->rgb + (size_t)dst * w * 3;
-        for (int x = 0; x < w; ++x) rgbe_to_float(row + 4 * x, o + 3 * x, 1.0 / exposure);
+        for (int x = 0; x < w; ++x)
+            if (rgbe_to_float(row + 4 * x, o + 3 * x, 1.0 / exposure)) {
+                free(row);
+                dynem_image_free(out);
+                return dynem__fail(NULL, DYNEM_ERROR_FORMAT,
+                                   "%s: pixel (%d, %d) is not a finite float after dividing by EXPOSURE %g", what, x,
+                                   dst, exposure);
+            }
     }
     free(row);
     return DYNEM_OK;
@@ -312,38 +337,84 @@ static int exr_slot(const char* name)
     return -1;
 }
 
-/* Decodes one chunk into planes (6 float planes of W*H: R, G, B, Y, A, scratch) at (x0, y0). */
-static exr_result_t exr_chunk(exr_context_t ctx, const exr_chunk_info_t* ci, int x0, int y0, int W, int H, float* planes,
-                              unsigned* seen)
+/* Where the chunks go: straight into the output image (R, G, B interleaved, or Y into
+ * channel 0 and replicated at the end), alpha thresholded into the known mask. Only a
+ * chunk-sized scratch is extra (a sink for unwanted channels + the chunk's alpha), so the
+ * decode needs the output's 12 bytes per pixel (+1 with alpha), no full-size planes. */
+typedef struct exr_target {
+    float* rgb;
+    uint8_t* known; /* NULL: no alpha wanted */
+    int W, H, grey;
+    float* scratch;
+    size_t scratch_cap; /* floats */
+} exr_target;
+
+static exr_result_t exr_grow_scratch(exr_target* t, size_t floats)
+{
+    if (floats <= t->scratch_cap) return EXR_ERR_SUCCESS;
+    float* s = realloc(t->scratch, floats * sizeof *s);
+    if (!s) return EXR_ERR_OUT_OF_MEMORY;
+    t->scratch = s, t->scratch_cap = floats;
+    return EXR_ERR_SUCCESS;
+}
+
+static void exr_route(exr_coding_channel_info_t* ch, uint8_t* ptr, int32_t pixel_stride, int32_t line_stride)
+{
+    ch->decode_to_ptr = ptr;
+    ch->user_pixel_stride = pixel_stride;
+    ch->user_line_stride = line_stride;
+    ch->user_data_type = EXR_PIXEL_FLOAT;
+    ch->user_bytes_per_element = sizeof(float);
+}
+
+/* Decodes one chunk whose top-left pixel is (x0, y0) of the data window. */
+static exr_result_t exr_chunk(exr_context_t ctx, const exr_chunk_info_t* ci, int x0, int y0, exr_target* t)
 {
     exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
     exr_result_t rv = exr_decoding_initialize(ctx, 0, ci, &dec);
     if (rv != EXR_ERR_SUCCESS) return rv;
+    int cw = 1, chh = 1; /* the largest channel extent: the scratch layout */
     for (int c = 0; c < dec.channel_count; ++c) {
-        exr_coding_channel_info_t* ch = &dec.channels[c];
-        int slot = exr_slot(ch->channel_name);
-        if (x0 + ch->width > W || y0 + ch->height > H) {
+        const exr_coding_channel_info_t* ch = &dec.channels[c];
+        if (ch->width < 0 || ch->height < 0 || x0 + ch->width > t->W || y0 + ch->height > t->H) {
             exr_decoding_destroy(ctx, &dec);
             return EXR_ERR_CORRUPT_CHUNK;
         }
-        /* Unwanted channels go to a scratch plane: skipping them (NULL) trips some
-         * OpenEXRCore 3.1 unpackers. */
-        if (slot < 0 || ch->x_samples != 1 || ch->y_samples != 1) slot = 5;
-        else *seen |= 1u << slot;
-        ch->decode_to_ptr = (uint8_t*)(planes + (size_t)slot * W * H + (size_t)y0 * W + x0);
-        ch->user_pixel_stride = sizeof(float);
-        ch->user_line_stride = (int32_t)(sizeof(float) * W);
-        ch->user_data_type = EXR_PIXEL_FLOAT;
-        ch->user_bytes_per_element = sizeof(float);
+        cw = ch->width > cw ? ch->width : cw, chh = ch->height > chh ? ch->height : chh;
+    }
+    size_t area = (size_t)cw * chh;
+    if ((rv = exr_grow_scratch(t, 2 * area))) {
+        exr_decoding_destroy(ctx, &dec);
+        return rv;
+    }
+    float* sink = t->scratch; /* unwanted channels: skipping them (NULL) trips some
+                                 OpenEXRCore 3.1 unpackers */
+    float* alpha = t->scratch + area;
+    int alpha_w = 0, alpha_h = 0;
+    for (int c = 0; c < dec.channel_count; ++c) {
+        exr_coding_channel_info_t* ch = &dec.channels[c];
+        int slot = ch->x_samples == 1 && ch->y_samples == 1 ? exr_slot(ch->channel_name) : -1;
+        int to_rgb = t->grey ? slot == 3 : slot >= 0 && slot < 3;
+        if (to_rgb)
+            exr_route(ch, (uint8_t*)(t->rgb + 3 * ((size_t)y0 * t->W + x0) + (t->grey ? 0 : slot)),
+                      3 * sizeof(float), (int32_t)(3 * sizeof(float) * t->W));
+        else if (slot == 4 && t->known)
+            exr_route(ch, (uint8_t*)alpha, sizeof(float), (int32_t)(sizeof(float) * cw)), alpha_w = ch->width,
+                alpha_h = ch->height;
+        else
+            exr_route(ch, (uint8_t*)sink, sizeof(float), (int32_t)(sizeof(float) * cw));
     }
     rv = exr_decoding_choose_default_routines(ctx, 0, &dec);
     if (rv == EXR_ERR_SUCCESS) rv = exr_decoding_run(ctx, 0, &dec);
     exr_decoding_destroy(ctx, &dec);
+    if (rv == EXR_ERR_SUCCESS) /* alpha → known mask (the EM file convention: A = 1 known) */
+        for (int y = 0; y < alpha_h; ++y)
+            for (int x = 0; x < alpha_w; ++x)
+                t->known[(size_t)(y0 + y) * t->W + x0 + x] = alpha[(size_t)y * cw + x] > 0.5f;
     return rv;
 }
 
-static dynem_status exr_read_all(exr_context_t ctx, exr_mem* m, int W, int H, int y_min, float* planes,
-                                 unsigned* seen)
+static dynem_status exr_read_all(exr_context_t ctx, exr_mem* m, int y_min, exr_target* t)
 {
     exr_storage_t storage;
     exr_result_t rv = exr_get_storage(ctx, 0, &storage);
@@ -352,12 +423,12 @@ static dynem_status exr_read_all(exr_context_t ctx, exr_mem* m, int W, int H, in
         int32_t lines;
         if ((rv = exr_get_scanlines_per_chunk(ctx, 0, &lines)) || lines < 1)
             return exr_fail(m, rv, "exr_get_scanlines_per_chunk");
-        for (long y = y_min; y < (long)y_min + H; y += lines) {
+        for (long y = y_min; y < (long)y_min + t->H; y += lines) {
             exr_chunk_info_t ci;
             if ((rv = exr_read_scanline_chunk_info(ctx, 0, (int)y, &ci))) return exr_fail(m, rv, "reading a scanline chunk");
             int y0 = ci.start_y - y_min;
-            if (y0 < 0 || y0 >= H) return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "OpenEXR: chunk outside the data window");
-            if ((rv = exr_chunk(ctx, &ci, 0, y0, W, H, planes, seen))) return exr_fail(m, rv, "decoding a scanline chunk");
+            if (y0 < 0 || y0 >= t->H) return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "OpenEXR: chunk outside the data window");
+            if ((rv = exr_chunk(ctx, &ci, 0, y0, t))) return exr_fail(m, rv, "decoding a scanline chunk");
         }
         return DYNEM_OK;
     }
@@ -365,16 +436,29 @@ static dynem_status exr_read_all(exr_context_t ctx, exr_mem* m, int W, int H, in
         int32_t tw, th;
         if ((rv = exr_get_tile_sizes(ctx, 0, 0, 0, &tw, &th)) || tw < 1 || th < 1)
             return exr_fail(m, rv, "exr_get_tile_sizes");
-        for (int ty = 0; ty < (H + th - 1) / th; ++ty)
-            for (int tx = 0; tx < (W + tw - 1) / tw; ++tx) {
+        for (int ty = 0; ty < (t->H + th - 1) / th; ++ty)
+            for (int tx = 0; tx < (t->W + tw - 1) / tw; ++tx) {
                 exr_chunk_info_t ci;
                 if ((rv = exr_read_tile_chunk_info(ctx, 0, tx, ty, 0, 0, &ci))) return exr_fail(m, rv, "reading a tile");
-                if ((rv = exr_chunk(ctx, &ci, tx * tw, ty * th, W, H, planes, seen)))
-                    return exr_fail(m, rv, "decoding a tile");
+                if ((rv = exr_chunk(ctx, &ci, tx * tw, ty * th, t))) return exr_fail(m, rv, "decoding a tile");
             }
         return DYNEM_OK;
     }
     return dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "OpenEXR: deep images are not supported");
+}
+
+/* Which of R, G, B (bits 0-2), Y (3), A (4) the header lists at full resolution. */
+static unsigned exr_channels_present(exr_context_t ctx)
+{
+    const exr_attr_chlist_t* list = NULL;
+    unsigned seen = 0;
+    if (exr_get_channels(ctx, 0, &list) || !list) return 0;
+    for (int c = 0; c < list->num_channels; ++c) {
+        const exr_attr_chlist_entry_t* e = &list->entries[c];
+        int slot = e->x_sampling == 1 && e->y_sampling == 1 && e->name.str ? exr_slot(e->name.str) : -1;
+        if (slot >= 0) seen |= 1u << slot;
+    }
+    return seen;
 }
 
 static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_image* out)
@@ -395,8 +479,7 @@ static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_ima
     }
     exr_attr_box2i_t dw;
     dynem_status st = DYNEM_OK;
-    float* planes = NULL;
-    unsigned seen = 0;
+    exr_target t = {0};
     if ((rv = exr_get_data_window(ctx, 0, &dw))) {
         st = exr_fail(&m, rv, "exr_get_data_window");
         goto done;
@@ -405,17 +488,12 @@ static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_ima
     if ((st = check_size(W, H, "OpenEXR"))) goto done;
     int32_t chunks = 0;
     /* Each chunk has an 8-byte offset-table entry: a file too short for its own table is
-     * truncated, whatever its header says (fail before allocating W·H planes). */
+     * truncated, whatever its header says (fail before allocating the image). */
     if ((rv = exr_get_chunk_count(ctx, 0, &chunks)) || chunks < 1 || (size_t)chunks * 8 > size) {
         st = dynem__fail(NULL, DYNEM_ERROR_FORMAT, "OpenEXR: truncated: %d chunks do not fit in %zu bytes", chunks, size);
         goto done;
     }
-    planes = calloc((size_t)W * H * 6, sizeof(float));
-    if (!planes) {
-        st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "OpenEXR: out of memory");
-        goto done;
-    }
-    if ((st = exr_read_all(ctx, &m, (int)W, (int)H, dw.min.y, planes, &seen))) goto done;
+    unsigned seen = exr_channels_present(ctx);
     int rgb = (seen & 7) == 7, grey = (seen & 8) != 0;
     if (!rgb && !grey) {
         st = dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "OpenEXR: no full-resolution R,G,B or Y channels");
@@ -423,19 +501,17 @@ static dynem_status decode_exr(const unsigned char* data, size_t size, dynem_ima
     }
     if ((st = alloc_image((int)W, (int)H, out, "OpenEXR"))) goto done;
     size_t n = (size_t)W * H;
-    for (size_t i = 0; i < n; ++i)
-        for (int ch = 0; ch < 3; ++ch) out->rgb[3 * i + ch] = rgb ? planes[ch * n + i] : planes[3 * n + i];
-    if (seen & 16) { /* alpha → known mask (the EM file convention: A = 1 known, 0 unknown) */
-        out->known = malloc(n);
-        if (!out->known) {
-            dynem_image_free(out);
-            st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "OpenEXR: out of memory");
-            goto done;
-        }
-        for (size_t i = 0; i < n; ++i) out->known[i] = planes[4 * n + i] > 0.5f;
+    if ((seen & 16) && !(out->known = calloc(n, 1))) {
+        st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "OpenEXR: out of memory for the %ldx%ld alpha mask", W, H);
+        goto done;
     }
+    t = (exr_target){.rgb = out->rgb, .known = out->known, .W = (int)W, .H = (int)H, .grey = !rgb};
+    if ((st = exr_read_all(ctx, &m, dw.min.y, &t))) goto done;
+    if (t.grey)
+        for (size_t i = 0; i < n; ++i) out->rgb[3 * i + 1] = out->rgb[3 * i + 2] = out->rgb[3 * i];
 done:
-    free(planes);
+    if (st) dynem_image_free(out);
+    free(t.scratch);
     exr_finish(&ctx);
     return st;
 }
@@ -458,36 +534,52 @@ dynem_status dynem_image_decode(const void* data, size_t size, dynem_image* out)
     }
 }
 
+/* Reads a whole regular file of at most DYNEM_IMAGE_MAX_FILE_BYTES. Opened non-blocking
+ * and checked with fstat before any read, so a FIFO, a device (/dev/zero) or a
+ * directory fails at once instead of blocking or reading without end. */
+static dynem_status read_regular_file(const char* path, unsigned char** out, size_t* out_size)
+{
+    *out = NULL, *out_size = 0;
+    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) return dynem__fail(NULL, DYNEM_ERROR_IO, "%s: cannot open: %s", path, strerror(errno));
+    struct stat sb;
+    dynem_status st = DYNEM_OK;
+    if (fstat(fd, &sb))
+        st = dynem__fail(NULL, DYNEM_ERROR_IO, "%s: cannot stat: %s", path, strerror(errno));
+    else if (!S_ISREG(sb.st_mode))
+        st = dynem__fail(NULL, DYNEM_ERROR_IO, "%s: not a regular file (%s)", path,
+                         S_ISDIR(sb.st_mode) ? "a directory" : S_ISFIFO(sb.st_mode) ? "a FIFO" : "a device or socket");
+    else if ((uint64_t)sb.st_size > DYNEM_IMAGE_MAX_FILE_BYTES)
+        st = dynem__fail(NULL, DYNEM_ERROR_FORMAT, "%s: %lld bytes, larger than the %llu-byte image file limit", path,
+                         (long long)sb.st_size, (unsigned long long)DYNEM_IMAGE_MAX_FILE_BYTES);
+    size_t n = st ? 0 : (size_t)sb.st_size, got = 0;
+    unsigned char* buf = st ? NULL : malloc(n ? n : 1);
+    if (!st && !buf) st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for %zu bytes", path, n);
+    while (!st && got < n) {
+        ssize_t k = read(fd, buf + got, n - got);
+        if (k < 0 && errno == EINTR) continue;
+        if (k <= 0) st = dynem__fail(NULL, DYNEM_ERROR_IO, "%s: read error after %zu of %zu bytes", path, got, n);
+        else got += (size_t)k;
+    }
+    close(fd);
+    if (st) {
+        free(buf);
+        return st;
+    }
+    *out = buf, *out_size = n;
+    return DYNEM_OK;
+}
+
 dynem_status dynem_image_load(const char* path, dynem_image* out)
 {
     if (!out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_image_load: out is NULL");
     memset(out, 0, sizeof *out);
     if (!path) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_image_load: path is NULL");
-    FILE* f = fopen(path, "rb");
-    if (!f) return dynem__fail(NULL, DYNEM_ERROR_IO, "%s: cannot open: %s", path, strerror(errno));
     unsigned char* buf = NULL;
-    size_t n = 0, cap = 0;
-    for (;;) {
-        if (n == cap) {
-            size_t nc = cap ? cap * 2 : 1 << 16;
-            unsigned char* nb = realloc(buf, nc);
-            if (!nb) {
-                free(buf), fclose(f);
-                return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
-            }
-            buf = nb, cap = nc;
-        }
-        size_t k = fread(buf + n, 1, cap - n, f);
-        n += k;
-        if (k == 0) break;
-    }
-    int err = ferror(f);
-    fclose(f);
-    if (err) {
-        free(buf);
-        return dynem__fail(NULL, DYNEM_ERROR_IO, "%s: read error", path);
-    }
-    dynem_status st = dynem_image_decode(buf, n, out);
+    size_t n = 0;
+    dynem_status st = read_regular_file(path, &buf, &n);
+    if (st) return st;
+    st = dynem_image_decode(buf, n, out);
     free(buf);
     if (st) {
         char msg[1024];

@@ -34,4 +34,11 @@ dynem_status dynem__check_struct_size(dynem_context* ctx, uint32_t given, size_t
  * src == NULL leaves *dst all zero. dst->struct_size is set to `known` on success. */
 dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const void* src, const char* what);
 
+/* NULL when r is a result that dynem_bake made, not yet freed, whose sizes and arrays are
+ * as dynem_bake left them; otherwise what is wrong ("not a result of dynem_bake ...", or
+ * the name of the field that was changed). Compares r's address before reading it, so a
+ * freed or foreign pointer is safe to ask about. */
+struct dynem_bake_result;
+const char* dynem__bake_result_problem(const struct dynem_bake_result* r);
+
 #endif

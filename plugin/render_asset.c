@@ -105,7 +105,9 @@ dynem_status dynem_render_asset_draw(dynem_renderer* r, const dynem_render_asset
                                            "render_asset_draw: NULL argument");
     if (a->renderer != r)
         return dynem__fail(dynem__renderer_context(r), DYNEM_ERROR_INVALID_ARGUMENT, "render_asset_draw: asset from another renderer");
-    dynem_render_frame_desc f = *d;
+    dynem_render_frame_desc f;
+    dynem_status rs = dynem__read_desc(dynem__renderer_context(r), &f, sizeof f, d, "dynem_render_frame_desc");
+    if (rs != DYNEM_OK) return rs;
     f.plane = a->plane;
     for (int i = 0; i < a->mesh_count; ++i) {
         f.mesh = a->meshes[i];
@@ -177,14 +179,17 @@ static dynem_status upload_plane(dynem_renderer* r, const dynem_asset* a, dynem_
 }
 #endif
 
-dynem_status dynem_render_asset_load(dynem_renderer* r, const dynem_render_asset_desc* d, dynem_render_asset** out)
+dynem_status dynem_render_asset_load(dynem_renderer* r, const dynem_render_asset_desc* desc, dynem_render_asset** out)
 {
     dynem_context* ctx = r ? dynem__renderer_context(r) : NULL;
     if (!out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_asset_load: out_asset is NULL");
     *out = NULL;
-    if (!r || !d || !d->path) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_asset_load: NULL renderer, desc or path");
-    dynem_status s = dynem__check_struct_size(ctx, d->struct_size, sizeof *d, "dynem_render_asset_desc");
+    if (!r || !desc) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_asset_load: NULL renderer or desc");
+    dynem_render_asset_desc local;
+    dynem_status s = dynem__read_desc(ctx, &local, sizeof local, desc, "dynem_render_asset_desc");
     if (s != DYNEM_OK) return s;
+    const dynem_render_asset_desc* d = &local; /* only the caller's struct_size bytes were read */
+    if (!d->path) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_asset_load: desc has no path");
 #if DYNEM_HAVE_ASSET
     dynem_asset* a = NULL;
     if ((s = dynem_asset_load(ctx, d->path, NULL, &a)) != DYNEM_OK) return s;

@@ -407,10 +407,13 @@ dynem_status dynem_renderer_create(dynem_context* ctx, const dynem_renderer_desc
 {
     if (!out_renderer) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "renderer_create: out_renderer is NULL");
     *out_renderer = NULL;
-    if (!desc || !desc->get_proc_address)
-        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "renderer_create: desc->get_proc_address is required");
-    dynem_status s = dynem__check_struct_size(ctx, desc->struct_size, sizeof *desc, "dynem_renderer_desc");
+    if (!desc) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "renderer_create: desc is NULL");
+    dynem_renderer_desc d;
+    dynem_status s = dynem__read_desc(ctx, &d, sizeof d, desc, "dynem_renderer_desc");
     if (s != DYNEM_OK) return s;
+    desc = &d; /* only the caller's struct_size bytes were read */
+    if (!desc->get_proc_address)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "renderer_create: desc->get_proc_address is required");
     dynem_renderer* r = calloc(1, sizeof *r);
     if (!r) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "renderer_create: out of memory");
     r->ctx = ctx;
@@ -666,8 +669,7 @@ static void upload_base_texture(const gl_api* gl, dynem_render_mesh* m, const dy
 static dynem_status check_mesh_desc(dynem_renderer* r, const dynem_render_mesh_desc* d, int* bands, uint32_t* stride)
 {
     dynem_context* ctx = r->ctx;
-    dynem_status s = dynem__check_struct_size(ctx, d->struct_size, sizeof *d, "dynem_render_mesh_desc");
-    if (s != DYNEM_OK) return s;
+    dynem_status s;
     if ((s = check_geometry(ctx, "render_mesh_create", d->vertex_count, d->positions, d->index_count, d->indices)))
         return s;
     size_t n = d->vertex_count;
@@ -709,15 +711,18 @@ static dynem_status check_mesh_desc(dynem_renderer* r, const dynem_render_mesh_d
     return DYNEM_OK;
 }
 
-dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh_desc* d, dynem_render_mesh** out_mesh)
+dynem_status dynem_render_mesh_create(dynem_renderer* r, const dynem_render_mesh_desc* desc, dynem_render_mesh** out_mesh)
 {
     if (!out_mesh) return dynem__fail(r ? r->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_mesh_create: out_mesh is NULL");
     *out_mesh = NULL;
-    if (!r || !d) return dynem__fail(r ? r->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_mesh_create: NULL renderer or desc");
+    if (!r || !desc) return dynem__fail(r ? r->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_mesh_create: NULL renderer or desc");
+    dynem_render_mesh_desc local;
+    dynem_status s = dynem__read_desc(r->ctx, &local, sizeof local, desc, "dynem_render_mesh_desc");
+    if (s != DYNEM_OK) return s;
+    const dynem_render_mesh_desc* d = &local; /* only the caller's struct_size bytes were read */
     int bands = 0;
     uint32_t stride = 0;
-    dynem_status s = check_mesh_desc(r, d, &bands, &stride);
-    if (s != DYNEM_OK) return s;
+    if ((s = check_mesh_desc(r, d, &bands, &stride)) != DYNEM_OK) return s;
     if (!context_current(r)) return dynem__fail(r->ctx, DYNEM_ERROR_GL, "render_mesh_create: no current GL context");
 
     uint32_t n = d->vertex_count;
@@ -833,15 +838,17 @@ static void plane_fade(const float* pos, uint32_t n, float fraction, float* out)
     }
 }
 
-dynem_status dynem_render_plane_create(dynem_renderer* r, const dynem_render_plane_desc* d,
+dynem_status dynem_render_plane_create(dynem_renderer* r, const dynem_render_plane_desc* desc,
                                        dynem_render_plane** out_plane)
 {
     dynem_context* ctx = r ? r->ctx : NULL;
     if (!out_plane) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_plane_create: out_plane is NULL");
     *out_plane = NULL;
-    if (!r || !d) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_plane_create: NULL renderer or desc");
-    dynem_status s = dynem__check_struct_size(ctx, d->struct_size, sizeof *d, "dynem_render_plane_desc");
+    if (!r || !desc) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_plane_create: NULL renderer or desc");
+    dynem_render_plane_desc local;
+    dynem_status s = dynem__read_desc(ctx, &local, sizeof local, desc, "dynem_render_plane_desc");
     if (s != DYNEM_OK) return s;
+    const dynem_render_plane_desc* d = &local; /* only the caller's struct_size bytes were read */
     if ((s = check_geometry(ctx, "render_plane_create", d->vertex_count, d->positions, d->index_count, d->indices)))
         return s;
     int bands = d->transfer_bands;
@@ -1096,8 +1103,7 @@ static dynem_status prepare_frame(dynem_renderer* r, const dynem_render_frame_de
                                   frame_setup* f)
 {
     dynem_context* ctx = r->ctx;
-    dynem_status s = dynem__check_struct_size(ctx, d->struct_size, sizeof *d, "dynem_render_frame_desc");
-    if (s != DYNEM_OK) return s;
+    dynem_status s;
     float proj[16];
     char why[256];
     if (dynem_render_projection(&d->camera, proj) != DYNEM_OK) {
@@ -1268,12 +1274,15 @@ static void frame_state(dynem_renderer* r, const frame_setup* f, const dynem_ren
     }
 }
 
-dynem_status dynem_render_frame(dynem_renderer* r, const dynem_render_frame_desc* d)
+dynem_status dynem_render_frame(dynem_renderer* r, const dynem_render_frame_desc* desc)
 {
-    if (!r || !d) return dynem__fail(r ? r->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: NULL argument");
-    frame_setup f;
-    dynem_status s = prepare_frame(r, d, true, &f);
+    if (!r || !desc) return dynem__fail(r ? r->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: NULL argument");
+    dynem_render_frame_desc local;
+    dynem_status s = dynem__read_desc(r->ctx, &local, sizeof local, desc, "dynem_render_frame_desc");
     if (s != DYNEM_OK) return s;
+    const dynem_render_frame_desc* d = &local; /* only the caller's struct_size bytes were read */
+    frame_setup f;
+    if ((s = prepare_frame(r, d, true, &f)) != DYNEM_OK) return s;
     if (!context_current(r)) return dynem__fail(r->ctx, DYNEM_ERROR_GL, "render_frame: no current GL context");
     const program *object = NULL, *plane = NULL;
     gl_state saved;
@@ -1289,12 +1298,16 @@ dynem_status dynem_render_frame(dynem_renderer* r, const dynem_render_frame_desc
     return finish_call(r, &saved, s, "render_frame");
 }
 
-dynem_status dynem__render_flat(dynem_renderer* r, const dynem_render_frame_desc* d)
+dynem_status dynem__render_flat(dynem_renderer* r, const dynem_render_frame_desc* desc)
 {
-    if (!r || !d || !d->mesh) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_flat: NULL argument");
-    frame_setup f;
-    dynem_status s = prepare_frame(r, d, false, &f);
+    if (!r || !desc) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "render_flat: NULL argument");
+    dynem_render_frame_desc local;
+    dynem_status s = dynem__read_desc(r->ctx, &local, sizeof local, desc, "dynem_render_frame_desc");
     if (s != DYNEM_OK) return s;
+    const dynem_render_frame_desc* d = &local;
+    if (!d->mesh) return dynem__fail(r->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_flat: desc has no mesh");
+    frame_setup f;
+    if ((s = prepare_frame(r, d, false, &f)) != DYNEM_OK) return s;
     if (!context_current(r)) return dynem__fail(r->ctx, DYNEM_ERROR_GL, "render_flat: no current GL context");
     const gl_api* gl = &r->gl;
     gl_state saved;

@@ -74,12 +74,16 @@ void dynem__sh_eval_unit(int bands, double x, double y, double z, double* out)
     }
 }
 
+/* Scales by the largest component first, so any non-zero finite vector normalises:
+ * squaring 1e±200 directly would overflow to Inf or underflow to 0. */
 static dynem_status normalise(double* x, double* y, double* z, const char* fn)
 {
-    double len = sqrt(*x * *x + *y * *y + *z * *z);
-    if (!isfinite(len) || len == 0.0)
+    double big = fmax(fabs(*x), fmax(fabs(*y), fabs(*z)));
+    if (!isfinite(*x) || !isfinite(*y) || !isfinite(*z) || big == 0.0)
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: direction is zero or not finite", fn);
-    *x /= len, *y /= len, *z /= len;
+    double sx = *x / big, sy = *y / big, sz = *z / big;
+    double len = sqrt(sx * sx + sy * sy + sz * sz); /* in [1, √3] */
+    *x = sx / len, *y = sy / len, *z = sz / len;
     return DYNEM_OK;
 }
 

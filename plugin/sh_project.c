@@ -535,10 +535,25 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
     s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
 }
 
-static void write_coeffs(int B, const double (*acc)[3], float (*coeffs)[3])
+/* Writes the float coefficients, or fails with DYNEM_ERROR_OVERFLOW (nothing written, the
+ * incremental state dropped) when one is beyond the float range: radiance above
+ * DYNEM_SH_MAX_RADIANCE can overflow the float row sums or the float result. */
+static dynem_status write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn)
 {
+    int B = p->B;
+    for (int i = 0; i < B * B; ++i)
+        for (int ch = 0; ch < 3; ++ch)
+            if (!(fabs(acc[i][ch]) <= FLT_MAX)) {
+                p->has_state = 0;
+                return dynem__fail(NULL, DYNEM_ERROR_OVERFLOW,
+                                   "%s: SH coefficient %d (channel %d) is %s: the EM's radiance is too large for float "
+                                   "coefficients (texel values up to %g are supported)",
+                                   fn, i, ch, isfinite(acc[i][ch]) ? "beyond the float range" : "not finite",
+                                   DYNEM_SH_MAX_RADIANCE);
+            }
     for (int i = 0; i < B * B; ++i)
         for (int ch = 0; ch < 3; ++ch) coeffs[i][ch] = (float)acc[i][ch];
+    return DYNEM_OK;
 }
 
 /* States of row v from the de-interleaved planes (contiguous: vectorises). */
@@ -700,8 +715,7 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
     p->drift_bound = 0.0;
     p->has_state = p->incremental;
     p->stats = s;
-    write_coeffs(p->B, (const double (*)[3])acc, coeffs);
-    return DYNEM_OK;
+    return write_coeffs(p, (const double (*)[3])acc, coeffs, "dynem_sh_projector_project");
 }
 
 dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
@@ -1090,8 +1104,7 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, 
         p->stats.resyncs = resyncs;
         return st;
     }
-    write_coeffs(p->B, (const double (*)[3])p->acc, coeffs);
-    return DYNEM_OK;
+    return write_coeffs(p, (const double (*)[3])p->acc, coeffs, fn);
 }
 
 dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out)

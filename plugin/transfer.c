@@ -12,7 +12,13 @@
  * closer than eps. From a point on a triangle's plane a ray meets that plane only at
  * t = 0, so every hit on the vertex's own triangles is numerical (t ≈ 0) and tnear
  * removes it; at a convex vertex no direction in n's hemisphere can re-enter the mesh,
- * so a closed convex mesh sees zero occluded rays (tested on a sphere). */
+ * so a closed convex mesh sees zero occluded rays (tested on a sphere). eps is per
+ * target (ray_offset): one far-away vertex must not push every other vertex's rays off
+ * its surface.
+ *
+ * Range: every finite coordinate is within ±DYNEM_BAKE_MAX_COORDINATE, so origins and
+ * plane vertices stay far inside Embree's valid ray range (|org| ≤ 1.844e18; beyond it
+ * Embree asserts), and the result is checked to be finite before it is returned. */
 #include "dynem/bake.h"
 #include "dynem/sh.h"
 #include "internal.h"
@@ -25,6 +31,7 @@
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -39,6 +46,7 @@ typedef struct target_set {
     uint32_t count;
     const float* positions; /* [count][3] */
     const float* normals;   /* [count][3] */
+    const float* eps;       /* [count]: ray offset (ray_offset) */
     float* out;             /* [count][coeffs] */
     uint32_t index_base;    /* seed index of target 0 (vertices and plane differ) */
 } target_set;
@@ -47,8 +55,7 @@ typedef struct bake_job {
     RTCScene scene;
     int bands, coeffs, rays;
     dynem_bake_desc desc;
-    float lo[3], hi[3]; /* mesh bounds, expanded by eps */
-    float eps;
+    float lo[3], hi[3]; /* mesh bounds, expanded by a rounding margin */
     const target_set* sets;
     int set_count;
     uint32_t total_targets;
@@ -388,9 +395,9 @@ dynem_status dynem_bake_free_transfer(int bands, const float n[3], float* out)
 
 /* ---- one target ------------------------------------------------------------------------ */
 /* True if the ray [tnear, ∞) cannot touch the (expanded) mesh bounds. */
-static int escapes_bounds(const bake_job* job, const float o[3], const float d[3])
+static int escapes_bounds(const bake_job* job, const float o[3], const float d[3], float tnear)
 {
-    float t0 = job->eps, t1 = INFINITY;
+    float t0 = tnear, t1 = INFINITY;
     for (int k = 0; k < 3; ++k) {
         float inv = 1.0f / d[k];
         float a = (job->lo[k] - o[k]) * inv, b = (job->hi[k] - o[k]) * inv;
@@ -412,14 +419,13 @@ typedef struct ray_counts {
 
 /* Traces rays [first, first+count) of the target; adds to acc (in the estimator's sense)
  * and returns this round's DC contribution (for the adaptive error estimate). */
-static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const float o[3], const double n[3],
+static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const float o[3], float eps, const double n[3],
                          const double t[3], const double b[3], uint32_t s1, uint32_t s2, uint32_t first, uint32_t count,
                          double* acc, ray_counts* rc)
 {
     /* an origin farther than eps inside the box cannot leave it before tnear */
     int check_bounds = 0;
-    for (int k = 0; k < 3; ++k)
-        check_bounds |= o[k] - job->lo[k] < 2 * job->eps || job->hi[k] - o[k] < 2 * job->eps;
+    for (int k = 0; k < 3; ++k) check_bounds |= o[k] - job->lo[k] < 2 * eps || job->hi[k] - o[k] < 2 * eps;
     const int plain = job->desc.estimator == DYNEM_BAKE_ESTIMATOR_PLAIN;
     const int uniform = job->desc.sampling == DYNEM_BAKE_SAMPLING_UNIFORM;
     const int coeffs = job->coeffs;
@@ -435,13 +441,13 @@ static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const f
         for (uint32_t k = 0; k < 16; ++k) {
             valid[k] = 0;
             if (k >= lanes) continue;
-            skip[k] = check_bounds && escapes_bounds(job, o, dirs[k]);
+            skip[k] = check_bounds && escapes_bounds(job, o, dirs[k], eps);
             if (skip[k]) continue;
             valid[k] = -1;
             any = 1;
             ray.org_x[k] = o[0], ray.org_y[k] = o[1], ray.org_z[k] = o[2];
             ray.dir_x[k] = dirs[k][0], ray.dir_y[k] = dirs[k][1], ray.dir_z[k] = dirs[k][2];
-            ray.tnear[k] = job->eps, ray.tfar[k] = INFINITY;
+            ray.tnear[k] = eps, ray.tfar[k] = INFINITY;
             ray.time[k] = 0, ray.mask[k] = 0xFFFFFFFFu, ray.id[k] = k, ray.flags[k] = 0;
         }
         if (any) rtcOccluded16(valid, job->scene, ctx, &ray);
@@ -480,8 +486,9 @@ static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const ta
     onb(n, t, b);
     uint32_t s1, s2;
     dynem__bake_scramble(job->desc.seed, set->index_base + i, &s1, &s2);
+    const float eps = set->eps[i];
     float o[3];
-    for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * job->eps;
+    for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * eps;
 
     double acc[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
     ray_counts rc = {0, 0, 0};
@@ -495,12 +502,12 @@ static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const ta
         double tol = job->desc.tolerance * free0;
         double prev[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS];
         uint32_t stage = ADAPTIVE_ROUND < (uint32_t)job->rays ? ADAPTIVE_ROUND : (uint32_t)job->rays;
-        trace_rays(job, ctx, o, n, t, b, s1, s2, 0, stage, acc, &rc);
+        trace_rays(job, ctx, o, eps, n, t, b, s1, s2, 0, stage, acc, &rc);
         cast = stage;
         while (cast < (uint32_t)job->rays) {
             for (int c = 0; c < coeffs; ++c) prev[c] = acc[c] / cast;
             uint32_t more = cast < (uint32_t)job->rays - cast ? cast : (uint32_t)job->rays - cast;
-            trace_rays(job, ctx, o, n, t, b, s1, s2, cast, more, acc, &rc);
+            trace_rays(job, ctx, o, eps, n, t, b, s1, s2, cast, more, acc, &rc);
             cast += more;
             double change = 0;
             for (int c = 0; c < coeffs; ++c) change += (acc[c] / cast - prev[c]) * (acc[c] / cast - prev[c]);
@@ -509,7 +516,7 @@ static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const ta
         atomic_fetch_add(&job->saved, (uint64_t)job->rays - cast);
     } else {
         cast = (uint32_t)job->rays;
-        trace_rays(job, ctx, o, n, t, b, s1, s2, 0, cast, acc, &rc);
+        trace_rays(job, ctx, o, eps, n, t, b, s1, s2, 0, cast, acc, &rc);
     }
     double base[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
     if (job->desc.estimator != DYNEM_BAKE_ESTIMATOR_PLAIN) free_transfer_d(job->bands, n, base);
@@ -562,7 +569,7 @@ static int triangle_ok(const float* P, const uint32_t* t)
 
 /* tris_out: the kept triangles (Embree primID order) and their asset triangle index. */
 static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RTCDevice* out_dev, RTCScene* out_scene,
-                                uint32_t** tris_out, uint32_t** src_out)
+                                uint32_t** tris_out, uint32_t** src_out, uint32_t* count_out)
 {
     RTCDevice dev = rtcNewDevice(NULL);
     if (!dev) return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: rtcNewDevice failed (%d)", (int)rtcGetDeviceError(NULL));
@@ -607,6 +614,7 @@ static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RT
         }
     *tris_out = tris;
     *src_out = src;
+    *count_out = good;
     rtcCommitGeometry(geom);
     rtcAttachGeometry(scene, geom);
     rtcReleaseGeometry(geom);
@@ -651,14 +659,16 @@ static dynem_status fill_defaults(dynem_context* ctx, const dynem_bake_desc* in,
     return DYNEM_OK;
 }
 
-static int make_plane(dynem_bake_result* r, const dynem_asset* a, const dynem_bake_desc* d)
+/* lo, hi: the checked bounds (finite_bounds), so the plane's coordinates stay within
+ * (1 + 2 · 100 margin) × DYNEM_BAKE_MAX_COORDINATE. */
+static int make_plane(dynem_bake_result* r, const float lo[3], const float hi[3], const dynem_bake_desc* d)
 {
     int res = d->plane_resolution;
     float ext[3], margin;
-    for (int k = 0; k < 3; ++k) ext[k] = a->bounds_max[k] - a->bounds_min[k];
+    for (int k = 0; k < 3; ++k) ext[k] = hi[k] - lo[k];
     margin = d->plane_margin * fmaxf(ext[0], fmaxf(ext[1], ext[2]));
-    float x0 = a->bounds_min[0] - margin, x1 = a->bounds_max[0] + margin;
-    float z0 = a->bounds_min[2] - margin, z1 = a->bounds_max[2] + margin;
+    float x0 = lo[0] - margin, x1 = hi[0] + margin;
+    float z0 = lo[2] - margin, z1 = hi[2] + margin;
     uint32_t side = (uint32_t)res + 1;
     r->plane_resolution = res;
     r->plane_vertex_count = side * side;
@@ -672,7 +682,7 @@ static int make_plane(dynem_bake_result* r, const dynem_asset* a, const dynem_ba
         for (uint32_t i = 0; i < side; ++i) {
             float* p = r->plane_positions + 3 * (size_t)(j * side + i);
             p[0] = x0 + (x1 - x0) * i / res;
-            p[1] = a->bounds_min[1];
+            p[1] = lo[1];
             p[2] = z0 + (z1 - z0) * j / res;
         }
     uint32_t* t = r->plane_indices;
@@ -700,6 +710,7 @@ typedef struct bounce_job {
     const bake_job* base;
     uint32_t count;
     const float *upos, *unrm;   /* unique vertices */
+    const float* ueps;          /* their ray offsets */
     const uint32_t* tris;       /* kept triangles (asset vertex indices) */
     const float* tri_albedo;    /* [tri][3] */
     const uint32_t* unique_of;  /* asset vertex -> unique index */
@@ -726,8 +737,9 @@ static void bounce_target(bounce_job* j, struct RTCIntersectContext* ctx, uint32
     onb(n, t, b);
     uint32_t s1, s2;
     dynem__bake_scramble(job->desc.seed ^ (0x9E3779B97F4A7C15ull * (uint64_t)j->bounce), i, &s1, &s2);
+    const float eps = j->ueps[i];
     float o[3];
-    for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * job->eps;
+    for (int k = 0; k < 3; ++k) o[k] = p[k] + (float)n[k] * eps;
     double acc[3 * DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
     struct RTCRayHit16 rh __attribute__((aligned(64)));
     int valid[16] __attribute__((aligned(64)));
@@ -741,7 +753,7 @@ static void bounce_target(bounce_job* j, struct RTCIntersectContext* ctx, uint32
             const float* d = dirs[k < lanes ? k : 0];
             rh.ray.org_x[k] = o[0], rh.ray.org_y[k] = o[1], rh.ray.org_z[k] = o[2];
             rh.ray.dir_x[k] = d[0], rh.ray.dir_y[k] = d[1], rh.ray.dir_z[k] = d[2];
-            rh.ray.tnear[k] = job->eps, rh.ray.tfar[k] = INFINITY;
+            rh.ray.tnear[k] = eps, rh.ray.tfar[k] = INFINITY;
             rh.ray.time[k] = 0, rh.ray.mask[k] = 0xFFFFFFFFu, rh.ray.id[k] = (unsigned)k, rh.ray.flags[k] = 0;
             rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID, rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
         }
@@ -852,7 +864,8 @@ static dynem_status interreflect(dynem_context* ctx, const bake_job* job, const 
     memcpy(total, prev, sizeof(float) * n);
     dynem_status st = DYNEM_OK;
     for (int bounce = 1; bounce <= job->desc.bounces && !st; ++bounce) {
-        bounce_job bj = {.base = job, .count = unique, .upos = upos, .unrm = unrm, .tris = tris, .tri_albedo = alb,
+        bounce_job bj = {.base = job, .count = unique, .upos = upos, .unrm = unrm, .ueps = job->sets[0].eps,
+                         .tris = tris, .tri_albedo = alb,
                          .unique_of = unique_of, .vnormals = a->normals, .prev = prev, .next = next,
                          .channels = channels, .bounce = bounce};
         atomic_init(&bj.next_i, 0);
@@ -867,9 +880,78 @@ static dynem_status interreflect(dynem_context* ctx, const bake_job* job, const 
     return st;
 }
 
+/* ---------------------------------------------------------------- live results */
+/* The writer reads a result's arrays by its sizes, so it must not trust a result whose
+ * sizes a caller changed, a copy, or a freed one: every result dynem_bake hands out is
+ * recorded here, as made, until dynem_bake_result_free. */
+typedef struct live_result {
+    const dynem_bake_result* at;
+    dynem_bake_result made;
+} live_result;
+
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+static live_result* live;
+static size_t live_count, live_capacity;
+
+static int record_live_result(const dynem_bake_result* r)
+{
+    pthread_mutex_lock(&live_lock);
+    int ok = 1;
+    if (live_count == live_capacity) {
+        size_t cap = live_capacity ? 2 * live_capacity : 16;
+        live_result* grown = realloc(live, cap * sizeof *grown);
+        if (grown) live = grown, live_capacity = cap;
+        else ok = 0;
+    }
+    if (ok) live[live_count++] = (live_result){r, *r};
+    pthread_mutex_unlock(&live_lock);
+    return ok;
+}
+
+static void forget_live_result(const dynem_bake_result* r)
+{
+    pthread_mutex_lock(&live_lock);
+    for (size_t i = 0; i < live_count; ++i)
+        if (live[i].at == r) {
+            live[i] = live[--live_count];
+            break;
+        }
+    if (live_count == 0) free(live), live = NULL, live_capacity = 0;
+    pthread_mutex_unlock(&live_lock);
+}
+
+static const char* changed_field(const dynem_bake_result* r, const dynem_bake_result* m)
+{
+#define DYNEM_SAME(field) if (memcmp(&r->field, &m->field, sizeof r->field)) return #field
+    DYNEM_SAME(bands); DYNEM_SAME(coeffs); DYNEM_SAME(colour_channels); DYNEM_SAME(vertex_count);
+    DYNEM_SAME(transfer); DYNEM_SAME(plane_resolution); DYNEM_SAME(plane_vertex_count);
+    DYNEM_SAME(plane_index_count); DYNEM_SAME(plane_positions); DYNEM_SAME(plane_indices);
+    DYNEM_SAME(plane_transfer_with); DYNEM_SAME(plane_transfer_without); DYNEM_SAME(desc.bands);
+    DYNEM_SAME(desc.bounces);
+#undef DYNEM_SAME
+    return NULL;
+}
+
+const char* dynem__bake_result_problem(const dynem_bake_result* r)
+{
+    static _Thread_local char message[96];
+    const char* problem = "not a result of dynem_bake (a copy, or already freed)";
+    pthread_mutex_lock(&live_lock);
+    for (size_t i = 0; i < live_count; ++i)
+        if (live[i].at == r) {
+            const char* field = changed_field(r, &live[i].made);
+            if (field) snprintf(message, sizeof message, "its %s was changed after dynem_bake", field);
+            problem = field ? message : NULL;
+            break;
+        }
+    pthread_mutex_unlock(&live_lock);
+    return problem;
+}
+
 void dynem_bake_result_free(dynem_bake_result* r)
 {
     if (!r) return;
+    forget_live_result(r);
     free(r->transfer);
     free(r->plane_positions);
     free(r->plane_indices);
@@ -981,6 +1063,121 @@ static dynem_status validate_asset(dynem_context* ctx, const dynem_asset* a)
     return DYNEM_OK;
 }
 
+/* ---- coordinate range, ray offsets and the result check ------------------------------ */
+/* Checks every finite coordinate against DYNEM_BAKE_MAX_COORDINATE and returns the bounds
+ * of the finite vertices (as the importer computes them: a hand-built asset's public
+ * bounds are not trusted, the plane and the ray offsets are derived from these). */
+static dynem_status finite_bounds(dynem_context* ctx, const dynem_asset* a, float lo[3], float hi[3])
+{
+    for (int k = 0; k < 3; ++k) lo[k] = INFINITY, hi[k] = -INFINITY;
+    for (uint32_t i = 0; i < a->vertex_count; ++i) {
+        const float* q = a->positions + 3 * (size_t)i;
+        for (int k = 0; k < 3; ++k)
+            if (isfinite(q[k]) && fabsf(q[k]) > DYNEM_BAKE_MAX_COORDINATE)
+                return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                                   "dynem_bake: vertex %u at %c = %g is outside the bake's coordinate range ±%g", i,
+                                   "xyz"[k], q[k], DYNEM_BAKE_MAX_COORDINATE);
+        if (!isfinite(q[0]) || !isfinite(q[1]) || !isfinite(q[2])) continue;
+        for (int k = 0; k < 3; ++k) lo[k] = fminf(lo[k], q[k]), hi[k] = fmaxf(hi[k], q[k]);
+    }
+    for (int k = 0; k < 3; ++k)
+        if (!(lo[k] <= hi[k])) lo[k] = hi[k] = 0; /* no finite vertex */
+    return DYNEM_OK;
+}
+
+/* The ray offset (origin push along n, and tnear) of a target at p whose own triangles'
+ * longest edge is `edge`: above the float error of hitting those triangles, which grows
+ * with the coordinates' magnitude (4e-6 |p|, ~67 ulp) and with the triangles' size. */
+static float ray_offset(const float p[3], float edge)
+{
+    float m = fmaxf(fabsf(p[0]), fmaxf(fabsf(p[1]), fabsf(p[2])));
+    return 1e-5f * edge + 4e-6f * (isfinite(m) ? m : 0.0f);
+}
+
+/* Longest kept edge at each unique vertex (0 where no kept triangle touches it). */
+static float* longest_edges(const dynem_asset* a, const uint32_t* tris, uint32_t ntris, const uint32_t* unique_of,
+                            uint32_t unique)
+{
+    float* edge = calloc(unique ? unique : 1, sizeof *edge);
+    if (!edge) return NULL;
+    for (uint32_t t = 0; t < ntris; ++t)
+        for (int c = 0; c < 3; ++c) {
+            uint32_t v0 = tris[3 * (size_t)t + c], v1 = tris[3 * (size_t)t + (c + 1) % 3];
+            const float *p0 = a->positions + 3 * (size_t)v0, *p1 = a->positions + 3 * (size_t)v1;
+            double dx = (double)p1[0] - p0[0], dy = (double)p1[1] - p0[1], dz = (double)p1[2] - p0[2];
+            float len = (float)sqrt(dx * dx + dy * dy + dz * dz);
+            edge[unique_of[v0]] = fmaxf(edge[unique_of[v0]], len);
+            edge[unique_of[v1]] = fmaxf(edge[unique_of[v1]], len);
+        }
+    return edge;
+}
+
+/* A vertex so far from the origin, for its edge lengths, that its ray offset exceeds a
+ * tenth of its longest edge is "coarse": its rays start off its own neighbourhood and
+ * see little of its occlusion (float positions there are ~1e-6 of |p| apart). Baking
+ * an asset made mostly of such vertices would silently give an unshadowed result. */
+#define COARSE_OFFSET_FRACTION 0.1f
+
+/* Offsets of the unique vertices (into eps_out) and how many are coarse; fails if more
+ * than half are. */
+static dynem_status vertex_offsets(dynem_context* ctx, const dynem_asset* a, const float* upos, uint32_t unique,
+                                   const uint32_t* tris, uint32_t ntris, const uint32_t* unique_of, float* eps_out,
+                                   uint32_t* coarse_out)
+{
+    float* edge = longest_edges(a, tris, ntris, unique_of, unique);
+    if (!edge) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: edge lengths");
+    uint32_t used = 0, coarse = 0, first = 0;
+    for (uint32_t u = 0; u < unique; ++u) {
+        eps_out[u] = ray_offset(upos + 3 * (size_t)u, edge[u]);
+        if (edge[u] == 0) continue;
+        used++;
+        if (eps_out[u] > COARSE_OFFSET_FRACTION * edge[u] && !coarse++) first = u;
+    }
+    const float* p = upos + 3 * (size_t)first;
+    float e = edge[first];
+    free(edge);
+    *coarse_out = coarse;
+    if (coarse == 0) return DYNEM_OK;
+    if (coarse > used / 2)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                           "dynem_bake: %u of %u vertices (e.g. at (%g, %g, %g), longest edge %g) lie more than %g "
+                           "edge lengths from the origin, where float positions are too coarse to bake: move the "
+                           "asset near the origin",
+                           coarse, used, p[0], p[1], p[2], e, COARSE_OFFSET_FRACTION / 4e-6f);
+    dynem__logf(ctx, DYNEM_LOG_WARN,
+                "dynem_bake: %u of %u vertices (e.g. at (%g, %g, %g), longest edge %g) lie more than %g edge lengths "
+                "from the origin, where float positions are too coarse: they will look less occluded",
+                coarse, used, p[0], p[1], p[2], e, COARSE_OFFSET_FRACTION / 4e-6f);
+    return DYNEM_OK;
+}
+
+/* Offsets of the plane's vertices: their own triangles are the grid cells. */
+static void plane_offsets(const dynem_bake_result* r, float* eps_out)
+{
+    const float* p = r->plane_positions;
+    float dx = p[3 * (size_t)r->plane_vertex_count - 3] - p[0], dz = p[3 * (size_t)r->plane_vertex_count - 1] - p[2];
+    float cell = sqrtf(dx * dx + dz * dz) / (float)r->plane_resolution;
+    for (uint32_t i = 0; i < r->plane_vertex_count; ++i) eps_out[i] = ray_offset(p + 3 * (size_t)i, cell);
+}
+
+static int all_finite(const float* v, size_t n)
+{
+    for (size_t i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* The inputs are checked, so a non-finite number here is a bug: never hand it on. */
+static dynem_status check_result(dynem_context* ctx, const dynem_bake_result* r)
+{
+    size_t nv = (size_t)r->vertex_count * r->coeffs * r->colour_channels, np = (size_t)r->plane_vertex_count;
+    if (!all_finite(r->transfer, nv) ||
+        (np && (!all_finite(r->plane_positions, 3 * np) || !all_finite(r->plane_transfer_with, np * r->coeffs) ||
+                !all_finite(r->plane_transfer_without, np * r->coeffs))))
+        return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: the result has a NaN or infinite value (a bug)");
+    return DYNEM_OK;
+}
+
 dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dynem_bake_desc* desc_in,
                         dynem_bake_result** out)
 {
@@ -989,6 +1186,8 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
         return dynem__fail(ctx, DYNEM_ERROR_NO_DATA, "dynem_bake: empty asset");
     dynem_status vst = validate_asset(ctx, asset);
     if (vst) return vst;
+    float lo[3], hi[3];
+    if ((vst = finite_bounds(ctx, asset, lo, hi))) return vst;
     dynem_bake_desc d;
     dynem_status st = fill_defaults(ctx, desc_in, &d);
     if (st) return st;
@@ -1000,59 +1199,65 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
     r->vertex_count = asset->vertex_count;
     r->desc = d;
     r->transfer = calloc((size_t)asset->vertex_count * r->coeffs * r->colour_channels, sizeof(float));
-    uint32_t *tris = NULL, *src = NULL, *where = NULL;
+    uint32_t *tris = NULL, *src = NULL, ntris = 0;
     float* total = NULL;
     uint32_t unique = 0;
     uint32_t* rep = unique_vertices(asset, &unique);
-    float *upos = malloc(sizeof(float) * 3 * (unique ? unique : 1)), *unrm = malloc(sizeof(float) * 3 * (unique ? unique : 1));
-    float* uout = malloc(sizeof(float) * r->coeffs * (unique ? unique : 1));
-    float* plane_normals = NULL;
-    if (!r->transfer || !rep || !upos || !unrm || !uout || (d.plane_resolution > 0 && !make_plane(r, asset, &d))) {
+    size_t un = unique ? unique : 1;
+    float *upos = malloc(sizeof(float) * 3 * un), *unrm = malloc(sizeof(float) * 3 * un), *ueps = malloc(sizeof(float) * un);
+    float* uout = malloc(sizeof(float) * r->coeffs * un);
+    uint32_t* where = malloc(sizeof(uint32_t) * asset->vertex_count); /* vertex -> unique index */
+    float *plane_normals = NULL, *plane_eps = NULL;
+    RTCDevice dev = NULL;
+    RTCScene scene = NULL;
+    bake_job* job = NULL;
+    if (!r->transfer || !rep || !upos || !unrm || !ueps || !uout || !where ||
+        (d.plane_resolution > 0 && !make_plane(r, lo, hi, &d))) {
         st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: %u vertices", asset->vertex_count);
         goto done;
     }
     uint32_t u = 0;
-    uint32_t* slot = rep; /* reuse: rep[i] == i marks a representative */
     for (uint32_t i = 0; i < asset->vertex_count; ++i)
-        if (rep[i] == i) {
+        if (rep[i] == i) { /* a representative */
             memcpy(upos + 3 * (size_t)u, asset->positions + 3 * (size_t)i, 12);
             memcpy(unrm + 3 * (size_t)u, asset->normals + 3 * (size_t)i, 12);
-            u++;
+            where[i] = u++;
         }
+    for (uint32_t i = 0; i < asset->vertex_count; ++i) where[i] = where[rep[i]];
+    if ((st = build_scene(ctx, asset, &dev, &scene, &tris, &src, &ntris))) goto done;
+    if ((st = vertex_offsets(ctx, asset, upos, unique, tris, ntris, where, ueps, &r->stats.coarse_vertices))) goto done;
     target_set sets[2];
     int nsets = 0;
-    sets[nsets++] = (target_set){unique, upos, unrm, uout, 0};
+    sets[nsets++] = (target_set){unique, upos, unrm, ueps, uout, 0};
     if (r->plane_resolution > 0) {
         plane_normals = malloc(sizeof(float) * 3 * r->plane_vertex_count);
-        if (!plane_normals) {
+        plane_eps = malloc(sizeof(float) * r->plane_vertex_count);
+        if (!plane_normals || !plane_eps) {
             st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: plane");
             goto done;
         }
         for (uint32_t i = 0; i < r->plane_vertex_count; ++i)
             plane_normals[3 * i] = 0, plane_normals[3 * i + 1] = 1, plane_normals[3 * i + 2] = 0;
-        sets[nsets++] = (target_set){r->plane_vertex_count, r->plane_positions, plane_normals, r->plane_transfer_with,
-                                     0x80000000u};
+        plane_offsets(r, plane_eps);
+        sets[nsets++] = (target_set){r->plane_vertex_count, r->plane_positions, plane_normals, plane_eps,
+                                     r->plane_transfer_with, 0x80000000u};
     }
 
-    RTCDevice dev = NULL;
-    RTCScene scene = NULL;
-    if ((st = build_scene(ctx, asset, &dev, &scene, &tris, &src))) goto done;
-    bake_job* job = calloc(1, sizeof *job);
+    job = calloc(1, sizeof *job);
     if (!job) {
-        rtcReleaseScene(scene), rtcReleaseDevice(dev);
         st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: job");
         goto done;
     }
     job->scene = scene;
     job->bands = d.bands, job->coeffs = r->coeffs, job->rays = d.rays, job->desc = d;
-    float diag = 0, maxabs = 0;
+    /* the escape test's box: the bounds plus a rounding margin (a wider box only skips fewer rays) */
+    double diag = 0, maxabs = 0;
     for (int k = 0; k < 3; ++k) {
-        float e = asset->bounds_max[k] - asset->bounds_min[k];
-        diag += e * e;
-        maxabs = fmaxf(maxabs, fmaxf(fabsf(asset->bounds_min[k]), fabsf(asset->bounds_max[k])));
+        diag += ((double)hi[k] - lo[k]) * ((double)hi[k] - lo[k]);
+        maxabs = fmax(maxabs, fmax(fabs(lo[k]), fabs(hi[k])));
     }
-    job->eps = 1e-5f * sqrtf(diag) + 4e-6f * maxabs;
-    for (int k = 0; k < 3; ++k) job->lo[k] = asset->bounds_min[k] - job->eps, job->hi[k] = asset->bounds_max[k] + job->eps;
+    float margin = (float)(1e-5 * sqrt(diag) + 4e-6 * maxabs);
+    for (int k = 0; k < 3; ++k) job->lo[k] = lo[k] - margin, job->hi[k] = hi[k] + margin;
     job->sets = sets, job->set_count = nsets;
     for (int s = 0; s < nsets; ++s) job->total_targets += sets[s].count;
     st = run_job(ctx, job);
@@ -1061,19 +1266,8 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
     r->stats.rays_occluded = atomic_load(&job->occluded);
     r->stats.rays_saved = atomic_load(&job->saved);
     r->stats.threads = d.threads;
-    /* vertex -> unique index */
-    where = malloc(sizeof(uint32_t) * asset->vertex_count);
-    if (!st && !where) st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: scatter");
-    if (!st) {
-        u = 0;
-        for (uint32_t i = 0; i < asset->vertex_count; ++i)
-            if (slot[i] == i) where[i] = u++;
-        for (uint32_t i = 0; i < asset->vertex_count; ++i) where[i] = where[slot[i]];
-    }
     const float* final = uout;
     if (!st && d.bounces > 0) {
-        uint32_t ntris = 0;
-        for (uint32_t i = 0; i + 2 < asset->index_count; i += 3) ntris += (uint32_t)triangle_ok(asset->positions, asset->indices + i);
         total = malloc(sizeof(float) * (size_t)unique * r->coeffs * r->colour_channels);
         if (!total) st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: bounces");
         uint64_t traced = 0;
@@ -1083,18 +1277,21 @@ dynem_status dynem_bake(dynem_context* ctx, const dynem_asset* asset, const dyne
         r->stats.rays_traced += traced;
         final = total;
     }
-    free(job);
-    rtcReleaseScene(scene);
-    rtcReleaseDevice(dev);
     if (st) goto done;
     /* scatter representatives to all vertices */
     size_t stride = (size_t)r->coeffs * r->colour_channels;
     for (uint32_t i = 0; i < asset->vertex_count; ++i)
         memcpy(r->transfer + (size_t)i * stride, final + (size_t)where[i] * stride, sizeof(float) * stride);
+    st = check_result(ctx, r);
     r->stats.seconds = now_seconds() - t0;
 
 done:
-    free(rep), free(upos), free(unrm), free(uout), free(plane_normals), free(tris), free(src), free(where), free(total);
+    free(job);
+    if (scene) rtcReleaseScene(scene);
+    if (dev) rtcReleaseDevice(dev);
+    free(rep), free(upos), free(unrm), free(ueps), free(uout), free(plane_normals), free(plane_eps), free(tris),
+        free(src), free(where), free(total);
+    if (!st && !record_live_result(r)) st = dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_bake: result record");
     if (st) {
         dynem_bake_result_free(r);
         return st;

@@ -692,6 +692,87 @@ static void test_bad_input(void** state)
     render_gl(f, &d, img);
 }
 
+/* A desc from an older, smaller header: only its struct_size bytes are read and the rest
+ * takes the defaults. A 4-byte allocation holding only struct_size (ASan catches any read
+ * past it), and descs cut before their last fields with garbage (NaN bytes) after. */
+static void* struct_size_only(void)
+{
+    uint32_t* p = malloc(sizeof *p);
+    *p = sizeof *p;
+    return p;
+}
+
+/* A copy of desc (size bytes) whose struct_size ends at `keep`, the rest 0xFF. */
+static void* truncated_copy(const void* desc, size_t size, size_t keep)
+{
+    unsigned char* p = malloc(size);
+    memcpy(p, desc, size);
+    memset(p + keep, 0xFF, size - keep);
+    uint32_t n = (uint32_t)keep;
+    memcpy(p, &n, sizeof n);
+    return p;
+}
+
+static void test_short_struct_size(void** state)
+{
+    fixture* f = *state;
+    void* tiny = struct_size_only();
+    dynem_renderer* r = (dynem_renderer*)0x1;
+    assert_int_equal(dynem_renderer_create(f->ctx, tiny, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(r);
+    assert_non_null(strstr(dynem_last_error(), "get_proc_address is required"));
+    dynem_render_mesh* m = (dynem_render_mesh*)0x1;
+    assert_int_equal(dynem_render_mesh_create(f->r, tiny, &m), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(m);
+    assert_non_null(strstr(dynem_last_error(), "vertex_count and positions are required"));
+    dynem_render_plane* p = (dynem_render_plane*)0x1;
+    assert_int_equal(dynem_render_plane_create(f->r, tiny, &p), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(p);
+    assert_int_equal(dynem_render_frame(f->r, tiny), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "fx, fy must be positive"));
+    assert_int_equal(dynem__render_flat(f->r, tiny), DYNEM_ERROR_INVALID_ARGUMENT);
+    dynem_render_asset* a = (dynem_render_asset*)0x1;
+    assert_int_equal(dynem_render_asset_load(f->r, tiny, &a), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(a);
+    assert_non_null(strstr(dynem_last_error(), "no path"));
+    assert_int_equal(dynem_render_asset_from_meshes(f->r, &f->mesh, 1, f->gl_plane, &a), DYNEM_OK);
+    f->mesh = NULL, f->gl_plane = NULL; /* the asset owns them now */
+    assert_int_equal(dynem_render_asset_draw(f->r, a, tiny), DYNEM_ERROR_INVALID_ARGUMENT);
+    free(tiny);
+
+    /* the frame cut before shadow_color draws exactly like one with the defaults */
+    dynem_render_frame_desc d = base_frame(f);
+    d.mesh = NULL, d.plane = NULL; /* the asset's */
+    d.shadow_color[0] = d.shadow_color[1] = d.shadow_color[2] = 0, d.shadow_opacity = 0;
+    static uint8_t want[W * H * 4], got[W * H * 4];
+    assert_int_equal(dynem_render_asset_draw(f->r, a, &d), DYNEM_OK);
+    dynem_headless_read_rgba(g_headless, want);
+    dynem_render_frame_desc* cut = truncated_copy(&d, sizeof d, offsetof(dynem_render_frame_desc, shadow_color));
+    memset(got, 0, sizeof got);
+    assert_int_equal(dynem_render_asset_draw(f->r, a, cut), DYNEM_OK);
+    dynem_headless_read_rgba(g_headless, got);
+    assert_memory_equal(want, got, sizeof want);
+    free(cut);
+    dynem_render_asset_destroy(a);
+
+    /* a mesh cut before base_color_factor, a plane before edge_fade: the defaults */
+    dynem_render_mesh_desc md = {.vertex_count = f->sphere.vertex_count, .positions = f->sphere.positions,
+                                 .index_count = f->sphere.index_count, .indices = f->sphere.indices,
+                                 .transfer_bands = BANDS, .transfer = f->sphere.transfer};
+    dynem_render_mesh_desc* mcut = truncated_copy(&md, sizeof md, offsetof(dynem_render_mesh_desc, base_color_factor));
+    assert_int_equal(dynem_render_mesh_create(f->r, mcut, &f->mesh), DYNEM_OK);
+    free(mcut);
+    dynem_render_plane_desc pd = {.vertex_count = f->plane.vertex_count, .positions = f->plane.positions,
+                                  .index_count = f->plane.index_count, .indices = f->plane.indices,
+                                  .transfer_bands = BANDS, .transfer_with = f->plane.transfer,
+                                  .transfer_without = f->plane.transfer_without};
+    dynem_render_plane_desc* pcut = truncated_copy(&pd, sizeof pd, offsetof(dynem_render_plane_desc, edge_fade));
+    assert_int_equal(dynem_render_plane_create(f->r, pcut, &f->gl_plane), DYNEM_OK);
+    free(pcut);
+    dynem_render_frame_desc fd = base_frame(f);
+    render_gl(f, &fd, got);
+}
+
 static void test_missing_context(void** state)
 {
     fixture* f = *state;
@@ -835,6 +916,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_gl_state_restored, setup, teardown),
         cmocka_unit_test_setup_teardown(test_shader_compile_failure_logs_glsl, setup, teardown),
         cmocka_unit_test_setup_teardown(test_bad_input, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_short_struct_size, setup, teardown),
         cmocka_unit_test_setup_teardown(test_missing_context, setup, teardown),
         cmocka_unit_test_setup_teardown(test_asset_api, setup, teardown),
     };

@@ -403,6 +403,170 @@ static void test_bad_hand_built_asset(void** s)
     dynem_asset_free(good);
 }
 
+/* ---- coordinate range and ray offsets -------------------------------------------- */
+static const char* regress_path(const char* name)
+{
+    static char buf[1024];
+    const char* dir = getenv("DYNEM_SOURCE_DIR");
+    snprintf(buf, sizeof buf, "%s/tests/regress/%s", dir ? dir : DYNEM_SOURCE_DIR, name);
+    return buf;
+}
+
+static dynem_status bake_status(const dynem_asset* a, dynem_bake_desc d, dynem_bake_result** r)
+{
+    *r = NULL;
+    dynem_status st = dynem_bake(NULL, a, &d, r);
+    if (st) assert_null(*r);
+    return st;
+}
+
+static void assert_result_finite(const dynem_bake_result* r)
+{
+    size_t n = (size_t)r->vertex_count * r->coeffs * r->colour_channels;
+    for (size_t i = 0; i < n; ++i) assert_true(isfinite(r->transfer[i]));
+    for (size_t i = 0; i < 3 * (size_t)r->plane_vertex_count; ++i) assert_true(isfinite(r->plane_positions[i]));
+    for (size_t i = 0; i < (size_t)r->plane_vertex_count * r->coeffs; ++i)
+        assert_true(isfinite(r->plane_transfer_with[i]) && isfinite(r->plane_transfer_without[i]));
+}
+
+/* Coordinates beyond ±DYNEM_BAKE_MAX_COORDINATE are refused by name (Embree asserted on
+ * the rays of a vertex at 1e20; 3e38 gave a NaN shadow plane). */
+static void test_coordinate_range(void** s)
+{
+    (void)s;
+    const struct {
+        const char* file;
+        const char* message;
+    } bad[] = {
+        {"C0-cavity-one-vertex-z-1e+20.glb", "vertex 5 at z = 1e+20 is outside the bake's coordinate range ±1e+15"},
+        {"57-huge-coords-1e38.glb", "vertex 0 at x = 3e+38 is outside"},
+    };
+    dynem_bake_desc d = {.rays = 16, .bands = 2, .plane_resolution = 4};
+    for (int i = 0; i < 2; ++i) {
+        dynem_asset* a = NULL;
+        assert_int_equal(dynem_asset_load(NULL, regress_path(bad[i].file), NULL, &a), DYNEM_OK);
+        dynem_bake_result* r;
+        assert_int_equal(bake_status(a, d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+        if (!strstr(dynem_last_error(), bad[i].message)) fprintf(stderr, "%s: '%s'\n", bad[i].file, dynem_last_error());
+        assert_non_null(strstr(dynem_last_error(), bad[i].message));
+        dynem_asset_free(a);
+    }
+    /* a triangle at the limit bakes, with the widest plane margin, to finite numbers; just past it, refused */
+    for (int k = 0; k < 2; ++k) {
+        float m = k ? 2 * DYNEM_BAKE_MAX_COORDINATE : DYNEM_BAKE_MAX_COORDINATE;
+        float p[] = {-m, 0, -m, 0, 0, m, m, 0, -m};
+        dynem_asset* a = NULL;
+        assert_int_equal(dynem_asset_from_arrays(NULL, p, NULL, 3, NULL, 0, &a), DYNEM_OK);
+        dynem_bake_result* r;
+        dynem_bake_desc wide = {.rays = 16, .bands = 2, .plane_resolution = 4, .plane_margin = 100};
+        assert_int_equal(bake_status(a, wide, &r), k ? DYNEM_ERROR_INVALID_ARGUMENT : DYNEM_OK);
+        if (!k) {
+            assert_result_finite(r);
+            assert_true(fabsf(r->transfer[0] - 0.2821f) < 1e-3f);
+            dynem_bake_result_free(r);
+        }
+        dynem_asset_free(a);
+    }
+}
+
+/* T00 of the cavity's inner vertices (y ≤ 0.3, as in test_cavity_interreflection). */
+static double cavity_mean_t00(const dynem_asset* a, const dynem_bake_result* r, uint32_t skip_vertex)
+{
+    double sum = 0;
+    int n = 0;
+    for (uint32_t v = 0; v < a->vertex_count; ++v)
+        if (v != skip_vertex && a->positions[3 * v + 1] <= 0.3f) sum += r->transfer[(size_t)v * r->coeffs], n++;
+    return sum / n;
+}
+
+/* One cavity vertex moved to z = 1e6: the ray offset is per vertex, so the other
+ * vertices keep their occlusion (the global offset put every origin outside the cavity:
+ * T00 0.282, unoccluded). */
+static void test_one_far_vertex_keeps_occlusion(void** s)
+{
+    (void)s;
+    dynem_asset* clean = gen("cavity", 3);
+    dynem_asset* moved = NULL;
+    assert_int_equal(dynem_asset_load(NULL, regress_path("C0-cavity-one-vertex-z-1e+06.glb"), NULL, &moved), DYNEM_OK);
+    assert_int_equal(moved->vertex_count, clean->vertex_count);
+    assert_true(moved->positions[3 * 5 + 2] == 1e6f);
+    dynem_bake_desc d = {.rays = 128, .bands = 2, .plane_resolution = 4};
+    dynem_bake_result* rc = bake(clean, d);
+    dynem_bake_result* rm = bake(moved, d);
+    assert_result_finite(rm);
+    double want = cavity_mean_t00(clean, rc, 5), got = cavity_mean_t00(moved, rm, 5);
+    fprintf(stderr, "cavity T00: clean %.4f, one vertex at z = 1e6: %.4f\n", want, got);
+    assert_true(want > 0.06 && want < 0.08); /* f ≈ 0.25 of the free 0.282 */
+    assert_true(fabs(got - want) < 0.002);
+    dynem_bake_result_free(rc), dynem_bake_result_free(rm);
+    dynem_asset_free(clean), dynem_asset_free(moved);
+}
+
+static char g_warning[512];
+static void capture_warning(dynem_log_level level, const char* message, void* user)
+{
+    (void)user;
+    if (level == DYNEM_LOG_WARN) snprintf(g_warning, sizeof g_warning, "%s", message);
+}
+
+/* An asset far from the origin for its size has coarse float positions: its rays would
+ * start off its surface and the bake would be silently unshadowed (T00 0.089 instead of
+ * 0.070 at 1e5, the free 0.282 beyond). Mostly such vertices: refused; a few: a warning. */
+static void test_far_from_origin_refused(void** s)
+{
+    (void)s;
+    dynem_asset* cavity = gen("cavity", 3);
+    uint32_t n = cavity->vertex_count, ni = cavity->index_count;
+    float* p = malloc(sizeof(float) * 3 * (n + 3));
+    uint32_t* idx = malloc(sizeof(uint32_t) * (ni + 3));
+    memcpy(idx, cavity->indices, sizeof(uint32_t) * ni);
+    for (uint32_t v = 0; v < 3 * n; ++v) p[v] = cavity->positions[v] + (v % 3 == 0 ? 1e5f : 0.0f);
+    dynem_asset* far = NULL;
+    assert_int_equal(dynem_asset_from_arrays(NULL, p, cavity->normals, n, idx, ni, &far), DYNEM_OK);
+    dynem_bake_desc d = {.rays = 64, .bands = 2, .plane_resolution = -1};
+    dynem_bake_result* r;
+    assert_int_equal(bake_status(far, d, &r), DYNEM_ERROR_INVALID_ARGUMENT);
+    fprintf(stderr, "%s\n", dynem_last_error());
+    assert_non_null(strstr(dynem_last_error(), "too coarse"));
+    assert_non_null(strstr(dynem_last_error(), "move the asset near the origin"));
+    dynem_asset_free(far);
+    /* the cavity in place plus one small triangle far away: baked, with a warning */
+    memcpy(p, cavity->positions, sizeof(float) * 3 * n);
+    const float tiny[9] = {1e4f, 0, 0, 1e4f, 0, 0.01f, 1e4f + 0.01f, 0, 0};
+    memcpy(p + 3 * n, tiny, sizeof tiny);
+    for (int k = 0; k < 3; ++k) idx[ni + k] = n + k;
+    assert_int_equal(dynem_asset_from_arrays(NULL, p, NULL, n + 3, idx, ni + 3, &far), DYNEM_OK);
+    dynem_context* ctx = NULL;
+    dynem_context_desc cd = {.logger = {.func = capture_warning, .min_level = DYNEM_LOG_WARN}};
+    assert_int_equal(dynem_context_create(&cd, &ctx), DYNEM_OK);
+    g_warning[0] = 0;
+    r = NULL;
+    assert_int_equal(dynem_bake(ctx, far, &d, &r), DYNEM_OK);
+    assert_non_null(strstr(g_warning, "3 of"));
+    assert_non_null(strstr(g_warning, "less occluded"));
+    assert_int_equal(r->stats.coarse_vertices, 3);
+    assert_result_finite(r);
+    dynem_bake_result_free(r);
+    dynem_context_destroy(ctx);
+    dynem_asset_free(far), dynem_asset_free(cavity);
+    free(p), free(idx);
+}
+
+/* A hand-built asset's public bounds are not trusted (the plane and the ray offsets
+ * come from the positions): NaN or huge bounds made NaN planes and invalid rays. */
+static void test_lying_bounds(void** s)
+{
+    (void)s;
+    dynem_asset* a = gen("sphere", 1);
+    dynem_asset lie = *a;
+    for (int k = 0; k < 3; ++k) lie.bounds_min[k] = -5, lie.bounds_max[k] = 5;
+    dynem_bake_result* r = bake(&lie, (dynem_bake_desc){.rays = 16, .bands = 2, .plane_resolution = 4});
+    assert_result_finite(r);
+    assert_float_equal(r->plane_positions[1], a->bounds_min[1], 1e-6); /* the plane at the lowest vertex */
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+}
+
 /* ---- import --------------------------------------------------------------------- */
 static const char* kTri =
     "{\"asset\":{\"version\":\"2.0\"},\"buffers\":[{\"byteLength\":36,\"uri\":"
@@ -1084,6 +1248,10 @@ int main(void)
         cmocka_unit_test(test_bad_desc),
         cmocka_unit_test(test_bad_hand_built_asset),
         cmocka_unit_test(test_cavity_interreflection),
+        cmocka_unit_test(test_coordinate_range),
+        cmocka_unit_test(test_one_far_vertex_keeps_occlusion),
+        cmocka_unit_test(test_far_from_origin_refused),
+        cmocka_unit_test(test_lying_bounds),
         cmocka_unit_test(test_import_data_uri_transform),
         cmocka_unit_test(test_import_bad_inputs),
         cmocka_unit_test(test_quantized_instanced),

@@ -28,6 +28,9 @@
 
 #include "dynem/image.h"
 
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 // cmocka last: its skip()/fail() macros would clash with OpenEXR and iostream names.
 #include <setjmp.h>
@@ -314,6 +317,128 @@ static void test_bad_input(void**)
     }
 }
 
+/* EXPOSURE lines multiply: a product that underflows (two 1e-200) would make every pixel
+ * Inf, one that overflows (two 1e200) would zero the image. Both are refused, as is a
+ * product outside [1e-30, 1e30] and a pixel that leaves the float range when divided. */
+static void test_exposure_edges(void**)
+{
+    using namespace std::string_literals;
+    const std::string mid = "\x80\x80\x80\x80"s, bright = "\xff\xff\xff\xff"s; /* 0.5 and 255·2^119 */
+    const struct {
+        std::string exposure, pixel;
+        const char* message;
+    } bad[] = {
+        {"EXPOSURE=1e-200\nEXPOSURE=1e-200\n", mid, "outside [1e-30, 1e30]"},
+        {"EXPOSURE=1e200\nEXPOSURE=1e200\n", mid, "outside [1e-30, 1e30]"},
+        {"EXPOSURE=1e-20\nEXPOSURE=1e-20\n", mid, "outside [1e-30, 1e30]"},
+        {"EXPOSURE=1e-30\n", bright, "not a finite float"},
+    };
+    dynem_image img;
+    for (const auto& c : bad) {
+        std::string f = "#?RADIANCE\n" + c.exposure + "\n-Y 1 +X 1\n" + c.pixel;
+        assert_int_equal(dynem_image_decode(f.data(), f.size(), &img), DYNEM_ERROR_FORMAT);
+        assert_null(img.rgb);
+        if (!strstr(dynem_last_error(), c.message)) {
+            printf("expected '%s', got '%s'\n", c.message, dynem_last_error());
+            fail();
+        }
+    }
+    /* at the ends of the range the pixels are still exact */
+    std::string f = "#?RADIANCE\nEXPOSURE=1e-15\nEXPOSURE=1e-15\n\n-Y 1 +X 1\n" + mid;
+    assert_int_equal(dynem_image_decode(f.data(), f.size(), &img), DYNEM_OK);
+    assert_true(img.rgb[0] == (float)(0.5 / (1e-15 * 1e-15)));
+    dynem_image_free(&img);
+    f = "#?RADIANCE\nEXPOSURE=1e30\n\n-Y 1 +X 1\n" + bright;
+    assert_int_equal(dynem_image_decode(f.data(), f.size(), &img), DYNEM_OK);
+    assert_true(img.rgb[2] == (float)(255 * std::ldexp(1.0, 119) / 1e30));
+    dynem_image_free(&img);
+}
+
+/* dynem_image_load reads regular files only, and at most DYNEM_IMAGE_MAX_FILE_BYTES
+ * (a sparse file just over it is refused from its size, without reading it). FIFOs and
+ * /dev/zero are covered in test_sh_cli.sh, under a timeout. */
+static void test_load_refuses_non_regular_and_huge(void**)
+{
+    dynem_image img;
+    std::string dir = tmp_path("dir.hdr");
+    assert_int_equal(mkdir(dir.c_str(), 0700), 0);
+    assert_int_equal(dynem_image_load(dir.c_str(), &img), DYNEM_ERROR_IO);
+    assert_non_null(strstr(dynem_last_error(), "not a regular file (a directory)"));
+    rmdir(dir.c_str());
+    std::string big = tmp_path("sparse.pfm");
+    FILE* f = fopen(big.c_str(), "wb");
+    assert_non_null(f);
+    fputs("PF\n16384 16384\n-1\n", f);
+    fclose(f);
+    assert_int_equal(truncate(big.c_str(), (off_t)DYNEM_IMAGE_MAX_FILE_BYTES + 1), 0);
+    assert_int_equal(dynem_image_load(big.c_str(), &img), DYNEM_ERROR_FORMAT);
+    assert_non_null(strstr(dynem_last_error(), "larger than the 2147483648-byte image file limit"));
+    assert_null(img.rgb);
+    remove(big.c_str());
+}
+
+/* Peak memory of an EXR decode, in bytes per pixel, measured as the rise of the maximum
+ * resident set in a forked child (so earlier tests do not mask it). */
+static double exr_decode_peak_bytes_per_pixel(const std::vector<unsigned char>& file, int w, int h)
+{
+    int fds[2];
+    assert_int_equal(pipe(fds), 0);
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        struct rusage before, after;
+        getrusage(RUSAGE_SELF, &before);
+        dynem_image img;
+        double per_pixel = -1;
+        if (dynem_image_decode(file.data(), file.size(), &img) == DYNEM_OK && img.rgb[3 * (size_t)w * h - 1] == 0.25f &&
+            img.known && img.known[(size_t)w * h - 1] == 1) {
+            getrusage(RUSAGE_SELF, &after);
+            per_pixel = (after.ru_maxrss - before.ru_maxrss) * 1024.0 / ((double)w * h);
+        }
+        if (write(fds[1], &per_pixel, sizeof per_pixel) != sizeof per_pixel) _exit(2);
+        _exit(0);
+    }
+    close(fds[1]);
+    double per_pixel = -2;
+    assert_int_equal(read(fds[0], &per_pixel, sizeof per_pixel), (ssize_t)sizeof per_pixel);
+    close(fds[0]);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return per_pixel;
+}
+
+/* The EXR reader decodes straight into the output (12 B/px + 1 for the alpha mask) plus
+ * one chunk of scratch: a 2048×2048 RGBA ZIP file (a few kB: one constant colour) must
+ * not cost the 29+ B/px that full-size float planes next to the output did. */
+static void test_exr_peak_memory(void**)
+{
+    const int w = 2048, h = 2048;
+    const int rows = 16; /* one ZIP chunk */
+    std::vector<Imf::Rgba> block((size_t)w * rows, Imf::Rgba(1.0f, 0.5f, 0.25f, 1.0f));
+    std::string p = tmp_path("const.exr");
+    {
+        Imf::RgbaOutputFile f(p.c_str(), w, h, Imf::WRITE_RGBA, 1, Imath::V2f(0, 0), 1, Imf::INCREASING_Y,
+                              Imf::ZIP_COMPRESSION);
+        for (int y = 0; y < h; y += rows) { /* the same 16 rows again and again */
+            f.setFrameBuffer(block.data() - (ptrdiff_t)y * w, 1, w);
+            f.writePixels(rows);
+        }
+    }
+    std::vector<unsigned char> b = read_file(p);
+    remove(p.c_str());
+    assert_true(b.size() < (size_t)w * h / 8); /* the point: a small file */
+    double per_pixel = exr_decode_peak_bytes_per_pixel(b, w, h);
+    printf("EXR %dx%d (%zu bytes): peak %.1f bytes per pixel\n", w, h, b.size(), per_pixel);
+    assert_true(per_pixel >= 0); /* decoded, with the right last pixel */
+    const char* sanitize = getenv("DYNEM_SANITIZE");
+    if (sanitize && !strcmp(sanitize, "1")) {
+        printf("note: resident-set bound not checked under ASan (shadow memory, quarantine)\n");
+        return;
+    }
+    assert_true(per_pixel >= 12.0); /* the output itself is resident: the measure works */
+    assert_true(per_pixel < 16.0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -322,6 +447,9 @@ int main(void)
         cmocka_unit_test(test_pfm),
         cmocka_unit_test(test_exr_scanline_tiled_grey),
         cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_exposure_edges),
+        cmocka_unit_test(test_load_refuses_non_regular_and_huge),
+        cmocka_unit_test(test_exr_peak_memory),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

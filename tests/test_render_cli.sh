@@ -92,6 +92,27 @@ grep -q "egl or osmesa" "$tmp/e3" || fail "--gl message: $(cat "$tmp/e3")"
 "$bin" render --procedural sphere -o "$tmp/x.png" --correction 1,0,0,0,1,0,0,0 2>"$tmp/e5" && fail "8-number correction accepted"
 "$bin" render --procedural sphere -o "$tmp/x.png" --correction 1,2,3,2,4,6,0,0,1 2>"$tmp/e6" && fail "singular correction accepted"
 grep -q "singular" "$tmp/e6" || fail "singular message: $(cat "$tmp/e6")"
+# number lists name the value that is not a number, or say how many were expected
+"$bin" render --procedural sphere -o "$tmp/x.png" --camera nan,500,320,240,640,480 2>"$tmp/e9" && fail "nan camera accepted"
+grep -qF "value 1 of 6 ('nan') is not a finite number" "$tmp/e9" || fail "nan camera message: $(cat "$tmp/e9")"
+"$bin" render --procedural sphere -o "$tmp/x.png" --eye 1,2,1e39 2>"$tmp/e9" && fail "eye beyond float accepted"
+grep -qF "value 3 of 3 ('1e39') is not a finite number" "$tmp/e9" || fail "1e39 eye message: $(cat "$tmp/e9")"
+"$bin" render --procedural sphere -o "$tmp/x.png" --camera 500,500,320 2>"$tmp/e9" && fail "3-number camera accepted"
+grep -qF "expects 6 comma-separated numbers, got 3" "$tmp/e9" || fail "short camera message: $(cat "$tmp/e9")"
+# a view that look_at cannot orient: no direction, or straight down
+"$bin" render --procedural sphere -o "$tmp/x.png" --eye 0,0,0 --target 0,0,0 2>"$tmp/e9" && fail "eye = target accepted"
+grep -q "eye and --target coincide" "$tmp/e9" || fail "eye = target message: $(cat "$tmp/e9")"
+"$bin" render --procedural sphere -o "$tmp/x.png" --eye 0,2,0 --target 0,0,0 2>"$tmp/e9" && fail "vertical view accepted"
+grep -q "is vertical" "$tmp/e9" || fail "vertical view message: $(cat "$tmp/e9")"
+# SH JSON nested 100000 deep (cJSON would recurse into it) and just past the limit
+for depth in 100000 65; do
+  python3 -c "import sys; d=int(sys.argv[1]); print('{\"bands\": 1, \"coeffs\": ' + '['*(d-1) + ']'*(d-1) + '}')" $depth >"$tmp/deep.json"
+  "$bin" render --procedural sphere -o "$tmp/x.png" --sh "$tmp/deep.json" 2>"$tmp/e9" && fail "JSON depth $depth accepted"
+  grep -qF "deep.json: JSON nested deeper than 64 levels" "$tmp/e9" || fail "deep JSON message: $(cat "$tmp/e9")"
+done
+mkfifo "$tmp/sh.fifo" # no writer: a blocking open would wait forever
+timeout 20 "$bin" render --procedural sphere -o "$tmp/x.png" --sh "$tmp/sh.fifo" 2>"$tmp/e9"
+[ $? = 1 ] && grep -q "sh.fifo: not a regular file" "$tmp/e9" || fail "--sh FIFO: $(cat "$tmp/e9")"
 "$bin" render "$tmp/none.glb" -o "$tmp/x.png" 2>"$tmp/e7" && fail "missing glb accepted"
 [ -s "$tmp/e7" ] || fail "missing glb: no message"
 

@@ -101,12 +101,42 @@ static void test_bad_input(void** state)
     for (int i = 0; i < 256; ++i) assert_true(isfinite(out[i]));
 }
 
+/* The header allows any non-zero finite length: 1e±200 (whose square overflows or
+ * underflows a double) and the extremes of the double range normalise exactly like the
+ * unit vector; Inf, NaN and zero are still refused. */
+static void test_extreme_lengths(void** state)
+{
+    (void)state;
+    const double unit[3][3] = {{1, 0, 0}, {0, -1, 0}, {0.6, 0, -0.8}};
+    const double scales[] = {1e200, 1e-200, 1e308, 4.9e-324 /* smallest subnormal */, 1e-300};
+    for (int d = 0; d < 3; ++d) {
+        double ref[DYNEM_SH_MAX_COEFFS], got[DYNEM_SH_MAX_COEFFS];
+        assert_int_equal(dynem_sh_eval_basis_d(16, unit[d], ref), DYNEM_OK);
+        for (size_t s = 0; s < sizeof scales / sizeof scales[0]; ++s) {
+            double dir[3] = {unit[d][0] * scales[s], unit[d][1] * scales[s], unit[d][2] * scales[s]};
+            if (scales[s] < 1e-320 && d == 2) continue; /* 0.6 × subnormal is not 0.6:0.8 any more */
+            assert_int_equal(dynem_sh_eval_basis_d(16, dir, got), DYNEM_OK);
+            for (int k = 0; k < DYNEM_SH_MAX_COEFFS; ++k) assert_true(fabs(got[k] - ref[k]) < 1e-12);
+        }
+    }
+    double out[DYNEM_SH_MAX_COEFFS];
+    const double bad[3][3] = {{INFINITY, 0, 0}, {1e300, NAN, 0}, {0, 0, 0}};
+    for (int k = 0; k < 3; ++k) assert_int_equal(dynem_sh_eval_basis_d(3, bad[k], out), DYNEM_ERROR_INVALID_ARGUMENT);
+    float tiny[3] = {0, 1e-45f, 0}, big[3] = {3e38f, 3e38f, 0}; /* float extremes */
+    float fo[9];
+    assert_int_equal(dynem_sh_eval_basis(3, tiny, fo), DYNEM_OK);
+    assert_true(fabsf(fo[2] - 0.48860251f) < 1e-6f); /* Y_1,0 at +Y = √(3/(4π)) */
+    assert_int_equal(dynem_sh_eval_basis(3, big, fo), DYNEM_OK);
+    assert_true(fabsf(fo[1] - 0.48860251f / sqrtf(2.0f)) < 1e-6f);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_matches_closed_forms),
         cmocka_unit_test(test_orthonormal_16_bands),
         cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_extreme_lengths),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -60,4 +60,35 @@ expect 2 "$dynem" sh "$tmp/one.pfm" --bands 3 --tolerance 0.1
 expect 2 "$dynem" sh "$tmp/one.pfm" --window box
 expect 2 "$dynem" sh "$tmp/one.pfm" --tolerance -1
 expect 2 "$dynem" sh "$tmp/one.pfm" --frobnicate
+
+# Not a regular file: a FIFO (no writer: a blocking open would wait forever), a device
+# that never ends (/dev/zero: reading it whole would take all memory) and a directory
+# fail at once. timeout turns a hang into a failure; ulimit -v bounds the memory
+# (not under ASan, which reserves terabytes of address space).
+mkfifo "$tmp/pipe.hdr"
+limit=""; [ "${DYNEM_SANITIZE:-0}" = 1 ] || limit="ulimit -v 1000000;"
+for f in "$tmp/pipe.hdr" /dev/zero "$tmp"; do
+  set +e; timeout 20 bash -c "$limit exec \"\$0\" sh \"\$1\"" "$dynem" "$f" >/dev/null 2>"$tmp/err"; got=$?; set -e
+  [ "$got" = 1 ] || { echo "dynem sh $f: exit $got (124 = hung): $(cat "$tmp/err")"; exit 1; }
+  grep -q "not a regular file" "$tmp/err" || { echo "dynem sh $f: $(cat "$tmp/err")"; exit 1; }
+done
+
+# EXPOSURE lines whose product underflows (Inf pixels) or overflows (a zero image)
+for e in 1e-200 1e200; do
+  printf '#?RADIANCE\nEXPOSURE=%s\nEXPOSURE=%s\n\n-Y 1 +X 1\n\x80\x80\x80\x80' $e $e >"$tmp/exp.hdr"
+  expect 1 "$dynem" sh "$tmp/exp.hdr"
+  grep -q "product of the EXPOSURE lines" "$tmp/err" || { echo "EXPOSURE $e: $(cat "$tmp/err")"; exit 1; }
+done
+
+# radiance 3e38 everywhere: the coefficients overflow float; an error, never "inf"
+python3 - "$tmp/huge.pfm" <<'PY'
+import struct, sys
+w, h = 16, 8
+with open(sys.argv[1], "wb") as f:
+    f.write(b"PF\n%d %d\n-1.0\n" % (w, h))
+    f.write(struct.pack("<%df" % (w * h * 3), *([3e38] * (w * h * 3))))
+PY
+set +e; out=$("$dynem" sh "$tmp/huge.pfm" 2>"$tmp/err"); got=$?; set -e
+[ "$got" = 1 ] || { echo "huge radiance: exit $got, output: $out"; exit 1; }
+grep -q "too large for float coefficients" "$tmp/err" || { echo "huge radiance: $(cat "$tmp/err")"; exit 1; }
 echo "dynem sh ok"

@@ -506,6 +506,45 @@ static void test_bad_input(void** state)
     dynem_sh_projector_destroy(NULL);
 }
 
+/* Radiance near FLT_MAX: the float row sums (and c00 = 2√π·L itself) overflow. The
+ * projector fails with DYNEM_ERROR_OVERFLOW and writes nothing (never Inf); up to
+ * DYNEM_SH_MAX_RADIANCE the coefficients are finite and right (constant L: c00 = 2√π L). */
+static void test_huge_radiance(void** state)
+{
+    (void)state;
+    enum { W = 64, H = 32 };
+    static float rgb[W * H * 3];
+    float c[9][3];
+    for (int incremental = 0; incremental < 2; ++incremental) {
+        dynem_sh_projector* p = make(W, H, 3, 0, incremental);
+        for (int i = 0; i < W * H * 3; ++i) rgb[i] = 3e38f;
+        for (int i = 0; i < 9; ++i) c[i][0] = c[i][1] = c[i][2] = -7.0f;
+        assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_ERROR_OVERFLOW);
+        assert_true(strstr(dynem_last_error(), "too large") != NULL);
+        for (int i = 0; i < 9; ++i) assert_true(c[i][0] == -7.0f && c[i][2] == -7.0f);
+        for (int i = 0; i < W * H * 3; ++i) rgb[i] = (float)DYNEM_SH_MAX_RADIANCE;
+        assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_OK);
+        double want = 2.0 * sqrt(3.14159265358979323846) * DYNEM_SH_MAX_RADIANCE;
+        for (int ch = 0; ch < 3; ++ch) assert_true(fabs(c[0][ch] / want - 1.0) < 1e-5);
+        for (int i = 1; i < 9; ++i) assert_true(isfinite(c[i][0]) && fabs(c[i][0]) < 1e-2 * want);
+        if (incremental) { /* an update that overflows drops the state: update needs a project() */
+            uint32_t all[W * H];
+            for (uint32_t i = 0; i < W * H; ++i) all[i] = i, rgb[3 * i] = 3e38f;
+            assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, all, W * H, c), DYNEM_ERROR_OVERFLOW);
+            for (int ch = 0; ch < 3; ++ch) assert_true(fabs(c[0][ch] / want - 1.0) < 1e-5); /* unchanged */
+            assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, all, 1, c), DYNEM_ERROR_STATE);
+        }
+        dynem_sh_projector_destroy(p);
+    }
+    /* the fill radius limit the header documents */
+    dynem_sh_projector* p = NULL;
+    dynem_sh_projector_desc d = {.width = 8, .height = 4, .fill_radius = 255};
+    assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_ERROR_INVALID_ARGUMENT);
+    d.fill_radius = 254;
+    assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
+    dynem_sh_projector_destroy(p);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -519,6 +558,7 @@ int main(void)
         cmocka_unit_test(test_fill_tiny_sizes),
         cmocka_unit_test(test_incremental_without_fill),
         cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_huge_radiance),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

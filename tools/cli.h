@@ -21,6 +21,9 @@ void dynem_cli_register(const char* name, const char* usage, const char* summary
 /* Small shared helpers for option parsing: return 0 on success, print and return -1. */
 int dynem_cli_parse_int(const char* opt, const char* text, long min, long max, long* out);
 int dynem_cli_parse_double(const char* opt, const char* text, double* out);
+/* A number in [min, max] (the message states the range: use it for a value that has one,
+ * e.g. before a float cast). */
+int dynem_cli_parse_double_range(const char* opt, const char* text, double min, double max, double* out);
 /* Returns the value after argv[*i] (advancing *i), or NULL with a message. */
 const char* dynem_cli_value(int argc, char** argv, int* i);
 

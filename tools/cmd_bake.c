@@ -71,10 +71,10 @@ DYNEM_COMMAND(bake,
             if (dynem_cli_parse_int(a, dynem_cli_value(argc, argv, &i), 0, 0x7FFFFFFFL, &v)) return 2;
             d.seed = (uint64_t)v;
         } else if (!strcmp(a, "--margin")) {
-            if (dynem_cli_parse_double(a, dynem_cli_value(argc, argv, &i), &x)) return 2;
+            if (dynem_cli_parse_double_range(a, dynem_cli_value(argc, argv, &i), 0, 100, &x)) return 2;
             d.plane_margin = (float)x;
         } else if (!strcmp(a, "--adaptive")) {
-            if (dynem_cli_parse_double(a, dynem_cli_value(argc, argv, &i), &x)) return 2;
+            if (dynem_cli_parse_double_range(a, dynem_cli_value(argc, argv, &i), 1e-6, 1, &x)) return 2;
             d.adaptive = 1, d.tolerance = (float)x;
         } else if (!strcmp(a, "--albedo")) {
             const char* v = dynem_cli_value(argc, argv, &i);
@@ -149,6 +149,10 @@ DYNEM_COMMAND(bake,
                rays * 1e-6, r->stats.rays_skipped * 1e-6, r->stats.rays_saved * 1e-6, r->stats.seconds,
                r->stats.seconds > 0 ? rays * 1e-6 / r->stats.seconds : 0.0, r->stats.threads, rep->degenerate_triangles,
                rep->nan_vertices, rep->duplicate_vertices, outp);
+        if (r->stats.coarse_vertices)
+            fprintf(stderr, "dynem bake: warning: %u vertices lie so far from the origin that their ray offsets "
+                            "exceed a tenth of their edges (move the asset near the origin)\n",
+                    r->stats.coarse_vertices);
     }
     dynem_bake_result_free(r);
     dynem_asset_free(asset);

@@ -9,28 +9,40 @@
 
 #include "dynem/render.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+/* Parses min_n..max_n comma-separated finite numbers within the float range into out.
+ * Prints how many were expected, or which value is not a number, and returns -1. */
 static int parse_floats(const char* opt, const char* text, float* out, int min_n, int max_n, int* got)
 {
-    int n = 0;
-    const char* p = text;
-    while (p && *p && n < max_n) {
-        char* end = NULL;
-        double v = strtod(p, &end);
-        if (end == p || !isfinite(v)) break;
-        out[n++] = (float)v;
-        p = *end == ',' ? end + 1 : end;
-        if (*end && *end != ',') break;
-    }
-    if (!p || *p || n < min_n) {
-        fprintf(stderr, "dynem: %s expects %d..%d comma-separated numbers, got '%s'\n", opt, min_n, max_n, text);
+    int count = 1;
+    for (const char* q = text; *q; ++q) count += *q == ',';
+    if (count < min_n || count > max_n) {
+        if (min_n == max_n)
+            fprintf(stderr, "dynem: %s expects %d comma-separated numbers, got %d in '%s'\n", opt, min_n, count, text);
+        else
+            fprintf(stderr, "dynem: %s expects %d to %d comma-separated numbers, got %d in '%s'\n", opt, min_n, max_n,
+                    count, text);
         return -1;
     }
-    if (got) *got = n;
+    const char* p = text;
+    for (int k = 0; k < count; ++k) {
+        char* end = NULL;
+        double v = strtod(p, &end);
+        int len = (int)strcspn(p, ",");
+        if (end == p || end != p + len || !isfinite(v) || fabs(v) > FLT_MAX) {
+            fprintf(stderr, "dynem: %s: value %d of %d ('%.*s') is not a finite number, in '%s'\n", opt, k + 1, count,
+                    len, p, text);
+            return -1;
+        }
+        out[k] = (float)v;
+        p += len + 1;
+    }
+    if (got) *got = count;
     return 0;
 }
 
@@ -85,7 +97,7 @@ static int parse_options(int argc, char** argv, render_options* o)
             double d;
             VALUE();
             if (dynem_cli_parse_double(a, v, &d)) return -1;
-            o->rotate_y = (float)d;
+            o->rotate_y = (float)fmod(d, 360.0); /* the same turn; keeps the float cast in range */
         } else if (!strcmp(a, "--bands")) {
             long b;
             VALUE();
@@ -107,6 +119,25 @@ static int parse_options(int argc, char** argv, render_options* o)
     }
     if (!o->input == !o->procedural) {
         fprintf(stderr, "dynem render: give BAKED.glb or --procedural sphere|blob\n");
+        return -1;
+    }
+    return 0;
+}
+
+/* look_at needs a view direction that is not zero and not vertical (its "down" is -Y). */
+static int check_view(const double eye[3], const double target[3])
+{
+    double z[3], len = 0, horizontal;
+    for (int k = 0; k < 3; ++k) z[k] = target[k] - eye[k], len = fmax(len, fabs(z[k]));
+    if (len == 0) {
+        fprintf(stderr, "dynem render: --eye and --target coincide (%g,%g,%g): no view direction\n", eye[0], eye[1],
+                eye[2]);
+        return -1;
+    }
+    horizontal = hypot(z[0] / len, z[2] / len) / hypot(hypot(z[0] / len, z[1] / len), z[2] / len);
+    if (horizontal < 1e-6) {
+        fprintf(stderr, "dynem render: the view from --eye to --target is vertical: the camera's roll is undefined "
+                        "(move the eye sideways)\n");
         return -1;
     }
     return 0;
@@ -162,6 +193,7 @@ static int render_main(const render_options* o)
             eye[k] = o->have_eye ? o->eye[k] : d.camera.pose[12 + k];
             target[k] = o->have_target ? o->target[k] : 0.5 * (asset->bounds_min[k] + asset->bounds_max[k]);
         }
+        if (check_view(eye, target)) goto done;
         dynem_scene_look_at(eye, target, d.camera.pose);
     }
     double a = o->rotate_y * M_PI / 180;

@@ -9,38 +9,76 @@
  *  - TUM RGB-D: rgb.txt, depth.txt, groundtruth.txt (t tx ty tz qx qy qz qw), depth PNG
  *    16-bit with 5000 units per metre, intrinsics 525/525/319.5/239.5 unless SEQ has a
  *    camera-intrinsics.txt; each depth frame takes the nearest colour and pose (≤ 20 ms).
- * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000);
- * --mse-threshold the colour-correction gate (noisier sensors need more than the default).
+ * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000; 1 to 1e6);
+ * --mse-threshold the colour-correction gate (noisier sensors need more; 1e-12 to 1e30).
  * --splat points writes pixels instead of the default triangles (dynem/acquire.h).
  * Real sequences become point clouds (depth subsampled 2× to a 320×240 RGB-D image,
  * confidence 1) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
  * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).
  * Writes DIR/em.exr (R G B A Z), em.png, em-depth.png and frames.json =
  * {"frames": [{"index", "accepted", "outcome", "points", "placed", "reliable", "filled",
- * "pairs", "mse", "em_pixels_changed"}]}, plus (tools/replay_stages.c) lighting.json =
+ * "pairs", "mse", "em_pixels_changed"}], "skipped": [...]}, plus (tools/replay_stages.c) lighting.json =
  * {"bands": N, "frames": [{"index", "accepted", "mse", "correction", "coeffs"}]} (SH of
  * the EM, linear, reference colour space, world frame), engine-lighting.json (Unity L2 +
  * dominant light per frame) and timings.json with the per-stage table; with --mesh
  * BAKED.glb also frame-NNNN.png (the object rendered over each camera frame) and
- * contact-sheet.png. One loop iteration per depth frame. */
+ * contact-sheet.png. One loop iteration per depth frame.
+ *
+ * What is checked, and what happens:
+ *  - DIR is created (one level) and must be a writable directory before any frame runs.
+ *  - sequence.json: nesting at most DYNEM_TOOL_JSON_MAX_DEPTH (64) levels, checked before
+ *    parsing; depth.width/height integers in [3, 4096], colour.width/height integers in
+ *    [2, 16384], intrinsics and origin finite floats, distortion at most 5 of them; a
+ *    violation stops the run with a message naming the field. Per frame, the file names,
+ *    poses (16 finite floats) and timestamps (finite) are checked when the frame loads.
+ *  - A frame that cannot be loaded (a missing or unreadable depth / colour / pose file, a
+ *    bad field, a depth PNG that is not 16-bit greyscale, sizes that do not match) or
+ *    that the acquirer refuses is skipped with a warning naming the file and why; the run
+ *    goes on and writes what was computed; frames.json then lists the skipped sequence
+ *    positions (0-based) in "skipped". Exit 1 only when no frame could be used.
+ *  - Depth PNGs are read as raw samples (tools/png_io.h): gAMA/sRGB/iCCP never change them.
+ *  - Colour frames of another size than the depth frames: with the same aspect ratio the
+ *    colour intrinsics are scaled to the colour size, pixel centres kept (cx' = (cx +
+ *    ½)·s − ½, OpenCV convention), with a note; another aspect ratio skips the frame.
+ *  - 7-Scenes frames are enumerated from all three kinds of file, so a frame missing one
+ *    of them is reported, not dropped silently; the frame number must be decimal digits
+ *    (no sign); two names for one number (frame-151.* beside frame-000151.*) keep the
+ *    six-digit one, with a warning.
+ *  - TUM: a timestamp or pose value that is not finite, or a zero quaternion, stops the
+ *    run with file:line; association sorts the lists (O(n log n), tools/tum_assoc.h).
+ *  - Every text or binary file the sequence names must be a regular file of at most
+ *    REPLAY_MAX_FILE_BYTES (512 MiB); that bounds the memory one frame can demand. */
 #include "bench.h"
 #include "cli.h"
+#include "frame_io.h"
 #include "headless.h"
+#include "json_depth.h"
 #include "png_io.h"
 #include "replay_stages.h"
+#include "tum_assoc.h"
 #include "dynem/acquire.h"
 
 #include <cjson/cJSON.h>
+#include <ctype.h>
 #include <dirent.h>
 #include <stdbool.h>
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
+
+#define REPLAY_MAX_FILE_BYTES (512L << 20)
 
 int dynem_cli_write_em_png(const char* path, const float* colour, const uint8_t* known, int W, int H);
+
+typedef struct scene_frame {
+    int id;     /* the frame number */
+    int digits; /* as many digits as the file names have (frame-000151: 6) */
+} scene_frame;
 
 typedef struct source source;
 struct source {
@@ -48,36 +86,51 @@ struct source {
     int depth_width, depth_height;
     float origin[3];
     bool has_origin;
-    /* fills the two frames (buffers owned by the source, valid until the next load) */
+    /* fills the two frames (buffers owned by the source, valid until the next load);
+     * -1 with the reason in why */
     int (*load)(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c);
     void (*close)(source* s);
     char dir[2048];
+    char why[4096 + 512];        /* why the last load failed */
     cJSON* json;                 /* synthetic */
-    int* ids;                    /* 7-Scenes frame numbers */
+    scene_frame* scenes;         /* 7-Scenes frames, by number */
     char (*tum_rgb)[256], (*tum_depth)[256];
     double* tum_time;
     float (*tum_pose)[16];
     float K[4];                  /* fx fy cx cy of the real camera */
     float depth_scale;           /* depth PNG units per metre; 0 = the layout's own */
+    bool colour_scale_noted;
     float* points;
     uint8_t* nv21;
     size_t nv21_cap;
 };
 
-static char* read_text(const char* path, size_t* size)
+/* The whole file, NUL-terminated; NULL with the reason in why (why may be NULL). */
+static char* read_file(const char* path, size_t* size, char* why, size_t why_size)
 {
     FILE* f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char* buf = n >= 0 ? malloc((size_t)n + 1) : NULL;
-    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) free(buf), buf = NULL;
+    struct stat st;
+    if (!f || fstat(fileno(f), &st)) {
+        dynem_tool_fail(why, why_size, "cannot open %s: %s", path, strerror(errno));
+        if (f) fclose(f);
+        return NULL;
+    }
+    char* buf = NULL;
+    if (!S_ISREG(st.st_mode)) dynem_tool_fail(why, why_size, "%s is not a regular file", path);
+    else if (st.st_size > REPLAY_MAX_FILE_BYTES)
+        dynem_tool_fail(why, why_size, "%s is larger than %ld MiB", path, REPLAY_MAX_FILE_BYTES >> 20);
+    else if (!(buf = malloc((size_t)st.st_size + 1))) dynem_tool_fail(why, why_size, "%s: out of memory", path);
+    else if (fread(buf, 1, (size_t)st.st_size, f) != (size_t)st.st_size) {
+        dynem_tool_fail(why, why_size, "cannot read %s", path);
+        free(buf), buf = NULL;
+    }
     fclose(f);
-    if (buf) buf[n] = 0;
-    if (size && buf) *size = (size_t)n;
+    if (buf) buf[st.st_size] = 0;
+    if (size && buf) *size = (size_t)st.st_size;
     return buf;
 }
+
+static char* read_text(const char* path, size_t* size) { return read_file(path, size, NULL, 0); }
 
 static bool exists(const char* dir, const char* name)
 {
@@ -87,84 +140,194 @@ static bool exists(const char* dir, const char* name)
     return stat(p, &st) == 0;
 }
 
+/* The next line of a text being cut in place ('\n' and a trailing '\r' removed), or NULL
+ * at the end. */
+static char* next_line(char** cursor)
+{
+    char* line = *cursor;
+    if (!line) return NULL;
+    char* nl = strchr(line, '\n');
+    *cursor = nl ? nl + 1 : NULL;
+    if (nl) *nl = 0;
+    else if (!*line) return NULL;
+    size_t n = strlen(line);
+    if (n && line[n - 1] == '\r') line[n - 1] = 0;
+    return line;
+}
+
+static bool all_finite(const float* v, int n)
+{
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return false;
+    return true;
+}
+
 /* ------------------------------------------------------------- synthetic */
 
-static int json_floats(const cJSON* a, float* out, int n)
+/* "depth.width", or "origin" for a member of the root (where = ""). */
+static const char* field_name(char* buf, size_t n, const char* where, const char* key)
 {
-    if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != n) return -1;
-    for (int i = 0; i < n; ++i) {
-        const cJSON* v = cJSON_GetArrayItem(a, i);
-        if (!cJSON_IsNumber(v)) return -1;
-        out[i] = (float)v->valuedouble;
-    }
+    snprintf(buf, n, "%s%s%s", where, *where ? "." : "", key);
+    return buf;
+}
+
+/* Every number is range-checked in double before it is converted: a missing member, a
+ * string or 1e10 must not reach an int or float conversion. */
+static int json_number(const cJSON* o, const char* where, const char* key, double lo, double hi, bool integer,
+                       double* out, char* why, size_t n)
+{
+    char expected[64];
+    if (hi >= FLT_MAX) snprintf(expected, sizeof expected, "a finite number");
+    else snprintf(expected, sizeof expected, "%s in [%g, %g]", integer ? "an integer" : "a number", lo, hi);
+    char name[96];
+    field_name(name, sizeof name, where, key);
+    const cJSON* v = cJSON_GetObjectItem(o, key);
+    if (!cJSON_IsNumber(v))
+        return dynem_tool_fail(why, n, "sequence.json: %s is %s (expected %s)", name, v ? "not a number" : "missing",
+                               expected);
+    double x = v->valuedouble;
+    if (!(x >= lo && x <= hi) || (integer && x != floor(x)))
+        return dynem_tool_fail(why, n, "sequence.json: %s = %g is out of range (expected %s)", name, x, expected);
+    *out = x;
     return 0;
 }
 
-static int json_intrinsics(const cJSON* o, dynem_intrinsics* k)
+static int json_int(const cJSON* o, const char* where, const char* key, int lo, int hi, int* out, char* why, size_t n)
+{
+    double x;
+    if (json_number(o, where, key, lo, hi, true, &x, why, n)) return -1;
+    *out = (int)x;
+    return 0;
+}
+
+static int json_float(const cJSON* o, const char* where, const char* key, float* out, char* why, size_t n)
+{
+    double x;
+    if (json_number(o, where, key, -FLT_MAX, FLT_MAX, false, &x, why, n)) return -1;
+    *out = (float)x;
+    return 0;
+}
+
+/* Member `key` of `o`: an array of count floats, count in [min_n, max_n]. */
+static int json_floats(const cJSON* o, const char* where, const char* key, float* out, int min_n, int max_n,
+                       int* count, char* why, size_t n)
+{
+    char name[96];
+    field_name(name, sizeof name, where, key);
+    const cJSON* a = cJSON_GetObjectItem(o, key);
+    int size = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
+    if ((size < min_n || size > max_n) && max_n == min_n)
+        return dynem_tool_fail(why, n, "sequence.json: %s must be an array of %d numbers", name, min_n);
+    if (size < min_n || size > max_n)
+        return dynem_tool_fail(why, n, "sequence.json: %s must be an array of %d to %d numbers", name, min_n, max_n);
+    int i = 0;
+    for (const cJSON* v = a->child; v; v = v->next, ++i) {
+        if (!cJSON_IsNumber(v) || !(fabs(v->valuedouble) <= FLT_MAX))
+            return dynem_tool_fail(why, n, "sequence.json: %s[%d] is not a finite number (or beyond float range)", name, i);
+        out[i] = (float)v->valuedouble;
+    }
+    if (count) *count = size;
+    return 0;
+}
+
+static int json_intrinsics(const cJSON* parent, const char* where, dynem_intrinsics* k, char* why, size_t n)
 {
     memset(k, 0, sizeof *k);
-    const cJSON* d = cJSON_GetObjectItem(o, "distortion");
-    if (!cJSON_IsArray(d) || cJSON_GetArraySize(d) > 5) return -1;
-    k->fx = (float)cJSON_GetNumberValue(cJSON_GetObjectItem(o, "fx"));
-    k->fy = (float)cJSON_GetNumberValue(cJSON_GetObjectItem(o, "fy"));
-    k->cx = (float)cJSON_GetNumberValue(cJSON_GetObjectItem(o, "cx"));
-    k->cy = (float)cJSON_GetNumberValue(cJSON_GetObjectItem(o, "cy"));
-    k->distortion_count = cJSON_GetArraySize(d);
-    return json_floats(d, k->distortion, k->distortion_count);
+    const cJSON* o = cJSON_GetObjectItem(parent, "intrinsics");
+    char at[64];
+    snprintf(at, sizeof at, "%s.intrinsics", where);
+    if (!cJSON_IsObject(o)) return dynem_tool_fail(why, n, "sequence.json: %s is missing", at);
+    return json_float(o, at, "fx", &k->fx, why, n) || json_float(o, at, "fy", &k->fy, why, n) ||
+                   json_float(o, at, "cx", &k->cx, why, n) || json_float(o, at, "cy", &k->cy, why, n) ||
+                   json_floats(o, at, "distortion", k->distortion, 0, 5, &k->distortion_count, why, n)
+               ? -1
+               : 0;
+}
+
+static int json_time(const cJSON* o, const char* where, const char* key, double* out, char* why, size_t n)
+{
+    return json_number(o, where, key, -DBL_MAX, DBL_MAX, false, out, why, n);
 }
 
 static int synth_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c)
 {
+    const size_t n = sizeof s->why;
     const cJSON* e = cJSON_GetArrayItem(cJSON_GetObjectItem(s->json, "frames"), i);
     const cJSON* dj = cJSON_GetObjectItem(s->json, "depth");
     const cJSON* cj = cJSON_GetObjectItem(s->json, "colour");
-    int cw = (int)cJSON_GetNumberValue(cJSON_GetObjectItem(cj, "width"));
-    int ch = (int)cJSON_GetNumberValue(cJSON_GetObjectItem(cj, "height"));
+    char where[32];
+    snprintf(where, sizeof where, "frames[%d]", i);
     const char* dn = cJSON_GetStringValue(cJSON_GetObjectItem(e, "depth_file"));
     const char* cn = cJSON_GetStringValue(cJSON_GetObjectItem(e, "colour_file"));
-    if (!e || !dn || !cn || cw <= 0 || ch <= 0 || cw > 16384 || ch > 16384) return -1;
+    if (!dn || !cn) return dynem_tool_fail(s->why, n, "sequence.json: %s needs depth_file and colour_file", where);
     *d = (dynem_depth_frame){.struct_size = sizeof *d};
-    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21, .width = cw, .height = ch};
-    if (json_floats(cJSON_GetObjectItem(e, "depth_pose"), d->pose, 16) ||
-        json_floats(cJSON_GetObjectItem(e, "colour_pose"), c->pose, 16) ||
-        json_intrinsics(cJSON_GetObjectItem(dj, "intrinsics"), &d->intrinsics) ||
-        json_intrinsics(cJSON_GetObjectItem(cj, "intrinsics"), &c->intrinsics))
+    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21};
+    if (json_int(cj, "colour", "width", 2, 16384, &c->width, s->why, n) ||
+        json_int(cj, "colour", "height", 2, 16384, &c->height, s->why, n) ||
+        json_floats(e, where, "depth_pose", d->pose, 16, 16, NULL, s->why, n) ||
+        json_floats(e, where, "colour_pose", c->pose, 16, 16, NULL, s->why, n) ||
+        json_intrinsics(dj, "depth", &d->intrinsics, s->why, n) ||
+        json_intrinsics(cj, "colour", &c->intrinsics, s->why, n) ||
+        json_time(e, where, "timestamp", &d->timestamp, s->why, n) ||
+        json_time(e, where, "colour_timestamp", &c->timestamp, s->why, n))
         return -1;
-    d->timestamp = cJSON_GetNumberValue(cJSON_GetObjectItem(e, "timestamp"));
-    c->timestamp = cJSON_GetNumberValue(cJSON_GetObjectItem(e, "colour_timestamp"));
+    int cw = c->width, ch = c->height;
     char p[4096];
     size_t size = 0;
     snprintf(p, sizeof p, "%s/%s", s->dir, dn);
     free(s->points);
-    s->points = (float*)read_text(p, &size);
-    if (!s->points || size % 16) return -1;
+    if (!(s->points = (float*)read_file(p, &size, s->why, n))) return -1;
+    if (size % 16) return dynem_tool_fail(s->why, n, "%s: %zu bytes is not a whole number of points (16 bytes each)", p, size);
     d->points = s->points;
     d->point_count = (uint32_t)(size / 16);
     snprintf(p, sizeof p, "%s/%s", s->dir, cn);
     free(s->nv21);
-    s->nv21 = (uint8_t*)read_text(p, &size);
-    if (!s->nv21 || size != (size_t)cw * ch * 3 / 2) return -1;
+    if (!(s->nv21 = (uint8_t*)read_file(p, &size, s->why, n))) return -1;
+    if (size != (size_t)cw * ch * 3 / 2)
+        return dynem_tool_fail(s->why, n, "%s: %zu bytes, a %dx%d NV21 frame has %zu", p, size, cw, ch,
+                               (size_t)cw * ch * 3 / 2);
     c->planes[0] = s->nv21, c->planes[1] = s->nv21 + (size_t)cw * ch;
     c->strides[0] = c->strides[1] = cw;
     return 0;
 }
 
+/* The fields every frame shares, checked once so that a bad one stops the run at once. */
+static int check_synth_header(source* s, char* why, size_t n)
+{
+    const cJSON* dj = cJSON_GetObjectItem(s->json, "depth");
+    const cJSON* cj = cJSON_GetObjectItem(s->json, "colour");
+    dynem_intrinsics k;
+    int cw, ch;
+    if (!cJSON_IsArray(cJSON_GetObjectItem(s->json, "frames")))
+        return dynem_tool_fail(why, n, "sequence.json: frames must be an array");
+    if (!cJSON_IsObject(dj) || !cJSON_IsObject(cj))
+        return dynem_tool_fail(why, n, "sequence.json: the depth and colour objects are required");
+    return json_floats(s->json, "", "origin", s->origin, 3, 3, NULL, why, n) ||
+                   json_int(dj, "depth", "width", 3, 4096, &s->depth_width, why, n) ||
+                   json_int(dj, "depth", "height", 3, 4096, &s->depth_height, why, n) ||
+                   json_int(cj, "colour", "width", 2, 16384, &cw, why, n) ||
+                   json_int(cj, "colour", "height", 2, 16384, &ch, why, n) ||
+                   json_intrinsics(dj, "depth", &k, why, n) || json_intrinsics(cj, "colour", &k, why, n)
+               ? -1
+               : 0;
+}
+
 static int open_synth(source* s)
 {
-    char p[4096];
+    char p[4096], why[4096 + 256];
     snprintf(p, sizeof p, "%s/sequence.json", s->dir);
-    char* text = read_text(p, NULL);
-    s->json = text ? cJSON_Parse(text) : NULL;
+    size_t size = 0;
+    char* text = read_file(p, &size, why, sizeof why);
+    if (text && dynem_tool_json_depth_exceeds(text, size, DYNEM_TOOL_JSON_MAX_DEPTH))
+        dynem_tool_fail(why, sizeof why, "%s nests arrays/objects deeper than %d levels", p, DYNEM_TOOL_JSON_MAX_DEPTH);
+    else if (text && !(s->json = cJSON_Parse(text)))
+        dynem_tool_fail(why, sizeof why, "%s is not valid JSON (near byte %td)", p, cJSON_GetErrorPtr() - text);
     free(text);
-    const cJSON* frames = cJSON_GetObjectItem(s->json, "frames");
-    const cJSON* dj = cJSON_GetObjectItem(s->json, "depth");
-    if (!cJSON_IsArray(frames) || !dj || json_floats(cJSON_GetObjectItem(s->json, "origin"), s->origin, 3)) {
-        fprintf(stderr, "dynem replay: %s is not a dynem synthetic sequence\n", p);
-        return -1;
+    if (!s->json || check_synth_header(s, why, sizeof why)) {
+        fprintf(stderr, "dynem replay: %s: %s\n", s->dir, why);
+        return -2;
     }
-    s->count = cJSON_GetArraySize(frames);
-    s->depth_width = (int)cJSON_GetNumberValue(cJSON_GetObjectItem(dj, "width"));
-    s->depth_height = (int)cJSON_GetNumberValue(cJSON_GetObjectItem(dj, "height"));
+    s->count = cJSON_GetArraySize(cJSON_GetObjectItem(s->json, "frames"));
     s->has_origin = true;
     s->load = synth_load;
     return 0;
@@ -193,37 +356,70 @@ static void rgb_to_nv21(const uint8_t* rgb, int W, int H, uint8_t* out)
         }
 }
 
+/* The camera's K is that of the depth image (dw × dh). A colour image of the same aspect
+ * gets K scaled to its size with pixel centres kept in place (integer = centre, as the
+ * acquirer samples); another aspect cannot be the same camera view and is refused. */
+static int colour_intrinsics(source* s, int dw, int dh, int cw, int ch, const char* colour_png, dynem_intrinsics* k)
+{
+    if ((long)cw * dh != (long)ch * dw)
+        return dynem_tool_fail(s->why, sizeof s->why,
+                               "%s is %dx%d, the depth frame %dx%d: another aspect ratio, so the camera intrinsics "
+                               "do not apply to it", colour_png, cw, ch, dw, dh);
+    if (cw == dw) {
+        *k = (dynem_intrinsics){.fx = s->K[0], .fy = s->K[1], .cx = s->K[2], .cy = s->K[3]};
+        return 0;
+    }
+    double scale = (double)cw / dw;
+    *k = (dynem_intrinsics){.fx = (float)(s->K[0] * scale), .fy = (float)(s->K[1] * scale),
+                            .cx = (float)((s->K[2] + 0.5) * scale - 0.5), .cy = (float)((s->K[3] + 0.5) * scale - 0.5)};
+    if (!s->colour_scale_noted) {
+        s->colour_scale_noted = true;
+        fprintf(stderr, "dynem replay: note: colour frames are %dx%d, depth frames %dx%d: colour intrinsics scaled by %g "
+                "(fx %.2f fy %.2f cx %.2f cy %.2f)\n", cw, ch, dw, dh, scale, k->fx, k->fy, k->cx, k->cy);
+    }
+    return 0;
+}
+
+/* The two PNGs of one frame, checked against the RGB-D size and each other; on failure
+ * the caller frees what was read. */
+static int read_frame_pngs(source* s, const char* depth_png, const char* colour_png, uint16_t** z16, int* dw, int* dh,
+                           uint8_t** rgb, int* cw, int* ch, dynem_intrinsics* colour_k)
+{
+    const size_t n = sizeof s->why;
+    *dw = 2 * s->depth_width, *dh = 2 * s->depth_height; /* checked before decoding */
+    if (dynem_png_read_depth16(depth_png, z16, dw, dh, s->why, n)) return -1;
+    if (dynem_png_read_rgb8(colour_png, rgb, cw, ch, s->why, n)) return -1;
+    if ((*cw | *ch) & 1)
+        return dynem_tool_fail(s->why, n, "%s has odd dimensions %dx%d (NV21 needs even)", colour_png, *cw, *ch);
+    return colour_intrinsics(s, *dw, *dh, *cw, *ch, colour_png, colour_k);
+}
+
+/* The source's point and NV21 buffers, grown to hold a frame. */
+static int reserve_frame_buffers(source* s, size_t points, size_t nv21_bytes, const char* depth_png)
+{
+    float* pts = realloc(s->points, sizeof(float) * 4 * points);
+    if (pts) s->points = pts;
+    uint8_t* nv = nv21_bytes > s->nv21_cap ? realloc(s->nv21, nv21_bytes) : s->nv21;
+    if (nv) s->nv21 = nv, s->nv21_cap = nv21_bytes > s->nv21_cap ? nv21_bytes : s->nv21_cap;
+    return pts && nv ? 0 : dynem_tool_fail(s->why, sizeof s->why, "out of memory for %s", depth_png);
+}
+
 /* Depth PNG (16-bit, `scale` units per metre) + RGB PNG + pose → frames. */
 static int load_real(source* s, const char* depth_png, const char* colour_png, const float pose[16], double t,
                      float scale, dynem_depth_frame* d, dynem_colour_frame* c)
 {
-    void *dep = NULL, *col = NULL;
-    int dw, dh, dc, cw, ch, cc;
-    if (dynem_png_read(depth_png, &dep, &dw, &dh, &dc)) return -1;
-    if (dc != 1 || dynem_png_read(colour_png, &col, &cw, &ch, &cc) || cc != 3 || (cw | ch) & 1) {
-        if (dc != 1) fprintf(stderr, "dynem replay: %s is not a 16-bit depth image\n", depth_png);
-        else if (col && cc != 3) fprintf(stderr, "dynem replay: %s is not an 8-bit colour image\n", colour_png);
-        else if (col) fprintf(stderr, "dynem replay: %s has odd dimensions %dx%d (NV21 needs even)\n", colour_png, cw, ch);
-        free(dep), free(col);
+    uint16_t* z16 = NULL;
+    uint8_t* col = NULL;
+    int dw = 0, dh = 0, cw = 0, ch = 0;
+    dynem_intrinsics ck;
+    if (read_frame_pngs(s, depth_png, colour_png, &z16, &dw, &dh, &col, &cw, &ch, &ck) ||
+        reserve_frame_buffers(s, (size_t)(dw / 2) * (dh / 2), (size_t)cw * ch * 3 / 2, depth_png)) {
+        free(z16), free(col);
         return -1;
     }
-    const uint16_t* z16 = dep;
     int W = dw / 2, H = dh / 2;
-    if (W != s->depth_width || H != s->depth_height) {
-        fprintf(stderr, "dynem replay: %s is %dx%d, expected %dx%d\n", depth_png, dw, dh, 2 * s->depth_width,
-                2 * s->depth_height);
-        free(dep), free(col);
-        return -1;
-    }
-    float* pts = realloc(s->points, sizeof(float) * 4 * W * H);
-    size_t need = (size_t)cw * ch * 3 / 2;
-    uint8_t* nv = need > s->nv21_cap ? realloc(s->nv21, need) : s->nv21;
-    if (pts) s->points = pts;
-    if (nv) s->nv21 = nv, s->nv21_cap = need > s->nv21_cap ? need : s->nv21_cap;
-    if (!pts || !nv) {
-        free(dep), free(col);
-        return -1;
-    }
+    float* pts = s->points;
+    uint8_t* nv = s->nv21;
     uint32_t n = 0;
     for (int y = 0; y < H; ++y)
         for (int x = 0; x < W; ++x) {
@@ -233,13 +429,13 @@ static int load_real(source* s, const char* depth_png, const char* colour_png, c
             p[0] = (2 * x - s->K[2]) / s->K[0] * z, p[1] = (2 * y - s->K[3]) / s->K[1] * z, p[2] = z, p[3] = 1;
         }
     rgb_to_nv21(col, cw, ch, nv);
-    free(dep), free(col);
+    free(z16), free(col);
     *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = pts, .point_count = n, .timestamp = t,
                              .intrinsics = {.fx = s->K[0] / 2, .fy = s->K[1] / 2, .cx = s->K[2] / 2, .cy = s->K[3] / 2}};
     memcpy(d->pose, pose, 64);
     *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21, .width = cw, .height = ch,
                               .planes = {nv, nv + (size_t)cw * ch}, .strides = {cw, cw}, .timestamp = t,
-                              .intrinsics = {.fx = s->K[0], .fy = s->K[1], .cx = s->K[2], .cy = s->K[3]}};
+                              .intrinsics = ck};
     memcpy(c->pose, pose, 64);
     return 0;
 }
@@ -249,40 +445,106 @@ static int read_intrinsics(source* s, float fx, float fy, float cx, float cy)
     s->K[0] = fx, s->K[1] = fy, s->K[2] = cx, s->K[3] = cy;
     char p[4096];
     snprintf(p, sizeof p, "%s/camera-intrinsics.txt", s->dir);
-    char* text = read_text(p, NULL);
-    if (!text) return 0;
+    if (!exists(s->dir, "camera-intrinsics.txt")) return 0;
+    char why[4096 + 256];
+    char* text = read_file(p, NULL, why, sizeof why);
+    if (!text) {
+        fprintf(stderr, "dynem replay: %s\n", why);
+        return -2;
+    }
     float k[9];
     int got = sscanf(text, "%f %f %f %f %f %f %f %f %f", &k[0], &k[1], &k[2], &k[3], &k[4], &k[5], &k[6], &k[7], &k[8]);
     free(text);
-    if (got != 9 || !(k[0] > 0) || !(k[4] > 0)) {
-        fprintf(stderr, "dynem replay: %s: expected a 3x3 matrix\n", p);
-        return -1;
+    if (got != 9 || !all_finite(k, 9) || !(k[0] > 0) || !(k[4] > 0)) {
+        fprintf(stderr, "dynem replay: %s: expected a 3x3 matrix of finite numbers with fx, fy > 0\n", p);
+        return -2;
     }
     s->K[0] = k[0], s->K[1] = k[4], s->K[2] = k[2], s->K[3] = k[5];
     return 0;
 }
 
-static int cmp_int(const void* a, const void* b) { return *(const int*)a - *(const int*)b; }
+/* A 4×4 row-major camera → world matrix in text → column-major pose. */
+static int read_pose_txt(const char* path, float pose[16], char* why, size_t why_size)
+{
+    char* text = read_file(path, NULL, why, why_size);
+    if (!text) return -1;
+    float m[16];
+    int got = sscanf(text, "%f %f %f %f %f %f %f %f %f %f %f %f %f %f %f %f", &m[0], &m[1], &m[2], &m[3], &m[4],
+                     &m[5], &m[6], &m[7], &m[8], &m[9], &m[10], &m[11], &m[12], &m[13], &m[14], &m[15]);
+    free(text);
+    if (got != 16 || !all_finite(m, 16))
+        return dynem_tool_fail(why, why_size, "%s: expected 16 finite numbers (a 4x4 matrix)", path);
+    for (int r = 0; r < 4; ++r)
+        for (int col = 0; col < 4; ++col) pose[col * 4 + r] = m[r * 4 + col];
+    return 0;
+}
 
 static int scenes_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c)
 {
+    const scene_frame* f = &s->scenes[i];
     char dp[4096], cp[4096], pp[4096];
-    snprintf(dp, sizeof dp, "%s/frame-%06d.depth.png", s->dir, s->ids[i]);
-    snprintf(cp, sizeof cp, "%s/frame-%06d.color.png", s->dir, s->ids[i]);
-    snprintf(pp, sizeof pp, "%s/frame-%06d.pose.txt", s->dir, s->ids[i]);
-    char* text = read_text(pp, NULL);
-    float m[16], pose[16];
-    int got = text ? sscanf(text, "%f %f %f %f %f %f %f %f %f %f %f %f %f %f %f %f", &m[0], &m[1], &m[2], &m[3], &m[4],
-                            &m[5], &m[6], &m[7], &m[8], &m[9], &m[10], &m[11], &m[12], &m[13], &m[14], &m[15])
-                     : 0;
-    free(text);
-    if (got != 16) {
-        fprintf(stderr, "dynem replay: %s: expected 16 numbers\n", pp);
+    snprintf(dp, sizeof dp, "%s/frame-%0*d.depth.png", s->dir, f->digits, f->id);
+    snprintf(cp, sizeof cp, "%s/frame-%0*d.color.png", s->dir, f->digits, f->id);
+    snprintf(pp, sizeof pp, "%s/frame-%0*d.pose.txt", s->dir, f->digits, f->id);
+    float pose[16];
+    if (read_pose_txt(pp, pose, s->why, sizeof s->why)) return -1;
+    return load_real(s, dp, cp, pose, f->id / 30.0, s->depth_scale ? s->depth_scale : 1000.f, d, c);
+}
+
+static int by_number_then_digits(const void* a, const void* b)
+{
+    const scene_frame *x = a, *y = b;
+    if (x->id != y->id) return x->id < y->id ? -1 : 1;
+    return (x->digits > y->digits) - (x->digits < y->digits);
+}
+
+/* 1 for a 7-Scenes frame file ("frame-<digits>.color.png|depth.png|pose.txt"), 0 for any
+ * other name, -1 (with a warning) for a frame file whose number is not 1-9 digits. */
+static int parse_scene_name(const char* dir, const char* name, scene_frame* f)
+{
+    static const char* const kinds[] = {".color.png", ".depth.png", ".pose.txt"};
+    size_t len = strlen(name), number_len = 0;
+    bool frame_file = false;
+    if (strncmp(name, "frame-", 6)) return 0;
+    for (int k = 0; k < 3 && !frame_file; ++k) {
+        size_t kl = strlen(kinds[k]);
+        if ((frame_file = len >= 6 + kl && !strcmp(name + len - kl, kinds[k]))) number_len = len - 6 - kl;
+    }
+    if (!frame_file) return 0;
+    const char* digits = name + 6;
+    size_t ok = 0;
+    while (ok < number_len && isdigit((unsigned char)digits[ok])) ++ok;
+    if (!number_len || ok != number_len || number_len > 9) {
+        fprintf(stderr, "dynem replay: warning: %s/%s ignored: the frame number must be 1 to 9 decimal digits (no sign)\n",
+                dir, name);
         return -1;
     }
-    for (int r = 0; r < 4; ++r)
-        for (int col = 0; col < 4; ++col) pose[col * 4 + r] = m[r * 4 + col]; /* row-major text → column-major */
-    return load_real(s, dp, cp, pose, s->ids[i] / 30.0, s->depth_scale ? s->depth_scale : 1000.f, d, c);
+    *f = (scene_frame){.id = atoi(digits), .digits = (int)number_len};
+    return 1;
+}
+
+/* Sorted by number; one entry per number. Two spellings of one number (frame-151 beside
+ * frame-000151) would replay one frame twice: the six-digit one (7-Scenes' own) wins. */
+static int dedupe_scenes(source* s)
+{
+    qsort(s->scenes, (size_t)s->count, sizeof *s->scenes, by_number_then_digits);
+    int unique = 0; /* first: one entry per spelling (each frame has three files) */
+    for (int i = 0; i < s->count; ++i)
+        if (!unique || by_number_then_digits(&s->scenes[unique - 1], &s->scenes[i])) s->scenes[unique++] = s->scenes[i];
+    int out = 0;
+    for (int i = 0; i < unique;) {
+        int end = i, kept = i;
+        while (end < unique && s->scenes[end].id == s->scenes[i].id) kept = s->scenes[end].digits == 6 ? end : kept, ++end;
+        for (int k = i; k < end; ++k)
+            if (k != kept)
+                fprintf(stderr, "dynem replay: warning: %s/frame-%0*d.* ignored: frame %d is also frame-%0*d.*\n",
+                        s->dir, s->scenes[k].digits, s->scenes[k].id, s->scenes[k].id, s->scenes[kept].digits,
+                        s->scenes[kept].id);
+        s->scenes[out++] = s->scenes[kept];
+        i = end;
+    }
+    s->count = out;
+    return out;
 }
 
 static int open_7scenes(source* s)
@@ -292,21 +554,22 @@ static int open_7scenes(source* s)
     int cap = 0;
     struct dirent* e;
     while ((e = readdir(dir))) {
-        int id;
-        char tail[32];
-        if (sscanf(e->d_name, "frame-%d.%31s", &id, tail) == 2 && !strcmp(tail, "color.png")) {
-            if (s->count == cap) {
-                cap = cap ? 2 * cap : 64;
-                int* ids = realloc(s->ids, sizeof(int) * cap);
-                if (!ids) break;
-                s->ids = ids;
+        scene_frame f;
+        if (parse_scene_name(s->dir, e->d_name, &f) != 1) continue;
+        if (s->count == cap) {
+            cap = cap ? 2 * cap : 64;
+            scene_frame* grown = realloc(s->scenes, sizeof *grown * (size_t)cap);
+            if (!grown) {
+                closedir(dir);
+                fprintf(stderr, "dynem replay: %s: out of memory listing frames\n", s->dir);
+                return -2;
             }
-            s->ids[s->count++] = id;
+            s->scenes = grown;
         }
+        s->scenes[s->count++] = f;
     }
     closedir(dir);
-    if (!s->count) return -1;
-    qsort(s->ids, s->count, sizeof(int), cmp_int);
+    if (!s->count || !dedupe_scenes(s)) return -1;
     s->depth_width = 320, s->depth_height = 240;
     s->load = scenes_load;
     return read_intrinsics(s, 585, 585, 320, 240);
@@ -327,18 +590,26 @@ static int grow2(void** a, size_t a_elem, void** b, size_t b_elem, int n, int* c
     return 0;
 }
 
-/* TUM: "timestamp filename" lines; '#' comments. */
+/* TUM: "timestamp filename" lines; '#' comments. The count; -1 when the file cannot be
+ * read; -2 (with a message) on a timestamp that is not finite (it cannot be associated). */
 static int tum_list(const char* dir, const char* name, double** times, char (**files)[256])
 {
     char p[4096];
     snprintf(p, sizeof p, "%s/%s", dir, name);
     char* text = read_text(p, NULL);
     if (!text) return -1;
-    int n = 0, cap = 0;
-    for (char* line = strtok(text, "\n"); line; line = strtok(NULL, "\n")) {
+    int n = 0, cap = 0, line_no = 0;
+    char* cursor = text;
+    for (char* line; (line = next_line(&cursor));) {
         double t;
         char f[256];
+        ++line_no;
         if (line[0] == '#' || sscanf(line, "%lf %255s", &t, f) != 2) continue;
+        if (!isfinite(t)) {
+            fprintf(stderr, "dynem replay: %s:%d: timestamp is not finite\n", p, line_no);
+            n = -2;
+            break;
+        }
         if (grow2((void**)times, sizeof(double), (void**)files, 256, n, &cap)) {
             n = -1;
             break;
@@ -350,6 +621,30 @@ static int tum_list(const char* dir, const char* name, double** times, char (**f
     return n;
 }
 
+/* "t tx ty tz qx qy qz qw" → a column-major camera → world pose. */
+static int tum_pose(const char* path, int line_no, const float v[7], float m[16])
+{
+    if (!all_finite(v, 7)) {
+        fprintf(stderr, "dynem replay: %s:%d: pose (tx ty tz qx qy qz qw) is not finite\n", path, line_no);
+        return -1;
+    }
+    double qn = sqrt((double)v[3] * v[3] + (double)v[4] * v[4] + (double)v[5] * v[5] + (double)v[6] * v[6]);
+    if (!(qn > 0)) {
+        fprintf(stderr, "dynem replay: %s:%d: the quaternion (qx qy qz qw) is zero, not a rotation\n", path, line_no);
+        return -1;
+    }
+    float qx = v[3], qy = v[4], qz = v[5], qw = v[6];
+    float qf = sqrtf(qx * qx + qy * qy + qz * qz + qw * qw);
+    if (qf > 0 && isfinite(qf)) qx /= qf, qy /= qf, qz /= qf, qw /= qf; /* float, as replay always did */
+    else qx = (float)(v[3] / qn), qy = (float)(v[4] / qn), qz = (float)(v[5] / qn), qw = (float)(v[6] / qn);
+    float r[16] = {1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qz * qw), 2 * (qx * qz - qy * qw), 0,
+                   2 * (qx * qy - qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qx * qw), 0,
+                   2 * (qx * qz + qy * qw), 2 * (qy * qz - qx * qw), 1 - 2 * (qx * qx + qy * qy), 0,
+                   v[0], v[1], v[2], 1};
+    memcpy(m, r, sizeof r);
+    return 0;
+}
+
 static int tum_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c)
 {
     char dp[4096], cp[4096];
@@ -358,57 +653,72 @@ static int tum_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* 
     return load_real(s, dp, cp, s->tum_pose[i], s->tum_time[i], s->depth_scale ? s->depth_scale : 5000.f, d, c);
 }
 
-static int open_tum(source* s)
+/* groundtruth.txt: times and poses; the count, or -2 (with a message). */
+static int tum_groundtruth(const char* dir, double** times, float (**poses)[16])
 {
-    double *rt = NULL, *dt = NULL;
-    char(*rf)[256] = NULL, (*df)[256] = NULL;
-    int nr = tum_list(s->dir, "rgb.txt", &rt, &rf), nd = tum_list(s->dir, "depth.txt", &dt, &df);
     char p[4096];
-    snprintf(p, sizeof p, "%s/groundtruth.txt", s->dir);
+    snprintf(p, sizeof p, "%s/groundtruth.txt", dir);
     char* text = read_text(p, NULL);
-    int ng = 0, cap = 0;
-    double* gt_t = NULL;
-    float(*gt)[7] = NULL;
-    for (char* line = text ? strtok(text, "\n") : NULL; line; line = strtok(NULL, "\n")) {
+    int n = 0, cap = 0, line_no = 0;
+    char* cursor = text;
+    for (char* line; n >= 0 && (line = next_line(&cursor));) {
         double t;
         float v[7];
+        ++line_no;
         if (line[0] == '#' || sscanf(line, "%lf %f %f %f %f %f %f %f", &t, &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6]) != 8)
             continue;
-        if (grow2((void**)&gt_t, sizeof(double), (void**)&gt, sizeof(float[7]), ng, &cap)) {
-            ng = -1;
-            break;
+        if (!isfinite(t)) {
+            fprintf(stderr, "dynem replay: %s:%d: timestamp is not finite\n", p, line_no);
+            n = -2;
+        } else if (grow2((void**)times, sizeof(double), (void**)poses, sizeof(float[16]), n, &cap)) {
+            fprintf(stderr, "dynem replay: %s: out of memory\n", p);
+            n = -2;
+        } else if (tum_pose(p, line_no, v, (*poses)[n])) {
+            n = -2;
+        } else {
+            (*times)[n++] = t;
         }
-        gt_t[ng] = t;
-        memcpy(gt[ng++], v, sizeof v);
     }
     free(text);
-    int rc = -1;
-    if (nr > 0 && nd > 0 && ng > 0 && gt && gt_t) {
-        s->tum_rgb = malloc(256 * (size_t)nd);
-        s->tum_depth = malloc(256 * (size_t)nd);
-        s->tum_time = malloc(sizeof(double) * nd);
-        s->tum_pose = malloc(sizeof(float[16]) * nd);
-        for (int i = 0; s->tum_rgb && s->tum_depth && s->tum_time && s->tum_pose && i < nd; ++i) {
-            int br = 0, bg = 0;
-            for (int k = 1; k < nr; ++k) if (fabs(rt[k] - dt[i]) < fabs(rt[br] - dt[i])) br = k;
-            for (int k = 1; k < ng; ++k) if (fabs(gt_t[k] - dt[i]) < fabs(gt_t[bg] - dt[i])) bg = k;
-            if (fabs(rt[br] - dt[i]) > 0.02 || fabs(gt_t[bg] - dt[i]) > 0.02) continue;
-            const float* v = gt[bg];
-            float qx = v[3], qy = v[4], qz = v[5], qw = v[6];
-            float qn = sqrtf(qx * qx + qy * qy + qz * qz + qw * qw);
-            qx /= qn, qy /= qn, qz /= qn, qw /= qn;
-            float m[16] = {1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qz * qw), 2 * (qx * qz - qy * qw), 0,
-                           2 * (qx * qy - qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qx * qw), 0,
-                           2 * (qx * qz + qy * qw), 2 * (qy * qz - qx * qw), 1 - 2 * (qx * qx + qy * qy), 0,
-                           v[0], v[1], v[2], 1};
-            int k = s->count++;
-            memcpy(s->tum_pose[k], m, sizeof m);
-            memcpy(s->tum_rgb[k], rf[br], 256);
-            memcpy(s->tum_depth[k], df[i], 256);
-            s->tum_time[k] = dt[i];
-        }
-        rc = s->count > 0 ? 0 : -1;
+    return n;
+}
+
+/* Each depth frame with a colour frame and a pose within 20 ms of it. */
+static int tum_associate(source* s, const double* rt, char (*rf)[256], int nr, const double* dt, char (*df)[256],
+                         int nd, const double* gt_t, float (*gt)[16], int ng)
+{
+    int* colour_of = malloc(sizeof(int) * (size_t)nd);
+    int* pose_of = malloc(sizeof(int) * (size_t)nd);
+    s->tum_rgb = malloc(256 * (size_t)nd);
+    s->tum_depth = malloc(256 * (size_t)nd);
+    s->tum_time = malloc(sizeof(double) * nd);
+    s->tum_pose = malloc(sizeof(float[16]) * nd);
+    int rc = colour_of && pose_of && s->tum_rgb && s->tum_depth && s->tum_time && s->tum_pose &&
+                     !dynem_nearest_times(rt, nr, dt, nd, colour_of) && !dynem_nearest_times(gt_t, ng, dt, nd, pose_of)
+                 ? 0
+                 : -1;
+    for (int i = 0; !rc && i < nd; ++i) {
+        int br = colour_of[i], bg = pose_of[i];
+        if (fabs(rt[br] - dt[i]) > 0.02 || fabs(gt_t[bg] - dt[i]) > 0.02) continue;
+        int k = s->count++;
+        memcpy(s->tum_pose[k], gt[bg], sizeof gt[bg]);
+        memcpy(s->tum_rgb[k], rf[br], 256);
+        memcpy(s->tum_depth[k], df[i], 256);
+        s->tum_time[k] = dt[i];
     }
+    free(colour_of), free(pose_of);
+    return rc;
+}
+
+static int open_tum(source* s)
+{
+    double *rt = NULL, *dt = NULL, *gt_t = NULL;
+    char(*rf)[256] = NULL, (*df)[256] = NULL;
+    float(*gt)[16] = NULL;
+    int nr = tum_list(s->dir, "rgb.txt", &rt, &rf), nd = nr > 0 ? tum_list(s->dir, "depth.txt", &dt, &df) : -1;
+    int ng = nd > 0 ? tum_groundtruth(s->dir, &gt_t, &gt) : -1;
+    int rc = nr == -2 || nd == -2 || ng == -2 ? -2 : -1;
+    if (nr > 0 && nd > 0 && ng > 0) rc = tum_associate(s, rt, rf, nr, dt, df, nd, gt_t, gt, ng) || !s->count ? -1 : 0;
     free(rt), free(dt), free(rf), free(df), free(gt_t), free(gt);
     if (rc) return rc;
     s->depth_width = 320, s->depth_height = 240;
@@ -419,7 +729,7 @@ static int open_tum(source* s)
 static void source_close(source* s)
 {
     cJSON_Delete(s->json);
-    free(s->ids), free(s->tum_rgb), free(s->tum_depth), free(s->tum_time), free(s->tum_pose);
+    free(s->scenes), free(s->tum_rgb), free(s->tum_depth), free(s->tum_time), free(s->tum_pose);
     free(s->points), free(s->nv21);
 }
 
@@ -442,7 +752,7 @@ static cJSON* stats_json(const dynem_frame_stats* st)
     return o;
 }
 
-static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* out, cJSON* frames)
+static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* out, cJSON* frames, cJSON* skipped)
 {
     dynem_em_view v;
     dynem_acquirer_em(acq, &v);
@@ -464,6 +774,8 @@ static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* ou
     }
     cJSON* root = cJSON_CreateObject();
     cJSON_AddItemToObject(root, "frames", frames);
+    if (cJSON_GetArraySize(skipped)) cJSON_AddItemToObject(root, "skipped", skipped); /* absent when none */
+    else cJSON_Delete(skipped);
     char* text = cJSON_Print(root);
     snprintf(p, sizeof p, "%s/frames.json", out);
     FILE* f = fopen(p, "w");
@@ -471,6 +783,26 @@ static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* ou
     free(text);
     cJSON_Delete(root);
     return rc;
+}
+
+/* --out: created if absent (one level); it must be a directory we can write into, checked
+ * before any frame is processed. */
+static int prepare_out_dir(const char* out)
+{
+    struct stat st;
+    if (mkdir(out, 0777) && errno != EEXIST) {
+        fprintf(stderr, "dynem replay: --out %s: cannot create it: %s\n", out, strerror(errno));
+        return -1;
+    }
+    if (stat(out, &st) || !S_ISDIR(st.st_mode)) {
+        fprintf(stderr, "dynem replay: --out %s exists and is not a directory\n", out);
+        return -1;
+    }
+    if (access(out, W_OK | X_OK)) {
+        fprintf(stderr, "dynem replay: --out %s: cannot write into it: %s\n", out, strerror(errno));
+        return -1;
+    }
+    return 0;
 }
 
 #define REPLAY_USAGE                                                                                    \
@@ -496,15 +828,12 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         } else if (!strcmp(argv[i], "--origin")) {
             if (!(origin_text = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--depth-scale") || !strcmp(argv[i], "--mse-threshold")) {
-            int is_scale = argv[i][2] == 'd';
+            /* both become floats: bounded ranges (1e6 units per metre = 1 µm) */
+            bool is_scale = argv[i][2] == 'd';
             const char* v = dynem_cli_value(argc, argv, &i);
-            double x;
-            if (!v || dynem_cli_parse_double(argv[i - 1], v, &x)) return 2;
-            if (!(x > 0)) {
-                fprintf(stderr, "dynem replay: %s must be positive\n", argv[i - 1]);
+            if (!v || dynem_cli_parse_double_range(argv[i - 1], v, is_scale ? 1 : 1e-12, is_scale ? 1e6 : 1e30,
+                                                   is_scale ? &depth_scale : &mse_threshold))
                 return 2;
-            }
-            *(is_scale ? &depth_scale : &mse_threshold) = x;
         } else if (!strcmp(argv[i], "--splat")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v) return 2;
@@ -571,12 +900,11 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
              : exists(seq, "rgb.txt") && exists(seq, "depth.txt") ? open_tum(&s)
                                                                    : open_7scenes(&s);
     if (rc || s.count == 0) {
-        fprintf(stderr, "dynem replay: %s: no synthetic, 7-Scenes or TUM sequence found\n", seq);
+        if (rc != -2) fprintf(stderr, "dynem replay: %s: no synthetic, 7-Scenes or TUM sequence found\n", seq);
         source_close(&s);
         return 1;
     }
-    if (mkdir(out, 0777) && errno != EEXIST) {
-        fprintf(stderr, "dynem replay: cannot create %s: %s\n", out, strerror(errno));
+    if (prepare_out_dir(out)) {
         source_close(&s);
         return 1;
     }
@@ -593,15 +921,15 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         dynem_context_destroy(ctx);
         return 1;
     }
-    cJSON* frames = cJSON_CreateArray();
+    cJSON *frames = cJSON_CreateArray(), *skipped = cJSON_CreateArray();
     int accepted = 0;
     for (int i = 0; i < count && !rc; ++i) {
         dynem_depth_frame d;
         dynem_colour_frame c;
         if (s.load(&s, i, &d, &c)) {
-            fprintf(stderr, "dynem replay: cannot load frame %d of %s\n", i, seq);
-            rc = 1;
-            break;
+            fprintf(stderr, "dynem replay: warning: frame %d skipped: %s\n", i, s.why);
+            cJSON_AddItemToArray(skipped, cJSON_CreateNumber(i));
+            continue;
         }
         if (!acq) {
             dynem_acquirer_desc desc = {.struct_size = sizeof desc, .depth_width = s.depth_width,
@@ -620,9 +948,10 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         }
         double t0 = dynem_bench_now_ms();
         if (dynem_acquirer_submit_colour(acq, &c) != DYNEM_OK || dynem_acquirer_submit_depth(acq, &d) != DYNEM_OK) {
-            fprintf(stderr, "dynem replay: frame %d: %s\n", i, dynem_last_error());
-            rc = 1;
-            break;
+            /* refused before anything changed (dynem/acquire.h): the run goes on */
+            fprintf(stderr, "dynem replay: warning: frame %d skipped: %s\n", i, dynem_last_error());
+            cJSON_AddItemToArray(skipped, cJSON_CreateNumber(i));
+            continue;
         }
         dynem_frame_stats st = {.struct_size = sizeof st};
         dynem_acquirer_last_stats(acq, &st);
@@ -631,13 +960,20 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         double acquire_ms = dynem_bench_now_ms() - t0;
         rc = replay_stages_frame(stages, acq, &st, &c, acquire_ms) ? 1 : 0;
     }
-    if (acq && !rc) rc = write_outputs(ctx, acq, out, frames) ? 1 : 0;
-    else cJSON_Delete(frames);
+    int skipped_count = cJSON_GetArraySize(skipped);
+    if (!rc && !cJSON_GetArraySize(frames)) {
+        fprintf(stderr, "dynem replay: %s: none of the %d frames could be used\n", seq, count);
+        rc = 1;
+    }
+    if (!rc) rc = write_outputs(ctx, acq, out, frames, skipped) ? 1 : 0;
+    else cJSON_Delete(frames), cJSON_Delete(skipped);
     if (replay_stages_close(stages, acq && !rc)) rc = 1;
+    char skipped_note[48] = "";
+    if (skipped_count) snprintf(skipped_note, sizeof skipped_note, ", %d skipped (see the warnings)", skipped_count);
     if (!rc)
-        printf("dynem replay: %d/%d frames accepted; wrote %s/em.exr, em.png, em-depth.png, frames.json, lighting.json, "
+        printf("dynem replay: %d/%d frames accepted%s; wrote %s/em.exr, em.png, em-depth.png, frames.json, lighting.json, "
                "engine-lighting.json, timings.json%s\n",
-               accepted, count, out, ro.mesh ? ", frame-NNNN.png, contact-sheet.png" : "");
+               accepted, count, skipped_note, out, ro.mesh ? ", frame-NNNN.png, contact-sheet.png" : "");
     dynem_acquirer_destroy(acq);
     dynem_context_destroy(ctx);
     source_close(&s);

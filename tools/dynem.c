@@ -66,6 +66,18 @@ int dynem_cli_parse_double(const char* opt, const char* text, double* out)
     return 0;
 }
 
+int dynem_cli_parse_double_range(const char* opt, const char* text, double min, double max, double* out)
+{
+    char* end = NULL;
+    double v = text ? strtod(text, &end) : 0;
+    if (!text || end == text || *end || !(v >= min && v <= max)) { /* NaN and ±Inf fail too */
+        fprintf(stderr, "dynem: %s expects a number in [%g, %g], got '%s'\n", opt, min, max, text ? text : "");
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
 const char* dynem_cli_value(int argc, char** argv, int* i)
 {
     if (*i + 1 >= argc) {

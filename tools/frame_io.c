@@ -1,5 +1,6 @@
 /* frame_io.c — PNG frames through libpng's simplified API, and contact sheets. */
 #include "frame_io.h"
+#include "png_io.h"
 
 #include <math.h>
 #include <png.h>
@@ -40,32 +41,7 @@ int dynem_frame_png_write(const char* path, int width, int height, const uint8_t
 int dynem_frame_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size)
 {
     if (!path || !width || !height || !out_rgba) return dynem_tool_fail(err, err_size, "png_read: NULL argument");
-    *out_rgba = NULL;
-    png_image image;
-    memset(&image, 0, sizeof image);
-    image.version = PNG_IMAGE_VERSION;
-    if (!png_image_begin_read_from_file(&image, path))
-        return dynem_tool_fail(err, err_size, "png_read %s: %s", path, image.message);
-    image.format = PNG_FORMAT_RGBA;
-    if (image.width == 0 || image.height == 0 || image.width > 65535 || image.height > 65535) {
-        png_image_free(&image);
-        return dynem_tool_fail(err, err_size, "png_read %s: size %ux%u", path, image.width, image.height);
-    }
-    uint8_t* pixels = malloc(PNG_IMAGE_SIZE(image));
-    if (!pixels) {
-        png_image_free(&image);
-        return dynem_tool_fail(err, err_size, "png_read %s: out of memory", path);
-    }
-    if (!png_image_finish_read(&image, NULL, pixels, 0, NULL)) {
-        free(pixels);
-        int r = dynem_tool_fail(err, err_size, "png_read %s: %s", path, image.message);
-        png_image_free(&image);
-        return r;
-    }
-    *width = (int)image.width;
-    *height = (int)image.height;
-    *out_rgba = pixels;
-    return 0;
+    return dynem_png_read_8bit(path, 4, out_rgba, width, height, err, err_size);
 }
 
 int dynem_contact_sheet(const uint8_t* const* frames, int count, int width, int height,

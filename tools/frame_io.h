@@ -13,7 +13,8 @@
 int dynem_tool_fail(char* err, size_t err_size, const char* fmt, ...) __attribute__((format(printf, 3, 4)));
 
 int dynem_frame_png_write(const char* path, int width, int height, const uint8_t* rgba, char* err, size_t err_size);
-/* *out_rgba is malloc'd (free it); any PNG colour type is converted to RGBA8. */
+/* *out_rgba is malloc'd (free it); any PNG colour type is converted to RGBA8; the file
+ * checks and size limit of dynem_png_read_8bit (png_io.h) apply. */
 int dynem_frame_png_read(const char* path, int* width, int* height, uint8_t** out_rgba, char* err, size_t err_size);
 
 typedef struct dynem_contact_sheet_desc {

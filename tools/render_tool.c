@@ -1,14 +1,19 @@
 /* render_tool.c — procedural assets, SH JSON files, default camera (render_tool.h). */
 #include "render_tool.h"
 #include "frame_io.h"
+#include "json_depth.h"
 
 #include "render_scene.h"
 
 #include <cjson/cJSON.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 int dynem_tool_procedural_asset(dynem_renderer* r, const char* name, dynem_render_asset** out, char* err,
                                 size_t err_size)
@@ -52,23 +57,33 @@ int dynem_tool_procedural_asset(dynem_renderer* r, const char* name, dynem_rende
 int dynem_sh_json_read(const char* path, int* bands, float** coeffs, char* err, size_t err_size)
 {
     *coeffs = NULL;
-    FILE* fp = fopen(path, "rb");
-    if (!fp) return dynem_tool_fail(err, err_size, "cannot open %s", path);
-    fseek(fp, 0, SEEK_END);
-    long size = ftell(fp);
-    fseek(fp, 0, SEEK_SET);
+    /* non-blocking open + fstat: a FIFO or device fails at once instead of blocking */
+    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) return dynem_tool_fail(err, err_size, "cannot open %s: %s", path, strerror(errno));
+    struct stat sb;
+    if (fstat(fd, &sb) || !S_ISREG(sb.st_mode)) {
+        close(fd);
+        return dynem_tool_fail(err, err_size, "%s: not a regular file", path);
+    }
+    long size = (long)sb.st_size;
     if (size <= 0 || size > (64L << 20)) {
-        fclose(fp);
-        return dynem_tool_fail(err, err_size, "%s: empty or too large", path);
+        close(fd);
+        return dynem_tool_fail(err, err_size, "%s: empty or larger than 64 MiB", path);
     }
     char* text = malloc((size_t)size + 1);
-    size_t got = text ? fread(text, 1, (size_t)size, fp) : 0;
-    fclose(fp);
+    FILE* fp = text ? fdopen(fd, "rb") : NULL;
+    size_t got = fp ? fread(text, 1, (size_t)size, fp) : 0;
+    if (fp) fclose(fp);
+    else close(fd);
     if (!text || got != (size_t)size) {
         free(text);
         return dynem_tool_fail(err, err_size, "%s: read failed", path);
     }
     text[size] = 0;
+    if (dynem_tool_json_depth_exceeds(text, (size_t)size, DYNEM_TOOL_JSON_MAX_DEPTH)) {
+        free(text);
+        return dynem_tool_fail(err, err_size, "%s: JSON nested deeper than %d levels", path, DYNEM_TOOL_JSON_MAX_DEPTH);
+    }
     cJSON* root = cJSON_Parse(text);
     free(text);
     int rc = 0;

@@ -23,6 +23,35 @@
  *   transfer (`_DYNEM_T*`) and the shadow plane (`_DYNEM_PLANE` node) filled in.
  * - Free with dynem_asset_free (NULL is a no-op). The asset is immutable after load and
  *   may be read from several threads.
+ *
+ * LIMITS (hostile or careless files are refused cheaply, before anything large is
+ * allocated; each with a status and a message naming the file, uri or field):
+ * - The file and each external resource: a regular file (directories, FIFOs and devices
+ *   are DYNEM_ERROR_IO, files that report size 0, such as /proc's, DYNEM_ERROR_FORMAT;
+ *   none is read) of at most DYNEM_ASSET_MAX_FILE_BYTES (DYNEM_ERROR_OVERFLOW). The whole
+ *   file is held in memory and tinygltf copies its buffers: about 2-3x the file size
+ *   while loading.
+ * - External buffer and image uris (percent-decoded) must name a regular file inside the
+ *   asset's own directory after resolving "..", "." and symlinks (realpath); absolute
+ *   paths, uris with a scheme other than data:, and anything resolving outside are
+ *   refused (DYNEM_ERROR_FORMAT / UNSUPPORTED). A missing image is a warning (its data
+ *   is NULL); a missing buffer an error. dynem_asset_load_memory has no directory: only
+ *   data: uris and the GLB chunk.
+ * - JSON (a .gltf or a GLB's JSON chunk) nested deeper than DYNEM_ASSET_MAX_JSON_DEPTH
+ *   arrays/objects is refused before parsing (the parsers recurse per level).
+ * - Nodes: the scene's nodes must form disjoint trees, as glTF requires (a node reached
+ *   twice: shared child, repeated scene root or cycle, is refused), at most
+ *   DYNEM_ASSET_MAX_NODE_DEPTH levels deep; so flattening is linear in the node count.
+ *   At most DYNEM_ASSET_MAX_PRIMITIVE_INSTANCES primitive instances (nodes × their
+ *   mesh's primitives; one dynem_asset_primitive, 56 bytes, each, plus its vertices).
+ * - Every accessor read is checked against its bufferView, buffer and the bytes the
+ *   file holds. An accessor without bufferView (all zeros) may have at most
+ *   DYNEM_ASSET_MAX_ZERO_ACCESSOR_COUNT elements; sparse accessors are unsupported.
+ *   Vertices: at most max_vertices (about 40 bytes each in the asset, more while
+ *   loading); a Draco mesh is checked against it as soon as it is decoded.
+ * - Indices must be UNSIGNED_BYTE/SHORT/INT (not normalized) and < the vertex count.
+ * - extras.dynem_transfer of a baked file: bands an integer 1 … DYNEM_BAKE_MAX_BANDS,
+ *   colour_channels 1 or 3, quantization_scale a finite number > 0.
  */
 #ifndef DYNEM_ASSET_H
 #define DYNEM_ASSET_H
@@ -33,8 +62,14 @@
 extern "C" {
 #endif
 
+#define DYNEM_ASSET_MAX_FILE_BYTES 2000000000ull
+#define DYNEM_ASSET_MAX_JSON_DEPTH 128 /* core glTF needs < 10; the rest is for extras */
+#define DYNEM_ASSET_MAX_NODE_DEPTH 64
+#define DYNEM_ASSET_MAX_PRIMITIVE_INSTANCES 262144u
+#define DYNEM_ASSET_MAX_ZERO_ACCESSOR_COUNT 1048576u
+
 typedef struct dynem_asset_options {
-    uint32_t struct_size;      /* 0 or sizeof(dynem_asset_options) */
+    uint32_t struct_size;      /* 0 or sizeof(dynem_asset_options); smaller (older) = missing fields 0 */
     int force_smooth_normals;  /* 1: ignore the file's normals and generate smooth ones */
     uint32_t max_vertices;     /* 0 = 50,000,000: larger files fail with DYNEM_ERROR_OVERFLOW */
 } dynem_asset_options;

@@ -27,6 +27,20 @@
  * multiple of 3 or an index >= vertex_count give DYNEM_ERROR_INVALID_ARGUMENT,
  * vertex_count > 2^30 DYNEM_ERROR_OVERFLOW. The progress callback runs on the calling thread (~10 times a second) and
  * returning non-zero from it cancels the bake (DYNEM_ERROR_STATE).
+ *
+ * COORDINATES: every finite position coordinate must lie within ±DYNEM_BAKE_MAX_COORDINATE
+ * (else DYNEM_ERROR_INVALID_ARGUMENT naming the vertex), which keeps every ray and plane
+ * vertex inside Embree's valid range (|origin| ≤ 1.844e18). Vertices with a NaN or
+ * infinite coordinate are ignored (transfer 0, no triangle through them). Each vertex's
+ * rays start at an offset of 1e-5 × its longest edge + 4e-6 × its largest |coordinate|
+ * along its normal, and ignore hits nearer than that: float positions far from the origin
+ * are coarse, and a vertex whose offset exceeds a tenth of its longest edge (|coordinate|
+ * above ~25 000 edge lengths) sees too little of its neighbourhood's occlusion. A warning
+ * names such vertices (and stats.coarse_vertices counts them); if they are more than
+ * half of the vertices that have triangles, the bake fails (DYNEM_ERROR_INVALID_ARGUMENT)
+ * instead of returning an unshadowed result: centre the asset near the origin. The
+ * shadow plane's and the rays' extents come from the positions, not from the asset's
+ * bounds fields. A result never holds a NaN or infinite value.
  */
 #ifndef DYNEM_BAKE_H
 #define DYNEM_BAKE_H
@@ -39,6 +53,8 @@ extern "C" {
 
 #define DYNEM_BAKE_FORMAT_VERSION 1
 #define DYNEM_BAKE_MAX_BANDS 8
+/* Largest |coordinate| of a finite vertex position the bake accepts (see COORDINATES). */
+#define DYNEM_BAKE_MAX_COORDINATE 1e15f
 
 typedef enum dynem_bake_sampling {
     DYNEM_BAKE_SAMPLING_COSINE = 0, /* pdf = cos θ / π (default) */
@@ -78,6 +94,8 @@ typedef struct dynem_bake_stats {
     uint64_t rays_saved;      /* adaptive: rays not cast after convergence */
     double seconds;           /* wall time of dynem_bake */
     int threads;
+    uint32_t coarse_vertices; /* unique vertices too far from the origin for their edges
+                                 (see COORDINATES): their occlusion is underestimated */
 } dynem_bake_stats;
 
 typedef struct dynem_bake_result {
@@ -109,7 +127,12 @@ DYNEM_API dynem_status dynem_bake_free_transfer(int bands, const float n[3], flo
  * (its `_DYNEM_T*` = with the object, `_DYNEM_F*` = without) and an asset-level
  * `extras.dynem_transfer` block. result may be NULL (the mesh only, e.g. for
  * procedural meshes). Meshes instanced by several nodes are duplicated per node, since
- * transfer differs per instance. */
+ * transfer differs per instance.
+ * The result must be one that dynem_bake made for this asset, not yet freed, with its
+ * sizes and array pointers unchanged: the writer reads the arrays by those sizes, so it
+ * refuses (DYNEM_ERROR_INVALID_ARGUMENT, naming the field) a result with a changed field,
+ * a copy of a result, a freed result, one made for an asset with another vertex count,
+ * and plane indices out of range. */
 DYNEM_API dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asset* asset,
                                             const dynem_bake_result* result, const char* path);
 

@@ -10,7 +10,9 @@
  * - Every struct passed in is a "desc": zero-initialise it ({0}); a zero field means the
  *   documented default (the paper's value). Structs that may grow start with a
  *   `uint32_t struct_size` field; set it to sizeof(the struct) or leave it 0 (= the size
- *   this header declares). A size larger than the library knows is rejected.
+ *   this header declares). A size larger than the library knows is rejected; a smaller
+ *   one (an older header's struct) is read only up to that size, and the fields past it
+ *   take their defaults.
  * - Every fallible call returns dynem_status. On failure the library's state is
  *   unchanged, a message is available from dynem_last_error() (per thread) and is
  *   sent to the context's log callback (level DYNEM_LOG_ERROR).

@@ -6,10 +6,22 @@
  *
  * Output: linear RGB floats, W*H*3, row-major, row 0 = the top of the image (for a
  * lat-long EM: +Y, see docs/ARCHITECTURE.md). Grey images are replicated to RGB. Radiance
- * EXPOSURE headers are undone (pixels are divided by their product). Sizes are limited
- * to 65536 per side and 2^28 pixels. Zero-size, truncated or corrupt files fail with
- * DYNEM_ERROR_FORMAT (DYNEM_ERROR_IO when the file cannot be read, DYNEM_ERROR_UNSUPPORTED
- * for valid variants not handled: XYZE .hdr, rotated .hdr orientations, deep EXR).
+ * EXPOSURE headers are undone (pixels are divided by their product); the product must
+ * lie in [1e-30, 1e30] and every divided pixel must stay a finite float, else
+ * DYNEM_ERROR_FORMAT. Zero-size, truncated or corrupt files fail with DYNEM_ERROR_FORMAT
+ * (DYNEM_ERROR_IO when the file cannot be read, DYNEM_ERROR_UNSUPPORTED for valid variants
+ * not handled: XYZE .hdr, rotated .hdr orientations, deep EXR).
+ *
+ * Limits and memory:
+ *  - image size: 65536 per side and 2^28 pixels; the decoded image costs 12 bytes per
+ *    pixel (3 GiB at the limit), +1 byte per pixel for an EXR alpha mask. Decoding needs
+ *    no more than that besides the input buffer and, for EXR, one chunk of scratch.
+ *  - sizes are checked against the data before allocating: a PFM must hold its whole
+ *    raster, a .hdr at least 4 bytes per scanline, an EXR its whole chunk offset table.
+ *    Compressed data (RLE, EXR) can still expand a small file to the full 12 B/px.
+ *  - dynem_image_load reads regular files only (a FIFO, device or directory fails with
+ *    DYNEM_ERROR_IO at once, without blocking) of at most DYNEM_IMAGE_MAX_FILE_BYTES
+ *    (larger: DYNEM_ERROR_FORMAT); the whole file is held in memory while decoding.
  */
 #ifndef DYNEM_IMAGE_H
 #define DYNEM_IMAGE_H
@@ -19,6 +31,9 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* The largest file dynem_image_load reads (2 GiB). */
+#define DYNEM_IMAGE_MAX_FILE_BYTES ((uint64_t)1 << 31)
 
 typedef struct dynem_image {
     int width, height;

@@ -43,9 +43,10 @@ extern "C" {
 
 /* ---- basis --------------------------------------------------------------------- */
 
-/* Evaluates all B² basis functions at the direction dir (any non-zero finite length;
- * it is normalised). Stable recurrence on x, y, z: no trigonometry, no division by
- * sin θ, exact at the poles. out must hold bands*bands values. */
+/* Evaluates all B² basis functions at the direction dir (any non-zero finite length,
+ * 1e-300 or 1e300 included: it is scaled by its largest component, then normalised).
+ * Stable recurrence on x, y, z: no trigonometry, no division by sin θ, exact at the
+ * poles. out must hold bands*bands values. */
 DYNEM_API dynem_status dynem_sh_eval_basis(int bands, const float dir[3], float* out);
 DYNEM_API dynem_status dynem_sh_eval_basis_d(int bands, const double dir[3], double* out);
 
@@ -60,7 +61,9 @@ typedef struct dynem_sh_projector_desc {
     uint32_t struct_size;   /* 0 or sizeof(dynem_sh_projector_desc) */
     int width, height;      /* EM size, each in [1, 65536], width*height ≤ 2^28 */
     int bands;              /* 1 … DYNEM_SH_MAX_BANDS; 0 = 5 */
-    int fill_radius;        /* missing-texel fill radius in px; 0 = 50; < 0 = no fill */
+    int fill_radius;        /* missing-texel fill radius in px, at most 254 (the fill map
+                               stores distances in a byte; larger: INVALID_ARGUMENT);
+                               0 = 50; < 0 = no fill */
     int incremental;        /* nonzero: keep per-texel state so dynem_sh_projector_update()
                                works (about 31 bytes per texel: used colour, state, fill
                                map, update list; plus a row copy per full projection); zero:
@@ -84,6 +87,12 @@ typedef struct dynem_sh_stats {
 
 DYNEM_API dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out);
 DYNEM_API void dynem_sh_projector_destroy(dynem_sh_projector* p);
+
+/* Largest texel value whose coefficients are always finite floats: the float row sums
+ * and the float result stay in range for any EM whose sources are ≤ this. Above it,
+ * project/update may fail with DYNEM_ERROR_OVERFLOW (nothing written; an incremental
+ * projector then needs a new project() call); they never return Inf or NaN. */
+#define DYNEM_SH_MAX_RADIANCE 1e37
 
 /* Full projection of the EM (see the contract above for rgb/known). Separable: per-row
  * sums of colour × cos mφ / sin mφ (float within blocks of 128 texels, double across
