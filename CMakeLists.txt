@@ -36,6 +36,11 @@ if(DYNEM_SANITIZE)
                       -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined,float-cast-overflow)
 endif()
+option(DYNEM_TSAN "Build with ThreadSanitizer (the threaded tests: make test-tsan)" OFF)
+if(DYNEM_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
 
 include(GNUInstallDirs)
 find_package(PkgConfig REQUIRED)
@@ -116,7 +121,8 @@ set(DYNEM_TEST_ENV
   "DYNEM_DATA_DIR=${DYNEM_DATA_DIR}"
   "DYNEM_SANITIZE=$<BOOL:${DYNEM_SANITIZE}>"
   "LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
-  "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+  "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
+  "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1")
 file(GLOB DYNEM_C_TESTS CONFIGURE_DEPENDS tests/test_*.c tests/test_*.cpp)
 foreach(src ${DYNEM_C_TESTS})
   get_filename_component(name ${src} NAME_WE)

@@ -2,7 +2,7 @@
 JOBS ?= $(shell nproc)
 BUILD_TYPE ?= RelWithDebInfo
 
-.PHONY: all deps build build-asan test test-release test-asan demo bench clean
+.PHONY: all deps build build-asan build-tsan test test-release test-asan test-tsan demo bench clean
 
 all: build
 
@@ -25,8 +25,19 @@ test-asan: build-asan
 	@echo "== tests (ASan+UBSan tree: build-asan/) =="
 	@ctest --test-dir build-asan --output-on-failure -j $(JOBS)
 
-# Both trees must pass; ctest's summary line of the last tree ends the output.
-test: test-release test-asan
+# ThreadSanitizer tree: only the tests whose subject is threads (the session's worker:
+# pusher, worker and a reader polling the snapshot for 10,000 depth frames).
+TSAN_TESTS = test_session
+build-tsan: deps
+	@cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDYNEM_TSAN=ON >/dev/null
+	@cmake --build build-tsan -j $(JOBS) --target $(TSAN_TESTS) -- --no-print-directory -s
+
+test-tsan: build-tsan
+	@echo "== tests (ThreadSanitizer tree: build-tsan/, $(TSAN_TESTS)) =="
+	@DYNEM_SESSION_FRAMES=10000 ctest --test-dir build-tsan --output-on-failure -j $(JOBS) -R '^($(TSAN_TESTS))$$'
+
+# Every tree must pass; ctest's summary line of the last tree ends the output.
+test: test-release test-asan test-tsan
 
 demo: build
 	@scripts/demo
@@ -35,4 +46,4 @@ bench: build
 	@build/bin/dynem bench --json bench/results/latest.json
 
 clean:
-	rm -rf build build-asan out
+	rm -rf build build-asan build-tsan out

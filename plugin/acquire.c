@@ -6,6 +6,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -190,6 +191,39 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
 
 /* ---------------------------------------------------------------- colour frames */
 
+static const char* pose_time_problem(const float pose[16], const dynem_intrinsics* k, double timestamp)
+{
+    const char* p = dynem__pose_problem(pose);
+    if (!p) p = dynem__intrinsics_problem(k);
+    if (!p && !isfinite(timestamp)) p = "timestamp is not finite";
+    return p;
+}
+
+const char* dynem__colour_frame_problem(dynem_colour_frame* c, char* buf, size_t n)
+{
+    if (c->format != DYNEM_PIXEL_NV21 && c->format != DYNEM_PIXEL_RGBA8)
+        return snprintf(buf, n, "unknown pixel format %d", (int)c->format), buf;
+    if (c->width < 2 || c->height < 2 || c->width > 16384 || c->height > 16384)
+        return snprintf(buf, n, "size %dx%d out of [2, 16384]", c->width, c->height), buf;
+    bool nv21 = c->format == DYNEM_PIXEL_NV21;
+    if (nv21 && ((c->width | c->height) & 1))
+        return snprintf(buf, n, "NV21 needs an even width and height (%dx%d)", c->width, c->height), buf;
+    int min0 = nv21 ? c->width : 4 * c->width;
+    if (c->strides[0] == 0) c->strides[0] = min0;
+    if (nv21 && c->strides[1] == 0) c->strides[1] = c->width;
+    if (!c->planes[0] || (nv21 && !c->planes[1])) return "image plane pointer is NULL";
+    if (c->strides[0] < min0 || (nv21 && c->strides[1] < c->width))
+        return snprintf(buf, n, "row stride smaller than the row (%d, %d)", c->strides[0], c->strides[1]), buf;
+    return pose_time_problem(c->pose, &c->intrinsics, c->timestamp);
+}
+
+const char* dynem__depth_frame_problem(const dynem_depth_frame* c, char* buf, size_t n)
+{
+    if (c->point_count && !c->points) return snprintf(buf, n, "points is NULL with point_count %u", c->point_count), buf;
+    if (c->point_count > (1u << 26)) return snprintf(buf, n, "point_count %u exceeds 2^26", c->point_count), buf;
+    return pose_time_problem(c->pose, &c->intrinsics, c->timestamp);
+}
+
 static dynem_status check_colour(dynem_acquirer* a, const dynem_colour_frame* f, dynem_colour_frame* c)
 {
     const char* fn = "dynem_acquirer_submit_colour";
@@ -197,29 +231,9 @@ static dynem_status check_colour(dynem_acquirer* a, const dynem_colour_frame* f,
     if (!f) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: frame is NULL", fn);
     dynem_status st = dynem__read_desc(a->ctx, c, sizeof *c, f, "dynem_colour_frame");
     if (st != DYNEM_OK) return st;
-    if (c->format != DYNEM_PIXEL_NV21 && c->format != DYNEM_PIXEL_RGBA8)
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: unknown pixel format %d", fn, (int)c->format);
-    if (c->width < 2 || c->height < 2 || c->width > 16384 || c->height > 16384)
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of [2, 16384]", fn, c->width,
-                           c->height);
-    bool nv21 = c->format == DYNEM_PIXEL_NV21;
-    if (nv21 && ((c->width | c->height) & 1))
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NV21 needs an even width and height (%dx%d)", fn,
-                           c->width, c->height);
-    int min0 = nv21 ? c->width : 4 * c->width;
-    if (c->strides[0] == 0) c->strides[0] = min0;
-    if (nv21 && c->strides[1] == 0) c->strides[1] = c->width;
-    if (!c->planes[0] || (nv21 && !c->planes[1]))
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: image plane pointer is NULL", fn);
-    if (c->strides[0] < min0 || (nv21 && c->strides[1] < c->width))
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: row stride smaller than the row (%d, %d)", fn,
-                           c->strides[0], c->strides[1]);
-    const char* p = dynem__pose_problem(c->pose);
-    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
-    p = dynem__intrinsics_problem(&c->intrinsics);
-    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
-    if (!isfinite(c->timestamp)) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: timestamp is not finite", fn);
-    return DYNEM_OK;
+    char buf[128];
+    const char* p = dynem__colour_frame_problem(c, buf, sizeof buf);
+    return p ? dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p) : DYNEM_OK;
 }
 
 dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_frame* frame)
@@ -280,16 +294,9 @@ static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, d
     if (!f) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: frame is NULL", fn);
     dynem_status st = dynem__read_desc(a->ctx, c, sizeof *c, f, "dynem_depth_frame");
     if (st != DYNEM_OK) return st;
-    if (c->point_count && !c->points)
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: points is NULL with point_count %u", fn,
-                           c->point_count);
-    if (c->point_count > (1u << 26))
-        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: point_count %u exceeds 2^26", fn, c->point_count);
-    const char* p = dynem__pose_problem(c->pose);
+    char buf[128];
+    const char* p = dynem__depth_frame_problem(c, buf, sizeof buf);
     if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
-    p = dynem__intrinsics_problem(&c->intrinsics);
-    if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
-    if (!isfinite(c->timestamp)) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: timestamp is not finite", fn);
     if (points_all_valid(c->points, c->point_count)) return DYNEM_OK; /* the usual case, vectorised */
     for (uint32_t i = 0; i < c->point_count; ++i) { /* which point is bad, for the message */
         const float* q = c->points + 4 * (size_t)i;
@@ -484,10 +491,10 @@ dynem_status dynem_acquirer_correction(const dynem_acquirer* a, float m[16], flo
 dynem_status dynem_acquirer_last_stats(const dynem_acquirer* a, dynem_frame_stats* out)
 {
     if (!a || !out) return dynem__fail(a ? a->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_last_stats: NULL argument");
-    dynem_status st = dynem__check_struct_size(a->ctx, out->struct_size, sizeof *out, "dynem_frame_stats");
+    size_t n;
+    dynem_status st = dynem__out_struct_size(a->ctx, out, sizeof *out, "dynem_frame_stats", &n);
     if (st != DYNEM_OK) return st;
     if (!a->have_stats) return dynem__fail(a->ctx, DYNEM_ERROR_NO_DATA, "dynem_acquirer_last_stats: no depth frame yet");
-    size_t n = out->struct_size ? out->struct_size : sizeof *out;
     memcpy(out, &a->stats, n);
     out->struct_size = (uint32_t)n;
     return DYNEM_OK;

@@ -13,13 +13,13 @@
 /* For the branch-free per-pixel loops (vectorised; cmake/parts/acquire.cmake gives
  * these files -fno-math-errno -fno-trapping-math -ffp-contract=fast): O3, and on x86-64
  * AVX-512 and AVX2 clones picked at load time (as the SH kernels, which have AVX2 only;
- * not under ASan, whose instrumentation and ifuncs do not mix). The AVX-512 clone took
- * acquire.frame from 1.90 to 1.76 ms with triangles on this machine (AMD EPYC, Zen 4):
- * 32 vector registers for the triangle kernel, wider loops elsewhere. A build for AVX2 or
+ * not under ASan or TSan, whose instrumentation and ifuncs do not mix). The AVX-512 clone
+ * gives the triangle kernel 32 vector registers (docs/ACQUISITION.md has the timings),
+ * and wider loops elsewhere. A build for AVX2 or
  * more (-march=native, -march=x86-64-v3) takes its own target instead: clones below the
  * build's target are of no use, and GCC 12 crashes (internal compiler error) on the
  * triangle kernel's v3 clone under -march=native on an AVX-512 machine. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__AVX2__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__) && !defined(__AVX2__)
 #define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"), optimize("O3")))
 #elif defined(__GNUC__) && !defined(__clang__)
 #define DYNEM__VECTOR_LOOP __attribute__((optimize("O3")))
@@ -130,6 +130,13 @@ static inline void dynem__mat4_apply(const float m[16], const float p[3], float 
  * NULL when valid or a static description of the problem. */
 const char* dynem__pose_problem(const float pose[16]);
 const char* dynem__intrinsics_problem(const dynem_intrinsics* k);
+/* What is wrong with a colour frame as a whole (format, size, planes, strides, pose,
+ * intrinsics, timestamp), or NULL; fills in the default strides. A message with numbers
+ * is formatted into buf. The acquirer's and the session's push checks. */
+const char* dynem__colour_frame_problem(dynem_colour_frame* c, char* buf, size_t n);
+/* The same for a depth frame: point count and pointer, pose, intrinsics, timestamp (not
+ * the points' values). */
+const char* dynem__depth_frame_problem(const dynem_depth_frame* c, char* buf, size_t n);
 
 /* ---- stage 1: frame.c ---- */
 float dynem__srgb_to_linear(float v);

@@ -5,11 +5,9 @@
  * from the EM origin agrees with the stored depth to max_depth_diff (1 cm) pairs its
  * colour c (this frame, linear) with the stored colour r (reference colour space); pairs
  * with a clipped channel are left out. One in four: the gathers from the EM are the
- * stage's cost (all pixels 0.43 ms, one in four 0.23 ms), and 3–5k pairs a frame still
- * pin three gains far below their bias (acquire.frame's colour error, before the group
- * weights below: 4.22 % with all, 4.21 % with a quarter; acquire.colour_matrix: 0.69 % /
- * 0.72 % mean). The pairs are
- * stored (6 floats each) for the robust passes, which then need no EM access.
+ * stage's cost, and 3–5k pairs a frame still pin three gains far below their bias
+ * (measurements: docs/ACQUISITION.md). The pairs are stored (6 floats each) for the
+ * robust passes, which then need no EM access.
  *
  * Per-channel gains (the default model): dynem__robust_gains below.
  *

@@ -96,6 +96,19 @@ dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const
     return DYNEM_OK;
 }
 
+dynem_status dynem__out_struct_size(dynem_context* ctx, const void* out, size_t known, const char* what, size_t* n)
+{
+    uint32_t given;
+    memcpy(&given, out, sizeof given);
+    dynem_status st = dynem__check_struct_size(ctx, given, known, what);
+    if (st != DYNEM_OK) return st;
+    if (given != 0 && given < sizeof given)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                           "%s: struct_size %u is smaller than the struct_size field itself", what, given);
+    *n = given ? given : known;
+    return DYNEM_OK;
+}
+
 dynem_status dynem_context_create(const dynem_context_desc* desc, dynem_context** out_ctx)
 {
     if (!out_ctx) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_context_create: out_ctx is NULL");

@@ -31,13 +31,8 @@
  * larger (next to the poles; at most SLOW_MAX_TEXELS, else the corners alone) and what
  * crosses the seam take a scalar path, triangle by triangle.
  *
- * Measured on the synthetic sweep (`dynem bench`, the same seen set). Triangles
- * (acquire.frame, the default): colour error 2.86 % (2.54 % against the texel means),
- * texels holding the wrong surface 0.09 %, coverage 99.4 %, ~1.5 ms a frame (the frames
- * that see the panels next to the origin write ~120k texels and take ~2 ms, the others
- * 20–40k). Points (acquire.frame.points; the links took them from 6.3 to 4.1 % and from
- * 1.5 to 0.3 % wrong surface): 3.80 %, 0.22 %, coverage 96.2 %, ~1.3 ms. Triangles meet
- * the 3 % goal, points do not: the error left with points is geometric (gaps, edges).
+ * Triangles against points (colour error, wrong surface, coverage, time): measured in
+ * docs/ACQUISITION.md; the error left with points is geometric (gaps, edges).
  *
  * Rules for a corrected pixel of range r on the ray of unit direction û, device at D,
  * s = (D − o)·û its projection on the ray, stored depth p:

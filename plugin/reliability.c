@@ -10,9 +10,8 @@
  *    paper. Why: a surface seen at a grazing angle from the EM origin (the table the
  *    object stands on) turns depth noise along the device's ray into a shift of
  *    direction from the origin, several texels for 1 cm at 1 m, and the 1 cm pair
- *    test then drops good pairs and keeps bad ones. Measured on acquire.frame: colour
- *    error 4.11 → 3.80 % (points) and 2.98 → 2.86 % (triangles); the colour matrix's
- *    gain error over the sweep 1.5 → 1.0 %. Pixels that fail the test keep their depth. */
+ *    test then drops good pairs and keeps bad ones (what it gains on the bench:
+ *    docs/ACQUISITION.md). Pixels that fail the test keep their depth. */
 #include "acquire_internal.h"
 
 #include <stddef.h>

@@ -9,9 +9,10 @@ const char* dynem__shader_source(const char* name);
 
 /* Rotates SH lighting: out(ω) = in(R ω) for every direction ω, R = rot (3×3 column-major,
  * orthonormal). With R = the object's rotation (object-to-world) this expresses world
- * lighting in the object's frame. Exact for band-limited input: Gauss–Legendre × uniform
- * azimuth quadrature with (B+1) × (2B+1) nodes, in double. in/out: bands² × 3 floats
- * (may not alias). Returns DYNEM_ERROR_INVALID_ARGUMENT for bad bands/NULL. */
+ * lighting in the object's frame. It is dynem_sh_rotate(bands, Rᵀ as float, in, out)
+ * (sh.h: the Ivanic–Ruedenberg recurrence in double, exact up to rounding, 1 ≤ bands ≤ 16).
+ * in/out: bands² × 3 floats (in may equal out). Returns DYNEM_ERROR_INVALID_ARGUMENT for
+ * bad bands, a non-orthonormal rot, non-finite input or NULL. */
 dynem_status dynem__sh_rotate_lighting(int bands, const float* in, const double rot[9], float* out);
 
 /* Extracts the rotation of a rigid (+ uniform scale) 4×4 column-major model matrix into a

@@ -121,7 +121,7 @@ static void column_factors(int nf, int W, int u, double* out)
 /* ---- missing-texel fill --------------------------------------------------------------- */
 
 /* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 __attribute__((optimize("O3")))
 #endif
 static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restrict d)
@@ -161,7 +161,7 @@ static void fill_run(uint8_t* d, int32_t* lab, int32_t base, int W, int a, int l
  * sources are skipped). */
 typedef uint32_t dynem__v8u __attribute__((vector_size(32)));
 typedef uint8_t dynem__v8b __attribute__((vector_size(8)));
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
 #endif
 static void fill_column_step(const uint8_t* restrict df, const int32_t* restrict lf, int32_t from_base,
@@ -287,7 +287,7 @@ static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
 /* S[f][ch] = Σ_u plane_ch[u] · factor_f(u): three factors at a time (9 float8
  * accumulators + 3 data + 1 factor vector fit the 16 AVX registers), float within
  * 128-texel blocks, double across blocks. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
 #endif
 static void row_sums(const float* restrict planes, const float* restrict trig, int W, int nf3, double (*restrict S)[3])
@@ -329,7 +329,7 @@ static void row_sums(const float* restrict planes, const float* restrict trig, i
     }
 }
 
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
 #endif
 static int deinterleave(const float* restrict r, int W, float* restrict planes, const float* next)
@@ -352,7 +352,7 @@ static int deinterleave(const float* restrict r, int W, float* restrict planes, 
 /* cos mφ is even and sin mφ odd under u ↔ W−1−u (φ ↔ 2π − φ): sums and differences of
  * mirrored columns halve the multiply-adds. An odd W's middle column (φ = π) is its own
  * mirror: P = x, M = 0. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 __attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
 #endif
 static void mirror(const float* restrict planes, int W, int half, float* restrict pm)
@@ -557,7 +557,7 @@ static dynem_status write_coeffs(dynem_sh_projector* p, const double (*acc)[3], 
 }
 
 /* States of row v from the de-interleaved planes (contiguous: vectorises). */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 __attribute__((optimize("O3")))
 #endif
 static void row_states_planes(dynem_sh_projector* p, const uint8_t* known, size_t v)

@@ -2,6 +2,10 @@
  * axis-aligned rectangles (16 of them; Embree would be overkill for that scene). */
 #include "synth.h"
 #include "acquire_internal.h"
+/* The ground truth's camera model and equirect mapping: the tests' independent reference
+ * (never the library's own dynem__project / dynem__unproject / dynem__em_texel_dir, which
+ * the sequence is there to test). */
+#include "../tests/oracle.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -31,6 +35,34 @@ struct dynem__synth {
     float* depth_rays;   /* undistorted (x/z, y/z) per depth pixel */
     float* colour_rays;  /* per colour pixel */
 };
+
+/* Undistorted (x/z, y/z) of every pixel of a w×h camera, from the reference model. */
+static bool camera_rays(const dynem_intrinsics* k, int w, int h, float* rays)
+{
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            double rx, ry;
+            if (!oracle_unproject(k, x, y, &rx, &ry)) return false;
+            rays[2 * ((size_t)y * w + x)] = (float)rx, rays[2 * ((size_t)y * w + x) + 1] = (float)ry;
+        }
+    return true;
+}
+
+static bool project(const dynem_intrinsics* k, const float p[3], float* u, float* v)
+{
+    const double pd[3] = {p[0], p[1], p[2]};
+    double ud, vd;
+    if (!oracle_project(k, pd, &ud, &vd)) return false;
+    *u = (float)ud, *v = (float)vd;
+    return true;
+}
+
+static void texel_dir(int W, int H, int32_t t, float d[3])
+{
+    double dd[3];
+    oracle_equirect_dir(W, H, t % W, t / W, dd);
+    d[0] = (float)dd[0], d[1] = (float)dd[1], d[2] = (float)dd[2];
+}
 
 static void add(dynem__synth* s, int axis, float c, float lo0, float hi0, float lo1, float hi1, int m)
 {
@@ -222,16 +254,11 @@ dynem__synth* dynem__synth_create(const dynem__synth_desc* desc)
         dynem__synth_destroy(s);
         return NULL;
     }
-    for (int y = 0; y < s->d.depth_height; ++y)
-        for (int x = 0; x < s->d.depth_width; ++x) {
-            float* r = &s->depth_rays[2 * ((size_t)y * s->d.depth_width + x)];
-            dynem__unproject(&s->depth_k, (float)x, (float)y, &r[0], &r[1]);
-        }
-    for (int y = 0; y < s->d.colour_height; ++y)
-        for (int x = 0; x < s->d.colour_width; ++x) {
-            float* r = &s->colour_rays[2 * ((size_t)y * s->d.colour_width + x)];
-            dynem__unproject(&s->colour_k, (float)x, (float)y, &r[0], &r[1]);
-        }
+    if (!camera_rays(&s->depth_k, s->d.depth_width, s->d.depth_height, s->depth_rays) ||
+        !camera_rays(&s->colour_k, s->d.colour_width, s->d.colour_height, s->colour_rays)) {
+        dynem__synth_destroy(s);
+        return NULL;
+    }
     float e = 1;
     uint64_t rng = 0x5EEDull ^ ((uint64_t)s->d.seed << 20);
     for (int i = 0; i < s->d.frames; ++i) {
@@ -390,7 +417,7 @@ void dynem__synth_ground_truth(const dynem__synth* s, const float origin[3], int
 {
     for (int32_t t = 0; t < (int32_t)W * H; ++t) {
         float d[3], L[3] = {0, 0, 0}, r = 0;
-        dynem__em_texel_dir(W, H, t, d);
+        texel_dir(W, H, t, d);
         dynem__synth_cast(s, origin, d, L, &r, NULL);
         if (radiance) memcpy(&radiance[3 * (size_t)t], L, sizeof L);
         if (depth) depth[t] = r;
@@ -436,7 +463,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     for (size_t k = 0; k < n; ++k) {
         int u = (int)(k % sw) * stride, v = (int)(k / sw) * stride;
         float d[3], L[3] = {0, 0, 0}, r = 0;
-        dynem__em_texel_dir(W, H, v * W + u, d);
+        texel_dir(W, H, v * W + u, d);
         if (!dynem__synth_cast(s, em->origin, d, L, &r, NULL)) r = 0;
         memcpy(&gt[4 * k], L, sizeof L);
         gt[4 * k + 3] = r;
@@ -446,7 +473,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
             float p[3], px, py;
             dynem__mat4_apply(invs[i], X, p);
             if (p[2] <= 0) continue;
-            if (!dynem__project(&s->depth_k, p, &px, &py)) continue;
+            if (!project(&s->depth_k, p, &px, &py)) continue;
             if (px < -0.5f || py < -0.5f || px > s->d.depth_width - 0.5f || py > s->d.depth_height - 0.5f) continue;
             float dv[3] = {X[0] - poses[i][12], X[1] - poses[i][13], X[2] - poses[i][14]};
             float len = sqrtf(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]);
@@ -457,7 +484,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
             /* and the colour camera: the EM cannot know the colour of a point it never saw */
             float cp[3], cx, cy;
             dynem__mat4_apply(cinvs[i], X, cp);
-            if (cp[2] <= 0 || !dynem__project(&s->colour_k, cp, &cx, &cy)) continue;
+            if (cp[2] <= 0 || !project(&s->colour_k, cp, &cx, &cy)) continue;
             if (cx < -0.5f || cy < -0.5f || cx > s->d.colour_width - 0.5f || cy > s->d.colour_height - 0.5f) continue;
             float cv[3] = {X[0] - cposes[i][12], X[1] - cposes[i][13], X[2] - cposes[i][14]};
             float clen = sqrtf(cv[0] * cv[0] + cv[1] * cv[1] + cv[2] * cv[2]), tc;
@@ -490,7 +517,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
                 int uu = (u + du + W) % W, vv = v + dv;
                 if (vv < 0 || vv >= H) continue;
                 float dn[3], Ln[3], rn = 0;
-                dynem__em_texel_dir(W, H, vv * W + uu, dn);
+                texel_dir(W, H, vv * W + uu, dn);
                 if (!dynem__synth_cast(s, em->origin, dn, Ln, &rn, NULL) || fabsf(rn - r) > 0.03f * r) edge = true;
                 for (int ch = 0; ch < 3; ++ch)
                     if (fabsf(Ln[ch] - L[ch]) > 0.1f * L[ch]) colour_edge = true;

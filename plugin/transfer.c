@@ -25,9 +25,6 @@
 #include "transfer_internal.h"
 
 #include <embree3/rtcore.h>
-#if defined(__SSE2__)
-#include <immintrin.h>
-#endif
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -92,31 +89,20 @@ static uint32_t sobol2_slow(uint32_t i)
     return r;
 }
 
-/* The generator matrix is linear over GF(2): one table per index byte. */
-static uint32_t sobol2_table[4][256], sobol2r_table[4][256]; /* and bit-reversed */
+/* The generator matrix is linear over GF(2): one table per index byte, bit-reversed
+ * (reversal is linear over XOR too). */
+static uint32_t sobol2r_table[4][256];
 static pthread_once_t sobol2_once = PTHREAD_ONCE_INIT;
-static int have_avx2; /* set once with the tables */
 static void sobol2_init(void)
 {
-#if defined(__x86_64__) || defined(__i386__)
-    have_avx2 = __builtin_cpu_supports("avx2");
-#endif
     for (int byte = 0; byte < 4; ++byte)
-        for (uint32_t v = 0; v < 256; ++v) {
-            sobol2_table[byte][v] = sobol2_slow(v << (8 * byte));
-            sobol2r_table[byte][v] = reverse_bits(sobol2_table[byte][v]); /* reversal is linear over XOR */
-        }
+        for (uint32_t v = 0; v < 256; ++v) sobol2r_table[byte][v] = reverse_bits(sobol2_slow(v << (8 * byte)));
 }
-/* reverse_bits(sobol2(i)) */
+/* reverse_bits(sobol2_slow(i)), by table */
 static inline uint32_t sobol2_reversed(uint32_t i)
 {
     return sobol2r_table[0][i & 255] ^ sobol2r_table[1][(i >> 8) & 255] ^ sobol2r_table[2][(i >> 16) & 255] ^
            sobol2r_table[3][i >> 24];
-}
-static inline uint32_t sobol2(uint32_t i)
-{
-    return sobol2_table[0][i & 255] ^ sobol2_table[1][(i >> 8) & 255] ^ sobol2_table[2][(i >> 16) & 255] ^
-           sobol2_table[3][i >> 24];
 }
 
 /* Owen-style nested scramble by hashing (Laine & Karras 2011) on bit-reversed values:
@@ -157,193 +143,52 @@ static void onb(const double n[3], double t[3], double b[3])
     b[0] = c, b[1] = s + n[1] * n[1] * a, b[2] = -n[1];
 }
 
-/* Directions first … first+count-1 of a target's sequence, and their weights f/pdf. */
-static void directions_scalar(const double n[3], const double t[3], const double b[3], uint32_t s1, uint32_t s2, int uniform,
-                            uint32_t first, uint32_t count, float (*dirs)[3], float* weight)
+/* Directions first … first+count-1 of a target's sequence, and their weights f/pdf, at
+ * most DIRECTION_BLOCK at a time. One formulation for every CPU: GCC vectorises the loops
+ * (8 lanes in the AVX2 clone); no FMA, the same float operations in the same order on
+ * every path, so the rays do not depend on the CPU. */
+#define DIRECTION_BLOCK 16
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+__attribute__((target_clones("avx2", "default"), optimize("O3")))
+#endif
+static void directions_block(const float nf[3], const float tf[3], const float bf[3], uint32_t s1, uint32_t s2, int uniform,
+                             uint32_t first, uint32_t count, float (*restrict dirs)[3], float* restrict weight)
 {
-    const float nf[3] = {(float)n[0], (float)n[1], (float)n[2]}, tf[3] = {(float)t[0], (float)t[1], (float)t[2]},
-                bf[3] = {(float)b[0], (float)b[1], (float)b[2]};
+    float u1[DIRECTION_BLOCK], u2[DIRECTION_BLOCK], z[DIRECTION_BLOCK], r[DIRECTION_BLOCK];
     for (uint32_t k = 0; k < count; ++k) {
-        uint32_t i = first + k;
         /* top 24 bits: exact in float, and u < 1 strictly */
-        float u1 = (float)(reverse_bits(lk_hash(i, s1)) >> 8) * (1.0f / 16777216.0f);
-        float u2 = (float)(reverse_bits(lk_hash(sobol2_reversed(i), s2)) >> 8) * (1.0f / 16777216.0f);
-        float z, r;
-        if (uniform) {
-            z = u1, r = sqrtf(fmaxf(0.0f, 1.0f - z * z));
-            weight[k] = 2.0f * z; /* (cos/π) / (1/2π) */
-        } else {
-            z = sqrtf(1.0f - u1), r = sqrtf(u1);
+        u1[k] = (float)(reverse_bits(lk_hash(first + k, s1)) >> 8) * (1.0f / 16777216.0f);
+        u2[k] = (float)(reverse_bits(lk_hash(sobol2_reversed(first + k), s2)) >> 8) * (1.0f / 16777216.0f);
+    }
+    if (uniform)
+        for (uint32_t k = 0; k < count; ++k) {
+            float r2 = 1.0f - u1[k] * u1[k];
+            z[k] = u1[k], r[k] = sqrtf(r2 > 0.0f ? r2 : 0.0f);
+            weight[k] = 2.0f * u1[k]; /* (cos/π) / (1/2π) */
+        }
+    else
+        for (uint32_t k = 0; k < count; ++k) {
+            z[k] = sqrtf(1.0f - u1[k]), r[k] = sqrtf(u1[k]);
             weight[k] = 1.0f; /* (cos/π) / (cos/π) */
         }
+    for (uint32_t k = 0; k < count; ++k) {
         float c, s;
-        sincos_turns(u2, &c, &s);
-        float x = r * c, y = r * s;
-        for (int j = 0; j < 3; ++j) dirs[k][j] = (x * tf[j] + y * bf[j]) + z * nf[j];
+        sincos_turns(u2[k], &c, &s);
+        float x = r[k] * c, y = r[k] * s;
+        for (int j = 0; j < 3; ++j) dirs[k][j] = (x * tf[j] + y * bf[j]) + z[k] * nf[j];
     }
 }
-
-#if defined(__SSE2__)
-/* The same arithmetic as directions_scalar, 4 lanes at a time (bit-identical: same float
- * operations in the same order; SSE2 only, so any x86-64). */
-static inline __m128i mullo32(__m128i a, __m128i b)
-{
-    __m128i even = _mm_mul_epu32(a, b), odd = _mm_mul_epu32(_mm_srli_epi64(a, 32), _mm_srli_epi64(b, 32));
-    return _mm_unpacklo_epi32(_mm_shuffle_epi32(even, _MM_SHUFFLE(0, 0, 2, 0)), _mm_shuffle_epi32(odd, _MM_SHUFFLE(0, 0, 2, 0)));
-}
-static inline __m128i lk_hash4(__m128i x, uint32_t seed)
-{
-    x = _mm_add_epi32(x, _mm_set1_epi32((int)seed));
-    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0x6c50b47cu)));
-    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0xb82f1e52u)));
-    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0xc7afe638u)));
-    x = _mm_xor_si128(x, mullo32(x, _mm_set1_epi32((int)0x8d22f6e6u)));
-    return x;
-}
-static inline __m128i swap_bits4(__m128i v, int shift, uint32_t mask)
-{
-    __m128i m = _mm_set1_epi32((int)mask);
-    return _mm_or_si128(_mm_and_si128(_mm_srli_epi32(v, shift), m), _mm_slli_epi32(_mm_and_si128(v, m), shift));
-}
-static inline __m128i reverse_bits4(__m128i v)
-{
-    v = swap_bits4(v, 1, 0x55555555u);
-    v = swap_bits4(v, 2, 0x33333333u);
-    v = swap_bits4(v, 4, 0x0F0F0F0Fu);
-    v = swap_bits4(v, 8, 0x00FF00FFu);
-    return _mm_or_si128(_mm_srli_epi32(v, 16), _mm_slli_epi32(v, 16));
-}
-static inline __m128 select4(__m128i mask, __m128 a, __m128 b) /* mask ? a : b */
-{
-    __m128 m = _mm_castsi128_ps(mask);
-    return _mm_or_ps(_mm_and_ps(m, a), _mm_andnot_ps(m, b));
-}
-#define MUL _mm_mul_ps
-#define SUB _mm_sub_ps
-#define SET _mm_set1_ps
-static void directions_sse(const float nf[3], const float tf[3], const float bf[3], uint32_t s1, uint32_t s2, int uniform,
-                           uint32_t first, float (*dirs)[3], float* weight)
-{
-    const __m128 scale = SET(1.0f / 16777216.0f), one = SET(1.0f);
-    __m128i idx = _mm_add_epi32(_mm_set1_epi32((int)first), _mm_setr_epi32(0, 1, 2, 3));
-    uint32_t sob[4] __attribute__((aligned(16)));
-    for (int k = 0; k < 4; ++k) sob[k] = sobol2_reversed(first + k);
-    __m128 u1 = MUL(_mm_cvtepi32_ps(_mm_srli_epi32(reverse_bits4(lk_hash4(idx, s1)), 8)), scale);
-    __m128 u2 = MUL(_mm_cvtepi32_ps(_mm_srli_epi32(reverse_bits4(lk_hash4(_mm_load_si128((const __m128i*)sob), s2)), 8)), scale);
-    __m128 z, r, w;
-    if (uniform) {
-        z = u1, r = _mm_sqrt_ps(_mm_max_ps(SET(0.0f), SUB(one, MUL(z, z))));
-        w = MUL(SET(2.0f), z);
-    } else {
-        z = _mm_sqrt_ps(SUB(one, u1)), r = _mm_sqrt_ps(u1);
-        w = one;
-    }
-    /* sincos_turns */
-    __m128 t = MUL(u2, SET(4.0f));
-    __m128i q = _mm_cvttps_epi32(_mm_add_ps(t, SET(0.5f)));
-    __m128 x = MUL(SUB(t, _mm_cvtepi32_ps(q)), SET((float)(PI / 2))), x2 = MUL(x, x);
-    __m128 sn = MUL(x, SUB(one, MUL(MUL(x2, SET(1.0f / 6)), SUB(one, MUL(MUL(x2, SET(1.0f / 20)), SUB(one, MUL(MUL(x2, SET(1.0f / 42)), SUB(one, MUL(x2, SET(1.0f / 72))))))))));
-    __m128 cs = SUB(one, MUL(MUL(x2, SET(0.5f)), SUB(one, MUL(MUL(x2, SET(1.0f / 12)), SUB(one, MUL(MUL(x2, SET(1.0f / 30)), SUB(one, MUL(x2, SET(1.0f / 56)))))))));
-    __m128i ione = _mm_set1_epi32(1);
-    __m128i odd = _mm_cmpeq_epi32(_mm_and_si128(q, ione), ione);
-    __m128i neg_c = _mm_cmpeq_epi32(_mm_and_si128(_mm_srli_epi32(_mm_add_epi32(q, ione), 1), ione), ione);
-    __m128i neg_s = _mm_cmpeq_epi32(_mm_and_si128(_mm_srli_epi32(q, 1), ione), ione);
-    __m128 cc = select4(odd, sn, cs), ss = select4(odd, cs, sn);
-    __m128 sign = SET(-0.0f);
-    cc = _mm_xor_ps(cc, _mm_and_ps(_mm_castsi128_ps(neg_c), sign));
-    ss = _mm_xor_ps(ss, _mm_and_ps(_mm_castsi128_ps(neg_s), sign));
-    __m128 px = MUL(r, cc), py = MUL(r, ss);
-    float out[3][4] __attribute__((aligned(16)));
-    for (int j = 0; j < 3; ++j)
-        _mm_store_ps(out[j], _mm_add_ps(_mm_add_ps(MUL(px, SET(tf[j])), MUL(py, SET(bf[j]))), MUL(z, SET(nf[j]))));
-    _mm_storeu_ps(weight, w);
-    for (int k = 0; k < 4; ++k) dirs[k][0] = out[0][k], dirs[k][1] = out[1][k], dirs[k][2] = out[2][k];
-}
-#undef MUL
-#undef SUB
-#undef SET
-__attribute__((target("avx2"))) static inline __m256i lk_hash8(__m256i x, uint32_t seed)
-{
-    x = _mm256_add_epi32(x, _mm256_set1_epi32((int)seed));
-    x = _mm256_xor_si256(x, _mm256_mullo_epi32(x, _mm256_set1_epi32((int)0x6c50b47cu)));
-    x = _mm256_xor_si256(x, _mm256_mullo_epi32(x, _mm256_set1_epi32((int)0xb82f1e52u)));
-    x = _mm256_xor_si256(x, _mm256_mullo_epi32(x, _mm256_set1_epi32((int)0xc7afe638u)));
-    x = _mm256_xor_si256(x, _mm256_mullo_epi32(x, _mm256_set1_epi32((int)0x8d22f6e6u)));
-    return x;
-}
-__attribute__((target("avx2"))) static inline __m256i swap_bits8(__m256i v, int shift, uint32_t mask)
-{
-    __m256i m = _mm256_set1_epi32((int)mask);
-    return _mm256_or_si256(_mm256_and_si256(_mm256_srli_epi32(v, shift), m), _mm256_slli_epi32(_mm256_and_si256(v, m), shift));
-}
-__attribute__((target("avx2"))) static inline __m256i reverse_bits8(__m256i v)
-{
-    v = swap_bits8(v, 1, 0x55555555u);
-    v = swap_bits8(v, 2, 0x33333333u);
-    v = swap_bits8(v, 4, 0x0F0F0F0Fu);
-    v = swap_bits8(v, 8, 0x00FF00FFu);
-    return _mm256_or_si256(_mm256_srli_epi32(v, 16), _mm256_slli_epi32(v, 16));
-}
-__attribute__((target("avx2"))) static inline __m256 select8(__m256i mask, __m256 a, __m256 b)
-{
-    __m256 m = _mm256_castsi256_ps(mask);
-    return _mm256_or_ps(_mm256_and_ps(m, a), _mm256_andnot_ps(m, b));
-}
-/* 8 lanes on AVX2 machines (runtime dispatch); the same float operations as the SSE2
- * and scalar paths (no FMA), so the result does not depend on the CPU. */
-__attribute__((target("avx2"))) static void directions_avx2(const float nf[3], const float tf[3], const float bf[3], uint32_t s1, uint32_t s2, int uniform,
-                           uint32_t first, float (*dirs)[3], float* weight)
-{
-    const __m256 scale = _mm256_set1_ps(1.0f / 16777216.0f), one = _mm256_set1_ps(1.0f);
-    __m256i idx = _mm256_add_epi32(_mm256_set1_epi32((int)first), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-    uint32_t sob[8] __attribute__((aligned(32)));
-    for (int k = 0; k < 8; ++k) sob[k] = sobol2_reversed(first + k);
-    __m256 u1 = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_srli_epi32(reverse_bits8(lk_hash8(idx, s1)), 8)), scale);
-    __m256 u2 = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_srli_epi32(reverse_bits8(lk_hash8(_mm256_load_si256((const __m256i*)sob), s2)), 8)), scale);
-    __m256 z, r, w;
-    if (uniform) {
-        z = u1, r = _mm256_sqrt_ps(_mm256_max_ps(_mm256_set1_ps(0.0f), _mm256_sub_ps(one, _mm256_mul_ps(z, z))));
-        w = _mm256_mul_ps(_mm256_set1_ps(2.0f), z);
-    } else {
-        z = _mm256_sqrt_ps(_mm256_sub_ps(one, u1)), r = _mm256_sqrt_ps(u1);
-        w = one;
-    }
-    /* sincos_turns */
-    __m256 t = _mm256_mul_ps(u2, _mm256_set1_ps(4.0f));
-    __m256i q = _mm256_cvttps_epi32(_mm256_add_ps(t, _mm256_set1_ps(0.5f)));
-    __m256 x = _mm256_mul_ps(_mm256_sub_ps(t, _mm256_cvtepi32_ps(q)), _mm256_set1_ps((float)(PI / 2))), x2 = _mm256_mul_ps(x, x);
-    __m256 sn = _mm256_mul_ps(x, _mm256_sub_ps(one, _mm256_mul_ps(_mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 6)), _mm256_sub_ps(one, _mm256_mul_ps(_mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 20)), _mm256_sub_ps(one, _mm256_mul_ps(_mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 42)), _mm256_sub_ps(one, _mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 72))))))))));
-    __m256 cs = _mm256_sub_ps(one, _mm256_mul_ps(_mm256_mul_ps(x2, _mm256_set1_ps(0.5f)), _mm256_sub_ps(one, _mm256_mul_ps(_mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 12)), _mm256_sub_ps(one, _mm256_mul_ps(_mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 30)), _mm256_sub_ps(one, _mm256_mul_ps(x2, _mm256_set1_ps(1.0f / 56)))))))));
-    __m256i ione = _mm256_set1_epi32(1);
-    __m256i odd = _mm256_cmpeq_epi32(_mm256_and_si256(q, ione), ione);
-    __m256i neg_c = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_srli_epi32(_mm256_add_epi32(q, ione), 1), ione), ione);
-    __m256i neg_s = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_srli_epi32(q, 1), ione), ione);
-    __m256 cc = select8(odd, sn, cs), ss = select8(odd, cs, sn);
-    __m256 sign = _mm256_set1_ps(-0.0f);
-    cc = _mm256_xor_ps(cc, _mm256_and_ps(_mm256_castsi256_ps(neg_c), sign));
-    ss = _mm256_xor_ps(ss, _mm256_and_ps(_mm256_castsi256_ps(neg_s), sign));
-    __m256 px = _mm256_mul_ps(r, cc), py = _mm256_mul_ps(r, ss);
-    float out[3][8] __attribute__((aligned(32)));
-    for (int j = 0; j < 3; ++j)
-        _mm256_store_ps(out[j], _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(px, _mm256_set1_ps(tf[j])), _mm256_mul_ps(py, _mm256_set1_ps(bf[j]))), _mm256_mul_ps(z, _mm256_set1_ps(nf[j]))));
-    _mm256_storeu_ps(weight, w);
-    for (int k = 0; k < 8; ++k) dirs[k][0] = out[0][k], dirs[k][1] = out[1][k], dirs[k][2] = out[2][k];
-}
-#endif
 
 void dynem__bake_directions(const double n[3], const double t[3], const double b[3], uint32_t s1, uint32_t s2, int uniform,
                             uint32_t first, uint32_t count, float (*dirs)[3], float* weight)
 {
     pthread_once(&sobol2_once, sobol2_init);
-    uint32_t k = 0;
-#if defined(__SSE2__)
     const float nf[3] = {(float)n[0], (float)n[1], (float)n[2]}, tf[3] = {(float)t[0], (float)t[1], (float)t[2]},
                 bf[3] = {(float)b[0], (float)b[1], (float)b[2]};
-    if (have_avx2)
-        for (; k + 8 <= count; k += 8) directions_avx2(nf, tf, bf, s1, s2, uniform, first + k, dirs + k, weight + k);
-    for (; k + 4 <= count; k += 4) directions_sse(nf, tf, bf, s1, s2, uniform, first + k, dirs + k, weight + k);
-#endif
-    if (k < count) directions_scalar(n, t, b, s1, s2, uniform, first + k, count - k, dirs + k, weight + k);
+    for (uint32_t k = 0; k < count; k += DIRECTION_BLOCK) {
+        uint32_t lanes = count - k < DIRECTION_BLOCK ? count - k : DIRECTION_BLOCK;
+        directions_block(nf, tf, bf, s1, s2, uniform, first + k, lanes, dirs + k, weight + k);
+    }
 }
 
 void dynem__bake_basis(const double n[3], double t[3], double b[3]) { onb(n, t, b); }

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "acquire_internal.h"
+#include "oracle.h"
 #include "synth.h"
 
 #define DW 32
@@ -124,11 +125,15 @@ static void test_equirect_seam_and_poles(void** state)
     assert_int_equal(dynem__em_texel(W, H, up) % W, 0);                /* pole: no NaN azimuth */
     float px[3] = {1, 0, 0};                                           /* +X: φ = π/2 */
     assert_int_equal(dynem__em_texel(W, H, px) % W, W / 4);
-    /* round trip of every texel centre, and brute force in double off the boundaries */
+    /* every texel centre (from the reference) back to its texel, and brute force in
+     * double off the boundaries */
     for (int32_t t = 0; t < W * H; ++t) {
-        float c[3];
-        dynem__em_texel_dir(W, H, t, c);
+        double o[3];
+        oracle_equirect_dir(W, H, t % W, t / W, o);
+        float c[3] = {(float)o[0], (float)o[1], (float)o[2]}, l[3];
         assert_int_equal(dynem__em_texel(W, H, c), t);
+        dynem__em_texel_dir(W, H, t, l);
+        for (int k = 0; k < 3; ++k) assert_true(fabs(l[k] - o[k]) < 1e-7);
     }
     uint64_t seed = 7;
     int checked = 0;
@@ -346,8 +351,12 @@ static void test_nv21_and_rgba_sampling(void** state)
     dynem_intrinsics kd = {.fx = 300, .fy = 300, .cx = 160, .cy = 120, .distortion_count = 5,
                            .distortion = {0.06f, -0.11f, 0.0006f, -0.0004f, 0.04f}};
     float pt[3] = {0.31f, -0.22f, 1}, u, v, xr, yr;
+    const double ptd[3] = {pt[0], pt[1], pt[2]};
+    double ue, ve;
+    assert_true(oracle_project(&kd, ptd, &ue, &ve));
     assert_true(dynem__project(&kd, pt, &u, &v));
-    dynem__unproject(&kd, u, v, &xr, &yr);
+    assert_true(fabs(u - ue) < 1e-3 && fabs(v - ve) < 1e-3);
+    dynem__unproject(&kd, (float)ue, (float)ve, &xr, &yr);
     assert_true(fabsf(xr - 0.31f) < 1e-5f && fabsf(yr + 0.22f) < 1e-5f);
 }
 
@@ -573,7 +582,7 @@ static void test_wall_and_trusted_sphere(void** state)
     dynem_em_view v;
     dynem_acquirer_em(r->acq, &v);
     float d[3] = {0, 0, 1};
-    int32_t t = dynem__em_texel(EMW, EMH, d);
+    int32_t t = oracle_equirect_texel_f(EMW, EMH, d);
     assert_true(v.known[t]);
     assert_true(fabsf(v.depth[t] - 1.05f) < 0.01f);
     assert_true(fabsf(v.colour[3 * t] - dynem__srgb_to_linear(128 / 255.f)) < 1e-3f);
@@ -659,7 +668,7 @@ static void expect_em(const rig* r, const bool* split, const float* red, expecte
     for (int i = 0; i < DW * DH; ++i) {
         float w[3];
         dynem__mat4_apply(r->depth.pose, &P[4 * i], w);
-        e->texel[i] = dynem__em_texel(EMW, EMH, w);
+        e->texel[i] = oracle_equirect_texel_f(EMW, EMH, w);
         e->range[i] = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     }
     for (int y = 0; y < DH; ++y)
@@ -751,8 +760,8 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
     dynem_acquirer_em(r->acq, &v);
     for (int t = 0; t < EMW * EMH; ++t) {
         if (!v.known[t]) continue;
-        float d[3];
-        dynem__em_texel_dir(EMW, EMH, t, d);
+        double d[3];
+        oracle_equirect_dir(EMW, EMH, t % EMW, t / EMW, d);
         const float near = 1.2f / d[2], far = 2.2f / d[2]; /* the planes z = 1.2, 2.2 */
         assert_true(fabsf(v.depth[t] - near) < 0.03f * near || fabsf(v.depth[t] - far) < 0.03f * far);
     }
@@ -773,7 +782,7 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
     dynem__mat4_apply(pose, &r->points[4 * right], wr);
     const float rl = sqrtf(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2]);
     const float rr = sqrtf(wr[0] * wr[0] + wr[1] * wr[1] + wr[2] * wr[2]);
-    const int32_t nl = dynem__em_texel(EMW, EMH, wl), nr = dynem__em_texel(EMW, EMH, wr);
+    const int32_t nl = oracle_equirect_texel_f(EMW, EMH, wl), nr = oracle_equirect_texel_f(EMW, EMH, wr);
     assert_true(v.known[nl] && v.depth[nl] > 1.1f && v.known[nr] && v.depth[nr] > 2.1f); /* hidden from now on */
     assert_true(submit(r).accepted);
     assert_float_equal(v.depth[nr], rr, 1e-4f);
@@ -783,7 +792,7 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
     assert_true(submit(r).accepted);
     float wl2[3];
     dynem__mat4_apply(pose, &r->points[4 * left], wl2);
-    assert_int_equal(dynem__em_texel(EMW, EMH, wl2), nl);
+    assert_int_equal(oracle_equirect_texel_f(EMW, EMH, wl2), nl);
     const float rl2 = sqrtf(wl2[0] * wl2[0] + wl2[1] * wl2[1] + wl2[2] * wl2[2]);
     assert_float_equal(v.depth[nl], (rl + rl2) / 2, 1e-4f);
     rig_free(r);
@@ -970,7 +979,7 @@ static void test_removal_and_backface(void** state)
     dynem_frame_stats st = submit(r);
     assert_true(st.accepted);
     float c[3] = {0, 0, 1}, side[3] = {sinf(0.3f), 0, cosf(0.3f)};
-    int32_t tc = dynem__em_texel(EMW, EMH, c), ts = dynem__em_texel(EMW, EMH, side);
+    int32_t tc = oracle_equirect_texel_f(EMW, EMH, c), ts = oracle_equirect_texel_f(EMW, EMH, side);
     assert_true(fabsf(v.depth[tc] - 2.2f) < 0.02f);                /* removed */
     assert_true(fabsf(v.depth[ts] - 1.2f / cosf(0.3f)) < 0.02f);   /* kept: device not on that ray */
     /* backface: a device beyond the surface on the origin ray, looking back at it */
@@ -1010,7 +1019,7 @@ static void test_points_at_and_behind_origin_and_zero(void** state)
     dynem_acquirer_em(far->acq, &v);
     /* pixels (16, 12) and (14, 12) land at world (0.025, 0.025, 1) and (-0.075, 0.025, 1) */
     float fwd[3] = {0.025f, 0.025f, 1}, left[3] = {-0.075f, 0.025f, 1};
-    int32_t t0 = dynem__em_texel(EMW, EMH, fwd), t1 = dynem__em_texel(EMW, EMH, left);
+    int32_t t0 = oracle_equirect_texel_f(EMW, EMH, fwd), t1 = oracle_equirect_texel_f(EMW, EMH, left);
     assert_int_equal(t0 % EMW, 1);
     assert_int_equal(t1 % EMW, EMW - 5); /* across the seam */
     assert_true(v.known[t0] && v.known[t1]);

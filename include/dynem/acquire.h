@@ -2,74 +2,39 @@
  * dynem/acquire.h — environment acquisition: depth + colour frames and poses to a
  * colour-corrected RGB-D equirect environment map (EM). Paper §4–6.1.
  *
- * Per depth frame (dynem_acquirer_submit_depth), in order, one file each in plugin/:
- *   1. frame.c        RGB-D image at the depth resolution: each point → colour camera →
- *                     distortion + intrinsics → NV21/RGBA sampled at that spot (nearest
- *                     pixel) → sRGB-linearised; placed through the depth intrinsics +
- *                     distortion (closest point wins a pixel). Points with confidence <
- *                     threshold are dropped (the pixel becomes a hole). Points hidden from
- *                     the colour camera by a nearer point (the sensors' baseline) get no
- *                     colour: sampling them would paint the occluder's colour behind it.
- *   2. reliability.c  a pixel is *reliable* when it has confident depth, is well exposed
- *                     (not all RGB < exposure_low, not all > exposure_high) and passes a
- *                     χ² flatness test on its 8 neighbours' depths (Mitsunaga & Nayar).
- *                     A flat pixel then takes the depth of its fitted 3×3 plane (1/3
- *                     of the sensor noise; beyond the paper, see reliability.c).
+ * USE
+ *   1. dynem_acquirer_create(ctx, &(dynem_acquirer_desc){.origin = {x, y, z}}, &acq);
+ *      (zero fields = defaults: 224×172 RGB-D image, 2000×1000 EM)
+ *   2. per colour frame (~30 Hz): dynem_acquirer_submit_colour(acq, &colour);
+ *   3. per depth frame (~5 Hz):   dynem_acquirer_submit_depth(acq, &depth);
+ *      then dynem_acquirer_last_stats(acq, &stats) (accepted? outcome?),
+ *      dynem_acquirer_changed_texels(acq, &texels, &n) → dynem_sh_projector_update (sh.h),
+ *      dynem_acquirer_correction(acq, matrix, inverse) → the renderer's tint (render.h);
+ *   4. dynem_acquirer_em(acq, &view) for the EM itself (dynem_em_write_exr to save it);
+ *   5. dynem_acquirer_set_origin / dynem_acquirer_reset when the scene moves or restarts;
+ *   6. dynem_acquirer_destroy(acq).
+ *
+ * Per depth frame, in order (one file each in plugin/; details, measurements and the
+ * reasons for the defaults: docs/ACQUISITION.md):
+ *   1. frame.c        RGB-D image at the depth resolution: points with confidence <
+ *                     threshold dropped; colour sampled from the paired colour frame
+ *                     (nearest pixel, sRGB-linearised); points the colour camera cannot
+ *                     see (hidden by a nearer point) get no colour.
+ *   2. reliability.c  reliable = confident depth, well exposed (not all RGB <
+ *                     exposure_low, not all > exposure_high) and flat (χ² test on the
+ *                     3×3 depths); a flat pixel takes its fitted plane's depth.
  *   3. holes.c        holes get the weighted mean depth of the nearest depth-reliable
- *                     (confident + flat) pixel along the 8 directions, w_n = 1 − x_n/w
- *                     (x_n: distance in pixels, w: image width); their colour is then
- *                     sampled at the reconstructed point.
- *   4–5. colour.c     reliable pixels landing on known EM texels whose depths agree to
- *                     pair_depth_diff form the pairs (a channel above exposure_high, in
- *                     the frame or the EM, has no ratio: such pairs are left out). A
- *                     colour correction matrix maps this frame into the reference colour
- *                     space (the first accepted frame). Default model: per-channel gains,
- *                     estimated robustly — the intensity-weighted median ratio r/c, then
- *                     the ratio of sums Σr/Σc over the pairs within a band around it
- *                     (re-centred twice), ridge-pulled toward the previous gains: least
- *                     squares Σcr/Σc² is biased low by the noise in c (errors in
- *                     variables), and each frame is corrected against an EM written by
- *                     earlier corrected frames, so a small bias compounds. Pairs come
- *                     from one pixel in four; pairs sharing one quantised colour (a flat
- *                     region, rounded the same way) count n^(-1/3) each. On the
- *                     synthetic sweep (`dynem bench`, acquire.frame) the gains give
- *                     2.9 % EM colour error against 13 % (3×3) and 17 % (affine), and
- *                     recover a known exposure/WB change to 0.30 % (3×3: 7.7 %, affine:
- *                     9.9 %, acquire.colour_matrix). Exposure and white balance are
- *                     per-channel gains; the 3×3's extra terms fit noise, and least
- *                     squares with noise in c (8 bits, NV21 chroma shared by 2×2 pixels)
- *                     against the small chroma spread of a near-grey scene mixes the
- *                     channels: after 60 frames with no drift at all its diagonal is
- *                     0.96 / 0.98 / 0.94 and its cross terms ~0.02, a desaturation each
- *                     frame inherits from the EM it is fitted against. Taking an 8-bit
- *                     quantisation noise model off the normal equations cuts that drift
- *                     to ~1 % but not the sweep's error (21 %): the chroma noise depends
- *                     on the texture and couples the channels. The 3×3 and affine models
- *                     are least squares ridge-regularised toward the previous accepted
- *                     matrix (degenerate pair sets — few, one colour, saturated — give a
- *                     finite, bounded matrix), refitted on the pairs within 3 RMS of the
- *                     first fit. MSE (of the final matrix over all pairs) above
- *                     mse_threshold: the frame is rejected (not projected) and the
- *                     previous matrix stays current. Fewer than min_pairs pairs (a view
- *                     of new ground, the first frame): the previous matrix is used.
- *   6. envmap.c       neighbouring pixels are linked when they lie on one surface (both
- *                     have depth and colour, their depths agree to 3 % + 1 cm, both or
- *                     neither clip). By default (DYNEM_EM_SPLAT_TRIANGLES) the image is
- *                     drawn as triangles between linked pixels: every texel centre
- *                     inside takes the barycentric blend of the corners' corrected
- *                     colour and range (no gaps; nothing drawn across a depth edge or a
- *                     clip border; a pixel on the near side of a depth step draws with
- *                     its inward neighbour's colour). DYNEM_EM_SPLAT_POINTS (cheaper,
- *                     less accurate) writes the texel of each pixel linked to its 4
- *                     neighbours, and the texel between it and its linked right / lower
- *                     neighbour's, when one texel lies between, gets their mean. Rules
- *                     for each write: trusted sphere (device within trusted_radius of
- *                     the origin): replace; backface (device projects beyond the surface
- *                     on the origin→texel ray): skip; nearer surface (range < stored −
- *                     3σ(range)): replace colour and depth; same surface (within ±3σ):
- *                     replace the colour, average the depth; farther: only when the
- *                     device lies within removal_distance of the ray origin→texel
- *                     (removal: colour and depth replaced, the old surface being gone).
+ *                     pixel along 8 directions, then their colour.
+ *   4–5. colour.c     pairs (reliable pixel, known EM texel at the same depth within
+ *                     pair_depth_diff, no clipped channel) → colour correction into the
+ *                     reference colour space (the first accepted frame); colour_model
+ *                     picks per-channel gains (default), 3×3 or affine. MSE above
+ *                     mse_threshold: frame rejected, previous matrix kept. Fewer than
+ *                     min_pairs pairs: previous matrix used.
+ *   6. envmap.c       corrected pixels inside one surface go into the EM (em_splat:
+ *                     triangles, default, or points), by the nearer-surface /
+ *                     same-surface (±3σ depth noise) / removal (device within
+ *                     removal_distance of the ray) / backface / trusted-sphere rules.
  *
  * CONTRACT (see also dynem/dynem.h)
  * - Frames are validated completely before anything changes: on any failure the EM, the
@@ -116,7 +81,7 @@ typedef struct dynem_intrinsics {
 } dynem_intrinsics;
 
 typedef enum dynem_colour_model {
-    DYNEM_COLOUR_MODEL_DEFAULT = 0, /* = DIAGONAL, chosen by measurement (acquire.frame in bench/bench_acquire.c) */
+    DYNEM_COLOUR_MODEL_DEFAULT = 0, /* = DIAGONAL (the most accurate on the bench: docs/ACQUISITION.md) */
     DYNEM_COLOUR_MODEL_LINEAR3X3,   /* c' = M c */
     DYNEM_COLOUR_MODEL_AFFINE,      /* c' = M c + t */
     DYNEM_COLOUR_MODEL_NONE,        /* no correction: M = I, MSE gate off (for comparisons) */
@@ -127,10 +92,9 @@ typedef enum dynem_colour_model {
 typedef enum dynem_em_splat {
     DYNEM_EM_SPLAT_DEFAULT = 0, /* = TRIANGLES */
     DYNEM_EM_SPLAT_POINTS,      /* each pixel inside a surface writes its texel (+ one-texel gaps):
-                                   acquire.frame.points ~1.3 ms, colour error 3.8 %, coverage 96 % */
+                                   a little cheaper, leaves gaps (docs/ACQUISITION.md) */
     DYNEM_EM_SPLAT_TRIANGLES    /* the image drawn as triangles between linked pixels: every
-                                   texel centre inside gets the barycentric blend; acquire.frame
-                                   ~1.5 ms, colour error 2.9 %, coverage 99.4 % */
+                                   texel centre inside gets the barycentric blend (no gaps) */
 } dynem_em_splat;
 
 typedef struct dynem_acquirer_desc {
@@ -155,17 +119,9 @@ typedef struct dynem_acquirer_desc {
     dynem_em_splat em_splat;       /* 0 = TRIANGLES */
 } dynem_acquirer_desc;
 
-/* Chosen from the sweep in `dynem bench` (acquire.mse_gate) by the rule "no good frame of
- * the drifting synthetic sweep rejected": good frames have MSE up to 7.8e-3 (one frame;
- * the next ones below 5e-3, median 2.4e-4 — the robust gains fit the inlier pairs, so
- * the few mismatched pairs weigh more in the MSE over all pairs than under the earlier
- * least-squares fit, whose good frames stayed below 3e-3 and whose default was 5e-3);
- * at 1e-2 none is rejected, at 5e-3 0.6 %, at 2e-3 8 %. Frames with a subtle tracking
- * error (1.5°, 3 cm) on that smooth scene are NOT separable by MSE (median 3.5e-4;
- * > 90 % pass at 5e-3): the gate catches gross mismatches only. The paper's value (5e-2)
- * accepts every frame of both kinds. On the real 7-Scenes frames (Kinect, KinectFusion
- * poses) MSE runs 1e-3–2.5e-2 (median 3.3e-3), so 1e-2 rejects 21 of the first 50 frames
- * there (the earlier fit at 5e-3: 22): raise it for noisier sensors. */
+/* Default mse_threshold. It rejects gross mismatches (wrong pose, wrong pairing), not
+ * subtle tracking errors; noisy sensors (Kinect-class depth) may need a higher value.
+ * How it was chosen: docs/ACQUISITION.md. */
 #define DYNEM_DEFAULT_MSE_THRESHOLD 1e-2f
 
 typedef struct dynem_depth_frame {

@@ -11,6 +11,14 @@
  * primitive's own vertex order (no welding), so per-vertex data (e.g. baked transfer)
  * maps 1:1 back onto the glTF accessors.
  *
+ * USE
+ *   1. dynem_asset_load(ctx, "model.glb", NULL, &asset);   (or _load_memory, _from_arrays)
+ *   2. read asset->positions / normals / indices / primitives (and transfer, plane for a
+ *      baked file); asset->report says what was repaired or generated;
+ *   3. hand it to dynem_bake (bake.h), or let dynem_render_asset_load (render.h) do
+ *      steps 1-2 for the renderer;
+ *   4. dynem_asset_free(asset).
+ *
  * CONTRACT
  * - dynem_asset_load*() returns DYNEM_OK and a new asset, or a status + message
  *   (dynem_last_error) and *out untouched. Never throws, never aborts on bad files.

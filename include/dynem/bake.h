@@ -1,6 +1,16 @@
 /*
  * dynem/bake.h — offline SH visibility transfer (Sloan, Kautz & Snyder 2002) per vertex
  * of an imported asset (dynem/asset.h), plus a shadow plane, written back into glTF.
+ * Offline: run it at build time or in a tool, not in the app (it needs Embree).
+ *
+ * USE
+ *   1. dynem_asset_load(ctx, "model.glb", NULL, &asset);                   (asset.h)
+ *   2. dynem_bake(ctx, asset, &(dynem_bake_desc){.bands = 5, .rays = 1024}, &result);
+ *   3. dynem_bake_write_glb(ctx, asset, result, "model.baked.glb");
+ *      (or dynem_bake_write_glb_ex with {.quantize = 1} or {.draco = 1} for smaller files)
+ *   4. dynem_bake_result_free(result); dynem_asset_free(asset);
+ *   At run time, dynem_render_asset_load (render.h) reads the baked file.
+ * Estimators, sampling, the size/accuracy of each output format: docs/BAKE.md.
  *
  * Transfer, in object space (SH convention of docs/ARCHITECTURE.md):
  *     T_lm(p) = (1/π) ∫ V(p, ω) max(n·ω, 0) Y_lm(ω) dω
@@ -25,8 +35,10 @@
  * CONTRACT: dynem_bake() returns a new result or a status + message; the asset is
  * only read, and checked first (its fields are public): NULL arrays, index_count not a
  * multiple of 3 or an index >= vertex_count give DYNEM_ERROR_INVALID_ARGUMENT,
- * vertex_count > 2^30 DYNEM_ERROR_OVERFLOW. The progress callback runs on the calling thread (~10 times a second) and
- * returning non-zero from it cancels the bake (DYNEM_ERROR_STATE).
+ * vertex_count > 2^30 DYNEM_ERROR_OVERFLOW. Threads: dynem_bake starts desc.threads
+ * worker threads (0 = all cores) and joins them before it returns. The progress
+ * callback runs on the calling thread (~10 times a second) and returning non-zero from
+ * it cancels the bake (DYNEM_ERROR_STATE).
  *
  * COORDINATES: every finite position coordinate must lie within ±DYNEM_BAKE_MAX_COORDINATE
  * (else DYNEM_ERROR_INVALID_ARGUMENT naming the vertex), which keeps every ray and plane
@@ -139,18 +151,16 @@ DYNEM_API dynem_status dynem_bake_write_glb(dynem_context* ctx, const dynem_asse
 typedef struct dynem_glb_write_options {
     uint32_t struct_size; /* 0 or sizeof(dynem_glb_write_options) */
     int quantize;         /* 1: transfer as VEC4 normalized SHORT × extras.quantization_scale
-                             (= max |T|): error ≤ scale / 65534 per coefficient, ~4e-5 of the
-                             free DC for the bunny; half the attribute bytes */
+                             (= max |T|): error ≤ scale / 65534 per coefficient; half the
+                             attribute bytes */
     /* Draco (KHR_draco_mesh_compression, required by the file): every primitive the
      * writer emits (the asset's, with their other attributes, and the plane) is
      * re-encoded by the Draco edgebreaker with indices; each attribute is quantised to
      * the given bits (0 = default; 1 … 30). Draco may reorder and merge vertices, so a
      * loader gets the per-vertex data in Draco's order (our importer does). Transfer
      * error ≤ range / (2 (2^bits − 1)) per coefficient, range = the largest per-
-     * component extent of that VEC4 within the primitive. Bunny, 5 bands, 1024 rays
-     * (bench bake.draco): 12 bits (default) → 24 % of the float file, 47 % of quantize,
-     * RMS error 0.0095 % of the mean DC (the 1024-ray Monte Carlo noise is 0.22 %); each
-     * bit fewer doubles the error (8 bits: 14 %, 0.15 %). Not combinable with quantize.
+     * component extent of that VEC4 within the primitive: each bit fewer doubles it
+     * (sizes and errors per bit count: docs/BAKE.md). Not combinable with quantize.
      * Positions must be finite; morph targets are refused. */
     int draco;
     int draco_position_bits;  /* 0 = 14 */

@@ -6,6 +6,17 @@
  * lit by it (Monroy, Hudon & Smolic, VMV 2018). This header is the root; each stage
  * has its own header beside it (dynem/sh.h, dynem/acquire.h, ...) that includes this one.
  *
+ * USE
+ *   1. dynem_context_create(&(dynem_context_desc){.logger = {my_log, my_data}}, &ctx);
+ *      (desc may be NULL: no logging)
+ *   2. create the stage objects from it: dynem_acquirer_create (acquire.h),
+ *      dynem_renderer_create (render.h), ...; check every dynem_status, and on failure
+ *      read dynem_last_error() (or the log callback);
+ *   3. destroy the stage objects, then dynem_context_destroy(ctx).
+ * The stages: acquire.h (frames → EM), sh.h (EM → SH lighting), image.h (HDR files),
+ * asset.h + bake.h (offline glTF transfer bake), render.h (GLES renderer). How each works:
+ * docs/ACQUISITION.md, docs/SH.md, docs/BAKE.md, docs/RENDERER.md.
+ *
  * CONTRACT
  * - Every struct passed in is a "desc": zero-initialise it ({0}); a zero field means the
  *   documented default (the paper's value). Structs that may grow start with a
@@ -22,9 +33,9 @@
  *   one thread at a time (the host serialises calls). Distinct contexts are fully
  *   independent. Functions without a context argument (maths, file readers) are
  *   reentrant. The log callback runs on the thread that made the failing call and must
- *   not call back into the same context. (Planned: a library-owned acquisition worker
- *   thread that publishes lighting atomically, and engine render-thread callbacks; those
- *   entry points will document their own threads.)
+ *   not call back into the same context. Exceptions document their own threads:
+ *   dynem_session (dynem/session.h) owns a worker thread and publishes lighting that any
+ *   thread may read; dynem_bake starts and joins its own workers.
  * - Conventions (units, frames, matrix layout, equirect mapping, SH ordering) are in
  *   docs/ARCHITECTURE.md: metres, right-handed world with +Y up, column-major 4x4
  *   float matrices, poses map sensor to world.

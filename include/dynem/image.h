@@ -4,6 +4,12 @@
  * compression the library supports, half/float/uint channels R,G,B or Y, optional layer
  * prefix). Reentrant; no context.
  *
+ * USE
+ *   1. dynem_image img; dynem_image_load("probe.hdr", &img);   (or dynem_image_decode)
+ *   2. img.rgb (img.width × img.height × 3 linear floats; img.known for EM files) is
+ *      ready for dynem_sh_projector_project (sh.h) as a lat-long EM;
+ *   3. dynem_image_free(&img).
+ *
  * Output: linear RGB floats, W*H*3, row-major, row 0 = the top of the image (for a
  * lat-long EM: +Y, see docs/ARCHITECTURE.md). Grey images are replicated to RGB. Radiance
  * EXPOSURE headers are undone (pixels are divided by their product); the product must

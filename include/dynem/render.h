@@ -3,6 +3,19 @@
  * baked per-vertex transfer, tinted by the inverse colour correction, with a soft shadow
  * plane, composited over the camera image (paper §7).
  *
+ * USE (the host's GL context current on the calling thread for every step)
+ *   1. dynem_renderer_create(ctx, &(dynem_renderer_desc){.get_proc_address = loader},
+ *      &renderer);
+ *   2. dynem_render_asset_load(renderer, &(dynem_render_asset_desc){.path =
+ *      "model.baked.glb"}, &asset);              (a file made by dynem bake, bake.h)
+ *   3. per frame: fill a dynem_render_frame_desc (camera of the colour frame, background
+ *      image, SH radiance from sh.h, the acquirer's colour correction, model matrix) and
+ *      call dynem_render_asset_draw(renderer, asset, &frame);
+ *   4. dynem_render_asset_destroy(asset); dynem_renderer_destroy(renderer);
+ * Meshes and planes can also be made from arrays (dynem_render_mesh_create,
+ * dynem_render_plane_create) and drawn with dynem_render_frame. How the pieces fit and
+ * how they are tested: docs/RENDERER.md.
+ *
  * CONTRACT
  * - GL: OpenGL ES 3.0 core, no extension (desktop GL ≥ 4.3 core also works: the shaders
  *   are `#version 300 es`). The library links no GL library: it resolves every GL entry
@@ -23,7 +36,8 @@
  *   = albedo · Σ_lm T_lm L'_lm, T = the mesh's per-vertex transfer (object space, index
  *   l(l+1)+m, normalised as the baker writes it: an unoccluded vertex under constant
  *   radiance 1 gives albedo), L' = the world-space SH lighting rotated into the object's
- *   frame (exact rotation by quadrature in double, any band count). Then the inverse of
+ *   frame by the transpose of the model matrix's rotation (dynem_sh_rotate, sh.h: exact
+ *   Ivanic–Ruedenberg recurrence in double, every band count up to 16). Then the inverse of
  *   the colour correction (c_ref = M c_cur + b → c_cur = M⁻¹ (c_ref − b)), so the object
  *   matches the live camera's exposure and white balance, then sRGB encoding (the shader
  *   writes encoded values; do not enable an sRGB framebuffer).

@@ -4,6 +4,19 @@
  * rotation, adaptive band count, engine-ready output. Pure maths: no context, no I/O.
  * Functions without an object are reentrant; a projector is used by one thread at a time.
  *
+ * USE
+ *   1. dynem_sh_projector_create(&(dynem_sh_projector_desc){.width = W, .height = H,
+ *      .bands = 5, .incremental = 1}, &proj);
+ *   2. dynem_sh_projector_project(proj, rgb, known, coeffs);   (the whole EM, once)
+ *   3. after each EM change: dynem_sh_projector_update(proj, rgb, known, changed, n,
+ *      coeffs) with the changed texel indices (dynem_acquirer_changed_texels, acquire.h);
+ *   4. optionally dynem_sh_window(bands, coeffs, DYNEM_SH_WINDOW_AUTO, 0, NULL) (no
+ *      negative irradiance), dynem_sh_bands_for_tolerance (how many bands are worth
+ *      shading), dynem_sh_irradiance (shade a normal), dynem_sh_rotate (into an object's
+ *      frame), dynem_sh_to_unity_l2 / dynem_sh_dominant_light (engine lights);
+ *   5. dynem_sh_projector_destroy(proj).
+ * How projection and update work, accuracy and speed: docs/SH.md.
+ *
  * Convention (docs/ARCHITECTURE.md): real orthonormal SH, coefficient index
  * l(l+1)+m, polar axis = world +Y, azimuth φ = atan2(x, z), no Condon–Shortley phase:
  *   Y_0,0 = 1/(2√π),  Y_1,-1 = c·x,  Y_1,0 = c·y,  Y_1,1 = c·z,  c = √(3/(4π)).

@@ -1,0 +1,170 @@
+/*
+ * dynem/session.h — the whole lighting pipeline as one object: a session owns an
+ * acquirer (dynem/acquire.h), the incremental SH projector (dynem/sh.h) and the
+ * published lighting. The host pushes colour and depth frames; the session runs stages
+ * 1–6 and the SH update per depth frame, on a worker thread it owns (or on the caller's
+ * thread), and publishes a lighting snapshot that any thread may read at any time.
+ *
+ * Use:
+ *   1. dynem_session_desc d = {.struct_size = sizeof d, .acquirer = {...}, .bands = 3};
+ *      dynem_session_create(ctx, &d, &s);
+ *   2. per camera frame: dynem_session_push_colour(s, &colour);
+ *      per depth frame:  dynem_session_push_depth(s, &depth);   (both copy and return)
+ *   3. whenever lighting is needed (e.g. each rendered frame, any thread):
+ *      dynem_session_lighting l = {.struct_size = sizeof l};
+ *      if (dynem_session_lighting_get(s, &l) == DYNEM_OK) ... l.sh, l.correction_inverse ...
+ *   4. dynem_session_flush(s) to wait for the queued frames (tests, end of a recording);
+ *      dynem_session_destroy(s).
+ *
+ * CONTRACT (see also dynem/dynem.h and dynem/acquire.h)
+ * - Work per depth frame, in push order (the same as `dynem replay`): the colour frames
+ *   pushed before it are given to the acquirer first (pairing by timestamp as
+ *   dynem_acquirer_submit_colour/_depth do), then the depth frame. After an accepted
+ *   frame the SH coefficients are updated: a full projection the first time (and after
+ *   set_origin/reset), then dynem_sh_projector_update() with that frame's changed texels
+ *   — every accepted frame is updated, so no change is lost. A rejected frame (any
+ *   outcome but DYNEM_FRAME_ACCEPTED) keeps the previous coefficients and correction;
+ *   its stats and stage times are still published (version increments, frame_index
+ *   does not change).
+ * - Threads: push_colour, push_depth, set_origin, reset and flush are producer calls:
+ *   from one thread at a time (any thread; the host serialises them). lighting_get and
+ *   stats are callable from any thread at any time, concurrently with the producer and
+ *   the worker. create/destroy: from one thread, destroy after every other call has
+ *   returned. The context's log callback may be called from the worker thread.
+ * - Worker mode (synchronous = 0): push copies the frame (points: 16 bytes each; NV21:
+ *   1.5 bytes/pixel, RGBA: 4) into a queue and returns; the caller never waits for the
+ *   work. The queue holds at most queue_depth depth frames (0 = 4, at most 256): pushing
+ *   one more drops the OLDEST queued depth frame (stats.depth_dropped). Queued colour
+ *   frames are kept as long as the acquirer's pairing ring (acquirer.colour_buffer) could
+ *   still use one: a colour frame followed by colour_buffer newer ones with no depth
+ *   frame between them is dropped (stats.colour_dropped; the result is the same as
+ *   applying it). Queue memory: at most queue_depth depth frames and
+ *   (queue_depth + 1) · colour_buffer colour frames (buffers are reused).
+ * - Synchronous mode (synchronous = 1): push_colour / push_depth do the work before
+ *   returning, on the caller's thread, without a copy; flush returns at once. Both
+ *   modes publish bit-identical lighting for the same frames (when nothing is dropped).
+ * - Bad input: push_* check at push time what the copy needs and what the acquirer
+ *   would refuse about the frame as a whole (NULL, struct_size, pixel format, sizes,
+ *   strides, planes, point_count, pose, intrinsics, timestamp) and return
+ *   DYNEM_ERROR_INVALID_ARGUMENT with a message; nothing is queued. Per-point values
+ *   (NaN/Inf coordinates, confidence outside [0, 1]) are checked by the acquirer when
+ *   the frame is processed: in synchronous mode push_depth returns that error; in
+ *   worker mode the frame is counted in stats.failed and its message is kept in
+ *   stats.last_failure_message. A failed push or frame changes nothing else: the next
+ *   push works as usual.
+ * - set_origin / reset are queued in order with the frames (worker mode) or applied at
+ *   once (synchronous). set_origin clears the EM (dynem_acquirer_set_origin) and keeps
+ *   the published lighting until the next accepted frame, which re-projects fully.
+ *   reset (dynem_acquirer_reset) also withdraws the lighting: lighting_get returns
+ *   DYNEM_ERROR_NO_DATA until the next accepted frame.
+ * - destroy while the worker is busy: the frame in progress is finished, queued frames
+ *   are dropped, the thread is joined.
+ */
+#ifndef DYNEM_SESSION_H
+#define DYNEM_SESSION_H
+
+#include "dynem/acquire.h"
+#include "dynem/sh.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct dynem_session dynem_session;
+
+#define DYNEM_SESSION_MAX_QUEUE 256
+
+typedef struct dynem_session_desc {
+    uint32_t struct_size;            /* 0 or sizeof(dynem_session_desc) */
+    dynem_acquirer_desc acquirer;    /* as for dynem_acquirer_create */
+    int bands;                       /* SH bands computed, 1 … DYNEM_SH_MAX_BANDS; 0 = 5 */
+    double band_tolerance;           /* > 0 (and < 1): lighting.shade_bands = the smallest band
+                                        count within this irradiance error bound
+                                        (dynem_sh_bands_for_tolerance); 0 = off (= bands) */
+    dynem_sh_window_kind window;     /* deringing window applied to the published coefficients
+                                        (not to the projector's state); 0 = none */
+    double window_width;             /* LANCZOS / HANN width; 0 = bands */
+    int synchronous;                 /* 1 = the work runs inside push_*, on the caller's thread;
+                                        0 = on a worker thread the session owns */
+    int queue_depth;                 /* worker mode: depth frames queued at most; 0 = 4 */
+} dynem_session_desc;
+
+/* Per-stage times of the last depth frame, indices into lighting.stage_ms: the
+ * acquirer's stages 1–6 (dynem/acquire.h) and the SH update. */
+enum {
+    DYNEM_SESSION_STAGE_RGBD = 0,
+    DYNEM_SESSION_STAGE_RELIABILITY,
+    DYNEM_SESSION_STAGE_HOLES,
+    DYNEM_SESSION_STAGE_PAIRS,
+    DYNEM_SESSION_STAGE_COLOUR,
+    DYNEM_SESSION_STAGE_ENVMAP,
+    DYNEM_SESSION_STAGE_SH,          /* 0 on a rejected frame */
+    DYNEM_SESSION_STAGE_COUNT
+};
+
+/* A published lighting snapshot. Every field comes from one publish (never torn). */
+typedef struct dynem_session_lighting {
+    uint32_t struct_size;            /* set by the caller: 0 or sizeof(dynem_session_lighting) */
+    uint64_t version;                /* increments with every publish (every processed depth frame) */
+    uint32_t frame_index;            /* stats.index of the accepted frame the SH come from */
+    double timestamp;                /* that frame's depth timestamp */
+    int bands;                       /* coefficients in sh: desc bands */
+    int shade_bands;                 /* adaptive band count (band_tolerance), else = bands */
+    float sh[DYNEM_SH_MAX_COEFFS][3];/* radiance, first bands² used (windowed as configured) */
+    float correction[16];            /* current colour correction (dynem_acquirer_correction) */
+    float correction_inverse[16];    /* reference space → current camera space */
+    double covered_solid_angle;      /* sr (dynem_sh_stats) */
+    float unity_l2[3][9];            /* dynem_sh_to_unity_l2 of sh */
+    int has_dominant_light;          /* bands ≥ 2 and band 1 non-zero */
+    float dominant_direction[3];     /* dynem_sh_dominant_light of sh (towards the light) */
+    float dominant_colour[3];
+    dynem_frame_stats stats;         /* the last processed depth frame (may be a rejected one) */
+    double stage_ms[DYNEM_SESSION_STAGE_COUNT]; /* that frame's stage times */
+    uint64_t checksum;               /* FNV-1a 64 of the bytes before this field, as written by
+                                        the worker (lets a reader check that nothing is torn) */
+} dynem_session_lighting;
+
+typedef struct dynem_session_stats {
+    uint32_t struct_size;            /* set by the caller: 0 or sizeof(dynem_session_stats) */
+    uint64_t colour_pushed, depth_pushed; /* pushes that passed the push-time checks */
+    uint64_t depth_processed;        /* depth frames given to the acquirer */
+    uint64_t depth_accepted;
+    uint64_t depth_dropped;          /* oldest queued depth frames dropped: queue full */
+    uint64_t colour_dropped;         /* queued colour frames the pairing ring would not use */
+    uint64_t failed;                 /* frames or commands refused while processed (per-point
+                                        checks, out of memory, SH overflow), both modes */
+    uint32_t queued_depth;           /* depth frames waiting now */
+    dynem_status last_failure;       /* DYNEM_OK when none failed */
+    char last_failure_message[256];
+} dynem_session_stats;
+
+/* Creates the session, its acquirer and (worker mode) the worker thread. The projector
+ * (about 31 bytes per EM texel) is made at the first accepted frame. */
+DYNEM_API dynem_status dynem_session_create(dynem_context* ctx, const dynem_session_desc* desc,
+                                            dynem_session** out);
+/* Stops the worker (finishing the frame in progress), drops the queue, frees all. */
+DYNEM_API void dynem_session_destroy(dynem_session* s);
+
+/* Producer thread. Copies the frame (worker mode) and returns; see the contract. */
+DYNEM_API dynem_status dynem_session_push_colour(dynem_session* s, const dynem_colour_frame* frame);
+DYNEM_API dynem_status dynem_session_push_depth(dynem_session* s, const dynem_depth_frame* frame);
+/* Producer thread. Queued in order with the frames (worker mode). origin: finite, each
+ * |component| ≤ 1e6 m. */
+DYNEM_API dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3]);
+DYNEM_API dynem_status dynem_session_reset(dynem_session* s);
+/* Producer thread. Blocks until the queue is empty and the worker idle. */
+DYNEM_API dynem_status dynem_session_flush(dynem_session* s);
+
+/* Any thread. Copies the latest snapshot (out->struct_size bytes). DYNEM_ERROR_NO_DATA
+ * before the first accepted frame (and after reset). */
+DYNEM_API dynem_status dynem_session_lighting_get(const dynem_session* s, dynem_session_lighting* out);
+/* Any thread. Counters since create. */
+DYNEM_API dynem_status dynem_session_stats_get(const dynem_session* s, dynem_session_stats* out);
+/* Name of a stage index ("rgbd", …, "envmap", "sh"); NULL out of range. */
+DYNEM_API const char* dynem_session_stage_name(int stage);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

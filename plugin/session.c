@@ -1,0 +1,581 @@
+/* session.c — the pipeline object (include/dynem/session.h): a queue of copied frames and
+ * commands, a worker that feeds them to the acquirer and keeps the incremental SH
+ * projector in step, and a mutex-protected lighting snapshot.
+ *
+ * Locks: `lock` guards the queue, the free list and the counters; `snap_lock` guards
+ * the published snapshot. The acquirer, the projector and `next` belong to whoever
+ * processes (the worker thread, or the producer in synchronous mode). Neither lock is
+ * held while frames are copied or processed. */
+#include "acquire_internal.h"
+#include "dynem/session.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+_Static_assert(DYNEM_SESSION_STAGE_COUNT == DYNEM__STAGE_COUNT + 1, "session stages = acquirer stages + SH");
+
+typedef enum item_kind { ITEM_COLOUR, ITEM_DEPTH, ITEM_SET_ORIGIN, ITEM_RESET } item_kind;
+
+typedef struct item {
+    struct item* next;
+    item_kind kind;
+    dynem_colour_frame colour;
+    dynem_depth_frame depth;
+    float origin[3];
+    uint8_t* data; /* owned copy of the points or planes */
+    size_t capacity;
+} item;
+
+struct dynem_session {
+    dynem_context* ctx;
+    dynem_session_desc d;
+    int colour_buffer; /* the acquirer's pairing ring size */
+
+    /* owned by the processing thread */
+    dynem_acquirer* acq;
+    dynem_sh_projector* projector;
+    float (*coeffs)[3];
+    int needs_full_projection;
+    int have_sh;
+    dynem_session_lighting next;
+
+    /* lock: queue, free list, counters, worker state */
+    pthread_mutex_t lock;
+    pthread_cond_t work, idle;
+    item *head, *tail, *free_items;
+    uint32_t queued_depth;
+    int busy, stop, has_thread;
+    pthread_t thread;
+    dynem_session_stats stats;
+
+    /* snap_lock: the published snapshot */
+    pthread_mutex_t snap_lock;
+    dynem_session_lighting published;
+    int have_published;
+};
+
+static double now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+/* FNV-1a 64 over the snapshot's bytes before its checksum field. */
+static uint64_t snapshot_checksum(const dynem_session_lighting* l)
+{
+    const uint8_t* p = (const uint8_t*)l;
+    uint64_t h = 14695981039346656037ull;
+    for (size_t i = 0; i < offsetof(dynem_session_lighting, checksum); ++i) h = (h ^ p[i]) * 1099511628211ull;
+    return h;
+}
+
+const char* dynem_session_stage_name(int stage)
+{
+    if (stage >= 0 && stage < DYNEM__STAGE_COUNT) return dynem__stage_names[stage];
+    return stage == DYNEM_SESSION_STAGE_SH ? "sh" : NULL;
+}
+
+/* ---------------------------------------------------------------- processing */
+
+static void record_failure(dynem_session* s, dynem_status st)
+{
+    pthread_mutex_lock(&s->lock);
+    s->stats.failed++;
+    s->stats.last_failure = st;
+    snprintf(s->stats.last_failure_message, sizeof s->stats.last_failure_message, "%s", dynem_last_error());
+    pthread_mutex_unlock(&s->lock);
+}
+
+static void publish(dynem_session* s)
+{
+    s->next.version++;
+    s->next.checksum = snapshot_checksum(&s->next);
+    pthread_mutex_lock(&s->snap_lock);
+    s->published = s->next;
+    s->have_published = s->have_sh; /* withdrawn by reset */
+    pthread_mutex_unlock(&s->snap_lock);
+}
+
+/* SH of the EM after an accepted frame: a full projection when the projector is new or
+ * stale, else the incremental update with this frame's changed texels. */
+static dynem_status update_sh(dynem_session* s, int* updated)
+{
+    dynem_em_view em;
+    dynem_status st = dynem_acquirer_em(s->acq, &em);
+    *updated = 0;
+    if (st != DYNEM_OK || em.known_count == 0) return st;
+    if (!s->projector) {
+        dynem_sh_projector_desc pd = {.struct_size = sizeof pd, .width = em.width, .height = em.height,
+                                      .bands = s->d.bands, .incremental = 1};
+        if ((st = dynem_sh_projector_create(&pd, &s->projector)) != DYNEM_OK) return st;
+        s->needs_full_projection = 1;
+    }
+    if (s->needs_full_projection) {
+        st = dynem_sh_projector_project(s->projector, em.colour, em.known, s->coeffs);
+    } else {
+        const uint32_t* changed = NULL;
+        uint32_t n = 0;
+        if ((st = dynem_acquirer_changed_texels(s->acq, &changed, &n)) == DYNEM_OK)
+            st = dynem_sh_projector_update(s->projector, em.colour, em.known, changed, n, s->coeffs);
+    }
+    /* a failed call leaves the projector's state unusable for update(): start over */
+    s->needs_full_projection = st != DYNEM_OK;
+    *updated = st == DYNEM_OK;
+    s->have_sh |= *updated;
+    return st;
+}
+
+/* The engine-facing fields of `next` from the current coefficients. */
+static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
+{
+    dynem_session_lighting* l = &s->next;
+    int b = s->d.bands;
+    memcpy(l->sh, s->coeffs, (size_t)b * b * sizeof *s->coeffs);
+    if (s->d.window != DYNEM_SH_WINDOW_NONE) dynem_sh_window(b, l->sh, s->d.window, s->d.window_width, NULL);
+    l->frame_index = fs->index;
+    l->timestamp = fs->timestamp;
+    l->shade_bands = b;
+    if (s->d.band_tolerance > 0)
+        dynem_sh_bands_for_tolerance(b, (const float(*)[3])l->sh, s->d.band_tolerance, &l->shade_bands, NULL);
+    dynem_acquirer_correction(s->acq, l->correction, l->correction_inverse);
+    dynem_sh_stats ps;
+    if (dynem_sh_projector_stats(s->projector, &ps) == DYNEM_OK) l->covered_solid_angle = ps.covered_solid_angle;
+    dynem_sh_to_unity_l2(b, (const float(*)[3])l->sh, l->unity_l2, NULL);
+    l->has_dominant_light =
+        b >= 2 && dynem_sh_dominant_light(b, (const float(*)[3])l->sh, l->dominant_direction, l->dominant_colour) ==
+                      DYNEM_OK;
+}
+
+static dynem_status process_depth(dynem_session* s, const dynem_depth_frame* f)
+{
+    dynem_status st = dynem_acquirer_submit_depth(s->acq, f);
+    if (st != DYNEM_OK) return st;
+    dynem_frame_stats fs = {.struct_size = sizeof fs};
+    dynem_acquirer_last_stats(s->acq, &fs);
+    double sh_ms = 0;
+    if (fs.accepted) {
+        double t0 = now_ms();
+        int updated;
+        st = update_sh(s, &updated);
+        sh_ms = now_ms() - t0;
+        if (updated) derive_lighting(s, &fs);
+    }
+    s->next.stats = fs;
+    dynem__acquirer_stage_ms(s->acq, s->next.stage_ms);
+    s->next.stage_ms[DYNEM_SESSION_STAGE_SH] = sh_ms;
+    publish(s);
+    pthread_mutex_lock(&s->lock);
+    s->stats.depth_processed++;
+    s->stats.depth_accepted += fs.accepted != 0;
+    pthread_mutex_unlock(&s->lock);
+    return st;
+}
+
+static dynem_status apply_set_origin(dynem_session* s, const float origin[3])
+{
+    dynem_status st = dynem_acquirer_set_origin(s->acq, origin);
+    if (st == DYNEM_OK) s->needs_full_projection = 1;
+    return st;
+}
+
+static void apply_reset(dynem_session* s)
+{
+    dynem_acquirer_reset(s->acq);
+    s->needs_full_projection = 1;
+    s->have_sh = 0;
+    publish(s);
+}
+
+static dynem_status process_item(dynem_session* s, const item* it)
+{
+    switch (it->kind) {
+    case ITEM_COLOUR: return dynem_acquirer_submit_colour(s->acq, &it->colour);
+    case ITEM_DEPTH: return process_depth(s, &it->depth);
+    case ITEM_SET_ORIGIN: return apply_set_origin(s, it->origin);
+    case ITEM_RESET: apply_reset(s); return DYNEM_OK;
+    }
+    return DYNEM_ERROR_INTERNAL;
+}
+
+/* ---------------------------------------------------------------- queue */
+
+static void free_item_list(item* it)
+{
+    while (it) {
+        item* n = it->next;
+        free(it->data);
+        free(it);
+        it = n;
+    }
+}
+
+/* caller holds lock */
+static void recycle(dynem_session* s, item* it)
+{
+    it->next = s->free_items;
+    s->free_items = it;
+}
+
+/* An item whose buffer holds at least `bytes`, from the free list or new. */
+static item* take_item(dynem_session* s, item_kind kind, size_t bytes)
+{
+    pthread_mutex_lock(&s->lock);
+    item* it = s->free_items;
+    if (it) s->free_items = it->next;
+    pthread_mutex_unlock(&s->lock);
+    if (!it && !(it = calloc(1, sizeof *it))) return NULL;
+    if (bytes > it->capacity) {
+        uint8_t* p = malloc(bytes);
+        if (!p) {
+            pthread_mutex_lock(&s->lock);
+            recycle(s, it);
+            pthread_mutex_unlock(&s->lock);
+            return NULL;
+        }
+        free(it->data);
+        it->data = p;
+        it->capacity = bytes;
+    }
+    it->kind = kind;
+    it->next = NULL;
+    return it;
+}
+
+/* caller holds lock: unlinks the oldest queued depth frame. */
+static void drop_oldest_depth(dynem_session* s)
+{
+    for (item **link = &s->head, *prev = NULL; *link; prev = *link, link = &(*link)->next) {
+        if ((*link)->kind != ITEM_DEPTH) continue;
+        item* it = *link;
+        *link = it->next;
+        if (s->tail == it) s->tail = prev;
+        recycle(s, it);
+        s->queued_depth--;
+        s->stats.depth_dropped++;
+        return;
+    }
+}
+
+/* caller holds lock: a queued colour frame followed by colour_buffer newer colour frames,
+ * with no other item between them, would be evicted from the pairing ring before any
+ * depth frame could use it: drop it. Runs grow at a colour push, and merge when a depth
+ * frame between them is dropped. */
+static void trim_colour_runs(dynem_session* s)
+{
+    item* prev = NULL;
+    for (item** link = &s->head; *link;) {
+        item* it = *link;
+        int newer = 0;
+        for (item* n = it->next; n && n->kind == ITEM_COLOUR && newer < s->colour_buffer; n = n->next) newer++;
+        if (it->kind == ITEM_COLOUR && newer >= s->colour_buffer) {
+            *link = it->next;
+            if (s->tail == it) s->tail = prev;
+            recycle(s, it);
+            s->stats.colour_dropped++;
+            continue;
+        }
+        prev = it;
+        link = &it->next;
+    }
+}
+
+static void enqueue(dynem_session* s, item* it)
+{
+    pthread_mutex_lock(&s->lock);
+    if (it->kind == ITEM_DEPTH && s->queued_depth >= (uint32_t)s->d.queue_depth) drop_oldest_depth(s);
+    if (s->tail) s->tail->next = it;
+    else s->head = it;
+    s->tail = it;
+    if (it->kind == ITEM_DEPTH) s->queued_depth++, s->stats.depth_pushed++;
+    if (it->kind == ITEM_COLOUR) s->stats.colour_pushed++;
+    trim_colour_runs(s);
+    pthread_cond_signal(&s->work);
+    pthread_mutex_unlock(&s->lock);
+}
+
+static void* worker_main(void* arg)
+{
+    dynem_session* s = arg;
+    pthread_mutex_lock(&s->lock);
+    while (!s->stop) {
+        item* it = s->head;
+        if (!it) {
+            pthread_cond_broadcast(&s->idle);
+            pthread_cond_wait(&s->work, &s->lock);
+            continue;
+        }
+        s->head = it->next;
+        if (!s->head) s->tail = NULL;
+        if (it->kind == ITEM_DEPTH) s->queued_depth--;
+        s->busy = 1;
+        pthread_mutex_unlock(&s->lock);
+        dynem_status st = process_item(s, it);
+        if (st != DYNEM_OK) record_failure(s, st);
+        pthread_mutex_lock(&s->lock);
+        recycle(s, it);
+        s->busy = 0;
+    }
+    pthread_mutex_unlock(&s->lock);
+    return NULL;
+}
+
+/* ---------------------------------------------------------------- push */
+
+static dynem_status check_session(const dynem_session* s, const void* arg, const char* fn, const char* what)
+{
+    if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: session is NULL", fn);
+    if (!arg) return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s is NULL", fn, what);
+    return DYNEM_OK;
+}
+
+/* The acquirer's frame-level checks, at push time; for colour, the plane sizes to copy. */
+static dynem_status check_colour(dynem_session* s, dynem_colour_frame* c, size_t* plane_bytes)
+{
+    char buf[128];
+    const char* p = dynem__colour_frame_problem(c, buf, sizeof buf);
+    if (p) return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_colour: %s", p);
+    int nv21 = c->format == DYNEM_PIXEL_NV21;
+    plane_bytes[0] = (size_t)(nv21 ? c->width : 4 * c->width) * c->height;
+    plane_bytes[1] = nv21 ? (size_t)c->width * (c->height / 2) : 0;
+    return DYNEM_OK;
+}
+
+static dynem_status check_depth(dynem_session* s, const dynem_depth_frame* d)
+{
+    char buf[128];
+    const char* p = dynem__depth_frame_problem(d, buf, sizeof buf);
+    return p ? dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_depth: %s", p) : DYNEM_OK;
+}
+
+/* Synchronous mode: the frame passed the push checks and is processed now. */
+static void count_sync_push(dynem_session* s, int depth)
+{
+    pthread_mutex_lock(&s->lock);
+    if (depth) s->stats.depth_pushed++;
+    else s->stats.colour_pushed++;
+    pthread_mutex_unlock(&s->lock);
+}
+
+/* Copies the planes tightly into it->data. */
+static void copy_colour(item* it, const dynem_colour_frame* c, const size_t* plane_bytes)
+{
+    it->colour = *c;
+    uint8_t* dst[2] = {it->data, it->data + plane_bytes[0]};
+    for (int p = 0; p < 2 && plane_bytes[p]; ++p) {
+        int rows = p ? c->height / 2 : c->height;
+        size_t row = plane_bytes[p] / (size_t)rows;
+        for (int y = 0; y < rows; ++y) memcpy(dst[p] + row * y, c->planes[p] + (size_t)c->strides[p] * y, row);
+        it->colour.planes[p] = dst[p];
+        it->colour.strides[p] = (int)row;
+    }
+    if (!plane_bytes[1]) it->colour.planes[1] = NULL, it->colour.strides[1] = 0;
+}
+
+dynem_status dynem_session_push_colour(dynem_session* s, const dynem_colour_frame* frame)
+{
+    dynem_status st = check_session(s, frame, "dynem_session_push_colour", "frame");
+    if (st != DYNEM_OK) return st;
+    dynem_colour_frame c;
+    size_t bytes[2];
+    if ((st = dynem__read_desc(s->ctx, &c, sizeof c, frame, "dynem_colour_frame")) != DYNEM_OK ||
+        (st = check_colour(s, &c, bytes)) != DYNEM_OK)
+        return st;
+    if (s->d.synchronous) {
+        count_sync_push(s, 0);
+        if ((st = dynem_acquirer_submit_colour(s->acq, &c)) != DYNEM_OK) record_failure(s, st);
+        return st;
+    }
+    item* it = take_item(s, ITEM_COLOUR, bytes[0] + bytes[1]);
+    if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_push_colour: out of memory");
+    copy_colour(it, &c, bytes);
+    enqueue(s, it);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_push_depth(dynem_session* s, const dynem_depth_frame* frame)
+{
+    const char* fn = "dynem_session_push_depth";
+    dynem_status st = check_session(s, frame, fn, "frame");
+    if (st != DYNEM_OK) return st;
+    dynem_depth_frame d;
+    if ((st = dynem__read_desc(s->ctx, &d, sizeof d, frame, "dynem_depth_frame")) != DYNEM_OK ||
+        (st = check_depth(s, &d)) != DYNEM_OK)
+        return st;
+    if (s->d.synchronous) {
+        count_sync_push(s, 1);
+        if ((st = process_depth(s, &d)) != DYNEM_OK) record_failure(s, st);
+        return st;
+    }
+    size_t bytes = (size_t)d.point_count * 4 * sizeof(float);
+    item* it = take_item(s, ITEM_DEPTH, bytes);
+    if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    it->depth = d;
+    if (bytes) memcpy(it->data, d.points, bytes);
+    it->depth.points = (const float*)(void*)it->data;
+    enqueue(s, it);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3])
+{
+    dynem_status st = check_session(s, origin, "dynem_session_set_origin", "origin");
+    if (st != DYNEM_OK) return st;
+    for (int k = 0; k < 3; ++k)
+        if (!(fabsf(origin[k]) <= 1e6f))
+            return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "dynem_session_set_origin: origin[%d] = %g is not finite or beyond 1e6 m", k,
+                               (double)origin[k]);
+    if (s->d.synchronous) return apply_set_origin(s, origin);
+    item* it = take_item(s, ITEM_SET_ORIGIN, 0);
+    if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_set_origin: out of memory");
+    memcpy(it->origin, origin, sizeof it->origin);
+    enqueue(s, it);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_reset(dynem_session* s)
+{
+    if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_reset: session is NULL");
+    if (s->d.synchronous) return apply_reset(s), DYNEM_OK;
+    item* it = take_item(s, ITEM_RESET, 0);
+    if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_reset: out of memory");
+    enqueue(s, it);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_flush(dynem_session* s)
+{
+    if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_flush: session is NULL");
+    pthread_mutex_lock(&s->lock);
+    while (s->has_thread && (s->head || s->busy)) pthread_cond_wait(&s->idle, &s->lock);
+    pthread_mutex_unlock(&s->lock);
+    return DYNEM_OK;
+}
+
+/* ---------------------------------------------------------------- readers */
+
+dynem_status dynem_session_lighting_get(const dynem_session* s, dynem_session_lighting* out)
+{
+    dynem_status st = check_session(s, out, "dynem_session_lighting_get", "out");
+    if (st != DYNEM_OK) return st;
+    size_t n;
+    if ((st = dynem__out_struct_size(s->ctx, out, sizeof *out, "dynem_session_lighting", &n)) != DYNEM_OK) return st;
+    dynem_session* m = (dynem_session*)s; /* the locks are not part of the logical state */
+    pthread_mutex_lock(&m->snap_lock);
+    int have = m->have_published;
+    if (have) memcpy(out, &m->published, n);
+    pthread_mutex_unlock(&m->snap_lock);
+    out->struct_size = (uint32_t)n;
+    if (!have) return dynem__fail(s->ctx, DYNEM_ERROR_NO_DATA, "dynem_session_lighting_get: no accepted frame yet");
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_stats_get(const dynem_session* s, dynem_session_stats* out)
+{
+    dynem_status st = check_session(s, out, "dynem_session_stats_get", "out");
+    if (st != DYNEM_OK) return st;
+    size_t n;
+    if ((st = dynem__out_struct_size(s->ctx, out, sizeof *out, "dynem_session_stats", &n)) != DYNEM_OK) return st;
+    dynem_session* m = (dynem_session*)s;
+    pthread_mutex_lock(&m->lock);
+    m->stats.queued_depth = m->queued_depth;
+    memcpy(out, &m->stats, n);
+    pthread_mutex_unlock(&m->lock);
+    out->struct_size = (uint32_t)n;
+    return DYNEM_OK;
+}
+
+/* ---------------------------------------------------------------- lifetime */
+
+static dynem_status resolve_desc(dynem_context* ctx, const dynem_session_desc* in, dynem_session_desc* d)
+{
+    dynem_status st = dynem__read_desc(ctx, d, sizeof *d, in, "dynem_session_desc");
+    if (st != DYNEM_OK) return st;
+    const char* fn = "dynem_session_create";
+    if (d->bands == 0) d->bands = 5;
+    if (d->queue_depth == 0) d->queue_depth = 4;
+    if (d->bands < 1 || d->bands > DYNEM_SH_MAX_BANDS)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.bands %d outside [1, %d]", fn, d->bands,
+                           DYNEM_SH_MAX_BANDS);
+    if (!(d->band_tolerance >= 0 && d->band_tolerance < 1))
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.band_tolerance %g outside [0, 1)", fn,
+                           d->band_tolerance);
+    if ((unsigned)d->window > DYNEM_SH_WINDOW_AUTO || !(d->window_width >= 0 && d->window_width < 1e6))
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.window %d / window_width %g invalid", fn,
+                           (int)d->window, d->window_width);
+    if (d->synchronous != 0 && d->synchronous != 1)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.synchronous %d is not 0 or 1", fn,
+                           d->synchronous);
+    if (d->queue_depth < 1 || d->queue_depth > DYNEM_SESSION_MAX_QUEUE)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.queue_depth %d outside [1, %d]", fn,
+                           d->queue_depth, DYNEM_SESSION_MAX_QUEUE);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_create(dynem_context* ctx, const dynem_session_desc* desc, dynem_session** out)
+{
+    if (!out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_create: out is NULL");
+    *out = NULL;
+    if (!ctx) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_create: ctx is NULL");
+    dynem_session_desc d;
+    dynem_status st = resolve_desc(ctx, desc, &d);
+    if (st != DYNEM_OK) return st;
+    dynem_session* s = calloc(1, sizeof *s);
+    if (!s) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_create: out of memory");
+    s->ctx = ctx;
+    s->d = d;
+    s->colour_buffer = d.acquirer.colour_buffer ? d.acquirer.colour_buffer : 3; /* acquire.h's default */
+    s->needs_full_projection = 1;
+    s->next.struct_size = sizeof s->next;
+    s->next.bands = d.bands;
+    pthread_mutex_init(&s->lock, NULL);
+    pthread_mutex_init(&s->snap_lock, NULL);
+    pthread_cond_init(&s->work, NULL);
+    pthread_cond_init(&s->idle, NULL);
+    s->stats.struct_size = sizeof s->stats;
+    if ((st = dynem_acquirer_create(ctx, &d.acquirer, &s->acq)) != DYNEM_OK) {
+        dynem_session_destroy(s);
+        return st;
+    }
+    if (!(s->coeffs = calloc((size_t)d.bands * d.bands, sizeof *s->coeffs))) {
+        dynem_session_destroy(s);
+        return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_create: out of memory");
+    }
+    if (!d.synchronous) {
+        if (pthread_create(&s->thread, NULL, worker_main, s) != 0) {
+            dynem_session_destroy(s);
+            return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_session_create: cannot start the worker thread");
+        }
+        s->has_thread = 1;
+    }
+    *out = s;
+    return DYNEM_OK;
+}
+
+void dynem_session_destroy(dynem_session* s)
+{
+    if (!s) return;
+    if (s->has_thread) {
+        pthread_mutex_lock(&s->lock);
+        s->stop = 1;
+        pthread_cond_signal(&s->work);
+        pthread_mutex_unlock(&s->lock);
+        pthread_join(s->thread, NULL);
+    }
+    free_item_list(s->head);
+    free_item_list(s->free_items);
+    dynem_sh_projector_destroy(s->projector);
+    dynem_acquirer_destroy(s->acq);
+    free(s->coeffs);
+    pthread_cond_destroy(&s->idle);
+    pthread_cond_destroy(&s->work);
+    pthread_mutex_destroy(&s->snap_lock);
+    pthread_mutex_destroy(&s->lock);
+    free(s);
+}

@@ -1,0 +1,539 @@
+/* test_session.c — the pipeline object (dynem/session.h): worker and synchronous modes
+ * agree bit for bit, the SH equal a full projection of the same EM after every kind of
+ * change, rejected frames keep the lighting, the bounded queue drops the oldest depth
+ * frame, snapshots are never torn while three threads run, bad input is refused. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "dynem/session.h"
+#include "synth.h"
+
+#define FRAMES 40
+#define DW 112
+#define DH 86
+#define EMW 400
+#define EMH 200
+#define BANDS 4
+
+/* The synthetic sweep, rendered once. */
+static dynem__synth* synth;
+static dynem__synth_frame frames[FRAMES];
+static dynem_context* context; /* for the sessions made with ctx NULL below */
+
+static int group_setup(void** state)
+{
+    (void)state;
+    dynem__synth_desc sd = {.seed = 3, .frames = 240, .depth_width = DW, .depth_height = DH,
+                            .colour_width = 160, .colour_height = 120};
+    if (dynem_context_create(NULL, &context) != DYNEM_OK || !(synth = dynem__synth_create(&sd))) return -1;
+    for (int i = 0; i < FRAMES; ++i) {
+        if (!dynem__synth_frame_alloc(synth, &frames[i])) return -1;
+        dynem__synth_render(synth, i, &frames[i]);
+    }
+    return 0;
+}
+
+static int group_teardown(void** state)
+{
+    (void)state;
+    for (int i = 0; i < FRAMES; ++i) dynem__synth_frame_free(&frames[i]);
+    dynem__synth_destroy(synth);
+    dynem_context_destroy(context);
+    return 0;
+}
+
+static dynem_session_desc session_desc(int synchronous, int queue_depth)
+{
+    dynem_session_desc d = {.struct_size = sizeof d, .bands = BANDS, .synchronous = synchronous,
+                            .queue_depth = queue_depth};
+    d.acquirer = (dynem_acquirer_desc){.struct_size = sizeof d.acquirer, .depth_width = DW, .depth_height = DH,
+                                       .em_width = EMW, .em_height = EMH};
+    dynem__synth_origin(synth, d.acquirer.origin);
+    return d;
+}
+
+static dynem_session* session_new(dynem_context* ctx, int synchronous, int queue_depth)
+{
+    dynem_session_desc d = session_desc(synchronous, queue_depth);
+    dynem_session* s = NULL;
+    dynem_status st = dynem_session_create(ctx ? ctx : context, &d, &s);
+    if (st != DYNEM_OK) print_error("dynem_session_create: %s\n", dynem_last_error());
+    assert_int_equal(st, DYNEM_OK);
+    return s;
+}
+
+/* Frame i of the sweep, cycling, with times shifted so that a second lap runs on. */
+static void frame_descs(int i, dynem_colour_frame* c, dynem_depth_frame* d)
+{
+    const dynem__synth_frame* f = &frames[i % FRAMES];
+    dynem__synth_colour_desc(synth, f, c);
+    dynem__synth_depth_desc(f, d);
+    double lap = (i / FRAMES) * FRAMES * 0.2;
+    c->timestamp += lap, d->timestamp += lap;
+}
+
+static void push_frame(dynem_session* s, int i)
+{
+    dynem_colour_frame c;
+    dynem_depth_frame d;
+    frame_descs(i, &c, &d);
+    assert_int_equal(dynem_session_push_colour(s, &c), DYNEM_OK);
+    assert_int_equal(dynem_session_push_depth(s, &d), DYNEM_OK);
+}
+
+static dynem_session_stats stats_of(dynem_session* s)
+{
+    dynem_session_stats st = {.struct_size = sizeof st};
+    assert_int_equal(dynem_session_stats_get(s, &st), DYNEM_OK);
+    return st;
+}
+
+static dynem_session_lighting lighting_of(dynem_session* s)
+{
+    dynem_session_lighting l = {.struct_size = sizeof l};
+    assert_int_equal(dynem_session_lighting_get(s, &l), DYNEM_OK);
+    return l;
+}
+
+/* The test's own FNV-1a 64, as the header documents it. */
+static uint64_t fnv1a(const void* p, size_t n)
+{
+    uint64_t h = 14695981039346656037ull;
+    for (size_t i = 0; i < n; ++i) h = (h ^ ((const uint8_t*)p)[i]) * 1099511628211ull;
+    return h;
+}
+
+static int checksum_ok(const dynem_session_lighting* l)
+{
+    return fnv1a(l, offsetof(dynem_session_lighting, checksum)) == l->checksum;
+}
+
+/* Full projection of an acquirer's EM by a fresh, non-incremental projector. */
+static void full_projection(dynem_acquirer* a, float (*coeffs)[3])
+{
+    dynem_em_view em;
+    assert_int_equal(dynem_acquirer_em(a, &em), DYNEM_OK);
+    dynem_sh_projector_desc pd = {.width = em.width, .height = em.height, .bands = BANDS};
+    dynem_sh_projector* p;
+    assert_int_equal(dynem_sh_projector_create(&pd, &p), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, em.colour, em.known, coeffs), DYNEM_OK);
+    dynem_sh_projector_destroy(p);
+}
+
+static double max_rel_diff(const float (*a)[3], const float (*b)[3], int n)
+{
+    double scale = 0, diff = 0;
+    for (int i = 0; i < n; ++i)
+        for (int k = 0; k < 3; ++k) {
+            scale = fmax(scale, fabs(b[i][k]));
+            diff = fmax(diff, fabs((double)a[i][k] - b[i][k]));
+        }
+    return diff / scale;
+}
+
+/* ---------------------------------------------------------------- tests */
+
+static void test_sync_and_worker_identical(void** state)
+{
+    (void)state;
+    dynem_session_lighting l[2];
+    dynem_session_stats st[2];
+    for (int mode = 0; mode < 2; ++mode) {
+        dynem_session* s = session_new(NULL, mode == 0, FRAMES + 4);
+        for (int i = 0; i < FRAMES; ++i) push_frame(s, i);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        l[mode] = lighting_of(s);
+        st[mode] = stats_of(s);
+        dynem_session_destroy(s);
+    }
+    for (int mode = 0; mode < 2; ++mode) {
+        assert_int_equal(st[mode].depth_pushed, FRAMES);
+        assert_int_equal(st[mode].depth_processed, FRAMES);
+        assert_int_equal(st[mode].depth_dropped, 0);
+        assert_int_equal(st[mode].failed, 0);
+        assert_true(st[mode].depth_accepted >= FRAMES - 8);
+        assert_true(checksum_ok(&l[mode]));
+        assert_int_equal(l[mode].version, FRAMES);
+    }
+    assert_int_equal(st[0].depth_accepted, st[1].depth_accepted);
+    assert_int_equal(l[0].frame_index, l[1].frame_index);
+    assert_memory_equal(l[0].sh, l[1].sh, sizeof(float) * 3 * BANDS * BANDS);
+    assert_memory_equal(l[0].correction, l[1].correction, sizeof l[0].correction);
+    assert_memory_equal(l[0].correction_inverse, l[1].correction_inverse, sizeof l[0].correction_inverse);
+    assert_memory_equal(l[0].unity_l2, l[1].unity_l2, sizeof l[0].unity_l2);
+    assert_true(l[0].covered_solid_angle == l[1].covered_solid_angle);
+    assert_true(l[0].covered_solid_angle > 0.5 && l[0].covered_solid_angle <= 12.567);
+    assert_true(l[0].sh[0][0] > 0);
+    assert_int_equal(l[0].shade_bands, BANDS);
+    assert_true(l[0].has_dominant_light);
+}
+
+/* The session against a plain acquirer fed the same frames and commands, whose EM gets a
+ * full projection: after accepted frames, set_origin and reset. */
+static void test_matches_full_projection(void** state)
+{
+    (void)state;
+    dynem_session* s = session_new(NULL, 1, 0);
+    dynem_session_desc d = session_desc(1, 0);
+    dynem_acquirer* ref;
+    assert_int_equal(dynem_acquirer_create(context, &d.acquirer, &ref), DYNEM_OK);
+    float origin2[3];
+    memcpy(origin2, d.acquirer.origin, sizeof origin2);
+    origin2[0] += 0.05f;
+    int fresh = 0, compared = 0;
+    uint64_t version_before = 0;
+    for (int i = 0; i < FRAMES; ++i) {
+        if (i == 15) {
+            version_before = lighting_of(s).version;
+            assert_int_equal(dynem_session_set_origin(s, origin2), DYNEM_OK);
+            assert_int_equal(dynem_acquirer_set_origin(ref, origin2), DYNEM_OK);
+            assert_int_equal(lighting_of(s).version, version_before); /* kept until the next frame */
+            fresh = 0;
+        }
+        if (i == 28) {
+            assert_int_equal(dynem_session_reset(s), DYNEM_OK);
+            dynem_acquirer_reset(ref);
+            dynem_session_lighting l = {.struct_size = sizeof l};
+            assert_int_equal(dynem_session_lighting_get(s, &l), DYNEM_ERROR_NO_DATA);
+            fresh = 0;
+        }
+        dynem_colour_frame c;
+        dynem_depth_frame df;
+        frame_descs(i, &c, &df);
+        push_frame(s, i);
+        assert_int_equal(dynem_acquirer_submit_colour(ref, &c), DYNEM_OK);
+        assert_int_equal(dynem_acquirer_submit_depth(ref, &df), DYNEM_OK);
+        dynem_frame_stats rst = {.struct_size = sizeof rst};
+        dynem_acquirer_last_stats(ref, &rst);
+        fresh |= rst.accepted;
+        if (!fresh) continue;
+        dynem_session_lighting l = lighting_of(s);
+        assert_int_equal(l.stats.accepted, rst.accepted);
+        float want[BANDS * BANDS][3];
+        full_projection(ref, want);
+        double e = max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS);
+        assert_true(e < 1e-6);
+        float m[16];
+        dynem_acquirer_correction(ref, m, NULL);
+        assert_memory_equal(l.correction, m, sizeof m);
+        compared++;
+    }
+    assert_true(compared >= FRAMES - 10);
+    dynem_acquirer_destroy(ref);
+    dynem_session_destroy(s);
+}
+
+static void test_rejected_frame_keeps_lighting(void** state)
+{
+    (void)state;
+    dynem_session* s = session_new(NULL, 1, 0);
+    for (int i = 0; i < 10; ++i) push_frame(s, i);
+    dynem_session_lighting before = lighting_of(s);
+    /* frame 10 paired with an all-black colour frame: badly exposed, not projected */
+    dynem_colour_frame c;
+    dynem_depth_frame d;
+    frame_descs(10, &c, &d);
+    size_t ybytes = (size_t)c.width * c.height;
+    uint8_t* black = malloc(ybytes * 3 / 2);
+    memset(black, 0, ybytes);
+    memset(black + ybytes, 128, ybytes / 2);
+    c.planes[0] = black, c.planes[1] = black + ybytes;
+    c.strides[0] = c.strides[1] = 0;
+    assert_int_equal(dynem_session_push_colour(s, &c), DYNEM_OK);
+    assert_int_equal(dynem_session_push_depth(s, &d), DYNEM_OK);
+    dynem_session_lighting after = lighting_of(s);
+    assert_int_equal(after.version, before.version + 1);
+    assert_int_equal(after.stats.accepted, 0);
+    assert_int_equal(after.stats.outcome, DYNEM_FRAME_BADLY_EXPOSED);
+    assert_int_equal(after.stats.index, 10);
+    assert_int_equal(after.frame_index, before.frame_index);
+    assert_true(after.stage_ms[DYNEM_SESSION_STAGE_SH] == 0);
+    assert_memory_equal(after.sh, before.sh, sizeof after.sh);
+    assert_memory_equal(after.correction, before.correction, sizeof after.correction);
+    assert_true(checksum_ok(&after));
+    push_frame(s, 11);
+    dynem_session_lighting next = lighting_of(s);
+    assert_int_equal(next.frame_index, 11);
+    assert_true(memcmp(next.sh, before.sh, sizeof next.sh) != 0);
+    free(black);
+    dynem_session_destroy(s);
+}
+
+/* ---- a logger that can hold the worker: deterministic queue states ---- */
+
+typedef struct gate {
+    pthread_mutex_t m;
+    pthread_cond_t c;
+    int armed, held, logged;
+} gate;
+
+static void gate_log(dynem_log_level level, const char* message, void* user)
+{
+    gate* g = user;
+    if (level != DYNEM_LOG_DEBUG || !strstr(message, "not projected")) return;
+    pthread_mutex_lock(&g->m);
+    g->logged++;
+    g->held = 1;
+    pthread_cond_broadcast(&g->c);
+    while (g->armed) pthread_cond_wait(&g->c, &g->m);
+    g->held = 0;
+    pthread_mutex_unlock(&g->m);
+}
+
+static void gate_wait_held(gate* g)
+{
+    pthread_mutex_lock(&g->m);
+    while (!g->held) pthread_cond_wait(&g->c, &g->m);
+    pthread_mutex_unlock(&g->m);
+}
+
+static void gate_open(gate* g)
+{
+    pthread_mutex_lock(&g->m);
+    g->armed = 0;
+    pthread_cond_broadcast(&g->c);
+    pthread_mutex_unlock(&g->m);
+}
+
+/* A depth frame with no colour frame near it: rejected (NO_COLOUR), which logs. */
+static void push_lonely_depth(dynem_session* s, int i)
+{
+    dynem_colour_frame c;
+    dynem_depth_frame d;
+    frame_descs(i, &c, &d);
+    d.timestamp += 1000;
+    assert_int_equal(dynem_session_push_depth(s, &d), DYNEM_OK);
+}
+
+static void test_full_queue_drops_oldest_depth(void** state)
+{
+    (void)state;
+    gate g = {.armed = 1};
+    pthread_mutex_init(&g.m, NULL);
+    pthread_cond_init(&g.c, NULL);
+    dynem_context* ctx;
+    dynem_context_desc cd = {.logger = {.func = gate_log, .user_data = &g}};
+    assert_int_equal(dynem_context_create(&cd, &ctx), DYNEM_OK);
+    dynem_session* s = session_new(ctx, 0, 3);
+    push_lonely_depth(s, 0);
+    gate_wait_held(&g); /* the worker is inside frame 0 */
+    for (int i = 1; i <= 10; ++i) push_frame(s, i);
+    /* colour frames between depth frames are kept for pairing */
+    for (int i = 0; i < 5; ++i) {
+        dynem_colour_frame c;
+        dynem_depth_frame d;
+        frame_descs(11, &c, &d);
+        assert_int_equal(dynem_session_push_colour(s, &c), DYNEM_OK);
+    }
+    dynem_session_stats st = stats_of(s);
+    assert_int_equal(st.depth_pushed, 11);
+    assert_int_equal(st.queued_depth, 3);
+    assert_int_equal(st.depth_dropped, 7);        /* frames 1–7 */
+    /* colour frames that the ring of 3 would evict unused: 5 of the runs merged by the
+     * depth drops (before frames 6–10), 2 of the 5 trailing ones */
+    assert_int_equal(st.colour_dropped, 7);
+    assert_int_equal(st.depth_processed, 0);
+    gate_open(&g);
+    assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+    st = stats_of(s);
+    assert_int_equal(st.depth_processed, 4);
+    assert_int_equal(st.queued_depth, 0);
+    dynem_session_lighting l = lighting_of(s);
+    dynem_colour_frame c;
+    dynem_depth_frame d;
+    frame_descs(10, &c, &d);
+    assert_true(l.stats.timestamp == d.timestamp); /* the newest frames were kept */
+    assert_int_equal(l.version, 4);
+
+    /* destroy while the worker is held and the queue is full: joins, drops the rest */
+    pthread_mutex_lock(&g.m);
+    g.armed = 1;
+    pthread_mutex_unlock(&g.m);
+    pthread_mutex_lock(&g.m);
+    int logged = g.logged;
+    pthread_mutex_unlock(&g.m);
+    push_lonely_depth(s, 12);
+    gate_wait_held(&g);
+    for (int i = 13; i < 20; ++i) push_lonely_depth(s, i);
+    assert_int_equal(stats_of(s).queued_depth, 3);
+    gate_open(&g);
+    dynem_session_destroy(s);
+    assert_true(g.logged >= logged + 1 && g.logged <= logged + 4);
+    dynem_context_destroy(ctx);
+    pthread_cond_destroy(&g.c);
+    pthread_mutex_destroy(&g.m);
+}
+
+/* ---- three threads: pusher (this one), worker, reader ---- */
+
+typedef struct reader {
+    dynem_session* s;
+    atomic_int done;
+    long reads, torn, backwards;
+} reader;
+
+static void* reader_main(void* arg)
+{
+    reader* r = arg;
+    uint64_t last = 0;
+    while (!atomic_load(&r->done)) {
+        dynem_session_lighting l = {.struct_size = sizeof l};
+        if (dynem_session_lighting_get(r->s, &l) == DYNEM_OK) {
+            r->reads++;
+            r->torn += !checksum_ok(&l);
+            r->backwards += l.version < last;
+            last = l.version;
+        }
+        sched_yield();
+    }
+    return NULL;
+}
+
+static void test_three_threads(void** state)
+{
+    (void)state;
+    const char* env = getenv("DYNEM_SESSION_FRAMES");
+    int n = env ? atoi(env) : 300;
+    if (n < FRAMES) n = FRAMES;
+    dynem_session* s = session_new(NULL, 0, 4);
+    reader r = {.s = s};
+    atomic_init(&r.done, 0);
+    pthread_t th;
+    assert_int_equal(pthread_create(&th, NULL, reader_main, &r), 0);
+    for (int i = 0; i < n; ++i) {
+        push_frame(s, i);
+        /* now and then wait for the worker, so that many frames are published while the
+         * reader reads, not only dropped: each flush processes at least the last 4 */
+        if (i % 6 == 5) assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+    }
+    assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+    atomic_store(&r.done, 1);
+    pthread_join(th, NULL);
+    dynem_session_stats st = stats_of(s);
+    assert_int_equal(st.depth_pushed, n);
+    assert_int_equal(st.depth_processed + st.depth_dropped, n);
+    assert_true(st.depth_processed >= (uint64_t)n / 3);
+    assert_int_equal(st.failed, 0);
+    assert_int_equal(r.torn, 0);
+    assert_int_equal(r.backwards, 0);
+    dynem_session_lighting l = lighting_of(s);
+    assert_int_equal(l.version, st.depth_processed);
+    print_message("%d frames: %lu processed, %lu dropped, %ld snapshot reads\n", n,
+                  (unsigned long)st.depth_processed, (unsigned long)st.depth_dropped, r.reads);
+    dynem_session_destroy(s);
+}
+
+static void test_bad_input(void** state)
+{
+    (void)state;
+    dynem_session* s = NULL;
+    dynem_session_desc d = session_desc(0, 0);
+    assert_int_equal(dynem_session_create(context, &d, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_session_create(NULL, &d, &s), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_null(s);
+    dynem_session_desc bad[] = {d, d, d, d, d};
+    bad[0].bands = 17, bad[1].queue_depth = DYNEM_SESSION_MAX_QUEUE + 1, bad[2].band_tolerance = NAN;
+    bad[3].synchronous = 2, bad[4].acquirer.em_width = 100000;
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+        assert_int_not_equal(dynem_session_create(context, &bad[i], &s), DYNEM_OK);
+        assert_null(s);
+    }
+    d.struct_size = sizeof d + 8;
+    assert_int_equal(dynem_session_create(context, &d, &s), DYNEM_ERROR_UNSUPPORTED);
+    assert_int_equal(dynem_session_push_depth(NULL, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
+    dynem_session_destroy(NULL);
+
+    for (int mode = 0; mode < 2; ++mode) {
+        s = session_new(NULL, mode, 0);
+        dynem_session_lighting l = {.struct_size = sizeof l};
+        assert_int_equal(dynem_session_lighting_get(s, &l), DYNEM_ERROR_NO_DATA);
+        assert_int_equal(dynem_session_push_colour(s, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
+        dynem_colour_frame c;
+        dynem_depth_frame df;
+        frame_descs(0, &c, &df);
+        dynem_colour_frame c2 = c;
+        c2.width = 3; /* odd NV21 */
+        assert_int_equal(dynem_session_push_colour(s, &c2), DYNEM_ERROR_INVALID_ARGUMENT);
+        assert_non_null(strstr(dynem_last_error(), "dynem_session_push_colour"));
+        c2 = c, c2.pose[0] = NAN;
+        assert_int_equal(dynem_session_push_colour(s, &c2), DYNEM_ERROR_INVALID_ARGUMENT);
+        dynem_depth_frame d2 = df;
+        d2.points = NULL;
+        assert_int_equal(dynem_session_push_depth(s, &d2), DYNEM_ERROR_INVALID_ARGUMENT);
+        d2 = df, d2.timestamp = INFINITY;
+        assert_int_equal(dynem_session_push_depth(s, &d2), DYNEM_ERROR_INVALID_ARGUMENT);
+        float o[3] = {0, NAN, 0};
+        assert_int_equal(dynem_session_set_origin(s, o), DYNEM_ERROR_INVALID_ARGUMENT);
+        /* a NaN point passes the push checks; the acquirer refuses it when processing */
+        float* pts = malloc((size_t)df.point_count * 16);
+        memcpy(pts, df.points, (size_t)df.point_count * 16);
+        pts[1] = NAN;
+        d2 = df, d2.points = pts;
+        dynem_status st = dynem_session_push_depth(s, &d2);
+        assert_int_equal(st, mode ? DYNEM_ERROR_INVALID_ARGUMENT : DYNEM_OK); /* mode 1: synchronous */
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        dynem_session_stats ss = stats_of(s);
+        assert_int_equal(ss.failed, 1);
+        assert_int_equal(ss.last_failure, DYNEM_ERROR_INVALID_ARGUMENT);
+        assert_non_null(strstr(ss.last_failure_message, "NaN"));
+        free(pts);
+        /* a push after the failed ones works as usual */
+        for (int i = 0; i < 3; ++i) push_frame(s, i);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        l = lighting_of(s);
+        assert_int_equal(l.stats.index, 2);
+        assert_int_equal(stats_of(s).depth_processed, 3);
+        l.struct_size = sizeof l + 4;
+        assert_int_equal(dynem_session_lighting_get(s, &l), DYNEM_ERROR_UNSUPPORTED);
+        dynem_session_destroy(s);
+    }
+    assert_string_equal(dynem_session_stage_name(DYNEM_SESSION_STAGE_SH), "sh");
+    assert_string_equal(dynem_session_stage_name(0), "rgbd");
+    assert_null(dynem_session_stage_name(DYNEM_SESSION_STAGE_COUNT));
+}
+
+/* set_origin queued between pushes in worker mode lands between the same frames as in
+ * synchronous mode: identical lighting. */
+static void test_set_origin_between_pushes(void** state)
+{
+    (void)state;
+    dynem_session_lighting l[2];
+    for (int mode = 0; mode < 2; ++mode) {
+        dynem_session* s = session_new(NULL, mode == 0, FRAMES);
+        dynem_session_desc d = session_desc(1, 0);
+        float o[3] = {d.acquirer.origin[0], d.acquirer.origin[1] + 0.03f, d.acquirer.origin[2]};
+        for (int i = 0; i < 20; ++i) {
+            if (i == 8) assert_int_equal(dynem_session_set_origin(s, o), DYNEM_OK);
+            push_frame(s, i);
+        }
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        l[mode] = lighting_of(s);
+        dynem_session_destroy(s);
+    }
+    assert_memory_equal(l[0].sh, l[1].sh, sizeof l[0].sh);
+    assert_int_equal(l[0].frame_index, l[1].frame_index);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_sync_and_worker_identical),
+        cmocka_unit_test(test_matches_full_projection),
+        cmocka_unit_test(test_rejected_frame_keeps_lighting),
+        cmocka_unit_test(test_full_queue_drops_oldest_depth),
+        cmocka_unit_test(test_three_threads),
+        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_set_origin_between_pushes),
+    };
+    return cmocka_run_group_tests(tests, group_setup, group_teardown);
+}
