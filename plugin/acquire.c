@@ -492,7 +492,7 @@ dynem_status dynem_acquirer_last_stats(const dynem_acquirer* a, dynem_frame_stat
 {
     if (!a || !out) return dynem__fail(a ? a->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_last_stats: NULL argument");
     size_t n;
-    dynem_status st = dynem__out_struct_size(a->ctx, out, sizeof *out, "dynem_frame_stats", &n);
+    dynem_status st = dynem__caller_struct_size(a->ctx, out, sizeof *out, "dynem_frame_stats", &n);
     if (st != DYNEM_OK) return st;
     if (!a->have_stats) return dynem__fail(a->ctx, DYNEM_ERROR_NO_DATA, "dynem_acquirer_last_stats: no depth frame yet");
     memcpy(out, &a->stats, n);

@@ -78,34 +78,30 @@ dynem_status dynem__check_struct_size(dynem_context* ctx, uint32_t given, size_t
     return DYNEM_OK;
 }
 
-dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const void* src, const char* what)
-{
-    memset(dst, 0, known);
-    uint32_t given = 0;
-    if (src) {
-        memcpy(&given, src, sizeof given);
-        dynem_status st = dynem__check_struct_size(ctx, given, known, what);
-        if (st != DYNEM_OK) return st;
-        if (given != 0 && given < sizeof given)
-            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
-                               "%s: struct_size %u is smaller than the struct_size field itself", what, given);
-        memcpy(dst, src, given ? given : known);
-    }
-    given = (uint32_t)known;
-    memcpy(dst, &given, sizeof given);
-    return DYNEM_OK;
-}
-
-dynem_status dynem__out_struct_size(dynem_context* ctx, const void* out, size_t known, const char* what, size_t* n)
+dynem_status dynem__caller_struct_size(dynem_context* ctx, const void* caller, size_t known, const char* what, size_t* n)
 {
     uint32_t given;
-    memcpy(&given, out, sizeof given);
+    memcpy(&given, caller, sizeof given);
     dynem_status st = dynem__check_struct_size(ctx, given, known, what);
     if (st != DYNEM_OK) return st;
     if (given != 0 && given < sizeof given)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
                            "%s: struct_size %u is smaller than the struct_size field itself", what, given);
     *n = given ? given : known;
+    return DYNEM_OK;
+}
+
+dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const void* src, const char* what)
+{
+    memset(dst, 0, known);
+    if (src) {
+        size_t n;
+        dynem_status st = dynem__caller_struct_size(ctx, src, known, what, &n);
+        if (st != DYNEM_OK) return st;
+        memcpy(dst, src, n);
+    }
+    uint32_t size = (uint32_t)known;
+    memcpy(dst, &size, sizeof size);
     return DYNEM_OK;
 }
 

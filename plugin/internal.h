@@ -34,10 +34,10 @@ dynem_status dynem__check_struct_size(dynem_context* ctx, uint32_t given, size_t
  * src == NULL leaves *dst all zero. dst->struct_size is set to `known` on success. */
 dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const void* src, const char* what);
 
-/* The number of bytes to write into a caller's out-struct whose first field is
- * `uint32_t struct_size`: that size (an older caller's smaller struct), or `known` for 0.
- * Rejects a size larger than `known` or smaller than the struct_size field itself. */
-dynem_status dynem__out_struct_size(dynem_context* ctx, const void* out, size_t known, const char* what, size_t* n);
+/* The size of a caller's struct (a desc read, or an out-struct written) whose first
+ * field is `uint32_t struct_size`: that size (an older caller's smaller struct), or
+ * `known` for 0. Rejects a size larger than `known` or smaller than the field itself. */
+dynem_status dynem__caller_struct_size(dynem_context* ctx, const void* caller, size_t known, const char* what, size_t* n);
 
 /* NULL when r is a result that dynem_bake made, not yet freed, whose sizes and arrays are
  * as dynem_bake left them; otherwise what is wrong ("not a result of dynem_bake ...", or

@@ -465,7 +465,7 @@ dynem_status dynem_session_lighting_get(const dynem_session* s, dynem_session_li
     dynem_status st = check_session(s, out, "dynem_session_lighting_get", "out");
     if (st != DYNEM_OK) return st;
     size_t n;
-    if ((st = dynem__out_struct_size(s->ctx, out, sizeof *out, "dynem_session_lighting", &n)) != DYNEM_OK) return st;
+    if ((st = dynem__caller_struct_size(s->ctx, out, sizeof *out, "dynem_session_lighting", &n)) != DYNEM_OK) return st;
     dynem_session* m = (dynem_session*)s; /* the locks are not part of the logical state */
     pthread_mutex_lock(&m->snap_lock);
     int have = m->have_published;
@@ -481,7 +481,7 @@ dynem_status dynem_session_stats_get(const dynem_session* s, dynem_session_stats
     dynem_status st = check_session(s, out, "dynem_session_stats_get", "out");
     if (st != DYNEM_OK) return st;
     size_t n;
-    if ((st = dynem__out_struct_size(s->ctx, out, sizeof *out, "dynem_session_stats", &n)) != DYNEM_OK) return st;
+    if ((st = dynem__caller_struct_size(s->ctx, out, sizeof *out, "dynem_session_stats", &n)) != DYNEM_OK) return st;
     dynem_session* m = (dynem_session*)s;
     pthread_mutex_lock(&m->lock);
     m->stats.queued_depth = m->queued_depth;
