@@ -19,34 +19,12 @@
 
 #include "dynem/bake.h"
 #include "meshgen.h"
+#include "mutant_util.h"
 
 enum { MUTANTS_PER_KIND = 500 };
 
-typedef struct bytes {
-    uint8_t* data;
-    size_t size;
-} bytes;
-
 static uint64_t rng_state = 0x9E3779B97F4A7C15ull;
-static uint32_t rng(void)
-{
-    rng_state ^= rng_state << 13, rng_state ^= rng_state >> 7, rng_state ^= rng_state << 17;
-    return (uint32_t)(rng_state >> 16);
-}
-
-static bytes read_file(const char* path)
-{
-    FILE* f = fopen(path, "rb");
-    assert_non_null(f);
-    fseek(f, 0, SEEK_END);
-    bytes b = {.size = (size_t)ftell(f)};
-    fseek(f, 0, SEEK_SET);
-    b.data = malloc(b.size);
-    assert_non_null(b.data);
-    assert_int_equal(fread(b.data, 1, b.size, f), b.size);
-    fclose(f);
-    return b;
-}
+static uint32_t rng(void) { return mutant_rng(&rng_state); }
 
 /* A baked sphere with a plane, written by our own writer (quantised or float). */
 static bytes baked_sphere(int quantize, const char* tmp)
@@ -60,7 +38,7 @@ static bytes baked_sphere(int quantize, const char* tmp)
     assert_int_equal(dynem_bake_write_glb_ex(NULL, a, r, &wo, tmp), DYNEM_OK);
     dynem_bake_result_free(r);
     dynem_asset_free(a);
-    return read_file(tmp);
+    return mutant_read_file(tmp);
 }
 
 static uint32_t le32(const uint8_t* p) { return p[0] | p[1] << 8 | p[2] << 16 | (uint32_t)p[3] << 24; }

@@ -19,6 +19,7 @@
 #include "dynem/acquire.h"
 #include "dynem/image.h"
 #include "dynem/sh.h"
+#include "mutant_util.h"
 
 #if defined(__GNUC__)
 #pragma GCC diagnostic push
@@ -35,31 +36,8 @@
 
 enum { W = 32, H = 16, MUTANTS_PER_KIND = 400 };
 
-typedef struct bytes {
-    uint8_t* data;
-    size_t size;
-} bytes;
-
 static uint64_t rng_state = 0x2545F4914F6CDD1Dull;
-static uint32_t rng(void)
-{
-    rng_state ^= rng_state << 13, rng_state ^= rng_state >> 7, rng_state ^= rng_state << 17;
-    return (uint32_t)(rng_state >> 16);
-}
-
-static bytes read_file(const char* path)
-{
-    FILE* f = fopen(path, "rb");
-    assert_non_null(f);
-    fseek(f, 0, SEEK_END);
-    bytes b = {.size = (size_t)ftell(f)};
-    fseek(f, 0, SEEK_SET);
-    b.data = malloc(b.size);
-    assert_non_null(b.data);
-    assert_int_equal(fread(b.data, 1, b.size, f), b.size);
-    fclose(f);
-    return b;
-}
+static uint32_t rng(void) { return mutant_rng(&rng_state); }
 
 static void pattern(float* rgb)
 {
@@ -71,7 +49,7 @@ static bytes radiance_base(const char* tmp)
     float rgb[W * H * 3];
     pattern(rgb);
     assert_true(stbi_write_hdr(tmp, W, H, 3, rgb) != 0); /* RLE scanlines (width ≥ 8) */
-    bytes plain = read_file(tmp);
+    bytes plain = mutant_read_file(tmp);
     /* two EXPOSURE lines (their product divides the pixels) for the number mutations */
     const char* format = "FORMAT=32-bit_rle_rgbe\n";
     const char* exposure = "EXPOSURE=2\nEXPOSURE=0.5\n";
@@ -109,7 +87,7 @@ static bytes exr_base(const char* tmp)
     for (int i = 0; i < W * H; ++i) depth[i] = 1 + i % 7, known[i] = i % 5 != 0;
     dynem_em_view em = {.width = W, .height = H, .colour = rgb, .depth = depth, .known = known};
     assert_int_equal(dynem_em_write_exr(NULL, tmp, &em), DYNEM_OK);
-    return read_file(tmp);
+    return mutant_read_file(tmp);
 }
 
 /* A copy with the k-th number of the text header (before the pixel data) replaced. */
