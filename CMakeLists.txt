@@ -41,19 +41,21 @@ if(DYNEM_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
   add_link_options(-fsanitize=thread)
 endif()
+# OFF = the runtime library an app ships: acquisition, SH, renderer, glTF import (Draco
+# decode) and session, without Embree, the glTF writer or the Draco encoder; the bake
+# entry points of dynem/bake.h return DYNEM_ERROR_UNSUPPORTED (plugin/bake_stubs.c).
+# Only the library, its install rules and the test-support library are defined then:
+# the CLI, the bench and the tests need the baker (make test-runtime checks this build).
+option(DYNEM_WITH_BAKE "Build the offline baker (Embree transfer, glTF writer, Draco encoder)" ON)
 
 include(GNUInstallDirs)
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
-pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
-pkg_check_modules(GLES REQUIRED IMPORTED_TARGET glesv2)
-pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
-pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
 pkg_check_modules(CGLM REQUIRED IMPORTED_TARGET cglm)
-pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
-pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
 find_package(OpenEXR 3 REQUIRED CONFIG)
-find_package(embree 3 REQUIRED CONFIG)
+if(DYNEM_WITH_BAKE)
+  find_package(embree 3 REQUIRED CONFIG)
+endif()
 find_package(draco REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
@@ -73,14 +75,37 @@ add_custom_command(
 
 # --- the library -------------------------------------------------------------
 file(GLOB DYNEM_PLUGIN_SOURCES CONFIGURE_DEPENDS plugin/*.c plugin/*.cpp)
+# The offline baker's files and their stand-in for a runtime build (DYNEM_WITH_BAKE).
+set(DYNEM_BAKE_SOURCES ${CMAKE_SOURCE_DIR}/plugin/transfer.c ${CMAKE_SOURCE_DIR}/plugin/gltf_write.cpp
+  ${CMAKE_SOURCE_DIR}/plugin/gltf_draco.cpp)
+set(DYNEM_BAKE_STUB_SOURCES ${CMAKE_SOURCE_DIR}/plugin/bake_stubs.c)
+if(DYNEM_WITH_BAKE)
+  list(REMOVE_ITEM DYNEM_PLUGIN_SOURCES ${DYNEM_BAKE_STUB_SOURCES})
+else()
+  list(REMOVE_ITEM DYNEM_PLUGIN_SOURCES ${DYNEM_BAKE_SOURCES})
+endif()
 add_library(dynem_objects OBJECT ${DYNEM_PLUGIN_SOURCES} ${DYNEM_SHADERS_C})
 target_include_directories(dynem_objects
   PUBLIC $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_SOURCE_DIR}/plugin ${TINYGLTF_INCLUDE_DIR} ${STB_INCLUDE_DIR})
-target_link_libraries(dynem_objects PUBLIC
-  PkgConfig::CGLM PkgConfig::PNG OpenEXR::OpenEXRCore embree draco::draco
-  nlohmann_json::nlohmann_json Threads::Threads m)
+# What the library's own sources use, all PRIVATE: the public headers include none of
+# them. (Static consumers of dynem_static still link them: CMake keeps a static or object
+# library's private dependencies on the link line.) cglm, nlohmann_json, tinygltf and
+# stb are headers only; OpenEXRCore reads/writes EXR (em_file.c, image_io.c); Draco
+# decodes in the importer (and encodes in the writer); Threads for the session worker
+# and the bake. No libpng: the library writes no PNG (tools/png_io.c does).
+target_link_libraries(dynem_objects PRIVATE
+  PkgConfig::CGLM OpenEXR::OpenEXRCore draco::draco nlohmann_json::nlohmann_json Threads::Threads m)
+if(DYNEM_WITH_BAKE)
+  target_link_libraries(dynem_objects PRIVATE embree)
+endif()
 target_compile_definitions(dynem_objects PRIVATE DYNEM_BUILDING_LIBRARY=1)
+# Per-stage compile options of the library's own sources (cmake/library/*.cmake), in
+# every build, the runtime one included.
+file(GLOB DYNEM_LIBRARY_PARTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/cmake/library/*.cmake)
+foreach(part ${DYNEM_LIBRARY_PARTS})
+  include(${part})
+endforeach()
 
 add_library(dynem SHARED $<TARGET_OBJECTS:dynem_objects>)
 target_link_libraries(dynem PRIVATE dynem_objects)
@@ -88,20 +113,71 @@ target_include_directories(dynem INTERFACE
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 set_target_properties(dynem PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
   LINK_DEPENDS ${CMAKE_SOURCE_DIR}/plugin/dynem.map)
-target_link_options(dynem PRIVATE -Wl,--version-script=${CMAKE_SOURCE_DIR}/plugin/dynem.map -Wl,--no-undefined)
+# --as-needed: NEEDED lists only what the objects use, on any toolchain (Debian's GCC
+# drops its implicit --as-needed under -fsanitize).
+target_link_options(dynem PRIVATE -Wl,--version-script=${CMAKE_SOURCE_DIR}/plugin/dynem.map -Wl,--no-undefined
+  -Wl,--as-needed)
 
-# Static twin: tools, benchmarks and tests link the same objects, internals included.
+# Static twin: the tests link the same objects, internals included (the CLI and the
+# bench link libdynem.so).
 add_library(dynem_static STATIC $<TARGET_OBJECTS:dynem_objects>)
 target_link_libraries(dynem_static PUBLIC dynem_objects)
+
+# Test support (tests/support/): the synthetic room, procedural meshes and the
+# independent camera/equirect oracle. Fixtures for tests, the bench and `dynem synth` /
+# `dynem mesh`; never part of the shipped library. Public headers only (no plugin/
+# include path): it calls the library as a host does, so whoever links it also links
+# dynem (or dynem_static), and only one of them.
+file(GLOB DYNEM_TESTSUPPORT_SOURCES CONFIGURE_DEPENDS tests/support/*.c)
+add_library(dynem_testsupport STATIC ${DYNEM_TESTSUPPORT_SOURCES})
+target_include_directories(dynem_testsupport PUBLIC ${CMAKE_SOURCE_DIR}/tests/support
+  ${CMAKE_SOURCE_DIR}/include)
+target_link_libraries(dynem_testsupport PUBLIC PkgConfig::CGLM m)
+
+# --- install -------------------------------------------------------------------
+install(TARGETS dynem EXPORT dynemTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/dynem DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT dynemTargets NAMESPACE dynem:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/dynemConfig.cmake.in ${CMAKE_BINARY_DIR}/dynemConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/dynemConfig.cmake ${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+configure_file(cmake/dynem.pc.in ${CMAKE_BINARY_DIR}/dynem.pc @ONLY)
+install(FILES ${CMAKE_BINARY_DIR}/dynem.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+
+# A runtime build (DYNEM_WITH_BAKE=OFF) stops here: the CLI, the bench and the tests
+# below need the baker, and their packages need not be installed.
+if(NOT DYNEM_WITH_BAKE)
+  return()
+endif()
+# What only the CLI and the tests use: GL stacks for headless rendering, PNG files,
+# JSON, the test framework.
+pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
+pkg_check_modules(GLES REQUIRED IMPORTED_TARGET glesv2)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
+pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
 
 # --- the CLI -------------------------------------------------------------------
 file(GLOB DYNEM_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.c bench/*.c)
 list(FILTER DYNEM_TOOL_SOURCES EXCLUDE REGEX ".*/tools/osmesa_[^/]*\\.c$")
+# The CLI and the bench are clients of the shipped library: public headers only (no
+# plugin/ include path), linked to libdynem.so (found through the build RPATH, which
+# CMake sets to build/lib), plus the test-support fixtures (synthetic room, procedural
+# meshes) and what the tools themselves call: cJSON, libpng (tools/png_io.c), cglm,
+# Embree (the bare-loop baseline of bench/bench_bake.c) and the GL stack.
+set(DYNEM_TOOL_LIBRARIES dynem_testsupport dynem PkgConfig::CJSON PkgConfig::PNG PkgConfig::CGLM embree
+  Threads::Threads m)
 add_executable(dynem_cli ${DYNEM_TOOL_SOURCES})
 set_target_properties(dynem_cli PROPERTIES OUTPUT_NAME dynem)
-target_include_directories(dynem_cli PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench
-  ${CMAKE_SOURCE_DIR}/plugin ${STB_INCLUDE_DIR})
-target_link_libraries(dynem_cli PRIVATE dynem_static PkgConfig::CJSON PkgConfig::EGL PkgConfig::GLES)
+target_include_directories(dynem_cli PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench)
+target_link_libraries(dynem_cli PRIVATE ${DYNEM_TOOL_LIBRARIES} PkgConfig::EGL PkgConfig::GLES)
 target_compile_definitions(dynem_cli PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
   DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
@@ -122,13 +198,13 @@ set(DYNEM_TEST_ENV
   "DYNEM_SANITIZE=$<BOOL:${DYNEM_SANITIZE}>"
   "LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
   "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
-  "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1")
+  "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:suppressions=${CMAKE_SOURCE_DIR}/tests/tsan.supp")
 file(GLOB DYNEM_C_TESTS CONFIGURE_DEPENDS tests/test_*.c tests/test_*.cpp)
 foreach(src ${DYNEM_C_TESTS})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/plugin ${CMAKE_SOURCE_DIR}/tests)
-  target_link_libraries(${name} PRIVATE dynem_static PkgConfig::CMOCKA PkgConfig::CJSON)
+  target_link_libraries(${name} PRIVATE dynem_testsupport dynem_static PkgConfig::CMOCKA PkgConfig::CJSON)
   target_compile_definitions(${name} PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
     DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DYNEM_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
   add_test(NAME ${name} COMMAND ${name})
@@ -145,19 +221,3 @@ foreach(src ${DYNEM_SH_TESTS})
   add_test(NAME ${name} COMMAND bash ${src})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "${DYNEM_TEST_ENV}" SKIP_RETURN_CODE 77)
 endforeach()
-
-# --- install -------------------------------------------------------------------
-install(TARGETS dynem EXPORT dynemTargets
-  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
-  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY include/dynem DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(EXPORT dynemTargets NAMESPACE dynem:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
-include(CMakePackageConfigHelpers)
-configure_package_config_file(cmake/dynemConfig.cmake.in ${CMAKE_BINARY_DIR}/dynemConfig.cmake
-  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
-write_basic_package_version_file(${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
-  COMPATIBILITY SameMinorVersion)
-install(FILES ${CMAKE_BINARY_DIR}/dynemConfig.cmake ${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
-  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
-configure_file(cmake/dynem.pc.in ${CMAKE_BINARY_DIR}/dynem.pc @ONLY)
-install(FILES ${CMAKE_BINARY_DIR}/dynem.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

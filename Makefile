@@ -2,7 +2,7 @@
 JOBS ?= $(shell nproc)
 BUILD_TYPE ?= RelWithDebInfo
 
-.PHONY: all deps build build-asan build-tsan test test-release test-asan test-tsan demo bench clean
+.PHONY: all deps build build-asan build-tsan build-runtime test test-release test-asan test-tsan test-runtime demo bench clean
 
 all: build
 
@@ -19,25 +19,39 @@ build-asan: deps
 
 test-release: build
 	@echo "== tests (release tree: build/) =="
-	@ctest --test-dir build --output-on-failure -j $(JOBS)
+	@ctest --test-dir build --output-on-failure --no-tests=error -j $(JOBS)
 
 test-asan: build-asan
 	@echo "== tests (ASan+UBSan tree: build-asan/) =="
-	@ctest --test-dir build-asan --output-on-failure -j $(JOBS)
+	@ctest --test-dir build-asan --output-on-failure --no-tests=error -j $(JOBS)
 
 # ThreadSanitizer tree: only the tests whose subject is threads (the session's worker:
-# pusher, worker and a reader polling the snapshot for 10,000 depth frames).
-TSAN_TESTS = test_session
+# pusher, worker, a reader polling the snapshot and a render thread drawing, for 10,000
+# depth frames; worker against synchronous mode on the 7-Scenes frames).
+TSAN_TESTS = test_session test_session_scenes
+space := $(subst ,, )
 build-tsan: deps
 	@cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDYNEM_TSAN=ON >/dev/null
 	@cmake --build build-tsan -j $(JOBS) --target $(TSAN_TESTS) -- --no-print-directory -s
 
 test-tsan: build-tsan
 	@echo "== tests (ThreadSanitizer tree: build-tsan/, $(TSAN_TESTS)) =="
-	@DYNEM_SESSION_FRAMES=10000 ctest --test-dir build-tsan --output-on-failure -j $(JOBS) -R '^($(TSAN_TESTS))$$'
+	@DYNEM_SESSION_FRAMES=10000 ctest --test-dir build-tsan --output-on-failure --no-tests=error -j $(JOBS) \
+	  -R '^($(subst $(space),|,$(strip $(TSAN_TESTS))))$$'
 
-# Every tree must pass; ctest's summary line of the last tree ends the output.
-test: test-release test-asan test-tsan
+# Runtime tree: the library an app ships (-DDYNEM_WITH_BAKE=OFF: no Embree, glTF writer,
+# Draco encoder or libpng), only the library target; scripts/check-runtime-lib checks
+# its links and that a host program gets DYNEM_ERROR_UNSUPPORTED from the bake ABI.
+build-runtime: deps
+	@cmake -S . -B build-runtime -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDYNEM_WITH_BAKE=OFF >/dev/null
+	@cmake --build build-runtime -j $(JOBS) --target dynem -- --no-print-directory -s
+
+test-runtime: build-runtime
+	@echo "== runtime library (build-runtime/, -DDYNEM_WITH_BAKE=OFF) =="
+	@scripts/check-runtime-lib build-runtime
+
+# Every tree must pass; ctest's summary line of the last ctest tree precedes the runtime check.
+test: test-release test-asan test-tsan test-runtime
 
 demo: build
 	@scripts/demo
@@ -46,4 +60,4 @@ bench: build
 	@build/bin/dynem bench --json bench/results/latest.json
 
 clean:
-	rm -rf build build-asan build-tsan out
+	rm -rf build build-asan build-tsan build-runtime out

@@ -1,4 +1,4 @@
-/* bench_acquire.c — environment acquisition on the synthetic sweep (plugin/synth.c).
+/* bench_acquire.c — environment acquisition on the synthetic sweep (tests/support/synth.c).
  *
  * acquire.frame: median ms per depth frame (colour copy + stages 1–6), one thread,
  *   224×172 into 2000×1000, 240 frames; acquire.<stage> per stage; acquire.frame.thread_cpu
@@ -19,10 +19,14 @@
  * acquire.mse_gate: MSE of good frames (drifting sequence, exact poses) against bad
  *   frames (same frames with a tracking error: 1.5° rotation + 3 cm); false-accept and
  *   false-reject rates per threshold; the default DYNEM_DEFAULT_MSE_THRESHOLD comes
- *   from this sweep. */
+ *   from this sweep. Each bad twin is measured on its own acquirer holding the EM of
+ *   the good frames before it (untimed set-up), so no bad frame touches the EM the
+ *   good frames are measured against. */
 #include "bench.h"
-#include "acquire_internal.h"
+#include "dynem/acquire.h"
 #include "synth.h"
+
+#include <cglm/cglm.h>
 
 #include <math.h>
 #include <stdio.h>
@@ -134,14 +138,12 @@ DYNEM_BENCH(acquire_frame, "acquire.frame")
     char name[64];
     double best[SWEEP_FRAMES], ms[SWEEP_FRAMES]; /* best: per frame, the least over the passes */
     while (dynem_bench_iterate(b)) {
-        if (i > 0) {
-            double ms[DYNEM__STAGE_COUNT];
-            dynem__acquirer_stage_ms(a, ms);
-            for (int k = 0; k < DYNEM__STAGE_COUNT; ++k) {
-                snprintf(name, sizeof name, "acquire.%s", dynem__stage_names[k]);
-                dynem_bench_sample(b, name, ms[k]);
+        dynem_frame_stats last = {.struct_size = sizeof last};
+        if (i > 0 && dynem_acquirer_last_stats(a, &last) == DYNEM_OK)
+            for (int k = 0; k < DYNEM_ACQUIRE_STAGE_COUNT; ++k) {
+                snprintf(name, sizeof name, "acquire.%s", dynem_acquire_stage_name(k));
+                dynem_bench_sample(b, name, last.stage_ms[k]);
             }
-        }
         double c0 = thread_cpu_ms(), t0 = dynem_bench_now_ms();
         if (feed(a, &q, i) != DYNEM_OK) failures++;
         if (i < SWEEP_FRAMES) best[i] = dynem_bench_now_ms() - t0;
@@ -235,13 +237,15 @@ done:
 }
 
 /* Frobenius distance of the recovered 3×3 (+offset) from diag(1/g), relative. */
-static double matrix_error(const float M[16], const float g[3])
+static double matrix_error(const dynem_colour_correction* cc, const float g[3])
 {
+    int identity = 1; /* all zero = identity (dynem/dynem.h) */
+    for (int i = 0; i < 12; ++i) identity &= cc->matrix[i] == 0;
     double e = 0, n = 0;
     for (int c = 0; c < 4; ++c)
         for (int r = 0; r < 3; ++r) {
-            double want = (c == r) ? 1.0 / g[r] : 0;
-            e += (M[c * 4 + r] - want) * (M[c * 4 + r] - want);
+            double want = (c == r) ? 1.0 / g[r] : 0, got = identity ? (c == r) : cc->matrix[c * 3 + r];
+            e += (got - want) * (got - want);
             n += want * want;
         }
     return sqrt(e / n);
@@ -278,7 +282,7 @@ DYNEM_BENCH(acquire_colour_matrix, "acquire.colour_matrix")
             dynem_frame_stats st = {0};
             dynem_acquirer_last_stats(a, &st);
             float g[3] = {cases[k][0] * cases[k][1], cases[k][0] * cases[k][2], cases[k][0] * cases[k][3]};
-            double e = matrix_error(st.correction, g);
+            double e = matrix_error(&st.correction, g);
             if ((int)st.pairs < pairs_min) pairs_min = (int)st.pairs;
             worst[m] = fmax(worst[m], e);
             mean[m] += e / ncases;
@@ -303,17 +307,41 @@ static void perturb_pose(float pose[16], float angle, float shift, int k)
     float l = sqrtf(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]);
     for (int i = 0; i < 3; ++i) ax[i] /= l;
     float c = cosf(angle), s = sinf(angle), t = 1 - c;
-    float R[16] = {t * ax[0] * ax[0] + c,         t * ax[0] * ax[1] + s * ax[2], t * ax[0] * ax[2] - s * ax[1], 0,
-                   t * ax[0] * ax[1] - s * ax[2], t * ax[1] * ax[1] + c,         t * ax[1] * ax[2] + s * ax[0], 0,
-                   t * ax[0] * ax[2] + s * ax[1], t * ax[1] * ax[2] - s * ax[0], t * ax[2] * ax[2] + c,         0,
-                   shift * ax[1],                 shift * ax[2],                 shift * ax[0],                 1};
-    dynem__mat4_mul(pose, R, pose);
+    mat4 R = {{t * ax[0] * ax[0] + c,         t * ax[0] * ax[1] + s * ax[2], t * ax[0] * ax[2] - s * ax[1], 0},
+              {t * ax[0] * ax[1] - s * ax[2], t * ax[1] * ax[1] + c,         t * ax[1] * ax[2] + s * ax[0], 0},
+              {t * ax[0] * ax[2] + s * ax[1], t * ax[1] * ax[2] - s * ax[0], t * ax[2] * ax[2] + c,         0},
+              {shift * ax[1],                 shift * ax[2],                 shift * ax[0],                 1}};
+    mat4 P;
+    memcpy(P, pose, sizeof P);
+    glm_mat4_mul(P, R, P); /* pose · R: the error in the sensor frame */
+    memcpy(pose, P, sizeof P);
 }
 
 static int cmp_float(const void* a, const void* b)
 {
     float x = *(const float*)a, y = *(const float*)b;
     return (x > y) - (x < y);
+}
+
+/* The MSE of frame i under a tracking error against the EM of the good frames 0 … i−1,
+ * on an acquirer of its own (threshold 1: always accepted, then discarded). */
+static bool bad_twin_mse(dynem_context* ctx, sequence* q, int i, float* mse)
+{
+    dynem_acquirer* t = make_acquirer(ctx, q, DYNEM_COLOUR_MODEL_DEFAULT, 1.0f);
+    for (int k = 0; t && k < i; ++k) feed(t, q, k);
+    dynem__synth_frame* f = &q->f[i];
+    float saved[16], csaved[16];
+    memcpy(saved, f->depth_pose, sizeof saved);
+    memcpy(csaved, f->colour_pose, sizeof csaved);
+    perturb_pose(f->depth_pose, 1.5f * 3.14159f / 180, 0.03f, i);
+    perturb_pose(f->colour_pose, 1.5f * 3.14159f / 180, 0.03f, i);
+    dynem_frame_stats st = {.struct_size = sizeof st, .mse = -1};
+    if (t) feed(t, q, i), dynem_acquirer_last_stats(t, &st);
+    memcpy(f->depth_pose, saved, sizeof saved);
+    memcpy(f->colour_pose, csaved, sizeof csaved);
+    dynem_acquirer_destroy(t);
+    *mse = st.mse;
+    return st.mse >= 0;
 }
 
 DYNEM_BENCH(acquire_mse_gate, "acquire.mse_gate")
@@ -332,23 +360,8 @@ DYNEM_BENCH(acquire_mse_gate, "acquire.mse_gate")
     dynem_bench_set_reps(b, n - 1, 0);
     int i = 0;
     while (a && dynem_bench_iterate(b)) {
-        if (i > 0) {
-            /* the bad twin first, with the gate closed so it cannot touch the EM */
-            dynem__synth_frame* f = &q.f[i];
-            float saved[16], csaved[16];
-            memcpy(saved, f->depth_pose, sizeof saved);
-            memcpy(csaved, f->colour_pose, sizeof csaved);
-            perturb_pose(f->depth_pose, 1.5f * 3.14159f / 180, 0.03f, i);
-            perturb_pose(f->colour_pose, 1.5f * 3.14159f / 180, 0.03f, i);
-            dynem__acquirer_set_mse_threshold(a, 1e-30f);
-            feed(a, &q, i);
-            dynem_frame_stats st = {0};
-            dynem_acquirer_last_stats(a, &st);
-            if (st.mse >= 0) bad[nb++] = st.mse;
-            memcpy(f->depth_pose, saved, sizeof saved);
-            memcpy(f->colour_pose, csaved, sizeof csaved);
-            dynem__acquirer_set_mse_threshold(a, 1.0f);
-        }
+        float mse;
+        if (i > 0 && bad_twin_mse(ctx, &q, i, &mse)) bad[nb++] = mse;
         feed(a, &q, i);
         dynem_frame_stats st = {0};
         dynem_acquirer_last_stats(a, &st);

@@ -1,8 +1,10 @@
 /* bench_bake.c — transfer bake speed against error.
  *   bake.bunny  the Stanford bunny, 5 bands, 1024 rays/vertex, all cores; error.embree_ratio
- *               = bake wall time / Embree time of a bare loop tracing exactly the same rays
- *               (same sampler, 16-wide occlusion packets, same threads, same run; direction
- *               generation untimed there).
+ *               = bake wall time / Embree time of a bare loop tracing as many rays with the
+ *               same distribution (cosine-weighted stratified directions per vertex from
+ *               the bench's own generator: the bake's sampler is inside the library; 16-wide
+ *               occlusion packets, same threads, same run; direction generation untimed
+ *               there).
  *   bake.sweep  rays 64 … 16384: seconds and RMS transfer error against a 16384-ray bake
  *               with another seed (relative to the mean DC term); also uniform vs cosine
  *               sampling, plain vs complement estimator and adaptive vs fixed count at equal
@@ -12,8 +14,8 @@
  *               matched by position). Writes bench/results/bake_draco.md. */
 #include "bench.h"
 #include "dynem/bake.h"
-#include "transfer_internal.h"
 
+#include <cglm/cglm.h>
 #include <embree3/rtcore.h>
 #include <math.h>
 #include <pthread.h>
@@ -43,6 +45,40 @@ static dynem_asset* load_bunny(dynem_bench* b)
 }
 
 /* ---- bare Embree loop --------------------------------------------------------------- */
+
+static uint32_t hash32(uint32_t x)
+{
+    x ^= x >> 16, x *= 0x7feb352du, x ^= x >> 15, x *= 0x846ca68bu, x ^= x >> 16;
+    return x;
+}
+
+static float radical_inverse2(uint32_t k)
+{
+    k = (k << 16) | (k >> 16);
+    k = ((k & 0x00ff00ffu) << 8) | ((k & 0xff00ff00u) >> 8);
+    k = ((k & 0x0f0f0f0fu) << 4) | ((k & 0xf0f0f0f0u) >> 4);
+    k = ((k & 0x33333333u) << 2) | ((k & 0xccccccccu) >> 2);
+    k = ((k & 0x55555555u) << 1) | ((k & 0xaaaaaaaau) >> 1);
+    return (float)(k * 0x1p-32);
+}
+
+/* count cosine-weighted directions around the unit normal n: a Hammersley set rotated
+ * per vertex (Cranley–Patterson, from a hash of the index), as the bake's rays are
+ * distributed; a zero normal (NaN vertex) gets +Y. */
+static void cosine_directions(const float nf[3], uint32_t vertex, int count, float (*dirs)[3])
+{
+    vec3 n = {nf[0], nf[1], nf[2]}, t, bt;
+    if (glm_vec3_norm2(n) == 0) n[1] = 1;
+    vec3 other = {fabsf(n[0]) < 0.9f ? 1.0f : 0.0f, fabsf(n[0]) < 0.9f ? 0.0f : 1.0f, 0};
+    glm_vec3_crossn(n, other, t);
+    glm_vec3_cross(n, t, bt);
+    float r1 = (float)(hash32(vertex) * 0x1p-32), r2 = (float)(hash32(vertex ^ 0x9e3779b9u) * 0x1p-32);
+    for (int k = 0; k < count; ++k) {
+        float u = fmodf((k + 0.5f) / count + r1, 1.0f), v = fmodf(radical_inverse2((uint32_t)k) + r2, 1.0f);
+        float r = sqrtf(u), phi = 2 * (float)M_PI * v, z = sqrtf(1 - u);
+        for (int c = 0; c < 3; ++c) dirs[k][c] = r * cosf(phi) * t[c] + r * sinf(phi) * bt[c] + z * n[c];
+    }
+}
 typedef struct raw_job {
     RTCScene scene;
     const dynem_asset* a;
@@ -67,18 +103,13 @@ static void* raw_worker(void* arg)
     struct RTCRay16 ray __attribute__((aligned(64)));
     int valid[16] __attribute__((aligned(64)));
     float(*dirs)[3] = malloc(sizeof(float) * 3 * (size_t)j->rays);
-    float* weight = malloc(sizeof(float) * (size_t)j->rays);
     uint64_t occ = 0;
     double traced_ms = 0, traced_cpu = 0;
     for (;;) {
         uint32_t v = atomic_fetch_add(&j->next, 1);
         if (v >= j->a->vertex_count) break;
         const float *p = j->a->positions + 3 * v, *nf = j->a->normals + 3 * v;
-        double n[3] = {nf[0], nf[1], nf[2]}, t[3], bt[3];
-        uint32_t s1, s2;
-        dynem__bake_scramble(1, v, &s1, &s2);
-        dynem__bake_basis(n, t, bt);
-        dynem__bake_directions(n, t, bt, s1, s2, 0, 0, (uint32_t)j->rays, dirs, weight); /* untimed */
+        cosine_directions(nf, v, j->rays, dirs); /* untimed */
         float o[3] = {p[0] + nf[0] * j->eps, p[1] + nf[1] * j->eps, p[2] + nf[2] * j->eps};
         double t0 = dynem_bench_now_ms(), c0 = cpu_ms(CLOCK_THREAD_CPUTIME_ID);
         for (int base = 0; base < j->rays; base += 16) {
@@ -95,7 +126,7 @@ static void* raw_worker(void* arg)
         traced_ms += dynem_bench_now_ms() - t0;
         traced_cpu += cpu_ms(CLOCK_THREAD_CPUTIME_ID) - c0;
     }
-    free(dirs), free(weight);
+    free(dirs);
     atomic_fetch_add(&j->occluded, occ);
     double* out = malloc(2 * sizeof *out);
     if (out) out[0] = traced_ms, out[1] = traced_cpu;

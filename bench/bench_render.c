@@ -1,5 +1,7 @@
 /* bench_render.c — the renderer on llvmpipe at 1280×720: SH-transfer shading against a
- * flat-colour shader on the same mesh (error.flat_ratio, goal ≤ 1.5×), the band-count
+ * flat-colour shader on the same mesh (error.flat_ratio, goal ≤ 1.5×; the flat shader is
+ * the object program replaced through the public shader_source override, so both draws
+ * take the same path and differ only in the shaders), the band-count
  * variant (time saved, error cost), the full composite, and PSNR against the CPU
  * reference. Mesh: the Stanford bunny (../shared/data/meshes/bunny.glb) with analytic
  * unshadowed 5-band transfer when the build has the glTF importer, else the procedural
@@ -7,7 +9,6 @@
 #include "bench.h"
 #include "headless.h"
 #include "render_tool.h"
-#include "render_internal.h"
 #include "render_scene.h"
 
 #include "dynem/render.h"
@@ -73,10 +74,25 @@ static void bounds(const dynem_scene_mesh* m, float lo[3], float hi[3])
         for (int k = 0; k < 3; ++k) lo[k] = fminf(lo[k], m->positions[3 * v + k]), hi[k] = fmaxf(hi[k], m->positions[3 * v + k]);
 }
 
-static double timed(dynem_headless* h, dynem_renderer* r, const dynem_render_frame_desc* d, int flat)
+/* The flat-colour baseline: position only, one constant colour (the renderer inserts its
+ * #define lines after #version; this program ignores them). */
+static const char* flat_shader_source(const char* name, void* user)
+{
+    (void)user;
+    if (!strcmp(name, "object.vert.glsl"))
+        return "#version 300 es\nprecision highp float;\nuniform mat4 u_mvp;\n"
+               "layout(location = 0) in vec3 a_position;\n"
+               "void main() { gl_Position = u_mvp * vec4(a_position, 1.0); }\n";
+    if (!strcmp(name, "object.frag.glsl"))
+        return "#version 300 es\nprecision highp float;\nout vec4 o_color;\n"
+               "void main() { o_color = vec4(0.8, 0.8, 0.8, 1.0); }\n";
+    return NULL;
+}
+
+static double timed(dynem_headless* h, dynem_renderer* r, const dynem_render_frame_desc* d)
 {
     double t0 = dynem_bench_now_ms();
-    dynem_status s = flat ? dynem__render_flat(r, d) : dynem_render_frame(r, d);
+    dynem_status s = dynem_render_frame(r, d);
     dynem_headless_finish(h);
     return s == DYNEM_OK ? dynem_bench_now_ms() - t0 : NAN;
 }
@@ -91,16 +107,18 @@ DYNEM_BENCH(render_bunny, "render.bunny")
     }
     dynem_scene_mesh mesh = {0}, plane = {0};
     const char* mesh_name = "";
-    dynem_renderer* r = NULL;
-    dynem_render_mesh* gm = NULL;
+    dynem_renderer *r = NULL, *flat_r = NULL;
+    dynem_render_mesh *gm = NULL, *flat_gm = NULL;
     dynem_render_plane* gp = NULL;
     uint8_t *img = malloc((size_t)BW * BH * 4), *ref = malloc((size_t)BW * BH * 4), *mask = malloc((size_t)BW * BH);
     uint8_t* background = malloc((size_t)BW * BH * 4);
     double* radiance = NULL;
     float sh[BENCH_BANDS * BENCH_BANDS * 3];
     dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = h};
+    dynem_renderer_desc flat_rd = rd;
+    flat_rd.shader_source = flat_shader_source;
     if (!img || !ref || !mask || !background || bench_mesh(&mesh, &mesh_name) ||
-        dynem_renderer_create(NULL, &rd, &r) != DYNEM_OK) {
+        dynem_renderer_create(NULL, &rd, &r) != DYNEM_OK || dynem_renderer_create(NULL, &flat_rd, &flat_r) != DYNEM_OK) {
         dynem_bench_skip(b, "set-up failed");
         goto done;
     }
@@ -120,15 +138,16 @@ DYNEM_BENCH(render_bunny, "render.bunny")
                                   .index_count = plane.index_count, .indices = plane.indices,
                                   .transfer_bands = BENCH_BANDS, .transfer_with = plane.transfer,
                                   .transfer_without = plane.transfer_without};
-    if (dynem_render_mesh_create(r, &md, &gm) != DYNEM_OK || dynem_render_plane_create(r, &pd, &gp) != DYNEM_OK) {
+    if (dynem_render_mesh_create(r, &md, &gm) != DYNEM_OK || dynem_render_plane_create(r, &pd, &gp) != DYNEM_OK ||
+        dynem_render_mesh_create(flat_r, &md, &flat_gm) != DYNEM_OK) {
         dynem_bench_skip(b, dynem_last_error());
         goto done;
     }
     for (size_t p = 0; p < (size_t)BW * BH; ++p)
         background[4 * p] = 180, background[4 * p + 1] = 170, background[4 * p + 2] = 160, background[4 * p + 3] = 255;
     dynem_scene_lighting(BENCH_BANDS, sh);
-    dynem_render_frame_desc d = {.clear = 1, .sh_bands = BENCH_BANDS, .sh = sh, .mesh = gm};
-    dynem_render_default_camera(lo, hi, BW, BH, &d.camera);
+    dynem_render_frame_desc d = {.clear = 1, .sh_bands = BENCH_BANDS, .sh = (const float(*)[3])sh, .mesh = gm};
+    dynem_render_default_camera(lo, hi, BW, BH, &d.camera, &d.near_plane, &d.far_plane);
     d.model[0] = d.model[5] = d.model[10] = d.model[15] = 1;
     dynem_bench_param_str(b, "mesh", mesh_name);
     dynem_bench_param(b, "vertices", mesh.vertex_count);
@@ -139,10 +158,11 @@ DYNEM_BENCH(render_bunny, "render.bunny")
     dynem_bench_param_str(b, "gl", dynem_renderer_gl_info(r));
 
     /* warm-up of every program (first draws JIT-compile) */
-    dynem_render_frame_desc d3 = d, full = d;
+    dynem_render_frame_desc d3 = d, full = d, flat = d;
     d3.shade_bands = 3;
     full.plane = gp, full.background_rgba8 = background, full.background_width = BW, full.background_height = BH;
-    for (int i = 0; i < 2; ++i) timed(h, r, &d, 0), timed(h, r, &d, 1), timed(h, r, &d3, 0), timed(h, r, &full, 0);
+    flat.mesh = flat_gm;
+    for (int i = 0; i < 2; ++i) timed(h, r, &d), timed(h, flat_r, &flat), timed(h, r, &d3), timed(h, r, &full);
 
     while (dynem_bench_iterate(b)) {
         dynem_render_frame(r, &d);
@@ -151,10 +171,10 @@ DYNEM_BENCH(render_bunny, "render.bunny")
     /* interleaved runs for the ratios (same load on the shared machine for each) */
     double sh_ms[REPS], flat_ms[REPS], b3_ms[REPS], full_ms[REPS];
     for (int i = 0; i < REPS; ++i) {
-        sh_ms[i] = timed(h, r, &d, 0);
-        flat_ms[i] = timed(h, r, &d, 1);
-        b3_ms[i] = timed(h, r, &d3, 0);
-        full_ms[i] = timed(h, r, &full, 0);
+        sh_ms[i] = timed(h, r, &d);
+        flat_ms[i] = timed(h, flat_r, &flat);
+        b3_ms[i] = timed(h, r, &d3);
+        full_ms[i] = timed(h, r, &full);
         dynem_bench_sample(b, "render.bunny.flat", flat_ms[i]);
         dynem_bench_sample(b, "render.bunny.bands3", b3_ms[i]);
         dynem_bench_sample(b, "render.bunny.composite", full_ms[i]);
@@ -168,7 +188,8 @@ DYNEM_BENCH(render_bunny, "render.bunny")
     /* accuracy: GL against the CPU reference (double), 5 bands and the 3-band variant */
     radiance = malloc(sizeof(double) * 3 * mesh.vertex_count);
     const double identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-    dynem_ref_frame rf = {.camera = d.camera, .mesh = &mesh, .radiance = radiance, .albedo = {0.8, 0.75, 0.7}};
+    dynem_ref_frame rf = {.camera = d.camera, .near_plane = d.near_plane, .far_plane = d.far_plane, .mesh = &mesh,
+                          .radiance = radiance, .albedo = {0.8, 0.75, 0.7}};
     int n = 0;
     for (int pass = 0; radiance && pass < 2; ++pass) {
         int bands = pass ? 3 : BENCH_BANDS;
@@ -205,8 +226,10 @@ DYNEM_BENCH(render_bunny, "render.bunny")
 done:
     free(radiance);
     dynem_render_mesh_destroy(gm);
+    dynem_render_mesh_destroy(flat_gm);
     dynem_render_plane_destroy(gp);
     dynem_renderer_destroy(r);
+    dynem_renderer_destroy(flat_r);
     dynem_headless_destroy(h);
     dynem_scene_mesh_free(&mesh);
     dynem_scene_mesh_free(&plane);

@@ -1,6 +1,7 @@
 /* bench_replay.c — replay.synthetic: the whole pipeline per depth frame as `dynem replay
- * --mesh` runs it (colour + depth submit → stages 1–6 → incremental SH → render over the
- * camera image, read back), on the synthetic room with a viewing phase; the object is
+ * --mesh` runs it (colour + depth pushed to a synchronous dynem_session → stages 1–6 →
+ * incremental SH → render over the camera image, read back; tools/replay_stages.c), on
+ * the synthetic room with a viewing phase; the object is
  * the procedural ~35k-vertex "blob" with analytic transfer (no bake in the bench).
  * replay.synthetic.render: ms per rendered frame (background upload, plane, object,
  * read-back); replay.synthetic.sh: ms of the SH update per accepted frame. */
@@ -20,7 +21,6 @@ DYNEM_BENCH(replay_synthetic, "replay.synthetic")
     dynem__synth* s = dynem__synth_create(&sd);
     dynem__synth_frame* f = calloc(FRAMES, sizeof *f);
     dynem_context* ctx = NULL;
-    dynem_acquirer* acq = NULL;
     replay_stages* rs = NULL;
     replay_options ro = {.procedural = "blob"};
     int rendered = 0; /* the sensor simulation is set-up, not pipeline: render all frames first */
@@ -32,8 +32,8 @@ DYNEM_BENCH(replay_synthetic, "replay.synthetic")
     }
     dynem_acquirer_desc ad = {.struct_size = sizeof ad};
     dynem__synth_origin(s, ad.origin);
-    if (dynem_acquirer_create(ctx, &ad, &acq) != DYNEM_OK) {
-        dynem_bench_skip(b, "acquirer creation failed");
+    if (replay_stages_start(rs, ctx, &ad)) {
+        dynem_bench_skip(b, "session creation failed");
         goto done;
     }
     dynem_bench_param(b, "frames", FRAMES);
@@ -47,11 +47,8 @@ DYNEM_BENCH(replay_synthetic, "replay.synthetic")
         dynem_depth_frame d;
         dynem__synth_colour_desc(s, &f[i], &c);
         dynem__synth_depth_desc(&f[i], &d);
-        double t0 = dynem_bench_now_ms();
-        if (dynem_acquirer_submit_colour(acq, &c) || dynem_acquirer_submit_depth(acq, &d)) failures++;
         dynem_frame_stats st = {.struct_size = sizeof st};
-        dynem_acquirer_last_stats(acq, &st);
-        if (replay_stages_frame(rs, acq, &st, &c, dynem_bench_now_ms() - t0)) failures++;
+        if (replay_stages_frame(rs, &c, &d, &st)) failures++;
         double sh_ms, render_ms;
         replay_stages_last_ms(rs, &sh_ms, &render_ms);
         if (i >= 4) {
@@ -63,7 +60,6 @@ DYNEM_BENCH(replay_synthetic, "replay.synthetic")
     dynem_bench_error(b, "failures", failures);
 done:
     replay_stages_close(rs, 0);
-    dynem_acquirer_destroy(acq);
     dynem_context_destroy(ctx);
     for (int k = 0; f && k < rendered; ++k) dynem__synth_frame_free(&f[k]);
     free(f);

@@ -29,6 +29,9 @@ static double cpu_ms(void)
 
 static double uni(uint64_t* s) { return (double)(rng(s) >> 11) * (1.0 / 9007199254740992.0); }
 
+/* The projector's input over the bench's arrays (W and H in scope). */
+#define EM_VIEW(colour_, known_) (&(dynem_em_view){.width = W, .height = H, .colour = (colour_), .known = (known_)})
+
 /* A probe resampled to W×H (bilinear, wrapping in φ), or a synthetic sky + sun. */
 static float* make_em(int W, int H, const char** source)
 {
@@ -97,7 +100,7 @@ DYNEM_BENCH(sh_project, "sh.project")
     int it = 0;
     while (dynem_bench_iterate(b)) {
         double t0 = cpu_ms();
-        dynem_sh_projector_project(p, rgb, NULL, c);
+        dynem_sh_projector_project(p, EM_VIEW(rgb, NULL), c);
         if (it++ >= 2) dynem_bench_sample(b, "sh.project.thread_cpu", cpu_ms() - t0); /* after warm-up */
     }
     static double ref[B * B][3];
@@ -118,7 +121,7 @@ DYNEM_BENCH(sh_project, "sh.project")
         }
         for (int r = 0; r < 5; ++r) {
             double t0 = dynem_bench_now_ms(), c0 = cpu_ms();
-            dynem_sh_projector_project(p, rgb, known, c);
+            dynem_sh_projector_project(p, EM_VIEW(rgb, known), c);
             dynem_bench_sample(b, "sh.project.with_fill", dynem_bench_now_ms() - t0);
             dynem_bench_sample(b, "sh.project.with_fill_thread_cpu", cpu_ms() - c0);
         }
@@ -140,7 +143,7 @@ DYNEM_BENCH(sh_project, "sh.project")
         }
         for (int r = 0; r < 7; ++r) {
             double t0 = dynem_bench_now_ms(), c0 = cpu_ms();
-            dynem_sh_projector_project(p, rgb, known, c);
+            dynem_sh_projector_project(p, EM_VIEW(rgb, known), c);
             if (r < 2) continue; /* warm-up */
             dynem_bench_sample(b, "sh.project.half_missing", dynem_bench_now_ms() - t0);
             dynem_bench_sample(b, "sh.project.half_missing_thread_cpu", cpu_ms() - c0);
@@ -203,7 +206,7 @@ DYNEM_BENCH(sh_incremental, "sh.incremental")
         total += frames[f].n;
     }
     float c[B * B][3];
-    dynem_sh_projector_project(p, rgb, known, c);
+    dynem_sh_projector_project(p, EM_VIEW(rgb, known), c);
     dynem_bench_set_reps(b, 60, 4);
     dynem_bench_param(b, "width", W), dynem_bench_param(b, "height", H), dynem_bench_param(b, "bands", B);
     dynem_bench_param(b, "fill_radius", 50);
@@ -218,7 +221,7 @@ DYNEM_BENCH(sh_incremental, "sh.incremental")
             for (int ch = 0; ch < 3; ++ch) rgb[3 * (size_t)g + ch] = (float)(uni(&s) * 2.0);
         }
         double t0 = dynem_bench_now_ms(), c0 = cpu_ms();
-        dynem_sh_projector_update(p, rgb, known, fr->idx, fr->n, c);
+        dynem_sh_projector_update(p, EM_VIEW(rgb, known), fr->idx, fr->n, c);
         double dt = dynem_bench_now_ms() - t0;
         dynem_bench_sample(b, "sh.incremental.update_only", dt);
         dynem_bench_sample(b, "sh.incremental.update_thread_cpu", cpu_ms() - c0);
@@ -227,13 +230,13 @@ DYNEM_BENCH(sh_incremental, "sh.incremental")
     dynem_bench_sample_error(b, "sh.incremental.update_only", "ns_per_changed_texel", update_ms * 1e6 / changed);
     dynem_bench_error(b, "ns_per_changed_texel", update_ms * 1e6 / changed);
     float ref[B * B][3];
-    dynem_sh_projector_project(full, rgb, known, ref);
+    dynem_sh_projector_project(full, EM_VIEW(rgb, known), ref);
     double num = 0, den = 0;
     for (int i = 0; i < B * B; ++i)
         for (int ch = 0; ch < 3; ++ch) num = fmax(num, fabs(c[i][ch] - ref[i][ch])), den = fmax(den, fabs(ref[i][ch]));
     dynem_bench_error(b, "drift_vs_full_rel", num / den);
     double t0 = dynem_bench_now_ms();
-    dynem_sh_projector_project(full, rgb, known, ref);
+    dynem_sh_projector_project(full, EM_VIEW(rgb, known), ref);
     dynem_bench_sample(b, "sh.incremental.full_with_fill_for_comparison", dynem_bench_now_ms() - t0);
 done:
     dynem_sh_projector_destroy(p);
@@ -357,10 +360,10 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
                 char name[64];
                 snprintf(name, sizeof name, "sh.sweep.%dx%d.b%d", W, H, B);
                 double t[4];
-                dynem_sh_projector_project(p, rgb, NULL, c); /* warm-up */
+                dynem_sh_projector_project(p, EM_VIEW(rgb, NULL), c); /* warm-up */
                 for (int r = 0; r < 3; ++r) {
                     double t0 = cpu_ms(); /* thread CPU time: robust on a shared machine */
-                    dynem_sh_projector_project(p, rgb, NULL, c);
+                    dynem_sh_projector_project(p, EM_VIEW(rgb, NULL), c);
                     t[r] = cpu_ms() - t0;
                     dynem_bench_sample(b, name, t[r]);
                 }
@@ -445,7 +448,7 @@ DYNEM_BENCH(sh_ops, "sh.ops")
     float sun[25][3];
     dynem_sh_projector* p = NULL;
     dynem_sh_projector_desc d = {.width = W, .height = H, .bands = 5};
-    if (dynem_sh_projector_create(&d, &p) == DYNEM_OK) dynem_sh_projector_project(p, rgb, NULL, sun);
+    if (dynem_sh_projector_create(&d, &p) == DYNEM_OK) dynem_sh_projector_project(p, EM_VIEW(rgb, NULL), sun);
     dynem_sh_projector_destroy(p);
     dynem_bench_set_reps(b, 15, 1);
     dynem_bench_param(b, "rotate_bands", B), dynem_bench_param(b, "irradiance_normals", N);

@@ -14,8 +14,12 @@
 #define MAX_COLOUR_SLOTS 16
 #define ROBUST_K 3.0 /* inlier residual bound, in RMS of the previous fit */
 
-const char* const dynem__stage_names[DYNEM__STAGE_COUNT] = {"rgbd", "reliability", "holes", "pairs", "colour",
-                                                           "envmap"};
+const char* dynem_acquire_stage_name(int stage)
+{
+    static const char* const names[DYNEM_ACQUIRE_STAGE_COUNT] = {"rgbd", "reliability", "holes", "pairs", "colour",
+                                                                  "envmap"};
+    return stage >= 0 && stage < DYNEM_ACQUIRE_STAGE_COUNT ? names[stage] : NULL;
+}
 
 typedef struct colour_slot {
     bool used;
@@ -35,16 +39,32 @@ struct dynem_acquirer {
     dynem__em em;
     colour_slot slots[MAX_COLOUR_SLOTS];
     uint64_t arrivals;
-    float M[16], Minv[16];
+    float M[16], Minv[16];           /* the correction as the stages apply it (4×4 on (r, g, b, 1)) */
+    dynem_colour_correction correction; /* the same, as callers get it (set with M and Minv) */
     bool have_stats;
     dynem_frame_stats stats;
     uint32_t frames;
     bool have_prev_device;
     float prev_device[3];
-    double stage_ms[DYNEM__STAGE_COUNT];
 };
 
 static const float identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+
+/* The 3×4 [M | b] of a column-major 4×4 affine colour matrix on (r, g, b, 1). */
+static void affine_3x4(const float m[16], float out[12])
+{
+    for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 3; ++r) out[c * 3 + r] = m[c * 4 + r];
+}
+
+/* Sets the correction (current → reference) and its inverse, both forms at once. */
+static void set_correction(dynem_acquirer* a, const float M[16], const float Minv[16])
+{
+    memcpy(a->M, M, sizeof a->M);
+    memcpy(a->Minv, Minv, sizeof a->Minv);
+    affine_3x4(M, a->correction.matrix);
+    affine_3x4(Minv, a->correction.inverse);
+}
 
 const char* dynem_frame_outcome_string(dynem_frame_outcome o)
 {
@@ -86,7 +106,7 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
     DEF(min_exposed_fraction, 0.05f);
     DEF(max_colour_dt, 0.1f);
     DEF(max_pose_jump, 1.0f);
-    DEF(colour_buffer, 3);
+    DEF(colour_buffer, DYNEM_DEFAULT_COLOUR_BUFFER);
     if (d->colour_model == DYNEM_COLOUR_MODEL_DEFAULT) d->colour_model = DYNEM_COLOUR_MODEL_DIAGONAL;
     if (d->em_splat == DYNEM_EM_SPLAT_DEFAULT) d->em_splat = DYNEM_EM_SPLAT_TRIANGLES;
 #undef DEF
@@ -183,8 +203,7 @@ dynem_status dynem_acquirer_create(dynem_context* ctx, const dynem_acquirer_desc
     }
     memcpy(em->origin, d.origin, sizeof em->origin);
     dynem__em_clear(em);
-    memcpy(a->M, identity, sizeof identity);
-    memcpy(a->Minv, identity, sizeof identity);
+    set_correction(a, identity, identity);
     *out = a;
     return DYNEM_OK;
 }
@@ -203,25 +222,36 @@ const char* dynem__colour_frame_problem(dynem_colour_frame* c, char* buf, size_t
 {
     if (c->format != DYNEM_PIXEL_NV21 && c->format != DYNEM_PIXEL_RGBA8)
         return snprintf(buf, n, "unknown pixel format %d", (int)c->format), buf;
-    if (c->width < 2 || c->height < 2 || c->width > 16384 || c->height > 16384)
-        return snprintf(buf, n, "size %dx%d out of [2, 16384]", c->width, c->height), buf;
+    const int w = c->camera.width, h = c->camera.height;
+    if (w < 2 || h < 2 || w > 16384 || h > 16384)
+        return snprintf(buf, n, "camera size %dx%d out of [2, 16384]", w, h), buf;
     bool nv21 = c->format == DYNEM_PIXEL_NV21;
-    if (nv21 && ((c->width | c->height) & 1))
-        return snprintf(buf, n, "NV21 needs an even width and height (%dx%d)", c->width, c->height), buf;
-    int min0 = nv21 ? c->width : 4 * c->width;
+    if (nv21 && ((w | h) & 1)) return snprintf(buf, n, "NV21 needs an even width and height (%dx%d)", w, h), buf;
+    int min0 = nv21 ? w : 4 * w;
     if (c->strides[0] == 0) c->strides[0] = min0;
-    if (nv21 && c->strides[1] == 0) c->strides[1] = c->width;
+    if (nv21 && c->strides[1] == 0) c->strides[1] = w;
     if (!c->planes[0] || (nv21 && !c->planes[1])) return "image plane pointer is NULL";
-    if (c->strides[0] < min0 || (nv21 && c->strides[1] < c->width))
+    if (c->strides[0] < min0 || (nv21 && c->strides[1] < w))
         return snprintf(buf, n, "row stride smaller than the row (%d, %d)", c->strides[0], c->strides[1]), buf;
-    return pose_time_problem(c->pose, &c->intrinsics, c->timestamp);
+    return pose_time_problem(c->camera.pose, &c->camera.intrinsics, c->timestamp);
 }
 
 const char* dynem__depth_frame_problem(const dynem_depth_frame* c, char* buf, size_t n)
 {
     if (c->point_count && !c->points) return snprintf(buf, n, "points is NULL with point_count %u", c->point_count), buf;
     if (c->point_count > (1u << 26)) return snprintf(buf, n, "point_count %u exceeds 2^26", c->point_count), buf;
-    return pose_time_problem(c->pose, &c->intrinsics, c->timestamp);
+    return pose_time_problem(c->camera.pose, &c->camera.intrinsics, c->timestamp);
+}
+
+const char* dynem__depth_size_problem(const dynem_camera* camera, int depth_width, int depth_height, char* buf,
+                                      size_t n)
+{
+    if ((camera->width == 0 && camera->height == 0) ||
+        (camera->width == depth_width && camera->height == depth_height))
+        return NULL;
+    return snprintf(buf, n, "camera size %dx%d is not the desc's depth size %dx%d (0x0 = that size)", camera->width,
+                    camera->height, depth_width, depth_height),
+           buf;
 }
 
 static dynem_status check_colour(dynem_acquirer* a, const dynem_colour_frame* f, dynem_colour_frame* c)
@@ -248,8 +278,9 @@ dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_
         if (!slot || s->arrival < slot->arrival) slot = s;
     }
     bool nv21 = c.format == DYNEM_PIXEL_NV21;
-    size_t row0 = nv21 ? (size_t)c.width : 4 * (size_t)c.width;
-    size_t need = row0 * c.height + (nv21 ? (size_t)c.width * (c.height / 2) : 0);
+    const int w = c.camera.width, h = c.camera.height;
+    size_t row0 = nv21 ? (size_t)w : 4 * (size_t)w;
+    size_t need = row0 * h + (nv21 ? (size_t)w * (h / 2) : 0);
     if (need > slot->capacity) {
         uint8_t* p = malloc(need);
         if (!p) return dynem__fail(a->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_submit_colour: out of memory");
@@ -257,18 +288,18 @@ dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_
         slot->data = p;
         slot->capacity = need;
     }
-    for (int y = 0; y < c.height; ++y) memcpy(slot->data + row0 * y, c.planes[0] + (size_t)c.strides[0] * y, row0);
+    for (int y = 0; y < h; ++y) memcpy(slot->data + row0 * y, c.planes[0] + (size_t)c.strides[0] * y, row0);
     if (nv21)
-        for (int y = 0; y < c.height / 2; ++y)
-            memcpy(slot->data + row0 * c.height + (size_t)c.width * y, c.planes[1] + (size_t)c.strides[1] * y, c.width);
+        for (int y = 0; y < h / 2; ++y)
+            memcpy(slot->data + row0 * h + (size_t)w * y, c.planes[1] + (size_t)c.strides[1] * y, (size_t)w);
     slot->used = true;
     slot->arrival = ++a->arrivals;
     slot->timestamp = c.timestamp;
-    slot->img = (dynem__image){.format = c.format, .width = c.width, .height = c.height,
-                               .planes = {slot->data, nv21 ? slot->data + row0 * c.height : NULL},
-                               .strides = {(int)row0, nv21 ? c.width : 0}};
-    memcpy(slot->pose, c.pose, sizeof slot->pose);
-    slot->k = c.intrinsics;
+    slot->img = (dynem__image){.format = c.format, .width = w, .height = h,
+                               .planes = {slot->data, nv21 ? slot->data + row0 * h : NULL},
+                               .strides = {(int)row0, nv21 ? w : 0}};
+    memcpy(slot->pose, c.camera.pose, sizeof slot->pose);
+    slot->k = c.camera.intrinsics;
     return DYNEM_OK;
 }
 
@@ -296,6 +327,7 @@ static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, d
     if (st != DYNEM_OK) return st;
     char buf[128];
     const char* p = dynem__depth_frame_problem(c, buf, sizeof buf);
+    if (!p) p = dynem__depth_size_problem(&c->camera, a->d.depth_width, a->d.depth_height, buf, sizeof buf);
     if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
     if (points_all_valid(c->points, c->point_count)) return DYNEM_OK; /* the usual case, vectorised */
     for (uint32_t i = 0; i < c->point_count; ++i) { /* which point is bad, for the message */
@@ -333,24 +365,22 @@ static const colour_slot* nearest_colour(const dynem_acquirer* a, double t)
 static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colour_slot* col, dynem_frame_stats* st)
 {
     const dynem_acquirer_desc* d = &a->d;
+    const dynem_intrinsics* dk = &f->camera.intrinsics;
+    double* ms = st->stage_ms;
     dynem__frame_geom g;
-    memcpy(g.depth_to_world, f->pose, sizeof g.depth_to_world);
-    float world_to_colour[16];
-    dynem__mat4_rigid_inverse(col->pose, world_to_colour);
-    dynem__mat4_mul(world_to_colour, f->pose, g.depth_to_colour);
-    memcpy(g.device, &f->pose[12], sizeof g.device);
+    dynem__frame_geom_make(f->camera.pose, col->pose, &g);
 
     double t0 = now_ms();
-    dynem__rgbd_prepare_rays(&a->im, &f->intrinsics);
-    st->placed = dynem__rgbd_build(&a->im, f->points, f->point_count, d->confidence_threshold, &f->intrinsics, &g,
-                                   &col->img, &col->k);
+    dynem__rgbd_prepare_rays(&a->im, dk);
+    st->placed = dynem__rgbd_build(&a->im, f->points, f->point_count, d->confidence_threshold, dk, &g, &col->img,
+                                   &col->k);
     double t1 = now_ms();
     uint32_t exposed = 0, coloured = 0;
     st->reliable = dynem__label_reliable(&a->im, d->exposure_low, d->exposure_high, d->flatness_chi2,
                                          d->depth_noise_a, d->depth_noise_b, &exposed, &coloured);
     double t2 = now_ms();
-    a->stage_ms[DYNEM__STAGE_FRAME] = t1 - t0;
-    a->stage_ms[DYNEM__STAGE_RELIABILITY] = t2 - t1;
+    ms[DYNEM_ACQUIRE_STAGE_RGBD] = t1 - t0;
+    ms[DYNEM_ACQUIRE_STAGE_RELIABILITY] = t2 - t1;
     if (st->placed == 0 || coloured == 0) {
         st->outcome = DYNEM_FRAME_EMPTY;
         return;
@@ -365,8 +395,8 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
     dynem__em_locate(&a->im, &a->em, &g);
     st->pairs = dynem__collect_pairs(&a->im, &a->em, d->pair_depth_diff, d->exposure_high);
     double t4 = now_ms();
-    a->stage_ms[DYNEM__STAGE_HOLES] = t3 - t2;
-    a->stage_ms[DYNEM__STAGE_PAIRS] = t4 - t3;
+    ms[DYNEM_ACQUIRE_STAGE_HOLES] = t3 - t2;
+    ms[DYNEM_ACQUIRE_STAGE_PAIRS] = t4 - t3;
 
     float M[16], Minv[16];
     memcpy(M, a->M, sizeof M);
@@ -400,14 +430,13 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
         }
     }
     double t5 = now_ms();
-    a->stage_ms[DYNEM__STAGE_COLOUR] = t5 - t4;
+    ms[DYNEM_ACQUIRE_STAGE_COLOUR] = t5 - t4;
     if (!accept) return;
-    memcpy(a->M, M, sizeof M);
-    memcpy(a->Minv, Minv, sizeof Minv);
+    set_correction(a, M, Minv);
     dynem__em_rules rules = {d->trusted_radius, d->removal_distance, d->depth_noise_a, d->depth_noise_b,
                              d->exposure_high, d->em_splat == DYNEM_EM_SPLAT_TRIANGLES};
     st->em_pixels_changed = dynem__em_update(&a->em, &a->im, M, &g, &rules);
-    a->stage_ms[DYNEM__STAGE_ENVMAP] = now_ms() - t5;
+    ms[DYNEM_ACQUIRE_STAGE_ENVMAP] = now_ms() - t5;
     st->accepted = 1;
     st->outcome = DYNEM_FRAME_ACCEPTED;
 }
@@ -420,9 +449,8 @@ dynem_status dynem_acquirer_submit_depth(dynem_acquirer* a, const dynem_depth_fr
     /* validated: from here on nothing fails */
     dynem_frame_stats st = {.struct_size = sizeof st, .index = a->frames, .timestamp = f.timestamp,
                             .colour_timestamp = -1, .points = f.point_count, .mse = -1};
-    memset(a->stage_ms, 0, sizeof a->stage_ms);
     dynem__em_forget_changes(&a->em);
-    const float* dev = &f.pose[12];
+    const float* dev = &f.camera.pose[12];
     bool jump = false;
     if (a->have_prev_device) {
         float dx = dev[0] - a->prev_device[0], dy = dev[1] - a->prev_device[1], dz = dev[2] - a->prev_device[2];
@@ -436,7 +464,7 @@ dynem_status dynem_acquirer_submit_depth(dynem_acquirer* a, const dynem_depth_fr
     else if (f.point_count == 0) st.outcome = DYNEM_FRAME_EMPTY;
     else if (!col) st.outcome = DYNEM_FRAME_NO_COLOUR;
     else run_stages(a, &f, col, &st);
-    memcpy(st.correction, a->M, sizeof st.correction);
+    st.correction = a->correction;
     a->stats = st;
     a->have_stats = true;
     a->frames++;
@@ -464,8 +492,7 @@ void dynem_acquirer_reset(dynem_acquirer* a)
     if (!a) return;
     dynem__em_clear(&a->em);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) a->slots[i].used = false;
-    memcpy(a->M, identity, sizeof identity);
-    memcpy(a->Minv, identity, sizeof identity);
+    set_correction(a, identity, identity);
     a->have_stats = false;
     a->have_prev_device = false;
     a->frames = 0;
@@ -480,11 +507,11 @@ dynem_status dynem_acquirer_em(const dynem_acquirer* a, dynem_em_view* out)
     return DYNEM_OK;
 }
 
-dynem_status dynem_acquirer_correction(const dynem_acquirer* a, float m[16], float inv[16])
+dynem_status dynem_acquirer_correction(const dynem_acquirer* a, dynem_colour_correction* out)
 {
     if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_correction: acquirer is NULL");
-    if (m) memcpy(m, a->M, sizeof a->M);
-    if (inv) memcpy(inv, a->Minv, sizeof a->Minv);
+    if (!out) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_correction: out is NULL");
+    *out = a->correction;
     return DYNEM_OK;
 }
 
@@ -498,11 +525,6 @@ dynem_status dynem_acquirer_last_stats(const dynem_acquirer* a, dynem_frame_stat
     memcpy(out, &a->stats, n);
     out->struct_size = (uint32_t)n;
     return DYNEM_OK;
-}
-
-void dynem__acquirer_stage_ms(const dynem_acquirer* a, double ms[DYNEM__STAGE_COUNT])
-{
-    memcpy(ms, a->stage_ms, sizeof a->stage_ms);
 }
 
 const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* a, uint32_t* count)

@@ -1,6 +1,6 @@
 /* acquire_internal.h — the acquisition stages' shared types (not installed).
- * One stage per file: frame.c, reliability.c, holes.c, colour.c, envmap.c; acquire.c
- * orchestrates them. See include/dynem/acquire.h for the behaviour. */
+ * One stage per file: frame.c, reliability.c, holes.c, colour.c, envmap.c; camera.c holds
+ * the camera geometry and checks they share; acquire.c orchestrates them. See include/dynem/acquire.h for the behaviour. */
 #ifndef DYNEM_ACQUIRE_INTERNAL_H
 #define DYNEM_ACQUIRE_INTERNAL_H
 
@@ -115,17 +115,10 @@ enum {
     DYNEM__STEP_RIGHT_NEAR = 8, DYNEM__STEP_RIGHT_FAR = 16, DYNEM__STEP_DOWN_NEAR = 32, DYNEM__STEP_DOWN_FAR = 64
 };
 
-/* ---- small maths (frame.c) ---- */
-void dynem__mat4_mul(const float a[16], const float b[16], float out[16]);
-/* Inverse of a rigid transform (rotation + translation), column-major. */
-void dynem__mat4_rigid_inverse(const float m[16], float out[16]);
-static inline void dynem__mat4_apply(const float m[16], const float p[3], float out[3])
-{
-    float x = p[0], y = p[1], z = p[2];
-    out[0] = m[0] * x + m[4] * y + m[8] * z + m[12];
-    out[1] = m[1] * x + m[5] * y + m[9] * z + m[13];
-    out[2] = m[2] * x + m[6] * y + m[10] * z + m[14];
-}
+/* ---- frame geometry, checks and camera model (camera.c; the frame checks: acquire.c) ---- */
+/* The frame's geometry from the depth sensor's and the colour camera's poses (both
+ * validated rigid transforms). */
+void dynem__frame_geom_make(const float depth_pose[16], const float colour_pose[16], dynem__frame_geom* g);
 /* Pose check: finite, bottom row (0 0 0 1), orthonormal rotation with det > 0. Returns
  * NULL when valid or a static description of the problem. */
 const char* dynem__pose_problem(const float pose[16]);
@@ -135,16 +128,20 @@ const char* dynem__intrinsics_problem(const dynem_intrinsics* k);
  * is formatted into buf. The acquirer's and the session's push checks. */
 const char* dynem__colour_frame_problem(dynem_colour_frame* c, char* buf, size_t n);
 /* The same for a depth frame: point count and pointer, pose, intrinsics, timestamp (not
- * the points' values). */
+ * the points' values, not the camera size: dynem__depth_size_problem). */
 const char* dynem__depth_frame_problem(const dynem_depth_frame* c, char* buf, size_t n);
-
-/* ---- stage 1: frame.c ---- */
+/* What is wrong with a depth frame's camera size for an acquirer made for depth_width ×
+ * depth_height (0 × 0 = that size, else equal), or NULL. */
+const char* dynem__depth_size_problem(const dynem_camera* camera, int depth_width, int depth_height, char* buf,
+                                      size_t n);
 float dynem__srgb_to_linear(float v);
 float dynem__linear_to_srgb(float v);
 /* Projects a sensor-frame point to pixel coordinates; false when z <= 0. */
 bool dynem__project(const dynem_intrinsics* k, const float p[3], float* u, float* v);
 /* Undistorts pixel (u, v) to the normalised ray (x, y) (iterative). */
 void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, float* y);
+
+/* ---- stage 1: frame.c ---- */
 /* Samples the colour image at the projection of a colour-camera-frame point; false when
  * it falls outside. rgb is linear. */
 bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, const float p_colour[3],
@@ -226,11 +223,7 @@ void dynem__em_clear(dynem__em* em);
 void dynem__em_forget_changes(dynem__em* em);
 
 /* ---- acquire.c ---- */
-enum { DYNEM__STAGE_FRAME, DYNEM__STAGE_RELIABILITY, DYNEM__STAGE_HOLES, DYNEM__STAGE_PAIRS,
-       DYNEM__STAGE_COLOUR, DYNEM__STAGE_ENVMAP, DYNEM__STAGE_COUNT };
-extern const char* const dynem__stage_names[DYNEM__STAGE_COUNT];
-/* Milliseconds each stage took on the last depth frame. */
-void dynem__acquirer_stage_ms(const dynem_acquirer* acq, double ms[DYNEM__STAGE_COUNT]);
+/* (per-stage times: dynem_frame_stats.stage_ms, names: dynem_acquire_stage_name) */
 /* EM texels changed by the last accepted frame (for the SH incremental update). Valid
  * until the next submit_depth. */
 const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* acq, uint32_t* count);

@@ -139,27 +139,14 @@ uint32_t dynem__pair_sums_inliers(const float* pairs, uint32_t count, const floa
 
 /* ---------------------------------------------------------------- robust gains
  *
- * Why not least squares for the gains: Σ c r / Σ c² is biased toward 0 by the noise in
- * c (errors in variables: 8-bit quantisation and chroma subsampling weigh most on dark
- * channels), and each frame is corrected against an EM written by earlier corrected
- * frames, so a bias of a fraction of a percent per frame compounds into several percent.
- * A few mismatched pairs (the far side of an edge, parallax) pull it too. The ratio of
- * sums Σ r / Σ c (the intensity-weighted mean of the ratios r/c) has no such bias; taking
- * it over the pairs near the weighted median ratio drops the mismatches.
- *
- * The median comes from a histogram of log2(r/c) read off the float bits (exponent and
- * the top mantissa bits: bins of ~0.5 %), weighted by c: no logarithm per pair.
- *
- * Shared colours: n pairs with the same quantised colour c (a textureless ceiling, a
- * panel: 8-bit input rounds every one of them the same way) share one rounding error,
- * which no number of them averages out, and each frame's gain error is inherited by the
- * EM it writes. Such a group counts with weight n^(-1/3) per pair (n^(2/3) in all), so
- * many distinct colours, each rounded its own way, outweigh one large flat one. Measured
- * on acquire.frame over seeds 1–4 (colour error, points / triangles): exponent 0: 4.12 /
- * 3.19 %, 1/3: 4.04 / 3.06 %, 1/2: 4.08 / 3.12 %; 3/4 and 1 (one vote per colour) are
- * worse (4.33 / 3.52 %, 5.07 % on seed 1), as is a cap of 8 or 32 pairs per colour: the
- * large flat regions also carry the most reliable pairs. Groups come from a hash of the
- * colour's float bits (GROUP_BITS buckets: a collision only merges two groups). */
+ * Gain per channel = Σ r / Σ c over the pairs near the c-weighted median ratio r/c: not
+ * biased by the noise in c as least squares (Σ c r / Σ c²) is, and the mismatched pairs
+ * drop out (why, with the measurements: docs/ACQUISITION.md, "Colour correction"). The
+ * median comes from a histogram of log2(r/c) read off the float bits (exponent and the top
+ * mantissa bits: bins of ~0.5 %), weighted by c: no logarithm per pair. The n pairs of
+ * one quantised colour share one rounding error, so such a group counts n^(-1/3) per pair;
+ * groups come from a hash of the colour's float bits (GROUP_BITS buckets: a collision
+ * only merges two groups). */
 #define RATIO_BINS 1024          /* log2 ratio in [−4, 4), 128 bins per octave */
 #define RATIO_TOL 0.2f           /* inlier: |r − g c| ≤ tol·(r + g c)/2 + floor, every channel */
 #define RATIO_FLOOR 0.006f       /* absolute tolerance: quantisation of dark channels */

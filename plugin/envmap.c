@@ -674,13 +674,8 @@ static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, i
 
 /* Triangles: a pixel on the near side of a depth step takes the (corrected) colour of
  * its neighbour on the other side from the step, when that one lies on the same surface
- * and is on no step itself. Its own sample lies within half a colour pixel of the
- * silhouette, where the colour camera may see the background (and its chroma, 2×2
- * subsampled, mixes both); the triangles draw the surface up to it. Measured on
- * acquire.frame.triangles over seeds 1–4: colour error 3.06 → 3.01 % (seed 1: 3.05 →
- * 2.99 %), every seed lower. With steps on two sides, the last in scan order wins. The
- * points do not draw such pixels (they are not linked all round); the far side of a step
- * lands behind the near surface from the origin and gains nothing from the same. */
+ * and is on no step itself: its own sample may show the background (docs/ACQUISITION.md,
+ * "EM splatting"). With steps on two sides, the last in scan order wins. */
 __attribute__((noinline)) static void colour_from_inside(const dynem__rgbd* im, float* corrected)
 {
     const int w = im->width, h = im->height, n = w * h;

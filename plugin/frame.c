@@ -2,87 +2,14 @@
  * sensor's resolution. Each confident point is moved into the colour camera, distorted
  * and projected there, the colour image is sampled at that one spot (no full decode) and
  * sRGB-linearised; the point is placed in the RGB-D image through the depth intrinsics
- * and distortion, the closest point winning a pixel. Also the small matrix / camera
- * helpers the other stages share. */
+ * and distortion, the closest point winning a pixel. The camera model and checks the
+ * other stages share are camera.c's. */
 #include "acquire_internal.h"
 
 #include <math.h>
 #include <string.h>
 
-/* ---------------------------------------------------------------- matrices */
-
-void dynem__mat4_mul(const float a[16], const float b[16], float out[16])
-{
-    float r[16];
-    for (int c = 0; c < 4; ++c)
-        for (int row = 0; row < 4; ++row) {
-            float s = 0;
-            for (int k = 0; k < 4; ++k) s += a[k * 4 + row] * b[c * 4 + k];
-            r[c * 4 + row] = s;
-        }
-    memcpy(out, r, sizeof r);
-}
-
-void dynem__mat4_rigid_inverse(const float m[16], float out[16])
-{
-    float r[16] = {0};
-    for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) r[j * 4 + i] = m[i * 4 + j]; /* Rᵀ */
-    for (int i = 0; i < 3; ++i)
-        r[12 + i] = -(r[i] * m[12] + r[4 + i] * m[13] + r[8 + i] * m[14]);
-    r[15] = 1;
-    memcpy(out, r, sizeof r);
-}
-
-const char* dynem__pose_problem(const float p[16])
-{
-    for (int i = 0; i < 16; ++i)
-        if (!isfinite(p[i])) return "pose has a NaN or Inf entry";
-    if (fabsf(p[3]) > 1e-5f || fabsf(p[7]) > 1e-5f || fabsf(p[11]) > 1e-5f || fabsf(p[15] - 1) > 1e-5f)
-        return "pose bottom row is not (0 0 0 1) (column-major float[16] expected)";
-    double dev = 0;
-    for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) {
-            double d = 0;
-            for (int k = 0; k < 3; ++k) d += (double)p[i * 4 + k] * p[j * 4 + k];
-            dev = fmax(dev, fabs(d - (i == j)));
-        }
-    if (dev > 1e-3) return "pose rotation is not orthonormal (max |RtR - I| > 1e-3); poses are rejected, not normalised";
-    double det = p[0] * ((double)p[5] * p[10] - (double)p[9] * p[6]) - p[4] * ((double)p[1] * p[10] - (double)p[9] * p[2]) +
-                 p[8] * ((double)p[1] * p[6] - (double)p[5] * p[2]);
-    if (det <= 0) return "pose rotation is a reflection (det <= 0)";
-    for (int i = 12; i < 15; ++i)
-        if (fabsf(p[i]) > 1e6f) return "pose translation is out of range (> 1e6 m)";
-    return NULL;
-}
-
-const char* dynem__intrinsics_problem(const dynem_intrinsics* k)
-{
-    if (!isfinite(k->fx) || !isfinite(k->fy) || !isfinite(k->cx) || !isfinite(k->cy))
-        return "intrinsics have a NaN or Inf entry";
-    if (k->fx <= 0 || k->fy <= 0) return "intrinsics fx, fy must be > 0";
-    if (k->fx > 1e6f || k->fy > 1e6f || fabsf(k->cx) > 1e6f || fabsf(k->cy) > 1e6f) return "intrinsics out of range";
-    if (k->distortion_count != 0 && k->distortion_count != 3 && k->distortion_count != 5)
-        return "distortion_count must be 0, 3 or 5";
-    for (int i = 0; i < k->distortion_count; ++i)
-        if (!isfinite(k->distortion[i]) || fabsf(k->distortion[i]) > 1e3f)
-            return "distortion coefficient is NaN, Inf or out of range";
-    return NULL;
-}
-
-/* ---------------------------------------------------------------- sRGB */
-
-float dynem__srgb_to_linear(float v)
-{
-    if (v <= 0.04045f) return v / 12.92f;
-    return powf((v + 0.055f) / 1.055f, 2.4f);
-}
-
-float dynem__linear_to_srgb(float v)
-{
-    if (v <= 0.0031308f) return 12.92f * v;
-    return 1.055f * powf(v, 1 / 2.4f) - 0.055f;
-}
+/* ---------------------------------------------------------------- sRGB linearisation */
 
 /* Linearisation of an 8-bit-scale value in [0, 255] (NV21 → RGB gives fractions): the
  * sRGB curve's linear segment, and above it a degree-8 polynomial fitted (least squares
@@ -114,54 +41,6 @@ static inline __attribute__((always_inline)) float lin_from_255(float v)
     p = p * x + 0.775721407f, p = p * x - 1.42687181f, p = p * x + 1.51738665f, p = p * x - 1.12840359f;
     p = p * x + 0.930089619f, p = p * x + 0.476161502f, p = p * x + 0.0358889411f, p = p * x + 0.000841362084f;
     return x <= 0.04045f ? x * (1.f / 12.92f) : p;
-}
-
-/* ---------------------------------------------------------------- cameras */
-
-static inline void distort(const dynem_intrinsics* k, float x, float y, float* xd, float* yd)
-{
-    if (k->distortion_count == 0) {
-        *xd = x, *yd = y;
-        return;
-    }
-    float r2 = x * x + y * y;
-    const float* c = k->distortion;
-    if (k->distortion_count == 3) {
-        float radial = 1 + r2 * (c[0] + r2 * (c[1] + r2 * c[2]));
-        *xd = x * radial, *yd = y * radial;
-        return;
-    }
-    float radial = 1 + r2 * (c[0] + r2 * (c[1] + r2 * c[4]));
-    *xd = x * radial + 2 * c[2] * x * y + c[3] * (r2 + 2 * x * x);
-    *yd = y * radial + c[2] * (r2 + 2 * y * y) + 2 * c[3] * x * y;
-}
-
-static inline bool project(const dynem_intrinsics* k, const float p[3], float* u, float* v)
-{
-    if (!(p[2] > 1e-6f)) return false;
-    float inv = 1 / p[2], xd, yd;
-    distort(k, p[0] * inv, p[1] * inv, &xd, &yd);
-    *u = k->fx * xd + k->cx;
-    *v = k->fy * yd + k->cy;
-    return *u > -1e30f && *u < 1e30f && *v > -1e30f && *v < 1e30f; /* finite (NaN fails) */
-}
-
-bool dynem__project(const dynem_intrinsics* k, const float p[3], float* u, float* v) { return project(k, p, u, v); }
-
-void dynem__unproject(const dynem_intrinsics* k, float u, float v, float* x, float* y)
-{
-    float xd = (u - k->cx) / k->fx, yd = (v - k->cy) / k->fy;
-    float xu = xd, yu = yd;
-    if (k->distortion_count) {
-        /* Fixed-point iteration (as OpenCV's undistortPoints): converges for the
-         * moderate distortion of phone cameras. */
-        for (int it = 0; it < 20; ++it) {
-            float xx, yy;
-            distort(k, xu, yu, &xx, &yy);
-            xu += xd - xx, yu += yd - yy;
-        }
-    }
-    *x = xu, *y = yu;
 }
 
 /* ---------------------------------------------------------------- sampling */
@@ -198,14 +77,14 @@ bool dynem__sample_colour(const dynem__image* img, const dynem_intrinsics* ck, c
 {
     float u, v;
     ensure_tables();
-    return project(ck, pc, &u, &v) && sample_at(img, u, v, rgb);
+    return dynem__project(ck, pc, &u, &v) && sample_at(img, u, v, rgb);
 }
 
 /* ---------------------------------------------------------------- batches
  * The same projection for many points at once, branch-free so the compiler vectorises
- * it (cmake/parts/acquire.cmake): one form covers 0, 3 and 5 coefficients (the missing
- * ones are zero, which leaves the values of distort() unchanged). Points at z ≤ 1e-6 get
- * u = v = −1e9 (outside every image). */
+ * it (cmake/library/acquire.cmake): one form covers 0, 3 and 5 coefficients (the missing
+ * ones are zero, which leaves the values of distort() in camera.c unchanged). Points at
+ * z ≤ 1e-6 get u = v = −1e9 (outside every image). */
 typedef struct lens {
     float fx, fy, cx, cy, k1, k2, k3, p1, p2;
 } lens;

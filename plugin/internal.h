@@ -39,6 +39,11 @@ dynem_status dynem__read_desc(dynem_context* ctx, void* dst, size_t known, const
  * `known` for 0. Rejects a size larger than `known` or smaller than the field itself. */
 dynem_status dynem__caller_struct_size(dynem_context* ctx, const void* caller, size_t known, const char* what, size_t* n);
 
+/* How far the 3×3 whose columns start at m, m + stride, m + 2·stride (column-major
+ * 3×3: stride 3; the rotation of a 4×4: stride 4) is from a rotation: max |RᵀR − I|,
+ * in double; *det gets its determinant. The entries must be finite (sh_rotate.c). */
+double dynem__rotation_error(const float* m, int stride, double* det);
+
 /* NULL when r is a result that dynem_bake made, not yet freed, whose sizes and arrays are
  * as dynem_bake left them; otherwise what is wrong ("not a result of dynem_bake ...", or
  * the name of the field that was changed). Compares r's address before reading it, so a

@@ -1,4 +1,5 @@
-/* render_internal.h — renderer internals shared with tests (not installed). */
+/* render_internal.h — renderer internals shared with tests and render_asset.c (not
+ * installed). The GL-level internals of the renderer's own sources: render_gl.h. */
 #ifndef DYNEM_RENDER_INTERNAL_H
 #define DYNEM_RENDER_INTERNAL_H
 
@@ -11,9 +12,9 @@ const char* dynem__shader_source(const char* name);
  * orthonormal). With R = the object's rotation (object-to-world) this expresses world
  * lighting in the object's frame. It is dynem_sh_rotate(bands, Rᵀ as float, in, out)
  * (sh.h: the Ivanic–Ruedenberg recurrence in double, exact up to rounding, 1 ≤ bands ≤ 16).
- * in/out: bands² × 3 floats (in may equal out). Returns DYNEM_ERROR_INVALID_ARGUMENT for
+ * in/out: bands² RGB triples (in may equal out). Returns DYNEM_ERROR_INVALID_ARGUMENT for
  * bad bands, a non-orthonormal rot, non-finite input or NULL. */
-dynem_status dynem__sh_rotate_lighting(int bands, const float* in, const double rot[9], float* out);
+dynem_status dynem__sh_rotate_lighting(int bands, const float (*in)[3], const double rot[9], float (*out)[3]);
 
 /* Extracts the rotation of a rigid (+ uniform scale) 4×4 column-major model matrix into a
  * column-major 3×3 (Gram–Schmidt on the columns). Fails on degenerate or mirrored input. */
@@ -21,7 +22,6 @@ dynem_status dynem__model_rotation(const float model[16], double rot[9]);
 
 /* Bench hook: draws the mesh with the flat-colour shader (same camera and state handling
  * as dynem_render_frame), so its cost can be compared with the SH shading. */
-dynem_status dynem__render_flat(dynem_renderer* renderer, const dynem_render_frame_desc* desc);
 
 /* Accessors for plugin/render_asset.c. */
 void dynem__render_mesh_extent(const dynem_render_mesh* m, float lo[3], float hi[3], uint32_t* vertex_count);

@@ -5,7 +5,8 @@
  * Locks: `lock` guards the queue, the free list and the counters; `snap_lock` guards
  * the published snapshot. The acquirer, the projector and `next` belong to whoever
  * processes (the worker thread, or the producer in synchronous mode). Neither lock is
- * held while frames are copied or processed. */
+ * held while frames are copied or processed, nor while draw renders (it copies the
+ * snapshot first). How it fits together: docs/SESSION.md. */
 #include "acquire_internal.h"
 #include "dynem/session.h"
 
@@ -16,8 +17,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-
-_Static_assert(DYNEM_SESSION_STAGE_COUNT == DYNEM__STAGE_COUNT + 1, "session stages = acquirer stages + SH");
 
 typedef enum item_kind { ITEM_COLOUR, ITEM_DEPTH, ITEM_SET_ORIGIN, ITEM_RESET } item_kind;
 
@@ -77,7 +76,7 @@ static uint64_t snapshot_checksum(const dynem_session_lighting* l)
 
 const char* dynem_session_stage_name(int stage)
 {
-    if (stage >= 0 && stage < DYNEM__STAGE_COUNT) return dynem__stage_names[stage];
+    if (stage >= 0 && stage < DYNEM_ACQUIRE_STAGE_COUNT) return dynem_acquire_stage_name(stage);
     return stage == DYNEM_SESSION_STAGE_SH ? "sh" : NULL;
 }
 
@@ -117,12 +116,12 @@ static dynem_status update_sh(dynem_session* s, int* updated)
         s->needs_full_projection = 1;
     }
     if (s->needs_full_projection) {
-        st = dynem_sh_projector_project(s->projector, em.colour, em.known, s->coeffs);
+        st = dynem_sh_projector_project(s->projector, &em, s->coeffs);
     } else {
         const uint32_t* changed = NULL;
         uint32_t n = 0;
         if ((st = dynem_acquirer_changed_texels(s->acq, &changed, &n)) == DYNEM_OK)
-            st = dynem_sh_projector_update(s->projector, em.colour, em.known, changed, n, s->coeffs);
+            st = dynem_sh_projector_update(s->projector, &em, changed, n, s->coeffs);
     }
     /* a failed call leaves the projector's state unusable for update(): start over */
     s->needs_full_projection = st != DYNEM_OK;
@@ -143,7 +142,7 @@ static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
     l->shade_bands = b;
     if (s->d.band_tolerance > 0)
         dynem_sh_bands_for_tolerance(b, (const float(*)[3])l->sh, s->d.band_tolerance, &l->shade_bands, NULL);
-    dynem_acquirer_correction(s->acq, l->correction, l->correction_inverse);
+    dynem_acquirer_correction(s->acq, &l->correction);
     dynem_sh_stats ps;
     if (dynem_sh_projector_stats(s->projector, &ps) == DYNEM_OK) l->covered_solid_angle = ps.covered_solid_angle;
     dynem_sh_to_unity_l2(b, (const float(*)[3])l->sh, l->unity_l2, NULL);
@@ -167,7 +166,7 @@ static dynem_status process_depth(dynem_session* s, const dynem_depth_frame* f)
         if (updated) derive_lighting(s, &fs);
     }
     s->next.stats = fs;
-    dynem__acquirer_stage_ms(s->acq, s->next.stage_ms);
+    memcpy(s->next.stage_ms, fs.stage_ms, sizeof fs.stage_ms);
     s->next.stage_ms[DYNEM_SESSION_STAGE_SH] = sh_ms;
     publish(s);
     pthread_mutex_lock(&s->lock);
@@ -341,8 +340,9 @@ static dynem_status check_colour(dynem_session* s, dynem_colour_frame* c, size_t
     const char* p = dynem__colour_frame_problem(c, buf, sizeof buf);
     if (p) return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_colour: %s", p);
     int nv21 = c->format == DYNEM_PIXEL_NV21;
-    plane_bytes[0] = (size_t)(nv21 ? c->width : 4 * c->width) * c->height;
-    plane_bytes[1] = nv21 ? (size_t)c->width * (c->height / 2) : 0;
+    int w = c->camera.width, h = c->camera.height;
+    plane_bytes[0] = (size_t)(nv21 ? w : 4 * w) * h;
+    plane_bytes[1] = nv21 ? (size_t)w * (h / 2) : 0;
     return DYNEM_OK;
 }
 
@@ -368,7 +368,7 @@ static void copy_colour(item* it, const dynem_colour_frame* c, const size_t* pla
     it->colour = *c;
     uint8_t* dst[2] = {it->data, it->data + plane_bytes[0]};
     for (int p = 0; p < 2 && plane_bytes[p]; ++p) {
-        int rows = p ? c->height / 2 : c->height;
+        int rows = p ? c->camera.height / 2 : c->camera.height;
         size_t row = plane_bytes[p] / (size_t)rows;
         for (int y = 0; y < rows; ++y) memcpy(dst[p] + row * y, c->planes[p] + (size_t)c->strides[p] * y, row);
         it->colour.planes[p] = dst[p];
@@ -460,17 +460,25 @@ dynem_status dynem_session_flush(dynem_session* s)
 
 /* ---------------------------------------------------------------- readers */
 
+/* Copies the first n bytes of the published snapshot under snap_lock (never torn); 0
+ * when there is none (before the first accepted frame, after reset). */
+static int copy_snapshot(const dynem_session* s, dynem_session_lighting* out, size_t n)
+{
+    dynem_session* m = (dynem_session*)s; /* the lock is not part of the logical state */
+    pthread_mutex_lock(&m->snap_lock);
+    int have = m->have_published;
+    if (have) memcpy(out, &m->published, n);
+    pthread_mutex_unlock(&m->snap_lock);
+    return have;
+}
+
 dynem_status dynem_session_lighting_get(const dynem_session* s, dynem_session_lighting* out)
 {
     dynem_status st = check_session(s, out, "dynem_session_lighting_get", "out");
     if (st != DYNEM_OK) return st;
     size_t n;
     if ((st = dynem__caller_struct_size(s->ctx, out, sizeof *out, "dynem_session_lighting", &n)) != DYNEM_OK) return st;
-    dynem_session* m = (dynem_session*)s; /* the locks are not part of the logical state */
-    pthread_mutex_lock(&m->snap_lock);
-    int have = m->have_published;
-    if (have) memcpy(out, &m->published, n);
-    pthread_mutex_unlock(&m->snap_lock);
+    int have = copy_snapshot(s, out, n);
     out->struct_size = (uint32_t)n;
     if (!have) return dynem__fail(s->ctx, DYNEM_ERROR_NO_DATA, "dynem_session_lighting_get: no accepted frame yet");
     return DYNEM_OK;
@@ -489,6 +497,28 @@ dynem_status dynem_session_stats_get(const dynem_session* s, dynem_session_stats
     pthread_mutex_unlock(&m->lock);
     out->struct_size = (uint32_t)n;
     return DYNEM_OK;
+}
+
+/* ---------------------------------------------------------------- drawing */
+
+dynem_status dynem_session_draw(const dynem_session* s, dynem_renderer* renderer, const dynem_render_asset* asset,
+                                const dynem_render_frame_desc* frame)
+{
+    const char* fn = "dynem_session_draw";
+    dynem_status st = check_session(s, renderer, fn, "renderer");
+    if (st == DYNEM_OK) st = check_session(s, asset, fn, "asset");
+    if (st == DYNEM_OK) st = check_session(s, frame, fn, "frame");
+    if (st != DYNEM_OK) return st;
+    dynem_render_frame_desc d;
+    if ((st = dynem__read_desc(s->ctx, &d, sizeof d, frame, "dynem_render_frame_desc")) != DYNEM_OK) return st;
+    dynem_session_lighting l; /* a local copy: the worker may publish while the renderer draws */
+    if (!copy_snapshot(s, &l, sizeof l))
+        return dynem__fail(s->ctx, DYNEM_ERROR_NO_DATA, "%s: no accepted frame yet, nothing drawn", fn);
+    d.sh_bands = l.bands;
+    d.sh = (const float(*)[3])l.sh;
+    d.shade_bands = l.shade_bands;
+    d.correction = l.correction;
+    return dynem_render_asset_draw(renderer, asset, &d);
 }
 
 /* ---------------------------------------------------------------- lifetime */
@@ -530,7 +560,7 @@ dynem_status dynem_session_create(dynem_context* ctx, const dynem_session_desc* 
     if (!s) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_create: out of memory");
     s->ctx = ctx;
     s->d = d;
-    s->colour_buffer = d.acquirer.colour_buffer ? d.acquirer.colour_buffer : 3; /* acquire.h's default */
+    s->colour_buffer = d.acquirer.colour_buffer ? d.acquirer.colour_buffer : DYNEM_DEFAULT_COLOUR_BUFFER;
     s->needs_full_projection = 1;
     s->next.struct_size = sizeof s->next;
     s->next.bands = d.bands;
@@ -579,3 +609,5 @@ void dynem_session_destroy(dynem_session* s)
     pthread_mutex_destroy(&s->lock);
     free(s);
 }
+
+const dynem_acquirer* dynem_session_acquirer(const dynem_session* s) { return s ? s->acq : NULL; }

@@ -87,24 +87,29 @@ static dynem_status normalise(double* x, double* y, double* z, const char* fn)
     return DYNEM_OK;
 }
 
-dynem_status dynem_sh_eval_basis_d(int bands, const double dir[3], double* out)
+/* The basis at direction (x, y, z), normalised first: the public entry points' shared work. */
+static dynem_status basis_at(int bands, double x, double y, double z, double* out, const char* fn)
 {
-    dynem_status st = check_args(bands, dir, out, "dynem_sh_eval_basis_d");
+    dynem_status st = normalise(&x, &y, &z, fn);
     if (st) return st;
-    double x = dir[0], y = dir[1], z = dir[2];
-    if ((st = normalise(&x, &y, &z, "dynem_sh_eval_basis_d"))) return st;
     dynem__sh_eval_unit(bands, x, y, z, out);
     return DYNEM_OK;
 }
 
+dynem_status dynem_sh_eval_basis_d(int bands, const double dir[3], double* out)
+{
+    const char* fn = "dynem_sh_eval_basis_d";
+    dynem_status st = check_args(bands, dir, out, fn);
+    return st ? st : basis_at(bands, dir[0], dir[1], dir[2], out, fn);
+}
+
 dynem_status dynem_sh_eval_basis(int bands, const float dir[3], float* out)
 {
-    dynem_status st = check_args(bands, dir, out, "dynem_sh_eval_basis");
+    const char* fn = "dynem_sh_eval_basis";
+    dynem_status st = check_args(bands, dir, out, fn);
     if (st) return st;
-    double x = dir[0], y = dir[1], z = dir[2];
-    if ((st = normalise(&x, &y, &z, "dynem_sh_eval_basis"))) return st;
     double tmp[DYNEM_SH_MAX_COEFFS];
-    dynem__sh_eval_unit(bands, x, y, z, tmp);
+    if ((st = basis_at(bands, dir[0], dir[1], dir[2], tmp, fn))) return st;
     for (int i = 0; i < bands * bands; ++i) out[i] = (float)tmp[i];
     return DYNEM_OK;
 }

@@ -1,8 +1,86 @@
-/* sh_internal.h — internals shared by the SH sources (not installed). */
+/* sh_internal.h — internals shared by the SH sources (not installed): the projector's
+ * state, shared by sh_project.c (tables, full projection, reference), sh_fill.c (the
+ * missing-texel fill map) and sh_update.c (the incremental update). */
 #ifndef DYNEM_SH_INTERNAL_H
 #define DYNEM_SH_INTERNAL_H
 
+#include "dynem/sh.h"
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+
 /* All bands² basis values at the unit direction (x, y, z), no argument checks. */
 void dynem__sh_eval_unit(int bands, double x, double y, double z, double* out);
+
+/* ---- the projector ------------------------------------------------------------------- */
+
+#define UNREACHED 255
+
+/* Per-texel state (dynem_sh_projector.state): the status in ST_MASK, flags above it
+ * (sh_update.c adds its own marks from 16 up). */
+enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4, ST_PENDING = 8 };
+
+struct dynem_sh_projector {
+    int W, H, B, nf, radius, incremental, resync_interval;
+    double resync_drift;
+    int half;         /* (W+1)/2: columns u and W−1−u are mirror images (φ ↔ 2π − φ) */
+    int nc3, ns3;     /* B cos factors, B−1 sin factors, each rounded up to a multiple of 3 */
+    float* tcos;      /* nc3 × half: cos(m φ_u) for u < half (padding factors are zero) */
+    float* tsin;      /* ns3 × half: sin(m φ_u), m ≥ 1 */
+    float* planes;    /* 3W: the current row de-interleaved (R, G, B) */
+    float* pm;        /* 6 × half: mirror sums P = x_u + x_{W−1−u}, differences M */
+    double* trig;     /* W × nf: f = 0: 1; 2m−1: cos mφ; 2m: sin mφ */
+    double* roww;     /* H × B²: solid angle × basis at (θ_v, φ = 0), slots m ≥ 0 */
+    double* solid;    /* H: texel solid angle of row v */
+    double wmax;      /* max |roww × trig|, for the drift bound */
+    /* fill scratch (W*H each), lazily allocated */
+    uint8_t* dist;
+    int32_t* label;
+    uint32_t *qa, *qb;
+    uint8_t* state;   /* per texel: ST_* */
+    uint8_t* row_ok;  /* H */
+    uint8_t* rowflag; /* H: fill scratch */
+    float* scratch;   /* 3W */
+    /* incremental state */
+    float* used;      /* W*H*3: the colour each texel contributed */
+    uint32_t* list;   /* W*H: texels to refresh in update() */
+    uint32_t* rowcnt; /* H: texels marked ST_LISTED per row */
+    uint64_t divm;    /* g / W = (g · divm) >> divk */
+    int divk;
+    int has_state;
+    double acc[DYNEM_SH_MAX_COEFFS][3];
+    double drift_bound;
+    dynem_sh_stats stats;
+};
+
+/* Index of cos mφ (m > 0) or sin |m|φ (m < 0) among the column factors. */
+static inline int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
+
+/* acc[lm] += row v's weight of (l, |m|) × S[trig_index(m)]: a row's sums S[f][ch] (its
+ * colours, or its changes, times column factor f) into the coefficients. */
+static inline void dynem__sh_add_row_sums(const dynem_sh_projector* p, int v, double (*S)[3], double (*acc)[3])
+{
+    const double* w = p->roww + (size_t)v * p->B * p->B;
+    for (int l = 0; l < p->B; ++l)
+        for (int m = -l; m <= l; ++m) {
+            int c = l * (l + 1);
+            double wl = w[c + abs(m)];
+            const double* s = S[trig_index(m)];
+            acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
+        }
+}
+
+/* sh_fill.c: the exact nearest-source map of the whole EM from p->state (dist, label;
+ * see there), and its scratch (allocated once; DYNEM_ERROR_OUT_OF_MEMORY otherwise). */
+void dynem__sh_fill_full(dynem_sh_projector* p);
+dynem_status dynem__sh_ensure_fill_scratch(dynem_sh_projector* p);
+
+/* sh_project.c, for sh_update.c: the full projection (also the resync), the float
+ * coefficients out of the double accumulators (DYNEM_ERROR_OVERFLOW beyond float), the
+ * view's checks. */
+dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3]);
+dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn);
+dynem_status dynem__sh_check_view(const dynem_sh_projector* p, const dynem_em_view* em, const char* fn);
 
 #endif

@@ -1,5 +1,6 @@
-/* sh_project.c — SH projection of a lat-long EM: separable fast path, missing-texel fill,
- * incremental update, and a direct double-precision reference.
+/* sh_project.c — SH projection of a lat-long EM: the projector's tables, the separable
+ * fast path of the full projection, and a direct double-precision reference. The
+ * missing-texel fill map is sh_fill.c's, the incremental update sh_update.c's.
  *
  * Why separable: the EM's rows are latitude circles of the SH polar axis (+Y), so every
  * basis function factors into a row weight (normalised Legendre × sin^m θ × solid angle,
@@ -16,13 +17,14 @@
  * float sum; everything after the row sums is double.
  *
  * Missing texels: the full projection computes the exact nearest-source map (dist,
- * label) separably (fill_full: row runs, then a forward and a backward column sweep);
- * an incremental projector keeps that map and update() repairs it in place (raise the
- * cells of removed sources, lower from new sources and the cleared cells' borders,
- * refresh recoloured sources' cells), so an update costs what actually changed, not the
- * bounding box of the changes. Both give the same map as a BFS from scratch. */
+ * label) separably (sh_fill.c: row runs, then a forward and a backward column sweep);
+ * an incremental projector keeps that map and update() (sh_update.c) repairs it in
+ * place (raise the cells of removed sources, lower from new sources and the cleared
+ * cells' borders, refresh recoloured sources' cells), so an update costs what actually
+ * changed, not the bounding box of the changes. Both give the same map as a BFS from scratch. */
 #include "dynem/sh.h"
 #include "internal.h"
+#include "sh_internal.h"
 
 #include <float.h>
 #include <math.h>
@@ -30,50 +32,6 @@
 #include <string.h>
 
 #define PI_D 3.14159265358979323846
-#define UNREACHED 255
-
-enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4, ST_PENDING = 8 };
-
-struct dynem_sh_projector {
-    int W, H, B, nf, radius, incremental, resync_interval;
-    double resync_drift;
-    int half;         /* (W+1)/2: columns u and W−1−u are mirror images (φ ↔ 2π − φ) */
-    int nc3, ns3;     /* B cos factors, B−1 sin factors, each rounded up to a multiple of 3 */
-    float* tcos;      /* nc3 × half: cos(m φ_u) for u < half (padding factors are zero) */
-    float* tsin;      /* ns3 × half: sin(m φ_u), m ≥ 1 */
-    float* planes;    /* 3W: the current row de-interleaved (R, G, B) */
-    float* pm;        /* 6 × half: mirror sums P = x_u + x_{W−1−u}, differences M */
-    double* trig;     /* W × nf: f = 0: 1; 2m−1: cos mφ; 2m: sin mφ */
-    double* roww;     /* H × B²: solid angle × basis at (θ_v, φ = 0), slots m ≥ 0 */
-    double* solid;    /* H: texel solid angle of row v */
-    double wmax;      /* max |roww × trig|, for the drift bound */
-    /* fill scratch (W*H each), lazily allocated */
-    uint8_t* dist;
-    int32_t* label;
-    uint32_t *qa, *qb;
-    uint8_t* state;   /* per texel: ST_* */
-    uint8_t* row_ok;  /* H */
-    uint8_t* rowflag; /* H: fill scratch */
-    float* scratch;   /* 3W */
-    /* incremental state */
-    float* used;      /* W*H*3: the colour each texel contributed */
-    uint32_t* list;   /* W*H: texels to refresh in update() */
-    uint32_t* rowcnt; /* H: texels marked ST_LISTED per row */
-    uint64_t divm;    /* g / W = (g · divm) >> divk */
-    int divk;
-    int has_state;
-    double acc[DYNEM_SH_MAX_COEFFS][3];
-    double drift_bound;
-    dynem_sh_stats stats;
-};
-
-static int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
-
-static int texel_valid(const float* c)
-{
-    /* NaN fails both comparisons; +Inf fails the second. */
-    return c[0] >= 0.0f && c[0] <= FLT_MAX && c[1] >= 0.0f && c[1] <= FLT_MAX && c[2] >= 0.0f && c[2] <= FLT_MAX;
-}
 
 static int row_all_valid(const float* r, int n3)
 {
@@ -116,170 +74,6 @@ static void column_factors(int nf, int W, int u, double* out)
         out[f] = cos(m * phi);
         out[f + 1] = sin(m * phi);
     }
-}
-
-/* ---- missing-texel fill --------------------------------------------------------------- */
-
-/* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((optimize("O3")))
-#endif
-static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restrict d)
-{
-    uint8_t any = 0;
-    for (int i = 0; i < n; ++i) {
-        uint8_t x = (uint8_t)(((st[i] & ST_MASK) != ST_SOURCE) * UNREACHED);
-        d[i] = x;
-        any |= x;
-    }
-    return any;
-}
-
-/* Non-source texels of run k = 1 … len between the sources at columns a and b = a + len + 1
- * (b may be ≥ W: the run wraps) of one row: horizontal distance min(k, len + 1 − k), the
- * nearer source, ties to the smaller column; only distances ≤ R are written. */
-static void fill_run(uint8_t* d, int32_t* lab, int32_t base, int W, int a, int len, int R)
-{
-    int b = a + len + 1, ca = a, cb = b >= W ? b - W : b;
-    int tie = ca < cb ? ca : cb;
-    int k1 = len < R ? len : R; /* k ≤ R: near a (or b, in a short run) */
-    int k2 = len + 1 - R > k1 + 1 ? len + 1 - R : k1 + 1;
-    for (int k = 1; k <= len; ++k) {
-        if (k == k1 + 1) {
-            k = k2;
-            if (k > len) break;
-        }
-        int dl = k, dr = len + 1 - k, col = a + k >= W ? a + k - W : a + k;
-        d[col] = (uint8_t)(dl < dr ? dl : dr);
-        lab[col] = base + (dl < dr ? ca : dr < dl ? cb : tie);
-    }
-}
-
-/* One column step of the separable fill: row `to` takes (dist + 1, label) from row `from`
- * where that is lexicographically smaller. Sources (dist 0) have the implicit label of
- * their own index (from_base + u). 8 texels at a time (GCC vector extensions; groups of
- * sources are skipped). */
-typedef uint32_t dynem__v8u __attribute__((vector_size(32)));
-typedef uint8_t dynem__v8b __attribute__((vector_size(8)));
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
-#endif
-static void fill_column_step(const uint8_t* restrict df, const int32_t* restrict lf, int32_t from_base,
-                             uint8_t* restrict dt, int32_t* restrict lt, int W, int R)
-{
-    const dynem__v8u iota = {0, 1, 2, 3, 4, 5, 6, 7}, un = iota * 0 + UNREACHED, rv = iota * 0 + (uint32_t)R;
-    int u = 0;
-    for (; u + 8 <= W; u += 8) {
-        uint64_t t8;
-        memcpy(&t8, dt + u, 8);
-        if (!t8) continue; /* eight sources */
-        dynem__v8b db, tb;
-        memcpy(&db, df + u, 8), memcpy(&tb, &t8, 8);
-        dynem__v8u a = __builtin_convertvector(db, dynem__v8u), cur = __builtin_convertvector(tb, dynem__v8u);
-        /* comparisons give all-ones lanes: select = (m & x) | (~m & y) */
-        dynem__v8u m = (dynem__v8u)(a < rv), c = (m & (a + 1)) | (~m & un);
-        dynem__v8u lower = (dynem__v8u)(c < cur), tie = (dynem__v8u)(c == cur) & (dynem__v8u)(c != un);
-        dynem__v8u either = lower | tie;
-        uint64_t any[4];
-        memcpy(any, &either, 32);
-        if (!(any[0] | any[1] | any[2] | any[3])) continue; /* nothing to improve: labels untouched */
-        dynem__v8u lfv, ltv;
-        memcpy(&lfv, lf + u, 32), memcpy(&ltv, lt + u, 32);
-        m = (dynem__v8u)(a == 0);
-        dynem__v8u lp = (m & (iota + (uint32_t)(from_base + u))) | (~m & lfv);
-        dynem__v8u better = lower | (tie & (dynem__v8u)(lp < ltv));
-        dynem__v8u nd = (better & c) | (~better & cur), nl = (better & lp) | (~better & ltv);
-        dynem__v8b ndb = __builtin_convertvector(nd, dynem__v8b);
-        memcpy(dt + u, &ndb, 8), memcpy(lt + u, &nl, 32);
-    }
-    for (; u < W; ++u) {
-        int a = df[u], cur = dt[u];
-        int c = a < R ? a + 1 : UNREACHED;
-        int32_t lp = a == 0 ? from_base + u : lf[u], lc = lt[u];
-        if (c < cur || (c == cur && c != UNREACHED && lp < lc)) dt[u] = (uint8_t)c, lt[u] = lp;
-    }
-}
-
-/* First u ≥ from with d[u] != 0 (a non-source), or W. */
-static int next_nonzero(const uint8_t* d, int from, int W)
-{
-    int u = from;
-    for (; u + 8 <= W; u += 8) {
-        uint64_t w;
-        memcpy(&w, d + u, 8);
-        if (w) return u + __builtin_ctzll(w) / 8;
-    }
-    for (; u < W; ++u)
-        if (d[u]) return u;
-    return W;
-}
-
-/* The fill of the whole EM: dist[g] = 4-connected distance to the nearest source (0 for
- * sources, UNREACHED beyond R), label[g] = that source's index, ties to the smallest.
- * Separable and exact for the metric |Δv| + min(|Δu|, W − |Δu|): first the nearest source
- * within each row (runs between consecutive sources, circular), then min over rows of
- * |Δv| + row distance by a forward and a backward sweep (each keeps the smaller label on
- * equal distance; a term that reaches a row through the wrong side is always strictly
- * longer than the direct one, so the ties are exact too). Rows without a non-source are
- * skipped (their dist is 0 and their labels implicit). */
-static void fill_full(dynem_sh_projector* p)
-{
-    int W = p->W, H = p->H, R = p->radius;
-    uint8_t* dist = p->dist;
-    int32_t* label = p->label;
-    uint8_t* need = p->rowflag;
-    for (int v = 0; v < H; ++v)
-        need[v] = init_dist_row(p->state + (size_t)v * W, W, dist + (size_t)v * W) != 0;
-    if (R <= 0) return;
-    for (int v = 0; v < H; ++v) {
-        if (!need[v]) continue;
-        uint8_t* d = dist + (size_t)v * W;
-        int32_t* lab = label + (size_t)v * W;
-        const uint8_t* z = memchr(d, 0, (size_t)W);
-        if (!z) continue; /* no source in the row */
-        int32_t base = (int32_t)((size_t)v * W);
-        int first = (int)(z - d), pos = first;
-        for (;;) { /* runs of non-sources: [s, b) after the source s − 1 */
-            int s = next_nonzero(d, pos + 1, W);
-            if (s >= W) { /* the last texel is a source: the wrap run is [0, first) */
-                if (first > 0) fill_run(d, lab, base, W, W - 1, first, R);
-                break;
-            }
-            z = memchr(d + s, 0, (size_t)(W - s));
-            if (!z) { /* the run wraps: [s, W) + [0, first) */
-                fill_run(d, lab, base, W, s - 1, W - s + first, R);
-                break;
-            }
-            pos = (int)(z - d);
-            fill_run(d, lab, base, W, s - 1, pos - s, R);
-        }
-    }
-    for (int v = 1; v < H; ++v)
-        if (need[v])
-            fill_column_step(dist + (size_t)(v - 1) * W, label + (size_t)(v - 1) * W, (int32_t)((size_t)(v - 1) * W),
-                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
-    for (int v = H - 2; v >= 0; --v)
-        if (need[v])
-            fill_column_step(dist + (size_t)(v + 1) * W, label + (size_t)(v + 1) * W, (int32_t)((size_t)(v + 1) * W),
-                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
-}
-
-static dynem_status ensure_fill_scratch(dynem_sh_projector* p)
-{
-    if (p->dist) return DYNEM_OK;
-    size_t n = (size_t)p->W * p->H;
-    p->dist = malloc(n);
-    p->label = malloc(n * sizeof *p->label);
-    if (p->incremental) { /* the queues of update() */
-        p->qa = malloc(n * sizeof *p->qa);
-        p->qb = malloc(n * sizeof *p->qb);
-    }
-    if (!p->dist || !p->label || (p->incremental && (!p->qa || !p->qb))) {
-        free(p->dist), free(p->label), free(p->qa), free(p->qb);
-        p->dist = NULL, p->label = NULL, p->qa = p->qb = NULL;
-        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_sh_projector: out of memory (fill scratch)");
-    }
-    return DYNEM_OK;
 }
 
 /* ---- the separable kernel ------------------------------------------------------------ */
@@ -377,14 +171,7 @@ static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
         S[0][ch] = Sc[0][ch];
         for (int m = 1; m < p->B; ++m) S[2 * m - 1][ch] = Sc[m][ch], S[2 * m][ch] = Ss[m - 1][ch];
     }
-    const double* w = p->roww + (size_t)v * p->B * p->B;
-    for (int l = 0; l < p->B; ++l)
-        for (int m = -l; m <= l; ++m) {
-            int c = l * (l + 1);
-            double wl = w[c + abs(m)];
-            const double* s = S[trig_index(m)];
-            acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
-        }
+    dynem__sh_add_row_sums(p, v, S, acc);
 }
 
 static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
@@ -445,7 +232,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
         p->used = malloc(3 * n * sizeof(float));
         p->list = malloc(n * sizeof *p->list);
         p->rowcnt = calloc(H, sizeof *p->rowcnt);
-        bad = !p->used || !p->list || !p->rowcnt || ensure_fill_scratch(p) != DYNEM_OK;
+        bad = !p->used || !p->list || !p->rowcnt || dynem__sh_ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
         dynem_sh_projector_destroy(p);
@@ -488,20 +275,17 @@ void dynem_sh_projector_destroy(dynem_sh_projector* p)
 
 /* ---- full projection ------------------------------------------------------------------ */
 
-static int is_source(const float* rgb, const uint8_t* known, size_t i, int* invalid)
-{
-    if (known && !known[i]) return *invalid = 0, 0;
-    int ok = texel_valid(rgb + 3 * i);
-    *invalid = !ok;
-    return ok;
-}
-
-/* Writes the used colour of every texel of row v into out (3W floats) from the fill
- * labels, and counts. */
-static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out, dynem_sh_stats* s)
+/* The used colour of every texel of row v from the fill labels: sources their own,
+ * filled texels their source's, skipped zero, at out[ch·cs + u·ts] (interleaved: cs = 1,
+ * ts = 3; planes: cs = W, ts = 1); sources are written only with copy_sources (otherwise
+ * out holds them already). One pass over the row; counts. Inlined into both callers, so
+ * each gets its own loop with constant strides. */
+static inline __attribute__((always_inline)) void used_colours(dynem_sh_projector* p, const float* rgb, int v,
+                                                               float* out, size_t cs, size_t ts, int copy_sources,
+                                                               dynem_sh_stats* s)
 {
     size_t W = (size_t)p->W;
-    memcpy(out, rgb + 3 * (size_t)v * W, 3 * W * sizeof(float)); /* sources keep their colour */
+    const float* r = rgb + 3 * (size_t)v * W;
     uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
     const uint8_t* srow = p->state + (size_t)v * W;
     for (size_t u = 0; u < W; ++u) {
@@ -509,6 +293,9 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
             uint64_t w;
             memcpy(&w, srow + u, 8);
             if (w == 0x0101010101010101ull * ST_SOURCE) {
+                if (copy_sources)
+                    for (size_t j = u; j < u + 8; ++j)
+                        out[j * ts] = r[3 * j], out[cs + j * ts] = r[3 * j + 1], out[2 * cs + j * ts] = r[3 * j + 2];
                 sources += 8, u += 7;
                 continue;
             }
@@ -517,16 +304,17 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
         uint8_t st = p->state[g];
         invalid += (st & ST_INVALID) != 0;
         if ((st & ST_MASK) == ST_SOURCE) {
+            if (copy_sources) out[u * ts] = r[3 * u], out[cs + u * ts] = r[3 * u + 1], out[2 * cs + u * ts] = r[3 * u + 2];
             sources++;
             continue;
         }
         if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
             const float* c = rgb + 3 * (size_t)p->label[g];
-            out[3 * u] = c[0], out[3 * u + 1] = c[1], out[3 * u + 2] = c[2];
+            out[u * ts] = c[0], out[cs + u * ts] = c[1], out[2 * cs + u * ts] = c[2];
             p->state[g] = (st & ST_INVALID) | ST_FILLED;
             filled++;
         } else {
-            out[3 * u] = out[3 * u + 1] = out[3 * u + 2] = 0.0f;
+            out[u * ts] = out[cs + u * ts] = out[2 * cs + u * ts] = 0.0f;
             p->state[g] = st & ST_INVALID;
             skipped++;
         }
@@ -535,10 +323,18 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
     s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
 }
 
+/* Writes the used colour of every texel of row v into out (3W floats, interleaved). */
+static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out, dynem_sh_stats* s)
+{
+    size_t W = (size_t)p->W;
+    memcpy(out, rgb + 3 * (size_t)v * W, 3 * W * sizeof(float)); /* sources keep their colour */
+    used_colours(p, rgb, v, out, 1, 3, 0, s);
+}
+
 /* Writes the float coefficients, or fails with DYNEM_ERROR_OVERFLOW (nothing written, the
  * incremental state dropped) when one is beyond the float range: radiance above
  * DYNEM_SH_MAX_RADIANCE can overflow the float row sums or the float result. */
-static dynem_status write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn)
+dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn)
 {
     int B = p->B;
     for (int i = 0; i < B * B; ++i)
@@ -588,46 +384,10 @@ static void row_states(dynem_sh_projector* p, const float* rgb, const uint8_t* k
     }
 }
 
-/* Row v de-interleaved into p->planes with the used colours: sources their own, filled
- * texels their source's, skipped zero (one pass over the row); counts. */
+/* Row v de-interleaved into p->planes with the used colours; counts. */
 static void patched_planes(dynem_sh_projector* p, const float* rgb, int v, dynem_sh_stats* s)
 {
-    size_t W = (size_t)p->W;
-    float* P = p->planes;
-    const float* r = rgb + 3 * (size_t)v * W;
-    uint64_t sources = 0, filled = 0, skipped = 0, invalid = 0;
-    const uint8_t* srow = p->state + (size_t)v * W;
-    for (size_t u = 0; u < W; ++u) {
-        if ((u & 7) == 0 && u + 8 <= W) { /* eight sources at once */
-            uint64_t w;
-            memcpy(&w, srow + u, 8);
-            if (w == 0x0101010101010101ull * ST_SOURCE) {
-                for (size_t j = u; j < u + 8; ++j) P[j] = r[3 * j], P[W + j] = r[3 * j + 1], P[2 * W + j] = r[3 * j + 2];
-                sources += 8, u += 7;
-                continue;
-            }
-        }
-        size_t g = v * W + u;
-        uint8_t st = p->state[g];
-        invalid += (st & ST_INVALID) != 0;
-        if ((st & ST_MASK) == ST_SOURCE) {
-            P[u] = r[3 * u], P[W + u] = r[3 * u + 1], P[2 * W + u] = r[3 * u + 2];
-            sources++;
-            continue;
-        }
-        if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
-            const float* c = rgb + 3 * (size_t)p->label[g];
-            P[u] = c[0], P[W + u] = c[1], P[2 * W + u] = c[2];
-            p->state[g] = (st & ST_INVALID) | ST_FILLED;
-            filled++;
-        } else {
-            P[u] = P[W + u] = P[2 * W + u] = 0.0f;
-            p->state[g] = st & ST_INVALID;
-            skipped++;
-        }
-    }
-    s->sources += sources, s->filled += filled, s->skipped += skipped, s->invalid += invalid;
-    s->covered_solid_angle += p->solid[v] * (double)(sources + filled);
+    used_colours(p, rgb, v, p->planes, (size_t)p->W, 1, 1, s);
 }
 
 /* Per-texel states and the global fill, for the rows not flagged ok (row_ok must be set:
@@ -638,7 +398,7 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
     size_t W = (size_t)p->W, H = (size_t)p->H;
     if (all_ok && !p->incremental) return DYNEM_OK;
     if (p->radius >= 0 && !all_ok) {
-        dynem_status st = ensure_fill_scratch(p);
+        dynem_status st = dynem__sh_ensure_fill_scratch(p);
         if (st) return st;
     }
     for (size_t v = 0; v < H; ++v) {
@@ -646,7 +406,7 @@ static dynem_status prepare_missing(dynem_sh_projector* p, const float* rgb, con
         else if (!states_done) row_states(p, rgb, known, v);
     }
     if (p->radius >= 0 && !all_ok)
-        fill_full(p);
+        dynem__sh_fill_full(p);
     else if (p->radius >= 0 && p->incremental)
         memset(p->dist, 0, W * H); /* update() continues from the global fill map */
     return DYNEM_OK;
@@ -666,13 +426,13 @@ static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8
 
 /* One pass over the EM for the complete rows (de-interleave, validate and sum while the
  * row is in cache); the fill machinery only runs when some row is incomplete. */
-static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3])
+dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3])
 {
     size_t W = (size_t)p->W, H = (size_t)p->H;
     if (p->radius >= 0 && known && !p->dist) { /* fail before any work if the fill cannot run */
         for (size_t v = 0; v < H; ++v)
             if (!row_all_known(known + v * W, (int)W)) {
-                dynem_status st = ensure_fill_scratch(p);
+                dynem_status st = dynem__sh_ensure_fill_scratch(p);
                 if (st) return st;
                 break;
             }
@@ -715,396 +475,26 @@ static dynem_status project_full(dynem_sh_projector* p, const float* rgb, const 
     p->drift_bound = 0.0;
     p->has_state = p->incremental;
     p->stats = s;
-    return write_coeffs(p, (const double (*)[3])acc, coeffs, "dynem_sh_projector_project");
+    return dynem__sh_write_coeffs(p, (const double (*)[3])acc, coeffs, "dynem_sh_projector_project");
 }
 
-dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
-                                        float (*coeffs)[3])
+/* The view's checks shared by project and update: present, with colour, the projector's size. */
+dynem_status dynem__sh_check_view(const dynem_sh_projector* p, const dynem_em_view* em, const char* fn)
 {
-    if (!p || !rgb || !coeffs)
-        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_project: NULL argument");
-    return project_full(p, rgb, known, coeffs);
+    if (!em) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: em view is NULL", fn);
+    if (!em->colour) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: em->colour is NULL", fn);
+    if (em->width != p->W || em->height != p->H)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: em view is %dx%d, the projector %dx%d", fn,
+                           em->width, em->height, p->W, p->H);
+    return DYNEM_OK;
 }
 
-/* ---- incremental update ------------------------------------------------------------------ */
-
-/* Adds row sums S[f][ch] (Σ over the row's changed texels of Δcolour × factor f) to the
- * accumulators through row v's Legendre weights. */
-static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
+dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const dynem_em_view* em, float (*coeffs)[3])
 {
-    const double* w = p->roww + (size_t)v * p->B * p->B;
-    for (int l = 0; l < p->B; ++l)
-        for (int m = -l; m <= l; ++m) {
-            int c = l * (l + 1);
-            double wl = w[c + abs(m)];
-            const double* sf = S[trig_index(m)];
-            p->acc[c + m][0] += wl * sf[0], p->acc[c + m][1] += wl * sf[1], p->acc[c + m][2] += wl * sf[2];
-        }
-    memset(S, 0, sizeof(double) * 3 * (size_t)p->nf);
-}
-
-/* Δ of texel g into its row's sums S (S non-NULL), or straight into the accumulators. */
-static void apply_delta(dynem_sh_projector* p, int u, int v, const float* oldc, const float* newc, double (*S)[3])
-{
-    double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
-    double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
-    p->drift_bound += DBL_EPSILON * dm * p->wmax;
-    const double* t = p->trig + (size_t)u * p->nf;
-    if (S) {
-        for (int f = 0; f < p->nf; ++f) S[f][0] += d[0] * t[f], S[f][1] += d[1] * t[f], S[f][2] += d[2] * t[f];
-        return;
-    }
-    const double* w = p->roww + (size_t)v * p->B * p->B;
-    for (int l = 0; l < p->B; ++l)
-        for (int m = -l; m <= l; ++m) {
-            int c = l * (l + 1);
-            double wl = w[c + abs(m)] * t[trig_index(m)];
-            p->acc[c + m][0] += wl * d[0], p->acc[c + m][1] += wl * d[1], p->acc[c + m][2] += wl * d[2];
-        }
-}
-
-static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
-{
-    uint64_t d = sign > 0 ? 1u : (uint64_t)-1; /* unsigned wrap-around subtracts */
-    switch (st & ST_MASK) {
-    case ST_SOURCE: s->sources += d, s->covered_solid_angle += sign * solid; break;
-    case ST_FILLED: s->filled += d, s->covered_solid_angle += sign * solid; break;
-    default: s->skipped += d; break;
-    }
-    if (st & ST_INVALID) s->invalid += d;
-}
-
-/* Re-evaluates texel g = (u, v)'s used colour and status from the fill map and applies
- * the change of contribution. */
-static void refresh_texel(dynem_sh_projector* p, const float* rgb, int u, int v, int have_fill, double (*S)[3])
-{
-    static const float zero[3] = {0, 0, 0};
-    size_t g = (size_t)v * p->W + u, li = g;
-    uint8_t st = p->state[g];
-    if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
-    const float* c;
-    uint8_t ns;
-    if ((st & ST_MASK) == ST_SOURCE) {
-        c = rgb + 3 * g, ns = ST_SOURCE;
-    } else if (have_fill && p->dist[li] != UNREACHED && p->dist[li] <= p->radius) {
-        c = rgb + 3 * (size_t)p->label[li], ns = ST_FILLED;
-    } else {
-        c = zero, ns = ST_SKIPPED;
-    }
-    ns |= st & ST_INVALID;
-    double solid = p->solid[v];
-    if (!(st & ST_PENDING)) count_status(&p->stats, st, solid, -1);
-    count_status(&p->stats, ns, solid, +1);
-    float* old = p->used + 3 * g;
-    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, u, v, old, c, S);
-        old[0] = c[0], old[1] = c[1], old[2] = c[2];
-        p->stats.touched++;
-    }
-    p->state[g] = ns;
-}
-
-static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t* known, uint32_t g)
-{
-    uint8_t st = p->state[g];
-    if (st & ST_PENDING) return;
-    count_status(&p->stats, st, p->solid[g / (uint32_t)p->W], -1);
-    int inv;
-    int src = is_source(rgb, known, g, &inv);
-    p->state[g] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0) | ST_PENDING);
-}
-
-/* Incremental fill (radius ≥ 0): dist/label are kept as the global map of the last
- * projection (label implicit = own index where dist = 0) and repaired in place, exactly:
- *  1. raise: every removed source's cell (the texels labelled with it: connected, since
- *     each such texel at distance d has a neighbour with the same label at d − 1) is
- *     cleared to UNREACHED;
- *  2. lower: a layered BFS from the new sources (layer 0) and from the texels bordering
- *     the cleared cells (layer = their distance) relaxes (dist, label) lexicographically.
- *     Every value left untouched is the exact distance to a source that still exists, so
- *     the result is the same fixed point a BFS from scratch reaches;
- *  3. refresh: the changed texels, every texel whose (dist, label) changed, and the cells
- *     of recoloured sources; their Δ goes into per-row sums flushed once per row.
- * Cost O(changes + cells cleared + texels relabelled), independent of the spread of the
- * changes over the EM. */
-enum { ST_LISTED = 16, ST_QUEUED = 32, ST_CELL = 64, ST_WASSRC = 128 };
-
-/* refresh_texel for a marked texel of update_with_fill (st = its row's states): clears
- * the marks, counts the status change into dc (unchanged sources are never marked
- * without ST_PENDING... but may be: they count −1 +1 = 0). */
-static inline void refresh_fill_texel(dynem_sh_projector* p, const float* rgb, int u, int v, uint8_t* st,
-                                      double (*S)[3], int64_t dc[4])
-{
-    static const float zero[3] = {0, 0, 0};
-    size_t g = (size_t)v * p->W + u;
-    uint8_t o = st[u];
-    const float* c;
-    uint8_t ns;
-    if ((o & ST_MASK) == ST_SOURCE) {
-        if (!(o & ST_PENDING)) { /* an unchanged source: nothing moved */
-            st[u] = o & (uint8_t)~(ST_LISTED | ST_WASSRC);
-            return;
-        }
-        c = rgb + 3 * g, ns = ST_SOURCE;
-    } else if (p->dist[g] != UNREACHED) {
-        c = rgb + 3 * (size_t)p->label[g], ns = ST_FILLED;
-    } else {
-        c = zero, ns = ST_SKIPPED;
-    }
-    ns |= o & ST_INVALID;
-    if (!(o & ST_PENDING)) dc[o & ST_MASK]--, dc[3] -= (o & ST_INVALID) != 0; /* mark_changed did it otherwise */
-    dc[ns & ST_MASK]++, dc[3] += (ns & ST_INVALID) != 0;
-    float* old = p->used + 3 * g;
-    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, u, v, old, c, S);
-        old[0] = c[0], old[1] = c[1], old[2] = c[2];
-        p->stats.touched++;
-    }
-    st[u] = ns;
-}
-
-static inline uint32_t fill_label(const dynem_sh_projector* p, uint32_t g)
-{
-    return p->dist[g] ? (uint32_t)p->label[g] : g;
-}
-
-/* g / W by a multiply (exact for g < 2^28, see create) */
-static inline uint32_t row_of(const dynem_sh_projector* p, uint32_t g)
-{
-    return (uint32_t)(((uint64_t)g * p->divm) >> p->divk);
-}
-
-static inline int neighbours(const dynem_sh_projector* p, uint32_t g, uint32_t nb[4])
-{
-    uint32_t W = (uint32_t)p->W, v = row_of(p, g);
-    int u = (int)(g - v * W), n = 0;
-    if (v > 0) nb[n++] = g - W;
-    if (v + 1 < (uint32_t)p->H) nb[n++] = g + W;
-    nb[n++] = u > 0 ? g - 1 : g + W - 1;
-    nb[n++] = u + 1 < (int)W ? g + 1 : g - (uint32_t)u;
-    return n;
-}
-
-/* Marks g for the refresh (ST_LISTED, counted per row: the refresh scans the marked rows
- * in memory order). */
-static inline void list_add(dynem_sh_projector* p, uint32_t g)
-{
-    if (p->state[g] & ST_LISTED) return;
-    p->state[g] |= ST_LISTED;
-    p->rowcnt[row_of(p, g)]++;
-}
-
-static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
-{
-    int W = p->W, H = p->H, R = p->radius;
-    size_t total = (size_t)W * H, ns = 0;
-    uint8_t* dist = p->dist;
-    int32_t* label = p->label;
-    uint32_t nb[4];
-    /* the unique changed texels are p->list[0 .. nu), with ST_LISTED and their old
-     * source flag ST_WASSRC set. 1. raise (all removals before any insertion: a new source
-     * inside a removed cell must not cut the cell's traversal); cleared texels → qb */
-    size_t nc = 0;
-    for (size_t i = 0; i < nu; ++i) {
-        uint32_t c = p->list[i];
-        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) == ST_SOURCE) continue;
-        size_t q0 = nc;
-        dist[c] = UNREACHED;
-        p->qb[nc++] = c;
-        for (size_t k = q0; k < nc; ++k) {
-            int nn = neighbours(p, p->qb[k], nb);
-            for (int j = 0; j < nn; ++j) {
-                uint32_t y = nb[j];
-                if (dist[y] != UNREACHED && dist[y] != 0 && (uint32_t)label[y] == c) {
-                    dist[y] = UNREACHED;
-                    p->qb[nc++] = y;
-                    list_add(p, y);
-                }
-            }
-        }
-    }
-    for (size_t i = 0; i < nu; ++i) { /* insertions */
-        uint32_t c = p->list[i];
-        if ((p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
-        dist[c] = 0;
-        if (R > 0) p->qa[ns++] = c, p->state[c] |= ST_QUEUED;
-    }
-    /* seeds around the cleared cells: their reached, non-cleared neighbours */
-    for (size_t k = 0; k < nc; ++k) {
-        int nn = neighbours(p, p->qb[k], nb);
-        for (int j = 0; j < nn; ++j) {
-            uint32_t y = nb[j];
-            if (dist[y] < R && !(p->state[y] & ST_QUEUED)) p->qa[ns++] = y, p->state[y] |= ST_QUEUED;
-        }
-    }
-    /* 2. lower: seeds sorted by distance (counting sort into qb), then a ring of layers */
-    if (ns) {
-        size_t count[256] = {0};
-        for (size_t k = 0; k < ns; ++k) count[dist[p->qa[k]]]++;
-        size_t pos = 0;
-        for (int d = 0; d < 256; ++d) {
-            size_t c = count[d];
-            count[d] = pos, pos += c;
-        }
-        size_t start[257];
-        memcpy(start, count, sizeof(size_t) * 256);
-        start[256] = ns;
-        for (size_t k = 0; k < ns; ++k) {
-            uint32_t x = p->qa[k];
-            p->state[x] &= (uint8_t)~ST_QUEUED;
-            p->qb[count[dist[x]]++] = x;
-        }
-        uint32_t* ring = p->qa; /* the seeds now live in qb */
-        size_t head = 0, tail = 0, used = 0;
-        for (int d = 0; d < R; ++d) {
-            for (size_t k = start[d]; k < start[d + 1]; ++k) { /* seeds of layer d join it */
-                uint32_t x = p->qb[k]; /* unless improved (then queued at its new layer) */
-                if (dist[x] != d || (p->state[x] & ST_QUEUED)) continue;
-                p->state[x] |= ST_QUEUED;
-                ring[tail] = x, tail = tail + 1 == total ? 0 : tail + 1, used++;
-            }
-            size_t layer = used;
-            if (!layer) {
-                if (start[d + 1] == ns) break;
-                continue;
-            }
-            for (size_t k = 0; k < layer; ++k) {
-                uint32_t x = ring[head];
-                head = head + 1 == total ? 0 : head + 1, used--;
-                p->state[x] &= (uint8_t)~ST_QUEUED;
-                if (dist[x] != d) continue; /* improved since it was queued: already done */
-                uint32_t L = fill_label(p, x);
-                int nn = neighbours(p, x, nb);
-                for (int j = 0; j < nn; ++j) {
-                    uint32_t y = nb[j];
-                    int dy = dist[y];
-                    if (d + 1 < dy || (d + 1 == dy && L < (uint32_t)label[y])) {
-                        dist[y] = (uint8_t)(d + 1), label[y] = (int32_t)L;
-                        list_add(p, y);
-                        if (d + 1 < R && !(p->state[y] & ST_QUEUED)) {
-                            p->state[y] |= ST_QUEUED;
-                            ring[tail] = y, tail = tail + 1 == total ? 0 : tail + 1, used++;
-                        }
-                    }
-                }
-            }
-        }
-        while (used) { /* only seeds of layer ≥ R can remain: nothing to relax */
-            p->state[ring[head]] &= (uint8_t)~ST_QUEUED;
-            head = head + 1 == total ? 0 : head + 1, used--;
-        }
-    }
-    /* 3a. cells of recoloured sources (labels are final now) */
-    for (size_t i = 0; i < nu; ++i) {
-        uint32_t c = p->list[i];
-        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
-        const float *o = p->used + 3 * (size_t)c, *n = rgb + 3 * (size_t)c;
-        if (o[0] == n[0] && o[1] == n[1] && o[2] == n[2]) continue;
-        size_t q = 0;
-        p->qa[q++] = c;
-        for (size_t k = 0; k < q; ++k) {
-            uint32_t x = p->qa[k];
-            int nn = neighbours(p, x, nb);
-            for (int j = 0; j < nn; ++j) {
-                uint32_t y = nb[j];
-                if (dist[y] == dist[x] + 1 && dist[y] <= R && (uint32_t)label[y] == c && !(p->state[y] & ST_CELL)) {
-                    p->state[y] |= ST_CELL;
-                    p->qa[q++] = y;
-                    list_add(p, y);
-                }
-            }
-        }
-        for (size_t k = 1; k < q; ++k) p->state[p->qa[k]] &= (uint8_t)~ST_CELL;
-    }
-    /* 3b. refresh, row by row in memory order (the marked texels are scattered: a list in
-     * BFS order would miss the cache on every colour) */
-    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
-    int64_t dc[4] = {0};
-    for (int v = 0; v < H; ++v) {
-        uint32_t cnt = p->rowcnt[v];
-        if (!cnt) continue;
-        p->rowcnt[v] = 0;
-        uint8_t* st = p->state + (size_t)v * W;
-        uint64_t before = p->stats.touched;
-        for (int u0 = 0; cnt; u0 += 8) {
-            uint64_t m = 0;
-            if (u0 + 8 <= W) {
-                memcpy(&m, st + u0, 8);
-                m &= 0x1010101010101010ull * (ST_LISTED / 16);
-            } else {
-                for (int j = 0; u0 + j < W; ++j) m |= (uint64_t)(st[u0 + j] & ST_LISTED) << (8 * j);
-            }
-            while (m) {
-                int u = u0 + __builtin_ctzll(m) / 8;
-                m &= m - 1;
-                refresh_fill_texel(p, rgb, u, v, st, sums, dc);
-                cnt--;
-            }
-        }
-        /* status counts of the row: ST_SKIPPED, ST_SOURCE, ST_FILLED, invalid */
-        p->stats.skipped += (uint64_t)dc[0], p->stats.sources += (uint64_t)dc[1], p->stats.filled += (uint64_t)dc[2];
-        p->stats.invalid += (uint64_t)dc[3];
-        p->stats.covered_solid_angle += p->solid[v] * (double)(dc[1] + dc[2]);
-        dc[0] = dc[1] = dc[2] = dc[3] = 0;
-        if (p->stats.touched != before) flush_row(p, v, sums);
-    }
-}
-
-static double max_abs_acc(const dynem_sh_projector* p)
-{
-    double m = 0.0;
-    for (int i = 0; i < p->B * p->B; ++i)
-        for (int ch = 0; ch < 3; ++ch) m = fmax(m, fabs(p->acc[i][ch]));
-    return m;
-}
-
-dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
-                                       const uint32_t* changed, size_t n, float (*coeffs)[3])
-{
-    const char* fn = "dynem_sh_projector_update";
-    if (!p || !rgb || !coeffs || (n && !changed))
-        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
-    if (!p->incremental)
-        return dynem__fail(NULL, DYNEM_ERROR_STATE, "%s: projector was created without desc.incremental", fn);
-    if (!p->has_state)
-        return dynem__fail(NULL, DYNEM_ERROR_STATE, "%s: call dynem_sh_projector_project() first", fn);
-    uint64_t total = (uint64_t)p->W * p->H;
-    for (size_t i = 0; i < n; ++i)
-        if (changed[i] >= total)
-            return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: changed[%zu] = %u is outside the %dx%d EM", fn,
-                               i, changed[i], p->W, p->H);
-    if (p->stats.updates_since_resync + 1 >= (uint64_t)p->resync_interval) {
-        uint64_t resyncs = p->stats.resyncs + 1;
-        dynem_status st = project_full(p, rgb, known, coeffs);
-        p->stats.resyncs = resyncs;
-        return st;
-    }
-    p->stats.updates_since_resync++;
-    p->stats.touched = 0;
-    if (p->radius >= 0) {
-        size_t nu = 0;
-        for (size_t i = 0; i < n; ++i) {
-            uint32_t g = changed[i];
-            uint8_t st = p->state[g];
-            if (st & ST_PENDING) continue; /* a duplicate */
-            mark_changed(p, rgb, known, g);
-            p->state[g] |= (uint8_t)((st & ST_MASK) == ST_SOURCE ? ST_WASSRC : 0);
-            list_add(p, g);
-            p->list[nu++] = g;
-        }
-        if (nu) update_with_fill(p, rgb, nu);
-    } else {
-        for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
-        for (size_t i = 0; i < n; ++i)
-            refresh_texel(p, rgb, (int)(changed[i] % (uint32_t)p->W), (int)(changed[i] / (uint32_t)p->W), 0, NULL);
-    }
-    if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
-        uint64_t resyncs = p->stats.resyncs + 1;
-        dynem_status st = project_full(p, rgb, known, coeffs);
-        p->stats.resyncs = resyncs;
-        return st;
-    }
-    return write_coeffs(p, (const double (*)[3])p->acc, coeffs, fn);
+    const char* fn = "dynem_sh_projector_project";
+    if (!p || !coeffs) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    dynem_status st = dynem__sh_check_view(p, em, fn);
+    return st != DYNEM_OK ? st : dynem__sh_project_full(p, em->colour, em->known, coeffs);
 }
 
 dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out)

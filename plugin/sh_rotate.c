@@ -62,23 +62,30 @@ static void band(blocks* r, int l)
 
 static size_t block_offset(int l) { return (size_t)l * (2 * l - 1) * (2 * l + 1) / 3; } /* Σ_{k<l} (2k+1)² */
 
-static dynem_status check_rotation(const float rot[9], const char* fn)
+double dynem__rotation_error(const float* m, int stride, double* det)
 {
-    for (int i = 0; i < 9; ++i)
-        if (!isfinite(rot[i])) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: rotation is not finite", fn);
     double worst = 0.0;
     for (int a = 0; a < 3; ++a)
         for (int b = 0; b < 3; ++b) {
             double dot = 0.0;
-            for (int k = 0; k < 3; ++k) dot += (double)rot[a * 3 + k] * rot[b * 3 + k];
+            for (int k = 0; k < 3; ++k) dot += (double)m[a * stride + k] * m[b * stride + k];
             worst = fmax(worst, fabs(dot - (a == b)));
         }
-    const float* c0 = rot;
-    const float* c1 = rot + 3;
-    const float* c2 = rot + 6;
-    double det = c0[0] * ((double)c1[1] * c2[2] - (double)c1[2] * c2[1]) -
-                 c1[0] * ((double)c0[1] * c2[2] - (double)c0[2] * c2[1]) +
-                 c2[0] * ((double)c0[1] * c1[2] - (double)c0[2] * c1[1]);
+    const float* c0 = m;
+    const float* c1 = m + stride;
+    const float* c2 = m + 2 * stride;
+    *det = c0[0] * ((double)c1[1] * c2[2] - (double)c1[2] * c2[1]) -
+           c1[0] * ((double)c0[1] * c2[2] - (double)c0[2] * c2[1]) +
+           c2[0] * ((double)c0[1] * c1[2] - (double)c0[2] * c1[1]);
+    return worst;
+}
+
+static dynem_status check_rotation(const float rot[9], const char* fn)
+{
+    for (int i = 0; i < 9; ++i)
+        if (!isfinite(rot[i])) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: rotation is not finite", fn);
+    double det;
+    double worst = dynem__rotation_error(rot, 3, &det);
     if (worst > 1e-4 || fabs(det - 1.0) > 1e-4)
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT,
                            "%s: not a rotation (|RᵀR − I| = %.3g, det = %.6g; need ≤ 1e-4 and +1)", fn, worst, det);

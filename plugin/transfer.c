@@ -199,45 +199,6 @@ void dynem__bake_scramble(uint64_t seed, uint32_t index, uint32_t* s1, uint32_t*
     *s1 = (uint32_t)h, *s2 = (uint32_t)(h >> 32);
 }
 
-/* ---- closed form -------------------------------------------------------------------- */
-/* I_l = ∫_0^1 x P_l(x) dx */
-static double clamped_cosine_moment(int l)
-{
-    if (l == 0) return 0.5;
-    if (l == 1) return 1.0 / 3.0;
-    if (l % 2) return 0.0;
-    double f = 1.0; /* l! / (2^l ((l/2)!)^2) */
-    for (int k = 1; k <= l; ++k) f *= k / 2.0;
-    for (int k = 1; k <= l / 2; ++k) f /= (double)k * k;
-    double sign = ((l / 2 - 1) % 2) ? -1.0 : 1.0;
-    return sign * f / ((l - 1.0) * (l + 2.0));
-}
-
-static void free_transfer_d(int bands, const double n[3], double* out)
-{
-    double y[DYNEM_SH_MAX_COEFFS];
-    dynem_sh_eval_basis_d(bands, n, y);
-    for (int l = 0; l < bands; ++l) {
-        double k = 2.0 * clamped_cosine_moment(l);
-        for (int m = -l; m <= l; ++m) out[l * (l + 1) + m] = k * y[l * (l + 1) + m];
-    }
-}
-
-dynem_status dynem_bake_free_transfer(int bands, const float n[3], float* out)
-{
-    if (bands < 1 || bands > DYNEM_BAKE_MAX_BANDS || !n || !out)
-        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake_free_transfer: bands %d outside [1, %d] or NULL",
-                           bands, DYNEM_BAKE_MAX_BANDS);
-    double d[3] = {n[0], n[1], n[2]}, len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-    if (!isfinite(len) || len == 0)
-        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_bake_free_transfer: normal is zero or not finite");
-    double t[DYNEM_SH_MAX_COEFFS];
-    for (int k = 0; k < 3; ++k) d[k] /= len;
-    free_transfer_d(bands, d, t);
-    for (int i = 0; i < bands * bands; ++i) out[i] = (float)t[i];
-    return DYNEM_OK;
-}
-
 /* ---- one target ------------------------------------------------------------------------ */
 /* True if the ray [tnear, ∞) cannot touch the (expanded) mesh bounds. */
 static int escapes_bounds(const bake_job* job, const float o[3], const float d[3], float tnear)
@@ -364,7 +325,7 @@ static void bake_target(bake_job* job, struct RTCIntersectContext* ctx, const ta
         trace_rays(job, ctx, o, eps, n, t, b, s1, s2, 0, cast, acc, &rc);
     }
     double base[DYNEM_BAKE_MAX_BANDS * DYNEM_BAKE_MAX_BANDS] = {0};
-    if (job->desc.estimator != DYNEM_BAKE_ESTIMATOR_PLAIN) free_transfer_d(job->bands, n, base);
+    if (job->desc.estimator != DYNEM_BAKE_ESTIMATOR_PLAIN) dynem__bake_free_transfer_d(job->bands, n, base);
     for (int c = 0; c < coeffs; ++c) out[c] = (float)(base[c] + acc[c] / cast);
     atomic_fetch_add(&job->rays_done, (uint64_t)job->rays);
     atomic_fetch_add(&job->traced, rc.traced);

@@ -44,16 +44,39 @@ typedef struct fixture {
     dynem_scene_mesh sphere, plane;
     dynem_render_mesh* mesh;
     dynem_render_plane* gl_plane;
-    float sh[BANDS * BANDS * 3];
+    float sh[BANDS * BANDS][3];
     uint8_t* background;
 } fixture;
 
-static void base_camera(dynem_render_camera* cam)
+enum { NEAR_PLANE_CM = 5, FAR_PLANE_M = 20 };
+
+static void base_camera(dynem_camera* cam)
 {
-    *cam = (dynem_render_camera){.fx = 230, .fy = 225, .cx = 80.5f, .cy = 57.0f, .width = W, .height = H,
-                                 .near_plane = 0.05f, .far_plane = 20};
+    *cam = (dynem_camera){.width = W, .height = H, .intrinsics = {.fx = 230, .fy = 225, .cx = 80.5f, .cy = 57.0f}};
     const double eye[3] = {0.22, 0.32, -0.52}, target[3] = {0.0, 0.07, 0.0};
     dynem_scene_look_at(eye, target, cam->pose);
+}
+
+/* A correction value as the acquirer hands it over: [M | b] and its inverse, the inverse
+ * worked out here in double (cofactors), independently of the library. */
+static dynem_colour_correction correction_of(const float mb[12])
+{
+    dynem_colour_correction c = {0};
+    memcpy(c.matrix, mb, sizeof c.matrix);
+    double m[9];
+    for (int i = 0; i < 9; ++i) m[i] = mb[i];
+#define M_(r, col) m[(col) * 3 + (r)]
+    double inv[9] = {M_(1, 1) * M_(2, 2) - M_(1, 2) * M_(2, 1), M_(1, 2) * M_(2, 0) - M_(1, 0) * M_(2, 2),
+                     M_(1, 0) * M_(2, 1) - M_(1, 1) * M_(2, 0), M_(0, 2) * M_(2, 1) - M_(0, 1) * M_(2, 2),
+                     M_(0, 0) * M_(2, 2) - M_(0, 2) * M_(2, 0), M_(0, 1) * M_(2, 0) - M_(0, 0) * M_(2, 1),
+                     M_(0, 1) * M_(1, 2) - M_(0, 2) * M_(1, 1), M_(0, 2) * M_(1, 0) - M_(0, 0) * M_(1, 2),
+                     M_(0, 0) * M_(1, 1) - M_(0, 1) * M_(1, 0)}; /* column-major adjugate */
+    double det = M_(0, 0) * inv[0] + M_(0, 1) * inv[1] + M_(0, 2) * inv[2];
+#undef M_
+    for (int i = 0; i < 9; ++i) c.inverse[i] = (float)(inv[i] / det);
+    for (int r = 0; r < 3; ++r) /* offset −M⁻¹ b */
+        c.inverse[9 + r] = (float)-((inv[r] * mb[9] + inv[3 + r] * mb[10] + inv[6 + r] * mb[11]) / det);
+    return c;
 }
 
 /* Rotation about y by 40°, then about x by 15°, translated by (0.01, 0, 0.02). */
@@ -94,7 +117,7 @@ static int setup(void** state)
                                   .transfer_bands = BANDS, .transfer_with = f->plane.transfer,
                                   .transfer_without = f->plane.transfer_without};
     assert_int_equal(dynem_render_plane_create(f->r, &pd, &f->gl_plane), DYNEM_OK);
-    dynem_scene_lighting(BANDS, f->sh);
+    dynem_scene_lighting(BANDS, f->sh[0]);
     f->background = malloc((size_t)W * H * 4);
     for (int y = 0; y < H; ++y)
         for (int x = 0; x < W; ++x) {
@@ -126,6 +149,7 @@ static dynem_render_frame_desc base_frame(fixture* f)
                                  .background_rgba8 = f->background, .background_width = W, .background_height = H,
                                  .shadow_color = {0.04f, 0.04f, 0.05f}, .shadow_opacity = 0.9f};
     base_camera(&d.camera);
+    d.near_plane = NEAR_PLANE_CM / 100.0f, d.far_plane = FAR_PLANE_M;
     double rot[9];
     base_model(d.model, rot);
     return d;
@@ -144,16 +168,16 @@ static void render_reference(fixture* f, const dynem_render_frame_desc* d, int b
     double rot[9];
     base_model((float[16]){0}, rot);
     double* radiance = malloc(sizeof(double) * 3 * mesh->vertex_count);
-    dynem_scene_vertex_radiance(mesh, rot, bands, f->sh, NULL, radiance);
+    dynem_scene_vertex_radiance(mesh, rot, bands, f->sh[0], NULL, radiance);
     uint32_t np = f->plane.vertex_count;
     double *ew = malloc(sizeof(double) * 3 * np), *eo = malloc(sizeof(double) * 3 * np);
     double *lw = malloc(sizeof(double) * np), *lo = malloc(sizeof(double) * np);
-    dynem_scene_vertex_radiance(&f->plane, rot, bands, f->sh, f->plane.occlusion, ew);
+    dynem_scene_vertex_radiance(&f->plane, rot, bands, f->sh[0], f->plane.occlusion, ew);
     dynem_scene_mesh up = f->plane;
     float* ups = malloc(sizeof(float) * 3 * np);
     for (uint32_t v = 0; v < np; ++v) ups[3 * v] = 0, ups[3 * v + 1] = 1, ups[3 * v + 2] = 0;
     up.normals = ups;
-    dynem_scene_vertex_radiance(&up, rot, bands, f->sh, NULL, eo);
+    dynem_scene_vertex_radiance(&up, rot, bands, f->sh[0], NULL, eo);
     for (uint32_t v = 0; v < np; ++v) {
         lw[v] = 0.2126 * ew[3 * v] + 0.7152 * ew[3 * v + 1] + 0.0722 * ew[3 * v + 2];
         lo[v] = 0.2126 * eo[3 * v] + 0.7152 * eo[3 * v + 1] + 0.0722 * eo[3 * v + 2];
@@ -166,12 +190,12 @@ static void render_reference(fixture* f, const dynem_render_frame_desc* d, int b
         double t = fmin(1, fmax(0, dist / (0.25 * 0.3)));
         fade[v] = t * t * (3 - 2 * t);
     }
-    dynem_ref_frame rf = {.camera = d->camera, .background = d->background_rgba8, .mesh = d->mesh ? mesh : NULL,
+    dynem_ref_frame rf = {.camera = d->camera, .near_plane = d->near_plane, .far_plane = d->far_plane, .background = d->background_rgba8, .mesh = d->mesh ? mesh : NULL,
                           .radiance = radiance, .plane = d->plane ? &f->plane : NULL, .e_with = lw, .e_without = lo,
                           .fade = fade, .shadow_opacity = d->shadow_opacity};
     memcpy(rf.model, d->model, sizeof rf.model);
     for (int c = 0; c < 3; ++c) rf.albedo[c] = albedo[c], rf.shadow_color[c] = d->shadow_color[c];
-    for (int i = 0; i < 12; ++i) rf.correction[i] = d->correction[i];
+    for (int i = 0; i < 12; ++i) rf.correction[i] = d->correction.matrix[i]; /* the reference inverts it itself */
     dynem_ref_render(&rf, out->image, out->mask, out->alpha);
     free(radiance), free(ew), free(eo), free(lw), free(lo), free(ups), free(fade);
 }
@@ -216,7 +240,7 @@ static void test_object_psnr_and_shadow_alpha(void** state)
     dynem_render_frame_desc d = base_frame(f);
     /* a non-trivial affine correction: mixing matrix + offset */
     const float corr[12] = {1.10f, 0.03f, -0.02f, 0.05f, 0.95f, 0.01f, -0.03f, 0.02f, 1.20f, 0.01f, -0.005f, 0.02f};
-    memcpy(d.correction, corr, sizeof corr);
+    d.correction = correction_of(corr);
     static uint8_t img[W * H * 4];
     static reference ref;
     render_gl(f, &d, img);
@@ -272,7 +296,7 @@ static void test_inverse_correction_tint(void** state)
     const double k[3] = {1.25, 0.92, 0.7};
     float corr[12] = {0};
     corr[0] = (float)(1 / k[0]), corr[4] = (float)(1 / k[1]), corr[8] = (float)(1 / k[2]);
-    memcpy(d.correction, corr, sizeof corr);
+    d.correction = correction_of(corr);
     render_gl(f, &d, b);
     const double albedo[3] = {0.8, 0.7, 0.6};
     render_reference(f, &d, BANDS, &f->sphere, albedo, &ref);
@@ -623,22 +647,32 @@ static void test_bad_input(void** state)
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_non_null(strstr(dynem_last_error(), "zero-size"));
     d = base_frame(f);
-    d.camera.fx = NAN;
+    d.viewport[2] = W, d.viewport[3] = H, d.camera.width = -W;
+    assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "negative image"));
+    d = base_frame(f);
+    d.camera.intrinsics.fx = NAN;
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
     d = base_frame(f);
-    float bad_sh[BANDS * BANDS * 3];
+    d.projection[0] = NAN, d.projection[5] = 1;
+    assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "projection"));
+    d = base_frame(f);
+    d.projection[0] = 1, d.view[3] = INFINITY;
+    assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
+    d = base_frame(f);
+    float bad_sh[BANDS * BANDS][3];
     memcpy(bad_sh, f->sh, sizeof bad_sh);
-    bad_sh[7] = INFINITY;
-    d.sh = bad_sh;
+    bad_sh[2][1] = INFINITY;
+    d.sh = (const float(*)[3])bad_sh;
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
     d = base_frame(f);
     d.sh_bands = 17;
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
     d = base_frame(f);
-    const float singular[12] = {1, 2, 3, 2, 4, 6, 0, 0, 1};
-    memcpy(d.correction, singular, sizeof singular);
+    d.correction.inverse[4] = NAN; /* the inverse is used as given: checked, not recomputed */
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
-    assert_non_null(strstr(dynem_last_error(), "singular"));
+    assert_non_null(strstr(dynem_last_error(), "correction"));
     d = base_frame(f);
     d.model[0] = -d.model[0], d.model[1] = -d.model[1], d.model[2] = -d.model[2];
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
@@ -730,7 +764,6 @@ static void test_short_struct_size(void** state)
     assert_null(p);
     assert_int_equal(dynem_render_frame(f->r, tiny), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_non_null(strstr(dynem_last_error(), "fx, fy must be positive"));
-    assert_int_equal(dynem__render_flat(f->r, tiny), DYNEM_ERROR_INVALID_ARGUMENT);
     dynem_render_asset* a = (dynem_render_asset*)0x1;
     assert_int_equal(dynem_render_asset_load(f->r, tiny, &a), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_null(a);
@@ -801,12 +834,12 @@ static void test_sh_rotation_exact(void** state)
     (void)state;
     for (int bands = 1; bands <= 8; ++bands) {
         int n = bands * bands;
-        float in[64 * 3], out[64 * 3];
-        for (int k = 0; k < 3 * n; ++k) in[k] = (float)sin(1.7 * k + 0.3);
+        float in[64][3], out[64][3];
+        for (int k = 0; k < 3 * n; ++k) in[k / 3][k % 3] = (float)sin(1.7 * k + 0.3);
         float model[16];
         double rot[9];
         base_model(model, rot);
-        assert_int_equal(dynem__sh_rotate_lighting(bands, in, rot, out), DYNEM_OK);
+        assert_int_equal(dynem__sh_rotate_lighting(bands, (const float(*)[3])in, rot, out), DYNEM_OK);
         double max_err = 0, scale = 0;
         for (int t = 0; t < 50; ++t) {
             double d[3] = {sin(0.37 * t + 1), cos(0.91 * t), sin(1.3 * t + 0.2)}, rd[3];
@@ -816,14 +849,14 @@ static void test_sh_rotation_exact(void** state)
             dynem_sh_eval_basis_d(bands, rd, yw);
             for (int c = 0; c < 3; ++c) {
                 double a = 0, b = 0;
-                for (int k = 0; k < n; ++k) a += out[3 * k + c] * yo[k], b += in[3 * k + c] * yw[k];
+                for (int k = 0; k < n; ++k) a += out[k][c] * yo[k], b += in[k][c] * yw[k];
                 max_err = fmax(max_err, fabs(a - b));
                 scale = fmax(scale, fabs(b));
             }
         }
         assert_true(max_err <= 2e-5 * fmax(1, scale));
     }
-    assert_int_equal(dynem__sh_rotate_lighting(0, (float[3]){0}, (double[9]){0}, (float[3]){0}),
+    assert_int_equal(dynem__sh_rotate_lighting(0, (const float[1][3]){{0}}, (double[9]){0}, (float[1][3]){{0}}),
                      DYNEM_ERROR_INVALID_ARGUMENT);
 }
 
@@ -862,39 +895,119 @@ static void test_asset_api(void** state)
     assert_int_equal(dynem_render_asset_load(f->r, NULL, &a), DYNEM_ERROR_INVALID_ARGUMENT);
 }
 
-static void test_correction_from_affine(void** state)
+/* Pixels whose colour differs from b's by more than `tol` levels in some channel. */
+static int pixels_differing(const uint8_t* a, const uint8_t* b, int tol)
 {
-    (void)state;
-    float m4[16] = {1.1f, 0.1f, 0.2f, 0, 0.3f, 0.9f, 0.4f, 0, 0.5f, 0.6f, 1.2f, 0, 0.01f, 0.02f, 0.03f, 1};
-    float c[12];
-    assert_int_equal(dynem_render_correction_from_affine(m4, c), DYNEM_OK);
-    const float want[12] = {1.1f, 0.1f, 0.2f, 0.3f, 0.9f, 0.4f, 0.5f, 0.6f, 1.2f, 0.01f, 0.02f, 0.03f};
-    assert_memory_equal(c, want, sizeof want);
-    m4[3] = 0.5f;
-    assert_int_equal(dynem_render_correction_from_affine(m4, c), DYNEM_ERROR_INVALID_ARGUMENT);
-    assert_int_equal(dynem_render_correction_from_affine(NULL, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    int n = 0;
+    for (int i = 0; i < W * H; ++i) {
+        int off = 0;
+        for (int c = 0; c < 3; ++c) off |= abs((int)a[4 * i + c] - (int)b[4 * i + c]) > tol;
+        n += off;
+    }
+    return n;
+}
+
+/* An engine's matrices for the base camera, written out as Unity builds them (GL eye
+ * space: x right, y up, looking down −z): view = flip(y, z) · pose⁻¹ (a rigid inverse in
+ * double), projection = the GL frustum of the pinhole (fx, fy, cx, cy, W, H, n, f). */
+static void engine_matrices(const dynem_camera* cam, float n, float far, float view[16], float proj[16])
+{
+    const float* P = cam->pose;
+    memset(view, 0, 16 * sizeof *view);
+    for (int r = 0; r < 3; ++r) {
+        const double flip = r == 0 ? 1 : -1;
+        double t = 0;
+        for (int c = 0; c < 3; ++c) {
+            view[c * 4 + r] = (float)(flip * P[r * 4 + c]); /* row r of Rᵀ = column r of R */
+            t += (double)P[r * 4 + c] * P[12 + c];
+        }
+        view[12 + r] = (float)(-flip * t);
+    }
+    view[15] = 1;
+    const dynem_intrinsics* k = &cam->intrinsics;
+    const double w = cam->width, h = cam->height;
+    memset(proj, 0, 16 * sizeof *proj);
+    proj[0] = (float)(2 * k->fx / w);
+    proj[5] = (float)(2 * k->fy / h);
+    proj[8] = (float)(1 - 2 * (k->cx + 0.5) / w);  /* x_ndc = 2(u + ½)/W − 1 with u = fx·x/(−z) + cx */
+    proj[9] = (float)(2 * (k->cy + 0.5) / h - 1);  /* y_ndc = 1 − 2(v + ½)/H with v = fy·y/z + cy */
+    proj[10] = (float)(-(far + n) / ((double)far - n));
+    proj[14] = (float)(-2.0 * far * n / ((double)far - n));
+    proj[11] = -1;
+}
+
+/* The engine path: the same scene through the engine's GL view and projection matrices
+ * draws the same image as through the pinhole camera (up to rasterisation rounding at
+ * silhouettes), and a view in the wrong handedness (OpenCV axes passed as GL eye space)
+ * does not. */
+static void test_engine_matrices_match_pinhole(void** state)
+{
+    fixture* f = *state;
+    dynem_render_frame_desc pin = base_frame(f);
+    static uint8_t a[W * H * 4], b[W * H * 4], wrong[W * H * 4];
+    render_gl(f, &pin, a);
+
+    dynem_render_frame_desc eng = pin;
+    engine_matrices(&pin.camera, pin.near_plane, pin.far_plane, eng.view, eng.projection);
+    /* the projection is dynem_render_projection's matrix with the eye axes flipped back */
+    float P[16];
+    assert_int_equal(dynem_render_projection(&pin.camera, pin.near_plane, pin.far_plane, P), DYNEM_OK);
+    for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 4; ++r)
+            assert_float_equal(eng.projection[c * 4 + r], (c == 1 || c == 2 ? -1 : 1) * P[c * 4 + r], 1e-6);
+    /* the pinhole camera is not used: only its size (the default viewport) */
+    eng.camera = (dynem_camera){.width = W, .height = H};
+    eng.near_plane = eng.far_plane = 0;
+    render_gl(f, &eng, b);
+    int object = 0;
+    for (int i = 0; i < W * H; ++i) object += memcmp(a + 4 * i, f->background + 4 * i, 3) != 0;
+    const int differ = pixels_differing(b, a, 1);
+    printf("# %s: engine matrices vs pinhole: %d of %d pixels differ by > 1 level (%d not background)\n",
+           dynem_headless_backend(), differ, W * H, object);
+    assert_true(object > 3000);      /* the object and its shadow are in view */
+    assert_true(differ <= 20);       /* a few silhouette pixels at most */
+
+    /* wrong handedness: world → OpenCV camera as the GL view (no y, z flip) */
+    float pose_inv[16];
+    memcpy(pose_inv, eng.view, sizeof pose_inv);
+    for (int c = 0; c < 4; ++c) pose_inv[c * 4 + 1] = -pose_inv[c * 4 + 1], pose_inv[c * 4 + 2] = -pose_inv[c * 4 + 2];
+    memcpy(eng.view, pose_inv, sizeof pose_inv);
+    render_gl(f, &eng, wrong);
+    const int wrong_differ = pixels_differing(wrong, a, 1);
+    printf("# %s: wrong-handed view: %d pixels differ\n", dynem_headless_backend(), wrong_differ);
+    assert_true(wrong_differ > object / 2);
+
+    /* engine matrices with no camera size and no viewport: nothing to size the viewport */
+    eng.camera.width = eng.camera.height = 0;
+    assert_int_equal(dynem_render_frame(f->r, &eng), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "viewport"));
 }
 
 static void test_projection_matches_opencv(void** state)
 {
     (void)state;
-    dynem_render_camera cam;
+    dynem_camera cam;
     base_camera(&cam);
+    const dynem_intrinsics* k = &cam.intrinsics;
+    const float near_plane = NEAR_PLANE_CM / 100.0f, far_plane = FAR_PLANE_M;
     float P[16];
-    assert_int_equal(dynem_render_projection(&cam, P), DYNEM_OK);
+    assert_int_equal(dynem_render_projection(&cam, near_plane, far_plane, P), DYNEM_OK);
     const double pts[3][3] = {{0.1, -0.05, 1.0}, {-0.3, 0.2, 2.5}, {0, 0, 0.5}};
     for (int i = 0; i < 3; ++i) {
         double c[4];
         for (int r = 0; r < 4; ++r) c[r] = P[r] * pts[i][0] + P[4 + r] * pts[i][1] + P[8 + r] * pts[i][2] + P[12 + r];
         double u = (c[0] / c[3] + 1) * 0.5 * cam.width - 0.5, v = (1 - c[1] / c[3]) * 0.5 * cam.height - 0.5;
-        assert_float_equal(u, cam.fx * pts[i][0] / pts[i][2] + cam.cx, 1e-3);
-        assert_float_equal(v, cam.fy * pts[i][1] / pts[i][2] + cam.cy, 1e-3);
+        assert_float_equal(u, k->fx * pts[i][0] / pts[i][2] + k->cx, 1e-3);
+        assert_float_equal(v, k->fy * pts[i][1] / pts[i][2] + k->cy, 1e-3);
     }
-    double zn = (P[10] * cam.near_plane + P[14]) / cam.near_plane, zf = (P[10] * cam.far_plane + P[14]) / cam.far_plane;
+    double zn = (P[10] * near_plane + P[14]) / near_plane, zf = (P[10] * far_plane + P[14]) / far_plane;
     assert_float_equal(zn, -1, 1e-5);
     assert_float_equal(zf, 1, 1e-4);
-    cam.near_plane = 2, cam.far_plane = 1;
-    assert_int_equal(dynem_render_projection(&cam, P), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_render_projection(&cam, 2, 1, P), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_render_projection(NULL, near_plane, far_plane, P), DYNEM_ERROR_INVALID_ARGUMENT);
+    float D[16]; /* 0 = the defaults 0.05 and 100 */
+    assert_int_equal(dynem_render_projection(&cam, 0, 0, D), DYNEM_OK);
+    assert_float_equal((D[10] * 100 + D[14]) / 100, 1, 1e-4);
 }
 
 int main(void)
@@ -908,9 +1021,9 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sh_rotation_exact),
         cmocka_unit_test(test_projection_matches_opencv),
-        cmocka_unit_test(test_correction_from_affine),
         cmocka_unit_test_setup_teardown(test_object_psnr_and_shadow_alpha, setup, teardown),
         cmocka_unit_test_setup_teardown(test_inverse_correction_tint, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_engine_matrices_match_pinhole, setup, teardown),
         cmocka_unit_test_setup_teardown(test_band_variant, setup, teardown),
         cmocka_unit_test_setup_teardown(test_texture_and_cosine_fallback, setup, teardown),
         cmocka_unit_test_setup_teardown(test_gl_state_restored, setup, teardown),

@@ -2,9 +2,15 @@
 #ifndef SH_TEST_UTIL_H
 #define SH_TEST_UTIL_H
 
+#include "dynem/dynem.h"
+
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+
+/* An EM view of a test's arrays, as dynem_sh_projector_project / update read it. */
+#define TU_EM(w_, h_, rgb_, known_) \
+    (&(dynem_em_view){.width = (w_), .height = (h_), .colour = (rgb_), .known = (known_)})
 
 #define TPI 3.14159265358979323846
 

@@ -15,6 +15,8 @@
 #include "oracle.h"
 #include "synth.h"
 
+#include <cglm/cglm.h>
+
 #define DW 32
 #define DH 24
 #define CW 64
@@ -36,6 +38,15 @@ typedef struct rig {
 static dynem_intrinsics depth_k(void) { return (dynem_intrinsics){.fx = 30, .fy = 30, .cx = 15.5f, .cy = 11.5f}; }
 static dynem_intrinsics colour_k(void) { return (dynem_intrinsics){.fx = 60, .fy = 60, .cx = 31.5f, .cy = 23.5f}; }
 
+/* A pose applied to a point (cglm; aligned copy for its SSE loads). */
+static void pose_apply(const float pose[16], const float p[3], float out[3])
+{
+    CGLM_ALIGN_MAT mat4 m;
+    vec3 q;
+    memcpy(m, pose, sizeof m), memcpy(q, p, sizeof q);
+    glm_mat4_mulv3(m, q, 1.0f, out);
+}
+
 static void pose_at(float pose[16], float x, float y, float z)
 {
     memcpy(pose, I4, sizeof I4);
@@ -53,11 +64,12 @@ static void make_wall(rig* r, const float pose[16], float dist, const uint8_t sr
             p[0] = (x - k.cx) / k.fx * dist, p[1] = (y - k.cy) / k.fy * dist, p[2] = dist, p[3] = 1;
         }
     for (int i = 0; i < CW * CH; ++i) memcpy(&r->rgba[4 * i], srgb, 3), r->rgba[4 * i + 3] = 255;
-    r->depth = (dynem_depth_frame){.points = r->points, .point_count = (uint32_t)n, .intrinsics = k, .timestamp = t};
-    memcpy(r->depth.pose, pose, 64);
-    r->colour = (dynem_colour_frame){.format = DYNEM_PIXEL_RGBA8, .width = CW, .height = CH, .planes = {r->rgba},
-                                     .intrinsics = colour_k(), .timestamp = t};
-    memcpy(r->colour.pose, pose, 64);
+    r->depth = (dynem_depth_frame){.points = r->points, .point_count = (uint32_t)n, .camera = {.intrinsics = k},
+                                   .timestamp = t};
+    memcpy(r->depth.camera.pose, pose, 64);
+    r->colour = (dynem_colour_frame){.format = DYNEM_PIXEL_RGBA8, .camera = {.width = CW, .height = CH, .intrinsics = colour_k()},
+                                     .planes = {r->rgba}, .timestamp = t};
+    memcpy(r->colour.camera.pose, pose, 64);
 }
 
 /* The splat the rig-based tests run with, set by main's groups: points for the stage
@@ -417,7 +429,10 @@ static void test_correction_closed_form(void** state)
     /* inverse */
     float inv[16], P[16];
     assert_true(dynem__colour_inverse(M, inv));
-    dynem__mat4_mul(M, inv, P);
+    CGLM_ALIGN_MAT mat4 gm, ginv, gp;
+    memcpy(gm, M, sizeof gm), memcpy(ginv, inv, sizeof ginv);
+    glm_mat4_mul(gm, ginv, gp);
+    memcpy(P, gp, sizeof P);
     for (int i = 0; i < 16; ++i) assert_true(fabsf(P[i] - I4[i]) < 1e-5f);
     float zero[16] = {0};
     zero[15] = 1;
@@ -549,9 +564,14 @@ static void test_create_defaults_and_bad_desc(void** state)
     assert_int_equal(v.known_count, 0);
     dynem_frame_stats st = {0};
     assert_int_equal(dynem_acquirer_last_stats(a, &st), DYNEM_ERROR_NO_DATA);
-    float m[16], inv[16];
-    assert_int_equal(dynem_acquirer_correction(a, m, inv), DYNEM_OK);
-    assert_memory_equal(m, I4, 64);
+    /* identity before the first estimate, spelt out (not the all-zero shorthand) */
+    dynem_colour_correction corr;
+    const float I34[12] = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+    assert_int_equal(dynem_acquirer_correction(a, &corr), DYNEM_OK);
+    assert_memory_equal(corr.matrix, I34, sizeof I34);
+    assert_memory_equal(corr.inverse, I34, sizeof I34);
+    assert_int_equal(dynem_acquirer_correction(a, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_acquirer_correction(NULL, &corr), DYNEM_ERROR_INVALID_ARGUMENT);
     dynem_acquirer_destroy(a);
     dynem_acquirer_desc bad[] = {{.confidence_threshold = 1.5f}, {.exposure_low = 0.9f, .exposure_high = 0.5f},
                                  {.em_width = 100000}, {.trusted_radius = NAN}, {.colour_model = 99},
@@ -667,7 +687,7 @@ static void expect_em(const rig* r, const bool* split, const float* red, expecte
     memset(e->depth, 0, sizeof e->depth);
     for (int i = 0; i < DW * DH; ++i) {
         float w[3];
-        dynem__mat4_apply(r->depth.pose, &P[4 * i], w);
+        pose_apply(r->depth.camera.pose, &P[4 * i], w);
         e->texel[i] = oracle_equirect_texel_f(EMW, EMH, w);
         e->range[i] = sqrtf(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     }
@@ -778,8 +798,8 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
     assert_float_equal(v.depth[e.texel[right]], e.range[right], 1e-4f); /* the far half, ~2.2 m */
     make_wall(r, pose, 0.6f, grey, 0.2);
     float wl[3], wr[3];
-    dynem__mat4_apply(pose, &r->points[4 * left], wl);
-    dynem__mat4_apply(pose, &r->points[4 * right], wr);
+    pose_apply(pose, &r->points[4 * left], wl);
+    pose_apply(pose, &r->points[4 * right], wr);
     const float rl = sqrtf(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2]);
     const float rr = sqrtf(wr[0] * wr[0] + wr[1] * wr[1] + wr[2] * wr[2]);
     const int32_t nl = oracle_equirect_texel_f(EMW, EMH, wl), nr = oracle_equirect_texel_f(EMW, EMH, wr);
@@ -791,7 +811,7 @@ static void test_surface_interior_gaps_and_nearer_depth(void** state)
     make_wall(r, pose, 0.602f, grey, 0.4);
     assert_true(submit(r).accepted);
     float wl2[3];
-    dynem__mat4_apply(pose, &r->points[4 * left], wl2);
+    pose_apply(pose, &r->points[4 * left], wl2);
     assert_int_equal(oracle_equirect_texel_f(EMW, EMH, wl2), nl);
     const float rl2 = sqrtf(wl2[0] * wl2[0] + wl2[1] * wl2[1] + wl2[2] * wl2[2]);
     assert_float_equal(v.depth[nl], (rl + rl2) / 2, 1e-4f);
@@ -831,7 +851,7 @@ static void check_triangles(int emw, bool clip_region, bool step, double pitch)
         for (int i = 0; i < DW * DH; ++i)
             if (i % DW >= DW / 2)
                 for (int k = 0; k < 3; ++k) r->points[4 * i + k] *= 2;
-        r->colour.pose[12] += (float)colour_dx;
+        r->colour.camera.pose[12] += (float)colour_dx;
     }
     for (int y = 0; y < CH; ++y)
         for (int x = 0; x < CW; ++x) memset(&r->rgba[4 * (y * CW + x)], clip_region && x >= 41 ? 255 : 40 + 3 * x, 3);
@@ -1080,38 +1100,47 @@ static void test_bad_input_leaves_em_untouched(void** state)
     expect_invalid_and_untouched(r, "confidence");
     r->points[4 * 9 + 3] = 1;
     /* non-orthonormal rotation: rejected, not normalised */
-    r->depth.pose[0] = 1.01f;
+    r->depth.camera.pose[0] = 1.01f;
     expect_invalid_and_untouched(r, "orthonormal");
-    r->depth.pose[0] = -1; /* reflection */
+    r->depth.camera.pose[0] = -1; /* reflection */
     expect_invalid_and_untouched(r, NULL);
-    r->depth.pose[0] = 1;
-    r->depth.pose[3] = 0.5f; /* bottom row */
+    r->depth.camera.pose[0] = 1;
+    r->depth.camera.pose[3] = 0.5f; /* bottom row */
     expect_invalid_and_untouched(r, "bottom row");
-    r->depth.pose[3] = 0;
-    r->depth.pose[13] = NAN;
+    r->depth.camera.pose[3] = 0;
+    r->depth.camera.pose[13] = NAN;
     expect_invalid_and_untouched(r, NULL);
-    r->depth.pose[13] = 0;
+    r->depth.camera.pose[13] = 0;
     /* intrinsics, distortion, timestamp, NULL points */
-    r->depth.intrinsics.fx = 0;
+    r->depth.camera.intrinsics.fx = 0;
     expect_invalid_and_untouched(r, "fx");
-    r->depth.intrinsics.fx = 30;
-    r->depth.intrinsics.distortion_count = 4;
+    r->depth.camera.intrinsics.fx = 30;
+    r->depth.camera.intrinsics.distortion_count = 4;
     expect_invalid_and_untouched(r, "distortion_count");
-    r->depth.intrinsics.distortion_count = 3;
-    r->depth.intrinsics.distortion[1] = NAN;
+    r->depth.camera.intrinsics.distortion_count = 3;
+    r->depth.camera.intrinsics.distortion[1] = NAN;
     expect_invalid_and_untouched(r, "distortion");
-    r->depth.intrinsics.distortion_count = 0;
+    r->depth.camera.intrinsics.distortion_count = 0;
     r->depth.timestamp = NAN;
     expect_invalid_and_untouched(r, "timestamp");
     r->depth.timestamp = 0;
     r->depth.points = NULL;
     expect_invalid_and_untouched(r, "NULL");
     r->depth.points = r->points;
+    /* the camera size: 0 × 0 or the desc's depth size, anything else refused by name */
+    r->depth.camera.width = DW + 1, r->depth.camera.height = DH;
+    expect_invalid_and_untouched(r, "depth size");
+    r->depth.camera.width = DW, r->depth.camera.height = 0;
+    expect_invalid_and_untouched(r, "depth size");
+    r->depth.camera.height = DH;
+    assert_int_equal(dynem_acquirer_submit_depth(r->acq, &r->depth), DYNEM_OK);
+    r->depth.camera.width = r->depth.camera.height = 0;
+    assert_int_equal(dynem_acquirer_submit_depth(NULL, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_int_equal(dynem_acquirer_submit_depth(r->acq, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_int_equal(dynem_acquirer_submit_depth(NULL, &r->depth), DYNEM_ERROR_INVALID_ARGUMENT);
     /* bad colour frames: refused, ring unchanged */
     dynem_colour_frame c = r->colour;
-    c.format = DYNEM_PIXEL_NV21, c.width = 63, c.planes[1] = r->rgba;
+    c.format = DYNEM_PIXEL_NV21, c.camera.width = 63, c.planes[1] = r->rgba;
     assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
     c = r->colour;
     c.planes[0] = NULL;
@@ -1120,7 +1149,7 @@ static void test_bad_input_leaves_em_untouched(void** state)
     c.strides[0] = 10;
     assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
     c = r->colour;
-    c.pose[5] = 2;
+    c.camera.pose[5] = 2;
     assert_int_equal(dynem_acquirer_submit_colour(r->acq, &c), DYNEM_ERROR_INVALID_ARGUMENT);
     float o[3] = {NAN, 0, 0};
     assert_int_equal(dynem_acquirer_set_origin(r->acq, o), DYNEM_ERROR_INVALID_ARGUMENT);
@@ -1143,15 +1172,30 @@ static void test_empty_black_white_frames(void** state)
     dynem_frame_stats st = submit(r);
     assert_int_equal(st.outcome, DYNEM_FRAME_EMPTY);
     assert_true(em_hash(r) == h);
+    for (int k = 0; k < DYNEM_ACQUIRE_STAGE_COUNT; ++k) assert_true(st.stage_ms[k] == 0); /* no stage ran */
     make_wall(r, pose, 1.0f, black, 0.2);
     st = submit(r);
     assert_int_equal(st.outcome, DYNEM_FRAME_BADLY_EXPOSED);
+    /* stages 1–2 ran (their times are this frame's, not the last accepted one's), 3–6 not */
+    for (int k = DYNEM_ACQUIRE_STAGE_HOLES; k < DYNEM_ACQUIRE_STAGE_COUNT; ++k) assert_true(st.stage_ms[k] == 0);
     assert_true(em_hash(r) == h);
     make_wall(r, pose, 1.0f, white, 0.4);
     st = submit(r);
     assert_int_equal(st.outcome, DYNEM_FRAME_BADLY_EXPOSED);
     assert_true(em_hash(r) == h);
     rig_free(r);
+}
+
+/* matrix and inverse of a correction undo each other: M (Mi c + bi) + b = c, in double. */
+static void expect_inverse_pair(const dynem_colour_correction* k)
+{
+    const float *M = k->matrix, *Mi = k->inverse;
+    for (int col = 0; col < 4; ++col) /* the 3×4 product [M | b] · [Mi | bi] with (0 0 0 1) rows */
+        for (int row = 0; row < 3; ++row) {
+            double v = col == 3 ? M[9 + row] : 0;
+            for (int j = 0; j < 3; ++j) v += (double)M[j * 3 + row] * Mi[col * 3 + j];
+            assert_true(fabs(v - (col == row)) < 1e-5);
+        }
 }
 
 static void test_one_colour_scene_through_abi(void** state)
@@ -1167,13 +1211,17 @@ static void test_one_colour_scene_through_abi(void** state)
     dynem_frame_stats st = submit(r);
     assert_true(st.pairs > 64);
     assert_true(st.accepted);
-    float m[16], inv[16];
-    dynem_acquirer_correction(r->acq, m, inv);
-    for (int i = 0; i < 16; ++i) assert_true(isfinite(m[i]) && isfinite(inv[i]) && fabsf(m[i]) <= 16);
+    for (int k = 0; k < DYNEM_ACQUIRE_STAGE_COUNT; ++k) assert_true(st.stage_ms[k] >= 0 && isfinite(st.stage_ms[k]));
+    dynem_colour_correction corr;
+    assert_int_equal(dynem_acquirer_correction(r->acq, &corr), DYNEM_OK);
+    assert_memory_equal(&corr, &st.correction, sizeof corr); /* the stats carry the same value */
+    const float* m = corr.matrix;
+    for (int i = 0; i < 12; ++i) assert_true(isfinite(m[i]) && isfinite(corr.inverse[i]) && fabsf(m[i]) <= 16);
     for (int o = 0; o < 3; ++o) {
         float cb = dynem__srgb_to_linear(b[o] / 255.f), ca = dynem__srgb_to_linear(a[o] / 255.f);
-        assert_true(fabsf(m[o * 5] * cb - ca) < 2e-3f); /* M maps the frame colour to the reference */
+        assert_true(fabsf(m[o * 4] * cb - ca) < 2e-3f); /* M maps the frame colour to the reference */
     }
+    expect_inverse_pair(&corr);
     rig_free(r);
 }
 
@@ -1325,7 +1373,7 @@ static void run_synth(dynem_colour_model model, dynem__em_eval* ev, int* accepte
         dynem_frame_stats st = {0};
         dynem_acquirer_last_stats(a, &st);
         *accepted += st.accepted;
-        for (int k = 0; k < 16; ++k) assert_true(isfinite(st.correction[k]));
+        for (int k = 0; k < 12; ++k) assert_true(isfinite(st.correction.matrix[k]) && isfinite(st.correction.inverse[k]));
     }
     dynem_em_view em;
     dynem_acquirer_em(a, &em);

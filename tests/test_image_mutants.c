@@ -163,7 +163,7 @@ static int run_mutant(const bytes* m, int radiance)
     dynem_sh_projector_desc d = {.width = img.width, .height = img.height, .bands = 3};
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     float coeffs[9][3];
-    st = dynem_sh_projector_project(p, img.rgb, img.known, coeffs);
+    st = dynem_sh_projector_project(p, &(dynem_em_view){.width = img.width, .height = img.height, .colour = img.rgb, .known = img.known}, coeffs);
     if (st == DYNEM_OK)
         for (int i = 0; i < 9; ++i)
             for (int c = 0; c < 3; ++c) assert_true(isfinite(coeffs[i][c]));

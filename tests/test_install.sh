@@ -39,3 +39,14 @@ echo "$out"
 awk 'function off(v, want) { return (v - want) / want > 1e-4 || (want - v) / want > 1e-4 }
      { pi = 3.14159265; if (off($3, 0.5 * pi) || off($4, pi) || off($5, 2 * pi)) bad = 1 }
      END { exit (NR == 4 && !bad) ? 0 : 1 }' <<<"$out" || { echo "constant radiance must give irradiance pi x (0.5, 1, 2)"; exit 1; }
+
+# examples/session-room: the whole pipeline through dynem_session on a room whose ceiling
+# is the brightest surface: every view accepted, the dominant light straight up.
+example="$DYNEM_SOURCE_DIR/examples/session-room"
+cmake -S "$example" -B "$tmp/room-build" -DCMAKE_PREFIX_PATH="$tmp/prefix" "${san_flags[@]}" >/dev/null
+cmake --build "$tmp/room-build" >/dev/null
+out=$(LD_LIBRARY_PATH="$(dirname "$libdir")" "$tmp/room-build/session-room")
+echo "$out"
+grep -q "^frames 16 accepted 16 dropped 0$" <<<"$out" || { echo "session-room: every view must be accepted"; exit 1; }
+awk '/^dominant light/ { if ($4 > 0.99) up = 1 } END { exit up ? 0 : 1 }' <<<"$out" ||
+  { echo "session-room: the dominant light must point up (+Y)"; exit 1; }

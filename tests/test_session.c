@@ -1,7 +1,9 @@
 /* test_session.c — the pipeline object (dynem/session.h): worker and synchronous modes
  * agree bit for bit, the SH equal a full projection of the same EM after every kind of
  * change, rejected frames keep the lighting, the bounded queue drops the oldest depth
- * frame, snapshots are never torn while three threads run, bad input is refused. */
+ * frame, snapshots are never torn while four threads run (pusher, worker, reader and a
+ * render thread drawing with dynem_session_draw), bad input is refused. Drawing itself:
+ * test_session_draw.c; the 7-Scenes frames: test_session_scenes.c. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -14,8 +16,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "dynem/session.h"
+#include "headless.h"
 #include "synth.h"
 
 #define FRAMES 40
@@ -126,7 +130,7 @@ static void full_projection(dynem_acquirer* a, float (*coeffs)[3])
     dynem_sh_projector_desc pd = {.width = em.width, .height = em.height, .bands = BANDS};
     dynem_sh_projector* p;
     assert_int_equal(dynem_sh_projector_create(&pd, &p), DYNEM_OK);
-    assert_int_equal(dynem_sh_projector_project(p, em.colour, em.known, coeffs), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, &em, coeffs), DYNEM_OK);
     dynem_sh_projector_destroy(p);
 }
 
@@ -168,8 +172,7 @@ static void test_sync_and_worker_identical(void** state)
     assert_int_equal(st[0].depth_accepted, st[1].depth_accepted);
     assert_int_equal(l[0].frame_index, l[1].frame_index);
     assert_memory_equal(l[0].sh, l[1].sh, sizeof(float) * 3 * BANDS * BANDS);
-    assert_memory_equal(l[0].correction, l[1].correction, sizeof l[0].correction);
-    assert_memory_equal(l[0].correction_inverse, l[1].correction_inverse, sizeof l[0].correction_inverse);
+    assert_memory_equal(&l[0].correction, &l[1].correction, sizeof l[0].correction);
     assert_memory_equal(l[0].unity_l2, l[1].unity_l2, sizeof l[0].unity_l2);
     assert_true(l[0].covered_solid_angle == l[1].covered_solid_angle);
     assert_true(l[0].covered_solid_angle > 0.5 && l[0].covered_solid_angle <= 12.567);
@@ -178,12 +181,45 @@ static void test_sync_and_worker_identical(void** state)
     assert_true(l[0].has_dominant_light);
 }
 
-/* The session against a plain acquirer fed the same frames and commands, whose EM gets a
- * full projection: after accepted frames, set_origin and reset. */
-static void test_matches_full_projection(void** state)
+/* A copy of depth frame d with point 0's x NaN: passes the push checks, refused by the
+ * acquirer when processed (free the points). */
+static dynem_depth_frame nan_point_frame(const dynem_depth_frame* d)
 {
-    (void)state;
-    dynem_session* s = session_new(NULL, 1, 0);
+    float* pts = malloc((size_t)d->point_count * 16);
+    assert_non_null(pts);
+    memcpy(pts, d->points, (size_t)d->point_count * 16);
+    pts[0] = NAN;
+    dynem_depth_frame bad = *d;
+    bad.points = pts;
+    return bad;
+}
+
+/* After flushing: the session's last frame is the reference acquirer's, its SH equal a
+ * full projection of the reference's EM (to 1e-6) and its correction is the reference's. */
+static dynem_session_lighting expect_matches_reference(dynem_session* s, dynem_acquirer* ref)
+{
+    assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+    dynem_frame_stats rst = {.struct_size = sizeof rst};
+    assert_int_equal(dynem_acquirer_last_stats(ref, &rst), DYNEM_OK);
+    dynem_session_lighting l = lighting_of(s);
+    assert_int_equal(l.stats.index, rst.index);
+    assert_int_equal(l.stats.accepted, rst.accepted);
+    float want[BANDS * BANDS][3];
+    full_projection(ref, want);
+    assert_true(max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS) < 1e-6);
+    dynem_colour_correction cc;
+    assert_int_equal(dynem_acquirer_correction(ref, &cc), DYNEM_OK);
+    assert_memory_equal(&l.correction, &cc, sizeof cc);
+    return l;
+}
+
+/* The session's lighting against a full projection of a plain acquirer's EM, the
+ * acquirer fed the same frames and commands: checked after every kind of change (accepted
+ * frames, a rejected frame, a frame refused while processed, set_origin, reset), in both
+ * modes (worker: flushed before each look). */
+static void matches_full_projection(int synchronous)
+{
+    dynem_session* s = session_new(NULL, synchronous, FRAMES);
     dynem_session_desc d = session_desc(1, 0);
     dynem_acquirer* ref;
     assert_int_equal(dynem_acquirer_create(context, &d.acquirer, &ref), DYNEM_OK);
@@ -191,25 +227,45 @@ static void test_matches_full_projection(void** state)
     memcpy(origin2, d.acquirer.origin, sizeof origin2);
     origin2[0] += 0.05f;
     int fresh = 0, compared = 0;
-    uint64_t version_before = 0;
     for (int i = 0; i < FRAMES; ++i) {
+        dynem_colour_frame c;
+        dynem_depth_frame df;
+        frame_descs(i, &c, &df);
         if (i == 15) {
-            version_before = lighting_of(s).version;
+            uint64_t version = lighting_of(s).version;
             assert_int_equal(dynem_session_set_origin(s, origin2), DYNEM_OK);
             assert_int_equal(dynem_acquirer_set_origin(ref, origin2), DYNEM_OK);
-            assert_int_equal(lighting_of(s).version, version_before); /* kept until the next frame */
+            assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+            assert_int_equal(lighting_of(s).version, version); /* kept until the next frame */
             fresh = 0;
+        }
+        if (i == 20) { /* refused while processed: nothing changes, not even the version */
+            dynem_depth_frame bad = nan_point_frame(&df);
+            dynem_session_lighting before = lighting_of(s);
+            assert_int_equal(dynem_session_push_depth(s, &bad), synchronous ? DYNEM_ERROR_INVALID_ARGUMENT : DYNEM_OK);
+            dynem_session_lighting after = expect_matches_reference(s, ref);
+            assert_int_equal(after.version, before.version);
+            assert_int_equal(stats_of(s).failed, 1);
+            free((void*)bad.points);
+        }
+        if (i == 23) { /* its depth frame alone first: no colour near it, rejected */
+            dynem_session_lighting before = lighting_of(s);
+            assert_int_equal(dynem_session_push_depth(s, &df), DYNEM_OK);
+            assert_int_equal(dynem_acquirer_submit_depth(ref, &df), DYNEM_OK);
+            dynem_session_lighting after = expect_matches_reference(s, ref);
+            assert_int_equal(after.stats.outcome, DYNEM_FRAME_NO_COLOUR);
+            assert_int_equal(after.version, before.version + 1);
+            assert_int_equal(after.frame_index, before.frame_index);
+            compared++;
         }
         if (i == 28) {
             assert_int_equal(dynem_session_reset(s), DYNEM_OK);
             dynem_acquirer_reset(ref);
+            assert_int_equal(dynem_session_flush(s), DYNEM_OK);
             dynem_session_lighting l = {.struct_size = sizeof l};
             assert_int_equal(dynem_session_lighting_get(s, &l), DYNEM_ERROR_NO_DATA);
             fresh = 0;
         }
-        dynem_colour_frame c;
-        dynem_depth_frame df;
-        frame_descs(i, &c, &df);
         push_frame(s, i);
         assert_int_equal(dynem_acquirer_submit_colour(ref, &c), DYNEM_OK);
         assert_int_equal(dynem_acquirer_submit_depth(ref, &df), DYNEM_OK);
@@ -217,20 +273,25 @@ static void test_matches_full_projection(void** state)
         dynem_acquirer_last_stats(ref, &rst);
         fresh |= rst.accepted;
         if (!fresh) continue;
-        dynem_session_lighting l = lighting_of(s);
-        assert_int_equal(l.stats.accepted, rst.accepted);
-        float want[BANDS * BANDS][3];
-        full_projection(ref, want);
-        double e = max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS);
-        assert_true(e < 1e-6);
-        float m[16];
-        dynem_acquirer_correction(ref, m, NULL);
-        assert_memory_equal(l.correction, m, sizeof m);
+        expect_matches_reference(s, ref);
         compared++;
     }
     assert_true(compared >= FRAMES - 10);
+    assert_int_equal(stats_of(s).failed, 1);
     dynem_acquirer_destroy(ref);
     dynem_session_destroy(s);
+}
+
+static void test_matches_full_projection_sync(void** state)
+{
+    (void)state;
+    matches_full_projection(1);
+}
+
+static void test_matches_full_projection_worker(void** state)
+{
+    (void)state;
+    matches_full_projection(0);
 }
 
 static void test_rejected_frame_keeps_lighting(void** state)
@@ -243,7 +304,7 @@ static void test_rejected_frame_keeps_lighting(void** state)
     dynem_colour_frame c;
     dynem_depth_frame d;
     frame_descs(10, &c, &d);
-    size_t ybytes = (size_t)c.width * c.height;
+    size_t ybytes = (size_t)c.camera.width * c.camera.height;
     uint8_t* black = malloc(ybytes * 3 / 2);
     memset(black, 0, ybytes);
     memset(black + ybytes, 128, ybytes / 2);
@@ -259,7 +320,7 @@ static void test_rejected_frame_keeps_lighting(void** state)
     assert_int_equal(after.frame_index, before.frame_index);
     assert_true(after.stage_ms[DYNEM_SESSION_STAGE_SH] == 0);
     assert_memory_equal(after.sh, before.sh, sizeof after.sh);
-    assert_memory_equal(after.correction, before.correction, sizeof after.correction);
+    assert_memory_equal(&after.correction, &before.correction, sizeof after.correction);
     assert_true(checksum_ok(&after));
     push_frame(s, 11);
     dynem_session_lighting next = lighting_of(s);
@@ -374,7 +435,7 @@ static void test_full_queue_drops_oldest_depth(void** state)
     pthread_mutex_destroy(&g.m);
 }
 
-/* ---- three threads: pusher (this one), worker, reader ---- */
+/* ---- four threads: pusher (this one), worker, reader, render thread ---- */
 
 typedef struct reader {
     dynem_session* s;
@@ -399,7 +460,105 @@ static void* reader_main(void* arg)
     return NULL;
 }
 
-static void test_three_threads(void** state)
+enum { RW = 64, RH = 48 };
+
+/* The render thread: its own EGL surfaceless context and renderer, drawing an
+ * octahedron (cosine shading from its normals) with dynem_session_draw in a loop, at
+ * most every 2 ms (a render loop's pace, which leaves the CPUs to the pipeline). */
+typedef struct render_loop {
+    dynem_session* s;
+    atomic_int done;
+    atomic_int ready;           /* set up (or skipped): the pipeline may start */
+    int skipped;                /* no EGL context on this machine */
+    atomic_long draws;          /* read by the pusher while drawing goes on */
+    long no_data, failed;
+    char why[256];
+    uint8_t pixels[RW * RH * 4]; /* the last draw, after the pipeline stopped */
+} render_loop;
+
+static dynem_render_asset* octahedron_asset(dynem_renderer* r)
+{
+    static const float p[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+    uint32_t idx[24];
+    for (int f = 0; f < 8; ++f) { /* one face per octant, wound outwards */
+        uint32_t x = f & 1, y = 2 + (f >> 1 & 1), z = 4 + (f >> 2);
+        int odd = (f & 1) ^ (f >> 1 & 1) ^ (f >> 2);
+        idx[3 * f] = x, idx[3 * f + 1] = odd ? z : y, idx[3 * f + 2] = odd ? y : z;
+    }
+    dynem_render_mesh_desc md = {.vertex_count = 6, .positions = &p[0][0], .normals = &p[0][0], .index_count = 24,
+                                 .indices = idx, .cosine_fallback = 1, .base_color_factor = {0.8f, 0.8f, 0.8f, 1}};
+    dynem_render_mesh* mesh = NULL;
+    dynem_render_asset* a = NULL;
+    if (dynem_render_mesh_create(r, &md, &mesh) != DYNEM_OK) return NULL;
+    if (dynem_render_asset_from_meshes(r, &mesh, 1, NULL, &a) != DYNEM_OK) dynem_render_mesh_destroy(mesh);
+    return a;
+}
+
+/* A pinhole camera 3 m from the origin looking at it along +z; the octahedron at the origin. */
+static dynem_render_frame_desc octahedron_frame(void)
+{
+    dynem_render_frame_desc fd = {.struct_size = sizeof fd, .clear = 1};
+    fd.camera = (dynem_camera){.width = RW, .height = RH, .intrinsics = {.fx = 60, .fy = 60, .cx = 31.5f, .cy = 23.5f}};
+    for (int k = 0; k < 4; ++k) fd.camera.pose[5 * k] = 1, fd.model[5 * k] = k < 3 ? 0.5f : 1;
+    fd.camera.pose[14] = -3;
+    return fd;
+}
+
+static int render_setup(render_loop* rl, dynem_headless** h, dynem_context** ctx, dynem_renderer** r,
+                        dynem_render_asset** a)
+{
+    if (dynem_headless_create(RW, RH, h, rl->why, sizeof rl->why)) return -1;
+    dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = *h};
+    if (dynem_context_create(NULL, ctx) != DYNEM_OK || dynem_renderer_create(*ctx, &rd, r) != DYNEM_OK ||
+        !(*a = octahedron_asset(*r))) {
+        snprintf(rl->why, sizeof rl->why, "renderer: %s", dynem_last_error());
+        return -1;
+    }
+    return 0;
+}
+
+static void* render_main(void* arg)
+{
+    render_loop* rl = arg;
+    dynem_headless* h = NULL;
+    dynem_context* ctx = NULL;
+    dynem_renderer* r = NULL;
+    dynem_render_asset* a = NULL;
+    if (render_setup(rl, &h, &ctx, &r, &a)) rl->skipped = 1;
+    atomic_store(&rl->ready, 1);
+    dynem_render_frame_desc fd = octahedron_frame();
+    while (!rl->skipped && !atomic_load(&rl->done)) {
+        dynem_status st = dynem_session_draw(rl->s, r, a, &fd);
+        if (st == DYNEM_OK) atomic_fetch_add(&rl->draws, 1);
+        rl->no_data += st == DYNEM_ERROR_NO_DATA;
+        if (st != DYNEM_OK && st != DYNEM_ERROR_NO_DATA && !rl->failed++)
+            snprintf(rl->why, sizeof rl->why, "%s", dynem_last_error());
+        if (atomic_load(&rl->draws) % 32 == 0) dynem_headless_finish(h);
+        nanosleep(&(struct timespec){.tv_nsec = 2000000}, NULL);
+    }
+    if (!rl->skipped && dynem_session_draw(rl->s, r, a, &fd) == DYNEM_OK) dynem_headless_read_rgba(h, rl->pixels);
+    dynem_render_asset_destroy(a);
+    dynem_renderer_destroy(r);
+    dynem_context_destroy(ctx);
+    dynem_headless_destroy(h);
+    return NULL;
+}
+
+static void expect_render_loop_ok(const render_loop* rl)
+{
+    if (rl->skipped) {
+        print_message("render thread skipped (no GL context): %s\n", rl->why);
+        return;
+    }
+    if (rl->failed) print_error("dynem_session_draw failed %ld times: %s\n", rl->failed, rl->why);
+    assert_int_equal(rl->failed, 0);
+    assert_true(atomic_load(&rl->draws) > 0);
+    const uint8_t* centre = rl->pixels + ((size_t)RH / 2 * RW + RW / 2) * 4;
+    assert_true(centre[0] + centre[1] + centre[2] > 0); /* the lit object, not the black clear */
+    assert_true(rl->pixels[0] + rl->pixels[1] + rl->pixels[2] == 0);
+}
+
+static void test_four_threads(void** state)
 {
     (void)state;
     const char* env = getenv("DYNEM_SESSION_FRAMES");
@@ -407,9 +566,21 @@ static void test_three_threads(void** state)
     if (n < FRAMES) n = FRAMES;
     dynem_session* s = session_new(NULL, 0, 4);
     reader r = {.s = s};
+    render_loop* rl = calloc(1, sizeof *rl);
+    assert_non_null(rl);
+    rl->s = s;
     atomic_init(&r.done, 0);
-    pthread_t th;
+    atomic_init(&rl->done, 0);
+    atomic_init(&rl->ready, 0);
+    atomic_init(&rl->draws, 0);
+    /* llvmpipe's rasteriser threads synchronise through futexes that ThreadSanitizer
+     * cannot see (Mesa is not instrumented), so their hand-offs would be reported as races
+     * inside Mesa: rasterise on the render thread itself (set before any thread starts). */
+    setenv("LP_NUM_THREADS", "0", 0);
+    pthread_t th, render;
     assert_int_equal(pthread_create(&th, NULL, reader_main, &r), 0);
+    assert_int_equal(pthread_create(&render, NULL, render_main, rl), 0);
+    while (!atomic_load(&rl->ready)) sched_yield(); /* drawing overlaps the whole pipeline */
     for (int i = 0; i < n; ++i) {
         push_frame(s, i);
         /* now and then wait for the worker, so that many frames are published while the
@@ -417,8 +588,11 @@ static void test_three_threads(void** state)
         if (i % 6 == 5) assert_int_equal(dynem_session_flush(s), DYNEM_OK);
     }
     assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+    while (!rl->skipped && atomic_load(&rl->draws) == 0) sched_yield(); /* at least one lit draw */
     atomic_store(&r.done, 1);
+    atomic_store(&rl->done, 1);
     pthread_join(th, NULL);
+    pthread_join(render, NULL);
     dynem_session_stats st = stats_of(s);
     assert_int_equal(st.depth_pushed, n);
     assert_int_equal(st.depth_processed + st.depth_dropped, n);
@@ -426,10 +600,13 @@ static void test_three_threads(void** state)
     assert_int_equal(st.failed, 0);
     assert_int_equal(r.torn, 0);
     assert_int_equal(r.backwards, 0);
+    expect_render_loop_ok(rl);
     dynem_session_lighting l = lighting_of(s);
     assert_int_equal(l.version, st.depth_processed);
-    print_message("%d frames: %lu processed, %lu dropped, %ld snapshot reads\n", n,
-                  (unsigned long)st.depth_processed, (unsigned long)st.depth_dropped, r.reads);
+    print_message("%d frames: %lu processed, %lu dropped, %ld snapshot reads, %ld draws (%ld before the first frame)\n",
+                  n, (unsigned long)st.depth_processed, (unsigned long)st.depth_dropped, r.reads, atomic_load(&rl->draws),
+                  rl->no_data);
+    free(rl);
     dynem_session_destroy(s);
 }
 
@@ -462,10 +639,10 @@ static void test_bad_input(void** state)
         dynem_depth_frame df;
         frame_descs(0, &c, &df);
         dynem_colour_frame c2 = c;
-        c2.width = 3; /* odd NV21 */
+        c2.camera.width = 3; /* odd NV21 */
         assert_int_equal(dynem_session_push_colour(s, &c2), DYNEM_ERROR_INVALID_ARGUMENT);
         assert_non_null(strstr(dynem_last_error(), "dynem_session_push_colour"));
-        c2 = c, c2.pose[0] = NAN;
+        c2 = c, c2.camera.pose[0] = NAN;
         assert_int_equal(dynem_session_push_colour(s, &c2), DYNEM_ERROR_INVALID_ARGUMENT);
         dynem_depth_frame d2 = df;
         d2.points = NULL;
@@ -528,10 +705,11 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sync_and_worker_identical),
-        cmocka_unit_test(test_matches_full_projection),
+        cmocka_unit_test(test_matches_full_projection_sync),
+        cmocka_unit_test(test_matches_full_projection_worker),
         cmocka_unit_test(test_rejected_frame_keeps_lighting),
         cmocka_unit_test(test_full_queue_drops_oldest_depth),
-        cmocka_unit_test(test_three_threads),
+        cmocka_unit_test(test_four_threads),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_set_origin_between_pushes),
     };

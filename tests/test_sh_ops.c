@@ -103,7 +103,7 @@ static void test_tiny_sun_auto_window(void** state)
         dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B};
         assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
         float c[DYNEM_SH_MAX_COEFFS][3], w[DYNEM_SH_MAX_COEFFS][3];
-        assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), c), DYNEM_OK);
         dynem_sh_projector_destroy(p);
         double before = dense_min(B, (const float (*)[3])c);
         if (B == 5) assert_true(before < 0); /* plain 5-band irradiance rings negative */

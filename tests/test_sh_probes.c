@@ -82,7 +82,7 @@ static void test_probes(void** state)
             dynem_sh_projector* p = NULL;
             dynem_sh_projector_desc d = {.width = img.width, .height = img.height, .bands = B};
             assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
-            assert_int_equal(dynem_sh_projector_project(p, img.rgb, NULL, fast), DYNEM_OK);
+            assert_int_equal(dynem_sh_projector_project(p, TU_EM(img.width, img.height, img.rgb, NULL), fast), DYNEM_OK);
             dynem_sh_projector_destroy(p);
             double impl = 0, trunc = 0;
             for (int k = 0; k < NORMALS; ++k) {

@@ -38,7 +38,7 @@ static void test_constant_radiance(void** state)
     for (int i = 0; i < 3 * W * H; ++i) rgb[i] = 1.0f;
     dynem_sh_projector* p = make(W, H, B, 0, 0);
     float c[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), c), DYNEM_OK);
     assert_true(fabs(c[0][0] - 2 * sqrt(TPI)) < 1e-6); /* ∫ Y00 dΩ = 4π / (2√π) */
     uint64_t s = 3;
     double worst = 0;
@@ -128,7 +128,7 @@ static void test_fast_matches_reference_with_fill(void** state)
         for (int c = 0; c < 3; ++c) assert_true(fabs(ref[i][c] - ref2[i][c]) < 1e-12);
     dynem_sh_projector* p = make(W, H, B, R, 0);
     float got[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, known, got), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), got), DYNEM_OK);
     assert_true(tu_rel_dev_fd(B * B, (const float (*)[3])got, (const double (*)[3])ref) < 1e-6);
     assert_int_equal(dynem_sh_projector_stats(p, &fs), DYNEM_OK);
     assert_int_equal(fs.skipped, (uint64_t)skipped);
@@ -154,7 +154,7 @@ static void test_texel_delta(void** state)
     rgb[3 * (v * W + u)] = rgb[3 * (v * W + u) + 1] = rgb[3 * (v * W + u) + 2] = 1000.0f;
     dynem_sh_projector* p = make(W, H, B, -1, 0);
     float c[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), c), DYNEM_OK);
     double d[3], y[B * B];
     tu_texel_dir(W, H, u, v, d);
     double dw = (2 * TPI / W) * (cos(TPI * v / H) - cos(TPI * (v + 1) / H)), C = 1000.0 * dw;
@@ -198,7 +198,7 @@ static void test_float_accumulation_4000x2000(void** state)
     dynem_sh_projector* p = make(W, H, B, 0, 0);
     float got[B * B][3];
     double ref[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, got), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), got), DYNEM_OK);
     assert_int_equal(dynem_sh_project_reference(W, H, B, 0, rgb, NULL, ref, NULL), DYNEM_OK);
     double dev = tu_rel_dev_fd(B * B, (const float (*)[3])got, (const double (*)[3])ref);
     printf("4000x2000 float vs double: max_rel_dev %.3g\n", dev);
@@ -245,14 +245,14 @@ static void test_incremental_drift_10000_frames(void** state)
     dynem_sh_projector* p = make(W, H, B, R, 1);
     dynem_sh_projector* full = make(W, H, B, R, 0);
     float inc[B * B][3], ref[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), inc), DYNEM_OK);
     uint64_t s = 1234;
     double worst = 0;
     for (int f = 0; f < FRAMES; ++f) {
         size_t n = frame_changes(W, H, rgb, known, idx, &s, 8);
-        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
         if (f % 500 == 499 || f == FRAMES - 1) {
-            assert_int_equal(dynem_sh_projector_project(full, rgb, known, ref), DYNEM_OK);
+            assert_int_equal(dynem_sh_projector_project(full, TU_EM(W, H, rgb, known), ref), DYNEM_OK);
             double num = 0, den = 0;
             for (int i = 0; i < B * B; ++i)
                 for (int c = 0; c < 3; ++c) num = fmax(num, fabs(inc[i][c] - ref[i][c])), den = fmax(den, fabs(ref[i][c]));
@@ -289,7 +289,7 @@ static void test_incremental_wide_changes_and_resync(void** state)
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     dynem_sh_projector* full = make(W, H, B, 0, 0);
     float inc[B * B][3], ref[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), inc), DYNEM_OK);
     uint32_t idx[2 * W];
     uint64_t s = 8;
     for (int f = 0; f < 12; ++f) {
@@ -302,8 +302,8 @@ static void test_incremental_wide_changes_and_resync(void** state)
                 rgb[3 * g] = (float)tu_uniform(&s);
                 idx[n++] = g;
             }
-        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
-        assert_int_equal(dynem_sh_projector_project(full, rgb, known, ref), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_project(full, TU_EM(W, H, rgb, known), ref), DYNEM_OK);
         for (int i = 0; i < B * B; ++i)
             for (int c = 0; c < 3; ++c) assert_true(fabs(inc[i][c] - ref[i][c]) < 1e-5 * fabs(ref[0][0]));
     }
@@ -334,7 +334,7 @@ static void test_incremental_spread_changes_large_unknown(void** state)
     dynem_sh_projector* p = make(W, H, B, R, 1);
     dynem_sh_projector* full = make(W, H, B, R, 0);
     float inc[B * B][3], ref[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), inc), DYNEM_OK);
     double worst = 0;
     for (int f = 0; f < FRAMES; ++f) {
         size_t n = 0;
@@ -354,8 +354,8 @@ static void test_incremental_spread_changes_large_unknown(void** state)
         if (f % 10 == 9) /* now and then a whole patch is forgotten or learned */
             for (int v = 20; v < 36; ++v)
                 for (int u = 48; u < 64; ++u) known[v * W + u] = (uint8_t)(f % 20 == 9), idx[n++] = (uint32_t)(v * W + u);
-        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
-        assert_int_equal(dynem_sh_projector_project(full, rgb, known, ref), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_project(full, TU_EM(W, H, rgb, known), ref), DYNEM_OK);
         double num = 0, den = 0;
         for (int i = 0; i < B * B; ++i)
             for (int c = 0; c < 3; ++c) num = fmax(num, fabs(inc[i][c] - ref[i][c])), den = fmax(den, fabs(ref[i][c]));
@@ -404,7 +404,7 @@ static void test_fill_tiny_sizes(void** state)
                 for (int i = 0; i < W * H; ++i) known[i] = tu_uniform(&s) < 0.4;
                 dynem_sh_projector* p = make(W, H, B, R, 1);
                 float inc[9][3];
-                assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+                assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), inc), DYNEM_OK);
                 for (int f = 0; f < 6; ++f) {
                     if (f > 0) { /* flip a few texels */
                         size_t n = 0;
@@ -414,7 +414,7 @@ static void test_fill_tiny_sizes(void** state)
                                 rgb[3 * i] = (float)tu_uniform(&s);
                                 idx[n++] = (uint32_t)i;
                             }
-                        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
+                        assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
                     }
                     int skipped;
                     brute_fill(W, H, R, rgb, known, filled, &skipped);
@@ -447,13 +447,13 @@ static void test_incremental_without_fill(void** state)
     dynem_sh_projector* p = make(W, H, B, -1, 1);
     dynem_sh_projector* full = make(W, H, B, -1, 0);
     float inc[B * B][3], ref[B * B][3];
-    assert_int_equal(dynem_sh_projector_project(p, rgb, known, inc), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), inc), DYNEM_OK);
     uint64_t s = 77;
     for (int f = 0; f < 2000; ++f) {
         size_t n = frame_changes(W, H, rgb, known, idx, &s, 5);
-        assert_int_equal(dynem_sh_projector_update(p, rgb, known, idx, n, inc), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
     }
-    assert_int_equal(dynem_sh_projector_project(full, rgb, known, ref), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(full, TU_EM(W, H, rgb, known), ref), DYNEM_OK);
     for (int i = 0; i < B * B; ++i)
         for (int c = 0; c < 3; ++c) assert_true(fabs(inc[i][c] - ref[i][c]) <= 1e-6 * fabs(ref[0][0]));
     dynem_sh_stats a, b;
@@ -479,17 +479,24 @@ static void test_bad_input(void** state)
     d = (dynem_sh_projector_desc){.struct_size = sizeof d + 8, .width = 10, .height = 10};
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_ERROR_UNSUPPORTED);
     assert_int_equal(dynem_sh_projector_create(NULL, &p), DYNEM_ERROR_INVALID_ARGUMENT);
-    p = make(8, 4, 3, 0, 0);
-    float rgb[8 * 4 * 3] = {0}, c[9][3];
-    assert_int_equal(dynem_sh_projector_project(p, NULL, NULL, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    enum { W = 8, H = 4 };
+    p = make(W, H, 3, 0, 0);
+    float rgb[W * H * 3] = {0}, c[9][3];
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, NULL, NULL), c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_true(strstr(dynem_last_error(), "colour") != NULL);
+    assert_int_equal(dynem_sh_projector_project(p, NULL, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    /* a view of another size than the projector's: named, both ways round */
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H + 1, rgb, NULL), c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_true(strstr(dynem_last_error(), "8x5") != NULL && strstr(dynem_last_error(), "8x4") != NULL);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W - 1, H, rgb, NULL), c), DYNEM_ERROR_INVALID_ARGUMENT);
     uint32_t idx[1] = {0};
-    assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, idx, 1, c), DYNEM_ERROR_STATE);
+    assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, NULL), idx, 1, c), DYNEM_ERROR_STATE);
     dynem_sh_projector_destroy(p);
-    p = make(8, 4, 3, 0, 1);
-    assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, idx, 1, c), DYNEM_ERROR_STATE); /* before project */
+    p = make(W, H, 3, 0, 1);
+    assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, NULL), idx, 1, c), DYNEM_ERROR_STATE); /* before project */
     /* all NaN: every texel invalid, zero coefficients, no poison */
     for (int i = 0; i < 96; ++i) rgb[i] = NAN;
-    assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), c), DYNEM_OK);
     for (int i = 0; i < 9; ++i) assert_true(c[i][0] == 0.0f);
     dynem_sh_stats st;
     dynem_sh_projector_stats(p, &st);
@@ -498,10 +505,14 @@ static void test_bad_input(void** state)
     float before[9][3];
     memcpy(before, c, sizeof c);
     idx[0] = 32;
-    assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, idx, 1, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, NULL), idx, 1, c), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_true(strstr(dynem_last_error(), "outside") != NULL);
     assert_memory_equal(before, c, sizeof c);
-    assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, NULL, 1, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, NULL), NULL, 1, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_projector_update(p, NULL, idx, 0, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, NULL, NULL), idx, 0, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_sh_projector_update(p, TU_EM(2 * W, H, rgb, NULL), idx, 0, c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_memory_equal(before, c, sizeof c); /* a refused call leaves the output alone */
     dynem_sh_projector_destroy(p);
     dynem_sh_projector_destroy(NULL);
 }
@@ -519,20 +530,20 @@ static void test_huge_radiance(void** state)
         dynem_sh_projector* p = make(W, H, 3, 0, incremental);
         for (int i = 0; i < W * H * 3; ++i) rgb[i] = 3e38f;
         for (int i = 0; i < 9; ++i) c[i][0] = c[i][1] = c[i][2] = -7.0f;
-        assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_ERROR_OVERFLOW);
+        assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), c), DYNEM_ERROR_OVERFLOW);
         assert_true(strstr(dynem_last_error(), "too large") != NULL);
         for (int i = 0; i < 9; ++i) assert_true(c[i][0] == -7.0f && c[i][2] == -7.0f);
         for (int i = 0; i < W * H * 3; ++i) rgb[i] = (float)DYNEM_SH_MAX_RADIANCE;
-        assert_int_equal(dynem_sh_projector_project(p, rgb, NULL, c), DYNEM_OK);
+        assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, NULL), c), DYNEM_OK);
         double want = 2.0 * sqrt(3.14159265358979323846) * DYNEM_SH_MAX_RADIANCE;
         for (int ch = 0; ch < 3; ++ch) assert_true(fabs(c[0][ch] / want - 1.0) < 1e-5);
         for (int i = 1; i < 9; ++i) assert_true(isfinite(c[i][0]) && fabs(c[i][0]) < 1e-2 * want);
         if (incremental) { /* an update that overflows drops the state: update needs a project() */
             uint32_t all[W * H];
             for (uint32_t i = 0; i < W * H; ++i) all[i] = i, rgb[3 * i] = 3e38f;
-            assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, all, W * H, c), DYNEM_ERROR_OVERFLOW);
+            assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, NULL), all, W * H, c), DYNEM_ERROR_OVERFLOW);
             for (int ch = 0; ch < 3; ++ch) assert_true(fabs(c[0][ch] / want - 1.0) < 1e-5); /* unchanged */
-            assert_int_equal(dynem_sh_projector_update(p, rgb, NULL, all, 1, c), DYNEM_ERROR_STATE);
+            assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, NULL), all, 1, c), DYNEM_ERROR_STATE);
         }
         dynem_sh_projector_destroy(p);
     }

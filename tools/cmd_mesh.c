@@ -7,7 +7,7 @@
 #include <string.h>
 
 DYNEM_COMMAND(mesh, "mesh sphere|cavity|triangle|box|disc -o OUT.glb [--detail N]",
-              "write a procedural test mesh (see plugin/meshgen.h)")
+              "write a procedural test mesh (see tests/support/meshgen.h)")
 {
     const char *kind = NULL, *outp = NULL;
     long detail = 0;
@@ -28,7 +28,11 @@ DYNEM_COMMAND(mesh, "mesh sphere|cavity|triangle|box|disc -o OUT.glb [--detail N
         return 2;
     }
     dynem_asset* a = NULL;
-    if (dynem__meshgen(NULL, kind, (int)detail, &a) != DYNEM_OK || dynem_bake_write_glb(NULL, a, NULL, outp) != DYNEM_OK) {
+    if (dynem__meshgen(NULL, kind, (int)detail, &a) != DYNEM_OK) {
+        fprintf(stderr, "dynem mesh: %s\n", dynem__meshgen_last_error());
+        return 1;
+    }
+    if (dynem_bake_write_glb(NULL, a, NULL, outp) != DYNEM_OK) {
         fprintf(stderr, "dynem mesh: %s\n", dynem_last_error());
         dynem_asset_free(a);
         return 1;

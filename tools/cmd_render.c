@@ -9,6 +9,7 @@
 
 #include "dynem/render.h"
 
+#include <cglm/cglm.h>
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
@@ -143,6 +144,30 @@ static int check_view(const double eye[3], const double target[3])
     return 0;
 }
 
+/* The renderer takes a correction with its inverse, as the acquirer computes both; this
+ * command takes the forward [M | b] (current → reference, as dynem replay writes it) and
+ * inverts it here. All zero = identity. */
+static int correction_with_inverse(const float forward[12], dynem_colour_correction* out, char* err, size_t err_size)
+{
+    memset(out, 0, sizeof *out);
+    float scale = 0;
+    for (int i = 0; i < 12; ++i) scale = fmaxf(scale, fabsf(forward[i]));
+    if (scale == 0) return 0;
+    mat3 m, inv;
+    memcpy(m, forward, sizeof m); /* cglm's mat3 is column-major, as [M | b] */
+    float det = glm_mat3_det(m);
+    if (!(fabsf(det) > 1e-9f * scale * scale * scale))
+        return dynem_tool_fail(err, err_size, "--correction: the matrix is singular (det %g)", (double)det);
+    glm_mat3_inv(m, inv);
+    vec3 b, inv_b;
+    memcpy(b, forward + 9, sizeof b);
+    glm_mat3_mulv(inv, b, inv_b);
+    memcpy(out->matrix, forward, sizeof out->matrix);
+    memcpy(out->inverse, inv, sizeof inv);
+    for (int r = 0; r < 3; ++r) out->inverse[9 + r] = -inv_b[r]; /* c_cur = M⁻¹ c_ref − M⁻¹ b */
+    return 0;
+}
+
 static int render_main(const render_options* o)
 {
     int rc = 1;
@@ -173,19 +198,22 @@ static int render_main(const render_options* o)
                 p[0] = p[1] = p[2] = (uint8_t)(210 - 50 * y / bh), p[3] = 255;
             }
     }
+    dynem_colour_correction correction;
+    if (correction_with_inverse(o->correction, &correction, err, sizeof err)) goto done;
     dynem_render_session_desc sd = {.asset = o->input, .procedural = o->procedural, .cosine_fallback = o->cosine,
                                     .width = o->width, .height = o->height};
     if (dynem_render_session_open(&sd, &s, err, sizeof err)) goto done;
     dynem_render_asset_info info = dynem_render_session_info(s);
     const dynem_render_asset_info* asset = &info;
 
-    dynem_render_frame_desc d = {.sh_bands = sh_bands, .sh = sh, .shade_bands = o->bands,
+    dynem_render_frame_desc d = {.sh_bands = sh_bands, .sh = (const float(*)[3])sh, .shade_bands = o->bands,
                                  .background_rgba8 = background, .background_width = (uint32_t)bw,
-                                 .background_height = (uint32_t)bh};
-    memcpy(d.correction, o->correction, sizeof d.correction);
-    dynem_render_default_camera(asset->bounds_min, asset->bounds_max, o->width, o->height, &d.camera);
+                                 .background_height = (uint32_t)bh, .correction = correction};
+    dynem_render_default_camera(asset->bounds_min, asset->bounds_max, o->width, o->height, &d.camera, &d.near_plane,
+                                &d.far_plane);
     if (o->have_camera) {
-        d.camera.fx = o->camera[0], d.camera.fy = o->camera[1], d.camera.cx = o->camera[2], d.camera.cy = o->camera[3];
+        dynem_intrinsics* k = &d.camera.intrinsics;
+        k->fx = o->camera[0], k->fy = o->camera[1], k->cx = o->camera[2], k->cy = o->camera[3];
     }
     if (o->have_eye || o->have_target) {
         double eye[3], target[3];

@@ -1,5 +1,6 @@
 /* cmd_replay.c — `dynem replay SEQ --out DIR [--frames N] [--origin X,Y,Z]`: runs a
- * recorded sequence through the public acquisition ABI, like a device would.
+ * recorded sequence through the public session ABI (dynem/session.h, synchronous: the
+ * frames in order, deterministic; tools/replay_stages.c), like a device would.
  *
  * Layouts (detected from the files in SEQ):
  *  - synthetic (`dynem synth`): sequence.json + depth-*.bin + colour-*.nv21;
@@ -56,7 +57,7 @@
 #include "png_io.h"
 #include "replay_stages.h"
 #include "tum_assoc.h"
-#include "dynem/acquire.h"
+#include "dynem/session.h"
 
 #include <cjson/cJSON.h>
 #include <ctype.h>
@@ -262,16 +263,16 @@ static int synth_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame
     if (!dn || !cn) return dynem_tool_fail(s->why, n, "sequence.json: %s needs depth_file and colour_file", where);
     *d = (dynem_depth_frame){.struct_size = sizeof *d};
     *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21};
-    if (json_int(cj, "colour", "width", 2, 16384, &c->width, s->why, n) ||
-        json_int(cj, "colour", "height", 2, 16384, &c->height, s->why, n) ||
-        json_floats(e, where, "depth_pose", d->pose, 16, 16, NULL, s->why, n) ||
-        json_floats(e, where, "colour_pose", c->pose, 16, 16, NULL, s->why, n) ||
-        json_intrinsics(dj, "depth", &d->intrinsics, s->why, n) ||
-        json_intrinsics(cj, "colour", &c->intrinsics, s->why, n) ||
+    if (json_int(cj, "colour", "width", 2, 16384, &c->camera.width, s->why, n) ||
+        json_int(cj, "colour", "height", 2, 16384, &c->camera.height, s->why, n) ||
+        json_floats(e, where, "depth_pose", d->camera.pose, 16, 16, NULL, s->why, n) ||
+        json_floats(e, where, "colour_pose", c->camera.pose, 16, 16, NULL, s->why, n) ||
+        json_intrinsics(dj, "depth", &d->camera.intrinsics, s->why, n) ||
+        json_intrinsics(cj, "colour", &c->camera.intrinsics, s->why, n) ||
         json_time(e, where, "timestamp", &d->timestamp, s->why, n) ||
         json_time(e, where, "colour_timestamp", &c->timestamp, s->why, n))
         return -1;
-    int cw = c->width, ch = c->height;
+    int cw = c->camera.width, ch = c->camera.height;
     char p[4096];
     size_t size = 0;
     snprintf(p, sizeof p, "%s/%s", s->dir, dn);
@@ -431,12 +432,13 @@ static int load_real(source* s, const char* depth_png, const char* colour_png, c
     rgb_to_nv21(col, cw, ch, nv);
     free(z16), free(col);
     *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = pts, .point_count = n, .timestamp = t,
-                             .intrinsics = {.fx = s->K[0] / 2, .fy = s->K[1] / 2, .cx = s->K[2] / 2, .cy = s->K[3] / 2}};
-    memcpy(d->pose, pose, 64);
-    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21, .width = cw, .height = ch,
-                              .planes = {nv, nv + (size_t)cw * ch}, .strides = {cw, cw}, .timestamp = t,
-                              .intrinsics = ck};
-    memcpy(c->pose, pose, 64);
+                             .camera.intrinsics = {.fx = s->K[0] / 2, .fy = s->K[1] / 2, .cx = s->K[2] / 2,
+                                                   .cy = s->K[3] / 2}};
+    memcpy(d->camera.pose, pose, 64);
+    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21,
+                              .camera = {.width = cw, .height = ch, .intrinsics = ck},
+                              .planes = {nv, nv + (size_t)cw * ch}, .strides = {cw, cw}, .timestamp = t};
+    memcpy(c->camera.pose, pose, 64);
     return 0;
 }
 
@@ -752,7 +754,8 @@ static cJSON* stats_json(const dynem_frame_stats* st)
     return o;
 }
 
-static int write_outputs(dynem_context* ctx, dynem_acquirer* acq, const char* out, cJSON* frames, cJSON* skipped)
+static int write_outputs(dynem_context* ctx, const dynem_acquirer* acq, const char* out, cJSON* frames,
+                         cJSON* skipped)
 {
     dynem_em_view v;
     dynem_acquirer_em(acq, &v);
@@ -910,7 +913,6 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     }
     int count = max_frames > 0 && max_frames < s.count ? (int)max_frames : s.count;
     dynem_context* ctx = NULL;
-    dynem_acquirer* acq = NULL;
     dynem_context_create(NULL, &ctx);
     ro.out_dir = out;
     ro.bands = (int)bands;
@@ -922,7 +924,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         return 1;
     }
     cJSON *frames = cJSON_CreateArray(), *skipped = cJSON_CreateArray();
-    int accepted = 0;
+    int accepted = 0, started = 0;
     for (int i = 0; i < count && !rc; ++i) {
         dynem_depth_frame d;
         dynem_colour_frame c;
@@ -931,50 +933,47 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
             cJSON_AddItemToArray(skipped, cJSON_CreateNumber(i));
             continue;
         }
-        if (!acq) {
+        if (!started) {
             dynem_acquirer_desc desc = {.struct_size = sizeof desc, .depth_width = s.depth_width,
                                         .depth_height = s.depth_height, .mse_threshold = (float)mse_threshold,
                                         .em_splat = splat};
+            const float* pose = d.camera.pose;
             if (origin_text) memcpy(desc.origin, origin, sizeof origin);
             else if (s.has_origin) memcpy(desc.origin, s.origin, sizeof origin);
-            else for (int k = 0; k < 3; ++k) desc.origin[k] = d.pose[8 + k] + d.pose[12 + k]; /* 1 m ahead */
-            if (dynem_acquirer_create(ctx, &desc, &acq) != DYNEM_OK) {
-                fprintf(stderr, "dynem replay: %s\n", dynem_last_error());
+            else for (int k = 0; k < 3; ++k) desc.origin[k] = pose[8 + k] + pose[12 + k]; /* 1 m ahead */
+            if (replay_stages_start(stages, ctx, &desc)) {
                 rc = 1;
                 break;
             }
+            started = 1;
             printf("dynem replay: %d frames, EM origin (%.3f, %.3f, %.3f)\n", count, desc.origin[0], desc.origin[1],
                    desc.origin[2]);
         }
-        double t0 = dynem_bench_now_ms();
-        if (dynem_acquirer_submit_colour(acq, &c) != DYNEM_OK || dynem_acquirer_submit_depth(acq, &d) != DYNEM_OK) {
-            /* refused before anything changed (dynem/acquire.h): the run goes on */
+        dynem_frame_stats st;
+        int r = replay_stages_frame(stages, &c, &d, &st);
+        if (r == 1) {
             fprintf(stderr, "dynem replay: warning: frame %d skipped: %s\n", i, dynem_last_error());
             cJSON_AddItemToArray(skipped, cJSON_CreateNumber(i));
             continue;
         }
-        dynem_frame_stats st = {.struct_size = sizeof st};
-        dynem_acquirer_last_stats(acq, &st);
-        accepted += st.accepted;
-        cJSON_AddItemToArray(frames, stats_json(&st));
-        double acquire_ms = dynem_bench_now_ms() - t0;
-        rc = replay_stages_frame(stages, acq, &st, &c, acquire_ms) ? 1 : 0;
+        accepted += r == 0 && st.accepted;
+        if (r == 0) cJSON_AddItemToArray(frames, stats_json(&st));
+        rc = r ? 1 : 0;
     }
     int skipped_count = cJSON_GetArraySize(skipped);
     if (!rc && !cJSON_GetArraySize(frames)) {
         fprintf(stderr, "dynem replay: %s: none of the %d frames could be used\n", seq, count);
         rc = 1;
     }
-    if (!rc) rc = write_outputs(ctx, acq, out, frames, skipped) ? 1 : 0;
+    if (!rc) rc = write_outputs(ctx, replay_stages_acquirer(stages), out, frames, skipped) ? 1 : 0;
     else cJSON_Delete(frames), cJSON_Delete(skipped);
-    if (replay_stages_close(stages, acq && !rc)) rc = 1;
+    if (replay_stages_close(stages, started && !rc)) rc = 1;
     char skipped_note[48] = "";
     if (skipped_count) snprintf(skipped_note, sizeof skipped_note, ", %d skipped (see the warnings)", skipped_count);
     if (!rc)
         printf("dynem replay: %d/%d frames accepted%s; wrote %s/em.exr, em.png, em-depth.png, frames.json, lighting.json, "
                "engine-lighting.json, timings.json%s\n",
                accepted, count, skipped_note, out, ro.mesh ? ", frame-NNNN.png, contact-sheet.png" : "");
-    dynem_acquirer_destroy(acq);
     dynem_context_destroy(ctx);
     source_close(&s);
     return rc;

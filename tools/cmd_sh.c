@@ -90,7 +90,8 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
     float c[DYNEM_SH_MAX_COEFFS][3];
     int rc = 1;
     double bound = -1;
-    if (dynem_sh_projector_create(&d, &p) || dynem_sh_projector_project(p, img.rgb, img.known, c)) goto fail;
+    dynem_em_view em = {.width = img.width, .height = img.height, .colour = img.rgb, .known = img.known};
+    if (dynem_sh_projector_create(&d, &p) || dynem_sh_projector_project(p, &em, c)) goto fail;
     int out_bands = project_bands;
     if (tolerance >= 0 && dynem_sh_bands_for_tolerance(project_bands, (const float (*)[3])c, tolerance, &out_bands, &bound))
         goto fail;

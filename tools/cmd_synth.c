@@ -1,5 +1,5 @@
 /* cmd_synth.c — `dynem synth OUT_DIR [--frames N] [--seed S]`: writes the synthetic
- * RGB-D sequence of plugin/synth.h with its ground truth.
+ * RGB-D sequence of tests/support/synth.h with its ground truth.
  *
  * Layout (read back by `dynem replay`):
  *   sequence.json        {"format": "dynem-synth-1", "seed", "origin": [x,y,z],
@@ -19,11 +19,11 @@
  *   gt-em.png            its preview (sRGB, clipped) */
 #include "cli.h"
 #include "png_io.h"
-#include "acquire_internal.h"
 #include "synth.h"
 
 #include <cjson/cJSON.h>
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -58,6 +58,13 @@ static int write_file(const char* path, const void* data, size_t size)
     return 0;
 }
 
+/* sRGB encoding in float, as the previews have always been written (the double-precision
+ * dynem_srgb_encode of tools/render_scene.h rounds a few texels one level apart). */
+static float preview_srgb(float v)
+{
+    return v <= 0.0031308f ? 12.92f * v : 1.055f * powf(v, 1 / 2.4f) - 0.055f;
+}
+
 /* sRGB 8-bit preview of a linear RGB map (clipped), unknown texels black. */
 int dynem_cli_write_em_png(const char* path, const float* colour, const uint8_t* known, int W, int H)
 {
@@ -66,7 +73,7 @@ int dynem_cli_write_em_png(const char* path, const float* colour, const uint8_t*
     for (size_t i = 0; i < (size_t)W * H * 3; ++i) {
         float v = known && !known[i / 3] ? 0 : colour[i];
         v = v < 0 ? 0 : (v > 1 ? 1 : v);
-        px[i] = (uint8_t)(255 * dynem__linear_to_srgb(v) + 0.5f);
+        px[i] = (uint8_t)(255 * preview_srgb(v) + 0.5f);
     }
     int rc = dynem_png_write(path, px, W, H, 3);
     free(px);

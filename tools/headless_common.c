@@ -7,7 +7,18 @@
 #include <string.h>
 #include <unistd.h>
 
-int dynem__headless_load(dynem_headless_gl* gl, dynem_gl_loader_fn loader, void* user, char* why, size_t why_size)
+void* dynem_tool_headless_alloc(int width, int height, size_t size, char* why, size_t why_size)
+{
+    if (width <= 0 || height <= 0) {
+        snprintf(why, why_size, "size %dx%d", width, height);
+        return NULL;
+    }
+    void* h = calloc(1, size);
+    if (!h) snprintf(why, why_size, "out of memory");
+    return h;
+}
+
+int dynem_tool_headless_load(dynem_headless_gl* gl, dynem_gl_loader_fn loader, void* user, char* why, size_t why_size)
 {
 #define LOAD_ONE(type, name)                                                          \
     if (!(gl->name = (type)loader("gl" #name, user))) {                               \
@@ -19,7 +30,7 @@ int dynem__headless_load(dynem_headless_gl* gl, dynem_gl_loader_fn loader, void*
     return 0;
 }
 
-int dynem__headless_fbo_create(dynem_headless_gl* gl, int width, int height, char* why, size_t why_size)
+int dynem_tool_headless_fbo_create(dynem_headless_gl* gl, int width, int height, char* why, size_t why_size)
 {
     gl->width = width;
     gl->height = height;
@@ -42,7 +53,7 @@ int dynem__headless_fbo_create(dynem_headless_gl* gl, int width, int height, cha
     return 0;
 }
 
-void dynem__headless_fbo_destroy(dynem_headless_gl* gl)
+void dynem_tool_headless_fbo_destroy(dynem_headless_gl* gl)
 {
     if (!gl->fbo) return;
     gl->BindFramebuffer(GL_FRAMEBUFFER, 0);
@@ -51,7 +62,7 @@ void dynem__headless_fbo_destroy(dynem_headless_gl* gl)
     gl->fbo = 0;
 }
 
-void dynem__headless_read(dynem_headless_gl* gl, uint8_t* out)
+void dynem_tool_headless_read(dynem_headless_gl* gl, uint8_t* out)
 {
     size_t row = (size_t)gl->width * 4;
     gl->Finish();

@@ -24,8 +24,6 @@ dynem_gl_proc dynem_headless_get_proc(const char* name, void* user_data)
     return (dynem_gl_proc)eglGetProcAddress(name);
 }
 
-static dynem_gl_proc egl_loader(const char* name, void* user) { return dynem_headless_get_proc(name, user); }
-
 /* Under LeakSanitizer: keep Mesa's EGL vendor library and DRI driver mapped after
  * eglTerminate (RTLD_NODELETE), so the driver's own small leaks stay attributable to
  * them and tests/lsan.supp can suppress them by library name (an unloaded module's
@@ -50,15 +48,8 @@ static int fail(dynem_headless* h, char* why, size_t why_size, const char* what)
 int dynem_headless_create(int width, int height, dynem_headless** out, char* why, size_t why_size)
 {
     *out = NULL;
-    if (width <= 0 || height <= 0) {
-        snprintf(why, why_size, "size %dx%d", width, height);
-        return -1;
-    }
-    dynem_headless* h = calloc(1, sizeof *h);
-    if (!h) {
-        snprintf(why, why_size, "out of memory");
-        return -1;
-    }
+    dynem_headless* h = dynem_tool_headless_alloc(width, height, sizeof *h, why, why_size);
+    if (!h) return -1;
     h->display = EGL_NO_DISPLAY;
     h->context = EGL_NO_CONTEXT;
     pin_mesa_modules();
@@ -86,8 +77,8 @@ int dynem_headless_create(int width, int height, dynem_headless** out, char* why
     if (h->context == EGL_NO_CONTEXT) return fail(h, why, why_size, "eglCreateContext(GLES 3.0) failed");
     if (!eglMakeCurrent(h->display, EGL_NO_SURFACE, EGL_NO_SURFACE, h->context))
         return fail(h, why, why_size, "eglMakeCurrent without surface failed");
-    if (dynem__headless_load(&h->gl, egl_loader, NULL, why, why_size)) return fail(h, why, why_size, NULL);
-    if (dynem__headless_fbo_create(&h->gl, width, height, why, why_size)) return fail(h, why, why_size, NULL);
+    if (dynem_tool_headless_load(&h->gl, dynem_headless_get_proc, NULL, why, why_size)) return fail(h, why, why_size, NULL);
+    if (dynem_tool_headless_fbo_create(&h->gl, width, height, why, why_size)) return fail(h, why, why_size, NULL);
     *out = h;
     return 0;
 }
@@ -98,7 +89,7 @@ void dynem_headless_destroy(dynem_headless* h)
     if (h->display != EGL_NO_DISPLAY) {
         if (h->context != EGL_NO_CONTEXT) {
             eglMakeCurrent(h->display, EGL_NO_SURFACE, EGL_NO_SURFACE, h->context);
-            dynem__headless_fbo_destroy(&h->gl);
+            dynem_tool_headless_fbo_destroy(&h->gl);
             eglMakeCurrent(h->display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
             eglDestroyContext(h->display, h->context);
         }
@@ -108,7 +99,7 @@ void dynem_headless_destroy(dynem_headless* h)
     free(h);
 }
 
-void dynem_headless_read_rgba(dynem_headless* h, uint8_t* out) { dynem__headless_read(&h->gl, out); }
+void dynem_headless_read_rgba(dynem_headless* h, uint8_t* out) { dynem_tool_headless_read(&h->gl, out); }
 void dynem_headless_finish(dynem_headless* h) { h->gl.Finish(); }
 
 int dynem_headless_release_current(dynem_headless* h)

@@ -32,10 +32,13 @@ typedef struct dynem_headless_gl {
     int width, height;
 } dynem_headless_gl;
 
+/* A zeroed backend struct of `size` bytes for a width × height context; NULL (the reason
+ * in why) for a size that is not positive or out of memory. */
+void* dynem_tool_headless_alloc(int width, int height, size_t size, char* why, size_t why_size);
 /* Resolves the table above through loader; 0 on success. */
-int dynem__headless_load(dynem_headless_gl* gl, dynem_gl_loader_fn loader, void* user, char* why, size_t why_size);
-int dynem__headless_fbo_create(dynem_headless_gl* gl, int width, int height, char* why, size_t why_size);
-void dynem__headless_fbo_destroy(dynem_headless_gl* gl);
-void dynem__headless_read(dynem_headless_gl* gl, uint8_t* out);
+int dynem_tool_headless_load(dynem_headless_gl* gl, dynem_gl_loader_fn loader, void* user, char* why, size_t why_size);
+int dynem_tool_headless_fbo_create(dynem_headless_gl* gl, int width, int height, char* why, size_t why_size);
+void dynem_tool_headless_fbo_destroy(dynem_headless_gl* gl);
+void dynem_tool_headless_read(dynem_headless_gl* gl, uint8_t* out);
 
 #endif

@@ -23,20 +23,11 @@ dynem_gl_proc dynem_headless_get_proc(const char* name, void* user_data)
     return (dynem_gl_proc)OSMesaGetProcAddress(name);
 }
 
-static dynem_gl_proc osmesa_loader(const char* name, void* user) { return dynem_headless_get_proc(name, user); }
-
 int dynem_headless_create(int width, int height, dynem_headless** out, char* why, size_t why_size)
 {
     *out = NULL;
-    if (width <= 0 || height <= 0) {
-        snprintf(why, why_size, "size %dx%d", width, height);
-        return -1;
-    }
-    dynem_headless* h = calloc(1, sizeof *h);
-    if (!h) {
-        snprintf(why, why_size, "out of memory");
-        return -1;
-    }
+    dynem_headless* h = dynem_tool_headless_alloc(width, height, sizeof *h, why, why_size);
+    if (!h) return -1;
     const int attribs[] = {OSMESA_FORMAT, OSMESA_RGBA, OSMESA_DEPTH_BITS, 24, OSMESA_PROFILE, OSMESA_CORE_PROFILE,
                            OSMESA_CONTEXT_MAJOR_VERSION, 4, OSMESA_CONTEXT_MINOR_VERSION, 5, 0};
     h->context = OSMesaCreateContextAttribs(attribs, NULL);
@@ -53,8 +44,8 @@ int dynem_headless_create(int width, int height, dynem_headless** out, char* why
         dynem_headless_destroy(h);
         return -1;
     }
-    if (dynem__headless_load(&h->gl, osmesa_loader, NULL, why, why_size) ||
-        dynem__headless_fbo_create(&h->gl, width, height, why, why_size)) {
+    if (dynem_tool_headless_load(&h->gl, dynem_headless_get_proc, NULL, why, why_size) ||
+        dynem_tool_headless_fbo_create(&h->gl, width, height, why, why_size)) {
         dynem_headless_destroy(h);
         return -1;
     }
@@ -67,14 +58,14 @@ void dynem_headless_destroy(dynem_headless* h)
     if (!h) return;
     if (h->context) {
         if (h->buffer && OSMesaMakeCurrent(h->context, h->buffer, GL_UNSIGNED_BYTE, h->width, h->height))
-            dynem__headless_fbo_destroy(&h->gl);
+            dynem_tool_headless_fbo_destroy(&h->gl);
         OSMesaDestroyContext(h->context);
     }
     free(h->buffer);
     free(h);
 }
 
-void dynem_headless_read_rgba(dynem_headless* h, uint8_t* out) { dynem__headless_read(&h->gl, out); }
+void dynem_headless_read_rgba(dynem_headless* h, uint8_t* out) { dynem_tool_headless_read(&h->gl, out); }
 void dynem_headless_finish(dynem_headless* h) { h->gl.Finish(); }
 
 int dynem_headless_release_current(dynem_headless* h)

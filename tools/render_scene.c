@@ -226,11 +226,12 @@ static void mat_mul4(const double* a, const double* b, double* out)
 /* clip = P · V · M, written out from the OpenCV model (independent of the library). */
 static void clip_from_object(const dynem_ref_frame* f, double out[16])
 {
-    const dynem_render_camera* c = &f->camera;
-    double n = c->near_plane ? c->near_plane : 0.05, fa = c->far_plane ? c->far_plane : 100.0;
+    const dynem_camera* c = &f->camera;
+    const dynem_intrinsics* k = &c->intrinsics;
+    double n = f->near_plane ? f->near_plane : 0.05, fa = f->far_plane ? f->far_plane : 100.0;
     double P[16] = {0};
-    P[0] = 2 * c->fx / c->width, P[8] = 2 * (c->cx + 0.5) / c->width - 1;
-    P[5] = -2 * c->fy / c->height, P[9] = 1 - 2 * (c->cy + 0.5) / c->height;
+    P[0] = 2 * k->fx / c->width, P[8] = 2 * (k->cx + 0.5) / c->width - 1;
+    P[5] = -2 * k->fy / c->height, P[9] = 1 - 2 * (k->cy + 0.5) / c->height;
     P[10] = (fa + n) / (fa - n), P[14] = -2 * fa * n / (fa - n), P[11] = 1;
     double pose[16], V[16], M[16];
     int zero = 1;

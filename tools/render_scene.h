@@ -44,7 +44,8 @@ void dynem_scene_vertex_radiance(const dynem_scene_mesh* m, const double rot[9],
                                  const float* k_or_null, double* out);
 
 typedef struct dynem_ref_frame {
-    dynem_render_camera camera;
+    dynem_camera camera;           /* pinhole (distortion ignored), as the renderer's frame desc */
+    float near_plane, far_plane;   /* metres; 0 = 0.05 and 100 */
     float model[16];               /* all zero = identity */
     const uint8_t* background;     /* camera size, top row first; NULL = black */
     const dynem_scene_mesh* mesh;

@@ -125,7 +125,7 @@ int dynem_sh_json_read(const char* path, int* bands, float** coeffs, char* err, 
 }
 
 void dynem_render_default_camera(const float lo[3], const float hi[3], uint32_t width, uint32_t height,
-                                 dynem_render_camera* out)
+                                 dynem_camera* out, float* near_plane, float* far_plane)
 {
     double centre[3], radius = 0;
     for (int k = 0; k < 3; ++k) {
@@ -138,8 +138,9 @@ void dynem_render_default_camera(const float lo[3], const float hi[3], uint32_t 
     const double dir[3] = {-0.42, 0.45, -0.79}; /* from the front-left, above */
     double eye[3];
     for (int k = 0; k < 3; ++k) eye[k] = centre[k] + dist * dir[k] / 1.0;
-    *out = (dynem_render_camera){.fx = (float)f, .fy = (float)f, .cx = (float)(width - 1) / 2.0f,
-                                 .cy = (float)(height - 1) / 2.0f, .width = width, .height = height,
-                                 .near_plane = (float)(0.05 * dist), .far_plane = (float)(20 * dist)};
+    *out = (dynem_camera){.width = (int)width, .height = (int)height,
+                          .intrinsics = {.fx = (float)f, .fy = (float)f, .cx = (float)(width - 1) / 2.0f,
+                                         .cy = (float)(height - 1) / 2.0f}};
+    *near_plane = (float)(0.05 * dist), *far_plane = (float)(20 * dist);
     dynem_scene_look_at(eye, centre, out->pose);
 }

@@ -17,8 +17,9 @@ int dynem_tool_procedural_asset(dynem_renderer* r, const char* name, dynem_rende
  * malloc'd. 0 or -1 with a message. */
 int dynem_sh_json_read(const char* path, int* bands, float** coeffs, char* err, size_t err_size);
 
-/* A camera looking at the bounds' centre from the front-above-left, framing them. */
+/* A camera looking at the bounds' centre from the front-above-left, framing them, and
+ * near/far planes around them. */
 void dynem_render_default_camera(const float bounds_min[3], const float bounds_max[3], uint32_t width,
-                                 uint32_t height, dynem_render_camera* out);
+                                 uint32_t height, dynem_camera* out, float* near_plane, float* far_plane);
 
 #endif

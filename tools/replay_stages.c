@@ -1,10 +1,9 @@
-/* replay_stages.c — SH lighting, rendering and timings for `dynem replay` (see the header). */
+/* replay_stages.c — the pipeline of `dynem replay` through a synchronous dynem_session,
+ * rendering and timings (see the header). */
 #include "replay_stages.h"
 
-#include "acquire_internal.h"
 #include "bench.h"
 #include "dynem/render.h"
-#include "dynem/sh.h"
 #include "frame_io.h"
 #include "render_session.h"
 
@@ -16,8 +15,9 @@
 
 enum { MAX_SHEET = 64 };
 
-/* Timing rows, in pipeline order; the acquisition rows come from the acquirer. */
-enum { ROW_ACQ0 = 0, ROW_SH = DYNEM__STAGE_COUNT, ROW_RENDER, ROW_TOTAL, ROW_COUNT };
+/* Timing rows, in pipeline order: the session's stages (the acquirer's and the SH
+ * update), then rendering and the total. */
+enum { ROW_SH = DYNEM_SESSION_STAGE_SH, ROW_RENDER = DYNEM_SESSION_STAGE_COUNT, ROW_TOTAL, ROW_COUNT };
 static const char* const row_labels[ROW_COUNT] = {
     "RGB-D image (NV21 sample, sRGB-linear)", "mark reliable", "hole filling", "collect paired samples",
     "colour correction matrix + MSE", "project samples to EM*", "SH coefficients*", "render frame",
@@ -31,8 +31,8 @@ typedef struct samples {
 struct replay_stages {
     replay_options o;
     int bands;
-    dynem_sh_projector* projector;
-    float (*coeffs)[3];
+    dynem_session* pipeline;
+    dynem_session_lighting lighting; /* the latest snapshot (valid when have_lighting) */
     int have_lighting;
     cJSON* lighting_frames;
     cJSON* engine_frames;
@@ -101,107 +101,93 @@ int replay_stages_open(const replay_options* opts, replay_stages** out)
     if (!rs) return -1;
     rs->o = *opts;
     rs->bands = opts->bands ? opts->bands : 5;
-    rs->coeffs = calloc((size_t)rs->bands * rs->bands, sizeof *rs->coeffs);
     rs->lighting_frames = cJSON_CreateArray();
     rs->engine_frames = cJSON_CreateArray();
-    if (!rs->coeffs) return replay_stages_close(rs, 0), -1;
     *out = rs;
     return 0;
 }
 
-/* Lighting for this frame: a full projection the first time the EM has data, then an
- * O(changed texels) update per accepted frame; rejected frames keep the lighting. */
-static int update_lighting(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stats* st, double* ms)
+int replay_stages_start(replay_stages* rs, dynem_context* ctx, const dynem_acquirer_desc* acquirer)
 {
-    dynem_em_view em;
-    if (dynem_acquirer_em(acq, &em) != DYNEM_OK) return -1;
-    *ms = 0;
-    if (!st->accepted || em.known_count == 0) return 0;
-    double t0 = dynem_bench_now_ms();
-    dynem_status s;
-    if (!rs->projector) {
-        dynem_sh_projector_desc d = {.struct_size = sizeof d, .width = em.width, .height = em.height,
-                                     .bands = rs->bands, .incremental = 1};
-        if ((s = dynem_sh_projector_create(&d, &rs->projector)) == DYNEM_OK)
-            s = dynem_sh_projector_project(rs->projector, em.colour, em.known, rs->coeffs);
-    } else {
-        uint32_t n = 0;
-        const uint32_t* changed = NULL;
-        if ((s = dynem_acquirer_changed_texels(acq, &changed, &n)) == DYNEM_OK)
-            s = dynem_sh_projector_update(rs->projector, em.colour, em.known, changed, n, rs->coeffs);
-    }
-    if (s != DYNEM_OK) {
-        fprintf(stderr, "dynem replay: SH: %s\n", dynem_last_error());
+    /* synchronous: each push does the work before returning, in push order, so the run
+     * is deterministic and every depth frame's stats can be read after its push */
+    dynem_session_desc d = {.struct_size = sizeof d, .acquirer = *acquirer, .bands = rs->bands,
+                            .band_tolerance = rs->o.band_tolerance, .synchronous = 1};
+    if (dynem_session_create(ctx, &d, &rs->pipeline) != DYNEM_OK) {
+        fprintf(stderr, "dynem replay: %s\n", dynem_last_error());
         return -1;
     }
-    *ms = dynem_bench_now_ms() - t0;
-    rs->have_lighting = 1;
     return 0;
+}
+
+const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs) { return dynem_session_acquirer(rs->pipeline); }
+
+/* The session's latest lighting: none before the first accepted frame with EM data
+ * (the coefficients are then written as zeros); rejected frames keep the previous one. */
+static void fetch_lighting(replay_stages* rs)
+{
+    rs->lighting = (dynem_session_lighting){.struct_size = sizeof rs->lighting};
+    rs->have_lighting = dynem_session_lighting_get(rs->pipeline, &rs->lighting) == DYNEM_OK;
+    if (!rs->have_lighting) rs->lighting = (dynem_session_lighting){.struct_size = sizeof rs->lighting};
+}
+
+/* The correction as the column-major 4×4 affine on (r, g, b, 1) that lighting.json has
+ * always held: [M | b] over (0, 0, 0, 1); all zero = identity. */
+static void correction_affine4x4(const dynem_colour_correction* c, float out[16])
+{
+    int identity = 1;
+    for (int i = 0; i < 12; ++i) identity &= c->matrix[i] == 0;
+    memset(out, 0, 16 * sizeof *out);
+    for (int col = 0; col < 4; ++col)
+        for (int row = 0; row < 3; ++row) out[4 * col + row] = identity ? (col == row) : c->matrix[3 * col + row];
+    out[15] = 1;
 }
 
 static void record_lighting(replay_stages* rs, const dynem_frame_stats* st)
 {
+    const dynem_session_lighting* l = &rs->lighting;
     int n = rs->bands * rs->bands;
+    float affine[16];
+    correction_affine4x4(&st->correction, affine);
     cJSON* f = cJSON_CreateObject();
     cJSON_AddNumberToObject(f, "index", st->index);
     cJSON_AddBoolToObject(f, "accepted", st->accepted);
     cJSON_AddNumberToObject(f, "mse", st->mse);
-    cJSON_AddItemToObject(f, "correction", float_array(st->correction, 16));
+    cJSON_AddItemToObject(f, "correction", float_array(affine, 16));
     cJSON* c = cJSON_AddArrayToObject(f, "coeffs");
-    for (int i = 0; i < n; ++i) cJSON_AddItemToArray(c, float_array(rs->coeffs[i], 3));
+    for (int i = 0; i < n; ++i) cJSON_AddItemToArray(c, float_array(l->sh[i], 3));
     cJSON_AddItemToArray(rs->lighting_frames, f);
 
     cJSON* e = cJSON_CreateObject();
     cJSON_AddNumberToObject(e, "index", st->index);
-    float l2[3][9], dir[3], rgb[3];
-    if (rs->bands >= 2 && dynem_sh_to_unity_l2(rs->bands, (const float(*)[3])rs->coeffs, l2, NULL) == DYNEM_OK) {
+    if (rs->bands >= 2) { /* zero coefficients (no lighting yet) give zeros */
         cJSON* a = cJSON_AddArrayToObject(e, "unity_l2");
-        for (int ch = 0; ch < 3; ++ch) cJSON_AddItemToArray(a, float_array(l2[ch], 9));
+        for (int ch = 0; ch < 3; ++ch) cJSON_AddItemToArray(a, float_array(l->unity_l2[ch], 9));
     }
-    if (rs->bands >= 2 && dynem_sh_dominant_light(rs->bands, (const float(*)[3])rs->coeffs, dir, rgb) == DYNEM_OK) {
+    if (rs->have_lighting && l->has_dominant_light) {
         cJSON* d = cJSON_AddObjectToObject(e, "dominant_light");
-        cJSON_AddItemToObject(d, "direction", float_array(dir, 3));
-        cJSON_AddItemToObject(d, "colour", float_array(rgb, 3));
+        cJSON_AddItemToObject(d, "direction", float_array(l->dominant_direction, 3));
+        cJSON_AddItemToObject(d, "colour", float_array(l->dominant_colour, 3));
     }
     cJSON_AddItemToArray(rs->engine_frames, e);
 }
 
-static void nv21_to_rgba(const dynem_colour_frame* c, uint8_t* out)
-{
-    int ys = c->strides[0] ? c->strides[0] : c->width, vs = c->strides[1] ? c->strides[1] : c->width;
-    for (int y = 0; y < c->height; ++y)
-        for (int x = 0; x < c->width; ++x) {
-            const uint8_t* vu = c->planes[1] + (size_t)(y / 2) * vs + (x & ~1);
-            float rgb[3];
-            dynem__yuv_to_rgb(c->planes[0][(size_t)y * ys + x], vu[1], vu[0], rgb);
-            uint8_t* p = out + 4 * ((size_t)y * c->width + x);
-            for (int k = 0; k < 3; ++k) p[k] = (uint8_t)lrintf(fminf(fmaxf(rgb[k], 0), 255));
-            p[3] = 255;
-        }
-}
-
-static void copy_rgba(const dynem_colour_frame* c, uint8_t* out)
-{
-    int s = c->strides[0] ? c->strides[0] : 4 * c->width;
-    for (int y = 0; y < c->height; ++y) memcpy(out + (size_t)y * 4 * c->width, c->planes[0] + (size_t)y * s, 4 * (size_t)c->width);
-}
-
-static int open_session(replay_stages* rs, dynem_acquirer* acq, const dynem_colour_frame* c)
+static int open_session(replay_stages* rs, const dynem_colour_frame* c)
 {
     char err[512];
     dynem_render_session_desc d = {.asset = rs->o.mesh, .procedural = rs->o.procedural,
-                                   .width = (uint32_t)c->width, .height = (uint32_t)c->height};
+                                   .width = (uint32_t)c->camera.width, .height = (uint32_t)c->camera.height};
     if (dynem_render_session_open(&d, &rs->session, err, sizeof err)) {
         fprintf(stderr, "dynem replay: --mesh %s: %s\n", rs->o.mesh ? rs->o.mesh : rs->o.procedural, err);
         return -1;
     }
-    rs->frame_w = c->width, rs->frame_h = c->height;
-    size_t bytes = (size_t)c->width * c->height * 4;
+    rs->frame_w = c->camera.width, rs->frame_h = c->camera.height;
+    size_t bytes = (size_t)rs->frame_w * rs->frame_h * 4;
     rs->background = malloc(bytes);
     rs->frame = malloc(bytes);
     if (!rs->background || !rs->frame) return -1;
     dynem_em_view em;
-    dynem_acquirer_em(acq, &em);
+    dynem_acquirer_em(replay_stages_acquirer(rs), &em);
     place_at_origin(rs, em.origin);
     if (rs->o.out_dir)
         printf("dynem replay: rendering %s on %s\n", rs->o.mesh, dynem_render_session_gl_info(rs->session));
@@ -211,14 +197,15 @@ static int open_session(replay_stages* rs, dynem_acquirer* acq, const dynem_colo
 /* Whether the object's centre (the EM origin) lands in the camera image, in front. */
 static int object_in_view(const replay_stages* rs, const dynem_colour_frame* c)
 {
-    const float* P = c->pose; /* camera-to-world, column-major: columns are the axes */
+    const float* P = c->camera.pose; /* camera-to-world, column-major: columns are the axes */
     float d[3] = {rs->model[12] + rs->centre[0] - P[12], rs->model[13] + rs->centre[1] - P[13],
                   rs->model[14] + rs->centre[2] - P[14]};
     float x = d[0] * P[0] + d[1] * P[1] + d[2] * P[2], y = d[0] * P[4] + d[1] * P[5] + d[2] * P[6];
     float z = d[0] * P[8] + d[1] * P[9] + d[2] * P[10];
     if (!(z > 0.05f)) return 0;
-    float u = c->intrinsics.fx * x / z + c->intrinsics.cx, v = c->intrinsics.fy * y / z + c->intrinsics.cy;
-    return u >= 0 && v >= 0 && u < c->width && v < c->height;
+    const dynem_intrinsics* k = &c->camera.intrinsics;
+    float u = k->fx * x / z + k->cx, v = k->fy * y / z + k->cy;
+    return u >= 0 && v >= 0 && u < c->camera.width && v < c->camera.height;
 }
 
 static int write_frame(replay_stages* rs, uint32_t index, int on_sheet)
@@ -248,39 +235,29 @@ static int write_frame(replay_stages* rs, uint32_t index, int on_sheet)
     return 0;
 }
 
-static int render(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stats* st, const dynem_colour_frame* c,
-                  double* ms)
+static int render(replay_stages* rs, const dynem_frame_stats* st, const dynem_colour_frame* c, double* ms)
 {
     *ms = 0;
     if ((!rs->o.mesh && !rs->o.procedural) || !rs->have_lighting) return 0;
-    if (!rs->session && open_session(rs, acq, c)) return -1;
-    if (c->width != rs->frame_w || c->height != rs->frame_h) {
-        fprintf(stderr, "dynem replay: colour frame size changed (%dx%d)\n", c->width, c->height);
+    if (!rs->session && open_session(rs, c)) return -1;
+    if (c->camera.width != rs->frame_w || c->camera.height != rs->frame_h) {
+        fprintf(stderr, "dynem replay: colour frame size changed (%dx%d)\n", c->camera.width, c->camera.height);
         return -1;
     }
     double t0 = dynem_bench_now_ms();
-    if (c->format == DYNEM_PIXEL_NV21) nv21_to_rgba(c, rs->background);
-    else copy_rgba(c, rs->background);
-    dynem_render_frame_desc d = {.struct_size = sizeof d, .background_rgba8 = rs->background,
-                                 .background_width = (uint32_t)c->width, .background_height = (uint32_t)c->height,
-                                 .sh_bands = rs->bands, .sh = &rs->coeffs[0][0]};
-    /* The virtual camera is the colour camera's pinhole (its lens distortion is not
-     * applied to the virtual object). */
-    d.camera = (dynem_render_camera){.fx = c->intrinsics.fx, .fy = c->intrinsics.fy, .cx = c->intrinsics.cx,
-                                     .cy = c->intrinsics.cy, .width = (uint32_t)c->width,
-                                     .height = (uint32_t)c->height};
-    memcpy(d.camera.pose, c->pose, sizeof d.camera.pose);
-    memcpy(d.model, rs->model, sizeof d.model);
-    if (dynem_render_correction_from_affine(st->correction, d.correction) != DYNEM_OK) {
-        fprintf(stderr, "dynem replay: correction: %s\n", dynem_last_error());
+    if (dynem_colour_frame_to_rgba8(c, rs->background) != DYNEM_OK) {
+        fprintf(stderr, "dynem replay: background: %s\n", dynem_last_error());
         return -1;
     }
-    if (rs->o.band_tolerance > 0) {
-        int b = rs->bands;
-        if (dynem_sh_bands_for_tolerance(rs->bands, (const float(*)[3])rs->coeffs, rs->o.band_tolerance, &b, NULL) ==
-            DYNEM_OK)
-            d.shade_bands = b;
-    }
+    /* The virtual camera is the colour camera's pinhole (its lens distortion is not
+     * applied to the virtual object); the lighting and tint are the snapshot's. */
+    const dynem_session_lighting* l = &rs->lighting;
+    dynem_render_frame_desc d = {.struct_size = sizeof d, .camera = c->camera, .background_rgba8 = rs->background,
+                                 .background_width = (uint32_t)c->camera.width,
+                                 .background_height = (uint32_t)c->camera.height, .sh_bands = rs->bands,
+                                 .sh = (const float(*)[3])l->sh, .correction = l->correction,
+                                 .shade_bands = rs->o.band_tolerance > 0 ? l->shade_bands : 0};
+    memcpy(d.model, rs->model, sizeof d.model);
     char err[512];
     if (dynem_render_session_frame(rs->session, &d, rs->frame, err, sizeof err)) {
         fprintf(stderr, "dynem replay: render: %s\n", err);
@@ -291,18 +268,25 @@ static int render(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stat
     return write_frame(rs, st->index, object_in_view(rs, c));
 }
 
-int replay_stages_frame(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stats* st,
-                        const dynem_colour_frame* colour, double acquire_ms)
+int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_frame* depth,
+                        dynem_frame_stats* st)
 {
-    double stage_ms[DYNEM__STAGE_COUNT], sh_ms = 0, render_ms = 0;
-    dynem__acquirer_stage_ms(acq, stage_ms);
-    if (update_lighting(rs, acq, st, &sh_ms)) return -1;
+    double t0 = dynem_bench_now_ms(), render_ms = 0;
+    if (dynem_session_push_colour(rs->pipeline, colour) != DYNEM_OK ||
+        dynem_session_push_depth(rs->pipeline, depth) != DYNEM_OK)
+        return 1; /* refused before anything changed (dynem/session.h) */
+    double pipeline_ms = dynem_bench_now_ms() - t0;
+    *st = (dynem_frame_stats){.struct_size = sizeof *st};
+    dynem_acquirer_last_stats(replay_stages_acquirer(rs), st);
+    fetch_lighting(rs);
+    /* the snapshot's stage times are this frame's once lighting exists; before, no SH ran */
+    double sh_ms = rs->have_lighting && st->accepted ? rs->lighting.stage_ms[DYNEM_SESSION_STAGE_SH] : 0;
     record_lighting(rs, st);
-    if (render(rs, acq, st, colour, &render_ms)) return -1;
-    for (int k = 0; k < DYNEM__STAGE_COUNT; ++k) add_sample(&rs->rows[ROW_ACQ0 + k], stage_ms[k]);
+    if (render(rs, st, colour, &render_ms)) return -1;
+    for (int k = 0; k < DYNEM_ACQUIRE_STAGE_COUNT; ++k) add_sample(&rs->rows[k], st->stage_ms[k]);
     if (st->accepted) add_sample(&rs->rows[ROW_SH], sh_ms);
     if (render_ms > 0) add_sample(&rs->rows[ROW_RENDER], render_ms);
-    add_sample(&rs->rows[ROW_TOTAL], acquire_ms + sh_ms + render_ms);
+    add_sample(&rs->rows[ROW_TOTAL], pipeline_ms + render_ms);
     rs->last_sh_ms = sh_ms, rs->last_render_ms = render_ms;
     return 0;
 }
@@ -333,8 +317,8 @@ static int write_timings(replay_stages* rs)
     for (int r = 0; r < ROW_COUNT; ++r) {
         double m = median(&rs->rows[r]);
         cJSON* o = cJSON_CreateObject();
-        cJSON_AddStringToObject(o, "stage", r < DYNEM__STAGE_COUNT ? dynem__stage_names[r]
-                                            : r == ROW_SH ? "sh" : r == ROW_RENDER ? "render" : "total");
+        cJSON_AddStringToObject(o, "stage", r < DYNEM_SESSION_STAGE_COUNT ? dynem_session_stage_name(r)
+                                            : r == ROW_RENDER ? "render" : "total");
         cJSON_AddStringToObject(o, "label", row_labels[r]);
         if (rs->rows[r].n) cJSON_AddNumberToObject(o, "median_ms", m);
         cJSON_AddNumberToObject(o, "n", rs->rows[r].n);
@@ -380,8 +364,8 @@ int replay_stages_close(replay_stages* rs, int write)
     for (int r = 0; r < ROW_COUNT; ++r) free(rs->rows[r].v);
     for (int i = 0; i < rs->sheet_count; ++i) free(rs->sheet[i]);
     dynem_render_session_close(rs->session);
-    dynem_sh_projector_destroy(rs->projector);
-    free(rs->background), free(rs->frame), free(rs->coeffs);
+    dynem_session_destroy(rs->pipeline);
+    free(rs->background), free(rs->frame);
     free(rs);
     return rc ? -1 : 0;
 }

@@ -1,15 +1,17 @@
-/* replay_stages.h — what `dynem replay` does after acquisition on each depth frame:
- * SH lighting (incremental projection of the EM), optional rendering of a baked asset
- * over the camera image, and the per-stage timing table (the paper's Table 1).
+/* replay_stages.h — the pipeline of `dynem replay` per frame pair, driven through the
+ * public session (dynem/session.h, synchronous mode): acquisition and SH lighting in the
+ * library, then optional rendering of a baked asset over the camera image, and the
+ * per-stage timing table (the paper's Table 1) from the session's stage times.
  *
  *   replay_stages* rs;  replay_stages_open(&opts, &rs);
- *   per depth frame:    replay_stages_frame(rs, acq, &stats, &colour_frame, acquire_ms);
- *   at the end:         replay_stages_close(rs);   // writes lighting.json, timings.json, ...
+ *   at the first frame: replay_stages_start(rs, ctx, &acquirer_desc);
+ *   per frame pair:     replay_stages_frame(rs, &colour, &depth, &stats);
+ *   at the end:         replay_stages_close(rs, 1);   // writes lighting.json, timings.json, ...
  */
 #ifndef DYNEM_REPLAY_STAGES_H
 #define DYNEM_REPLAY_STAGES_H
 
-#include "dynem/acquire.h"
+#include "dynem/session.h"
 
 typedef struct replay_options {
     const char* out_dir;     /* NULL: write nothing (the bench) */
@@ -25,9 +27,15 @@ typedef struct replay_options {
 typedef struct replay_stages replay_stages;
 
 int replay_stages_open(const replay_options* opts, replay_stages** out);
-/* After each depth frame (accepted or not). 0, or -1 with a message on stderr. */
-int replay_stages_frame(replay_stages* rs, dynem_acquirer* acq, const dynem_frame_stats* st,
-                        const dynem_colour_frame* colour, double acquire_ms);
+/* Creates the session (its acquirer from `acquirer`). 0, or -1 with a message on stderr. */
+int replay_stages_start(replay_stages* rs, dynem_context* ctx, const dynem_acquirer_desc* acquirer);
+/* Pushes one colour + depth frame through the session, then records the lighting and
+ * renders. 0 with the depth frame's stats in *st; 1 when the session refused a frame
+ * (dynem_last_error(); nothing changed); -1 with a message on stderr. */
+int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_frame* depth,
+                        dynem_frame_stats* st);
+/* The session's acquirer, for its EM and stats (dynem_session_acquirer). */
+const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs);
 /* Milliseconds of the last frame's SH update and render (0 when not run). */
 void replay_stages_last_ms(const replay_stages* rs, double* sh_ms, double* render_ms);
 /* Writes lighting.json, engine-lighting.json, timings.json, the contact sheet; prints the

@@ -6,8 +6,7 @@ list(FILTER DYNEM_OSMESA_SOURCES EXCLUDE REGEX ".*/tools/headless_egl\\.c$")
 list(APPEND DYNEM_OSMESA_SOURCES ${CMAKE_SOURCE_DIR}/tools/osmesa_headless.c)
 add_executable(dynem_osmesa ${DYNEM_OSMESA_SOURCES})
 set_target_properties(dynem_osmesa PROPERTIES OUTPUT_NAME dynem-osmesa)
-target_include_directories(dynem_osmesa PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench
-  ${CMAKE_SOURCE_DIR}/plugin ${STB_INCLUDE_DIR})
-target_link_libraries(dynem_osmesa PRIVATE dynem_static PkgConfig::CJSON PkgConfig::OSMESA)
+target_include_directories(dynem_osmesa PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench)
+target_link_libraries(dynem_osmesa PRIVATE ${DYNEM_TOOL_LIBRARIES} PkgConfig::OSMESA)
 target_compile_definitions(dynem_osmesa PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
   DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

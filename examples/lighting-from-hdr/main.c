@@ -20,8 +20,9 @@ int main(int argc, char** argv)
     float coeffs[BANDS * BANDS][3];
     dynem_sh_projector* p = NULL;
     dynem_sh_projector_desc desc = {.width = img.width, .height = img.height, .bands = BANDS};
+    dynem_em_view em = {.width = img.width, .height = img.height, .colour = img.rgb, .known = img.known};
     if (dynem_sh_projector_create(&desc, &p) != DYNEM_OK ||
-        dynem_sh_projector_project(p, img.rgb, img.known, coeffs) != DYNEM_OK) {
+        dynem_sh_projector_project(p, &em, coeffs) != DYNEM_OK) {
         fprintf(stderr, "%s\n", dynem_last_error());
         dynem_sh_projector_destroy(p);
         dynem_image_free(&img);

@@ -9,7 +9,7 @@
  *   3. per depth frame (~5 Hz):   dynem_acquirer_submit_depth(acq, &depth);
  *      then dynem_acquirer_last_stats(acq, &stats) (accepted? outcome?),
  *      dynem_acquirer_changed_texels(acq, &texels, &n) → dynem_sh_projector_update (sh.h),
- *      dynem_acquirer_correction(acq, matrix, inverse) → the renderer's tint (render.h);
+ *      dynem_acquirer_correction(acq, &correction) → the renderer's tint (render.h);
  *   4. dynem_acquirer_em(acq, &view) for the EM itself (dynem_em_write_exr to save it);
  *   5. dynem_acquirer_set_origin / dynem_acquirer_reset when the scene moves or restarts;
  *   6. dynem_acquirer_destroy(acq).
@@ -70,15 +70,7 @@
 extern "C" {
 #endif
 
-/* Pinhole + Brown distortion, as Tango / ARCore / OpenCV report it. For a point (X,Y,Z)
- * in the sensor frame: x = X/Z, y = Y/Z, r² = x²+y², radial = 1 + k1 r² + k2 r⁴ + k3 r⁶;
- * 3 coefficients = (k1, k2, k3); 5 coefficients = (k1, k2, p1, p2, k3) with OpenCV's
- * tangential terms; 0 = no distortion. Pixel = (fx·x_d + cx, fy·y_d + cy). */
-typedef struct dynem_intrinsics {
-    float fx, fy, cx, cy;
-    int distortion_count;       /* 0, 3 or 5 */
-    float distortion[5];
-} dynem_intrinsics;
+/* dynem_intrinsics, dynem_camera, dynem_colour_correction and dynem_em_view: dynem/dynem.h. */
 
 typedef enum dynem_colour_model {
     DYNEM_COLOUR_MODEL_DEFAULT = 0, /* = DIAGONAL (the most accurate on the bench: docs/ACQUISITION.md) */
@@ -114,7 +106,7 @@ typedef struct dynem_acquirer_desc {
     float min_exposed_fraction;    /* 0 = 0.05 */
     float max_colour_dt;           /* seconds; 0 = 0.1 */
     float max_pose_jump;           /* metres between consecutive depth frames; 0 = 1.0 */
-    int colour_buffer;             /* colour frames kept for pairing; 0 = 3 */
+    int colour_buffer;             /* colour frames kept for pairing; 0 = DYNEM_DEFAULT_COLOUR_BUFFER */
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
     dynem_em_splat em_splat;       /* 0 = TRIANGLES */
 } dynem_acquirer_desc;
@@ -123,13 +115,16 @@ typedef struct dynem_acquirer_desc {
  * subtle tracking errors; noisy sensors (Kinect-class depth) may need a higher value.
  * How it was chosen: docs/ACQUISITION.md. */
 #define DYNEM_DEFAULT_MSE_THRESHOLD 1e-2f
+/* Default colour_buffer (the pairing ring's size). */
+#define DYNEM_DEFAULT_COLOUR_BUFFER 3
 
 typedef struct dynem_depth_frame {
     uint32_t struct_size;          /* 0 or sizeof(dynem_depth_frame) */
     const float* points;           /* point_count × (x, y, z, confidence), depth-sensor frame, metres */
     uint32_t point_count;
-    float pose[16];                /* depth sensor → world, column-major */
-    dynem_intrinsics intrinsics;   /* of the RGB-D image (desc depth_width × depth_height) */
+    dynem_camera camera;           /* the depth sensor: pose = sensor → world; intrinsics of the
+                                      RGB-D image; width × height = desc depth_width ×
+                                      depth_height (0 × 0 = those) */
     double timestamp;              /* seconds, any epoch shared with the colour frames */
 } dynem_depth_frame;
 
@@ -141,11 +136,10 @@ typedef enum dynem_pixel_format {
 typedef struct dynem_colour_frame {
     uint32_t struct_size;          /* 0 or sizeof(dynem_colour_frame) */
     dynem_pixel_format format;
-    int width, height;             /* NV21: both even */
+    dynem_camera camera;           /* the colour camera: image size (NV21: both even), intrinsics,
+                                      pose = camera → world */
     const uint8_t* planes[2];
     int strides[2];                /* bytes per row; 0 = tight (width, width for VU; 4·width RGBA) */
-    float pose[16];                /* colour camera → world, column-major */
-    dynem_intrinsics intrinsics;
     double timestamp;
 } dynem_colour_frame;
 
@@ -160,6 +154,19 @@ typedef enum dynem_frame_outcome {
     DYNEM_FRAME_OUTCOME_COUNT
 } dynem_frame_outcome;
 
+/* The acquirer's stages (paper §4–6.1), indices into dynem_frame_stats.stage_ms. */
+enum {
+    DYNEM_ACQUIRE_STAGE_RGBD = 0,    /* 1: points → RGB-D image (frame.c) */
+    DYNEM_ACQUIRE_STAGE_RELIABILITY, /* 2: reliable pixels (reliability.c) */
+    DYNEM_ACQUIRE_STAGE_HOLES,       /* 3: hole filling (holes.c) */
+    DYNEM_ACQUIRE_STAGE_PAIRS,       /* 4: pairs against the EM (colour.c) */
+    DYNEM_ACQUIRE_STAGE_COLOUR,      /* 5: colour correction fit (colour.c) */
+    DYNEM_ACQUIRE_STAGE_ENVMAP,      /* 6: EM update (envmap.c) */
+    DYNEM_ACQUIRE_STAGE_COUNT
+};
+/* "rgbd", "reliability", "holes", "pairs", "colour", "envmap"; NULL out of range. */
+DYNEM_API const char* dynem_acquire_stage_name(int stage);
+
 typedef struct dynem_frame_stats {
     uint32_t struct_size;          /* 0 or sizeof(dynem_frame_stats) */
     uint32_t index;                /* depth frames processed so far, from 0 */
@@ -173,20 +180,11 @@ typedef struct dynem_frame_stats {
     int accepted;                  /* 1 = projected into the EM */
     dynem_frame_outcome outcome;
     uint32_t em_pixels_changed;    /* distinct EM texels written */
-    float correction[16];          /* the current matrix after this frame */
+    dynem_colour_correction correction; /* the current correction after this frame */
+    double stage_ms[DYNEM_ACQUIRE_STAGE_COUNT]; /* this frame's time per stage (dynem_acquire_stage_name);
+                                      0 for a stage the frame did not reach */
 } dynem_frame_stats;
 
-/* A read-only view of the EM: colour W·H·3 floats (linear, reference colour space,
- * row-major, row 0 = top), depth W·H floats (range from the origin, metres; 0 =
- * unknown), known W·H bytes (1 = texel has data). */
-typedef struct dynem_em_view {
-    int width, height;
-    const float* colour;
-    const float* depth;
-    const uint8_t* known;
-    float origin[3];
-    uint32_t known_count;
-} dynem_em_view;
 
 typedef struct dynem_acquirer dynem_acquirer;
 
@@ -215,12 +213,19 @@ DYNEM_API dynem_status dynem_acquirer_set_origin(dynem_acquirer* acq, const floa
 DYNEM_API void dynem_acquirer_reset(dynem_acquirer* acq);
 
 DYNEM_API dynem_status dynem_acquirer_em(const dynem_acquirer* acq, dynem_em_view* out);
-/* Current (last accepted) correction, column-major 4×4 affine on (r, g, b, 1), and its
- * inverse (reference space → current camera space, for tinting rendered objects). Either
- * pointer may be NULL. */
-DYNEM_API dynem_status dynem_acquirer_correction(const dynem_acquirer* acq, float matrix[16], float inverse[16]);
+/* Current (last accepted) correction, current → reference, and its inverse (reference →
+ * current camera, for tinting rendered objects), both computed when the frame was
+ * accepted. Identity before the first estimate. */
+DYNEM_API dynem_status dynem_acquirer_correction(const dynem_acquirer* acq, dynem_colour_correction* out);
 /* Stats of the last depth frame; DYNEM_ERROR_NO_DATA before the first. */
 DYNEM_API dynem_status dynem_acquirer_last_stats(const dynem_acquirer* acq, dynem_frame_stats* out);
+
+/* The frame's image as 8-bit RGBA (R, G, B, 255; sRGB-encoded as the camera gave it),
+ * tight rows, row 0 = top: e.g. the background a renderer draws (render.h). NV21 goes
+ * through the acquirer's own full-range BT.601 (JFIF) conversion, rounded to nearest and
+ * clamped to [0, 255]; RGBA8 is copied. The frame must pass the acquirer's frame checks
+ * (dynem_acquirer_submit_colour). out: camera.width · camera.height · 4 bytes. */
+DYNEM_API dynem_status dynem_colour_frame_to_rgba8(const dynem_colour_frame* frame, uint8_t* out);
 
 /* EM files (plugin/em_file.c): OpenEXR scanline, ZIP, float channels R, G, B (colour),
  * A (1 = known) and Z (depth, metres); attribute "dynemOrigin" (v3f). */

@@ -1,7 +1,7 @@
 /*
  * dynem/bake.h — offline SH visibility transfer (Sloan, Kautz & Snyder 2002) per vertex
  * of an imported asset (dynem/asset.h), plus a shadow plane, written back into glTF.
- * Offline: run it at build time or in a tool, not in the app (it needs Embree).
+ * Offline: run it at build time or in a tool, not in the app (it needs Embree; see BUILDS).
  *
  * USE
  *   1. dynem_asset_load(ctx, "model.glb", NULL, &asset);                   (asset.h)
@@ -31,6 +31,15 @@
  *
  * Determinism: every vertex is computed independently from (seed, vertex index), so the
  * result (and the written file) is byte-identical for any thread count.
+ *
+ * BUILDS: the baker is compiled with the CMake option DYNEM_WITH_BAKE (ON by default).
+ * A runtime build (-DDYNEM_WITH_BAKE=OFF: what an app ships, without Embree, the glTF
+ * writer and the Draco encoder) keeps every function of this header, so a host links
+ * against either: there dynem_bake, dynem_bake_write_glb and dynem_bake_write_glb_ex
+ * return DYNEM_ERROR_UNSUPPORTED ("this build has no baker: configure with
+ * -DDYNEM_WITH_BAKE=ON") and write nothing (*out included), dynem_bake_result_free does
+ * nothing, and dynem_bake_free_transfer (closed form) works as in a full build. Baked
+ * files load in both builds (dynem_asset_load, dynem_render_asset_load).
  *
  * CONTRACT: dynem_bake() returns a new result or a status + message; the asset is
  * only read, and checked first (its fields are public): NULL arrays, index_count not a

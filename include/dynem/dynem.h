@@ -99,6 +99,50 @@ typedef struct dynem_context_desc {
 
 typedef struct dynem_context dynem_context;
 
+/* ---- types shared by the stages ---------------------------------------------------- */
+
+/* Pinhole + Brown distortion, as Tango / ARCore / OpenCV report it. For a point (X,Y,Z)
+ * in the camera frame: x = X/Z, y = Y/Z, r² = x²+y², radial = 1 + k1 r² + k2 r⁴ + k3 r⁶;
+ * 3 coefficients = (k1, k2, k3); 5 coefficients = (k1, k2, p1, p2, k3) with OpenCV's
+ * tangential terms; 0 = no distortion. Pixel = (fx·x_d + cx, fy·y_d + cy), pixel centres
+ * at integer coordinates, (0, 0) the centre of the top-left pixel. */
+typedef struct dynem_intrinsics {
+    float fx, fy, cx, cy;
+    int distortion_count;       /* 0, 3 or 5 */
+    float distortion[5];
+} dynem_intrinsics;
+
+/* A camera as every stage sees it: the acquirer's colour and depth frames carry one, the
+ * renderer draws through one. OpenCV axes: x right, y down, z forward, metres. */
+typedef struct dynem_camera {
+    int width, height;          /* image size in pixels */
+    dynem_intrinsics intrinsics;
+    float pose[16];             /* camera → world, column-major 4×4, rigid */
+} dynem_camera;
+
+/* A colour correction between the live camera's colour space and the reference frame's
+ * (linear RGB): c_ref = M c_cur + b. 3×4 column-major [M | b]: elements 0–8 are M
+ * (column-major 3×3), 9–11 are b. The acquirer computes both directions once
+ * (dynem_acquirer_correction); every consumer takes this value as is. All zero (both
+ * members) means identity. */
+typedef struct dynem_colour_correction {
+    float matrix[12];           /* current camera → reference */
+    float inverse[12];          /* reference → current camera */
+} dynem_colour_correction;
+
+/* A read-only view of an environment map (EM): colour W·H·3 floats (linear, reference
+ * colour space, row-major, row 0 = top), depth W·H floats (range from the origin,
+ * metres; 0 = unknown; may be NULL where only colour is needed), known W·H bytes (1 =
+ * texel has data). Equirectangular, row 0 = up, column 0 at +Z (dynem/acquire.h). */
+typedef struct dynem_em_view {
+    int width, height;
+    const float* colour;
+    const float* depth;
+    const uint8_t* known;
+    float origin[3];
+    uint32_t known_count;
+} dynem_em_view;
+
 /* Library version, DYNEM_VERSION packing; and as "major.minor.patch". */
 DYNEM_API uint32_t dynem_version(void);
 DYNEM_API const char* dynem_version_string(void);

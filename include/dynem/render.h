@@ -8,9 +8,11 @@
  *      &renderer);
  *   2. dynem_render_asset_load(renderer, &(dynem_render_asset_desc){.path =
  *      "model.baked.glb"}, &asset);              (a file made by dynem bake, bake.h)
- *   3. per frame: fill a dynem_render_frame_desc (camera of the colour frame, background
- *      image, SH radiance from sh.h, the acquirer's colour correction, model matrix) and
- *      call dynem_render_asset_draw(renderer, asset, &frame);
+ *   3. per frame: fill a dynem_render_frame_desc (the colour frame's dynem_camera or the
+ *      engine's view and projection matrices, optional background image, SH radiance from
+ *      sh.h, the acquirer's dynem_colour_correction, model matrix) and call
+ *      dynem_render_asset_draw(renderer, asset, &frame) — or let the session fill the
+ *      lighting: dynem_session_draw (session.h);
  *   4. dynem_render_asset_destroy(asset); dynem_renderer_destroy(renderer);
  * Meshes and planes can also be made from arrays (dynem_render_mesh_create,
  * dynem_render_plane_create) and drawn with dynem_render_frame. How the pieces fit and
@@ -38,7 +40,7 @@
  *   radiance 1 gives albedo), L' = the world-space SH lighting rotated into the object's
  *   frame by the transpose of the model matrix's rotation (dynem_sh_rotate, sh.h: exact
  *   Ivanic–Ruedenberg recurrence in double, every band count up to 16). Then the inverse of
- *   the colour correction (c_ref = M c_cur + b → c_cur = M⁻¹ (c_ref − b)), so the object
+ *   the colour correction (correction.inverse, as the acquirer computed it), so the object
  *   matches the live camera's exposure and white balance, then sRGB encoding (the shader
  *   writes encoded values; do not enable an sRGB framebuffer).
  * - Shadow plane: colour `shadow_color` (sRGB-encoded when written) with alpha =
@@ -51,6 +53,7 @@
  *   lands at pixel u = fx·x/z + cx, v = fy·y/z + cy, pixel centres at integer u, v, (0, 0)
  *   the centre of the top-left pixel. dynem_render_projection() gives the GL matrix;
  *   the image appears upright in the viewport (top row at the top of the viewport).
+ *   Engine cameras pass their own view and projection matrices instead (frame desc).
  */
 #ifndef DYNEM_RENDER_H
 #define DYNEM_RENDER_H
@@ -139,35 +142,44 @@ DYNEM_API dynem_status dynem_render_plane_create(dynem_renderer* renderer, const
                                                  dynem_render_plane** out_plane);
 DYNEM_API void dynem_render_plane_destroy(dynem_render_plane* plane);
 
-typedef struct dynem_render_camera {
-    float fx, fy, cx, cy;          /* pixels (OpenCV, see the contract) */
-    uint32_t width, height;        /* the colour image's size */
-    float near_plane, far_plane;   /* metres; 0 = 0.05 and 100 */
-    float pose[16];                /* camera-to-world, column-major, OpenCV axes; all zero = identity */
-} dynem_render_camera;
-
-/* The GL clip-from-camera matrix (column-major) for camera-space points in OpenCV axes:
+/* The GL clip-from-camera matrix (column-major) of a pinhole camera (dynem_camera,
+ * dynem/dynem.h: fx, fy, cx, cy, width W, height H; distortion is ignored) for
+ * camera-space points in OpenCV axes, with near n and far f (metres, 0 < n < f; 0 = 0.05
+ * and 100, as in the frame desc):
  *   clip = ( 2fx/W·x + (2(cx+½)/W − 1)·z,
  *           −2fy/H·y + (1 − 2(cy+½)/H)·z,
  *            (f+n)/(f−n)·z − 2fn/(f−n),
  *            z )
  * so NDC x = 2(u+½)/W − 1, NDC y = 1 − 2(v+½)/H, depth −1 at near, +1 at far. */
-DYNEM_API dynem_status dynem_render_projection(const dynem_render_camera* camera, float out_clip_from_camera[16]);
+DYNEM_API dynem_status dynem_render_projection(const dynem_camera* camera, float near_plane, float far_plane,
+                                               float out_clip_from_camera[16]);
 
 typedef struct dynem_render_frame_desc {
     uint32_t struct_size;          /* 0 or sizeof(dynem_render_frame_desc) */
-    dynem_render_camera camera;
+    /* Camera, one of two ways:
+     * - pinhole (projection all zero): the colour frame's camera (dynem_camera; pose all
+     *   zero = identity; distortion ignored: the image is drawn as is), near/far planes;
+     * - engine matrices (projection not all zero): view = world → eye and projection =
+     *   eye → clip, GL conventions (eye space x right, y up, looking down −z; clip z in
+     *   [−w, w]), column-major, as Unity's Camera.worldToCameraMatrix / projectionMatrix
+     *   give them. camera.width/height then only size the default viewport. */
+    dynem_camera camera;
+    float near_plane, far_plane;   /* pinhole: metres; 0 = 0.05 and 100 */
+    float view[16];                /* engine: world → eye; all zero = identity */
+    float projection[16];          /* engine: eye → clip; all zero = use the pinhole camera */
     int32_t viewport[4];           /* x, y, w, h in the bound framebuffer; all zero = (0, 0, W, H) */
     int clear;                     /* clear colour (to black) and depth in the viewport first */
-    /* Background: the camera image, sRGB RGBA8, row 0 = top, stretched over the viewport. */
+    /* Background (optional: engines draw their own): the camera image, sRGB RGBA8, row 0 =
+     * top, stretched over the viewport. NULL = none. */
     const uint8_t* background_rgba8;
     uint32_t background_width, background_height;
     /* Lighting: world frame, linear, reference colour space. */
     int sh_bands;                  /* 1..16 */
-    const float* sh;               /* sh_bands² × RGB */
+    const float (*sh)[3];          /* sh_bands² RGB triples (dynem/sh.h layout) */
     int shade_bands;               /* 0 = all the mesh and lighting allow; fewer = cheaper variant */
-    float correction[12];          /* 3×4 column-major affine [M | b], c_ref = M c_cur + b;
-                                      all zero = identity (a 3×3 matrix: b = 0) */
+    dynem_colour_correction correction; /* the acquirer's (or the session's) value as is: the
+                                      object is tinted by correction.inverse (reference →
+                                      current camera); all zero = identity */
     /* The object and its shadow plane (either may be NULL), placed by one model matrix. */
     const dynem_render_mesh* mesh;
     const dynem_render_plane* plane;
@@ -210,12 +222,6 @@ DYNEM_API dynem_status dynem_render_asset_get_info(const dynem_render_asset* ass
 DYNEM_API dynem_status dynem_render_asset_draw(dynem_renderer* renderer, const dynem_render_asset* asset,
                                                const dynem_render_frame_desc* desc);
 DYNEM_API void dynem_render_asset_destroy(dynem_render_asset* asset);
-
-/* The 3×4 [M | b] of a frame desc from a column-major 4×4 affine colour matrix on
- * (r, g, b, 1) (the acquisition stage's dynem_acquirer_correction() matrix, current →
- * reference): M = its upper-left 3×3, b = its last column. The bottom row must be
- * (0, 0, 0, 1). */
-DYNEM_API dynem_status dynem_render_correction_from_affine(const float affine4x4[16], float out_correction[12]);
 
 /* Draws one frame into the bound framebuffer: background, shadow plane, object. */
 DYNEM_API dynem_status dynem_render_frame(dynem_renderer* renderer, const dynem_render_frame_desc* desc);

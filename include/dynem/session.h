@@ -12,11 +12,14 @@
  *      per depth frame:  dynem_session_push_depth(s, &depth);   (both copy and return)
  *   3. whenever lighting is needed (e.g. each rendered frame, any thread):
  *      dynem_session_lighting l = {.struct_size = sizeof l};
- *      if (dynem_session_lighting_get(s, &l) == DYNEM_OK) ... l.sh, l.correction_inverse ...
- *   4. dynem_session_flush(s) to wait for the queued frames (tests, end of a recording);
+ *      if (dynem_session_lighting_get(s, &l) == DYNEM_OK) ... l.sh, l.correction.inverse ...
+ *   4. on the render thread: dynem_session_draw(s, renderer, asset, &frame) draws a baked
+ *      asset (render.h) with the latest lighting, through the colour frame's camera or the
+ *      engine's view and projection matrices;
+ *   5. dynem_session_flush(s) to wait for the queued frames (tests, end of a recording);
  *      dynem_session_destroy(s).
  *
- * CONTRACT (see also dynem/dynem.h and dynem/acquire.h)
+ * CONTRACT (see also dynem/dynem.h and dynem/acquire.h; how it works: docs/SESSION.md)
  * - Work per depth frame, in push order (the same as `dynem replay`): the colour frames
  *   pushed before it are given to the acquirer first (pairing by timestamp as
  *   dynem_acquirer_submit_colour/_depth do), then the depth frame. After an accepted
@@ -29,7 +32,8 @@
  * - Threads: push_colour, push_depth, set_origin, reset and flush are producer calls:
  *   from one thread at a time (any thread; the host serialises them). lighting_get and
  *   stats are callable from any thread at any time, concurrently with the producer and
- *   the worker. create/destroy: from one thread, destroy after every other call has
+ *   the worker; draw from the thread whose GL context the renderer uses, concurrently
+ *   with all of these. create/destroy: from one thread, destroy after every other call has
  *   returned. The context's log callback may be called from the worker thread.
  * - Worker mode (synchronous = 0): push copies the frame (points: 16 bytes each; NV21:
  *   1.5 bytes/pixel, RGBA: 4) into a queue and returns; the caller never waits for the
@@ -64,6 +68,7 @@
 #define DYNEM_SESSION_H
 
 #include "dynem/acquire.h"
+#include "dynem/render.h"
 #include "dynem/sh.h"
 
 #ifdef __cplusplus
@@ -92,13 +97,13 @@ typedef struct dynem_session_desc {
 /* Per-stage times of the last depth frame, indices into lighting.stage_ms: the
  * acquirer's stages 1–6 (dynem/acquire.h) and the SH update. */
 enum {
-    DYNEM_SESSION_STAGE_RGBD = 0,
-    DYNEM_SESSION_STAGE_RELIABILITY,
-    DYNEM_SESSION_STAGE_HOLES,
-    DYNEM_SESSION_STAGE_PAIRS,
-    DYNEM_SESSION_STAGE_COLOUR,
-    DYNEM_SESSION_STAGE_ENVMAP,
-    DYNEM_SESSION_STAGE_SH,          /* 0 on a rejected frame */
+    DYNEM_SESSION_STAGE_RGBD = DYNEM_ACQUIRE_STAGE_RGBD,
+    DYNEM_SESSION_STAGE_RELIABILITY = DYNEM_ACQUIRE_STAGE_RELIABILITY,
+    DYNEM_SESSION_STAGE_HOLES = DYNEM_ACQUIRE_STAGE_HOLES,
+    DYNEM_SESSION_STAGE_PAIRS = DYNEM_ACQUIRE_STAGE_PAIRS,
+    DYNEM_SESSION_STAGE_COLOUR = DYNEM_ACQUIRE_STAGE_COLOUR,
+    DYNEM_SESSION_STAGE_ENVMAP = DYNEM_ACQUIRE_STAGE_ENVMAP,
+    DYNEM_SESSION_STAGE_SH = DYNEM_ACQUIRE_STAGE_COUNT, /* 0 on a rejected frame */
     DYNEM_SESSION_STAGE_COUNT
 };
 
@@ -111,8 +116,8 @@ typedef struct dynem_session_lighting {
     int bands;                       /* coefficients in sh: desc bands */
     int shade_bands;                 /* adaptive band count (band_tolerance), else = bands */
     float sh[DYNEM_SH_MAX_COEFFS][3];/* radiance, first bands² used (windowed as configured) */
-    float correction[16];            /* current colour correction (dynem_acquirer_correction) */
-    float correction_inverse[16];    /* reference space → current camera space */
+    dynem_colour_correction correction; /* current colour correction and its inverse
+                                        (dynem_acquirer_correction) */
     double covered_solid_angle;      /* sr (dynem_sh_stats) */
     float unity_l2[3][9];            /* dynem_sh_to_unity_l2 of sh */
     int has_dominant_light;          /* bands ≥ 2 and band 1 non-zero */
@@ -162,6 +167,25 @@ DYNEM_API dynem_status dynem_session_lighting_get(const dynem_session* s, dynem_
 DYNEM_API dynem_status dynem_session_stats_get(const dynem_session* s, dynem_session_stats* out);
 /* Name of a stage index ("rgbd", …, "envmap", "sh"); NULL out of range. */
 DYNEM_API const char* dynem_session_stage_name(int stage);
+
+/* Render thread, with the renderer's GL context current (dynem/render.h). Draws the
+ * asset lit by the latest published snapshot: frame's lighting fields (sh_bands, sh,
+ * shade_bands, correction) are replaced by the snapshot's (its coefficients, shade_bands
+ * and correction); everything else — the pinhole camera or the engine's view and
+ * projection matrices, the model matrix, viewport, clear, the optional background, the
+ * shadow settings — is the caller's. The snapshot is copied first, so pushes and the
+ * worker go on while it draws. DYNEM_ERROR_NO_DATA (nothing drawn) before the first
+ * accepted frame and after reset; DYNEM_ERROR_INVALID_ARGUMENT for a NULL s, renderer,
+ * asset or frame; the rest of frame is checked by dynem_render_asset_draw. */
+DYNEM_API dynem_status dynem_session_draw(const dynem_session* s, dynem_renderer* renderer,
+                                          const dynem_render_asset* asset, const dynem_render_frame_desc* frame);
+
+/* Producer thread, in synchronous mode or in worker mode after flush (no work queued):
+ * the session's acquirer, for its read-only calls (dynem_acquirer_em, _last_stats,
+ * _correction; dynem/acquire.h), e.g. to save the EM (dynem_em_write_exr) or to read the
+ * stats of a frame processed before the first lighting was published. Never submit to
+ * it, reset or destroy it. NULL when s is NULL. */
+DYNEM_API const dynem_acquirer* dynem_session_acquirer(const dynem_session* s);
 
 #ifdef __cplusplus
 }

@@ -7,9 +7,10 @@
  * USE
  *   1. dynem_sh_projector_create(&(dynem_sh_projector_desc){.width = W, .height = H,
  *      .bands = 5, .incremental = 1}, &proj);
- *   2. dynem_sh_projector_project(proj, rgb, known, coeffs);   (the whole EM, once)
- *   3. after each EM change: dynem_sh_projector_update(proj, rgb, known, changed, n,
- *      coeffs) with the changed texel indices (dynem_acquirer_changed_texels, acquire.h);
+ *   2. dynem_sh_projector_project(proj, &em, coeffs);   (the whole EM, once; em: a
+ *      dynem_em_view, e.g. from dynem_acquirer_em)
+ *   3. after each EM change: dynem_sh_projector_update(proj, &em, changed, n, coeffs)
+ *      with the changed texel indices (dynem_acquirer_changed_texels, acquire.h);
  *   4. optionally dynem_sh_window(bands, coeffs, DYNEM_SH_WINDOW_AUTO, 0, NULL) (no
  *      negative irradiance), dynem_sh_bands_for_tolerance (how many bands are worth
  *      shading), dynem_sh_irradiance (shade a normal), dynem_sh_rotate (into an object's
@@ -25,9 +26,11 @@
  * says irradiance. Irradiance E(n) = ∫ L(ω) max(0, n·ω) dω (so constant radiance 1 gives
  * E = π; divide by π for the outgoing radiance of a white Lambertian surface).
  *
- * EM input (shared with the acquisition stage): `const float* rgb` (W*H*3 floats, linear,
- * row-major, row 0 = top = +Y, texel (u, v) centred at φ = 2π(u+½)/W, θ = π(v+½)/H) and
- * `const uint8_t* known` (W*H bytes, nonzero = the texel has data; NULL = all known).
+ * EM input: a dynem_em_view (dynem/dynem.h, shared with the acquisition stage) whose
+ * width × height must equal the projector's; only colour and known are read. `colour`
+ * (W*H*3 floats, linear, row-major, row 0 = top = +Y, texel (u, v) centred at
+ * φ = 2π(u+½)/W, θ = π(v+½)/H) and `known` (W*H bytes, nonzero = the texel has data; NULL
+ * = all known). dynem_sh_project_reference takes the same two arrays directly.
  * Texel weight = its exact solid angle (2π/W)(cos θ0 − cos θ1), basis at its centre.
  *
  * Missing data (paper §7.1): a texel is a *source* when it is known and its colour is
@@ -107,15 +110,15 @@ DYNEM_API void dynem_sh_projector_destroy(dynem_sh_projector* p);
  * projector then needs a new project() call); they never return Inf or NaN. */
 #define DYNEM_SH_MAX_RADIANCE 1e37
 
-/* Full projection of the EM (see the contract above for rgb/known). Separable: per-row
+/* Full projection of the EM (see the contract above for the view). Separable: per-row
  * sums of colour × cos mφ / sin mφ (float within blocks of 128 texels, double across
  * blocks), then per-row normalised Legendre weights in double. With `incremental`, also
  * (re)initialises the state that update() continues from. Writes bands² RGB triples. */
-DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const dynem_em_view* em,
                                                   float (*coeffs)[3]);
 
 /* Incremental update (needs desc.incremental): the caller changed the texels listed in
- * `changed` (n indices v*W+u, duplicates allowed) in its rgb/known arrays — every other
+ * `changed` (n indices v*W+u, duplicates allowed) in the view's colour/known — every other
  * texel must be unchanged since the last project/update call. Removes the old
  * contribution of every texel whose used colour changes (the changed texels and the
  * non-source texels whose fill source moved or changed colour) and adds the new one, in
@@ -124,7 +127,7 @@ DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const f
  * the cells of recoloured sources are refreshed): cost O(k + texels whose fill source or
  * colour changes), however the changes are spread over the EM. Re-projects exactly every
  * resync_interval updates or when the drift bound exceeds resync_drift. */
-DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dynem_em_view* em,
                                                  const uint32_t* changed, size_t n, float (*coeffs)[3]);
 
 /* Counters of the last project/update call (and cumulative resyncs). */

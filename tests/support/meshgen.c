@@ -1,10 +1,24 @@
-/* meshgen.c — procedural test meshes (see meshgen.h). */
+/* meshgen.c — procedural test meshes (see meshgen.h). Public API only: it links against
+ * libdynem.so as any host does. */
 #include "meshgen.h"
-#include "internal.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+static _Thread_local char last_error[256];
+
+const char* dynem__meshgen_last_error(void) { return last_error; }
+
+/* meshgen's own refusal ("meshgen: KIND: WHAT"): the message for
+ * dynem__meshgen_last_error and ctx's logger. */
+static dynem_status refuse(dynem_context* ctx, dynem_status status, const char* kind, const char* what)
+{
+    snprintf(last_error, sizeof last_error, "meshgen: %s%s%s", kind ? kind : "", kind ? ": " : "", what);
+    dynem_log(ctx, DYNEM_LOG_ERROR, last_error);
+    return status;
+}
 
 typedef struct mesh_buf {
     float* p;
@@ -114,7 +128,7 @@ static void disc(mesh_buf* m, int segments)
 
 dynem_status dynem__meshgen(dynem_context* ctx, const char* kind, int detail, dynem_asset** out)
 {
-    if (!kind || !out) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "meshgen: NULL argument");
+    if (!kind || !out) return refuse(ctx, DYNEM_ERROR_INVALID_ARGUMENT, kind, "NULL argument");
     mesh_buf m = {0};
     float* normals = NULL;
     if (!strcmp(kind, "sphere")) {
@@ -147,10 +161,11 @@ dynem_status dynem__meshgen(dynem_context* ctx, const char* kind, int detail, dy
     } else if (!strcmp(kind, "disc")) {
         disc(&m, detail > 2 ? detail : 64);
     } else {
-        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "meshgen: unknown mesh '%s' (sphere, cavity, triangle, box, disc)", kind);
+        return refuse(ctx, DYNEM_ERROR_INVALID_ARGUMENT, kind, "unknown mesh (sphere, cavity, triangle, box, disc)");
     }
-    dynem_status st = m.oom ? dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "meshgen: %s", kind)
+    dynem_status st = m.oom ? refuse(ctx, DYNEM_ERROR_OUT_OF_MEMORY, kind, "out of memory")
                             : dynem_asset_from_arrays(ctx, m.p, normals, m.np, m.t, m.nt, out);
+    if (st != DYNEM_OK && !m.oom) snprintf(last_error, sizeof last_error, "%s", dynem_last_error()); /* logged already */
     free(m.p), free(m.t), free(normals);
     return st;
 }

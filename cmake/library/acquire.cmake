@@ -1,4 +1,4 @@
-# Acquisition stages (plugin/frame.c, envmap.c, ...): their per-pixel loops are written
+# Acquisition stages (plugin/frame.c, camera.c, envmap.c, ...): their per-pixel loops are written
 # branch-free so the compiler vectorises them (functions marked optimize("O3")). sqrtf
 # only vectorises without errno (-fno-math-errno; the function attribute cannot set it)
 # and selects of FP results only if-convert without -ftrapping-math (no FP traps used);
@@ -6,7 +6,7 @@
 # mode): fused multiply-adds in the FMA clones, −0.09 ms on acquire.frame; the results
 # differ from the separate rounding only in the last bits.
 set_source_files_properties(
-  ${CMAKE_SOURCE_DIR}/plugin/frame.c ${CMAKE_SOURCE_DIR}/plugin/envmap.c
+  ${CMAKE_SOURCE_DIR}/plugin/frame.c ${CMAKE_SOURCE_DIR}/plugin/camera.c ${CMAKE_SOURCE_DIR}/plugin/envmap.c
   ${CMAKE_SOURCE_DIR}/plugin/colour.c ${CMAKE_SOURCE_DIR}/plugin/reliability.c
   ${CMAKE_SOURCE_DIR}/plugin/holes.c ${CMAKE_SOURCE_DIR}/plugin/acquire.c
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math;-ffp-contract=fast")

@@ -2,9 +2,9 @@
  * double precision, written from the conventions of docs/ARCHITECTURE.md and OpenCV's
  * documented Brown model, not from the library's code (header-only).
  *
- * Tests and the synthetic sequence (plugin/synth.c) compute their expectations and ground
+ * Tests and the synthetic sequence (tests/support/synth.c) compute their expectations and ground
  * truth with it, so that a wrong but self-consistent camera model or equirect mapping in
- * the library (plugin/frame.c, plugin/envmap.c) cannot pass them. It must never call the
+ * the library (plugin/camera.c, plugin/envmap.c) cannot pass them. It must never call the
  * library; it reads only the public dynem_intrinsics struct.
  *
  * Camera: OpenCV pinhole + Brown. x' = X/Z, y' = Y/Z, r² = x'² + y'²,

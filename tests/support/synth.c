@@ -1,17 +1,65 @@
 /* synth.c — the synthetic RGB-D sequence of synth.h: analytic ray casting against
  * axis-aligned rectangles (16 of them; Embree would be overkill for that scene). */
 #include "synth.h"
-#include "acquire_internal.h"
 /* The ground truth's camera model and equirect mapping: the tests' independent reference
- * (never the library's own dynem__project / dynem__unproject / dynem__em_texel_dir, which
- * the sequence is there to test). */
-#include "../tests/oracle.h"
+ * (never the library's own camera model or equirect mapping, which the sequence is there
+ * to test). Only public headers, cglm and the oracle: this file is test support, linked
+ * against the shared library. */
+#include "oracle.h"
 
+#include <cglm/cglm.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define PI 3.14159265358979323846
+
+/* ---- rigid transforms (cglm; its SSE loads need aligned copies of the float[16]) ---- */
+
+static void mat4_mul(const float a[16], const float b[16], float out[16])
+{
+    CGLM_ALIGN_MAT mat4 ma, mb, mo;
+    memcpy(ma, a, sizeof ma);
+    memcpy(mb, b, sizeof mb);
+    glm_mat4_mul(ma, mb, mo);
+    memcpy(out, mo, sizeof mo);
+}
+
+/* [R | t]⁻¹ = [Rᵀ | −Rᵀt]. Scalar cglm (pick3t, mat3_mulv) rather than glm_inv_tr, whose
+ * SSE sum runs in another order: the ground truth stays bit-identical to earlier runs. */
+static void rigid_inverse(const float m[16], float out[16])
+{
+    CGLM_ALIGN_MAT mat4 mm, inv = GLM_MAT4_IDENTITY_INIT;
+    mat3 rt;
+    vec3 t;
+    memcpy(mm, m, sizeof mm);
+    glm_mat4_pick3t(mm, rt);
+    glm_mat3_mulv(rt, mm[3], t);
+    glm_vec3_negate(t);
+    glm_mat4_ins3(rt, inv);
+    glm_vec3_copy(t, inv[3]);
+    memcpy(out, inv, sizeof inv);
+}
+
+/* R p + t (the sum in the order x, y, z, then t, as before). */
+static void rigid_apply(const float m[16], const float p[3], float out[3])
+{
+    CGLM_ALIGN_MAT mat4 mm;
+    mat3 r;
+    vec3 q;
+    memcpy(mm, m, sizeof mm);
+    memcpy(q, p, sizeof q);
+    glm_mat4_pick3(mm, r);
+    glm_mat3_mulv(r, q, out);
+    glm_vec3_add(out, mm[3], out);
+}
+
+/* sRGB encoding (IEC 61966-2-1), as a camera writes it. */
+static float linear_to_srgb(float v)
+{
+    if (v <= 0.0031308f) return 12.92f * v;
+    return 1.055f * powf(v, 1 / 2.4f) - 0.055f;
+}
 
 enum material { M_WALL_PX, M_WALL_NX, M_WALL_PZ, M_WALL_NZ, M_FLOOR, M_CEILING, M_TABLE, M_RED, M_GREEN, M_BLUE,
                 M_LIGHT, M_SCREEN };
@@ -264,7 +312,7 @@ dynem__synth* dynem__synth_create(const dynem__synth_desc* desc)
     for (int i = 0; i < s->d.frames; ++i) {
         float pose[16], cp[16];
         path_pose(s, i, pose);
-        dynem__mat4_mul(pose, s->depth_to_colour_rig, cp);
+        mat4_mul(pose, s->depth_to_colour_rig, cp);
         float target = 0.22f / fmaxf(mean_luminance(s, cp), 0.05f);
         target = fminf(fmaxf(target, 0.55f), 1.7f);
         e = i == 0 ? target : 0.6f * e + 0.4f * target; /* the camera's AE loop lags */
@@ -379,7 +427,7 @@ static void render_colour(const dynem__synth* s, int i, dynem__synth_frame* f)
                 float* o = rgb_row + 3 * ((size_t)yy * W + x);
                 for (int c = 0; c < 3; ++c) {
                     float v = fminf(fmaxf(e * g[c] * L[c], 0), 1);          /* sensor clips */
-                    o[c] = (float)q8(255 * dynem__linear_to_srgb(v));        /* 8-bit sRGB */
+                    o[c] = (float)q8(255 * linear_to_srgb(v));        /* 8-bit sRGB */
                 }
                 float yv = 0.299f * o[0] + 0.587f * o[1] + 0.114f * o[2];
                 Y[(size_t)(y + yy) * W + x] = q8(yv);
@@ -401,7 +449,7 @@ static void render_colour(const dynem__synth* s, int i, dynem__synth_frame* f)
 void dynem__synth_render(const dynem__synth* s, int i, dynem__synth_frame* f)
 {
     path_pose(s, i, f->depth_pose);
-    dynem__mat4_mul(f->depth_pose, s->depth_to_colour_rig, f->colour_pose);
+    mat4_mul(f->depth_pose, s->depth_to_colour_rig, f->colour_pose);
     f->depth_k = s->depth_k;
     f->colour_k = s->colour_k;
     f->depth_time = 0.2 * i;
@@ -427,17 +475,18 @@ void dynem__synth_ground_truth(const dynem__synth* s, const float origin[3], int
 void dynem__synth_depth_desc(const dynem__synth_frame* f, dynem_depth_frame* d)
 {
     *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = f->points, .point_count = f->point_count,
-                             .intrinsics = f->depth_k, .timestamp = f->depth_time};
-    memcpy(d->pose, f->depth_pose, sizeof d->pose);
+                             .camera = {.intrinsics = f->depth_k}, .timestamp = f->depth_time}; /* size 0 × 0: the desc's */
+    memcpy(d->camera.pose, f->depth_pose, sizeof d->camera.pose);
 }
 
 void dynem__synth_colour_desc(const dynem__synth* s, const dynem__synth_frame* f, dynem_colour_frame* c)
 {
     const int W = s->d.colour_width, H = s->d.colour_height;
-    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21, .width = W, .height = H,
+    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21,
+                              .camera = {.width = W, .height = H, .intrinsics = f->colour_k},
                               .planes = {f->nv21, f->nv21 + (size_t)W * H}, .strides = {W, W},
-                              .intrinsics = f->colour_k, .timestamp = f->colour_time};
-    memcpy(c->pose, f->colour_pose, sizeof c->pose);
+                              .timestamp = f->colour_time};
+    memcpy(c->camera.pose, f->colour_pose, sizeof c->camera.pose);
 }
 
 void dynem__synth_pose(const dynem__synth* s, int i, float pose[16]) { path_pose(s, i, pose); }
@@ -457,8 +506,8 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
     if (!invs) goto done;
     float(*cposes)[16] = invs + (frames > 0 ? frames : 1), (*cinvs)[16] = cposes + (frames > 0 ? frames : 1);
     for (int i = 0; i < frames; ++i) {
-        path_pose(s, i, poses[i]), dynem__mat4_rigid_inverse(poses[i], invs[i]);
-        dynem__mat4_mul(poses[i], s->depth_to_colour_rig, cposes[i]), dynem__mat4_rigid_inverse(cposes[i], cinvs[i]);
+        path_pose(s, i, poses[i]), rigid_inverse(poses[i], invs[i]);
+        mat4_mul(poses[i], s->depth_to_colour_rig, cposes[i]), rigid_inverse(cposes[i], cinvs[i]);
     }
     for (size_t k = 0; k < n; ++k) {
         int u = (int)(k % sw) * stride, v = (int)(k / sw) * stride;
@@ -471,7 +520,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
         float X[3] = {em->origin[0] + r * d[0], em->origin[1] + r * d[1], em->origin[2] + r * d[2]};
         for (int i = 0; i < frames && !seen[k]; ++i) {
             float p[3], px, py;
-            dynem__mat4_apply(invs[i], X, p);
+            rigid_apply(invs[i], X, p);
             if (p[2] <= 0) continue;
             if (!project(&s->depth_k, p, &px, &py)) continue;
             if (px < -0.5f || py < -0.5f || px > s->d.depth_width - 0.5f || py > s->d.depth_height - 0.5f) continue;
@@ -483,7 +532,7 @@ void dynem__synth_evaluate(const dynem__synth* s, const dynem_em_view* em, int f
             if (!(fabsf(t * len - len) <= 0.01f + 0.005f * len)) continue; /* occluded */
             /* and the colour camera: the EM cannot know the colour of a point it never saw */
             float cp[3], cx, cy;
-            dynem__mat4_apply(cinvs[i], X, cp);
+            rigid_apply(cinvs[i], X, cp);
             if (cp[2] <= 0 || !project(&s->colour_k, cp, &cx, &cy)) continue;
             if (cx < -0.5f || cy < -0.5f || cx > s->d.colour_width - 0.5f || cy > s->d.colour_height - 0.5f) continue;
             float cv[3] = {X[0] - cposes[i][12], X[1] - cposes[i][13], X[2] - cposes[i][14]};

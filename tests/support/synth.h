@@ -1,5 +1,5 @@
-/* synth.h — a deterministic synthetic RGB-D sequence with ground truth (internal; used
- * by `dynem synth`, the acquisition tests and the bench).
+/* synth.h — a deterministic synthetic RGB-D sequence with ground truth (test support: the
+ * dynem_testsupport library, used by `dynem synth`, the acquisition tests and the bench).
  *
  * Scene (world metres, +Y up): a 4 × 2.6 × 5 m room (x ∈ [−2, 2], y ∈ [0, 2.6],
  * z ∈ [−2.5, 2.5]) with smoothly patterned Lambertian walls, floor and ceiling, a table

@@ -1,4 +1,4 @@
-/* meshgen.h — procedural test meshes with known transfer (internal; tests, bench, CLI).
+/* meshgen.h — procedural test meshes with known transfer (test support: tests, bench, CLI).
  *
  * Each generator returns a new asset (dynem_asset_from_arrays) or a status. Shapes:
  *   sphere   icosphere of radius 1 at (0, 1, 0), exact normals; convex, so its transfer
@@ -24,5 +24,11 @@
 #define DYNEM_MESHGEN_BOX_FLOOR_FIRST 8u /* first vertex of the floor triangle in the box */
 
 dynem_status dynem__meshgen(dynem_context* ctx, const char* kind, int detail, dynem_asset** out);
+
+/* The message of the calling thread's last failed dynem__meshgen ("" if none). meshgen
+ * uses the public API only, so its own refusals (NULL argument, unknown kind, out of
+ * memory) cannot set dynem_last_error(): they are here, and in ctx's logger
+ * (DYNEM_LOG_ERROR); a failure of dynem_asset_from_arrays is in both places. */
+const char* dynem__meshgen_last_error(void);
 
 #endif

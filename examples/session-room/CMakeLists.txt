@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(session_room C)
+find_package(dynem REQUIRED)
+add_executable(session-room main.c)
+target_link_libraries(session-room PRIVATE dynem::dynem m)
