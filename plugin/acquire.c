@@ -66,6 +66,30 @@ static void set_correction(dynem_acquirer* a, const float M[16], const float Min
     affine_3x4(Minv, a->correction.inverse);
 }
 
+/* The column-major 4×4 affine on (r, g, b, 1) of a 3×4 [M | b]. */
+static void affine_4x4(const float m[12], float out[16])
+{
+    memcpy(out, identity, sizeof identity);
+    for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 3; ++r) out[c * 4 + r] = m[c * 3 + r];
+}
+
+dynem_status dynem_colour_correction_from_matrix(const float matrix[12], dynem_colour_correction* out)
+{
+    const char* fn = "dynem_colour_correction_from_matrix";
+    if (!matrix || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    for (int i = 0; i < 12; ++i)
+        if (!isfinite(matrix[i]))
+            return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: matrix[%d] is not finite", fn, i);
+    float M[16], Minv[16];
+    affine_4x4(matrix, M);
+    if (!dynem__colour_inverse(M, Minv))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: the matrix is singular (|det M| < 1e-6)", fn);
+    affine_3x4(M, out->matrix);
+    affine_3x4(Minv, out->inverse);
+    return DYNEM_OK;
+}
+
 const char* dynem_frame_outcome_string(dynem_frame_outcome o)
 {
     static const char* const names[DYNEM_FRAME_OUTCOME_COUNT] = {
@@ -254,6 +278,13 @@ const char* dynem__depth_size_problem(const dynem_camera* camera, int depth_widt
            buf;
 }
 
+const char* dynem__acquirer_depth_frame_problem(const dynem_acquirer* a, const dynem_depth_frame* d, char* buf,
+                                                size_t n)
+{
+    const char* p = dynem__depth_frame_problem(d, buf, n);
+    return p ? p : dynem__depth_size_problem(&d->camera, a->d.depth_width, a->d.depth_height, buf, n);
+}
+
 static dynem_status check_colour(dynem_acquirer* a, const dynem_colour_frame* f, dynem_colour_frame* c)
 {
     const char* fn = "dynem_acquirer_submit_colour";
@@ -326,8 +357,7 @@ static dynem_status check_depth(dynem_acquirer* a, const dynem_depth_frame* f, d
     dynem_status st = dynem__read_desc(a->ctx, c, sizeof *c, f, "dynem_depth_frame");
     if (st != DYNEM_OK) return st;
     char buf[128];
-    const char* p = dynem__depth_frame_problem(c, buf, sizeof buf);
-    if (!p) p = dynem__depth_size_problem(&c->camera, a->d.depth_width, a->d.depth_height, buf, sizeof buf);
+    const char* p = dynem__acquirer_depth_frame_problem(a, c, buf, sizeof buf);
     if (p) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s", fn, p);
     if (points_all_valid(c->points, c->point_count)) return DYNEM_OK; /* the usual case, vectorised */
     for (uint32_t i = 0; i < c->point_count; ++i) { /* which point is bad, for the message */

@@ -119,6 +119,9 @@ enum {
 /* The frame's geometry from the depth sensor's and the colour camera's poses (both
  * validated rigid transforms). */
 void dynem__frame_geom_make(const float depth_pose[16], const float colour_pose[16], dynem__frame_geom* g);
+/* [R | t]⁻¹ = [Rᵀ | −Rᵀt] of a rigid 4×4 (cglm mat4, 16-byte aligned), in place; the
+ * bottom row is set to (0 0 0 1). One rounding order everywhere (EM bit-identity). */
+void dynem__rigid_invert(float m[4][4]);
 /* Pose check: finite, bottom row (0 0 0 1), orthonormal rotation with det > 0. Returns
  * NULL when valid or a static description of the problem. */
 const char* dynem__pose_problem(const float pose[16]);
@@ -132,6 +135,10 @@ const char* dynem__colour_frame_problem(dynem_colour_frame* c, char* buf, size_t
 const char* dynem__depth_frame_problem(const dynem_depth_frame* c, char* buf, size_t n);
 /* What is wrong with a depth frame's camera size for an acquirer made for depth_width ×
  * depth_height (0 × 0 = that size, else equal), or NULL. */
+/* Both checks against this acquirer's depth size: what dynem_acquirer_submit_depth refuses
+ * about the frame as a whole (the session's push-time check). */
+const char* dynem__acquirer_depth_frame_problem(const dynem_acquirer* a, const dynem_depth_frame* d, char* buf,
+                                                size_t n);
 const char* dynem__depth_size_problem(const dynem_camera* camera, int depth_width, int depth_height, char* buf,
                                       size_t n);
 float dynem__srgb_to_linear(float v);

@@ -12,7 +12,7 @@
 
 /* [R | t]⁻¹ = [Rᵀ | −Rᵀt] in place. The scalar cglm calls rather than glm_inv_tr, whose
  * SSE version sums Rᵀt in another order: the EM stays bit-identical to earlier builds. */
-static void rigid_invert(mat4 m)
+void dynem__rigid_invert(mat4 m)
 {
     mat3 rt;
     vec3 t;
@@ -29,7 +29,7 @@ void dynem__frame_geom_make(const float depth_pose[16], const float colour_pose[
     CGLM_ALIGN_MAT mat4 depth_to_world, world_to_colour, depth_to_colour; /* cglm's SSE loads need alignment */
     memcpy(depth_to_world, depth_pose, sizeof depth_to_world);
     memcpy(world_to_colour, colour_pose, sizeof world_to_colour);
-    rigid_invert(world_to_colour);
+    dynem__rigid_invert(world_to_colour);
     glm_mat4_mul(world_to_colour, depth_to_world, depth_to_colour);
     memcpy(g->depth_to_world, depth_to_world, sizeof g->depth_to_world);
     memcpy(g->depth_to_colour, depth_to_colour, sizeof g->depth_to_colour);

@@ -1,6 +1,7 @@
 /* render_frame.c — one frame of the renderer: the camera (pinhole or the engine's view
  * and projection), the model's rotation and the SH lighting rotated into the object's
  * frame, the inverse-correction tint, then the background, shadow plane and object. */
+#include "acquire_internal.h"
 #include "render_gl.h"
 #include "render_internal.h"
 #include "dynem/sh.h"
@@ -53,6 +54,12 @@ static void load_mat4(const float src[16], mat4 out)
     else memcpy(out, src, sizeof(mat4));
 }
 
+/* An affine 4×4 (column-major) ends in the row (0 0 0 1); all zero stands for identity. */
+static bool affine_bottom_row(const float m[16])
+{
+    return is_zero(m, 16) || (m[3] == 0 && m[7] == 0 && m[11] == 0 && m[15] == 1);
+}
+
 /* World → camera of a rigid pose (all zero = identity): the inverse of [R | t] with R
  * re-orthonormalised first, so a pose with rounding in its rotation stays rigid. */
 static dynem_status pose_inverse(const float pose[16], mat4 out)
@@ -62,7 +69,7 @@ static dynem_status pose_inverse(const float pose[16], mat4 out)
     load_mat4(pose, out);
     for (int c = 0; c < 3; ++c)
         for (int r = 0; r < 3; ++r) out[c][r] = (float)rot[c * 3 + r];
-    glm_inv_tr(out);
+    dynem__rigid_invert(out);
     return DYNEM_OK;
 }
 
@@ -111,6 +118,11 @@ static dynem_status correction_tint(dynem_context* ctx, const dynem_colour_corre
                                     float offset[3])
 {
     if (is_zero(c->inverse, 12)) {
+        if (!is_zero(c->matrix, 12))
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "render_frame: correction.matrix is set but correction.inverse is all zero: pass "
+                               "the acquirer's (or the session's) correction as is, or "
+                               "dynem_colour_correction_from_matrix()");
         for (int i = 0; i < 9; ++i) minv[i] = (float)(i % 4 == 0);
         offset[0] = offset[1] = offset[2] = 0;
         return DYNEM_OK;
@@ -122,11 +134,7 @@ static dynem_status correction_tint(dynem_context* ctx, const dynem_colour_corre
     return DYNEM_OK;
 }
 
-static float srgb_encode1(float c)
-{
-    c = c < 0 ? 0 : c > 1 ? 1 : c;
-    return c <= 0.0031308f ? 12.92f * c : 1.055f * powf(c, 1.0f / 2.4f) - 0.055f;
-}
+static float srgb_encode1(float c) { return dynem__linear_to_srgb(c < 0 ? 0 : c > 1 ? 1 : c); }
 
 /* ---------------------------------------------------------------------------------
  * Frames. */
@@ -158,6 +166,8 @@ static dynem_status clip_from_world(dynem_context* ctx, const dynem_render_frame
         memcpy(proj, pinhole, sizeof proj);
         if (!all_finite(d->camera.pose, 16))
             return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: camera pose not finite");
+        if (!affine_bottom_row(d->camera.pose))
+            return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: camera pose: bottom row is not (0 0 0 1)");
         if (pose_inverse(d->camera.pose, view) != DYNEM_OK) {
             snprintf(why, sizeof why, "%s", dynem_last_error());
             return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: camera pose: %s", why);
@@ -167,8 +177,7 @@ static dynem_status clip_from_world(dynem_context* ctx, const dynem_render_frame
     return DYNEM_OK;
 }
 
-static dynem_status prepare_frame(dynem_renderer* r, const dynem_render_frame_desc* d, bool need_lighting,
-                                  frame_setup* f)
+static dynem_status prepare_frame(dynem_renderer* r, const dynem_render_frame_desc* d, frame_setup* f)
 {
     dynem_context* ctx = r->ctx;
     dynem_status s;
@@ -188,6 +197,8 @@ static dynem_status prepare_frame(dynem_renderer* r, const dynem_render_frame_de
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: background size %ux%u",
                            d->background_width, d->background_height);
     if (!all_finite(d->model, 16)) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: model not finite");
+    if (!affine_bottom_row(d->model))
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: model matrix: bottom row is not (0 0 0 1)");
     double rot[9];
     if (dynem__model_rotation(d->model, rot) != DYNEM_OK) {
         snprintf(why, sizeof why, "%s", dynem_last_error());
@@ -197,7 +208,6 @@ static dynem_status prepare_frame(dynem_renderer* r, const dynem_render_frame_de
     glm_mat4_mul(clip, model, mvp);
     memcpy(f->mvp, mvp, sizeof f->mvp);
     f->object_bands = f->plane_bands = 0;
-    if (!need_lighting) return DYNEM_OK;
     if ((d->mesh && d->mesh->renderer != r) || (d->plane && d->plane->renderer != r))
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "render_frame: mesh or plane made by another renderer");
     if (!d->mesh && !d->plane) return DYNEM_OK;
@@ -335,7 +345,7 @@ dynem_status dynem_render_frame(dynem_renderer* r, const dynem_render_frame_desc
     if (s != DYNEM_OK) return s;
     const dynem_render_frame_desc* d = &local; /* only the caller's struct_size bytes were read */
     frame_setup f;
-    if ((s = prepare_frame(r, d, true, &f)) != DYNEM_OK) return s;
+    if ((s = prepare_frame(r, d, &f)) != DYNEM_OK) return s;
     if (!dynem__gl_context_current(r)) return dynem__fail(r->ctx, DYNEM_ERROR_GL, "render_frame: no current GL context");
     const program *object = NULL, *plane = NULL;
     gl_state saved;

@@ -20,9 +20,6 @@ dynem_status dynem__sh_rotate_lighting(int bands, const float (*in)[3], const do
  * column-major 3×3 (Gram–Schmidt on the columns). Fails on degenerate or mirrored input. */
 dynem_status dynem__model_rotation(const float model[16], double rot[9]);
 
-/* Bench hook: draws the mesh with the flat-colour shader (same camera and state handling
- * as dynem_render_frame), so its cost can be compared with the SH shading. */
-
 /* Accessors for plugin/render_asset.c. */
 void dynem__render_mesh_extent(const dynem_render_mesh* m, float lo[3], float hi[3], uint32_t* vertex_count);
 dynem_renderer* dynem__render_mesh_renderer(const dynem_render_mesh* m);

@@ -349,7 +349,7 @@ static dynem_status check_colour(dynem_session* s, dynem_colour_frame* c, size_t
 static dynem_status check_depth(dynem_session* s, const dynem_depth_frame* d)
 {
     char buf[128];
-    const char* p = dynem__depth_frame_problem(d, buf, sizeof buf);
+    const char* p = dynem__acquirer_depth_frame_problem(s->acq, d, buf, sizeof buf);
     return p ? dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_depth: %s", p) : DYNEM_OK;
 }
 

@@ -674,6 +674,22 @@ static void test_bad_input(void** state)
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_non_null(strstr(dynem_last_error(), "correction"));
     d = base_frame(f);
+    memset(&d.correction, 0, sizeof d.correction);
+    d.correction.matrix[0] = d.correction.matrix[4] = d.correction.matrix[8] = 2; /* no inverse given */
+    assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "inverse is all zero"));
+    static const float identity4[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+    d = base_frame(f);
+    memcpy(d.camera.pose, identity4, sizeof identity4);
+    d.camera.pose[3] = 0.5f; /* a row-major pose passed by mistake looks like this */
+    assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "camera pose: bottom row"));
+    d = base_frame(f);
+    memcpy(d.model, identity4, sizeof identity4);
+    d.model[7] = 0.25f;
+    assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "model matrix: bottom row"));
+    d = base_frame(f);
     d.model[0] = -d.model[0], d.model[1] = -d.model[1], d.model[2] = -d.model[2];
     assert_int_equal(dynem_render_frame(f->r, &d), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_non_null(strstr(dynem_last_error(), "mirror"));

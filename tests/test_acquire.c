@@ -1222,7 +1222,35 @@ static void test_one_colour_scene_through_abi(void** state)
         assert_true(fabsf(m[o * 4] * cb - ca) < 2e-3f); /* M maps the frame colour to the reference */
     }
     expect_inverse_pair(&corr);
+    /* the public helper inverts a forward matrix by the acquirer's own rule: bit-identical */
+    dynem_colour_correction again;
+    assert_int_equal(dynem_colour_correction_from_matrix(corr.matrix, &again), DYNEM_OK);
+    assert_memory_equal(&again, &corr, sizeof corr);
     rig_free(r);
+}
+
+static void test_correction_from_matrix(void** state)
+{
+    (void)state;
+    const float affine[12] = {2, 0.5f, 0, 0, 1, 0, 0.25f, 0, 4, 0.1f, -0.2f, 0.3f}; /* [M | b] */
+    dynem_colour_correction c;
+    assert_int_equal(dynem_colour_correction_from_matrix(affine, &c), DYNEM_OK);
+    assert_memory_equal(c.matrix, affine, sizeof affine);
+    expect_inverse_pair(&c);
+    dynem_colour_correction untouched;
+    memset(&untouched, 0x5a, sizeof untouched);
+    c = untouched;
+    const float singular[12] = {1, 2, 3, 2, 4, 6, 0, 0, 1, 0, 0, 0}; /* columns 1 and 2 parallel */
+    assert_int_equal(dynem_colour_correction_from_matrix(singular, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "singular"));
+    float nan_m[12];
+    memcpy(nan_m, affine, sizeof nan_m);
+    nan_m[10] = NAN;
+    assert_int_equal(dynem_colour_correction_from_matrix(nan_m, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "matrix[10]"));
+    assert_memory_equal(&c, &untouched, sizeof c);
+    assert_int_equal(dynem_colour_correction_from_matrix(NULL, &c), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_colour_correction_from_matrix(affine, NULL), DYNEM_ERROR_INVALID_ARGUMENT);
 }
 
 static void test_missing_and_late_colour(void** state)
@@ -1470,6 +1498,7 @@ int main(void)
         cmocka_unit_test(test_bad_input_leaves_em_untouched),
         cmocka_unit_test(test_empty_black_white_frames),
         cmocka_unit_test(test_one_colour_scene_through_abi),
+        cmocka_unit_test(test_correction_from_matrix),
         cmocka_unit_test(test_missing_and_late_colour),
         cmocka_unit_test(test_pose_jump),
         cmocka_unit_test(test_set_origin_and_reset),

@@ -649,6 +649,9 @@ static void test_bad_input(void** state)
         assert_int_equal(dynem_session_push_depth(s, &d2), DYNEM_ERROR_INVALID_ARGUMENT);
         d2 = df, d2.timestamp = INFINITY;
         assert_int_equal(dynem_session_push_depth(s, &d2), DYNEM_ERROR_INVALID_ARGUMENT);
+        d2 = df, d2.camera.width = 100, d2.camera.height = 50; /* not the desc's depth size */
+        assert_int_equal(dynem_session_push_depth(s, &d2), DYNEM_ERROR_INVALID_ARGUMENT); /* at push, both modes */
+        assert_non_null(strstr(dynem_last_error(), "100x50"));
         float o[3] = {0, NAN, 0};
         assert_int_equal(dynem_session_set_origin(s, o), DYNEM_ERROR_INVALID_ARGUMENT);
         /* a NaN point passes the push checks; the acquirer refuses it when processing */

@@ -7,6 +7,7 @@
 #include "render_tool.h"
 #include "render_scene.h"
 
+#include "dynem/acquire.h"
 #include "dynem/render.h"
 
 #include <cglm/cglm.h>
@@ -146,25 +147,15 @@ static int check_view(const double eye[3], const double target[3])
 
 /* The renderer takes a correction with its inverse, as the acquirer computes both; this
  * command takes the forward [M | b] (current → reference, as dynem replay writes it) and
- * inverts it here. All zero = identity. */
+ * inverts it by the acquirer's rule. All zero = identity. */
 static int correction_with_inverse(const float forward[12], dynem_colour_correction* out, char* err, size_t err_size)
 {
     memset(out, 0, sizeof *out);
     float scale = 0;
     for (int i = 0; i < 12; ++i) scale = fmaxf(scale, fabsf(forward[i]));
     if (scale == 0) return 0;
-    mat3 m, inv;
-    memcpy(m, forward, sizeof m); /* cglm's mat3 is column-major, as [M | b] */
-    float det = glm_mat3_det(m);
-    if (!(fabsf(det) > 1e-9f * scale * scale * scale))
-        return dynem_tool_fail(err, err_size, "--correction: the matrix is singular (det %g)", (double)det);
-    glm_mat3_inv(m, inv);
-    vec3 b, inv_b;
-    memcpy(b, forward + 9, sizeof b);
-    glm_mat3_mulv(inv, b, inv_b);
-    memcpy(out->matrix, forward, sizeof out->matrix);
-    memcpy(out->inverse, inv, sizeof inv);
-    for (int r = 0; r < 3; ++r) out->inverse[9 + r] = -inv_b[r]; /* c_cur = M⁻¹ c_ref − M⁻¹ b */
+    if (dynem_colour_correction_from_matrix(forward, out) != DYNEM_OK)
+        return dynem_tool_fail(err, err_size, "--correction: %s", dynem_last_error());
     return 0;
 }
 

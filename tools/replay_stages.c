@@ -272,12 +272,17 @@ int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, con
                         dynem_frame_stats* st)
 {
     double t0 = dynem_bench_now_ms(), render_ms = 0;
-    if (dynem_session_push_colour(rs->pipeline, colour) != DYNEM_OK ||
-        dynem_session_push_depth(rs->pipeline, depth) != DYNEM_OK)
-        return 1; /* refused before anything changed (dynem/session.h) */
+    dynem_frame_stats before = {.struct_size = sizeof before};
+    int had_frame = dynem_acquirer_last_stats(replay_stages_acquirer(rs), &before) == DYNEM_OK;
+    if (dynem_session_push_colour(rs->pipeline, colour) != DYNEM_OK) return 1; /* refused: nothing changed */
+    dynem_status pushed = dynem_session_push_depth(rs->pipeline, depth);
     double pipeline_ms = dynem_bench_now_ms() - t0;
     *st = (dynem_frame_stats){.struct_size = sizeof *st};
-    dynem_acquirer_last_stats(replay_stages_acquirer(rs), st);
+    int have_frame = dynem_acquirer_last_stats(replay_stages_acquirer(rs), st) == DYNEM_OK;
+    /* A refused depth frame (push-time or per-point checks) never reached the acquirer: it is
+     * skipped (its colour frame stays in the pairing ring, as with the acquirer itself). A
+     * frame the acquirer processed counts even if the SH update after it failed. */
+    if (pushed != DYNEM_OK && (!have_frame || (had_frame && st->index == before.index))) return 1;
     fetch_lighting(rs);
     /* the snapshot's stage times are this frame's once lighting exists; before, no SH ran */
     double sh_ms = rs->have_lighting && st->accepted ? rs->lighting.stage_ms[DYNEM_SESSION_STAGE_SH] : 0;

@@ -217,6 +217,10 @@ DYNEM_API dynem_status dynem_acquirer_em(const dynem_acquirer* acq, dynem_em_vie
  * current camera, for tinting rendered objects), both computed when the frame was
  * accepted. Identity before the first estimate. */
 DYNEM_API dynem_status dynem_acquirer_correction(const dynem_acquirer* acq, dynem_colour_correction* out);
+/* A correction from its forward 3×4 [M | b] (current → reference, e.g. as `dynem replay`
+ * writes it), inverted by the acquirer's own rule: |det M| ≥ 1e-6 (else
+ * DYNEM_ERROR_INVALID_ARGUMENT, out untouched), inverse computed in double. */
+DYNEM_API dynem_status dynem_colour_correction_from_matrix(const float matrix[12], dynem_colour_correction* out);
 /* Stats of the last depth frame; DYNEM_ERROR_NO_DATA before the first. */
 DYNEM_API dynem_status dynem_acquirer_last_stats(const dynem_acquirer* acq, dynem_frame_stats* out);
 
