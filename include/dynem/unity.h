@@ -1,0 +1,131 @@
+/* dynem/unity.h — Unity native rendering plugin: libdynem.so loaded by Unity draws the
+ * baked object, lit by a dynem_session's latest snapshot, on Unity's render thread.
+ *
+ * Use from C# (examples/unity, [DllImport("dynem")]):
+ *   1. Unity loads the library and calls UnityPluginLoad (main thread). The plugin reads
+ *      IUnityGraphics, registers for device events and reserves 3 plugin-event ids.
+ *   2. Main thread, once: dynem_unity_set_logger (optional), dynem_unity_set_session(s),
+ *      dynem_unity_set_asset_path("baked.glb"), then
+ *      GL.IssuePluginEvent(dynem_unity_render_event_func(), dynem_unity_event_id(CREATE)).
+ *   3. Main thread, each frame: dynem_unity_set_draw(&d) (view = Camera.worldToCameraMatrix,
+ *      projection = GL.GetGPUProjectionMatrix(cam.projectionMatrix, renderIntoTexture),
+ *      model = transform.localToWorldMatrix; column-major as Matrix4x4 marshals), then
+ *      GL.IssuePluginEvent(func, dynem_unity_event_id(DYNEM_UNITY_EVENT_DRAW)), or
+ *      CommandBuffer.IssuePluginEventAndData(dynem_unity_render_event_and_data_func(), id,
+ *      ptr) with ptr a pinned dynem_unity_draw that lives until the render thread ran.
+ *   4. Before destroying the session: dynem_unity_set_session(NULL) (returns once no draw
+ *      uses it any more); at the end, issue RELEASE.
+ *
+ * CONTRACT
+ * - Threads: the setters and dynem_unity_event_id are main-thread (any thread) calls; the
+ *   event callbacks run on Unity's render thread with its GL context current. Setters
+ *   copy under a mutex; each DRAW copies the latest draw data.
+ * - Renderers: OpenGLES30 (11) and OpenGLCore (17). Any other gets one log line at load
+ *   and the events make no GL call at all.
+ * - GL: entry points are resolved on the render thread at CREATE through the platform
+ *   loader found at run time (libEGL.so.1 eglGetProcAddress when an EGL context is current,
+ *   else libGL.so.1 glXGetProcAddressARB); nothing is linked. The GL state the renderer
+ *   touches is restored after each event (dynem/render.h).
+ * - Events: CREATE = renderer + asset (the asset path set before), DRAW = dynem_session_draw
+ *   (nothing drawn without session, asset or draw data), RELEASE = destroy both. Unknown
+ *   ids and events before load are ignored. Failures are logged once per kind (no
+ *   per-frame spam) to the logger (default stderr) as "dynem: ..." lines.
+ * - UnityPluginUnload: unregisters; GL objects still alive (no RELEASE was issued) are
+ *   dropped without GL calls (they can only be released on the render thread), with a
+ *   log line. */
+#ifndef DYNEM_UNITY_H
+#define DYNEM_UNITY_H
+
+#include "dynem/dynem.h"
+#include "dynem/session.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ---- Unity's documented plugin ABI (IUnityInterface.h, IUnityGraphics.h) ----------- */
+typedef struct dynem_unity_guid {
+    uint64_t high, low;
+} dynem_unity_guid;
+
+typedef struct dynem_unity_interfaces {
+    void* (*GetInterface)(dynem_unity_guid guid);
+    void (*RegisterInterface)(dynem_unity_guid guid, void* ptr);
+    void* (*GetInterfaceSplit)(uint64_t guid_high, uint64_t guid_low);
+    void (*RegisterInterfaceSplit)(uint64_t guid_high, uint64_t guid_low, void* ptr);
+} dynem_unity_interfaces;
+
+typedef void (*dynem_unity_device_event_fn)(int event_type);
+
+#define DYNEM_UNITY_GRAPHICS_GUID_HIGH 0x7CBA0A9CA4DDB544ULL
+#define DYNEM_UNITY_GRAPHICS_GUID_LOW 0x8C5AD4926EB17B11ULL
+typedef struct dynem_unity_graphics {
+    int (*GetRenderer)(void);
+    void (*RegisterDeviceEventCallback)(dynem_unity_device_event_fn callback);
+    void (*UnregisterDeviceEventCallback)(dynem_unity_device_event_fn callback);
+    int (*ReserveEventIDRange)(int count);
+} dynem_unity_graphics;
+
+enum { /* UnityGfxDeviceEventType */
+    DYNEM_UNITY_DEVICE_INITIALIZE = 0,
+    DYNEM_UNITY_DEVICE_SHUTDOWN = 1,
+    DYNEM_UNITY_DEVICE_BEFORE_RESET = 2,
+    DYNEM_UNITY_DEVICE_AFTER_RESET = 3
+};
+enum { /* UnityGfxRenderer, those named in log lines */
+    DYNEM_UNITY_RENDERER_D3D11 = 2,
+    DYNEM_UNITY_RENDERER_NULL = 4,
+    DYNEM_UNITY_RENDERER_OPENGLES30 = 11,
+    DYNEM_UNITY_RENDERER_METAL = 16,
+    DYNEM_UNITY_RENDERER_OPENGLCORE = 17,
+    DYNEM_UNITY_RENDERER_D3D12 = 18,
+    DYNEM_UNITY_RENDERER_VULKAN = 21
+};
+
+/* Called by Unity (exported unmangled). NULL interfaces: logged, nothing done. */
+DYNEM_API void UnityPluginLoad(dynem_unity_interfaces* interfaces);
+DYNEM_API void UnityPluginUnload(void);
+
+/* ---- render events ----------------------------------------------------------------- */
+typedef enum dynem_unity_event {
+    DYNEM_UNITY_EVENT_CREATE = 0,
+    DYNEM_UNITY_EVENT_DRAW,
+    DYNEM_UNITY_EVENT_RELEASE
+} dynem_unity_event;
+
+typedef void (*dynem_unity_render_event_fn)(int event_id);
+typedef void (*dynem_unity_render_event_and_data_fn)(int event_id, void* data);
+
+/* For GL.IssuePluginEvent. */
+DYNEM_API dynem_unity_render_event_fn dynem_unity_render_event_func(void);
+/* For CommandBuffer.IssuePluginEventAndData: with DRAW, a non-NULL data is a
+ * const dynem_unity_draw* used instead of the stored draw data; ignored otherwise. */
+DYNEM_API dynem_unity_render_event_and_data_fn dynem_unity_render_event_and_data_func(void);
+/* The reserved event id of `which`; -1 before UnityPluginLoad or for a bad `which`. */
+DYNEM_API int dynem_unity_event_id(dynem_unity_event which);
+
+/* ---- main-thread setters ----------------------------------------------------------- */
+typedef struct dynem_unity_draw {
+    uint32_t struct_size;  /* 0 or sizeof(dynem_unity_draw) */
+    float view[16];        /* world → eye, Camera.worldToCameraMatrix, column-major */
+    float projection[16];  /* eye → clip, GL.GetGPUProjectionMatrix(...), required */
+    float model[16];       /* object → world; all zero = identity */
+    int32_t viewport[4];   /* x, y, w, h; all zero = the GL viewport current at the event */
+    float shadow_color[3]; /* linear; all zero = 0.05 grey */
+    float shadow_opacity;  /* 0 = 1 */
+} dynem_unity_draw;
+
+/* The session whose snapshot lights the object; NULL detaches it (returns once no draw
+ * uses the old one, which may then be destroyed). The session must outlive its use. */
+DYNEM_API dynem_status dynem_unity_set_session(dynem_session* session);
+/* The baked .glb/.gltf loaded at the next CREATE (copied). NULL / empty refused. */
+DYNEM_API dynem_status dynem_unity_set_asset_path(const char* baked_glb);
+/* Copies d (checked: finite, projection not all zero, viewport size ≥ 0). NULL refused. */
+DYNEM_API dynem_status dynem_unity_set_draw(const dynem_unity_draw* d);
+/* Where the plugin's log lines go; NULL func = stderr (the default). */
+DYNEM_API void dynem_unity_set_logger(dynem_log_fn func, void* user_data);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

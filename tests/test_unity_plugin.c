@@ -1,0 +1,556 @@
+/* test_unity_plugin.c — plays Unity against the built libdynem.so (dynem/unity.h): the
+ * library is dlopen'ed and UnityPluginLoad / the render-event callbacks are taken with
+ * dlsym, as Unity does; IUnityInterfaces / IUnityGraphics are fakes that record what the
+ * plugin registers and reserves. With OpenGLES30 on an EGL surfaceless context: CREATE /
+ * DRAW / RELEASE draw exactly the renderer's own dynem_session_draw of the same frame, and
+ * the GL state set before the event is the same after. With Vulkan: nothing drawn, one
+ * log line naming the renderer. Events before load and unknown ids are ignored, NULL or
+ * bad setter arguments refused, and load/unload runs 100 times (ASan checks for leaks). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <cglm/cglm.h>
+#include <dlfcn.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#define GL_GLES_PROTOTYPES 0
+#include <GLES3/gl3.h>
+
+#include "dynem/bake.h"
+#include "dynem/unity.h"
+#include "headless.h"
+#include "meshgen.h"
+#include "synth.h"
+
+enum { W = 160, H = 120, FRAMES = 6, DW = 112, DH = 86, BANDS = 3, EVENT_BASE = 4000 };
+
+/* ---------------------------------------------------------------- the plugin, by dlsym */
+static struct {
+    void* library;
+    void (*load)(dynem_unity_interfaces*);
+    void (*unload)(void);
+    dynem_unity_render_event_fn (*event_func)(void);
+    dynem_unity_render_event_and_data_fn (*event_and_data_func)(void);
+    int (*event_id)(dynem_unity_event);
+    dynem_status (*set_session)(dynem_session*);
+    dynem_status (*set_asset_path)(const char*);
+    dynem_status (*set_draw)(const dynem_unity_draw*);
+    void (*set_logger)(dynem_log_fn, void*);
+} plugin;
+
+static void* symbol(const char* name)
+{
+    void* p = dlsym(plugin.library, name);
+    if (!p) fprintf(stderr, "test_unity_plugin: %s not exported: %s\n", name, dlerror());
+    return p;
+}
+#define BIND(field, name) (*(void**)&plugin.field = symbol(name)) != NULL
+
+static int open_plugin(void)
+{
+    char path[4096];
+    const char* build = getenv("DYNEM_BUILD_DIR");
+    if (build) snprintf(path, sizeof path, "%s/lib/libdynem.so", build);
+    else snprintf(path, sizeof path, "%s/../lib/libdynem.so", DYNEM_BIN_DIR);
+    if (!(plugin.library = dlopen(path, RTLD_NOW | RTLD_LOCAL))) {
+        fprintf(stderr, "test_unity_plugin: dlopen %s: %s\n", path, dlerror());
+        return 1;
+    }
+    int ok = BIND(load, "UnityPluginLoad") && BIND(unload, "UnityPluginUnload") &&
+             BIND(event_func, "dynem_unity_render_event_func") &&
+             BIND(event_and_data_func, "dynem_unity_render_event_and_data_func") &&
+             BIND(event_id, "dynem_unity_event_id") && BIND(set_session, "dynem_unity_set_session") &&
+             BIND(set_asset_path, "dynem_unity_set_asset_path") && BIND(set_draw, "dynem_unity_set_draw") &&
+             BIND(set_logger, "dynem_unity_set_logger");
+    return ok ? 0 : 1;
+}
+
+/* ---------------------------------------------------------------- fake Unity */
+static struct {
+    int renderer;
+    dynem_unity_device_event_fn callback;
+    int registrations, unregistrations, reserved_count, next_id;
+} fake;
+
+static int fake_get_renderer(void) { return fake.renderer; }
+static void fake_register(dynem_unity_device_event_fn f) { fake.callback = f, ++fake.registrations; }
+static void fake_unregister(dynem_unity_device_event_fn f)
+{
+    if (f == fake.callback) fake.callback = NULL;
+    ++fake.unregistrations;
+}
+static int fake_reserve(int count)
+{
+    fake.reserved_count = count;
+    int first = fake.next_id;
+    fake.next_id += count;
+    return first;
+}
+static dynem_unity_graphics fake_graphics = {fake_get_renderer, fake_register, fake_unregister, fake_reserve};
+static void* fake_get_split(uint64_t high, uint64_t low)
+{
+    return high == 0x7CBA0A9CA4DDB544ULL && low == 0x8C5AD4926EB17B11ULL ? &fake_graphics : NULL;
+}
+static void* fake_get(dynem_unity_guid guid) { return fake_get_split(guid.high, guid.low); }
+static void fake_register_interface(dynem_unity_guid guid, void* p) { (void)guid, (void)p; }
+static void fake_register_split(uint64_t h, uint64_t l, void* p) { (void)h, (void)l, (void)p; }
+static dynem_unity_interfaces fake_interfaces = {fake_get, fake_register_interface, fake_get_split,
+                                                 fake_register_split};
+
+static void load_as(int renderer)
+{
+    fake.renderer = renderer;
+    fake.next_id = EVENT_BASE;
+    plugin.load(&fake_interfaces);
+}
+
+/* the plugin's log lines */
+static struct {
+    int count;
+    char last[512];
+} logged;
+
+static void capture_log(dynem_log_level level, const char* message, void* user)
+{
+    (void)level, (void)user;
+    ++logged.count;
+    snprintf(logged.last, sizeof logged.last, "%s", message);
+}
+
+/* ---------------------------------------------------------------- GL fixtures */
+static struct {
+    dynem_headless* headless;
+    dynem_context* ctx;
+    dynem_renderer* renderer;
+    dynem_render_asset* asset;
+    char asset_path[64];
+    dynem__synth* synth;
+    dynem_session* session;
+    PFNGLCLEARCOLORPROC ClearColor;
+    PFNGLCLEARPROC Clear;
+    PFNGLDISABLEPROC Disable;
+    PFNGLENABLEPROC Enable;
+    PFNGLISENABLEDPROC IsEnabled;
+    PFNGLGETINTEGERVPROC GetIntegerv;
+    PFNGLBLENDFUNCPROC BlendFunc;
+    PFNGLVIEWPORTPROC Viewport;
+    PFNGLCREATESHADERPROC CreateShader;
+    PFNGLSHADERSOURCEPROC ShaderSource;
+    PFNGLCOMPILESHADERPROC CompileShader;
+    PFNGLCREATEPROGRAMPROC CreateProgram;
+    PFNGLATTACHSHADERPROC AttachShader;
+    PFNGLLINKPROGRAMPROC LinkProgram;
+    PFNGLUSEPROGRAMPROC UseProgram;
+    PFNGLDELETESHADERPROC DeleteShader;
+    PFNGLDELETEPROGRAMPROC DeleteProgram;
+    PFNGLGENVERTEXARRAYSPROC GenVertexArrays;
+    PFNGLBINDVERTEXARRAYPROC BindVertexArray;
+    PFNGLDELETEVERTEXARRAYSPROC DeleteVertexArrays;
+} g;
+
+static uint8_t image_a[W * H * 4], image_b[W * H * 4];
+
+static int load_gl(void)
+{
+#define GL(name) (*(void**)&g.name = (void*)dynem_headless_get_proc("gl" #name, NULL)) != NULL
+    return GL(ClearColor) && GL(Clear) && GL(Disable) && GL(Enable) && GL(IsEnabled) && GL(GetIntegerv) &&
+           GL(BlendFunc) && GL(Viewport) && GL(CreateShader) && GL(ShaderSource) && GL(CompileShader) &&
+           GL(CreateProgram) && GL(AttachShader) && GL(LinkProgram) && GL(UseProgram) && GL(DeleteShader) &&
+           GL(DeleteProgram) && GL(GenVertexArrays) && GL(BindVertexArray) && GL(DeleteVertexArrays);
+#undef GL
+}
+
+/* The procedural sphere baked with a shadow plane into a .glb the plugin loads (and the
+ * reference renderer too). 77 when this build cannot bake. */
+static int bake_sphere(void)
+{
+    dynem_asset* a = NULL;
+    dynem_bake_result* r = NULL;
+    snprintf(g.asset_path, sizeof g.asset_path, "/tmp/dynem_test_unity_XXXXXX");
+    int fd = mkstemp(g.asset_path);
+    if (fd < 0) return -1;
+    close(fd);
+    dynem_bake_desc bd = {.bands = BANDS, .rays = 32, .plane_resolution = 8, .seed = 1};
+    int ok = dynem__meshgen(g.ctx, "sphere", 1, &a) == DYNEM_OK;
+    dynem_status baked = ok ? dynem_bake(g.ctx, a, &bd, &r) : DYNEM_ERROR_INTERNAL;
+    ok = ok && baked == DYNEM_OK && dynem_bake_write_glb(g.ctx, a, r, g.asset_path) == DYNEM_OK;
+    dynem_render_asset_desc ad = {.path = g.asset_path};
+    ok = ok && dynem_render_asset_load(g.renderer, &ad, &g.asset) == DYNEM_OK;
+    if (!ok) fprintf(stderr, "baked sphere: %s\n", dynem_last_error());
+    dynem_bake_result_free(r);
+    dynem_asset_free(a);
+    return ok ? 0 : baked == DYNEM_ERROR_UNSUPPORTED ? 77 : -1;
+}
+
+/* A synchronous session over the synthetic sweep, a few frames pushed. */
+static int make_session(void)
+{
+    dynem__synth_desc sd = {.seed = 3, .frames = 240, .depth_width = DW, .depth_height = DH,
+                            .colour_width = 160, .colour_height = 120};
+    if (!(g.synth = dynem__synth_create(&sd))) return -1;
+    dynem_session_desc d = {.struct_size = sizeof d, .bands = BANDS, .synchronous = 1};
+    d.acquirer = (dynem_acquirer_desc){.struct_size = sizeof d.acquirer, .depth_width = DW, .depth_height = DH,
+                                       .em_width = 200, .em_height = 100};
+    dynem__synth_origin(g.synth, d.acquirer.origin);
+    if (dynem_session_create(g.ctx, &d, &g.session) != DYNEM_OK) return -1;
+    dynem__synth_frame f;
+    if (!dynem__synth_frame_alloc(g.synth, &f)) return -1;
+    int ok = 1;
+    for (int i = 0; i < FRAMES && ok; ++i) {
+        dynem_colour_frame c;
+        dynem_depth_frame df;
+        dynem__synth_render(g.synth, i, &f);
+        dynem__synth_colour_desc(g.synth, &f, &c);
+        dynem__synth_depth_desc(&f, &df);
+        ok = dynem_session_push_colour(g.session, &c) == DYNEM_OK &&
+             dynem_session_push_depth(g.session, &df) == DYNEM_OK;
+    }
+    dynem__synth_frame_free(&f);
+    return ok ? 0 : -1;
+}
+
+static int gl_setup(void)
+{
+    setenv("LP_NUM_THREADS", "0", 0); /* see test_session_draw.c */
+    char why[256];
+    if (open_plugin()) return 1;
+    if (dynem_headless_create(W, H, &g.headless, why, sizeof why)) {
+        fprintf(stderr, "test_unity_plugin: skipped, no EGL surfaceless GLES 3 context: %s\n", why);
+        return 77;
+    }
+    dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = g.headless};
+    if (dynem_context_create(NULL, &g.ctx) != DYNEM_OK || dynem_renderer_create(g.ctx, &rd, &g.renderer) != DYNEM_OK ||
+        !load_gl()) {
+        fprintf(stderr, "test_unity_plugin: renderer: %s\n", dynem_last_error());
+        return 1;
+    }
+    int baked = bake_sphere();
+    if (baked == 77) fprintf(stderr, "test_unity_plugin: skipped, this build cannot bake: %s\n", dynem_last_error());
+    if (baked) return baked;
+    if (make_session()) return 1;
+    plugin.set_logger(capture_log, NULL);
+    return 0;
+}
+
+static void gl_teardown(void)
+{
+    dynem_session_destroy(g.session);
+    dynem__synth_destroy(g.synth);
+    dynem_render_asset_destroy(g.asset);
+    dynem_renderer_destroy(g.renderer);
+    dynem_context_destroy(g.ctx);
+    dynem_headless_destroy(g.headless);
+    if (g.asset_path[0]) unlink(g.asset_path);
+    if (plugin.library) dlclose(plugin.library);
+}
+
+/* ---------------------------------------------------------------- helpers */
+
+/* An engine camera as Unity gives it: a GL look-at and a GL frustum (column-major). */
+static dynem_unity_draw engine_draw(void)
+{
+    dynem_unity_draw d = {.struct_size = sizeof d, .viewport = {0, 0, W, H}, .shadow_opacity = 0.8f};
+    mat4 projection, view, model;
+    glm_perspective(glm_rad(50.0f), (float)W / H, 0.1f, 50.0f, projection);
+    vec3 eye = {1.6f, 2.1f, -3.4f}, target = {0, 0.8f, 0}, up = {0, 1, 0};
+    glm_lookat(eye, target, up, view);
+    glm_translate_make(model, (vec3){0.1f, 0, 0.2f});
+    memcpy(d.projection, projection, sizeof d.projection);
+    memcpy(d.view, view, sizeof d.view);
+    memcpy(d.model, model, sizeof d.model);
+    return d;
+}
+
+/* The renderer's own frame for the same draw data. */
+static dynem_render_frame_desc reference_frame(const dynem_unity_draw* d)
+{
+    dynem_render_frame_desc fd = {.struct_size = sizeof fd, .shadow_opacity = d->shadow_opacity};
+    memcpy(fd.view, d->view, sizeof fd.view);
+    memcpy(fd.projection, d->projection, sizeof fd.projection);
+    memcpy(fd.model, d->model, sizeof fd.model);
+    memcpy(fd.viewport, d->viewport, sizeof fd.viewport);
+    fd.camera.width = W, fd.camera.height = H;
+    return fd;
+}
+
+static void clear_to_magenta(void)
+{
+    g.Disable(GL_SCISSOR_TEST);
+    g.ClearColor(1, 0, 1, 1);
+    g.Clear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+}
+
+static int all_magenta(const uint8_t* img)
+{
+    for (size_t i = 0; i < (size_t)W * H; ++i)
+        if (img[4 * i] != 255 || img[4 * i + 1] != 0 || img[4 * i + 2] != 255) return 0;
+    return 1;
+}
+
+static size_t object_pixels(const uint8_t* img)
+{
+    size_t n = 0;
+    for (size_t i = 0; i < (size_t)W * H; ++i)
+        n += !(img[4 * i] == 255 && img[4 * i + 1] == 0 && img[4 * i + 2] == 255);
+    return n;
+}
+
+static void event(dynem_unity_event which) { plugin.event_func()(plugin.event_id(which)); }
+
+/* GL state an engine leaves bound around a plugin event. */
+typedef struct {
+    GLint program, vao, viewport[4], blend_src, blend_dst;
+    GLboolean blend, depth_test, cull;
+} gl_state;
+
+static gl_state read_state(void)
+{
+    gl_state s;
+    memset(&s, 0, sizeof s); /* compared with memcmp: padding too */
+    g.GetIntegerv(GL_CURRENT_PROGRAM, &s.program);
+    g.GetIntegerv(GL_VERTEX_ARRAY_BINDING, &s.vao);
+    g.GetIntegerv(GL_VIEWPORT, s.viewport);
+    g.GetIntegerv(GL_BLEND_SRC_RGB, &s.blend_src);
+    g.GetIntegerv(GL_BLEND_DST_RGB, &s.blend_dst);
+    s.blend = g.IsEnabled(GL_BLEND);
+    s.depth_test = g.IsEnabled(GL_DEPTH_TEST);
+    s.cull = g.IsEnabled(GL_CULL_FACE);
+    return s;
+}
+
+static GLuint engine_program(void)
+{
+    static const char* vs = "#version 300 es\nvoid main() { gl_Position = vec4(0.0, 0.0, 0.0, 1.0); }\n";
+    static const char* fs = "#version 300 es\nprecision mediump float;\nout vec4 c;\nvoid main() { c = vec4(1.0); }\n";
+    GLuint v = g.CreateShader(GL_VERTEX_SHADER), f = g.CreateShader(GL_FRAGMENT_SHADER), p = g.CreateProgram();
+    g.ShaderSource(v, 1, &vs, NULL), g.CompileShader(v);
+    g.ShaderSource(f, 1, &fs, NULL), g.CompileShader(f);
+    g.AttachShader(p, v), g.AttachShader(p, f), g.LinkProgram(p);
+    g.DeleteShader(v), g.DeleteShader(f);
+    return p;
+}
+
+/* ---------------------------------------------------------------- tests */
+
+static void test_gles30_draws_the_renderers_pixels(void** state)
+{
+    (void)state;
+    logged.count = 0;
+    load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    assert_non_null(fake.callback);
+    assert_int_equal(fake.reserved_count, 3);
+    assert_int_equal(logged.count, 0);
+    for (int k = 0; k < 3; ++k) assert_int_equal(plugin.event_id((dynem_unity_event)k), EVENT_BASE + k);
+    dynem_unity_draw d = engine_draw();
+    assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
+    assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
+    assert_int_equal(plugin.set_draw(&d), DYNEM_OK);
+
+    /* the engine's state around the events */
+    GLuint program = engine_program(), vao = 0;
+    g.GenVertexArrays(1, &vao);
+    clear_to_magenta();
+    g.UseProgram(program);
+    g.BindVertexArray(vao);
+    g.Enable(GL_BLEND);
+    g.BlendFunc(GL_ONE, GL_ONE_MINUS_SRC_COLOR);
+    g.Enable(GL_CULL_FACE);
+    g.Viewport(3, 4, 50, 40);
+    gl_state before = read_state();
+    event(DYNEM_UNITY_EVENT_CREATE);
+    event(DYNEM_UNITY_EVENT_DRAW);
+    gl_state after = read_state();
+    assert_memory_equal(&before, &after, sizeof before);
+    assert_int_equal(after.program, (GLint)program);
+    assert_int_equal(after.vao, (GLint)vao);
+    if (logged.count) print_error("plugin logged: %s\n", logged.last);
+    assert_int_equal(logged.count, 0);
+    dynem_headless_read_rgba(g.headless, image_a);
+    print_message("object covers %zu of %d pixels\n", object_pixels(image_a), W * H);
+    assert_true(object_pixels(image_a) > (size_t)W * H / 20);
+
+    /* the renderer's own draw of the same frame, same state, same FBO */
+    g.UseProgram(program);
+    g.BindVertexArray(vao);
+    clear_to_magenta();
+    dynem_render_frame_desc fd = reference_frame(&d);
+    assert_int_equal(dynem_session_draw(g.session, g.renderer, g.asset, &fd), DYNEM_OK);
+    dynem_headless_read_rgba(g.headless, image_b);
+    assert_memory_equal(image_a, image_b, sizeof image_a);
+
+    /* the event-and-data variant with the draw data passed by pointer */
+    dynem_unity_draw by_pointer = d;
+    assert_int_equal(plugin.set_draw(&(dynem_unity_draw){.projection = {1, 0, 0, 0, 0, 1}}), DYNEM_OK);
+    clear_to_magenta();
+    plugin.event_and_data_func()(plugin.event_id(DYNEM_UNITY_EVENT_DRAW), &by_pointer);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_memory_equal(image_a, image_b, sizeof image_a);
+
+    /* after RELEASE, DRAW draws nothing and says so once */
+    event(DYNEM_UNITY_EVENT_RELEASE);
+    clear_to_magenta();
+    event(DYNEM_UNITY_EVENT_DRAW);
+    event(DYNEM_UNITY_EVENT_DRAW);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_true(all_magenta(image_a));
+    assert_int_equal(logged.count, 1);
+    assert_non_null(strstr(logged.last, "no renderer"));
+    plugin.unload();
+    assert_null(fake.callback);
+    assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_DRAW), -1);
+    g.UseProgram(0);
+    g.DeleteProgram(program);
+    g.DeleteVertexArrays(1, &vao);
+}
+
+static void test_vulkan_draws_nothing_and_says_so_once(void** state)
+{
+    (void)state;
+    logged.count = 0;
+    load_as(DYNEM_UNITY_RENDERER_VULKAN);
+    assert_int_equal(logged.count, 1);
+    print_message("logged: %s\n", logged.last);
+    assert_non_null(strstr(logged.last, "dynem: Unity renderer Vulkan (21) is not supported"));
+    assert_non_null(strstr(logged.last, "nothing will be drawn"));
+    dynem_unity_draw d = engine_draw();
+    assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
+    assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
+    assert_int_equal(plugin.set_draw(&d), DYNEM_OK);
+    clear_to_magenta();
+    for (int i = 0; i < 3; ++i) {
+        event(DYNEM_UNITY_EVENT_CREATE);
+        event(DYNEM_UNITY_EVENT_DRAW);
+        plugin.event_and_data_func()(plugin.event_id(DYNEM_UNITY_EVENT_DRAW), &d);
+        event(DYNEM_UNITY_EVENT_RELEASE);
+    }
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_true(all_magenta(image_a));
+    assert_int_equal(logged.count, 1);
+    plugin.unload();
+    assert_null(fake.callback);
+}
+
+static void expect_refused(dynem_status got, const char* message)
+{
+    assert_int_equal(got, DYNEM_ERROR_INVALID_ARGUMENT);
+    if (!strstr(dynem_last_error(), message)) print_error("\"%s\" lacks \"%s\"\n", dynem_last_error(), message);
+    assert_non_null(strstr(dynem_last_error(), message));
+}
+
+static void test_misuse_is_ignored_or_refused(void** state)
+{
+    (void)state;
+    clear_to_magenta();
+    /* events before any load, and with no interfaces */
+    assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_CREATE), -1);
+    for (int id = -2; id < 4; ++id) plugin.event_func()(id);
+    plugin.event_func()(EVENT_BASE);
+    logged.count = 0;
+    plugin.load(NULL);
+    assert_int_equal(logged.count, 1);
+    assert_non_null(strstr(logged.last, "IUnityInterfaces is NULL"));
+    dynem_unity_interfaces wrong = fake_interfaces;
+    wrong.GetInterfaceSplit = NULL;
+    plugin.load(&wrong);
+    assert_int_equal(logged.count, 2);
+    assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_CREATE), -1);
+    plugin.unload(); /* not loaded: nothing */
+
+    /* unknown ids after load */
+    load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    assert_int_equal(plugin.event_id((dynem_unity_event)3), -1);
+    assert_int_equal(plugin.event_id((dynem_unity_event)-1), -1);
+    plugin.set_session(g.session);
+    plugin.set_asset_path(g.asset_path);
+    dynem_unity_draw d = engine_draw();
+    plugin.set_draw(&d);
+    const int unknown[] = {EVENT_BASE - 1, EVENT_BASE + 3, EVENT_BASE + 100, -1, 0};
+    for (size_t i = 0; i < sizeof unknown / sizeof *unknown; ++i) plugin.event_func()(unknown[i]);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_true(all_magenta(image_a));
+
+    /* setters */
+    expect_refused(plugin.set_asset_path(NULL), "dynem_unity_set_asset_path: path is NULL");
+    expect_refused(plugin.set_asset_path(""), "empty");
+    expect_refused(plugin.set_draw(NULL), "dynem_unity_set_draw: draw is NULL");
+    dynem_unity_draw bad = d;
+    bad.view[5] = NAN;
+    expect_refused(plugin.set_draw(&bad), "not finite");
+    bad = d;
+    memset(bad.projection, 0, sizeof bad.projection);
+    expect_refused(plugin.set_draw(&bad), "projection is all zero");
+    bad = d;
+    bad.viewport[3] = -1;
+    expect_refused(plugin.set_draw(&bad), "negative viewport");
+    bad = d;
+    bad.struct_size = sizeof bad + 4;
+    assert_int_equal(plugin.set_draw(&bad), DYNEM_ERROR_UNSUPPORTED);
+    /* a CREATE with a missing asset file: one line, then DRAW draws nothing */
+    logged.count = 0;
+    assert_int_equal(plugin.set_asset_path("/nonexistent/dynem.glb"), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE);
+    assert_int_equal(logged.count, 1);
+    assert_non_null(strstr(logged.last, "CREATE event: asset"));
+    event(DYNEM_UNITY_EVENT_DRAW);
+    event(DYNEM_UNITY_EVENT_DRAW);
+    assert_int_equal(logged.count, 2);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_true(all_magenta(image_a));
+    event(DYNEM_UNITY_EVENT_RELEASE);
+    plugin.unload();
+    assert_int_equal(fake.unregistrations, fake.registrations);
+}
+
+static void test_load_unload_100_times(void** state)
+{
+    (void)state;
+    int registrations = fake.registrations;
+    for (int i = 0; i < 100; ++i) {
+        load_as(i % 2 ? DYNEM_UNITY_RENDERER_OPENGLCORE : DYNEM_UNITY_RENDERER_OPENGLES30);
+        assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_RELEASE), EVENT_BASE + 2);
+        plugin.set_asset_path(g.asset_path);
+        if (i % 25 == 0) {
+            event(DYNEM_UNITY_EVENT_CREATE);
+            event(DYNEM_UNITY_EVENT_RELEASE);
+        }
+        plugin.unload();
+        assert_null(fake.callback);
+    }
+    assert_int_equal(fake.registrations - registrations, 100);
+    assert_int_equal(fake.unregistrations, fake.registrations);
+}
+
+/* A failed test leaves nothing loaded nor bound for the next one. */
+static int unload_after(void** state)
+{
+    (void)state;
+    plugin.event_func()(plugin.event_id(DYNEM_UNITY_EVENT_RELEASE));
+    plugin.unload();
+    g.UseProgram(0);
+    g.BindVertexArray(0);
+    g.Disable(GL_BLEND);
+    g.Disable(GL_CULL_FACE);
+    g.Viewport(0, 0, W, H);
+    return 0;
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_teardown(test_gles30_draws_the_renderers_pixels, unload_after),
+        cmocka_unit_test_teardown(test_vulkan_draws_nothing_and_says_so_once, unload_after),
+        cmocka_unit_test_teardown(test_misuse_is_ignored_or_refused, unload_after),
+        cmocka_unit_test_teardown(test_load_unload_100_times, unload_after),
+    };
+    int st = gl_setup();
+    if (st == 0) st = cmocka_run_group_tests(tests, NULL, NULL);
+    gl_teardown();
+    return st;
+}
