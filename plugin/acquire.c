@@ -571,4 +571,3 @@ dynem_status dynem_acquirer_changed_texels(const dynem_acquirer* a, const uint32
     return DYNEM_OK;
 }
 
-void dynem__acquirer_set_mse_threshold(dynem_acquirer* a, float threshold) { a->d.mse_threshold = threshold; }

@@ -234,7 +234,5 @@ void dynem__em_forget_changes(dynem__em* em);
 /* EM texels changed by the last accepted frame (for the SH incremental update). Valid
  * until the next submit_depth. */
 const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* acq, uint32_t* count);
-/* For measurements (bench): changes the MSE gate of a live acquirer. */
-void dynem__acquirer_set_mse_threshold(dynem_acquirer* acq, float threshold);
 
 #endif

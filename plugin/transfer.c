@@ -191,8 +191,6 @@ void dynem__bake_directions(const double n[3], const double t[3], const double b
     }
 }
 
-void dynem__bake_basis(const double n[3], double t[3], double b[3]) { onb(n, t, b); }
-
 void dynem__bake_scramble(uint64_t seed, uint32_t index, uint32_t* s1, uint32_t* s2)
 {
     uint64_t h = splitmix64(seed ^ splitmix64(index));

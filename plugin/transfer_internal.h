@@ -8,8 +8,6 @@
 
 /* Per-target scramble keys from (seed, target index). */
 void dynem__bake_scramble(uint64_t seed, uint32_t index, uint32_t* s1, uint32_t* s2);
-/* Orthonormal tangent t and bitangent b of the unit normal n. */
-void dynem__bake_basis(const double n[3], double t[3], double b[3]);
 /* Directions first … first+count-1 (scrambled Sobol, cosine or uniform hemisphere around
  * n) and their weights f/pdf. */
 void dynem__bake_directions(const double n[3], const double t[3], const double b[3], uint32_t s1, uint32_t s2, int uniform,
