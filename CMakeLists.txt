@@ -133,6 +133,7 @@ add_library(dynem_testsupport STATIC ${DYNEM_TESTSUPPORT_SOURCES})
 target_include_directories(dynem_testsupport PUBLIC ${CMAKE_SOURCE_DIR}/tests/support
   ${CMAKE_SOURCE_DIR}/include)
 target_link_libraries(dynem_testsupport PUBLIC PkgConfig::CGLM m)
+target_include_directories(dynem_testsupport PRIVATE ${STB_INCLUDE_DIR}) # scenes.c reads PNGs with stb_image
 
 # --- install -------------------------------------------------------------------
 install(TARGETS dynem EXPORT dynemTargets

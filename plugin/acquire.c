@@ -1,7 +1,8 @@
 /* acquire.c — the acquirer object: validates frames, pairs depth with colour by time,
  * runs the stages (frame, reliability, holes, colour, envmap) and keeps the state (EM,
- * correction matrix, colour ring, stats). Every buffer is allocated at creation so a
- * frame never fails half-way: validation first, then the stages, which cannot fail. */
+ * correction matrix, colour ring, stats). Every buffer is allocated at creation (a depth
+ * image's point scratch at the first image, before anything changes) so a frame never
+ * fails half-way: validation first, then the stages, which cannot fail. */
 #include "acquire_internal.h"
 
 #include <float.h>
@@ -46,6 +47,7 @@ struct dynem_acquirer {
     uint32_t frames;
     bool have_prev_device;
     float prev_device[3];
+    float* image_points;             /* a depth image's points (depth_image.c), allocated at the first image */
 };
 
 static const float identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
@@ -176,6 +178,7 @@ void dynem_acquirer_destroy(dynem_acquirer* a)
                     a->em.colour, a->em.depth, a->em.known, a->em.written, a->em.changed};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
     for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) free(a->slots[i].data);
+    free(a->image_points);
     free(a);
 }
 
@@ -242,22 +245,44 @@ static const char* pose_time_problem(const float pose[16], const dynem_intrinsic
     return p;
 }
 
+/* YUV420's U and V planes: w/2 samples chroma_pixel_stride apart per row, h/2 rows. */
+static const char* yuv420_chroma_problem(dynem_colour_frame* c, char* buf, size_t n)
+{
+    if (c->chroma_pixel_stride == 0) c->chroma_pixel_stride = 1;
+    const int ps = c->chroma_pixel_stride, half = c->camera.width / 2;
+    if (ps != 1 && ps != 2)
+        return snprintf(buf, n, "YUV420 chroma_pixel_stride %d is not 1 (planar) or 2 (semi-planar)", ps), buf;
+    const int min_row = (half - 1) * ps + 1;
+    for (int p = 1; p <= 2; ++p) {
+        if (c->strides[p] == 0) c->strides[p] = ps * half;
+        if (!c->planes[p]) return snprintf(buf, n, "YUV420 %c plane (planes[%d]) is NULL", p == 1 ? 'U' : 'V', p), buf;
+        if (c->strides[p] < min_row)
+            return snprintf(buf, n, "YUV420 %c row stride %d is smaller than its row ((w/2 - 1) * %d + 1 = %d bytes)",
+                            p == 1 ? 'U' : 'V', c->strides[p], ps, min_row),
+                   buf;
+    }
+    return NULL;
+}
+
 const char* dynem__colour_frame_problem(dynem_colour_frame* c, char* buf, size_t n)
 {
-    if (c->format != DYNEM_PIXEL_NV21 && c->format != DYNEM_PIXEL_RGBA8)
-        return snprintf(buf, n, "unknown pixel format %d", (int)c->format), buf;
+    const dynem_pixel_format f = c->format;
+    if (f != DYNEM_PIXEL_NV21 && f != DYNEM_PIXEL_RGBA8 && f != DYNEM_PIXEL_YUV420)
+        return snprintf(buf, n, "unknown pixel format %d", (int)f), buf;
     const int w = c->camera.width, h = c->camera.height;
     if (w < 2 || h < 2 || w > 16384 || h > 16384)
         return snprintf(buf, n, "camera size %dx%d out of [2, 16384]", w, h), buf;
-    bool nv21 = c->format == DYNEM_PIXEL_NV21;
-    if (nv21 && ((w | h) & 1)) return snprintf(buf, n, "NV21 needs an even width and height (%dx%d)", w, h), buf;
-    int min0 = nv21 ? w : 4 * w;
+    bool nv21 = f == DYNEM_PIXEL_NV21, yuv = f != DYNEM_PIXEL_RGBA8;
+    if (yuv && ((w | h) & 1))
+        return snprintf(buf, n, "%s needs an even width and height (%dx%d)", nv21 ? "NV21" : "YUV420", w, h), buf;
+    int min0 = yuv ? w : 4 * w;
     if (c->strides[0] == 0) c->strides[0] = min0;
     if (nv21 && c->strides[1] == 0) c->strides[1] = w;
     if (!c->planes[0] || (nv21 && !c->planes[1])) return "image plane pointer is NULL";
     if (c->strides[0] < min0 || (nv21 && c->strides[1] < w))
         return snprintf(buf, n, "row stride smaller than the row (%d, %d)", c->strides[0], c->strides[1]), buf;
-    return pose_time_problem(c->camera.pose, &c->camera.intrinsics, c->timestamp);
+    const char* p = f == DYNEM_PIXEL_YUV420 ? yuv420_chroma_problem(c, buf, n) : NULL;
+    return p ? p : pose_time_problem(c->camera.pose, &c->camera.intrinsics, c->timestamp);
 }
 
 const char* dynem__depth_frame_problem(const dynem_depth_frame* c, char* buf, size_t n)
@@ -308,10 +333,7 @@ dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_
         if (!s->used) { slot = s; break; }
         if (!slot || s->arrival < slot->arrival) slot = s;
     }
-    bool nv21 = c.format == DYNEM_PIXEL_NV21;
-    const int w = c.camera.width, h = c.camera.height;
-    size_t row0 = nv21 ? (size_t)w : 4 * (size_t)w;
-    size_t need = row0 * h + (nv21 ? (size_t)w * (h / 2) : 0);
+    size_t need = dynem__colour_copy_bytes(&c);
     if (need > slot->capacity) {
         uint8_t* p = malloc(need);
         if (!p) return dynem__fail(a->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_acquirer_submit_colour: out of memory");
@@ -319,16 +341,14 @@ dynem_status dynem_acquirer_submit_colour(dynem_acquirer* a, const dynem_colour_
         slot->data = p;
         slot->capacity = need;
     }
-    for (int y = 0; y < h; ++y) memcpy(slot->data + row0 * y, c.planes[0] + (size_t)c.strides[0] * y, row0);
-    if (nv21)
-        for (int y = 0; y < h / 2; ++y)
-            memcpy(slot->data + row0 * h + (size_t)w * y, c.planes[1] + (size_t)c.strides[1] * y, (size_t)w);
+    dynem_colour_frame copy; /* YUV420 becomes NV21 here: the stages see one 4:2:0 layout */
+    dynem__colour_copy(&c, slot->data, &copy);
     slot->used = true;
     slot->arrival = ++a->arrivals;
     slot->timestamp = c.timestamp;
-    slot->img = (dynem__image){.format = c.format, .width = w, .height = h,
-                               .planes = {slot->data, nv21 ? slot->data + row0 * h : NULL},
-                               .strides = {(int)row0, nv21 ? w : 0}};
+    slot->img = (dynem__image){.format = copy.format, .width = c.camera.width, .height = c.camera.height,
+                               .planes = {copy.planes[0], copy.planes[1]},
+                               .strides = {copy.strides[0], copy.strides[1]}};
     memcpy(slot->pose, c.camera.pose, sizeof slot->pose);
     slot->k = c.camera.intrinsics;
     return DYNEM_OK;
@@ -555,6 +575,20 @@ dynem_status dynem_acquirer_last_stats(const dynem_acquirer* a, dynem_frame_stat
     memcpy(out, &a->stats, n);
     out->struct_size = (uint32_t)n;
     return DYNEM_OK;
+}
+
+void dynem__acquirer_depth_size(const dynem_acquirer* a, int* width, int* height)
+{
+    *width = a->d.depth_width, *height = a->d.depth_height;
+}
+
+dynem_context* dynem__acquirer_context(const dynem_acquirer* a) { return a->ctx; }
+
+float* dynem__acquirer_point_scratch(dynem_acquirer* a)
+{
+    const size_t w = (size_t)a->d.depth_width, h = (size_t)a->d.depth_height;
+    if (!a->image_points) a->image_points = malloc((4 * w * h + w + h) * sizeof(float));
+    return a->image_points;
 }
 
 const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* a, uint32_t* count)

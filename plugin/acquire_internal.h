@@ -141,6 +141,32 @@ const char* dynem__acquirer_depth_frame_problem(const dynem_acquirer* a, const d
                                                 size_t n);
 const char* dynem__depth_size_problem(const dynem_camera* camera, int depth_width, int depth_height, char* buf,
                                       size_t n);
+/* ---- depth images (depth_image.c) ---- */
+/* What dynem_acquirer_submit_depth_image refuses about an image as a whole for an RGB-D
+ * image of depth_width × depth_height (format, units_per_metre, the k-times rule, pinhole
+ * camera, pose, intrinsics, timestamp, pointers, strides, confidence format), or NULL;
+ * fills in the defaults (units_per_metre, strides) and *k. Messages go into buf (at
+ * least 256 bytes for the whole text). */
+const char* dynem__depth_image_problem(dynem_depth_image* img, int depth_width, int depth_height, int* k, char* buf,
+                                       size_t n);
+/* The same against this acquirer's depth size (the session's push-time check). */
+const char* dynem__acquirer_depth_image_problem(const dynem_acquirer* a, dynem_depth_image* img, int* k, char* buf,
+                                                size_t n);
+/* Bytes per depth sample of a valid format (2 or 4). */
+int dynem__depth_sample_bytes(dynem_depth_format format);
+/* acquire.c: the acquirer's depth size, its context, and its scratch for a depth image's
+ * points: 4·w·h + w + h floats, allocated at the first call and kept (NULL: out of memory). */
+void dynem__acquirer_depth_size(const dynem_acquirer* a, int* width, int* height);
+dynem_context* dynem__acquirer_context(const dynem_acquirer* a);
+float* dynem__acquirer_point_scratch(dynem_acquirer* a);
+/* ---- colour frames (colour_convert.c) ---- */
+/* Bytes of a checked colour frame copied tightly by dynem__colour_copy: w·h + w·h/2 for
+ * NV21 and YUV420 (as NV21), 4·w·h for RGBA8. */
+size_t dynem__colour_copy_bytes(const dynem_colour_frame* c);
+/* Copies a checked frame tightly into dst (dynem__colour_copy_bytes), YUV420 as NV21 (V, U
+ * interleaved: the same samples, so the same results), and sets *out to c with the
+ * copy's format, planes and tight strides. */
+void dynem__colour_copy(const dynem_colour_frame* c, uint8_t* dst, dynem_colour_frame* out);
 float dynem__srgb_to_linear(float v);
 float dynem__linear_to_srgb(float v);
 /* Projects a sensor-frame point to pixel coordinates; false when z <= 0. */

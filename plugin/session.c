@@ -23,10 +23,12 @@ typedef enum item_kind { ITEM_COLOUR, ITEM_DEPTH, ITEM_SET_ORIGIN, ITEM_RESET } 
 typedef struct item {
     struct item* next;
     item_kind kind;
+    int is_image;  /* ITEM_DEPTH: a depth image (image) rather than points (depth) */
     dynem_colour_frame colour;
     dynem_depth_frame depth;
+    dynem_depth_image image;
     float origin[3];
-    uint8_t* data; /* owned copy of the points or planes */
+    uint8_t* data; /* owned copy of the points, image rows or planes */
     size_t capacity;
 } item;
 
@@ -145,16 +147,13 @@ static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
     dynem_acquirer_correction(s->acq, &l->correction);
     dynem_sh_stats ps;
     if (dynem_sh_projector_stats(s->projector, &ps) == DYNEM_OK) l->covered_solid_angle = ps.covered_solid_angle;
-    dynem_sh_to_unity_l2(b, (const float(*)[3])l->sh, l->unity_l2, NULL);
-    l->has_dominant_light =
-        b >= 2 && dynem_sh_dominant_light(b, (const float(*)[3])l->sh, l->dominant_direction, l->dominant_colour) ==
-                      DYNEM_OK;
+    dynem_engine_lighting_from_sh(b, (const float(*)[3])l->sh, &l->correction, &l->engine);
 }
 
-static dynem_status process_depth(dynem_session* s, const dynem_depth_frame* f)
+/* After the acquirer processed a depth frame: SH, snapshot, counters. */
+static dynem_status after_depth(dynem_session* s)
 {
-    dynem_status st = dynem_acquirer_submit_depth(s->acq, f);
-    if (st != DYNEM_OK) return st;
+    dynem_status st = DYNEM_OK;
     dynem_frame_stats fs = {.struct_size = sizeof fs};
     dynem_acquirer_last_stats(s->acq, &fs);
     double sh_ms = 0;
@@ -176,6 +175,18 @@ static dynem_status process_depth(dynem_session* s, const dynem_depth_frame* f)
     return st;
 }
 
+static dynem_status process_depth(dynem_session* s, const dynem_depth_frame* f)
+{
+    dynem_status st = dynem_acquirer_submit_depth(s->acq, f);
+    return st == DYNEM_OK ? after_depth(s) : st;
+}
+
+static dynem_status process_depth_image(dynem_session* s, const dynem_depth_image* image)
+{
+    dynem_status st = dynem_acquirer_submit_depth_image(s->acq, image);
+    return st == DYNEM_OK ? after_depth(s) : st;
+}
+
 static dynem_status apply_set_origin(dynem_session* s, const float origin[3])
 {
     dynem_status st = dynem_acquirer_set_origin(s->acq, origin);
@@ -195,7 +206,7 @@ static dynem_status process_item(dynem_session* s, const item* it)
 {
     switch (it->kind) {
     case ITEM_COLOUR: return dynem_acquirer_submit_colour(s->acq, &it->colour);
-    case ITEM_DEPTH: return process_depth(s, &it->depth);
+    case ITEM_DEPTH: return it->is_image ? process_depth_image(s, &it->image) : process_depth(s, &it->depth);
     case ITEM_SET_ORIGIN: return apply_set_origin(s, it->origin);
     case ITEM_RESET: apply_reset(s); return DYNEM_OK;
     }
@@ -242,6 +253,7 @@ static item* take_item(dynem_session* s, item_kind kind, size_t bytes)
         it->capacity = bytes;
     }
     it->kind = kind;
+    it->is_image = 0;
     it->next = NULL;
     return it;
 }
@@ -333,17 +345,12 @@ static dynem_status check_session(const dynem_session* s, const void* arg, const
     return DYNEM_OK;
 }
 
-/* The acquirer's frame-level checks, at push time; for colour, the plane sizes to copy. */
-static dynem_status check_colour(dynem_session* s, dynem_colour_frame* c, size_t* plane_bytes)
+/* The acquirer's frame-level checks, at push time. */
+static dynem_status check_colour(dynem_session* s, dynem_colour_frame* c)
 {
-    char buf[128];
+    char buf[160];
     const char* p = dynem__colour_frame_problem(c, buf, sizeof buf);
-    if (p) return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_colour: %s", p);
-    int nv21 = c->format == DYNEM_PIXEL_NV21;
-    int w = c->camera.width, h = c->camera.height;
-    plane_bytes[0] = (size_t)(nv21 ? w : 4 * w) * h;
-    plane_bytes[1] = nv21 ? (size_t)w * (h / 2) : 0;
-    return DYNEM_OK;
+    return p ? dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_colour: %s", p) : DYNEM_OK;
 }
 
 static dynem_status check_depth(dynem_session* s, const dynem_depth_frame* d)
@@ -351,6 +358,21 @@ static dynem_status check_depth(dynem_session* s, const dynem_depth_frame* d)
     char buf[128];
     const char* p = dynem__acquirer_depth_frame_problem(s->acq, d, buf, sizeof buf);
     return p ? dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_depth: %s", p) : DYNEM_OK;
+}
+
+/* The acquirer's whole-image checks (defaults filled in); *depth_bytes the bytes of the tight
+ * copy of the depth rows and *confidence_bytes of the confidence rows (0 without). */
+static dynem_status check_depth_image(dynem_session* s, dynem_depth_image* img, size_t* depth_bytes,
+                                      size_t* confidence_bytes)
+{
+    char buf[320];
+    int k;
+    const char* p = dynem__acquirer_depth_image_problem(s->acq, img, &k, buf, sizeof buf);
+    if (p) return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_push_depth_image: %s", p);
+    const size_t pixels = (size_t)img->camera.width * img->camera.height;
+    *depth_bytes = pixels * dynem__depth_sample_bytes(img->format);
+    *confidence_bytes = img->confidence ? pixels : 0;
+    return DYNEM_OK;
 }
 
 /* Synchronous mode: the frame passed the push checks and is processed now. */
@@ -362,19 +384,26 @@ static void count_sync_push(dynem_session* s, int depth)
     pthread_mutex_unlock(&s->lock);
 }
 
-/* Copies the planes tightly into it->data. */
-static void copy_colour(item* it, const dynem_colour_frame* c, const size_t* plane_bytes)
+/* Copies rows of `row` bytes, `stride` apart, tightly into dst. */
+static void copy_rows(uint8_t* dst, const uint8_t* src, size_t row, int stride, int rows)
 {
-    it->colour = *c;
-    uint8_t* dst[2] = {it->data, it->data + plane_bytes[0]};
-    for (int p = 0; p < 2 && plane_bytes[p]; ++p) {
-        int rows = p ? c->camera.height / 2 : c->camera.height;
-        size_t row = plane_bytes[p] / (size_t)rows;
-        for (int y = 0; y < rows; ++y) memcpy(dst[p] + row * y, c->planes[p] + (size_t)c->strides[p] * y, row);
-        it->colour.planes[p] = dst[p];
-        it->colour.strides[p] = (int)row;
-    }
-    if (!plane_bytes[1]) it->colour.planes[1] = NULL, it->colour.strides[1] = 0;
+    for (int y = 0; y < rows; ++y) memcpy(dst + row * y, src + (size_t)stride * y, row);
+}
+
+/* Copies a checked image's depth and confidence rows tightly into it->data. */
+static void copy_depth_image(item* it, const dynem_depth_image* img, size_t depth_bytes)
+{
+    const int w = img->camera.width, h = img->camera.height;
+    const size_t row = depth_bytes / (size_t)h;
+    it->is_image = 1;
+    it->image = *img;
+    copy_rows(it->data, img->depth, row, img->depth_stride, h);
+    it->image.depth = it->data;
+    it->image.depth_stride = (int)row;
+    if (!img->confidence) return;
+    copy_rows(it->data + depth_bytes, img->confidence, (size_t)w, img->confidence_stride, h);
+    it->image.confidence = it->data + depth_bytes;
+    it->image.confidence_stride = w;
 }
 
 dynem_status dynem_session_push_colour(dynem_session* s, const dynem_colour_frame* frame)
@@ -382,18 +411,17 @@ dynem_status dynem_session_push_colour(dynem_session* s, const dynem_colour_fram
     dynem_status st = check_session(s, frame, "dynem_session_push_colour", "frame");
     if (st != DYNEM_OK) return st;
     dynem_colour_frame c;
-    size_t bytes[2];
     if ((st = dynem__read_desc(s->ctx, &c, sizeof c, frame, "dynem_colour_frame")) != DYNEM_OK ||
-        (st = check_colour(s, &c, bytes)) != DYNEM_OK)
+        (st = check_colour(s, &c)) != DYNEM_OK)
         return st;
     if (s->d.synchronous) {
         count_sync_push(s, 0);
         if ((st = dynem_acquirer_submit_colour(s->acq, &c)) != DYNEM_OK) record_failure(s, st);
         return st;
     }
-    item* it = take_item(s, ITEM_COLOUR, bytes[0] + bytes[1]);
+    item* it = take_item(s, ITEM_COLOUR, dynem__colour_copy_bytes(&c));
     if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_push_colour: out of memory");
-    copy_colour(it, &c, bytes);
+    dynem__colour_copy(&c, it->data, &it->colour); /* YUV420 as NV21: the acquirer's own copy does the same */
     enqueue(s, it);
     return DYNEM_OK;
 }
@@ -418,6 +446,28 @@ dynem_status dynem_session_push_depth(dynem_session* s, const dynem_depth_frame*
     it->depth = d;
     if (bytes) memcpy(it->data, d.points, bytes);
     it->depth.points = (const float*)(void*)it->data;
+    enqueue(s, it);
+    return DYNEM_OK;
+}
+
+dynem_status dynem_session_push_depth_image(dynem_session* s, const dynem_depth_image* image)
+{
+    const char* fn = "dynem_session_push_depth_image";
+    dynem_status st = check_session(s, image, fn, "image");
+    if (st != DYNEM_OK) return st;
+    dynem_depth_image img;
+    size_t depth_bytes = 0, confidence_bytes = 0;
+    if ((st = dynem__read_desc(s->ctx, &img, sizeof img, image, "dynem_depth_image")) != DYNEM_OK ||
+        (st = check_depth_image(s, &img, &depth_bytes, &confidence_bytes)) != DYNEM_OK)
+        return st;
+    if (s->d.synchronous) {
+        count_sync_push(s, 1);
+        if ((st = process_depth_image(s, &img)) != DYNEM_OK) record_failure(s, st);
+        return st;
+    }
+    item* it = take_item(s, ITEM_DEPTH, depth_bytes + confidence_bytes);
+    if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    copy_depth_image(it, &img, depth_bytes);
     enqueue(s, it);
     return DYNEM_OK;
 }

@@ -1,6 +1,8 @@
 /* unity.c — Unity native rendering plugin (dynem/unity.h): UnityPluginLoad/Unload, the
  * device-event handler, the render-event callbacks (CREATE / DRAW / RELEASE) over a
- * dynem_renderer + dynem_render_asset + dynem_session_draw, and the main-thread setters. */
+ * dynem_renderer + dynem_render_asset + dynem_session_draw, and the main-thread setters.
+ * The draw data arrive in Unity's left-handed world and are converted to dynem's at each
+ * DRAW (view · S, S · model, S = diag(1, 1, −1, 1)). */
 #include "dynem/unity.h"
 #include "dynem/render.h"
 #include "internal.h"
@@ -302,6 +304,20 @@ static int all_finite(const float* v, int n)
     return 1;
 }
 
+static int is_zero(const float* v, int n)
+{
+    for (int i = 0; i < n; ++i)
+        if (v[i] != 0.0f) return 0;
+    return 1;
+}
+
+/* Determinant of a column-major 4×4's upper 3×3, in double. */
+static double model_determinant(const float m[16])
+{
+    double a = m[0], b = m[4], c = m[8], d = m[1], e = m[5], f = m[9], g = m[2], h = m[6], i = m[10];
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
+}
+
 /* Reads and checks a caller's draw data (setter or event data); fails through dynem__fail. */
 static dynem_status read_draw(const dynem_unity_draw* src, dynem_unity_draw* out, const char* fn)
 {
@@ -317,15 +333,40 @@ static dynem_status read_draw(const dynem_unity_draw* src, dynem_unity_draw* out
     if (out->viewport[2] < 0 || out->viewport[3] < 0)
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: negative viewport size %dx%d", fn,
                            out->viewport[2], out->viewport[3]);
+    if (!is_zero(out->model, 16) && !(model_determinant(out->model) < 0))
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT,
+                           "%s: model does not mirror (det %g): it maps the baked glTF's right-handed axes into "
+                           "Unity's left-handed world, so its determinant is negative; for an object imported by "
+                           "glTFast pass transform.localToWorldMatrix * Matrix4x4.Scale(new Vector3(-1, 1, 1))",
+                           fn, model_determinant(out->model));
     return DYNEM_OK;
+}
+
+/* Unity's world → dynem's: S = diag(1, 1, −1, 1) (dynem/engine.h). view · S negates the
+ * view's third column, S · model the model's third row; view · model (what lands on the
+ * screen, and the winding) is unchanged, while the model's rotation, which turns the SH
+ * lighting into the object's frame, becomes a dynem-world one. An all-zero view is Unity's
+ * identity (→ S); an all-zero model is S in Unity terms (→ the dynem identity, zero). */
+static void view_to_dynem(const float unity[16], float out[16])
+{
+    static const float identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+    memcpy(out, is_zero(unity, 16) ? identity : unity, 16 * sizeof *out);
+    for (int r = 0; r < 4; ++r) out[8 + r] = -out[8 + r];
+}
+
+static void model_to_dynem(const float unity[16], float out[16])
+{
+    memcpy(out, unity, 16 * sizeof *out);
+    if (is_zero(unity, 16)) return;
+    for (int c = 0; c < 4; ++c) out[4 * c + 2] = -out[4 * c + 2];
 }
 
 static dynem_render_frame_desc frame_from_draw(const dynem_unity_draw* d)
 {
     dynem_render_frame_desc fd = {.struct_size = sizeof fd, .shadow_opacity = d->shadow_opacity};
-    memcpy(fd.view, d->view, sizeof fd.view);
+    view_to_dynem(d->view, fd.view);
     memcpy(fd.projection, d->projection, sizeof fd.projection);
-    memcpy(fd.model, d->model, sizeof fd.model);
+    model_to_dynem(d->model, fd.model);
     memcpy(fd.shadow_color, d->shadow_color, sizeof fd.shadow_color);
     memcpy(fd.viewport, d->viewport, sizeof fd.viewport);
     if (!fd.viewport[2] && !fd.viewport[3] && g.get_integerv) g.get_integerv(GL_VIEWPORT_ENUM, fd.viewport);

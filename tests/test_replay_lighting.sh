@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # test_replay_lighting.sh — `dynem replay` writes lighting.json whose last coefficients,
 # built by incremental SH updates frame after frame, equal an independent full
-# projection of the final EM file (`dynem sh em.exr`); engine-lighting.json and
-# timings.json are well formed; rejected frames keep the previous lighting.
+# projection of the final EM file (`dynem sh em.exr`); engine-lighting.json's values equal
+# this script's own evaluation of lighting.json's coefficients the way each engine consumes
+# them (Unity ShadeSH9, ARCore hello_ar, three.js getIrradianceAt, main light, ARCore colour
+# correction: dynem/engine.h, docs/ENGINES.md); timings.json is well formed; rejected
+# frames keep the previous lighting.
 set -euo pipefail
 bin="${DYNEM_BIN:?}/dynem"
 tmp=$(mktemp -d)
@@ -28,12 +31,91 @@ const diff = Math.sqrt(last.reduce((s, v, i) => s + (v - ref[i]) ** 2, 0));
 console.log(`incremental vs full projection of em.exr: relative ${(diff / norm).toExponential(2)}`);
 if (!(norm > 0.1) || !(diff / norm < 1e-5)) fail('incremental lighting differs from the full projection');
 const E = JSON.parse(fs.readFileSync(dir + '/engine-lighting.json'));
-const e = E.frames[E.frames.length - 1];
-if (e.unity_l2.length !== 3 || e.unity_l2[0].length !== 9) fail('unity_l2 shape');
-const d = e.dominant_light.direction;
-if (Math.abs(Math.hypot(...d) - 1) > 1e-4) fail('dominant light direction not unit');
+for (const k of ['unity_l2', 'unity_shader', 'main_light', 'arcore_colour_correction', 'arcore_sh', 'webxr_sh'])
+  if (typeof E.layout[k] !== 'string') fail(`layout lacks ${k}`);
+if (E.frames.length !== L.frames.length) fail('engine-lighting.json frame count');
+/* The last accepted frame: its snapshot's correction is the one lighting.json records. */
+const li = L.frames.map((f) => f.accepted).lastIndexOf(true);
+const e = E.frames[li], lf = L.frames[li];
+if (e.index !== lf.index) fail('frame index mismatch');
+if (e.unity_l2.length !== 3 || e.unity_l2[0].length !== 9 || e.unity_shader.length !== 7) fail('unity shapes');
+if (e.arcore_sh.length !== 27 || e.webxr_sh.length !== 27 || e.arcore_colour_correction.length !== 4) fail('27/4 shapes');
+/* Our own evaluation. Basis (dynem/sh.h): polar axis +Y, azimuth atan2(x, z), no
+ * Condon–Shortley phase, by the trigonometric formula; E/π = Σ (Â_l/π) c_lm Y_lm. */
+const c = lf.coeffs.slice(0, 9);
+const basis = ([x, y, z]) => {
+  const ct = y, st = Math.sqrt(Math.max(0, 1 - y * y)), p = Math.atan2(x, z), PI = Math.PI;
+  const k1 = Math.sqrt(3 / (4 * PI)), k2 = Math.sqrt(15 / (4 * PI)), k20 = Math.sqrt(5 / (16 * PI));
+  return [0.5 / Math.sqrt(PI), k1 * st * Math.sin(p), k1 * ct, k1 * st * Math.cos(p),
+          0.5 * k2 * st * st * Math.sin(2 * p), k2 * st * ct * Math.sin(p), k20 * (3 * ct * ct - 1),
+          k2 * st * ct * Math.cos(p), 0.5 * k2 * st * st * Math.cos(2 * p)];
+};
+const lobe = [1, 2 / 3, 2 / 3, 2 / 3, 1 / 4, 1 / 4, 1 / 4, 1 / 4, 1 / 4]; /* Â_l / π */
+const eOverPi = (n, ch) => basis(n).reduce((s, y, i) => s + lobe[i] * c[i][ch] * y, 0);
+const shadeSH9 = (S, n, ch) => {
+  const [x, y, z] = n, A = S[ch], B = S[3 + ch];
+  return A[0] * x + A[1] * y + A[2] * z + A[3] + B[0] * x * y + B[1] * y * z + B[2] * z * z + B[3] * z * x +
+         S[6][ch] * (x * x - y * y);
+};
+const arF = [0.282095, -0.325735, 0.325735, -0.325735, 0.273137, -0.273137, 0.078848, -0.273137, 0.136569];
+const arcore = (a, [x, y, z], ch) => [1, y, z, x, y * x, y * z, 3 * z * z - 1, z * x, x * x - y * y]
+  .reduce((s, P, i) => s + a[3 * i + ch] * arF[i] * P, 0);
+const three = (w, [x, y, z], ch) => {
+  const C = (i) => w[3 * i + ch];
+  return C(0) * 0.886227 + C(1) * 2 * 0.511664 * y + C(2) * 2 * 0.511664 * z + C(3) * 2 * 0.511664 * x +
+         C(4) * 2 * 0.429043 * x * y + C(5) * 2 * 0.429043 * y * z + C(6) * (0.743125 * z * z - 0.247708) +
+         C(7) * 2 * 0.429043 * x * z + C(8) * 0.429043 * (x * x - y * y);
+};
+let peak = 0, errU = 0, errA = 0, errT = 0, errP = 0;
+for (let i = 0; i < 300; ++i) {
+  const y = 1 - 2 * (i + 0.5) / 300, r = Math.sqrt(1 - y * y), p = i * Math.PI * (3 - Math.sqrt(5));
+  const n = [r * Math.cos(p), y, r * Math.sin(p)];
+  for (let ch = 0; ch < 3; ++ch) {
+    const ref = eOverPi(n, ch);
+    peak = Math.max(peak, Math.abs(ref));
+    errU = Math.max(errU, Math.abs(shadeSH9(e.unity_shader, [n[0], n[1], -n[2]], ch) - ref));
+    errA = Math.max(errA, Math.abs(arcore(e.arcore_sh, n, ch) - ref));
+    errT = Math.max(errT, Math.abs(three(e.webxr_sh, n, ch) / Math.PI - ref));
+  }
+}
+for (let ch = 0; ch < 3; ++ch) { /* unity_shader is unity_l2 packed as Unity packs it */
+  const s = e.unity_l2[ch];
+  const want = [[s[3], s[1], s[2], s[0] - s[6]], [s[4], s[5], 3 * s[6], s[7]]];
+  for (let j = 0; j < 4; ++j)
+    errP = Math.max(errP, Math.abs(e.unity_shader[ch][j] - want[0][j]), Math.abs(e.unity_shader[3 + ch][j] - want[1][j]));
+  errP = Math.max(errP, Math.abs(e.unity_shader[6][ch] - s[8]));
+}
+console.log(`engine SH vs own evaluation (relative): Unity ${(errU / peak).toExponential(2)}, ARCore ` +
+            `${(errA / peak).toExponential(2)}, three.js ${(errT / peak).toExponential(2)}`);
+if (!(peak > 0.05) || errU / peak > 1e-5 || errA / peak > 1e-5 || errT / peak > 1e-5 || errP > 1e-5 * peak)
+  fail('engine SH outputs differ from the coefficients\' irradiance');
+/* Main light: luminance-weighted band-1 direction (towards the light), colour C/π with
+ * C = (c1·d)/√(3/4π) per channel; Unity forward = −d with z negated. */
+const lum = [0.2126, 0.7152, 0.0722];
+const v = [1, 2, 3].map((i) => lum.reduce((s, w, ch) => s + w * c[i][ch], 0)), vn = Math.hypot(...v);
+const d = v.map((x) => x / vn), m = e.main_light;
+const near = (a, b, tol) => a.every((x, i) => Math.abs(x - b[i]) <= tol);
+if (!m || !near(m.direction, d, 1e-5)) fail(`main light direction ${m && m.direction} vs ${d}`);
+const K = [0, 1, 2].map((ch) => (c[1][ch] * d[0] + c[2][ch] * d[1] + c[3][ch] * d[2]) / Math.sqrt(3 / (4 * Math.PI)) / Math.PI);
+if (!near(m.colour, K, 1e-5 * Math.max(...K))) fail(`main light colour ${m.colour} vs ${K}`);
+if (!near(m.unity_forward, [-d[0], -d[1], d[2]], 1e-5)) fail(`unity forward ${m.unity_forward}`);
 /* The synthetic room's brightest source is the ceiling light: it must point up. */
-if (!(d[1] > 0.5)) fail(`dominant light should point up, got ${d}`);
+if (!(d[1] > 0.5)) fail(`main light should point up, got ${d}`);
+/* ARCore colour correction: mean radiance (band 0) as the camera sees it (the recorded
+ * correction c_ref = M c_cur + b inverted), G-normalised, gamma-space scales (^(1/2.2)),
+ * sRGB-encoded Rec. 709 luminance. */
+const A = lf.correction, mean = [0, 1, 2].map((ch) => c[0][ch] * 0.5 / Math.sqrt(Math.PI));
+const ident = A.every((x) => x === 0);
+const M = ident ? [[1, 0, 0], [0, 1, 0], [0, 0, 1]] : [0, 1, 2].map((r) => [A[r], A[4 + r], A[8 + r]]);
+const b = ident ? [0, 0, 0] : [A[12], A[13], A[14]], rhs = mean.map((x, r) => x - b[r]);
+const det3 = (m) => m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+                    m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+const seen = [0, 1, 2].map((col) => det3(M.map((row, r) => row.map((x, k) => (k === col ? rhs[r] : x)))) / det3(M));
+const srgb = (x) => (x <= 0.0031308 ? 12.92 * x : 1.055 * Math.pow(x, 1 / 2.4) - 0.055);
+const L709 = seen[0] * 0.2126 + seen[1] * 0.7152 + seen[2] * 0.0722;
+const cc = [Math.pow(seen[0] / seen[1], 1 / 2.2), 1, Math.pow(seen[2] / seen[1], 1 / 2.2), Math.min(1, srgb(L709))];
+console.log(`ARCore colour correction ${e.arcore_colour_correction.map((x) => x.toFixed(4))} vs own ${cc.map((x) => x.toFixed(4))}`);
+if (!(seen[1] > 0) || !near(e.arcore_colour_correction, cc, 1e-5)) fail('ARCore colour correction differs');
 const T = JSON.parse(fs.readFileSync(dir + '/timings.json'));
 if (!T.stages.some((s) => s.stage === 'sh' && s.n === L.frames.filter((f) => f.accepted).length))
   fail('SH timing rows do not match the accepted frames');

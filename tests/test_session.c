@@ -173,12 +173,17 @@ static void test_sync_and_worker_identical(void** state)
     assert_int_equal(l[0].frame_index, l[1].frame_index);
     assert_memory_equal(l[0].sh, l[1].sh, sizeof(float) * 3 * BANDS * BANDS);
     assert_memory_equal(&l[0].correction, &l[1].correction, sizeof l[0].correction);
-    assert_memory_equal(l[0].unity_l2, l[1].unity_l2, sizeof l[0].unity_l2);
+    assert_memory_equal(&l[0].engine, &l[1].engine, sizeof l[0].engine);
     assert_true(l[0].covered_solid_angle == l[1].covered_solid_angle);
     assert_true(l[0].covered_solid_angle > 0.5 && l[0].covered_solid_angle <= 12.567);
     assert_true(l[0].sh[0][0] > 0);
     assert_int_equal(l[0].shade_bands, BANDS);
-    assert_true(l[0].has_dominant_light);
+    assert_true(l[0].engine.has_main_light);
+    /* the snapshot's engine values are dynem/engine.h's of its own coefficients */
+    dynem_engine_lighting e;
+    assert_int_equal(dynem_engine_lighting_from_sh(l[0].bands, (const float(*)[3])l[0].sh, &l[0].correction, &e),
+                     DYNEM_OK);
+    assert_memory_equal(&e, &l[0].engine, sizeof e);
 }
 
 /* A copy of depth frame d with point 0's x NaN: passes the push checks, refused by the

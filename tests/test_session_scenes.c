@@ -3,10 +3,9 @@
  * (skipped, exit 77, when absent). Per frame (worker flushed after each push) and after a
  * burst pushed without waiting (the worker's queue holding many frames at once).
  *
- * The loader is the test's own, small on purpose (stb_image): depth PNG (16-bit mm)
- * subsampled 2× to a 320×240 point cloud, colour PNG as an RGBA8 frame, pose text
- * (row-major 4×4 camera → world). It is not `dynem replay`'s (tools/), and need not give
- * the same numbers: both modes only have to agree with each other. */
+ * The frames come from the tests' own 7-Scenes reader (tests/support/scenes.h): depth
+ * PNG (16-bit mm) subsampled 2× to a 320×240 point cloud, colour PNG as an RGBA8 frame,
+ * pose text (row-major 4×4 camera → world). Both modes only have to agree with each other. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -16,32 +15,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-
-#define STB_IMAGE_STATIC
-#define STB_IMAGE_IMPLEMENTATION
-#define STBI_ONLY_PNG
-#if defined(__GNUC__)
-#    pragma GCC diagnostic ignored "-Wunused-function"
-#    pragma GCC diagnostic push
-#    pragma GCC diagnostic ignored "-Wsign-compare"
-#endif
-#include <stb_image.h>
-#if defined(__GNUC__)
-#    pragma GCC diagnostic pop
-#endif
 
 #include "dynem/session.h"
+#include "scenes.h"
 
 enum { FRAMES = 12, FIRST = 150, DW = 320, DH = 240, BANDS = 4 };
 
 typedef struct scene_frame {
+    dynem__scenes_frame raw;
     float* points;              /* DW·DH·4, point_count used */
     uint32_t point_count;
-    uint8_t* rgba;
-    int cw, ch;
-    float pose[16];             /* column-major */
-    double timestamp;
 } scene_frame;
 
 static char dir[4096];
@@ -50,64 +33,33 @@ static scene_frame frames[FRAMES];
 
 /* ---------------------------------------------------------------- loader */
 
-static int read_floats(const char* path, float* out, int n)
-{
-    FILE* f = fopen(path, "r");
-    int got = 0;
-    while (f && got < n && fscanf(f, "%f", &out[got]) == 1) got++;
-    if (f) fclose(f);
-    return got == n ? 0 : -1;
-}
-
 static int load_frame(int id, scene_frame* f)
 {
-    char p[4200];
-    float m[16];
-    snprintf(p, sizeof p, "%s/frame-%06d.pose.txt", dir, id);
-    if (read_floats(p, m, 16)) return -1;
-    for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) f->pose[4 * c + r] = m[4 * r + c];
-    int w, h, n;
-    snprintf(p, sizeof p, "%s/frame-%06d.depth.png", dir, id);
-    stbi_us* z = stbi_load_16(p, &w, &h, &n, 1);
-    if (!z || w != 2 * DW || h != 2 * DH) return stbi_image_free(z), -1;
-    f->points = malloc(sizeof(float) * 4 * DW * DH);
-    f->point_count = 0;
-    for (int y = 0; y < DH; ++y)
-        for (int x = 0; x < DW; ++x) {
-            uint16_t raw = z[(size_t)(2 * y) * w + 2 * x];
-            if (!raw) continue; /* 0 = no measurement */
-            float d = raw / 1000.0f, *q = &f->points[4 * f->point_count++];
-            q[0] = (2 * x - K[2]) / K[0] * d, q[1] = (2 * y - K[3]) / K[1] * d, q[2] = d, q[3] = 1;
-        }
-    stbi_image_free(z);
-    snprintf(p, sizeof p, "%s/frame-%06d.color.png", dir, id);
-    f->rgba = stbi_load(p, &f->cw, &f->ch, &n, 4);
-    f->timestamp = id / 30.0;
-    return f->rgba ? 0 : -1;
+    if (dynem__scenes_load(dir, id, &f->raw)) return -1;
+    if (f->raw.width != 2 * DW || f->raw.height != 2 * DH || !(f->points = malloc(sizeof(float) * 4 * DW * DH)))
+        return -1;
+    dynem__scenes_points(&f->raw, K, 2, f->points, &f->point_count);
+    return 0;
 }
 
 static void frame_descs(const scene_frame* f, dynem_colour_frame* c, dynem_depth_frame* d)
 {
-    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_RGBA8, .planes = {f->rgba},
-                              .timestamp = f->timestamp};
-    c->camera = (dynem_camera){.width = f->cw, .height = f->ch, .intrinsics = {.fx = K[0], .fy = K[1], .cx = K[2], .cy = K[3]}};
-    memcpy(c->camera.pose, f->pose, sizeof f->pose);
+    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_RGBA8, .planes = {f->raw.rgba},
+                              .timestamp = f->raw.timestamp};
+    c->camera = (dynem_camera){.width = f->raw.colour_width, .height = f->raw.colour_height,
+                               .intrinsics = {.fx = K[0], .fy = K[1], .cx = K[2], .cy = K[3]}};
+    memcpy(c->camera.pose, f->raw.pose, sizeof f->raw.pose);
     *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = f->points, .point_count = f->point_count,
-                             .timestamp = f->timestamp};
+                             .timestamp = f->raw.timestamp};
     d->camera = (dynem_camera){.width = DW, .height = DH,
                                .intrinsics = {.fx = K[0] / 2, .fy = K[1] / 2, .cx = K[2] / 2, .cy = K[3] / 2}};
-    memcpy(d->camera.pose, f->pose, sizeof f->pose);
+    memcpy(d->camera.pose, f->raw.pose, sizeof f->raw.pose);
 }
 
 static int group_setup(void** state)
 {
     (void)state;
-    float k[9];
-    char p[4200];
-    snprintf(p, sizeof p, "%s/camera-intrinsics.txt", dir);
-    if (read_floats(p, k, 9)) return -1;
-    K[0] = k[0], K[1] = k[4], K[2] = k[2], K[3] = k[5];
+    if (dynem__scenes_intrinsics(dir, K)) return -1;
     for (int i = 0; i < FRAMES; ++i)
         if (load_frame(FIRST + i, &frames[i])) {
             fprintf(stderr, "cannot load 7-Scenes frame %d from %s\n", FIRST + i, dir);
@@ -119,7 +71,7 @@ static int group_setup(void** state)
 static int group_teardown(void** state)
 {
     (void)state;
-    for (int i = 0; i < FRAMES; ++i) free(frames[i].points), stbi_image_free(frames[i].rgba);
+    for (int i = 0; i < FRAMES; ++i) free(frames[i].points), dynem__scenes_free(&frames[i].raw);
     return 0;
 }
 
@@ -132,7 +84,7 @@ static dynem_session* session_new(dynem_context* ctx, int synchronous)
     d.acquirer = (dynem_acquirer_desc){.struct_size = sizeof d.acquirer, .depth_width = DW, .depth_height = DH,
                                        .em_width = 512, .em_height = 256};
     for (int r = 0; r < 3; ++r) /* 1 m in front of the first camera, as `dynem replay` */
-        d.acquirer.origin[r] = frames[0].pose[12 + r] + frames[0].pose[8 + r];
+        d.acquirer.origin[r] = frames[0].raw.pose[12 + r] + frames[0].raw.pose[8 + r];
     dynem_session* s = NULL;
     assert_int_equal(dynem_session_create(ctx, &d, &s), DYNEM_OK);
     return s;
@@ -158,10 +110,7 @@ static dynem_session_lighting canonical(const dynem_session_lighting* l)
     memcpy(c.sh, l->sh, sizeof c.sh);
     c.correction = l->correction;
     c.covered_solid_angle = l->covered_solid_angle;
-    memcpy(c.unity_l2, l->unity_l2, sizeof c.unity_l2);
-    c.has_dominant_light = l->has_dominant_light;
-    memcpy(c.dominant_direction, l->dominant_direction, sizeof c.dominant_direction);
-    memcpy(c.dominant_colour, l->dominant_colour, sizeof c.dominant_colour);
+    c.engine = l->engine; /* all floats and one int: no padding */
     const dynem_frame_stats* s = &l->stats;
     dynem_frame_stats* t = &c.stats;
     t->index = s->index, t->timestamp = s->timestamp, t->colour_timestamp = s->colour_timestamp;
@@ -227,12 +176,7 @@ static void test_worker_and_sync_identical(void** state)
 
 int main(void)
 {
-    snprintf(dir, sizeof dir, "%s/rgbd/7scenes", getenv("DYNEM_DATA_DIR") ? getenv("DYNEM_DATA_DIR") : DYNEM_DATA_DIR);
-    struct stat sb;
-    if (stat(dir, &sb) != 0) {
-        fprintf(stderr, "test_session_scenes: skipped, %s is absent\n", dir);
-        return 77;
-    }
+    if (dynem__scenes_dir(DYNEM_DATA_DIR, dir, sizeof dir)) return 77;
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_worker_and_sync_identical),
     };

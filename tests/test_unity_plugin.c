@@ -1,11 +1,15 @@
 /* test_unity_plugin.c — plays Unity against the built libdynem.so (dynem/unity.h): the
  * library is dlopen'ed and UnityPluginLoad / the render-event callbacks are taken with
  * dlsym, as Unity does; IUnityInterfaces / IUnityGraphics are fakes that record what the
- * plugin registers and reserves. With OpenGLES30 on an EGL surfaceless context: CREATE /
- * DRAW / RELEASE draw exactly the renderer's own dynem_session_draw of the same frame, and
- * the GL state set before the event is the same after. With Vulkan: nothing drawn, one
- * log line naming the renderer. Events before load and unknown ids are ignored, NULL or
- * bad setter arguments refused, and load/unload runs 100 times (ASan checks for leaks). */
+ * plugin registers and reserves (tests/support/fake_unity.h). The draw data are built as
+ * Unity builds them (left-handed world: a glTFast-imported sphere, a LookRotation camera).
+ * With OpenGLES30 on an EGL surfaceless context: CREATE / DRAW / RELEASE draw exactly the
+ * renderer's own dynem_session_draw of the same frame with the matrices converted to the
+ * dynem world (view · S, S · model, S = diag(1, 1, −1, 1)), and the GL state set before the
+ * event is the same after; the lit side of the sphere is where the light is in Unity's
+ * world (unconverted matrices light the other side). With Vulkan: nothing drawn, one log
+ * line naming the renderer. Events before load and unknown ids are ignored, NULL or bad
+ * setter arguments refused, and load/unload runs 100 times (ASan checks for leaks). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -13,7 +17,6 @@
 #include <cmocka.h>
 
 #include <cglm/cglm.h>
-#include <dlfcn.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,105 +27,34 @@
 #include <GLES3/gl3.h>
 
 #include "dynem/bake.h"
+#include "dynem/sh.h"
 #include "dynem/unity.h"
+#include "fake_unity.h"
 #include "headless.h"
 #include "meshgen.h"
 #include "synth.h"
 
 enum { W = 160, H = 120, FRAMES = 6, DW = 112, DH = 86, BANDS = 3, EVENT_BASE = 4000 };
 
-/* ---------------------------------------------------------------- the plugin, by dlsym */
-static struct {
-    void* library;
-    void (*load)(dynem_unity_interfaces*);
-    void (*unload)(void);
-    dynem_unity_render_event_fn (*event_func)(void);
-    dynem_unity_render_event_and_data_fn (*event_and_data_func)(void);
-    int (*event_id)(dynem_unity_event);
-    dynem_status (*set_session)(dynem_session*);
-    dynem_status (*set_asset_path)(const char*);
-    dynem_status (*set_draw)(const dynem_unity_draw*);
-    void (*set_logger)(dynem_log_fn, void*);
-} plugin;
-
-static void* symbol(const char* name)
-{
-    void* p = dlsym(plugin.library, name);
-    if (!p) fprintf(stderr, "test_unity_plugin: %s not exported: %s\n", name, dlerror());
-    return p;
-}
-#define BIND(field, name) (*(void**)&plugin.field = symbol(name)) != NULL
+/* ---------------------------------------------------------------- the plugin and fake Unity */
+static dynem__unity_plugin plugin;
+static dynem__fake_unity* fake;
 
 static int open_plugin(void)
 {
-    char path[4096];
+    char path[4096], why[512];
     const char* build = getenv("DYNEM_BUILD_DIR");
     if (build) snprintf(path, sizeof path, "%s/lib/libdynem.so", build);
     else snprintf(path, sizeof path, "%s/../lib/libdynem.so", DYNEM_BIN_DIR);
-    if (!(plugin.library = dlopen(path, RTLD_NOW | RTLD_LOCAL))) {
-        fprintf(stderr, "test_unity_plugin: dlopen %s: %s\n", path, dlerror());
+    fake = dynem__fake_unity_state();
+    if (dynem__unity_plugin_open(path, &plugin, why, sizeof why)) {
+        fprintf(stderr, "test_unity_plugin: %s\n", why);
         return 1;
     }
-    int ok = BIND(load, "UnityPluginLoad") && BIND(unload, "UnityPluginUnload") &&
-             BIND(event_func, "dynem_unity_render_event_func") &&
-             BIND(event_and_data_func, "dynem_unity_render_event_and_data_func") &&
-             BIND(event_id, "dynem_unity_event_id") && BIND(set_session, "dynem_unity_set_session") &&
-             BIND(set_asset_path, "dynem_unity_set_asset_path") && BIND(set_draw, "dynem_unity_set_draw") &&
-             BIND(set_logger, "dynem_unity_set_logger");
-    return ok ? 0 : 1;
+    return 0;
 }
 
-/* ---------------------------------------------------------------- fake Unity */
-static struct {
-    int renderer;
-    dynem_unity_device_event_fn callback;
-    int registrations, unregistrations, reserved_count, next_id;
-} fake;
-
-static int fake_get_renderer(void) { return fake.renderer; }
-static void fake_register(dynem_unity_device_event_fn f) { fake.callback = f, ++fake.registrations; }
-static void fake_unregister(dynem_unity_device_event_fn f)
-{
-    if (f == fake.callback) fake.callback = NULL;
-    ++fake.unregistrations;
-}
-static int fake_reserve(int count)
-{
-    fake.reserved_count = count;
-    int first = fake.next_id;
-    fake.next_id += count;
-    return first;
-}
-static dynem_unity_graphics fake_graphics = {fake_get_renderer, fake_register, fake_unregister, fake_reserve};
-static void* fake_get_split(uint64_t high, uint64_t low)
-{
-    return high == 0x7CBA0A9CA4DDB544ULL && low == 0x8C5AD4926EB17B11ULL ? &fake_graphics : NULL;
-}
-static void* fake_get(dynem_unity_guid guid) { return fake_get_split(guid.high, guid.low); }
-static void fake_register_interface(dynem_unity_guid guid, void* p) { (void)guid, (void)p; }
-static void fake_register_split(uint64_t h, uint64_t l, void* p) { (void)h, (void)l, (void)p; }
-static dynem_unity_interfaces fake_interfaces = {fake_get, fake_register_interface, fake_get_split,
-                                                 fake_register_split};
-
-static void load_as(int renderer)
-{
-    fake.renderer = renderer;
-    fake.next_id = EVENT_BASE;
-    plugin.load(&fake_interfaces);
-}
-
-/* the plugin's log lines */
-static struct {
-    int count;
-    char last[512];
-} logged;
-
-static void capture_log(dynem_log_level level, const char* message, void* user)
-{
-    (void)level, (void)user;
-    ++logged.count;
-    snprintf(logged.last, sizeof logged.last, "%s", message);
-}
+static void load_as(int renderer) { dynem__unity_plugin_load_as(&plugin, renderer, EVENT_BASE); }
 
 /* ---------------------------------------------------------------- GL fixtures */
 static struct {
@@ -235,7 +167,7 @@ static int gl_setup(void)
     if (baked == 77) fprintf(stderr, "test_unity_plugin: skipped, this build cannot bake: %s\n", dynem_last_error());
     if (baked) return baked;
     if (make_session()) return 1;
-    plugin.set_logger(capture_log, NULL);
+    plugin.set_logger(dynem__fake_unity_log, NULL);
     return 0;
 }
 
@@ -248,33 +180,80 @@ static void gl_teardown(void)
     dynem_context_destroy(g.ctx);
     dynem_headless_destroy(g.headless);
     if (g.asset_path[0]) unlink(g.asset_path);
-    if (plugin.library) dlclose(plugin.library);
+    dynem__unity_plugin_close(&plugin);
 }
 
 /* ---------------------------------------------------------------- helpers */
 
-/* An engine camera as Unity gives it: a GL look-at and a GL frustum (column-major). */
+/* A Unity scene with its matrices built as Unity builds them (left-handed world, +Y up):
+ * the baked sphere (meshgen: radius 1, centre (0, 1, 0) in its glTF axes) imported by
+ * glTFast, which negates x, placed at OBJECT_POS and turned OBJECT_YAW about +Y; a camera
+ * at CAMERA_POS looking at the sphere's centre along Unity +x, so the screen's right is
+ * Unity −z, the dynem world's +z. */
+static const vec3 object_pos = {0.1f, 0.0f, 0.2f};
+static const float object_yaw = 0.5f; /* radians */
+static const vec3 camera_pos = {-3.4f, 1.9f, 0.2f};
+static const mat4 mirror_z = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, -1, 0}, {0, 0, 0, 1}}; /* S */
+static const mat4 gltfast_flip = {{-1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}, {0, 0, 0, 1}};
+
+static void sphere_centre(vec3 out) { glm_vec3_add((float*)object_pos, (vec3){0, 1, 0}, out); }
+
+/* transform.localToWorldMatrix of the sphere's GameObject (Unity-local → Unity world). */
+static void object_local_to_world(mat4 out)
+{
+    float c = cosf(object_yaw), s = sinf(object_yaw); /* Quaternion.Euler(0, yaw, 0) */
+    mat4 m = {{c, 0, -s, 0}, {0, 1, 0, 0}, {s, 0, c, 0}, {object_pos[0], object_pos[1], object_pos[2], 1}};
+    glm_mat4_copy(m, out);
+}
+
+/* Camera.worldToCameraMatrix: Scale(1, 1, −1) · the inverse of the camera's
+ * localToWorldMatrix, whose columns are Quaternion.LookRotation's right = up × forward,
+ * up, forward (Unity's Vector3.Cross), and the position. */
+static void unity_world_to_camera(mat4 out)
+{
+    vec3 target, forward, right, up = {0, 1, 0};
+    sphere_centre(target);
+    glm_vec3_sub(target, (float*)camera_pos, forward);
+    glm_vec3_normalize(forward);
+    glm_vec3_cross(up, forward, right);
+    glm_vec3_normalize(right);
+    glm_vec3_cross(forward, right, up);
+    mat4 camera = {{right[0], right[1], right[2], 0}, {up[0], up[1], up[2], 0},
+                   {forward[0], forward[1], forward[2], 0}, {camera_pos[0], camera_pos[1], camera_pos[2], 1}};
+    mat4 inverse;
+    glm_mat4_inv(camera, inverse);
+    glm_mat4_mul((vec4*)mirror_z, inverse, out);
+}
+
+/* What C# passes (dynem/unity.h): view = worldToCameraMatrix, model = localToWorldMatrix ·
+ * Scale(−1, 1, 1) (the baked glTF's axes → Unity world), a GL projection. */
 static dynem_unity_draw engine_draw(void)
 {
     dynem_unity_draw d = {.struct_size = sizeof d, .viewport = {0, 0, W, H}, .shadow_opacity = 0.8f};
-    mat4 projection, view, model;
+    mat4 projection, view, local_to_world, model;
     glm_perspective(glm_rad(50.0f), (float)W / H, 0.1f, 50.0f, projection);
-    vec3 eye = {1.6f, 2.1f, -3.4f}, target = {0, 0.8f, 0}, up = {0, 1, 0};
-    glm_lookat(eye, target, up, view);
-    glm_translate_make(model, (vec3){0.1f, 0, 0.2f});
+    unity_world_to_camera(view);
+    object_local_to_world(local_to_world);
+    glm_mat4_mul(local_to_world, (vec4*)gltfast_flip, model);
     memcpy(d.projection, projection, sizeof d.projection);
     memcpy(d.view, view, sizeof d.view);
     memcpy(d.model, model, sizeof d.model);
     return d;
 }
 
-/* The renderer's own frame for the same draw data. */
+/* The renderer's own frame for the same draw data in the dynem world: view · S, S · model
+ * (dynem/unity.h FRAMES). */
 static dynem_render_frame_desc reference_frame(const dynem_unity_draw* d)
 {
     dynem_render_frame_desc fd = {.struct_size = sizeof fd, .shadow_opacity = d->shadow_opacity};
-    memcpy(fd.view, d->view, sizeof fd.view);
+    mat4 view, model, converted;
+    memcpy(view, d->view, sizeof view);
+    memcpy(model, d->model, sizeof model);
+    glm_mat4_mul(view, (vec4*)mirror_z, converted);
+    memcpy(fd.view, converted, sizeof fd.view);
+    glm_mat4_mul((vec4*)mirror_z, model, converted);
+    memcpy(fd.model, converted, sizeof fd.model);
     memcpy(fd.projection, d->projection, sizeof fd.projection);
-    memcpy(fd.model, d->model, sizeof fd.model);
     memcpy(fd.viewport, d->viewport, sizeof fd.viewport);
     fd.camera.width = W, fd.camera.height = H;
     return fd;
@@ -302,7 +281,7 @@ static size_t object_pixels(const uint8_t* img)
     return n;
 }
 
-static void event(dynem_unity_event which) { plugin.event_func()(plugin.event_id(which)); }
+static void event(dynem_unity_event which) { dynem__unity_plugin_event(&plugin, which); }
 
 /* GL state an engine leaves bound around a plugin event. */
 typedef struct {
@@ -342,11 +321,11 @@ static GLuint engine_program(void)
 static void test_gles30_draws_the_renderers_pixels(void** state)
 {
     (void)state;
-    logged.count = 0;
+    fake->log_count = 0;
     load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
-    assert_non_null(fake.callback);
-    assert_int_equal(fake.reserved_count, 3);
-    assert_int_equal(logged.count, 0);
+    assert_non_null(fake->callback);
+    assert_int_equal(fake->reserved_count, 3);
+    assert_int_equal(fake->log_count, 0);
     for (int k = 0; k < 3; ++k) assert_int_equal(plugin.event_id((dynem_unity_event)k), EVENT_BASE + k);
     dynem_unity_draw d = engine_draw();
     assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
@@ -370,8 +349,8 @@ static void test_gles30_draws_the_renderers_pixels(void** state)
     assert_memory_equal(&before, &after, sizeof before);
     assert_int_equal(after.program, (GLint)program);
     assert_int_equal(after.vao, (GLint)vao);
-    if (logged.count) print_error("plugin logged: %s\n", logged.last);
-    assert_int_equal(logged.count, 0);
+    if (fake->log_count) print_error("plugin logged: %s\n", fake->log_last);
+    assert_int_equal(fake->log_count, 0);
     dynem_headless_read_rgba(g.headless, image_a);
     print_message("object covers %zu of %d pixels\n", object_pixels(image_a), W * H);
     assert_true(object_pixels(image_a) > (size_t)W * H / 20);
@@ -393,6 +372,20 @@ static void test_gles30_draws_the_renderers_pixels(void** state)
     dynem_headless_read_rgba(g.headless, image_a);
     assert_memory_equal(image_a, image_b, sizeof image_a);
 
+    /* an all-zero model is S: the object's axes are the dynem world's (model identity there) */
+    dynem_unity_draw zero_model = d;
+    memset(zero_model.model, 0, sizeof zero_model.model);
+    clear_to_magenta();
+    plugin.event_and_data_func()(plugin.event_id(DYNEM_UNITY_EVENT_DRAW), &zero_model);
+    dynem_headless_read_rgba(g.headless, image_a);
+    dynem_render_frame_desc identity_model = reference_frame(&d);
+    memset(identity_model.model, 0, sizeof identity_model.model);
+    clear_to_magenta();
+    assert_int_equal(dynem_session_draw(g.session, g.renderer, g.asset, &identity_model), DYNEM_OK);
+    dynem_headless_read_rgba(g.headless, image_b);
+    assert_true(object_pixels(image_b) > (size_t)W * H / 20);
+    assert_memory_equal(image_a, image_b, sizeof image_a);
+
     /* after RELEASE, DRAW draws nothing and says so once */
     event(DYNEM_UNITY_EVENT_RELEASE);
     clear_to_magenta();
@@ -400,25 +393,147 @@ static void test_gles30_draws_the_renderers_pixels(void** state)
     event(DYNEM_UNITY_EVENT_DRAW);
     dynem_headless_read_rgba(g.headless, image_a);
     assert_true(all_magenta(image_a));
-    assert_int_equal(logged.count, 1);
-    assert_non_null(strstr(logged.last, "no renderer"));
+    assert_int_equal(fake->log_count, 1);
+    assert_non_null(strstr(fake->log_last, "no renderer"));
     plugin.unload();
-    assert_null(fake.callback);
+    assert_null(fake->callback);
     assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_DRAW), -1);
     g.UseProgram(0);
     g.DeleteProgram(program);
     g.DeleteVertexArrays(1, &vao);
 }
 
+static void expect_refused(dynem_status got, const char* message)
+{
+    assert_int_equal(got, DYNEM_ERROR_INVALID_ARGUMENT);
+    if (!strstr(dynem_last_error(), message)) print_error("\"%s\" lacks \"%s\"\n", dynem_last_error(), message);
+    assert_non_null(strstr(dynem_last_error(), message));
+}
+
+static double luminance(const float rgb[3]) { return 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]; }
+
+/* Screen pixel (column, row from the top) of a Unity world point through the draw data. */
+static void project(const dynem_unity_draw* d, const vec3 unity_point, float* col, float* row)
+{
+    mat4 projection, view, clip;
+    memcpy(projection, d->projection, sizeof projection);
+    memcpy(view, d->view, sizeof view);
+    glm_mat4_mul(projection, view, clip);
+    vec4 p = {unity_point[0], unity_point[1], unity_point[2], 1}, q;
+    glm_mat4_mulv(clip, p, q);
+    *col = (q[0] / q[3] + 1) * 0.5f * W - 0.5f;
+    *row = (1 - q[1] / q[3]) * 0.5f * H - 0.5f;
+}
+
+/* Mean luminance of the sphere's right half on screen minus its left half: pixels 0.2–0.8
+ * projected radii left and right of its centre, within 0.3 radii of the centre row (inside
+ * the disc, above the shadow plane). */
+static double right_minus_left(const uint8_t* img, const dynem_unity_draw* d)
+{
+    vec3 centre, top;
+    float cx, cy, tx, ty;
+    sphere_centre(centre);
+    glm_vec3_add(centre, (vec3){0, 1, 0}, top);
+    project(d, centre, &cx, &cy);
+    project(d, top, &tx, &ty);
+    float radius = cy - ty;
+    double sum[2] = {0, 0};
+    int count[2] = {0, 0};
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            float dx = (x - cx) / radius, dy = (y - cy) / radius;
+            if (fabsf(dy) > 0.3f || fabsf(dx) < 0.2f || fabsf(dx) > 0.8f) continue;
+            const uint8_t* p = img + 4 * ((size_t)y * W + x);
+            float rgb[3] = {p[0], p[1], p[2]};
+            sum[dx > 0] += luminance(rgb), ++count[dx > 0];
+        }
+    assert_true(count[0] > 20 && count[1] > 20);
+    return sum[1] / count[1] - sum[0] / count[0];
+}
+
+/* The session's lighting is in the dynem world; Unity's world is its mirror in z. The
+ * camera looks along Unity +x, so the screen's right is Unity −z = dynem +z: the brighter
+ * half of the sphere must be the one whose normals point where the SH irradiance is the
+ * larger of E(dynem +z) and E(dynem −z). The same draw data handed to the renderer as if
+ * they were dynem-world matrices (the old plugin, with the object's axes taken as
+ * Unity-local ones) light the other half: the check tells the two apart. */
+static void test_lighting_comes_from_where_it_is_in_unity(void** state)
+{
+    (void)state;
+    dynem_session_lighting l = {.struct_size = sizeof l};
+    assert_int_equal(dynem_session_lighting_get(g.session, &l), DYNEM_OK);
+    float plus[3], minus[3];
+    assert_int_equal(dynem_sh_irradiance(l.bands, (const float(*)[3])l.sh, (float[3]){0, 0, 1}, plus), DYNEM_OK);
+    assert_int_equal(dynem_sh_irradiance(l.bands, (const float(*)[3])l.sh, (float[3]){0, 0, -1}, minus), DYNEM_OK);
+    double gradient = luminance(plus) - luminance(minus);
+    print_message("E(+z) %.4f, E(-z) %.4f (luminance)\n", luminance(plus), luminance(minus));
+    assert_true(fabs(gradient) > 0.1 * (luminance(plus) + luminance(minus))); /* a side to see */
+
+    fake->log_count = 0;
+    load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    dynem_unity_draw d = engine_draw();
+    assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
+    assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
+    assert_int_equal(plugin.set_draw(&d), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE);
+    clear_to_magenta();
+    event(DYNEM_UNITY_EVENT_DRAW);
+    assert_int_equal(fake->log_count, 0);
+    dynem_headless_read_rgba(g.headless, image_a);
+    double seen = right_minus_left(image_a, &d);
+
+    dynem_render_frame_desc unconverted = reference_frame(&d);
+    mat4 local_to_world;
+    object_local_to_world(local_to_world);
+    memcpy(unconverted.view, d.view, sizeof unconverted.view);
+    memcpy(unconverted.model, local_to_world, sizeof unconverted.model);
+    clear_to_magenta();
+    assert_int_equal(dynem_session_draw(g.session, g.renderer, g.asset, &unconverted), DYNEM_OK);
+    dynem_headless_read_rgba(g.headless, image_b);
+    double mirrored = right_minus_left(image_b, &d);
+    print_message("right - left: %.2f converted, %.2f unconverted (sRGB luminance)\n", seen, mirrored);
+    assert_true(seen * gradient > 0);
+    assert_true(mirrored * gradient < 0);
+    event(DYNEM_UNITY_EVENT_RELEASE);
+    plugin.unload();
+}
+
+/* The Unity camera's worldToCameraMatrix times S is the right-handed look-at of the
+ * mirrored scene (eye and target with z negated): the conversion the plugin applies is the
+ * change of world, not just a sign flip that happens to keep the pixels. A model whose
+ * determinant is positive (no importer flip) is refused with the reason. */
+static void test_conversion_is_the_mirrored_scene(void** state)
+{
+    (void)state;
+    dynem_unity_draw d = engine_draw();
+    dynem_render_frame_desc fd = reference_frame(&d);
+    vec3 eye = {camera_pos[0], camera_pos[1], -camera_pos[2]}, target, up = {0, 1, 0};
+    sphere_centre(target);
+    target[2] = -target[2];
+    mat4 look;
+    glm_lookat(eye, target, up, look);
+    const float* expected = &look[0][0];
+    for (int i = 0; i < 16; ++i) assert_float_equal(fd.view[i], expected[i], 1e-5);
+
+    load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    dynem_unity_draw proper = d;
+    mat4 local_to_world;
+    object_local_to_world(local_to_world);
+    memcpy(proper.model, local_to_world, sizeof proper.model);
+    expect_refused(plugin.set_draw(&proper), "model does not mirror");
+    expect_refused(plugin.set_draw(&proper), "localToWorldMatrix * Matrix4x4.Scale(new Vector3(-1, 1, 1))");
+    plugin.unload();
+}
+
 static void test_vulkan_draws_nothing_and_says_so_once(void** state)
 {
     (void)state;
-    logged.count = 0;
+    fake->log_count = 0;
     load_as(DYNEM_UNITY_RENDERER_VULKAN);
-    assert_int_equal(logged.count, 1);
-    print_message("logged: %s\n", logged.last);
-    assert_non_null(strstr(logged.last, "dynem: Unity renderer Vulkan (21) is not supported"));
-    assert_non_null(strstr(logged.last, "nothing will be drawn"));
+    assert_int_equal(fake->log_count, 1);
+    print_message("logged: %s\n", fake->log_last);
+    assert_non_null(strstr(fake->log_last, "dynem: Unity renderer Vulkan (21) is not supported"));
+    assert_non_null(strstr(fake->log_last, "nothing will be drawn"));
     dynem_unity_draw d = engine_draw();
     assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
     assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
@@ -432,16 +547,9 @@ static void test_vulkan_draws_nothing_and_says_so_once(void** state)
     }
     dynem_headless_read_rgba(g.headless, image_a);
     assert_true(all_magenta(image_a));
-    assert_int_equal(logged.count, 1);
+    assert_int_equal(fake->log_count, 1);
     plugin.unload();
-    assert_null(fake.callback);
-}
-
-static void expect_refused(dynem_status got, const char* message)
-{
-    assert_int_equal(got, DYNEM_ERROR_INVALID_ARGUMENT);
-    if (!strstr(dynem_last_error(), message)) print_error("\"%s\" lacks \"%s\"\n", dynem_last_error(), message);
-    assert_non_null(strstr(dynem_last_error(), message));
+    assert_null(fake->callback);
 }
 
 static void test_misuse_is_ignored_or_refused(void** state)
@@ -452,14 +560,14 @@ static void test_misuse_is_ignored_or_refused(void** state)
     assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_CREATE), -1);
     for (int id = -2; id < 4; ++id) plugin.event_func()(id);
     plugin.event_func()(EVENT_BASE);
-    logged.count = 0;
+    fake->log_count = 0;
     plugin.load(NULL);
-    assert_int_equal(logged.count, 1);
-    assert_non_null(strstr(logged.last, "IUnityInterfaces is NULL"));
-    dynem_unity_interfaces wrong = fake_interfaces;
+    assert_int_equal(fake->log_count, 1);
+    assert_non_null(strstr(fake->log_last, "IUnityInterfaces is NULL"));
+    dynem_unity_interfaces wrong = *dynem__fake_unity_interfaces();
     wrong.GetInterfaceSplit = NULL;
     plugin.load(&wrong);
-    assert_int_equal(logged.count, 2);
+    assert_int_equal(fake->log_count, 2);
     assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_CREATE), -1);
     plugin.unload(); /* not loaded: nothing */
 
@@ -493,25 +601,25 @@ static void test_misuse_is_ignored_or_refused(void** state)
     bad.struct_size = sizeof bad + 4;
     assert_int_equal(plugin.set_draw(&bad), DYNEM_ERROR_UNSUPPORTED);
     /* a CREATE with a missing asset file: one line, then DRAW draws nothing */
-    logged.count = 0;
+    fake->log_count = 0;
     assert_int_equal(plugin.set_asset_path("/nonexistent/dynem.glb"), DYNEM_OK);
     event(DYNEM_UNITY_EVENT_CREATE);
-    assert_int_equal(logged.count, 1);
-    assert_non_null(strstr(logged.last, "CREATE event: asset"));
+    assert_int_equal(fake->log_count, 1);
+    assert_non_null(strstr(fake->log_last, "CREATE event: asset"));
     event(DYNEM_UNITY_EVENT_DRAW);
     event(DYNEM_UNITY_EVENT_DRAW);
-    assert_int_equal(logged.count, 2);
+    assert_int_equal(fake->log_count, 2);
     dynem_headless_read_rgba(g.headless, image_a);
     assert_true(all_magenta(image_a));
     event(DYNEM_UNITY_EVENT_RELEASE);
     plugin.unload();
-    assert_int_equal(fake.unregistrations, fake.registrations);
+    assert_int_equal(fake->unregistrations, fake->registrations);
 }
 
 static void test_load_unload_100_times(void** state)
 {
     (void)state;
-    int registrations = fake.registrations;
+    int registrations = fake->registrations;
     for (int i = 0; i < 100; ++i) {
         load_as(i % 2 ? DYNEM_UNITY_RENDERER_OPENGLCORE : DYNEM_UNITY_RENDERER_OPENGLES30);
         assert_int_equal(plugin.event_id(DYNEM_UNITY_EVENT_RELEASE), EVENT_BASE + 2);
@@ -521,10 +629,10 @@ static void test_load_unload_100_times(void** state)
             event(DYNEM_UNITY_EVENT_RELEASE);
         }
         plugin.unload();
-        assert_null(fake.callback);
+        assert_null(fake->callback);
     }
-    assert_int_equal(fake.registrations - registrations, 100);
-    assert_int_equal(fake.unregistrations, fake.registrations);
+    assert_int_equal(fake->registrations - registrations, 100);
+    assert_int_equal(fake->unregistrations, fake->registrations);
 }
 
 /* A failed test leaves nothing loaded nor bound for the next one. */
@@ -545,6 +653,8 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_teardown(test_gles30_draws_the_renderers_pixels, unload_after),
+        cmocka_unit_test_teardown(test_lighting_comes_from_where_it_is_in_unity, unload_after),
+        cmocka_unit_test_teardown(test_conversion_is_the_mirrored_scene, unload_after),
         cmocka_unit_test_teardown(test_vulkan_draws_nothing_and_says_so_once, unload_after),
         cmocka_unit_test_teardown(test_misuse_is_ignored_or_refused, unload_after),
         cmocka_unit_test_teardown(test_load_unload_100_times, unload_after),

@@ -13,8 +13,10 @@
  * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000; 1 to 1e6);
  * --mse-threshold the colour-correction gate (noisier sensors need more; 1e-12 to 1e30).
  * --splat points writes pixels instead of the default triangles (dynem/acquire.h).
- * Real sequences become point clouds (depth subsampled 2× to a 320×240 RGB-D image,
- * confidence 1) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
+ * Real sequences become depth images as a device gives them (DYNEM_DEPTH_UINT16 at the
+ * layout's units per metre, the 640×480 depth camera with its K; the session turns every
+ * 2nd pixel into the points of a 320×240 RGB-D image, confidence 1: k = 2 in
+ * dynem/acquire.h) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
  * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).
  * Writes DIR/em.exr (R G B A Z), em.png, em-depth.png and frames.json =
  * {"frames": [{"index", "accepted", "outcome", "points", "placed", "reliable", "filled",
@@ -81,6 +83,13 @@ typedef struct scene_frame {
     int digits; /* as many digits as the file names have (frame-000151: 6) */
 } scene_frame;
 
+/* One depth frame as a source gives it: points (synthetic) or a depth image (real). */
+typedef struct replay_depth {
+    bool is_image;
+    dynem_depth_frame points;
+    dynem_depth_image image;
+} replay_depth;
+
 typedef struct source source;
 struct source {
     int count;
@@ -89,7 +98,7 @@ struct source {
     bool has_origin;
     /* fills the two frames (buffers owned by the source, valid until the next load);
      * -1 with the reason in why */
-    int (*load)(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c);
+    int (*load)(source* s, int i, replay_depth* d, dynem_colour_frame* c);
     void (*close)(source* s);
     char dir[2048];
     char why[4096 + 512];        /* why the last load failed */
@@ -101,7 +110,8 @@ struct source {
     float K[4];                  /* fx fy cx cy of the real camera */
     float depth_scale;           /* depth PNG units per metre; 0 = the layout's own */
     bool colour_scale_noted;
-    float* points;
+    float* points;               /* synthetic */
+    uint16_t* depth16;           /* real: the depth image */
     uint8_t* nv21;
     size_t nv21_cap;
 };
@@ -250,8 +260,10 @@ static int json_time(const cJSON* o, const char* where, const char* key, double*
     return json_number(o, where, key, -DBL_MAX, DBL_MAX, false, out, why, n);
 }
 
-static int synth_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c)
+static int synth_load(source* s, int i, replay_depth* depth, dynem_colour_frame* c)
 {
+    *depth = (replay_depth){.is_image = false};
+    dynem_depth_frame* d = &depth->points;
     const size_t n = sizeof s->why;
     const cJSON* e = cJSON_GetArrayItem(cJSON_GetObjectItem(s->json, "frames"), i);
     const cJSON* dj = cJSON_GetObjectItem(s->json, "depth");
@@ -395,45 +407,39 @@ static int read_frame_pngs(source* s, const char* depth_png, const char* colour_
     return colour_intrinsics(s, *dw, *dh, *cw, *ch, colour_png, colour_k);
 }
 
-/* The source's point and NV21 buffers, grown to hold a frame. */
-static int reserve_frame_buffers(source* s, size_t points, size_t nv21_bytes, const char* depth_png)
+/* The source's NV21 buffer, grown to hold a frame. */
+static int reserve_nv21(source* s, size_t nv21_bytes, const char* colour_png)
 {
-    float* pts = realloc(s->points, sizeof(float) * 4 * points);
-    if (pts) s->points = pts;
     uint8_t* nv = nv21_bytes > s->nv21_cap ? realloc(s->nv21, nv21_bytes) : s->nv21;
     if (nv) s->nv21 = nv, s->nv21_cap = nv21_bytes > s->nv21_cap ? nv21_bytes : s->nv21_cap;
-    return pts && nv ? 0 : dynem_tool_fail(s->why, sizeof s->why, "out of memory for %s", depth_png);
+    return nv ? 0 : dynem_tool_fail(s->why, sizeof s->why, "out of memory for %s", colour_png);
 }
 
-/* Depth PNG (16-bit, `scale` units per metre) + RGB PNG + pose → frames. */
+/* Depth PNG (16-bit, `scale` units per metre) + RGB PNG + pose → a depth image of the
+ * full-resolution camera (the session subsamples it to the RGB-D size) and an NV21 frame. */
 static int load_real(source* s, const char* depth_png, const char* colour_png, const float pose[16], double t,
-                     float scale, dynem_depth_frame* d, dynem_colour_frame* c)
+                     float scale, replay_depth* depth, dynem_colour_frame* c)
 {
     uint16_t* z16 = NULL;
     uint8_t* col = NULL;
     int dw = 0, dh = 0, cw = 0, ch = 0;
     dynem_intrinsics ck;
     if (read_frame_pngs(s, depth_png, colour_png, &z16, &dw, &dh, &col, &cw, &ch, &ck) ||
-        reserve_frame_buffers(s, (size_t)(dw / 2) * (dh / 2), (size_t)cw * ch * 3 / 2, depth_png)) {
+        reserve_nv21(s, (size_t)cw * ch * 3 / 2, colour_png)) {
         free(z16), free(col);
         return -1;
     }
-    int W = dw / 2, H = dh / 2;
-    float* pts = s->points;
     uint8_t* nv = s->nv21;
-    uint32_t n = 0;
-    for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) {
-            uint16_t raw = z16[(size_t)(2 * y) * dw + 2 * x];
-            if (!raw) continue;
-            float z = raw / scale, *p = &pts[4 * n++];
-            p[0] = (2 * x - s->K[2]) / s->K[0] * z, p[1] = (2 * y - s->K[3]) / s->K[1] * z, p[2] = z, p[3] = 1;
-        }
     rgb_to_nv21(col, cw, ch, nv);
-    free(z16), free(col);
-    *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = pts, .point_count = n, .timestamp = t,
-                             .camera.intrinsics = {.fx = s->K[0] / 2, .fy = s->K[1] / 2, .cx = s->K[2] / 2,
-                                                   .cy = s->K[3] / 2}};
+    free(col);
+    free(s->depth16);
+    s->depth16 = z16;
+    *depth = (replay_depth){.is_image = true};
+    dynem_depth_image* d = &depth->image;
+    *d = (dynem_depth_image){.struct_size = sizeof *d, .format = DYNEM_DEPTH_UINT16, .units_per_metre = scale,
+                             .depth = z16, .timestamp = t};
+    d->camera = (dynem_camera){.width = dw, .height = dh,
+                               .intrinsics = {.fx = s->K[0], .fy = s->K[1], .cx = s->K[2], .cy = s->K[3]}};
     memcpy(d->camera.pose, pose, 64);
     *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_NV21,
                               .camera = {.width = cw, .height = ch, .intrinsics = ck},
@@ -481,7 +487,7 @@ static int read_pose_txt(const char* path, float pose[16], char* why, size_t why
     return 0;
 }
 
-static int scenes_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c)
+static int scenes_load(source* s, int i, replay_depth* d, dynem_colour_frame* c)
 {
     const scene_frame* f = &s->scenes[i];
     char dp[4096], cp[4096], pp[4096];
@@ -647,7 +653,7 @@ static int tum_pose(const char* path, int line_no, const float v[7], float m[16]
     return 0;
 }
 
-static int tum_load(source* s, int i, dynem_depth_frame* d, dynem_colour_frame* c)
+static int tum_load(source* s, int i, replay_depth* d, dynem_colour_frame* c)
 {
     char dp[4096], cp[4096];
     snprintf(dp, sizeof dp, "%s/%s", s->dir, s->tum_depth[i]);
@@ -732,7 +738,7 @@ static void source_close(source* s)
 {
     cJSON_Delete(s->json);
     free(s->scenes), free(s->tum_rgb), free(s->tum_depth), free(s->tum_time), free(s->tum_pose);
-    free(s->points), free(s->nv21);
+    free(s->points), free(s->depth16), free(s->nv21);
 }
 
 /* ------------------------------------------------------------- the loop */
@@ -926,7 +932,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     cJSON *frames = cJSON_CreateArray(), *skipped = cJSON_CreateArray();
     int accepted = 0, started = 0;
     for (int i = 0; i < count && !rc; ++i) {
-        dynem_depth_frame d;
+        replay_depth d;
         dynem_colour_frame c;
         if (s.load(&s, i, &d, &c)) {
             fprintf(stderr, "dynem replay: warning: frame %d skipped: %s\n", i, s.why);
@@ -937,7 +943,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
             dynem_acquirer_desc desc = {.struct_size = sizeof desc, .depth_width = s.depth_width,
                                         .depth_height = s.depth_height, .mse_threshold = (float)mse_threshold,
                                         .em_splat = splat};
-            const float* pose = d.camera.pose;
+            const float* pose = d.is_image ? d.image.camera.pose : d.points.camera.pose;
             if (origin_text) memcpy(desc.origin, origin, sizeof origin);
             else if (s.has_origin) memcpy(desc.origin, s.origin, sizeof origin);
             else for (int k = 0; k < 3; ++k) desc.origin[k] = pose[8 + k] + pose[12 + k]; /* 1 m ahead */
@@ -950,7 +956,8 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
                    desc.origin[2]);
         }
         dynem_frame_stats st;
-        int r = replay_stages_frame(stages, &c, &d, &st);
+        int r = d.is_image ? replay_stages_frame_image(stages, &c, &d.image, &st)
+                           : replay_stages_frame(stages, &c, &d.points, &st);
         if (r == 1) {
             fprintf(stderr, "dynem replay: warning: frame %d skipped: %s\n", i, dynem_last_error());
             cJSON_AddItemToArray(skipped, cJSON_CreateNumber(i));

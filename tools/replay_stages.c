@@ -143,6 +143,53 @@ static void correction_affine4x4(const dynem_colour_correction* c, float out[16]
     out[15] = 1;
 }
 
+/* One frame of engine-lighting.json: every dynem_engine_lighting field (zeros before the
+ * first lighting); layout in engine_lighting_layout. */
+static cJSON* engine_lighting_json(const dynem_engine_lighting* g, uint32_t index)
+{
+    cJSON* e = cJSON_CreateObject();
+    cJSON_AddNumberToObject(e, "index", index);
+    cJSON* a = cJSON_AddArrayToObject(e, "unity_l2");
+    for (int ch = 0; ch < 3; ++ch) cJSON_AddItemToArray(a, float_array(g->unity_sh[ch], 9));
+    cJSON* u = cJSON_AddArrayToObject(e, "unity_shader");
+    for (int i = 0; i < 7; ++i) cJSON_AddItemToArray(u, float_array(g->unity_shader[i], 4));
+    if (g->has_main_light) {
+        cJSON* d = cJSON_AddObjectToObject(e, "main_light");
+        cJSON_AddItemToObject(d, "direction", float_array(g->main_light_direction, 3));
+        cJSON_AddItemToObject(d, "colour", float_array(g->main_light_colour, 3));
+        cJSON_AddItemToObject(d, "unity_forward", float_array(g->unity_light_forward, 3));
+    } else {
+        cJSON_AddNullToObject(e, "main_light");
+    }
+    cJSON_AddItemToObject(e, "arcore_colour_correction", float_array(g->arcore_colour_correction, 4));
+    cJSON_AddItemToObject(e, "arcore_sh", float_array(g->arcore_sh, 27));
+    cJSON_AddItemToObject(e, "webxr_sh", float_array(g->webxr_sh, 27));
+    return e;
+}
+
+/* The "layout" object of engine-lighting.json: what each field holds (dynem/engine.h). */
+static cJSON* engine_lighting_layout(void)
+{
+    static const char* const fields[][2] = {
+        {"unity_l2", "Unity SphericalHarmonicsL2 sh[channel][9], Unity world (z = -z of dynem's): coefficients of "
+                     "(1, y, z, x, xy, yz, 3z^2-1, xz, x^2-y^2) in E(n)/pi (dynem_sh_to_unity_l2)"},
+        {"unity_shader", "unity_SHAr, SHAg, SHAb, SHBr, SHBg, SHBb, SHC (float4 each): ShadeSH9(n) = E(n)/pi"},
+        {"main_light", "null without band 1; direction: dynem world, unit, towards the light; colour: linear RGB K of "
+                       "a light shaded albedo*K*max(n.l,0) (Unity) = dynem_sh_dominant_light's C / pi (ARCore and "
+                       "three.js intensity: pi*K); unity_forward: the Unity Light's transform.forward"},
+        {"arcore_colour_correction", "LightEstimate.getColorCorrection: RGB scales with G = 1 in gamma space "
+                                     "(linear^(1/2.2)), mean pixel intensity (sRGB-encoded luminance)"},
+        {"arcore_sh", "getEnvironmentalHdrAmbientSphericalHarmonics: 27 floats coefficient-major (c0.rgb, c1.rgb, "
+                      "...), radiance in ARCore's basis, dynem world: hello_ar's factors and shader give E(n)/pi"},
+        {"webxr_sh", "XRLightEstimate.sphericalHarmonicsCoefficients: 27 floats coefficient-major, radiance in "
+                     "three.js's SphericalHarmonics3 basis, dynem world: getIrradianceAt(n) gives E(n)"},
+    };
+    cJSON* o = cJSON_CreateObject();
+    for (size_t i = 0; i < sizeof fields / sizeof fields[0]; ++i)
+        cJSON_AddStringToObject(o, fields[i][0], fields[i][1]);
+    return o;
+}
+
 static void record_lighting(replay_stages* rs, const dynem_frame_stats* st)
 {
     const dynem_session_lighting* l = &rs->lighting;
@@ -158,18 +205,7 @@ static void record_lighting(replay_stages* rs, const dynem_frame_stats* st)
     for (int i = 0; i < n; ++i) cJSON_AddItemToArray(c, float_array(l->sh[i], 3));
     cJSON_AddItemToArray(rs->lighting_frames, f);
 
-    cJSON* e = cJSON_CreateObject();
-    cJSON_AddNumberToObject(e, "index", st->index);
-    if (rs->bands >= 2) { /* zero coefficients (no lighting yet) give zeros */
-        cJSON* a = cJSON_AddArrayToObject(e, "unity_l2");
-        for (int ch = 0; ch < 3; ++ch) cJSON_AddItemToArray(a, float_array(l->unity_l2[ch], 9));
-    }
-    if (rs->have_lighting && l->has_dominant_light) {
-        cJSON* d = cJSON_AddObjectToObject(e, "dominant_light");
-        cJSON_AddItemToObject(d, "direction", float_array(l->dominant_direction, 3));
-        cJSON_AddItemToObject(d, "colour", float_array(l->dominant_colour, 3));
-    }
-    cJSON_AddItemToArray(rs->engine_frames, e);
+    cJSON_AddItemToArray(rs->engine_frames, engine_lighting_json(&l->engine, st->index));
 }
 
 static int open_session(replay_stages* rs, const dynem_colour_frame* c)
@@ -268,20 +304,23 @@ static int render(replay_stages* rs, const dynem_frame_stats* st, const dynem_co
     return write_frame(rs, st->index, object_in_view(rs, c));
 }
 
-int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_frame* depth,
-                        dynem_frame_stats* st)
+/* One frame pair; the depth frame is `depth` (points) or, when that is NULL, `image`. */
+static int run_frame(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_frame* depth,
+                     const dynem_depth_image* image, dynem_frame_stats* st)
 {
     double t0 = dynem_bench_now_ms(), render_ms = 0;
     dynem_frame_stats before = {.struct_size = sizeof before};
     int had_frame = dynem_acquirer_last_stats(replay_stages_acquirer(rs), &before) == DYNEM_OK;
     if (dynem_session_push_colour(rs->pipeline, colour) != DYNEM_OK) return 1; /* refused: nothing changed */
-    dynem_status pushed = dynem_session_push_depth(rs->pipeline, depth);
+    dynem_status pushed = depth ? dynem_session_push_depth(rs->pipeline, depth)
+                                : dynem_session_push_depth_image(rs->pipeline, image);
     double pipeline_ms = dynem_bench_now_ms() - t0;
     *st = (dynem_frame_stats){.struct_size = sizeof *st};
     int have_frame = dynem_acquirer_last_stats(replay_stages_acquirer(rs), st) == DYNEM_OK;
-    /* A refused depth frame (push-time or per-point checks) never reached the acquirer: it is
-     * skipped (its colour frame stays in the pairing ring, as with the acquirer itself). A
-     * frame the acquirer processed counts even if the SH update after it failed. */
+    /* A refused depth frame (push-time, per-point or per-pixel checks) never reached the
+     * acquirer: it is skipped (its colour frame stays in the pairing ring, as with the
+     * acquirer itself). A frame the acquirer processed counts even if the SH update after
+     * it failed. */
     if (pushed != DYNEM_OK && (!have_frame || (had_frame && st->index == before.index))) return 1;
     fetch_lighting(rs);
     /* the snapshot's stage times are this frame's once lighting exists; before, no SH ran */
@@ -294,6 +333,18 @@ int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, con
     add_sample(&rs->rows[ROW_TOTAL], pipeline_ms + render_ms);
     rs->last_sh_ms = sh_ms, rs->last_render_ms = render_ms;
     return 0;
+}
+
+int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_frame* depth,
+                        dynem_frame_stats* st)
+{
+    return run_frame(rs, colour, depth, NULL, st);
+}
+
+int replay_stages_frame_image(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_image* image,
+                              dynem_frame_stats* st)
+{
+    return run_frame(rs, colour, NULL, image, st);
 }
 
 void replay_stages_last_ms(const replay_stages* rs, double* sh_ms, double* render_ms)
@@ -350,7 +401,7 @@ int replay_stages_close(replay_stages* rs, int write)
         rc |= write_json(rs->o.out_dir, "lighting.json", l);
         cJSON_Delete(l);
         cJSON* e = cJSON_CreateObject();
-        cJSON_AddStringToObject(e, "layout", "Unity SphericalHarmonicsL2 sh[channel][9] (dynem_sh_to_unity_l2)");
+        cJSON_AddItemToObject(e, "layout", engine_lighting_layout());
         cJSON_AddItemToObject(e, "frames", rs->engine_frames);
         rs->engine_frames = NULL;
         rc |= write_json(rs->o.out_dir, "engine-lighting.json", e);

@@ -5,7 +5,8 @@
  *
  *   replay_stages* rs;  replay_stages_open(&opts, &rs);
  *   at the first frame: replay_stages_start(rs, ctx, &acquirer_desc);
- *   per frame pair:     replay_stages_frame(rs, &colour, &depth, &stats);
+ *   per frame pair:     replay_stages_frame(rs, &colour, &depth, &stats);   // points
+ *                  or   replay_stages_frame_image(rs, &colour, &image, &stats);  // a depth image
  *   at the end:         replay_stages_close(rs, 1);   // writes lighting.json, timings.json, ...
  */
 #ifndef DYNEM_REPLAY_STAGES_H
@@ -34,6 +35,9 @@ int replay_stages_start(replay_stages* rs, dynem_context* ctx, const dynem_acqui
  * (dynem_last_error(); nothing changed); -1 with a message on stderr. */
 int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_frame* depth,
                         dynem_frame_stats* st);
+/* The same with a depth image (dynem_session_push_depth_image) for the depth frame. */
+int replay_stages_frame_image(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_image* depth,
+                              dynem_frame_stats* st);
 /* The session's acquirer, for its EM and stats (dynem_session_acquirer). */
 const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs);
 /* Milliseconds of the last frame's SH update and render (0 when not run). */

@@ -77,8 +77,8 @@ int main(void)
         printf("frames %llu accepted %llu dropped %llu\n", (unsigned long long)stats.depth_processed,
                (unsigned long long)stats.depth_accepted, (unsigned long long)stats.depth_dropped);
         printf("ambient (L00) %.4f %.4f %.4f\n", l.sh[0][0], l.sh[0][1], l.sh[0][2]);
-        printf("dominant light %.3f %.3f %.3f\n", l.dominant_direction[0], l.dominant_direction[1],
-               l.dominant_direction[2]);
+        printf("dominant light %.3f %.3f %.3f\n", l.engine.main_light_direction[0], l.engine.main_light_direction[1],
+               l.engine.main_light_direction[2]);
     } else {
         fprintf(stderr, "session-room: %s\n", dynem_last_error());
     }

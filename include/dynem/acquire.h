@@ -7,6 +7,7 @@
  *      (zero fields = defaults: 224×172 RGB-D image, 2000×1000 EM)
  *   2. per colour frame (~30 Hz): dynem_acquirer_submit_colour(acq, &colour);
  *   3. per depth frame (~5 Hz):   dynem_acquirer_submit_depth(acq, &depth);
+ *      (or, for a depth image as ARCore / ARKit give it, dynem_acquirer_submit_depth_image)
  *      then dynem_acquirer_last_stats(acq, &stats) (accepted? outcome?),
  *      dynem_acquirer_changed_texels(acq, &texels, &n) → dynem_sh_projector_update (sh.h),
  *      dynem_acquirer_correction(acq, &correction) → the renderer's tint (render.h);
@@ -130,18 +131,78 @@ typedef struct dynem_depth_frame {
 
 typedef enum dynem_pixel_format {
     DYNEM_PIXEL_NV21 = 1,          /* planes[0] = Y (w×h), planes[1] = interleaved V,U (w/2 × h/2 pairs); full-range BT.601 (JFIF) */
-    DYNEM_PIXEL_RGBA8              /* planes[0] = RGBA, sRGB-encoded, alpha ignored */
+    DYNEM_PIXEL_RGBA8,             /* planes[0] = RGBA, sRGB-encoded, alpha ignored */
+    DYNEM_PIXEL_YUV420             /* YUV_420_888 (Android Image, AR Foundation XRCpuImage planes):
+                                      planes[0] = Y (w×h), planes[1] = U (Cb), planes[2] = V (Cr),
+                                      w/2 × h/2 samples each, chroma_pixel_stride bytes apart (1 =
+                                      planar I420, 2 = semi-planar as Android gives it; U and V
+                                      may be views into one interleaved buffer); full-range BT.601
+                                      as NV21. Taken as the NV21 of the same picture: the same
+                                      samples give bit-identical results. */
 } dynem_pixel_format;
 
 typedef struct dynem_colour_frame {
     uint32_t struct_size;          /* 0 or sizeof(dynem_colour_frame) */
     dynem_pixel_format format;
-    dynem_camera camera;           /* the colour camera: image size (NV21: both even), intrinsics,
-                                      pose = camera → world */
-    const uint8_t* planes[2];
-    int strides[2];                /* bytes per row; 0 = tight (width, width for VU; 4·width RGBA) */
+    dynem_camera camera;           /* the colour camera: image size (NV21, YUV420: both even),
+                                      intrinsics, pose = camera → world */
+    const uint8_t* planes[3];      /* per format above; unused planes ignored */
+    int strides[3];                /* bytes per row; 0 = tight (Y: width; NV21 VU: width; RGBA:
+                                      4·width; YUV420 U, V: chroma_pixel_stride · width/2) */
+    int chroma_pixel_stride;       /* YUV420 only: 1 or 2 (0 = 1); ignored otherwise */
     double timestamp;
 } dynem_colour_frame;
+
+/* ---- depth images (as AR SDKs deliver depth) ----------------------------------------- */
+
+typedef enum dynem_depth_format {
+    DYNEM_DEPTH_UINT16 = 1,        /* uint16, units_per_metre per metre (0 = 1000: millimetres):
+                                      ARCore acquireDepthImage16Bits / acquireRawDepthImage16Bits,
+                                      AR Foundation DepthUint16, Kinect-style PNGs (7-Scenes 1000,
+                                      TUM 5000). 0 = no measurement. */
+    DYNEM_DEPTH_FLOAT32,           /* float, metres: ARKit sceneDepth / smoothedSceneDepth, AR
+                                      Foundation DepthFloat32. 0, negative, NaN, Inf or beyond
+                                      1e6 m = no measurement (not an error). */
+    DYNEM_DEPTH_ANDROID_DEPTH16    /* Android ImageFormat.DEPTH16: bits 0–12 millimetres, bits
+                                      13–15 confidence (0 = 1, 1 = 0, n = (n − 1)/7), used when
+                                      no confidence image is given. 0 mm = no measurement. */
+} dynem_depth_format;
+
+typedef enum dynem_confidence_format {
+    DYNEM_CONFIDENCE_NONE = 0,     /* no confidence image: every measured pixel has confidence 1
+                                      (ANDROID_DEPTH16: its own bits) */
+    DYNEM_CONFIDENCE_UINT8,        /* uint8 0–255 → c / 255 (ARCore raw depth confidence image) */
+    DYNEM_CONFIDENCE_LEVELS        /* uint8 ARConfidenceLevel: 0 low, 1 medium, 2 high → 0, 0.5, 1
+                                      (ARKit confidenceMap); a value > 2 at a pixel the acquirer
+                                      reads (k·x, k·y; measured or not) refuses the frame. With
+                                      the default confidence_threshold 0.7 only "high" is kept; set
+                                      it to 0.5 to keep "medium" too. */
+} dynem_confidence_format;
+
+/* A depth image and its camera. Each measured pixel (x, y) with depth z becomes the point
+ * ((x − cx)/fx · z, (y − cy)/fy · z, z, confidence) of the depth camera (pinhole: no
+ * distortion; z along the optical axis, as all these SDKs give it). The image must be k
+ * times the acquirer's RGB-D image (desc depth_width × depth_height) in both axes, k an
+ * integer 1 … 16: pixel (k·x, k·y) gives RGB-D pixel (x, y), whose intrinsics are
+ * fx/k, fy/k, cx/k, cy/k (so k = 1 keeps every pixel). For ARKit's 256×192 or ARCore's
+ * 160×120, set the acquirer's depth_width × depth_height to the image size (or a divisor).
+ * The points are computed in float as ((float)(k·x) − cx) / fx · z, row by row, unmeasured
+ * pixels left out: the same bits as a point cloud converted that way, so both give the
+ * same EM; stats.points counts them. */
+typedef struct dynem_depth_image {
+    uint32_t struct_size;          /* 0 or sizeof(dynem_depth_image) */
+    dynem_depth_format format;
+    float units_per_metre;         /* UINT16 only (ignored otherwise); 0 = 1000; finite, 1 … 1e6 */
+    dynem_camera camera;           /* the depth camera: width × height of the image (no 0 × 0
+                                      default), its pinhole intrinsics (distortion_count 0), pose
+                                      = depth camera → world (OpenCV axes) */
+    const void* depth;             /* width × height samples, row 0 = top */
+    int depth_stride;              /* bytes per row; 0 = tight */
+    dynem_confidence_format confidence_format;
+    const uint8_t* confidence;     /* width × height bytes, the same pixels; NULL with NONE */
+    int confidence_stride;         /* bytes per row; 0 = width */
+    double timestamp;              /* seconds, any epoch shared with the colour frames */
+} dynem_depth_image;
 
 typedef enum dynem_frame_outcome {
     DYNEM_FRAME_ACCEPTED = 0,      /* projected into the EM */
@@ -198,6 +259,12 @@ DYNEM_API void dynem_acquirer_destroy(dynem_acquirer* acq);
 DYNEM_API dynem_status dynem_acquirer_submit_colour(dynem_acquirer* acq, const dynem_colour_frame* frame);
 /* Runs stages 1–6 for one depth frame; stats via dynem_acquirer_last_stats(). */
 DYNEM_API dynem_status dynem_acquirer_submit_depth(dynem_acquirer* acq, const dynem_depth_frame* frame);
+/* The same for a depth image: its measured pixels become the frame's points (see
+ * dynem_depth_image), in the acquirer's own scratch memory. Checked as a whole first
+ * (format, sizes, the k-times rule, strides, pointers, camera, timestamp,
+ * units_per_metre), then per pixel (confidence levels > 2): either failure is
+ * DYNEM_ERROR_INVALID_ARGUMENT with nothing changed. */
+DYNEM_API dynem_status dynem_acquirer_submit_depth_image(dynem_acquirer* acq, const dynem_depth_image* image);
 
 /* The EM texel indices (row-major, v·W + u) that the last depth frame wrote; count 0
  * when it was rejected. Feed them to dynem_sh_projector_update() for O(changed) SH
@@ -225,8 +292,8 @@ DYNEM_API dynem_status dynem_colour_correction_from_matrix(const float matrix[12
 DYNEM_API dynem_status dynem_acquirer_last_stats(const dynem_acquirer* acq, dynem_frame_stats* out);
 
 /* The frame's image as 8-bit RGBA (R, G, B, 255; sRGB-encoded as the camera gave it),
- * tight rows, row 0 = top: e.g. the background a renderer draws (render.h). NV21 goes
- * through the acquirer's own full-range BT.601 (JFIF) conversion, rounded to nearest and
+ * tight rows, row 0 = top: e.g. the background a renderer draws (render.h). NV21 and YUV420
+ * go through the acquirer's own full-range BT.601 (JFIF) conversion, rounded to nearest and
  * clamped to [0, 255]; RGBA8 is copied. The frame must pass the acquirer's frame checks
  * (dynem_acquirer_submit_colour). out: camera.width · camera.height · 4 bytes. */
 DYNEM_API dynem_status dynem_colour_frame_to_rgba8(const dynem_colour_frame* frame, uint8_t* out);

@@ -14,7 +14,9 @@
  *      read dynem_last_error() (or the log callback);
  *   3. destroy the stage objects, then dynem_context_destroy(ctx).
  * The stages: acquire.h (frames → EM), sh.h (EM → SH lighting), image.h (HDR files),
- * asset.h + bake.h (offline glTF transfer bake), render.h (GLES renderer). How each works:
+ * asset.h + bake.h (offline glTF transfer bake), render.h (GLES renderer), session.h (the
+ * pipeline as one object), engine.h (engine and AR SDK conventions), unity.h (Unity
+ * native rendering plugin). How each works:
  * docs/ACQUISITION.md, docs/SH.md, docs/BAKE.md, docs/RENDERER.md.
  *
  * CONTRACT

@@ -10,6 +10,7 @@
  *      dynem_session_create(ctx, &d, &s);
  *   2. per camera frame: dynem_session_push_colour(s, &colour);
  *      per depth frame:  dynem_session_push_depth(s, &depth);   (both copy and return)
+ *                    or  dynem_session_push_depth_image(s, &image); (ARCore / ARKit depth)
  *   3. whenever lighting is needed (e.g. each rendered frame, any thread):
  *      dynem_session_lighting l = {.struct_size = sizeof l};
  *      if (dynem_session_lighting_get(s, &l) == DYNEM_OK) ... l.sh, l.correction.inverse ...
@@ -29,30 +30,34 @@
  *   outcome but DYNEM_FRAME_ACCEPTED) keeps the previous coefficients and correction;
  *   its stats and stage times are still published (version increments, frame_index
  *   does not change).
- * - Threads: push_colour, push_depth, set_origin, reset and flush are producer calls:
- *   from one thread at a time (any thread; the host serialises them). lighting_get and
- *   stats are callable from any thread at any time, concurrently with the producer and
+ * - Threads: push_colour, push_depth(_image), set_origin, reset and flush are producer
+ *   calls: from one thread at a time (any thread; the host serialises them). lighting_get
+ *   and stats are callable from any thread at any time, concurrently with the producer and
  *   the worker; draw from the thread whose GL context the renderer uses, concurrently
  *   with all of these. create/destroy: from one thread, destroy after every other call has
  *   returned. The context's log callback may be called from the worker thread.
- * - Worker mode (synchronous = 0): push copies the frame (points: 16 bytes each; NV21:
- *   1.5 bytes/pixel, RGBA: 4) into a queue and returns; the caller never waits for the
- *   work. The queue holds at most queue_depth depth frames (0 = 4, at most 256): pushing
+ * - Worker mode (synchronous = 0): push copies the frame tightly (points: 16 bytes each;
+ *   NV21 and YUV420: 1.5 bytes/pixel, YUV420 copied as NV21; RGBA: 4; a depth image: all
+ *   its depth rows, 2 or 4 bytes/pixel, and confidence rows, 1) into a queue and
+ *   returns; the caller never waits for the work. The queue holds at most queue_depth
+ *   depth frames (points or images; 0 = 4, at most 256): pushing
  *   one more drops the OLDEST queued depth frame (stats.depth_dropped). Queued colour
  *   frames are kept as long as the acquirer's pairing ring (acquirer.colour_buffer) could
  *   still use one: a colour frame followed by colour_buffer newer ones with no depth
  *   frame between them is dropped (stats.colour_dropped; the result is the same as
  *   applying it). Queue memory: at most queue_depth depth frames and
  *   (queue_depth + 1) · colour_buffer colour frames (buffers are reused).
- * - Synchronous mode (synchronous = 1): push_colour / push_depth do the work before
- *   returning, on the caller's thread, without a copy; flush returns at once. Both
+ * - Synchronous mode (synchronous = 1): push_colour / push_depth(_image) do the work
+ *   before returning, on the caller's thread, without a copy; flush returns at once. Both
  *   modes publish bit-identical lighting for the same frames (when nothing is dropped).
  * - Bad input: push_* check at push time what the copy needs and what the acquirer
  *   would refuse about the frame as a whole (NULL, struct_size, pixel format, sizes,
- *   strides, planes, point_count, pose, intrinsics, timestamp) and return
- *   DYNEM_ERROR_INVALID_ARGUMENT with a message; nothing is queued. Per-point values
- *   (NaN/Inf coordinates, confidence outside [0, 1]) are checked by the acquirer when
- *   the frame is processed: in synchronous mode push_depth returns that error; in
+ *   strides, planes, chroma pixel stride, point_count, pose, intrinsics, timestamp; for a
+ *   depth image also its depth and confidence formats, units_per_metre, the k-times
+ *   size rule and a pinhole camera) and return DYNEM_ERROR_INVALID_ARGUMENT with a
+ *   message; nothing is queued. Per-point / per-pixel values (NaN/Inf coordinates,
+ *   confidence outside [0, 1], confidence levels > 2) are checked by the acquirer when
+ *   the frame is processed: in synchronous mode the push returns that error; in
  *   worker mode the frame is counted in stats.failed and its message is kept in
  *   stats.last_failure_message. A failed push or frame changes nothing else: the next
  *   push works as usual.
@@ -68,6 +73,7 @@
 #define DYNEM_SESSION_H
 
 #include "dynem/acquire.h"
+#include "dynem/engine.h"
 #include "dynem/render.h"
 #include "dynem/sh.h"
 
@@ -119,10 +125,8 @@ typedef struct dynem_session_lighting {
     dynem_colour_correction correction; /* current colour correction and its inverse
                                         (dynem_acquirer_correction) */
     double covered_solid_angle;      /* sr (dynem_sh_stats) */
-    float unity_l2[3][9];            /* dynem_sh_to_unity_l2 of sh */
-    int has_dominant_light;          /* bands ≥ 2 and band 1 non-zero */
-    float dominant_direction[3];     /* dynem_sh_dominant_light of sh (towards the light) */
-    float dominant_colour[3];
+    dynem_engine_lighting engine;    /* dynem_engine_lighting_from_sh(bands, sh, &correction):
+                                        Unity SH L2, main light, ARCore and WebXR values (dynem/engine.h) */
     dynem_frame_stats stats;         /* the last processed depth frame (may be a rejected one) */
     double stage_ms[DYNEM_SESSION_STAGE_COUNT]; /* that frame's stage times */
     uint64_t checksum;               /* FNV-1a 64 of the bytes before this field, as written by
@@ -153,6 +157,12 @@ DYNEM_API void dynem_session_destroy(dynem_session* s);
 /* Producer thread. Copies the frame (worker mode) and returns; see the contract. */
 DYNEM_API dynem_status dynem_session_push_colour(dynem_session* s, const dynem_colour_frame* frame);
 DYNEM_API dynem_status dynem_session_push_depth(dynem_session* s, const dynem_depth_frame* frame);
+/* Producer thread. A depth image (dynem/acquire.h: ARCore DEPTH16, ARKit float32, with an
+ * optional confidence image), handled as push_depth: checked as a whole at push time
+ * (dynem_acquirer_submit_depth_image's rules), copied (worker mode: the depth and
+ * confidence rows, tightly: 2 or 4, + 1 bytes per pixel) and turned into points by
+ * dynem_acquirer_submit_depth_image when processed (a confidence level > 2 fails then). */
+DYNEM_API dynem_status dynem_session_push_depth_image(dynem_session* s, const dynem_depth_image* image);
 /* Producer thread. Queued in order with the frames (worker mode). origin: finite, each
  * |component| ≤ 1e6 m. */
 DYNEM_API dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3]);

@@ -9,12 +9,34 @@
  *      GL.IssuePluginEvent(dynem_unity_render_event_func(), dynem_unity_event_id(CREATE)).
  *   3. Main thread, each frame: dynem_unity_set_draw(&d) (view = Camera.worldToCameraMatrix,
  *      projection = GL.GetGPUProjectionMatrix(cam.projectionMatrix, renderIntoTexture),
- *      model = transform.localToWorldMatrix; column-major as Matrix4x4 marshals), then
+ *      model = the baked glTF's axes → Unity world, for a glTFast import
+ *      transform.localToWorldMatrix · Matrix4x4.Scale(−1, 1, 1) (see FRAMES); column-major
+ *      as Matrix4x4 marshals), then
  *      GL.IssuePluginEvent(func, dynem_unity_event_id(DYNEM_UNITY_EVENT_DRAW)), or
  *      CommandBuffer.IssuePluginEventAndData(dynem_unity_render_event_and_data_func(), id,
  *      ptr) with ptr a pinned dynem_unity_draw that lives until the render thread ran.
  *   4. Before destroying the session: dynem_unity_set_session(NULL) (returns once no draw
  *      uses it any more); at the end, issue RELEASE.
+ *
+ * FRAMES
+ * - The draw data are in Unity's conventions: Unity's world is left-handed (+Y up) and a
+ *   Unity point (x, y, z) is the dynem world point (x, y, −z) (dynem/engine.h). The plugin
+ *   converts before drawing, with S = diag(1, 1, −1, 1): view_dynem = view · S and
+ *   model_dynem = S · model. view · model, hence the screen position of every vertex and
+ *   the triangles' winding, is unchanged; what changes is the model's rotation, through
+ *   which the renderer turns the (dynem-world) SH lighting into the object's frame, so
+ *   the object is lit from where the light is in Unity's scene, not from its mirror
+ *   image in z.
+ * - model maps the BAKED glTF's own axes (right-handed, +Y up, as dynem bake read them)
+ *   to Unity's world, so it mirrors (determinant < 0; dynem_unity_set_draw refuses a
+ *   model with det ≥ 0 and says why). A glTF importer flips an axis to bring the file
+ *   into Unity's left-handed frame — glTFast negates x: Unity-local (−x, y, z) is the
+ *   file's (x, y, z) — so for an object it imported pass
+ *   transform.localToWorldMatrix · Matrix4x4.Scale(new Vector3(−1, 1, 1)) (what
+ *   examples/unity/DynemLighting.cs passes); for an importer that negates z, Scale(1, 1, −1).
+ *   All zero = S: the object's axes are the dynem world's.
+ * - view all zero = identity (Unity's); projection is used as is (clip space has no
+ *   handedness to convert).
  *
  * CONTRACT
  * - Threads: the setters and dynem_unity_event_id are main-thread (any thread) calls; the
@@ -107,9 +129,11 @@ DYNEM_API int dynem_unity_event_id(dynem_unity_event which);
 /* ---- main-thread setters ----------------------------------------------------------- */
 typedef struct dynem_unity_draw {
     uint32_t struct_size;  /* 0 or sizeof(dynem_unity_draw) */
-    float view[16];        /* world → eye, Camera.worldToCameraMatrix, column-major */
+    float view[16];        /* Unity world → eye, Camera.worldToCameraMatrix, column-major;
+                              all zero = identity */
     float projection[16];  /* eye → clip, GL.GetGPUProjectionMatrix(...), required */
-    float model[16];       /* object → world; all zero = identity */
+    float model[16];       /* baked glTF axes → Unity world, det < 0 (FRAMES above); all
+                              zero = diag(1, 1, −1, 1) */
     int32_t viewport[4];   /* x, y, w, h; all zero = the GL viewport current at the event */
     float shadow_color[3]; /* linear; all zero = 0.05 grey */
     float shadow_opacity;  /* 0 = 1 */
@@ -120,7 +144,8 @@ typedef struct dynem_unity_draw {
 DYNEM_API dynem_status dynem_unity_set_session(dynem_session* session);
 /* The baked .glb/.gltf loaded at the next CREATE (copied). NULL / empty refused. */
 DYNEM_API dynem_status dynem_unity_set_asset_path(const char* baked_glb);
-/* Copies d (checked: finite, projection not all zero, viewport size ≥ 0). NULL refused. */
+/* Copies d (checked: finite, projection not all zero, viewport size ≥ 0, model all zero
+ * or det < 0). NULL refused. Converted to dynem's world at each DRAW (FRAMES above). */
 DYNEM_API dynem_status dynem_unity_set_draw(const dynem_unity_draw* d);
 /* Where the plugin's log lines go; NULL func = stderr (the default). */
 DYNEM_API void dynem_unity_set_logger(dynem_log_fn func, void* user_data);
