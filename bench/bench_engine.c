@@ -29,6 +29,7 @@ enum { ENGINE_FRAMES = 16 };
 typedef struct engine_frames {
     dynem__synth* s;
     dynem__synth_frame f[ENGINE_FRAMES];
+    int count;                        /* frames rendered (≤ ENGINE_FRAMES), replayed in laps */
     void* depth[ENGINE_FRAMES];       /* uint16 mm or float m, dw × dh */
     uint8_t* confidence[ENGINE_FRAMES];
     int dw, dh, cw, ch;
@@ -62,20 +63,22 @@ static void rasterise(const dynem__synth_frame* f, int w, int h, int arkit, void
 
 static void frames_free(engine_frames* q)
 {
-    for (int i = 0; i < ENGINE_FRAMES; ++i) {
+    for (int i = 0; i < q->count; ++i) {
         if (q->s) dynem__synth_frame_free(&q->f[i]);
         free(q->depth[i]), free(q->confidence[i]);
     }
     dynem__synth_destroy(q->s);
 }
 
-static int frames_make(engine_frames* q, int dw, int dh, int cw, int ch, int arkit)
+/* count frames of the synthetic room (its colour frames are ray-cast: 1920×1440 ones cost
+ * seconds each on this machine, so the large sizes render fewer and replay them). */
+static int frames_make(engine_frames* q, int count, int dw, int dh, int cw, int ch, int arkit)
 {
-    *q = (engine_frames){.dw = dw, .dh = dh, .cw = cw, .ch = ch, .arkit = arkit};
+    *q = (engine_frames){.dw = dw, .dh = dh, .cw = cw, .ch = ch, .arkit = arkit, .count = count};
     dynem__synth_desc sd = {.seed = 1, .frames = ENGINE_FRAMES, .depth_width = dw, .depth_height = dh,
                             .colour_width = cw, .colour_height = ch};
     if (!(q->s = dynem__synth_create(&sd))) return 0;
-    for (int i = 0; i < ENGINE_FRAMES; ++i) {
+    for (int i = 0; i < count; ++i) {
         q->depth[i] = malloc((size_t)dw * dh * (arkit ? 4 : 2));
         q->confidence[i] = malloc((size_t)dw * dh);
         if (!dynem__synth_frame_alloc(q->s, &q->f[i]) || !q->depth[i] || !q->confidence[i]) return 0;
@@ -89,8 +92,8 @@ static int frames_make(engine_frames* q, int dw, int dh, int cw, int ch, int ark
  * one byte later, pixel stride 2) and the depth image; laps shifted in time. */
 static void frame_descs(const engine_frames* q, int i, dynem_colour_frame* c, dynem_depth_image* d)
 {
-    const dynem__synth_frame* f = &q->f[i % ENGINE_FRAMES];
-    double lap = (i / ENGINE_FRAMES) * ENGINE_FRAMES * 0.2;
+    const dynem__synth_frame* f = &q->f[i % q->count];
+    double lap = (i / q->count) * q->count * 0.2;
     const uint8_t* vu = f->nv21 + (size_t)q->cw * q->ch;
     *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_YUV420,
                               .camera = {.width = q->cw, .height = q->ch, .intrinsics = f->colour_k},
@@ -100,9 +103,9 @@ static void frame_descs(const engine_frames* q, int i, dynem_colour_frame* c, dy
     *d = (dynem_depth_image){.struct_size = sizeof *d,
                              .format = q->arkit ? DYNEM_DEPTH_FLOAT32 : DYNEM_DEPTH_UINT16,
                              .camera = {.width = q->dw, .height = q->dh, .intrinsics = f->depth_k},
-                             .depth = q->depth[i % ENGINE_FRAMES],
+                             .depth = q->depth[i % q->count],
                              .confidence_format = q->arkit ? DYNEM_CONFIDENCE_LEVELS : DYNEM_CONFIDENCE_UINT8,
-                             .confidence = q->confidence[i % ENGINE_FRAMES], .timestamp = f->depth_time + lap};
+                             .confidence = q->confidence[i % q->count], .timestamp = f->depth_time + lap};
     d->camera.intrinsics.distortion_count = 0; /* depth images are pinhole */
     memcpy(d->camera.pose, f->depth_pose, sizeof d->camera.pose);
 }
@@ -121,58 +124,92 @@ static dynem_session* engine_session(const engine_frames* q)
     return s;
 }
 
-static void bench_engine_push(dynem_bench* b, int dw, int dh, int cw, int ch, int arkit)
+static int cmp_ms(const void* a, const void* b)
+{
+    double x = *(const double*)a, y = *(const double*)b;
+    return (x > y) - (x < y);
+}
+
+static double median_ms(double* v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, cmp_ms);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+static double p99_ms(double* v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, cmp_ms);
+    return v[(n * 99) / 100];
+}
+
+enum { PUSH_FRAMES = 120, PUSH_WARMUP = 16 }; /* 4 s at the camera's 30 Hz, after 0.5 s */
+#define PUSH_PERIOD_MS (1000.0 / 30.0)
+
+/* One paced sequence: a camera image and a depth image every 33 ms, as an SDK's frame
+ * callback gives them; only the two push calls are timed (sample `name`). */
+static void paced_pushes(dynem_bench* b, const char* name, int count, int dw, int dh, int cw, int ch, int arkit)
 {
     engine_frames q;
     dynem_session* s = NULL;
-    if (!frames_make(&q, dw, dh, cw, ch, arkit) || !(s = engine_session(&q))) {
-        dynem_bench_skip(b, "could not make the synthetic frames or the session");
+    if (!frames_make(&q, count, dw, dh, cw, ch, arkit) || !(s = engine_session(&q))) {
+        fprintf(stderr, "bench %s: could not make the synthetic frames or the session\n", name);
         frames_free(&q);
         return;
     }
-    dynem_bench_param(b, "depth_pixels", (double)dw * dh);
-    dynem_bench_param(b, "colour_pixels", (double)cw * ch);
-    dynem_bench_param_str(b, "formats", arkit ? "YUV420 (pixel stride 2) + float32 m + levels"
-                                              : "YUV420 (pixel stride 2) + DEPTH16 mm + uint8 confidence");
-    dynem_bench_set_reps(b, 200, 8);
-    int i = 0, refused = 0;
-    while (dynem_bench_iterate(b)) {
+    static double ms[PUSH_FRAMES];
+    int refused = 0;
+    double next = dynem_bench_now_ms();
+    for (int i = -PUSH_WARMUP; i < PUSH_FRAMES; ++i) { /* the warm-up fills the queue's buffers */
         dynem_colour_frame c;
         dynem_depth_image d;
-        frame_descs(&q, i++, &c, &d);
+        frame_descs(&q, i + PUSH_WARMUP, &c, &d);
+        while (dynem_bench_now_ms() < next) usleep(200);
+        next += PUSH_PERIOD_MS;
+        double t0 = dynem_bench_now_ms();
         refused += dynem_session_push_colour(s, &c) != DYNEM_OK;
         refused += dynem_session_push_depth_image(s, &d) != DYNEM_OK;
+        if (i < 0) continue;
+        ms[i] = dynem_bench_now_ms() - t0;
+        dynem_bench_sample(b, name, ms[i]);
     }
     dynem_session_stats st = {.struct_size = sizeof st};
     dynem_session_flush(s);
     dynem_session_stats_get(s, &st);
-    dynem_bench_error(b, "refused_pushes", refused);
-    dynem_bench_error(b, "depth_dropped_fraction", st.depth_pushed ? (double)st.depth_dropped / st.depth_pushed : 0);
-    dynem_bench_error(b, "accepted_fraction", st.depth_processed ? (double)st.depth_accepted / st.depth_processed : 0);
+    dynem_bench_sample_error(b, name, "p99_ms", p99_ms(ms, PUSH_FRAMES));
+    dynem_bench_sample_error(b, name, "refused_pushes", refused);
+    dynem_bench_sample_error(b, name, "depth_dropped_fraction",
+                             st.depth_pushed ? (double)st.depth_dropped / st.depth_pushed : 0);
+    dynem_bench_sample_error(b, name, "accepted_fraction",
+                             st.depth_processed ? (double)st.depth_accepted / st.depth_processed : 0);
     dynem_session_destroy(s);
     frames_free(&q);
 }
 
-DYNEM_BENCH(engine_push_arcore, "engine.push.arcore")
+/* The entry's own time is the whole paced run (both sequences); the figures are its
+ * samples: engine.push.arcore and engine.push.arkit, ms per camera + depth push. */
+DYNEM_BENCH(engine_push, "engine.push")
 {
-    bench_engine_push(b, 160, 120, 640, 480, 0);
-}
-
-DYNEM_BENCH(engine_push_arkit, "engine.push.arkit")
-{
-    bench_engine_push(b, 256, 192, 1920, 1440, 1);
+    dynem_bench_param_str(b, "arcore", "640x480 YUV420 (pixel stride 2) + 160x120 DEPTH16 mm + uint8 confidence");
+    dynem_bench_param_str(b, "arkit", "1920x1440 YUV420 (pixel stride 2) + 256x192 float32 m + levels");
+    dynem_bench_param(b, "rate_hz", 30);
+    dynem_bench_set_reps(b, 1, 0);
+    while (dynem_bench_iterate(b)) {
+        paced_pushes(b, "engine.push.arcore", 16, 160, 120, 640, 480, 0);
+        paced_pushes(b, "engine.push.arkit", 4, 256, 192, 1920, 1440, 1);
+    }
 }
 
 /* ---- engine.render_event -------------------------------------------------------------- */
 /* ms per Unity DRAW event (the plugin's render-event callback, as GL.IssuePluginEvent runs
- * it: copy of the draw data under the lock, Unity → dynem frame conversion, the session
- * draw, GL state saved and restored), each followed by glFinish, on llvmpipe at 1280×720.
- * Then the event and dynem_session_draw of the same frame on the same context,
- * interleaved: error.beyond_draw_ms = median(event) − median(draw) of those pairs, to
- * glFinish (engine.render_event.session_draw has the draw's own figures), and
- * beyond_draw_cpu_ms the same for the time until each call returned (the render thread's
- * own cost; llvmpipe does much of its work inside the draw calls, so event_cpu_ms is not
- * small, but the difference is what the plugin adds). */
+ * it: the draw data copied under the lock, Unity → dynem frame conversion, the session's
+ * snapshot copy, the draw, GL state saved and restored), each followed by glFinish, on
+ * llvmpipe at 1280×720. What the plugin adds: the event against dynem_render_asset_draw
+ * of the same frame with the same lighting (the renderer alone), in pairs on the same
+ * context, the order alternating from pair to pair; error.beyond_draw_ms = the median of
+ * the pairs' differences to glFinish, beyond_draw_cpu_ms = the same until each call
+ * returned (llvmpipe does much of its work inside the draw calls, so neither side is
+ * small; the difference is the plugin's share). engine.render_event.renderer has the
+ * renderer's own figures. */
 
 enum { EVENT_W = 1280, EVENT_H = 720, EVENT_REPS = 101 };
 
@@ -245,11 +282,11 @@ static const char* event_rig_make(event_rig* g)
     if (dynem_headless_create(EVENT_W, EVENT_H, &g->h, why, sizeof why)) return why;
     dynem_renderer_desc rd = {.get_proc_address = dynem_headless_get_proc, .loader_user_data = g->h};
     if (dynem_context_create(NULL, &g->ctx) != DYNEM_OK || dynem_renderer_create(g->ctx, &rd, &g->renderer) != DYNEM_OK)
-        return "renderer set-up failed";
+        return snprintf(why, sizeof why, "renderer set-up failed: %s", dynem_last_error()), why;
     if (bake_event_asset(g->ctx, g->path, sizeof g->path, &g->mesh)) return "could not bake the asset";
     dynem_render_asset_desc ad = {.path = g->path};
     if (dynem_render_asset_load(g->renderer, &ad, &g->asset) != DYNEM_OK) return "could not load the baked asset";
-    if (!frames_make(&g->q, 160, 120, 640, 480, 0)) return "could not make the synthetic frames";
+    if (!frames_make(&g->q, ENGINE_FRAMES, 160, 120, 640, 480, 0)) return "could not make the synthetic frames";
     dynem_session_desc sd = {.struct_size = sizeof sd, .bands = 3, .synchronous = 1,
                              .acquirer = {.struct_size = sizeof sd.acquirer, .depth_width = 160, .depth_height = 120}};
     dynem__synth_origin(g->q.s, sd.acquirer.origin);
@@ -300,26 +337,15 @@ static double time_event(event_rig* g, double* total)
     return submitted - t0;
 }
 
+/* The renderer alone: fd already carries the snapshot's lighting. */
 static double time_draw(event_rig* g, const dynem_render_frame_desc* fd, double* total)
 {
     double t0 = dynem_bench_now_ms();
-    dynem_status st = dynem_session_draw(g->session, g->renderer, g->asset, fd);
+    dynem_status st = dynem_render_asset_draw(g->renderer, g->asset, fd);
     double submitted = dynem_bench_now_ms();
     dynem_headless_finish(g->h);
     *total = dynem_bench_now_ms() - t0;
     return st == DYNEM_OK ? submitted - t0 : NAN;
-}
-
-static int cmp_ms(const void* a, const void* b)
-{
-    double x = *(const double*)a, y = *(const double*)b;
-    return (x > y) - (x < y);
-}
-
-static double median_ms(double* v, int n)
-{
-    qsort(v, (size_t)n, sizeof *v, cmp_ms);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 /* glClear to black through the context's own loader (the bench has no GL table). */
@@ -342,7 +368,7 @@ static double pixels_differ(event_rig* g, const dynem_render_frame_desc* fd)
     dynem__unity_plugin_event(&g->plugin, DYNEM_UNITY_EVENT_DRAW);
     dynem_headless_read_rgba(g->h, a);
     clear_black(g);
-    dynem_session_draw(g->session, g->renderer, g->asset, fd);
+    dynem_render_asset_draw(g->renderer, g->asset, fd);
     dynem_headless_read_rgba(g->h, b);
     for (size_t i = 0; i < n; i += 4) differ += memcmp(a + i, b + i, 4) != 0;
     free(a), free(b);
@@ -369,24 +395,29 @@ DYNEM_BENCH(engine_render_event, "engine.render_event")
     }
     dynem_unity_draw d = event_draw(centre, radius);
     dynem_render_frame_desc fd = event_reference(&d);
+    dynem_session_lighting l = {.struct_size = sizeof l};
+    dynem_session_lighting_get(g.session, &l); /* the lighting the event's draw uses */
+    fd.sh_bands = l.bands, fd.sh = (const float(*)[3])l.sh, fd.shade_bands = l.shade_bands, fd.correction = l.correction;
     g.plugin.set_draw(&d);
     dynem_bench_param(b, "width", EVENT_W);
     dynem_bench_param(b, "height", EVENT_H);
     dynem_bench_param_str(b, "mesh", g.mesh);
-    static double event_ms[EVENT_REPS], draw_ms[EVENT_REPS], event_cpu[EVENT_REPS], draw_cpu[EVENT_REPS];
-    for (int i = 0; i < 5; ++i) time_event(&g, &event_ms[0]), time_draw(&g, &fd, &draw_ms[0]); /* JIT warm-up */
+    static double beyond[EVENT_REPS], beyond_cpu[EVENT_REPS], event_cpu[EVENT_REPS];
+    double event_ms, draw_ms, draw_cpu;
+    for (int i = 0; i < 5; ++i) time_event(&g, &event_ms), time_draw(&g, &fd, &draw_ms); /* JIT warm-up */
     dynem_bench_set_reps(b, EVENT_REPS, 0);
     while (dynem_bench_iterate(b)) { /* the entry: one DRAW event and its glFinish */
         dynem__unity_plugin_event(&g.plugin, DYNEM_UNITY_EVENT_DRAW);
         dynem_headless_finish(g.h);
     }
-    for (int n = 0; n < EVENT_REPS; ++n) { /* then the same frame both ways, interleaved */
-        event_cpu[n] = time_event(&g, &event_ms[n]);
-        draw_cpu[n] = time_draw(&g, &fd, &draw_ms[n]);
-        dynem_bench_sample(b, "engine.render_event.session_draw", draw_ms[n]);
+    for (int n = 0; n < EVENT_REPS; ++n) { /* then pairs, the order alternating */
+        if (n % 2) draw_cpu = time_draw(&g, &fd, &draw_ms), event_cpu[n] = time_event(&g, &event_ms);
+        else event_cpu[n] = time_event(&g, &event_ms), draw_cpu = time_draw(&g, &fd, &draw_ms);
+        beyond[n] = event_ms - draw_ms, beyond_cpu[n] = event_cpu[n] - draw_cpu;
+        dynem_bench_sample(b, "engine.render_event.renderer", draw_ms);
     }
-    dynem_bench_error(b, "beyond_draw_ms", median_ms(event_ms, EVENT_REPS) - median_ms(draw_ms, EVENT_REPS));
-    dynem_bench_error(b, "beyond_draw_cpu_ms", median_ms(event_cpu, EVENT_REPS) - median_ms(draw_cpu, EVENT_REPS));
+    dynem_bench_error(b, "beyond_draw_ms", median_ms(beyond, EVENT_REPS));
+    dynem_bench_error(b, "beyond_draw_cpu_ms", median_ms(beyond_cpu, EVENT_REPS));
     dynem_bench_error(b, "event_cpu_ms", median_ms(event_cpu, EVENT_REPS));
     dynem_bench_error(b, "pixels_differ", pixels_differ(&g, &fd));
     dynem_bench_error(b, "plugin_log_lines", dynem__fake_unity_state()->log_count);

@@ -1,6 +1,7 @@
 /* bench_sh.c — SH stage: full projection, incremental update, and the bands × EM-size
  * sweep of speed against irradiance error (table + SVG under bench/results/). */
 #include "bench.h"
+#include "bench_results.h"
 #include "dynem/image.h"
 #include "dynem/sh.h"
 
@@ -190,7 +191,7 @@ DYNEM_BENCH(sh_incremental, "sh.incremental")
     uint8_t* known = malloc((size_t)W * H);
     uint32_t* buf = malloc(sizeof(uint32_t) * 40000 * FRAMES);
     dynem_sh_projector *p = NULL, *full = NULL;
-    dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .incremental = 1};
+    dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .incremental = 1, .level = 1};
     dynem_sh_projector_desc df = {.width = W, .height = H, .bands = B};
     if (!rgb || !known || !buf || dynem_sh_projector_create(&d, &p) || dynem_sh_projector_create(&df, &full)) {
         dynem_bench_skip(b, "out of memory");
@@ -275,15 +276,6 @@ static void brute_irradiance(int W, int H, const float* rgb, double (*n)[3], dou
     }
 }
 
-static const char* results_dir(void)
-{
-#ifdef DYNEM_SOURCE_DIR
-    return DYNEM_SOURCE_DIR "/bench/results";
-#else
-    return "bench/results";
-#endif
-}
-
 static void write_svg(const char* path, const int* sizes_w, double ms[SWEEP_SIZES][SWEEP_BANDS],
                       double err[SWEEP_SIZES][SWEEP_BANDS])
 {
@@ -299,25 +291,12 @@ static void write_svg(const char* path, const int* sizes_w, double ms[SWEEP_SIZE
     double lx0 = floor(log10(lo_ms)), lx1 = ceil(log10(hi_ms)), ly0 = floor(log10(lo_e)), ly1 = ceil(log10(hi_e));
     if (lx1 <= lx0) lx1 = lx0 + 1;
     if (ly1 <= ly0) ly1 = ly0 + 1;
-#define SX(v) (X0 + PW * (log10(v) - lx0) / (lx1 - lx0))
-#define SY(v) (Y0 + PH * (1 - (log10(v) - ly0) / (ly1 - ly0)))
-    fprintf(f, "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"760\" height=\"460\" font-family=\"sans-serif\" "
-               "font-size=\"12\">\n<rect width=\"760\" height=\"460\" fill=\"white\"/>\n");
-    fprintf(f, "<text x=\"%g\" y=\"18\" font-size=\"14\">sh.sweep: projection time vs irradiance error (bands 1–8)</text>\n",
-            X0);
-    fprintf(f, "<rect x=\"%g\" y=\"%g\" width=\"%g\" height=\"%g\" fill=\"none\" stroke=\"black\"/>\n", X0, Y0, PW, PH);
-    for (double e = lx0; e <= lx1; ++e)
-        fprintf(f, "<line x1=\"%g\" y1=\"%g\" x2=\"%g\" y2=\"%g\" stroke=\"#ddd\"/><text x=\"%g\" y=\"%g\" "
-                   "text-anchor=\"middle\">%g ms</text>\n",
-                SX(pow(10, e)), Y0, SX(pow(10, e)), Y0 + PH, SX(pow(10, e)), Y0 + PH + 16, pow(10, e));
-    for (double e = ly0; e <= ly1; ++e)
-        fprintf(f, "<line x1=\"%g\" y1=\"%g\" x2=\"%g\" y2=\"%g\" stroke=\"#ddd\"/><text x=\"%g\" y=\"%g\" "
-                   "text-anchor=\"end\">%g%%</text>\n",
-                X0, SY(pow(10, e)), X0 + PW, SY(pow(10, e)), X0 - 4, SY(pow(10, e)) + 4, 100 * pow(10, e));
-    fprintf(f, "<text x=\"%g\" y=\"%g\" text-anchor=\"middle\">median projection time (one thread, CPU ms, log)</text>\n",
-            X0 + PW / 2, Y0 + PH + 34);
-    fprintf(f, "<text x=\"16\" y=\"%g\" transform=\"rotate(-90 16 %g)\" text-anchor=\"middle\">irradiance RMS error vs "
-               "brute force (log)</text>\n", Y0 + PH / 2, Y0 + PH / 2);
+    const dynem_bench_plot plot = {X0, Y0, PW, PH, lx0, lx1, ly0, ly1};
+#define SX(v) dynem_bench_plot_x(&plot, v)
+#define SY(v) dynem_bench_plot_y(&plot, v)
+    dynem_bench_plot_begin(f, &plot, "sh.sweep: projection time vs irradiance error (bands 1–8)",
+                           "median projection time (one thread, CPU ms, log)",
+                           "irradiance RMS error vs brute force (log)");
     static const char* colours[SWEEP_SIZES] = {"#1b9e77", "#d95f02", "#7570b3", "#e7298a"};
     for (int s = 0; s < SWEEP_SIZES; ++s) {
         fprintf(f, "<polyline fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\" points=\"", colours[s]);
@@ -384,7 +363,7 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
     }
     dynem_bench_param_str(b, "em", source);
     char dir[1024], path[1100];
-    snprintf(dir, sizeof dir, "%s", results_dir());
+    snprintf(dir, sizeof dir, "%s", dynem_bench_results_dir());
     mkdir(dir, 0755);
     snprintf(path, sizeof path, "%s/sh_sweep.md", dir);
     FILE* f = fopen(path, "w");
@@ -393,13 +372,8 @@ DYNEM_BENCH(sh_sweep, "sh.sweep")
         fprintf(f, "EM: %s. Error: relative RMS of the B-band SH irradiance against brute-force cosine convolution of "
                    "the same EM in double, at %d normals (truncation + implementation).\n\n",
                 source, SWEEP_NORMALS);
-        char load[64] = "?";
-        FILE* la = fopen("/proc/loadavg", "r");
-        if (la) {
-            if (!fgets(load, sizeof load, la)) snprintf(load, sizeof load, "?");
-            load[strcspn(load, "\n")] = 0;
-            fclose(la);
-        }
+        char load[64];
+        dynem_bench_load_average(load, sizeof load);
         fprintf(f, "Machine load average while writing this table: %s (timings on a shared machine vary "
                    "up to 2x with load).\n\n", load);
         fprintf(f, "| EM | bands | ms | irradiance rel. RMS error |\n|---|---|---|---|\n");

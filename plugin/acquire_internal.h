@@ -204,6 +204,8 @@ uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, 
                                uint32_t* exposed, uint32_t* coloured);
 
 /* ---- stage 3: holes.c ---- */
+/* Fills the holes; returns their count. Scratch: fill_num, fill_den, run_depth, run_dist,
+ * and (many holes: the sweeps) uv and pairs, which later stages fill. */
 uint32_t dynem__fill_holes(dynem__rgbd* im);
 
 /* ---- stages 4–5: colour.c ---- */

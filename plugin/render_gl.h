@@ -34,6 +34,8 @@ typedef void (*dynem_pfn_polygon_mode)(GLenum face, GLenum mode);
     X(PFNGLISENABLEDPROC, IsEnabled)                                                  \
     X(PFNGLENABLEPROC, Enable)                                                        \
     X(PFNGLDISABLEPROC, Disable)                                                      \
+    X(PFNGLCULLFACEPROC, CullFace)                                                    \
+    X(PFNGLFRONTFACEPROC, FrontFace)                                                  \
     X(PFNGLVIEWPORTPROC, Viewport)                                                    \
     X(PFNGLSCISSORPROC, Scissor)                                                      \
     X(PFNGLCLEARPROC, Clear)                                                          \
@@ -150,6 +152,7 @@ typedef struct gl_state {
     GLint texture[2], sampler[2];
     GLint viewport[4], scissor[4], unpack[SAVED_UNPACK_COUNT], polygon_mode[2];
     GLboolean enabled[SAVED_ENABLE_COUNT], framebuffer_srgb, primitive_restart;
+    GLint cull_face_mode, front_face; /* meaningless while culling is off, but the host's */
     GLint depth_func, blend_src_rgb, blend_dst_rgb, blend_src_alpha, blend_dst_alpha, blend_eq_rgb, blend_eq_alpha;
     GLboolean depth_mask, color_mask[4];
     GLfloat clear_color[4], clear_depth;
@@ -162,8 +165,10 @@ void dynem__gl_set_unpack_state(const gl_api* gl);
 /* Ends a call: restores state; GL errors raised by our own calls become DYNEM_ERROR_GL. */
 dynem_status dynem__gl_finish_call(dynem_renderer* r, const gl_state* s, dynem_status status, const char* what);
 bool dynem__gl_context_current(const dynem_renderer* r);
-/* Every saved enable off (and the desktop-only sRGB framebuffer, primitive restart,
- * polygon mode back to fill): the fixed state every frame draws in. */
+/* Every saved enable off (culling included; cull face and front face back to GL's
+ * defaults, GL_BACK and GL_CCW, so a host's glCullFace / glFrontFace cannot matter), and
+ * the desktop-only sRGB framebuffer, primitive restart, polygon mode back to fill: the
+ * fixed state every frame draws in. */
 void dynem__gl_disable_saved_state(dynem_renderer* r);
 
 /* ---- programs (render_program.c) */

@@ -53,6 +53,8 @@ void dynem__gl_state_save(dynem_renderer* r, gl_state* s)
     s->primitive_restart = r->desktop ? gl->IsEnabled(DYNEM_GL_PRIMITIVE_RESTART) : GL_FALSE;
     s->polygon_mode[0] = s->polygon_mode[1] = DYNEM_GL_FILL;
     if (r->polygon_mode) gl->GetIntegerv(DYNEM_GL_POLYGON_MODE, s->polygon_mode);
+    gl->GetIntegerv(GL_CULL_FACE_MODE, &s->cull_face_mode);
+    gl->GetIntegerv(GL_FRONT_FACE, &s->front_face);
     gl->GetIntegerv(GL_DEPTH_FUNC, &s->depth_func);
     gl->GetIntegerv(GL_BLEND_SRC_RGB, &s->blend_src_rgb);
     gl->GetIntegerv(GL_BLEND_DST_RGB, &s->blend_dst_rgb);
@@ -89,6 +91,8 @@ void dynem__gl_state_restore(dynem_renderer* r, const gl_state* s)
         (s->primitive_restart ? gl->Enable : gl->Disable)(DYNEM_GL_PRIMITIVE_RESTART);
     }
     if (r->polygon_mode) r->polygon_mode(GL_FRONT_AND_BACK, (GLenum)s->polygon_mode[0]);
+    gl->CullFace((GLenum)s->cull_face_mode);
+    gl->FrontFace((GLenum)s->front_face);
     gl->DepthFunc((GLenum)s->depth_func);
     gl->BlendFuncSeparate((GLenum)s->blend_src_rgb, (GLenum)s->blend_dst_rgb, (GLenum)s->blend_src_alpha,
                           (GLenum)s->blend_dst_alpha);
@@ -123,6 +127,8 @@ void dynem__gl_disable_saved_state(dynem_renderer* r)
 {
     const gl_api* gl = &r->gl;
     for (int i = 0; i < SAVED_ENABLE_COUNT; ++i) gl->Disable(saved_enables[i]);
+    gl->CullFace(GL_BACK);
+    gl->FrontFace(GL_CCW);
     if (r->desktop) {
         gl->Disable(DYNEM_GL_FRAMEBUFFER_SRGB);
         gl->Disable(DYNEM_GL_PRIMITIVE_RESTART);

@@ -113,7 +113,7 @@ static dynem_status update_sh(dynem_session* s, int* updated)
     if (st != DYNEM_OK || em.known_count == 0) return st;
     if (!s->projector) {
         dynem_sh_projector_desc pd = {.struct_size = sizeof pd, .width = em.width, .height = em.height,
-                                      .bands = s->d.bands, .incremental = 1};
+                                      .bands = s->d.bands, .incremental = 1, .level = s->d.sh_level};
         if ((st = dynem_sh_projector_create(&pd, &s->projector)) != DYNEM_OK) return st;
         s->needs_full_projection = 1;
     }
@@ -592,6 +592,9 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_session_desc* i
     if (d->synchronous != 0 && d->synchronous != 1)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.synchronous %d is not 0 or 1", fn,
                            d->synchronous);
+    if (d->sh_level < 0 || d->sh_level > 4096)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.sh_level %d outside [0, 4096]", fn,
+                           d->sh_level);
     if (d->queue_depth < 1 || d->queue_depth > DYNEM_SESSION_MAX_QUEUE)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.queue_depth %d outside [1, %d]", fn,
                            d->queue_depth, DYNEM_SESSION_MAX_QUEUE);

@@ -52,6 +52,35 @@ struct dynem_sh_projector {
     double acc[DYNEM_SH_MAX_COEFFS][3];
     double drift_bound;
     dynem_sh_stats stats;
+    const float* weight;  /* W*H or NULL (= 1): factor of each filled texel's colour (set by
+                             the coarse level on its inner projector: the covered fraction) */
+    const float* fill_rgb; /* W*H*3 or NULL (= the EM's colour): the colour a filled texel
+                             takes from its source (the coarse level's edge colour) */
+    const uint8_t* fill_changed; /* W*H with fill_rgb: nonzero = the texel's fill_rgb changed
+                             since the last call (update() then refreshes its fill cell) */
+    /* coarse level (sh_coarse.c; factor > 1): only W, H, B, incremental, has_state,
+     * solid, divm/divk and the fields below are set; `coarse` projects the cells */
+    int factor, shift;    /* factor = 1 << shift */
+    int cw, ch;           /* cells: (W >> shift) × (H >> shift) */
+    dynem_sh_projector* coarse;
+    float* ccol;          /* cw*ch*3: each cell's own radiance (sh.h, "Coarse level") */
+    uint8_t* cknown;      /* cw*ch: the cell has a source */
+    uint8_t* cdirty;      /* cw*ch: flags (sh_coarse.c: pending, grew, listed, fill changed) */
+    uint32_t* clist;      /* cw*ch: update() scratch, the cells handed to `coarse` */
+    uint32_t* cq;         /* cw*ch: ring of the pending cells, oldest first */
+    size_t cq_head, cq_len;
+    uint32_t* ctog;       /* cw*ch: update() scratch, the cells whose coverage grew */
+    int budget;           /* desc.update_budget: most pending cells rebuilt per update, 0 = all */
+    float* cphi;          /* cw*ch: covered fraction (the inner projector's weight) */
+    float* cfill;         /* cw*ch*3: the colour a cell gives the cells it fills (its edge
+                             sources' mean: the inner projector's fill_rgb) */
+    double* csolid;       /* ch: a cell's solid angle per cell row */
+    uint8_t* fdist;       /* W*H with fill: fine distance to the nearest source, capped
+                             (UNREACHED beyond the radius); 0 = a source */
+    uint32_t* fq;         /* the fine BFS queue, fq_cap entries (grown on demand) */
+    size_t fq_cap;
+    double covered;       /* Σ cells' solid angle × covered fraction */
+    int64_t n_src, n_part; /* cells with a source; other cells with some coverage */
 };
 
 /* Index of cos mφ (m > 0) or sin |m|φ (m < 0) among the column factors. */
@@ -82,5 +111,16 @@ dynem_status dynem__sh_ensure_fill_scratch(dynem_sh_projector* p);
 dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3]);
 dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn);
 dynem_status dynem__sh_check_view(const dynem_sh_projector* p, const dynem_em_view* em, const char* fn);
+
+/* sh_coarse.c: the coarse level. coarse_factor: the factor a desc's level resolves to
+ * (1 = exact); coarse_create: the projector for factor > 1 (d validated, B resolved);
+ * project/update: the public calls' work once their arguments are checked. */
+int dynem__sh_coarse_factor(int level, int incremental, int W, int H, int radius);
+dynem_status dynem__sh_coarse_create(const dynem_sh_projector_desc* d, int B, int factor, dynem_sh_projector** out);
+void dynem__sh_coarse_destroy(dynem_sh_projector* p);
+dynem_status dynem__sh_coarse_project(dynem_sh_projector* p, const dynem_em_view* em, float (*coeffs)[3]);
+dynem_status dynem__sh_coarse_update(dynem_sh_projector* p, const dynem_em_view* em, const uint32_t* changed,
+                                     size_t n, float (*coeffs)[3]);
+void dynem__sh_coarse_stats(const dynem_sh_projector* p, dynem_sh_stats* out);
 
 #endif

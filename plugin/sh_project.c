@@ -204,6 +204,13 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: fill_radius %d > 254", fn, d.fill_radius);
     if (d.resync_interval < 0 || !(d.resync_drift >= 0.0))
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: negative or NaN resync settings", fn);
+    if (d.update_budget < 0)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: update_budget %d < 0", fn, d.update_budget);
+    if (d.level < 0 || d.level > 4096)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: level %d outside [0, 4096]", fn, d.level);
+    int factor = dynem__sh_coarse_factor(d.level, d.incremental, d.width, d.height,
+                                         d.fill_radius == 0 ? 50 : d.fill_radius);
+    if (factor > 1) return dynem__sh_coarse_create(&d, B, factor, out);
 
     dynem_sh_projector* p = calloc(1, sizeof *p);
     if (!p) return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
@@ -266,6 +273,10 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
 void dynem_sh_projector_destroy(dynem_sh_projector* p)
 {
     if (!p) return;
+    if (p->factor > 1) {
+        dynem__sh_coarse_destroy(p);
+        return;
+    }
     free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
     free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state), free(p->used);
     free(p->list), free(p->rowcnt);
@@ -309,8 +320,9 @@ static inline __attribute__((always_inline)) void used_colours(dynem_sh_projecto
             continue;
         }
         if (p->radius >= 0 && p->dist[g] != UNREACHED && p->dist[g] <= p->radius) {
-            const float* c = rgb + 3 * (size_t)p->label[g];
-            out[u * ts] = c[0], out[cs + u * ts] = c[1], out[2 * cs + u * ts] = c[2];
+            const float* c = (p->fill_rgb ? p->fill_rgb : rgb) + 3 * (size_t)p->label[g];
+            float w = p->weight ? p->weight[g] : 1.0f;
+            out[u * ts] = c[0] * w, out[cs + u * ts] = c[1] * w, out[2 * cs + u * ts] = c[2] * w;
             p->state[g] = (st & ST_INVALID) | ST_FILLED;
             filled++;
         } else {
@@ -494,12 +506,18 @@ dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const dynem_em_vi
     const char* fn = "dynem_sh_projector_project";
     if (!p || !coeffs) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
     dynem_status st = dynem__sh_check_view(p, em, fn);
-    return st != DYNEM_OK ? st : dynem__sh_project_full(p, em->colour, em->known, coeffs);
+    if (st != DYNEM_OK) return st;
+    if (p->factor > 1) return dynem__sh_coarse_project(p, em, coeffs);
+    return dynem__sh_project_full(p, em->colour, em->known, coeffs);
 }
 
 dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out)
 {
     if (!p || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_stats: NULL argument");
+    if (p->factor > 1) {
+        dynem__sh_coarse_stats(p, out);
+        return DYNEM_OK;
+    }
     *out = p->stats;
     return DYNEM_OK;
 }

@@ -53,6 +53,17 @@ static void apply_delta(dynem_sh_projector* p, int u, int v, const float* oldc, 
         }
 }
 
+/* The colour filled texel g contributes: its source's, times its weight when the
+ * projector has weights (the coarse level's covered fraction; wc: room for the product). */
+static inline const float* filled_colour(const dynem_sh_projector* p, const float* rgb, size_t g, float wc[3])
+{
+    const float* c = (p->fill_rgb ? p->fill_rgb : rgb) + 3 * (size_t)p->label[g];
+    if (!p->weight) return c;
+    float w = p->weight[g];
+    wc[0] = c[0] * w, wc[1] = c[1] * w, wc[2] = c[2] * w;
+    return wc;
+}
+
 static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
 {
     uint64_t d = sign > 0 ? 1u : (uint64_t)-1; /* unsigned wrap-around subtracts */
@@ -70,6 +81,7 @@ static void refresh_texel(dynem_sh_projector* p, const float* rgb, int u, int v,
 {
     static const float zero[3] = {0, 0, 0};
     size_t g = (size_t)v * p->W + u, li = g;
+    float wc[3];
     uint8_t st = p->state[g];
     if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
     const float* c;
@@ -77,7 +89,7 @@ static void refresh_texel(dynem_sh_projector* p, const float* rgb, int u, int v,
     if ((st & ST_MASK) == ST_SOURCE) {
         c = rgb + 3 * g, ns = ST_SOURCE;
     } else if (have_fill && p->dist[li] != UNREACHED && p->dist[li] <= p->radius) {
-        c = rgb + 3 * (size_t)p->label[li], ns = ST_FILLED;
+        c = filled_colour(p, rgb, li, wc), ns = ST_FILLED;
     } else {
         c = zero, ns = ST_SKIPPED;
     }
@@ -127,6 +139,7 @@ static inline void refresh_fill_texel(dynem_sh_projector* p, const float* rgb, i
 {
     static const float zero[3] = {0, 0, 0};
     size_t g = (size_t)v * p->W + u;
+    float wc[3];
     uint8_t o = st[u];
     const float* c;
     uint8_t ns;
@@ -137,7 +150,7 @@ static inline void refresh_fill_texel(dynem_sh_projector* p, const float* rgb, i
         }
         c = rgb + 3 * g, ns = ST_SOURCE;
     } else if (p->dist[g] != UNREACHED) {
-        c = rgb + 3 * (size_t)p->label[g], ns = ST_FILLED;
+        c = filled_colour(p, rgb, g, wc), ns = ST_FILLED;
     } else {
         c = zero, ns = ST_SKIPPED;
     }
@@ -289,7 +302,7 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
         uint32_t c = p->list[i];
         if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
         const float *o = p->used + 3 * (size_t)c, *n = rgb + 3 * (size_t)c;
-        if (o[0] == n[0] && o[1] == n[1] && o[2] == n[2]) continue;
+        if (o[0] == n[0] && o[1] == n[1] && o[2] == n[2] && !(p->fill_changed && p->fill_changed[c])) continue;
         size_t q = 0;
         p->qa[q++] = c;
         for (size_t k = 0; k < q; ++k) {
@@ -367,6 +380,7 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dynem_em_vie
         if (changed[i] >= total)
             return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: changed[%zu] = %u is outside the %dx%d EM", fn,
                                i, changed[i], p->W, p->H);
+    if (p->factor > 1) return dynem__sh_coarse_update(p, em, changed, n, coeffs);
     if (p->stats.updates_since_resync + 1 >= (uint64_t)p->resync_interval) {
         uint64_t resyncs = p->stats.resyncs + 1;
         dynem_status st = dynem__sh_project_full(p, rgb, known, coeffs);

@@ -55,6 +55,7 @@ static struct {
     get_integerv_fn get_integerv;
     dynem_renderer* renderer;
     dynem_render_asset* asset;
+    char* asset_loaded_from; /* the path g.asset was loaded from */
 } g;
 
 /* ---------------------------------------------------------------- logging */
@@ -210,6 +211,8 @@ void UnityPluginUnload(void)
                                    "dropped without GL calls (only the render thread may release them)");
     g.renderer = NULL;
     g.asset = NULL;
+    free(g.asset_loaded_from);
+    g.asset_loaded_from = NULL;
     unload_gl_library();
     clear_settings();
     dynem_context_destroy(g.ctx);
@@ -263,28 +266,38 @@ static void release_gl(void)
     dynem_renderer_destroy(g.renderer);
     g.asset = NULL;
     g.renderer = NULL;
+    free(g.asset_loaded_from);
+    g.asset_loaded_from = NULL;
     unload_gl_library();
 }
 
-static void create_gl(void)
+/* The renderer, once per CREATE … RELEASE; 0 when there is none (logged). */
+static int ensure_renderer(void)
 {
-    if (g.renderer) {
-        log_once(ONCE_TWICE, "CREATE event: GL objects exist already (issue RELEASE first); ignored", 0);
-        return;
-    }
+    if (g.renderer) return 1;
     if (!resolve_gl_loader()) {
         log_once(ONCE_LOADER,
                  "CREATE event: no GL loader (no EGL context current, no libGL.so.1 glXGetProcAddressARB)", 0);
-        return;
+        return 0;
     }
     dynem_renderer_desc rd = {.struct_size = sizeof rd, .get_proc_address = gl_loader};
     if (dynem_renderer_create(g.quiet, &rd, &g.renderer) != DYNEM_OK) {
         log_once(ONCE_RENDERER, "CREATE event: renderer", 1);
         release_gl();
-        return;
+        return 0;
     }
     dynem_gl_proc get_integerv = gl_loader("glGetIntegerv", NULL);
     memcpy(&g.get_integerv, &get_integerv, sizeof get_integerv);
+    return 1;
+}
+
+/* CREATE: the renderer if there is none, then the asset from the path set last, when none
+ * is loaded or the path changed since the last load, so a CREATE issued before the path was
+ * set or one whose load failed is retried by the next. A failed load keeps the asset loaded
+ * before (if any). After a successful load, the CREATE / DRAW failures are logged again. */
+static void create_gl(void)
+{
+    if (!ensure_renderer()) return;
     pthread_mutex_lock(&data_lock);
     char* path = g.asset_path ? strdup(g.asset_path) : NULL;
     pthread_mutex_unlock(&data_lock);
@@ -292,9 +305,23 @@ static void create_gl(void)
         log_once(ONCE_NO_PATH, "CREATE event: no asset path set (dynem_unity_set_asset_path)", 0);
         return;
     }
+    if (g.asset && !strcmp(path, g.asset_loaded_from)) {
+        log_once(ONCE_TWICE, "CREATE event: the asset of this path is loaded already; ignored", 0);
+        free(path);
+        return;
+    }
+    dynem_render_asset* asset = NULL;
     dynem_render_asset_desc ad = {.struct_size = sizeof ad, .path = path};
-    if (dynem_render_asset_load(g.renderer, &ad, &g.asset) != DYNEM_OK) log_once(ONCE_ASSET, "CREATE event: asset", 1);
-    free(path);
+    if (dynem_render_asset_load(g.renderer, &ad, &asset) != DYNEM_OK) {
+        log_once(ONCE_ASSET, "CREATE event: asset", 1);
+        free(path);
+        return;
+    }
+    dynem_render_asset_destroy(g.asset);
+    free(g.asset_loaded_from);
+    g.asset = asset;
+    g.asset_loaded_from = path;
+    g.logged &= ~(unsigned)(ONCE_NO_PATH | ONCE_ASSET | ONCE_NOT_CREATED | ONCE_TWICE);
 }
 
 static int all_finite(const float* v, int n)

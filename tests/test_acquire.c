@@ -181,13 +181,14 @@ static dynem__rgbd* small_rgbd(int W, int H)
     im->width = W, im->height = H;
     im->z = calloc(n, 4), im->flags = calloc(n, 1), im->rgb = calloc(n * 3, 4), im->xyz = calloc(2 * n, 4);
     im->fill_num = calloc(n, 4), im->fill_den = calloc(n, 4), im->run_depth = calloc(n, 4), im->run_dist = calloc(n, 4);
+    im->uv = calloc(2 * n, 4), im->pairs = calloc(6 * n, 4); /* the hole sweeps' scratch too */
     return im;
 }
 
 static void free_rgbd(dynem__rgbd* im)
 {
     free(im->z), free(im->flags), free(im->rgb), free(im->xyz), free(im->fill_num), free(im->fill_den), free(im->run_depth),
-        free(im->run_dist), free(im);
+        free(im->run_dist), free(im->uv), free(im->pairs), free(im);
 }
 
 static void test_flatness_and_exposure(void** state)

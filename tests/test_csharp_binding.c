@@ -2,16 +2,21 @@
  * client of the libdynem.so this test links: Dynem.cs + tests/csharp/BindingTest.cs are
  * compiled with Mono's `mcs -unsafe` and run under `mono` with LD_LIBRARY_PATH on the
  * build's lib/ directory.
- * - Layout: a table of sizeof / offsetof (and field sizes) of every struct Dynem.cs mirrors,
- *   generated from one field list below (LAYOUTS), checked on the C# side against
- *   Marshal.SizeOf / Marshal.OffsetOf, both ways (a C# field or struct missing from the table
- *   fails too). A table with one offset moved must make the C# side fail (the check can fail).
+ * - Layout: a table of sizeof / offsetof, field sizes and field type classes (float, int32,
+ *   uint32, pointer, enum, struct …, with array element counts) of every struct Dynem.cs
+ *   mirrors, generated from one field list below (LAYOUTS), and the value of every C enum
+ *   constant Dynem.cs mirrors (ENUMS), checked on the C# side against Marshal.SizeOf /
+ *   Marshal.OffsetOf, the C# field types (fixed buffers: element type and length) and the
+ *   C# enum values, both ways (a C# field, struct, enum or enum member missing from the table
+ *   fails too). A table with one offset moved, one field's type class swapped or one enum
+ *   value changed must make the C# side fail (the check can fail).
  * - Lighting: a synthetic sequence (tests/support/synth.h: NV21 and padded, pixel-stride-2
  *   YUV_420_888 colour; depth as point clouds, then as DEPTH16-style uint16 images with a
  *   confidence image) written to a file, pushed by C# through the binding into a synchronous
  *   session and by this test through the C API into another one. Same library, same frames,
  *   synchronous mode: the published lighting, the counters, dynem_engine_lighting_from_sh on
- *   the snapshot, dynem_pose_from_unity_camera and the library's strings must be identical,
+ *   the snapshot, dynem_pose_from_unity_camera, dynem_sh_to_unity_l2 of the snapshot's SH
+ *   (the full ambient an app without a main light uses) and the library's strings must be identical,
  *   byte for byte.
  * Skipped (77) without mcs / mono, and in sanitizer builds: mono cannot load a library
  * built with ASan / TSan (their runtimes must come first in the process). */
@@ -32,6 +37,7 @@
 #include <unistd.h>
 
 #include "dynem/session.h"
+#include "dynem/sh.h"
 #include "dynem/unity.h"
 #include "synth.h"
 
@@ -39,39 +45,90 @@ enum { DW = 112, DH = 86, CW = 160, CH = 120, EM_W = 200, EM_H = 100, BANDS = 3,
 
 /* ---------------------------------------------------------------- layout table */
 
-/* Every struct Dynem.cs mirrors, with all its fields in declaration order. F(field);
- * A(field, n): an array of n pointers, one IntPtr per element in C# (field_0 …). */
+/* Every struct Dynem.cs mirrors, with all its fields in declaration order, each marked with
+ * what it is: F(field) a number or pointer (its class from its C type), E(field) an enum,
+ * N(field) a nested struct, V(field) / V2(field) a 1-D / 2-D array of numbers (one C#
+ * fixed buffer, flattened row-major), A(field, n) an array of n pointers (one IntPtr per
+ * element in C#: field_0 …). A wrong marker fails the table's generation (the class's
+ * size or the C type's kind does not match). */
 #define LAYOUTS(S)                                                                                                  \
-    S(dynem_logger, F(func) F(user_data) F(min_level))                                                              \
-    S(dynem_context_desc, F(struct_size) F(logger))                                                                 \
-    S(dynem_intrinsics, F(fx) F(fy) F(cx) F(cy) F(distortion_count) F(distortion))                                  \
-    S(dynem_camera, F(width) F(height) F(intrinsics) F(pose))                                                       \
-    S(dynem_colour_correction, F(matrix) F(inverse))                                                                \
+    S(dynem_logger, F(func) F(user_data) E(min_level))                                                              \
+    S(dynem_context_desc, F(struct_size) N(logger))                                                                 \
+    S(dynem_intrinsics, F(fx) F(fy) F(cx) F(cy) F(distortion_count) V(distortion))                                  \
+    S(dynem_camera, F(width) F(height) N(intrinsics) V(pose))                                                       \
+    S(dynem_colour_correction, V(matrix) V(inverse))                                                                \
     S(dynem_acquirer_desc,                                                                                          \
       F(struct_size) F(depth_width) F(depth_height) F(em_width) F(em_height) F(confidence_threshold)               \
           F(exposure_low) F(exposure_high) F(flatness_chi2) F(depth_noise_a) F(depth_noise_b) F(pair_depth_diff)    \
-              F(removal_distance) F(trusted_radius) F(mse_threshold) F(colour_model) F(min_pairs)                   \
-                  F(min_exposed_fraction) F(max_colour_dt) F(max_pose_jump) F(colour_buffer) F(origin)              \
-                      F(em_splat))                                                                                  \
-    S(dynem_depth_frame, F(struct_size) F(points) F(point_count) F(camera) F(timestamp))                            \
+              F(removal_distance) F(trusted_radius) F(mse_threshold) E(colour_model) F(min_pairs)                   \
+                  F(min_exposed_fraction) F(max_colour_dt) F(max_pose_jump) F(colour_buffer) V(origin)              \
+                      E(em_splat))                                                                                  \
+    S(dynem_depth_frame, F(struct_size) F(points) F(point_count) N(camera) F(timestamp))                            \
     S(dynem_colour_frame,                                                                                           \
-      F(struct_size) F(format) F(camera) A(planes, 3) F(strides) F(chroma_pixel_stride) F(timestamp))               \
-    S(dynem_depth_image, F(struct_size) F(format) F(units_per_metre) F(camera) F(depth) F(depth_stride)             \
-                             F(confidence_format) F(confidence) F(confidence_stride) F(timestamp))                  \
+      F(struct_size) E(format) N(camera) A(planes, 3) V(strides) F(chroma_pixel_stride) F(timestamp))               \
+    S(dynem_depth_image, F(struct_size) E(format) F(units_per_metre) N(camera) F(depth) F(depth_stride)             \
+                             E(confidence_format) F(confidence) F(confidence_stride) F(timestamp))                  \
     S(dynem_frame_stats, F(struct_size) F(index) F(timestamp) F(colour_timestamp) F(points) F(placed) F(reliable)   \
-                             F(filled) F(pairs) F(mse) F(accepted) F(outcome) F(em_pixels_changed) F(correction)    \
-                                 F(stage_ms))                                                                       \
-    S(dynem_engine_lighting, F(unity_sh) F(unity_shader) F(has_main_light) F(main_light_direction)                 \
-                                 F(unity_light_forward) F(main_light_colour) F(arcore_colour_correction)            \
-                                     F(arcore_sh) F(webxr_sh))                                                      \
-    S(dynem_session_desc, F(struct_size) F(acquirer) F(bands) F(band_tolerance) F(window) F(window_width)           \
-                              F(synchronous) F(queue_depth))                                                        \
-    S(dynem_session_lighting, F(struct_size) F(version) F(frame_index) F(timestamp) F(bands) F(shade_bands) F(sh)   \
-                                  F(correction) F(covered_solid_angle) F(engine) F(stats) F(stage_ms) F(checksum))  \
+                             F(filled) F(pairs) F(mse) F(accepted) E(outcome) F(em_pixels_changed) N(correction)    \
+                                 V(stage_ms))                                                                       \
+    S(dynem_engine_lighting, V2(unity_sh) V2(unity_shader) F(has_main_light) V(main_light_direction)               \
+                                 V(unity_light_forward) V(main_light_colour) V(arcore_colour_correction)            \
+                                     V(arcore_sh) V(webxr_sh))                                                      \
+    S(dynem_session_desc, F(struct_size) N(acquirer) F(bands) F(band_tolerance) E(window) F(window_width)           \
+                              F(synchronous) F(queue_depth) F(sh_level))                                            \
+    S(dynem_session_lighting, F(struct_size) F(version) F(frame_index) F(timestamp) F(bands) F(shade_bands) V2(sh)  \
+                                  N(correction) F(covered_solid_angle) N(engine) N(stats) V(stage_ms) F(checksum))  \
     S(dynem_session_stats, F(struct_size) F(colour_pushed) F(depth_pushed) F(depth_processed) F(depth_accepted)    \
-                               F(depth_dropped) F(colour_dropped) F(failed) F(queued_depth) F(last_failure)         \
-                                   F(last_failure_message))                                                         \
-    S(dynem_unity_draw, F(struct_size) F(view) F(projection) F(model) F(viewport) F(shadow_color) F(shadow_opacity))
+                               F(depth_dropped) F(colour_dropped) F(failed) F(queued_depth) E(last_failure)         \
+                                   V(last_failure_message))                                                         \
+    S(dynem_unity_draw, F(struct_size) V(view) V(projection) V(model) V(viewport) V(shadow_color) F(shadow_opacity))
+
+/* Every C enum Dynem.cs mirrors, every constant: X(C# enum, C# member, C constant). The
+ * counts (DYNEM_STATUS_COUNT …) are not mirrored. */
+#define ENUMS(X)                                                                                                    \
+    X(Status, Ok, DYNEM_OK) X(Status, InvalidArgument, DYNEM_ERROR_INVALID_ARGUMENT)                              \
+    X(Status, OutOfMemory, DYNEM_ERROR_OUT_OF_MEMORY) X(Status, Io, DYNEM_ERROR_IO)                               \
+    X(Status, Format, DYNEM_ERROR_FORMAT) X(Status, Unsupported, DYNEM_ERROR_UNSUPPORTED)                         \
+    X(Status, State, DYNEM_ERROR_STATE) X(Status, NoData, DYNEM_ERROR_NO_DATA)                                    \
+    X(Status, Overflow, DYNEM_ERROR_OVERFLOW) X(Status, Gl, DYNEM_ERROR_GL) X(Status, Internal, DYNEM_ERROR_INTERNAL) \
+    X(LogLevel, Debug, DYNEM_LOG_DEBUG) X(LogLevel, Info, DYNEM_LOG_INFO) X(LogLevel, Warn, DYNEM_LOG_WARN)      \
+    X(LogLevel, Error, DYNEM_LOG_ERROR)                                                                           \
+    X(ColourModel, Default, DYNEM_COLOUR_MODEL_DEFAULT) X(ColourModel, Linear3x3, DYNEM_COLOUR_MODEL_LINEAR3X3)   \
+    X(ColourModel, Affine, DYNEM_COLOUR_MODEL_AFFINE) X(ColourModel, None, DYNEM_COLOUR_MODEL_NONE)               \
+    X(ColourModel, Diagonal, DYNEM_COLOUR_MODEL_DIAGONAL)                                                         \
+    X(EmSplat, Default, DYNEM_EM_SPLAT_DEFAULT) X(EmSplat, Points, DYNEM_EM_SPLAT_POINTS)                         \
+    X(EmSplat, Triangles, DYNEM_EM_SPLAT_TRIANGLES)                                                               \
+    X(PixelFormat, NV21, DYNEM_PIXEL_NV21) X(PixelFormat, RGBA8, DYNEM_PIXEL_RGBA8)                               \
+    X(PixelFormat, YUV420, DYNEM_PIXEL_YUV420)                                                                    \
+    X(DepthFormat, UInt16, DYNEM_DEPTH_UINT16) X(DepthFormat, Float32, DYNEM_DEPTH_FLOAT32)                       \
+    X(DepthFormat, AndroidDepth16, DYNEM_DEPTH_ANDROID_DEPTH16)                                                   \
+    X(ConfidenceFormat, None, DYNEM_CONFIDENCE_NONE) X(ConfidenceFormat, UInt8, DYNEM_CONFIDENCE_UINT8)           \
+    X(ConfidenceFormat, Levels, DYNEM_CONFIDENCE_LEVELS)                                                          \
+    X(FrameOutcome, Accepted, DYNEM_FRAME_ACCEPTED) X(FrameOutcome, MseRejected, DYNEM_FRAME_MSE_REJECTED)        \
+    X(FrameOutcome, NoColour, DYNEM_FRAME_NO_COLOUR) X(FrameOutcome, Empty, DYNEM_FRAME_EMPTY)                    \
+    X(FrameOutcome, PoseJump, DYNEM_FRAME_POSE_JUMP) X(FrameOutcome, BadlyExposed, DYNEM_FRAME_BADLY_EXPOSED)     \
+    X(FrameOutcome, Singular, DYNEM_FRAME_SINGULAR)                                                               \
+    X(ShWindowKind, None, DYNEM_SH_WINDOW_NONE) X(ShWindowKind, Lanczos, DYNEM_SH_WINDOW_LANCZOS)                 \
+    X(ShWindowKind, Hann, DYNEM_SH_WINDOW_HANN) X(ShWindowKind, Auto, DYNEM_SH_WINDOW_AUTO)                       \
+    X(UnityEvent, Create, DYNEM_UNITY_EVENT_CREATE) X(UnityEvent, Draw, DYNEM_UNITY_EVENT_DRAW)                   \
+    X(UnityEvent, Release, DYNEM_UNITY_EVENT_RELEASE)
+
+/* The class of a C number or pointer, as the table writes it: b uint8/char, i int32,
+ * u uint32, l int64, q uint64, f float, d double, p pointer; '?' for anything else.
+ * (An enum is an integer to the compiler: E() marks it, class e.) */
+#define SIGNED_INTEGER(x) _Generic((x), signed char: 1, short: 1, int: 1, long: 1, long long: 1, default: 0)
+#define TYPE_CLASS(x) type_class(__builtin_classify_type(x), sizeof(x), SIGNED_INTEGER(x))
+enum { KIND_INTEGER = 1, KIND_CHAR = 2, KIND_POINTER = 5, KIND_REAL = 8, KIND_RECORD = 12 }; /* GCC/Clang */
+
+static char type_class(int kind, size_t size, int is_signed)
+{
+    if ((kind == KIND_INTEGER || kind == KIND_CHAR) && size == 1) return 'b';
+    if (kind == KIND_INTEGER && size == 4) return is_signed ? 'i' : 'u';
+    if (kind == KIND_INTEGER && size == 8) return is_signed ? 'l' : 'q';
+    if (kind == KIND_REAL) return size == 4 ? 'f' : size == 8 ? 'd' : '?';
+    if (kind == KIND_POINTER && size == sizeof(void*)) return 'p';
+    return kind == KIND_RECORD ? 's' : '?';
+}
 
 /* Writes one field's line and checks that the list tiles the struct: a field left out of
  * LAYOUTS leaves a gap wider than the next field's alignment needs. */
@@ -82,11 +139,21 @@ typedef struct layout_cursor {
     int gaps;
 } layout_cursor;
 
-static void emit_field(layout_cursor* c, const char* name, size_t offset, size_t size, size_t align)
+typedef struct field_type {
+    char type_class; /* of the field, or of an array's elements */
+    size_t count;    /* array elements, 1 for a scalar */
+    int marker_ok;   /* the LAYOUTS marker fits the C type */
+} field_type;
+
+static void emit_field(layout_cursor* c, const char* name, size_t offset, size_t size, size_t align, field_type t)
 {
-    fprintf(c->out, "field %s %s %zu %zu\n", c->type, name, offset, size);
+    fprintf(c->out, "field %s %s %zu %zu %c %zu\n", c->type, name, offset, size, t.type_class, t.count);
     if (offset < c->end || offset - c->end >= align) {
         fprintf(stderr, "layout list: %s.%s at %zu, previous field ends at %zu\n", c->type, name, offset, c->end);
+        ++c->gaps;
+    }
+    if (!t.marker_ok || t.type_class == '?') {
+        fprintf(stderr, "layout list: %s.%s: its marker (F/E/N/V/V2/A) does not fit its C type\n", c->type, name);
         ++c->gaps;
     }
     c->end = offset + size;
@@ -100,13 +167,27 @@ static void emit_end(layout_cursor* c, size_t size)
     }
 }
 
-#define F(f) emit_field(&c, #f, offsetof(cur, f), sizeof(((cur*)0)->f), __alignof__(((cur*)0)->f));
+#define MEMBER(f) (((cur*)0)->f)
+#define FIELD(f, t) emit_field(&c, #f, offsetof(cur, f), sizeof MEMBER(f), __alignof__(MEMBER(f)), t);
+#define SCALAR(x, cls) ((field_type){(cls), 1, TYPE_CLASS(x) != 's' && TYPE_CLASS(x) != '?'})
+#define F(f) FIELD(f, SCALAR(MEMBER(f), TYPE_CLASS(MEMBER(f))))
+#define IS_ENUM_SIZED(x) (sizeof(x) == 4 && __builtin_classify_type(x) == KIND_INTEGER)
+#define E(f) FIELD(f, ((field_type){'e', 1, IS_ENUM_SIZED(MEMBER(f))}))
+#define N(f) FIELD(f, ((field_type){'s', 1, TYPE_CLASS(MEMBER(f)) == 's'}))
+/* an array of numbers: its element's class, and sizeof / sizeof element elements */
+#define ARRAY_OF(f, element)                                                                                        \
+    ((field_type){TYPE_CLASS(element), sizeof MEMBER(f) / sizeof(element),                                          \
+                  TYPE_CLASS(element) != 'p' && TYPE_CLASS(element) != 's'})
+#define V(f) FIELD(f, ARRAY_OF(f, MEMBER(f)[0]))
+#define V2(f) FIELD(f, ARRAY_OF(f, MEMBER(f)[0][0]))
 #define A(f, n)                                                                                                     \
     for (int k = 0; k < (n); ++k) {                                                                                 \
         char element[64];                                                                                           \
         snprintf(element, sizeof element, "%s_%d", #f, k);                                                          \
-        emit_field(&c, element, offsetof(cur, f) + k * sizeof(((cur*)0)->f[0]), sizeof(((cur*)0)->f[0]),            \
-                   __alignof__(((cur*)0)->f[0]));                                                                   \
+        emit_field(&c, element, offsetof(cur, f) + k * sizeof MEMBER(f)[0], sizeof MEMBER(f)[0],                    \
+                   __alignof__(MEMBER(f)[0]),                                                                       \
+                   (field_type){TYPE_CLASS(MEMBER(f)[0]), 1,                                                        \
+                                TYPE_CLASS(MEMBER(f)[0]) == 'p' && (n) == sizeof MEMBER(f) / sizeof MEMBER(f)[0]}); \
     }
 #define S(T, fields)                                                                                                \
     {                                                                                                               \
@@ -115,9 +196,34 @@ static void emit_end(layout_cursor* c, size_t size)
         fprintf(out, "struct %s %zu\n", #T, sizeof(T));                                                             \
         fields emit_end(&c, sizeof(T));                                                                             \
     }
+#define ENUM_LINE(type, member, constant) fprintf(out, "enum %s %s %d\n", #type, #member, (int)(constant));
 
-/* The table, with one field's offset moved by `shift` bytes when `shifted` names it. */
-static int write_layout(const char* path, const char* shifted, long shift)
+/* How write_layout falsifies one line (to show the C# side catches it). */
+typedef enum mutation { MUTATE_NONE, MUTATE_OFFSET, MUTATE_CLASS, MUTATE_ENUM } mutation;
+
+/* The line as written, or falsified when `target` names its field (enum member): offset + 4,
+ * class swapped (f ↔ i, u ↔ i, others → f), or enum value + 1. */
+static void write_line(FILE* f, const char* line, mutation m, const char* target)
+{
+    char type[64], name[64], cls;
+    size_t offset, bytes, count;
+    int value;
+    if (m != MUTATE_NONE && m != MUTATE_ENUM &&
+        sscanf(line, "field %63s %63s %zu %zu %c %zu", type, name, &offset, &bytes, &cls, &count) == 6 &&
+        !strcmp(name, target)) {
+        if (m == MUTATE_OFFSET) offset += 4;
+        else cls = cls == 'f' ? 'i' : cls == 'i' ? 'f' : cls == 'u' ? 'i' : 'f';
+        fprintf(f, "field %s %s %zu %zu %c %zu\n", type, name, offset, bytes, cls, count);
+    } else if (m == MUTATE_ENUM && sscanf(line, "enum %63s %63s %d", type, name, &value) == 3 &&
+               !strcmp(name, target)) {
+        fprintf(f, "enum %s %s %d\n", type, name, value + 1);
+    } else {
+        fprintf(f, "%s\n", line);
+    }
+}
+
+/* The table (fields and enum constants), with one line falsified by `m` (write_line). */
+static int write_layout(const char* path, mutation m, const char* target)
 {
     char* text = NULL;
     size_t size = 0;
@@ -126,25 +232,28 @@ static int write_layout(const char* path, const char* shifted, long shift)
     layout_cursor c = {.out = out};
     fprintf(out, "version %u %s\n", dynem_version(), dynem_version_string());
     LAYOUTS(S)
+    ENUMS(ENUM_LINE)
     fclose(out);
     FILE* f = fopen(path, "w");
     int ok = f != NULL && c.gaps == 0;
-    for (char* line = strtok(text, "\n"); line && f; line = strtok(NULL, "\n")) {
-        char type[64], name[64];
-        size_t offset, bytes;
-        if (shifted && sscanf(line, "field %63s %63s %zu %zu", type, name, &offset, &bytes) == 4 &&
-            !strcmp(name, shifted))
-            fprintf(f, "field %s %s %ld %zu\n", type, name, (long)offset + shift, bytes);
-        else
-            fprintf(f, "%s\n", line);
-    }
+    for (char* line = strtok(text, "\n"); line && f; line = strtok(NULL, "\n")) write_line(f, line, m, target);
     if (f) ok = !fclose(f) && ok;
     free(text);
     return ok ? 0 : -1;
 }
+#undef ENUM_LINE
 #undef S
 #undef A
+#undef V2
+#undef V
+#undef ARRAY_OF
+#undef N
+#undef E
+#undef IS_ENUM_SIZED
 #undef F
+#undef SCALAR
+#undef FIELD
+#undef MEMBER
 
 /* ---------------------------------------------------------------- the sequence */
 
@@ -316,7 +425,7 @@ static void put_engine(byte_buffer* b, const dynem_engine_lighting* e)
 /* BindingTest.cs writes the same values in the same order (WriteLighting, WriteStats, …);
  * the stage times are left out (they differ from run to run), and with them the checksum. */
 static void serialise(byte_buffer* b, const dynem_session_lighting* l, const dynem_session_stats* s,
-                      const dynem_engine_lighting* from_sh, const float pose[16])
+                      const dynem_engine_lighting* from_sh, const float pose[16], const float full_l2[3][9])
 {
     put_u64(b, l->version), put_u32(b, l->frame_index), put_f64(b, l->timestamp);
     put_i32(b, l->bands), put_i32(b, l->shade_bands);
@@ -335,6 +444,7 @@ static void serialise(byte_buffer* b, const dynem_session_lighting* l, const dyn
     put_u64(b, s->depth_accepted), put_u64(b, s->failed), put_i32(b, s->last_failure);
     put_engine(b, from_sh);
     put_f32s(b, pose, 16);
+    put(b, full_l2, 3 * sizeof full_l2[0]);
     for (int i = 0; i <= DYNEM_SESSION_STAGE_COUNT; ++i) put_string(b, dynem_session_stage_name(i));
     put_string(b, dynem_status_string(DYNEM_ERROR_INVALID_ARGUMENT));
 }
@@ -381,11 +491,12 @@ static void expected_results(void)
     dynem_session_lighting l = {.struct_size = sizeof l};
     dynem_session_stats s = {.struct_size = sizeof s};
     dynem_engine_lighting e;
-    float pose[16];
+    float pose[16], full_l2[3][9];
     assert_int_equal(dynem_session_lighting_get(g.session, &l), DYNEM_OK);
     assert_int_equal(dynem_session_stats_get(g.session, &s), DYNEM_OK);
     assert_int_equal(dynem_engine_lighting_from_sh(l.bands, (const float(*)[3])l.sh, &l.correction, &e), DYNEM_OK);
     assert_int_equal(dynem_pose_from_unity_camera(g.unity_camera, pose), DYNEM_OK);
+    assert_int_equal(dynem_sh_to_unity_l2(l.bands, (const float(*)[3])l.sh, full_l2, NULL), DYNEM_OK);
     print_message("C API: %llu depth frames, %llu accepted (%d as depth images), lighting version %llu\n",
                   (unsigned long long)s.depth_processed, (unsigned long long)s.depth_accepted, FRAMES - FIRST_IMAGE,
                   (unsigned long long)l.version);
@@ -393,7 +504,7 @@ static void expected_results(void)
     assert_int_equal(s.depth_processed, FRAMES);
     assert_int_equal(s.failed, 0);
     assert_true(l.stats.index == FRAMES - 1 && l.frame_index >= FIRST_IMAGE);
-    serialise(&g.expected, &l, &s, &e, pose);
+    serialise(&g.expected, &l, &s, &e, pose, (const float(*)[9])full_l2);
 }
 
 /* ---------------------------------------------------------------- running Mono */
@@ -479,40 +590,59 @@ static int mono(const char* mode, const char* layout)
 static void test_struct_layouts_match(void** state)
 {
     (void)state;
-    assert_int_equal(write_layout(g.layout, NULL, 0), 0);
+    assert_int_equal(write_layout(g.layout, MUTATE_NONE, NULL), 0);
     int st = mono("layout", g.layout);
     if (st) print_log();
     assert_int_equal(st, 0);
 }
 
+/* Runs the layout check on a table with one line falsified; it must fail, naming `needle`. */
+static void expect_caught(mutation m, const char* target, const char* needle)
+{
+    char falsified[128];
+    snprintf(falsified, sizeof falsified, "%s.falsified", g.layout);
+    assert_int_equal(write_layout(falsified, m, target), 0);
+    assert_int_equal(mono("layout", falsified), 1);
+    size_t n;
+    char* text = (char*)read_file(g.log, &n);
+    assert_non_null(text);
+    int named = memmem(text, n, needle, strlen(needle)) != NULL;
+    if (!named) {
+        print_error("the log lacks \"%s\"\n", needle);
+        print_log();
+    }
+    free(text);
+    unlink(falsified);
+    assert_true(named);
+}
+
 /* The check can fail: a table whose offset of one field is off by 4 (what a field missing
- * or mistyped in Dynem.cs looks like from the other side) is caught, naming the field. */
-static void test_a_wrong_offset_is_caught(void** state)
+ * in Dynem.cs looks like from the other side), whose type class of one field is swapped
+ * (int ↔ float, uint → int: what a mistyped C# field of the right size looks like), or
+ * whose value of one enum constant is off by one is caught, naming the field or constant. */
+static void test_a_wrong_table_is_caught(void** state)
 {
     (void)state;
-    char shifted[128];
-    snprintf(shifted, sizeof shifted, "%s.shifted", g.layout);
-    const char* fields[] = {"chroma_pixel_stride", "covered_solid_angle", "shadow_opacity"};
-    for (size_t i = 0; i < sizeof fields / sizeof *fields; ++i) {
-        assert_int_equal(write_layout(shifted, fields[i], 4), 0);
-        assert_int_equal(mono("layout", shifted), 1);
-        size_t n;
-        char* text = (char*)read_file(g.log, &n);
-        assert_non_null(text);
+    const char* offsets[] = {"chroma_pixel_stride", "covered_solid_angle", "shadow_opacity"};
+    for (size_t i = 0; i < sizeof offsets / sizeof *offsets; ++i) {
         char needle[96];
-        snprintf(needle, sizeof needle, ".%s: Marshal.OffsetOf", fields[i]);
-        int named = memmem(text, n, needle, strlen(needle)) != NULL;
-        if (!named) print_log();
-        free(text);
-        assert_true(named);
+        snprintf(needle, sizeof needle, ".%s: Marshal.OffsetOf", offsets[i]);
+        expect_caught(MUTATE_OFFSET, offsets[i], needle);
     }
-    unlink(shifted);
+    const char* classes[] = {"distortion_count", "confidence_threshold", "points", "view", "viewport", "min_level"};
+    for (size_t i = 0; i < sizeof classes / sizeof *classes; ++i) {
+        char needle[96];
+        snprintf(needle, sizeof needle, ".%s: C# type", classes[i]);
+        expect_caught(MUTATE_CLASS, classes[i], needle);
+    }
+    expect_caught(MUTATE_ENUM, "AndroidDepth16", "Dynem.DepthFormat.AndroidDepth16 = 3, C 4");
+    expect_caught(MUTATE_ENUM, "Release", "Dynem.UnityEvent.Release = 2, C 3");
 }
 
 static void test_lighting_through_the_binding_equals_the_c_api(void** state)
 {
     (void)state;
-    assert_int_equal(write_layout(g.layout, NULL, 0), 0);
+    assert_int_equal(write_layout(g.layout, MUTATE_NONE, NULL), 0);
     int st = mono("session", g.layout);
     if (st) print_log();
     assert_int_equal(st, 0);
@@ -601,7 +731,7 @@ int main(void)
     if (skip_reason()) return 77;
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_struct_layouts_match),
-        cmocka_unit_test(test_a_wrong_offset_is_caught),
+        cmocka_unit_test(test_a_wrong_table_is_caught),
         cmocka_unit_test(test_lighting_through_the_binding_equals_the_c_api),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

@@ -163,7 +163,7 @@ typedef struct case_t {
 } case_t;
 
 /* Random coefficients (both signs), a constant offset large enough for some sets and not
- * for others (negative lobes), and one strongly directional set. */
+ * for others (negative lobes). */
 static case_t random_case(uint64_t* rng, int bands, double ambient, double scale)
 {
     case_t k = {.bands = bands};
@@ -173,7 +173,7 @@ static case_t random_case(uint64_t* rng, int bands, double ambient, double scale
     return k;
 }
 
-/* A narrow light: Φ δ(ω − l) projected (c_i = Φ Y_i(l)) to `bands`, plus a small ambient. */
+/* A narrow light: Φ δ(ω − l) projected (c_i = Φ Y_i(l)) to `bands`, plus a constant radiance. */
 static case_t delta_case(int bands, const double l[3], const double phi[3], double ambient)
 {
     case_t k = {.bands = bands};
@@ -185,11 +185,28 @@ static case_t delta_case(int bands, const double l[3], const double phi[3], doub
     return k;
 }
 
+/* Sky S above the horizon (y > 0), ground G below, 3 bands in closed form: c00 = √π (S + G),
+ * c_1,0 = √(3/4π) π (S − G), band 2 zero (∫ P2 over a hemisphere is 0). */
+static const double sky[3] = {0.6, 0.8, 1.0}, grounds[2][3] = {{0.02, 0.02, 0.015}, {0.05, 0.04, 0.06}};
+static case_t sky_case(const double ground[3])
+{
+    case_t k = {.bands = 3};
+    for (int ch = 0; ch < 3; ++ch) {
+        k.c[0][ch] = (float)(sqrt(TPI) * (sky[ch] + ground[ch]));
+        k.c[2][ch] = (float)(sqrt(3 / (4 * TPI)) * TPI * (sky[ch] - ground[ch]));
+    }
+    return k;
+}
+
 static void first9(const case_t* k, double (*c)[3])
 {
     for (int i = 0; i < 9; ++i)
         for (int ch = 0; ch < 3; ++ch) c[i][ch] = i < k->bands * k->bands ? k->c[i][ch] : 0;
 }
+
+static const double delta_dir[3] = {0.3 / 1.0001999800039992, 0.8 / 1.0001999800039992, -0.52 / 1.0001999800039992},
+                    delta_phi[3] = {9, 7, 4};
+#define SKY_CASE 6 /* and 7 */
 
 static int make_cases(case_t* out)
 {
@@ -200,11 +217,136 @@ static int make_cases(case_t* out)
     out[n++] = random_case(&rng, 5, 0.6, 1.0);
     out[n++] = random_case(&rng, 5, -0.3, 0.5); /* negative mean */
     out[n++] = random_case(&rng, 2, 0.9, 0.7);  /* band 2 missing: counts as zero */
-    double l[3] = {0.3, 0.8, -0.52}, s = sqrt(0.09 + 0.64 + 0.2704), phi[3] = {9, 7, 4};
-    for (int q = 0; q < 3; ++q) l[q] /= s;
-    out[n++] = delta_case(5, l, phi, 0.05); /* strongly directional */
+    out[n++] = delta_case(5, delta_dir, delta_phi, 0.05); /* strongly directional */
+    out[n++] = sky_case(grounds[0]);                      /* SKY_CASE: s < 1 in closed form */
+    out[n++] = sky_case(grounds[1]);
     return n;
 }
+
+/* ---- the light and the ambient, from the header's words ------------------------------ */
+
+typedef struct light_ref {
+    int present;
+    double d[3], C[3]; /* luminance-weighted band-1 direction; C = (c_1 · d) / √(3/4π) */
+} light_ref;
+
+/* dynem/sh.h: (c_1,-1, c_1,0, c_1,1) ∝ (x, y, z); Rec. 709 luminance weights. */
+static light_ref light_of(const double (*c)[3])
+{
+    const double lum[3] = {0.2126, 0.7152, 0.0722};
+    light_ref r = {0};
+    double v[3] = {0, 0, 0};
+    for (int m = 0; m < 3; ++m)
+        for (int ch = 0; ch < 3; ++ch) v[m] += lum[ch] * c[1 + m][ch];
+    double n = hypot(hypot(v[0], v[1]), v[2]);
+    if (n == 0) return r;
+    r.present = 1;
+    for (int m = 0; m < 3; ++m) r.d[m] = v[m] / n;
+    for (int ch = 0; ch < 3; ++ch)
+        r.C[ch] = (c[1][ch] * r.d[0] + c[2][ch] * r.d[1] + c[3][ch] * r.d[2]) / sqrt(3 / (4 * TPI));
+    return r;
+}
+
+/* s from the output: main_light_colour = s·C/π, in the channel with the largest |C|. */
+static double s_of(const dynem_engine_lighting* e, const light_ref* L)
+{
+    int b = 0;
+    for (int ch = 1; ch < 3; ++ch)
+        if (fabs(L->C[ch]) > fabs(L->C[b])) b = ch;
+    return TPI * e->main_light_colour[b] / L->C[b];
+}
+
+/* a_i = c_i − s·C·Y_i(d), i < 9 */
+static void residual_ref(const double (*c)[3], const light_ref* L, double s, double (*a)[3])
+{
+    double y[9];
+    basis(3, L->d, y);
+    for (int i = 0; i < 9; ++i)
+        for (int ch = 0; ch < 3; ++ch) a[i][ch] = c[i][ch] - (L->present ? s * L->C[ch] * y[i] : 0);
+}
+
+static const double lobe[3] = {TPI, 2 * TPI / 3, TPI / 4}; /* Â_0, Â_1, Â_2 */
+static int band_of(int i) { return i == 0 ? 0 : i < 4 ? 1 : 2; }
+
+/* E(n) = Σ Â_l a_i Y_i(n) (Funk–Hecke; checked against the quadrature below), lowest
+ * channel, with the 3-band basis written in x, y, z from the trigonometric one (sin θ sin φ
+ * = x, cos θ = y, sin θ cos φ = z; checked against basis() below) for speed. */
+static void basis3_xyz(const double n[3], double y[9])
+{
+    const double k0 = 0.5 / sqrt(TPI), k1 = sqrt(3 / (4 * TPI)), k2 = sqrt(15 / (4 * TPI)), k20 = sqrt(5 / (16 * TPI));
+    double x = n[0], yy = n[1], z = n[2];
+    y[0] = k0, y[1] = k1 * x, y[2] = k1 * yy, y[3] = k1 * z;
+    y[4] = k2 * x * z, y[5] = k2 * x * yy, y[6] = k20 * (3 * yy * yy - 1), y[7] = k2 * z * yy;
+    y[8] = 0.5 * k2 * (z * z - x * x);
+}
+
+static double min_channel_closed(const double (*a)[3], const double n[3])
+{
+    double y[9], r[3] = {0, 0, 0};
+    basis3_xyz(n, y);
+    for (int i = 0; i < 9; ++i)
+        for (int ch = 0; ch < 3; ++ch) r[ch] += lobe[band_of(i)] * a[i][ch] * y[i];
+    return fmin(r[0], fmin(r[1], r[2]));
+}
+
+/* Minimum over the sphere and channels of E: a 48 × 96 grid, then a compass search on the
+ * sphere (tangent steps, renormalised) from the 6 lowest grid points down to 1e-10 rad
+ * (moves that gain less than rounding noise do not count). */
+static double sphere_min_ref(const double (*a)[3])
+{
+    enum { GT = 48, GP = 96, KEEP = 6 };
+    double best[KEEP], bn[KEEP][3];
+    for (int k = 0; k < KEEP; ++k) best[k] = INFINITY, bn[k][0] = bn[k][2] = 0, bn[k][1] = 1;
+    for (int i = 0; i < GT; ++i)
+        for (int j = 0; j < GP; ++j) {
+            double t = TPI * (i + 0.5) / GT, p = 2 * TPI * (j + 0.5) / GP;
+            double n[3] = {sin(t) * sin(p), cos(t), sin(t) * cos(p)}, v = min_channel_closed(a, n);
+            int worst = 0;
+            for (int k = 1; k < KEEP; ++k)
+                if (best[k] > best[worst]) worst = k;
+            if (v < best[worst]) best[worst] = v, memcpy(bn[worst], n, sizeof n);
+        }
+    double result = INFINITY;
+    for (int k = 0; k < KEEP; ++k) {
+        double n[3], v = best[k], h = 0.05;
+        memcpy(n, bn[k], sizeof n);
+        for (int steps = 0; h > 1e-10 && steps < 4000; ++steps) {
+            double u[3], w[3];
+            frame_of(n, u, w);
+            int moved = 0;
+            for (int o = 0; o < 8 && !moved; ++o) {
+                static const int off[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
+                double m[3], r = 0;
+                for (int q = 0; q < 3; ++q) m[q] = n[q] + h * (off[o][0] * u[q] + off[o][1] * w[q]), r += m[q] * m[q];
+                for (int q = 0; q < 3; ++q) m[q] /= sqrt(r);
+                double v2 = min_channel_closed(a, m);
+                if (v2 < v - 1e-15 * (1 + fabs(v))) v = v2, memcpy(n, m, sizeof m), moved = 1; /* not ulp noise */
+            }
+            if (!moved) h *= 0.5;
+        }
+        result = fmin(result, v);
+    }
+    return result;
+}
+
+/* The header's scale: max over channels of Σ_l Â_l √((2l+1)/4π) ‖c_l‖. */
+static double bound_ref(const double (*c)[3])
+{
+    double B = 0;
+    for (int ch = 0; ch < 3; ++ch) {
+        double b = 0;
+        for (int l = 0; l < 3; ++l) {
+            double s2 = 0;
+            for (int i = l * l; i < (l + 1) * (l + 1); ++i) s2 += c[i][ch] * c[i][ch];
+            b += lobe[l] * sqrt((2 * l + 1) / (4 * TPI)) * sqrt(s2);
+        }
+        B = fmax(B, b);
+    }
+    return B;
+}
+
+/* The 3-band truncation of max(t, 0) (Legendre: 1/4, 1/2, 5/16). */
+static double clamped_cosine_3(double t) { return 0.25 + 0.5 * t + 5.0 / 16 * 0.5 * (3 * t * t - 1); }
 
 /* ---- tests --------------------------------------------------------------------------- */
 
@@ -212,6 +354,7 @@ static void test_reference_basis_is_the_stated_convention(void** state)
 {
     (void)state;
     uint64_t rng = 7;
+    quad q = make_quad();
     for (int s = 0; s < 50; ++s) {
         double d[3] = {2 * tu_uniform(&rng) - 1, 2 * tu_uniform(&rng) - 1, 2 * tu_uniform(&rng) - 1};
         double r = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), mine[25], lib[25];
@@ -223,167 +366,290 @@ static void test_reference_basis_is_the_stated_convention(void** state)
                     fabs(mine[3] - c * d[2]) < 1e-14);
         assert_int_equal(dynem_sh_eval_basis_d(5, d, lib), DYNEM_OK);
         for (int i = 0; i < 25; ++i) assert_true(fabs(mine[i] - lib[i]) < 1e-12);
+        double xyz[9];
+        basis3_xyz(d, xyz);
+        for (int i = 0; i < 9; ++i) assert_true(fabs(mine[i] - xyz[i]) < 1e-12);
+        /* the closed-form irradiance the minimum search uses is the quadrature's, per channel */
+        double a[9][3], E[3];
+        for (int i = 0; i < 9; ++i)
+            for (int ch = 0; ch < 3; ++ch) a[i][ch] = (ch == s % 3) ? 2 * tu_uniform(&rng) - 1 : (i == 0) * 1e3;
+        irradiance_ref(&q, (const double(*)[3])a, d, E);
+        assert_true(fabs(min_channel_closed((const double(*)[3])a, d) - E[s % 3]) < 1e-12 * (1 + fabs(E[s % 3])));
     }
 }
 
-/* Largest |engine − reference| over normals and channels, relative to the largest |reference|. */
-typedef struct errs {
-    double unity, arcore, three;
-} errs;
+/* ∫ f(ω) Y_i(ω) dω, i < 9, over both hemispheres about `pole` (f polynomial on each). */
+typedef double (*sphere_fn)(const double w[3], const void* ctx, int ch);
 
-static errs check_case(const quad* q, const case_t* k)
+static void project9(const quad* q, const double pole[3], sphere_fn f, const void* ctx, double (*out)[3])
 {
-    dynem_engine_lighting e;
-    assert_int_equal(dynem_engine_lighting_from_sh(k->bands, (const float(*)[3])k->c, NULL, &e), DYNEM_OK);
-    double c[9][3], num[3] = {0}, den = 0;
-    first9(k, c);
-    for (int i = 0; i < NORMALS; ++i) {
-        double n[3], E[3];
-        normal_at(i, n);
-        irradiance_ref(q, (const double(*)[3])c, n, E);
-        double nu[3] = {n[0], n[1], -n[2]}; /* Unity's world */
-        for (int ch = 0; ch < 3; ++ch) {
-            den = fmax(den, fabs(E[ch]));
-            num[0] = fmax(num[0], fabs(shade_sh9(e.unity_shader, ch, nu) - E[ch] / TPI) * TPI);
-            num[1] = fmax(num[1], fabs(arcore_shader(e.arcore_sh, ch, n) - E[ch] / TPI) * TPI);
-            num[2] = fmax(num[2], fabs(three_irradiance(e.webxr_sh, ch, n) - E[ch]));
-        }
-    }
-    /* unity_shader is unity_sh packed as Unity packs it (Hybrid Renderer SHProperties). */
-    for (int ch = 0; ch < 3; ++ch) {
-        const float* s = e.unity_sh[ch];
-        const float a[4] = {s[3], s[1], s[2], s[0] - s[6]}, b[4] = {s[4], s[5], 3 * s[6], s[7]};
-        for (int j = 0; j < 4; ++j) {
-            assert_true(fabs(e.unity_shader[ch][j] - a[j]) <= 1e-6 * (1 + fabs(a[j])));
-            assert_true(fabs(e.unity_shader[3 + ch][j] - b[j]) <= 1e-6 * (1 + fabs(b[j])));
-        }
-        assert_true(e.unity_shader[6][ch] == s[8]);
-    }
-    assert_true(e.unity_shader[6][3] == 1.0f);
-    return (errs){num[0] / den, num[1] / den, num[2] / den};
-}
-
-static void test_sh_outputs_match_quadrature(void** state)
-{
-    (void)state;
-    quad q = make_quad();
-    case_t cases[8];
-    int n = make_cases(cases);
-    errs worst = {0, 0, 0};
-    for (int i = 0; i < n; ++i) {
-        errs r = check_case(&q, &cases[i]);
-        worst.unity = fmax(worst.unity, r.unity);
-        worst.arcore = fmax(worst.arcore, r.arcore);
-        worst.three = fmax(worst.three, r.three);
-    }
-    printf("largest relative error vs quadrature: Unity ShadeSH9 %.2e, ARCore hello_ar %.2e, "
-           "three.js getIrradianceAt %.2e\n",
-           worst.unity, worst.arcore, worst.three);
-    /* float outputs; the engines' constants have 6 digits */
-    assert_true(worst.unity < 1e-6);
-    assert_true(worst.arcore < 1e-6);
-    assert_true(worst.three < 1e-6);
-}
-
-/* Band-1 projections ∫ g_ch(ω) Y_1m(ω) dω, out[ch][m], by a Gauss–Legendre × uniform rule
- * on each hemisphere about `pole` (g smooth on each: the light's kink lies on their rim). */
-typedef void (*sphere_fn)(const double w[3], const void* ctx, double out[3]);
-
-static void band1_projection(const quad* q, const double pole[3], sphere_fn g, const void* ctx, double out[3][3])
-{
-    double u[3], v[3], y[4];
+    double u[3], v[3], y[9];
     frame_of(pole, u, v);
-    memset(out, 0, 9 * sizeof **out);
+    memset(out, 0, 27 * sizeof **out);
     for (int hemi = 0; hemi < 2; ++hemi)
         for (int i = 0; i < NT; ++i)
             for (int j = 0; j < NP; ++j) {
-                double t = hemi ? -q->t[i] : q->t[i], s = sqrt(1 - t * t), p = 2 * TPI * (j + 0.5) / NP, w[3], f[3];
+                double t = hemi ? -q->t[i] : q->t[i], s = sqrt(1 - t * t), p = 2 * TPI * (j + 0.5) / NP, w[3];
                 for (int k = 0; k < 3; ++k) w[k] = t * pole[k] + s * (cos(p) * u[k] + sin(p) * v[k]);
-                basis(2, w, y);
-                g(w, ctx, f);
-                for (int ch = 0; ch < 3; ++ch)
-                    for (int m = 0; m < 3; ++m) out[ch][m] += f[ch] * q->wt[i] * (2 * TPI / NP) * y[1 + m];
+                basis(3, w, y);
+                for (int ch = 0; ch < 3; ++ch) {
+                    double g = f(w, ctx, ch) * q->wt[i] * (2 * TPI / NP);
+                    for (int b = 0; b < 9; ++b) out[b][ch] += g * y[b];
+                }
             }
 }
 
-typedef struct light_ctx {
-    const quad* q;
-    double c[9][3];
-    double K[3], l[3];
-} light_ctx;
+typedef struct shaded {
+    const dynem_engine_lighting* e;
+    int engine;   /* 0 Unity, 1 ARCore, 2 three.js */
+    int with_light;
+} shaded;
 
-/* what Unity shades: K · max(n·l, 0) */
-static void lambert_light(const double w[3], const void* p, double out[3])
+/* What the engine shades, over albedo, as E/π: its ambient evaluator, plus (with_light)
+ * the main light as it draws it, main_light_colour · max(n·l, 0) (Unity's convention;
+ * ARCore and three.js: π·K·max/π, the same). */
+static double engine_e_over_pi(const double n[3], const void* p, int ch)
 {
-    const light_ctx* c = p;
-    double cosine = fmax(0, w[0] * c->l[0] + w[1] * c->l[1] + w[2] * c->l[2]);
-    for (int ch = 0; ch < 3; ++ch) out[ch] = c->K[ch] * cosine;
+    const shaded* s = p;
+    const dynem_engine_lighting* e = s->e;
+    double nu[3] = {n[0], n[1], -n[2]}, r;
+    if (s->engine == 0) r = shade_sh9(e->unity_shader, ch, nu);
+    else if (s->engine == 1) r = arcore_shader(e->arcore_sh, ch, n);
+    else r = three_irradiance(e->webxr_sh, ch, n) / TPI;
+    if (s->with_light && e->has_main_light) {
+        const float* l = e->main_light_direction;
+        r += e->main_light_colour[ch] * fmax(0, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
+    }
+    return r;
 }
 
-static void irradiance_over_pi(const double w[3], const void* p, double out[3])
-{
-    const light_ctx* c = p;
-    irradiance_ref(c->q, (const double(*)[3])c->c, w, out);
-    for (int ch = 0; ch < 3; ++ch) out[ch] /= TPI;
-}
-
-static void test_main_light(void** state)
+/* (a): each engine's ambient is the environment without s·C·Y(d), coefficient by
+ * coefficient; the ambient plus the main light differs from the environment's 3-band E/π
+ * by exactly K·(max(t, 0) − its 3-band truncation), t = n·l; and the sum's own 3 bands
+ * are the environment's. */
+static void test_ambient_is_the_environment_without_the_light(void** state)
 {
     (void)state;
     quad q = make_quad();
-    case_t cases[8];
+    case_t cases[10];
     int n = make_cases(cases);
-    double dir_err = 0, proj_err = 0, along_err = 0;
-    for (int i = 0; i < n; ++i) {
-        const case_t* k = &cases[i];
+    double coef_err = 0, point_err = 0, split_err = 0, sum_err = 0, dir_err = 0, sum_dev = 0;
+    for (int k = 0; k < n; ++k) {
         dynem_engine_lighting e;
-        assert_int_equal(dynem_engine_lighting_from_sh(k->bands, (const float(*)[3])k->c, NULL, &e), DYNEM_OK);
-        assert_true(e.has_main_light);
+        assert_int_equal(dynem_engine_lighting_from_sh(cases[k].bands, (const float(*)[3])cases[k].c, NULL, &e),
+                         DYNEM_OK);
+        double c[9][3], a[9][3], cmax = 0, den = 0;
+        first9(&cases[k], c);
+        for (int i = 0; i < 9; ++i)
+            for (int ch = 0; ch < 3; ++ch) cmax = fmax(cmax, fabs(c[i][ch]));
+        light_ref L = light_of((const double(*)[3])c);
+        assert_true(L.present && e.has_main_light);
         const float* d = e.main_light_direction;
-        assert_true(fabs(hypot(hypot(d[0], d[1]), d[2]) - 1) < 1e-6);
-        /* Unity forward: the way the light travels (−d), in Unity's world (z negated). */
+        for (int m = 0; m < 3; ++m) dir_err = fmax(dir_err, fabs(d[m] - L.d[m]));
         assert_true(e.unity_light_forward[0] == -d[0] && e.unity_light_forward[1] == -d[1] &&
                     e.unity_light_forward[2] == d[2]);
-        light_ctx ctx = {.q = &q, .l = {d[0], d[1], d[2]}};
-        for (int ch = 0; ch < 3; ++ch) ctx.K[ch] = e.main_light_colour[ch];
-        first9(k, ctx.c);
-        int directional = i == n - 1;
-        if (directional) {
-            const double l[3] = {0.3 / sqrt(1.0004), 0.8 / sqrt(1.0004), -0.52 / sqrt(1.0004)};
-            for (int m = 0; m < 3; ++m) dir_err = fmax(dir_err, fabs(d[m] - l[m]));
-            const double phi[3] = {9, 7, 4};
-            for (int ch = 0; ch < 3; ++ch) /* a light of power Φ: K = Φ/π */
-                assert_true(fabs(e.main_light_colour[ch] - phi[ch] / TPI) < 1e-5 * phi[ch]);
+        /* the light is dynem_sh_dominant_light's */
+        float ld[3], lc[3];
+        assert_int_equal(dynem_sh_dominant_light(cases[k].bands, (const float(*)[3])cases[k].c, ld, lc), DYNEM_OK);
+        double s = s_of(&e, &L);
+        assert_true(s >= 0 && s <= 1 + 1e-6);
+        for (int m = 0; m < 3; ++m) {
+            assert_true(fabs(ld[m] - d[m]) <= 1e-7);
+            assert_true(fabs(e.main_light_colour[m] - s * lc[m] / TPI) <= 1e-6 * fabs(lc[0]) + 1e-6 * fabs(lc[1]) + 1e-6 * fabs(lc[2]));
         }
-        double pk[3][3], pe[3][3];
-        band1_projection(&q, ctx.l, lambert_light, &ctx, pk);
-        band1_projection(&q, ctx.l, irradiance_over_pi, &ctx, pe);
-        for (int ch = 0; ch < 3; ++ch) {
-            double scale = fmax(1e-9, hypot(hypot(pe[ch][0], pe[ch][1]), pe[ch][2]));
-            /* along the light, the light's band 1 is the coefficients' */
-            double ak = 0, ae = 0;
-            for (int m = 0; m < 3; ++m) ak += pk[ch][m] * ctx.l[m], ae += pe[ch][m] * ctx.l[m];
-            along_err = fmax(along_err, fabs(ak - ae) / scale);
-            if (directional) /* a single light: all of band 1 */
-                for (int m = 0; m < 3; ++m) proj_err = fmax(proj_err, fabs(pk[ch][m] - pe[ch][m]) / scale);
+        residual_ref((const double(*)[3])c, &L, s, a);
+        /* coefficients of each engine's ambient: its E/π projected onto Y_i, over Â_l/π */
+        for (int engine = 0; engine < 3; ++engine) {
+            shaded sh = {&e, engine, 0};
+            double pa[9][3];
+            project9(&q, (const double[3]){0, 1, 0}, engine_e_over_pi, &sh, pa);
+            for (int i = 0; i < 9; ++i)
+                for (int ch = 0; ch < 3; ++ch)
+                    coef_err = fmax(coef_err, fabs(pa[i][ch] * TPI / lobe[band_of(i)] - a[i][ch]) / cmax);
+        }
+        /* pointwise, against the quadrature of the residual and of the environment */
+        static double Ec_at[NORMALS][3];
+        for (int i = 0; i < NORMALS; ++i) {
+            double nn[3];
+            normal_at(i, nn);
+            irradiance_ref(&q, (const double(*)[3])c, nn, Ec_at[i]);
+            for (int ch = 0; ch < 3; ++ch) den = fmax(den, fabs(Ec_at[i][ch]));
+        }
+        for (int i = 0; i < NORMALS; ++i) {
+            double nn[3], Ea[3];
+            const double* Ec = Ec_at[i];
+            normal_at(i, nn);
+            irradiance_ref(&q, (const double(*)[3])a, nn, Ea);
+            double t = nn[0] * d[0] + nn[1] * d[1] + nn[2] * d[2];
+            for (int engine = 0; engine < 3; ++engine)
+                for (int ch = 0; ch < 3; ++ch) {
+                    shaded amb = {&e, engine, 0}, all = {&e, engine, 1};
+                    point_err = fmax(point_err, fabs(engine_e_over_pi(nn, &amb, ch) - Ea[ch] / TPI) * TPI / den);
+                    double gap = engine_e_over_pi(nn, &all, ch) - Ec[ch] / TPI;
+                    double expect = e.main_light_colour[ch] * (fmax(t, 0) - clamped_cosine_3(t));
+                    split_err = fmax(split_err, fabs(gap - expect) * TPI / den);
+                    sum_dev = fmax(sum_dev, fabs(gap) * TPI / den);
+                }
+        }
+        /* the 3 bands of ambient + light are the environment's (hemispheres about l: the
+         * light's kink lies on their rim) */
+        double pe[9][3], pc[9][3];
+        shaded all = {&e, 0, 1};
+        project9(&q, L.d, engine_e_over_pi, &all, pe);
+        for (int i = 0; i < 9; ++i)
+            for (int ch = 0; ch < 3; ++ch) pc[i][ch] = lobe[band_of(i)] / TPI * c[i][ch];
+        for (int i = 0; i < 9; ++i)
+            for (int ch = 0; ch < 3; ++ch) sum_err = fmax(sum_err, fabs(pe[i][ch] - pc[i][ch]) * TPI / lobe[band_of(i)] / cmax);
+    }
+    printf("ambient coefficients vs c - s*C*Y(d): %.2e (of max |c|); engines' ambient vs quadrature %.2e; "
+           "ambient + light - E/pi vs K*(max(t,0) - 3-band truncation) %.2e (the gap itself up to %.2e); 3 bands of "
+           "ambient + light vs the environment's %.2e; direction %.2e\n",
+           coef_err, point_err, split_err, sum_dev, sum_err, dir_err);
+    assert_true(coef_err < 2e-6);
+    assert_true(point_err < 2e-6);
+    assert_true(split_err < 2e-6);
+    assert_true(sum_err < 1e-5);
+    assert_true(dir_err < 1e-6);
+}
+
+/* (b): s is the largest fraction in [0, 1] whose ambient irradiance stays ≥ min(0, the
+ * environment's own minimum) in every channel, within the header's 1e-6 of the bound. */
+static void test_light_fraction_is_the_largest_admissible(void** state)
+{
+    (void)state;
+    case_t cases[10];
+    int n = make_cases(cases), partial = 0, whole = 0;
+    double worst_margin = INFINITY;
+    for (int k = 0; k < n; ++k) {
+        dynem_engine_lighting e;
+        assert_int_equal(dynem_engine_lighting_from_sh(cases[k].bands, (const float(*)[3])cases[k].c, NULL, &e),
+                         DYNEM_OK);
+        double c[9][3], a[9][3];
+        first9(&cases[k], c);
+        light_ref L = light_of((const double(*)[3])c);
+        double s = s_of(&e, &L), B = bound_ref((const double(*)[3])c);
+        double f0 = sphere_min_ref((const double(*)[3])c), lowest = fmin(0, f0);
+        residual_ref((const double(*)[3])c, &L, s, a);
+        double fs = sphere_min_ref((const double(*)[3])a), fmore = NAN;
+        worst_margin = fmin(worst_margin, (fs - lowest) / B);
+        assert_true(fs >= lowest - 1e-6 * B);
+        if (s < 1 - 1e-6) { /* (s comes back through a float: ~1e-7) */
+            ++partial;
+            residual_ref((const double(*)[3])c, &L, s + 1e-3, a);
+            fmore = sphere_min_ref((const double(*)[3])a);
+            if (!(fmore < lowest)) printf("case %d: s %.9f f0 %.9e fs %.9e fmore %.9e\n", k, s, f0, fs, fmore);
+            assert_true(fmore < lowest);
+        } else {
+            ++whole;
+        }
+        printf("case %d: s = %.6f, min E before %.3e, after %.3e, with s + 1e-3 %.3e (of the bound B = %.3f)\n", k, s,
+               f0 / B, fs / B, fmore / B, B);
+        if (k >= SKY_CASE) {
+            /* closed form: the residual's E/π is (S+G)/2 − s(S−G)/4 + (1−s)(S−G)t/2 −
+             * (5/16)s(S−G)P2(t), t = n·y, concave in t: ≥ 0 at t = −1 (the ground) and t = 1 */
+            double want = 1;
+            for (int ch = 0; ch < 3; ++ch) {
+                double S = sky[ch], G = grounds[k - SKY_CASE][ch];
+                want = fmin(want, fmin(16 * G / (S - G), 16 * S / (17 * (S - G))));
+            }
+            printf("sky %d: s = %.6f, closed form %.6f\n", k - SKY_CASE, s, want);
+            assert_true(fabs(s - want) < 1e-4);
         }
     }
-    printf("main light: direction error %.2e; band-1 projection error along the light %.2e, "
-           "whole band 1 for the narrow light %.2e\n",
-           dir_err, along_err, proj_err);
-    assert_true(dir_err < 1e-6);
-    assert_true(along_err < 1e-5);
-    assert_true(proj_err < 1e-5);
-    /* no band 1 (or one band): no main light, zero fields */
-    float flat[4][3] = {{1, 1, 1}};
-    dynem_engine_lighting e;
-    for (int bands = 1; bands <= 2; ++bands) {
+    printf("smallest (min E after - allowed minimum) / B: %.2e\n", worst_margin);
+    assert_true(partial >= 2 && whole >= 2); /* both outcomes exercised */
+}
+
+/* (c): a single narrow light goes to the main light; the ambient keeps only the constant. */
+static void test_single_light_goes_to_the_main_light(void** state)
+{
+    (void)state;
+    for (int with_ambient = 0; with_ambient < 2; ++with_ambient) {
+        double amb = with_ambient ? 0.05 : 0;
+        case_t k = delta_case(3, delta_dir, delta_phi, amb);
+        dynem_engine_lighting e;
+        assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])k.c, NULL, &e), DYNEM_OK);
+        double worst = 0, light_err = 0;
+        for (int ch = 0; ch < 3; ++ch) /* a light of power Φ: K = Φ/π */
+            light_err = fmax(light_err, fabs(e.main_light_colour[ch] - delta_phi[ch] / TPI) / (delta_phi[ch] / TPI));
+        for (int i = 0; i < NORMALS; ++i) {
+            double nn[3], nu[3];
+            normal_at(i, nn);
+            nu[0] = nn[0], nu[1] = nn[1], nu[2] = -nn[2];
+            for (int ch = 0; ch < 3; ++ch) {
+                worst = fmax(worst, fabs(shade_sh9(e.unity_shader, ch, nu) - amb) / (delta_phi[ch] / TPI));
+                worst = fmax(worst, fabs(arcore_shader(e.arcore_sh, ch, nn) - amb) / (delta_phi[ch] / TPI));
+                worst = fmax(worst, fabs(three_irradiance(e.webxr_sh, ch, nn) / TPI - amb) / (delta_phi[ch] / TPI));
+            }
+        }
+        printf("single light%s: ambient - constant up to %.2e of the light's K, K error %.2e\n",
+               with_ambient ? " + constant" : "", worst, light_err);
+        assert_true(worst < 1e-5);
+        assert_true(light_err < 1e-5);
+    }
+}
+
+/* (d): no band 1 (or one band): no main light, zero light fields, the ambient is the full SH. */
+static void test_without_band1_the_ambient_is_the_full_sh(void** state)
+{
+    (void)state;
+    uint64_t rng = 23;
+    case_t k = random_case(&rng, 3, 1.0, 0.6);
+    for (int i = 1; i < 4; ++i) k.c[i][0] = k.c[i][1] = k.c[i][2] = 0;
+    const int bands[3] = {3, 2, 1};
+    for (int b = 0; b < 3; ++b) {
+        dynem_engine_lighting e;
         memset(&e, 0x5a, sizeof e);
-        assert_int_equal(dynem_engine_lighting_from_sh(bands, flat, NULL, &e), DYNEM_OK);
+        assert_int_equal(dynem_engine_lighting_from_sh(bands[b], (const float(*)[3])k.c, NULL, &e), DYNEM_OK);
         assert_false(e.has_main_light);
         for (int m = 0; m < 3; ++m)
             assert_true(e.main_light_direction[m] == 0 && e.unity_light_forward[m] == 0 && e.main_light_colour[m] == 0);
+        float sh[3][9], shader[7][4];
+        assert_int_equal(dynem_sh_to_unity_l2(bands[b], (const float(*)[3])k.c, sh, shader), DYNEM_OK);
+        assert_memory_equal(e.unity_sh, sh, sizeof sh);
+        assert_memory_equal(e.unity_shader, shader, sizeof shader);
     }
+    /* and the full SH is the right function (not only the same call) */
+    quad q = make_quad();
+    dynem_engine_lighting e;
+    assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])k.c, NULL, &e), DYNEM_OK);
+    double c[9][3], worst = 0, den = 0;
+    first9(&k, c);
+    for (int i = 0; i < NORMALS; ++i) {
+        double nn[3], E[3], nu[3];
+        normal_at(i, nn);
+        nu[0] = nn[0], nu[1] = nn[1], nu[2] = -nn[2];
+        irradiance_ref(&q, (const double(*)[3])c, nn, E);
+        for (int ch = 0; ch < 3; ++ch) {
+            den = fmax(den, fabs(E[ch]));
+            worst = fmax(worst, fabs(shade_sh9(e.unity_shader, ch, nu) * TPI - E[ch]));
+            worst = fmax(worst, fabs(arcore_shader(e.arcore_sh, ch, nn) * TPI - E[ch]));
+            worst = fmax(worst, fabs(three_irradiance(e.webxr_sh, ch, nn) - E[ch]));
+        }
+    }
+    printf("no band 1: ambient vs the full 3-band quadrature %.2e\n", worst / den);
+    assert_true(worst / den < 1e-6);
+}
+
+/* A successful call leaves dynem_last_error() as it was (a zero band 1 included). */
+static void test_success_keeps_the_last_error(void** state)
+{
+    (void)state;
+    dynem_engine_lighting e;
+    assert_int_equal(dynem_engine_lighting_from_sh(0, NULL, NULL, &e), DYNEM_ERROR_INVALID_ARGUMENT);
+    char before[1024];
+    snprintf(before, sizeof before, "%s", dynem_last_error());
+    assert_true(strlen(before) > 0);
+    float flat[9][3] = {{1, 1, 1}, {0}, {0}, {0}, {0.1f, 0, 0}};
+    case_t lit = delta_case(3, delta_dir, delta_phi, 0.05);
+    for (int bands = 1; bands <= 3; ++bands) {
+        assert_int_equal(dynem_engine_lighting_from_sh(bands, flat, NULL, &e), DYNEM_OK);
+        assert_false(e.has_main_light);
+        assert_string_equal(dynem_last_error(), before);
+    }
+    assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])lit.c, NULL, &e), DYNEM_OK);
+    assert_true(e.has_main_light);
+    assert_string_equal(dynem_last_error(), before);
 }
 
 static double srgb_encode_ref(double v)
@@ -440,7 +706,7 @@ static void test_arcore_colour_correction(void** state)
 {
     (void)state;
     quad q = make_quad();
-    case_t cases[8];
+    case_t cases[10];
     int n = make_cases(cases);
     /* current → reference: c_ref = M c_cur + b, with a cast and an offset */
     const double M[3][3] = {{1.10, 0.05, 0.00}, {0.02, 0.90, 0.03}, {0.00, 0.04, 1.25}}, b[3] = {0.01, -0.02, 0.015};
@@ -606,8 +872,36 @@ static void test_bad_input(void** state)
     c[3][1] = saved;
     c[30][2] = NAN; /* inside bands 6 */
     assert_int_equal(dynem_engine_lighting_from_sh(6, (const float(*)[3])c, NULL, &e), DYNEM_ERROR_INVALID_ARGUMENT);
+    /* a correction with a non-finite element in either member, or a matrix without its
+     * inverse (dynem.h: only both members zero mean identity) */
+    float fwd[12] = {1.1f, 0.02f, 0, 0.05f, 0.9f, 0.04f, 0, 0.03f, 1.25f, 0.01f, -0.02f, 0.015f};
+    dynem_colour_correction good, bad;
+    assert_int_equal(dynem_colour_correction_from_matrix(fwd, &good), DYNEM_OK);
+    for (int member = 0; member < 2; ++member)
+        for (int i = 0; i < 12; ++i)
+            for (int v = 0; v < 3; ++v) {
+                bad = good;
+                float* m = member ? bad.inverse : bad.matrix;
+                m[i] = v == 0 ? NAN : v == 1 ? INFINITY : -INFINITY;
+                assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])c, &bad, &e),
+                                 DYNEM_ERROR_INVALID_ARGUMENT);
+                assert_non_null(strstr(dynem_last_error(), "correction"));
+            }
+    bad = good;
+    memset(bad.inverse, 0, sizeof bad.inverse);
+    assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])c, &bad, &e), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_memory_equal(&e, &before, sizeof e);
     assert_true(strlen(dynem_last_error()) > 0);
+    /* only the inverse is used: a zero matrix with the inverse set is that inverse, not identity */
+    dynem_engine_lighting with_good, inverse_only, none;
+    bad = good;
+    memset(bad.matrix, 0, sizeof bad.matrix);
+    assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])c, &good, &with_good), DYNEM_OK);
+    assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])c, &bad, &inverse_only), DYNEM_OK);
+    assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])c, NULL, &none), DYNEM_OK);
+    assert_memory_equal(&with_good, &inverse_only, sizeof with_good);
+    assert_true(memcmp(with_good.arcore_colour_correction, none.arcore_colour_correction,
+                       sizeof none.arcore_colour_correction) != 0);
     /* ... and never read beyond `bands`; bands 3 … 5 give the same outputs (only 3 are used) */
     dynem_engine_lighting e3, e5;
     assert_int_equal(dynem_engine_lighting_from_sh(3, (const float(*)[3])c, NULL, &e3), DYNEM_OK);
@@ -644,8 +938,11 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_reference_basis_is_the_stated_convention),
-        cmocka_unit_test(test_sh_outputs_match_quadrature),
-        cmocka_unit_test(test_main_light),
+        cmocka_unit_test(test_ambient_is_the_environment_without_the_light),
+        cmocka_unit_test(test_light_fraction_is_the_largest_admissible),
+        cmocka_unit_test(test_single_light_goes_to_the_main_light),
+        cmocka_unit_test(test_without_band1_the_ambient_is_the_full_sh),
+        cmocka_unit_test(test_success_keeps_the_last_error),
         cmocka_unit_test(test_arcore_colour_correction),
         cmocka_unit_test(test_pose_from_opengl_camera),
         cmocka_unit_test(test_pose_from_unity_camera),

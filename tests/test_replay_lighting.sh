@@ -3,9 +3,11 @@
 # built by incremental SH updates frame after frame, equal an independent full
 # projection of the final EM file (`dynem sh em.exr`); engine-lighting.json's values equal
 # this script's own evaluation of lighting.json's coefficients the way each engine consumes
-# them (Unity ShadeSH9, ARCore hello_ar, three.js getIrradianceAt, main light, ARCore colour
-# correction: dynem/engine.h, docs/ENGINES.md); timings.json is well formed; rejected
-# frames keep the previous lighting.
+# them (Unity ShadeSH9, ARCore hello_ar, three.js getIrradianceAt: the ambient = the
+# coefficients without the removable part s of the main light, whose s this script checks
+# is the largest with a non-negative ambient; main light, ARCore colour correction:
+# dynem/engine.h, docs/ENGINES.md); timings.json is well formed; rejected frames keep the
+# previous lighting.
 set -euo pipefail
 bin="${DYNEM_BIN:?}/dynem"
 tmp=$(mktemp -d)
@@ -13,7 +15,8 @@ trap 'rm -rf "$tmp"' EXIT
 "$bin" synth "$tmp/seq" --frames 10 --seed 5 >/dev/null
 "$bin" replay "$tmp/seq" --out "$tmp/out" --bands 4 >"$tmp/log"
 grep -q "SH coefficients" "$tmp/log" || { echo "no timing table"; cat "$tmp/log"; exit 1; }
-"$bin" sh "$tmp/out/em.exr" --bands 4 --json >"$tmp/full.json"
+# at the session's SH level (DYNEM_SH_LEVEL_DEFAULT, dynem/sh.h: exact): the same definition
+"$bin" sh "$tmp/out/em.exr" --bands 4 --level 1 --json >"$tmp/full.json"
 node - "$tmp/out" "$tmp/full.json" <<'JS'
 const fs = require('fs');
 const [dir, fullPath] = process.argv.slice(2);
@@ -43,6 +46,22 @@ if (e.arcore_sh.length !== 27 || e.webxr_sh.length !== 27 || e.arcore_colour_cor
 /* Our own evaluation. Basis (dynem/sh.h): polar axis +Y, azimuth atan2(x, z), no
  * Condon–Shortley phase, by the trigonometric formula; E/π = Σ (Â_l/π) c_lm Y_lm. */
 const c = lf.coeffs.slice(0, 9);
+/* Main light (dynem/engine.h): luminance-weighted band-1 direction d (towards the light),
+ * C = (c1·d)/√(3/4π) per channel; colour s·C/π; Unity forward = −d with z negated. */
+const lum = [0.2126, 0.7152, 0.0722];
+const v = [1, 2, 3].map((i) => lum.reduce((s, w, ch) => s + w * c[i][ch], 0)), vn = Math.hypot(...v);
+const d = v.map((x) => x / vn), m = e.main_light;
+const near = (a, b, tol) => a.every((x, i) => Math.abs(x - b[i]) <= tol);
+if (!m || !near(m.direction, d, 1e-5)) fail(`main light direction ${m && m.direction} vs ${d}`);
+const C = [0, 1, 2].map((ch) => (c[1][ch] * d[0] + c[2][ch] * d[1] + c[3][ch] * d[2]) / Math.sqrt(3 / (4 * Math.PI)));
+const big = [0, 1, 2].reduce((b, ch) => (Math.abs(C[ch]) > Math.abs(C[b]) ? ch : b), 0);
+const sFrac = Math.PI * m.colour[big] / C[big];
+if (!(sFrac >= 0 && sFrac <= 1 + 1e-6)) fail(`light fraction s = ${sFrac}`);
+if (!near(m.colour, C.map((x) => sFrac * x / Math.PI), 1e-6 * Math.max(...C.map(Math.abs))))
+  fail(`main light colour ${m.colour} is not s*C/pi, C = ${C}`);
+if (!near(m.unity_forward, [-d[0], -d[1], d[2]], 1e-5)) fail(`unity forward ${m.unity_forward}`);
+/* The synthetic room's brightest source is the ceiling light: it must point up. */
+if (!(d[1] > 0.5)) fail(`main light should point up, got ${d}`);
 const basis = ([x, y, z]) => {
   const ct = y, st = Math.sqrt(Math.max(0, 1 - y * y)), p = Math.atan2(x, z), PI = Math.PI;
   const k1 = Math.sqrt(3 / (4 * PI)), k2 = Math.sqrt(15 / (4 * PI)), k20 = Math.sqrt(5 / (16 * PI));
@@ -51,7 +70,50 @@ const basis = ([x, y, z]) => {
           k2 * st * ct * Math.cos(p), 0.5 * k2 * st * st * Math.cos(2 * p)];
 };
 const lobe = [1, 2 / 3, 2 / 3, 2 / 3, 1 / 4, 1 / 4, 1 / 4, 1 / 4, 1 / 4]; /* Â_l / π */
-const eOverPi = (n, ch) => basis(n).reduce((s, y, i) => s + lobe[i] * c[i][ch] * y, 0);
+const yd = basis(d);
+const ambientOf = (s) => c.map((ci, i) => ci.map((x, ch) => x - s * C[ch] * yd[i])); /* c − s·C·Y(d) */
+const amb = ambientOf(sFrac);
+const eOf = (k, n, ch) => Math.PI * basis(n).reduce((s, y, i) => s + lobe[i] * k[i][ch] * y, 0);
+const eOverPi = (n, ch) => eOf(amb, n, ch) / Math.PI;
+/* Lowest E over the sphere and channels: 20000 Fibonacci points, then a compass search
+ * (tangent steps, renormalised) from the 5 lowest down to 1e-9 rad. */
+const sphereMin = (k) => {
+  const f = (n) => Math.min(eOf(k, n, 0), eOf(k, n, 1), eOf(k, n, 2)), N = 20000, pts = [];
+  for (let i = 0; i < N; ++i) {
+    const y = 1 - 2 * (i + 0.5) / N, r = Math.sqrt(1 - y * y), p = i * Math.PI * (3 - Math.sqrt(5));
+    const n = [r * Math.cos(p), y, r * Math.sin(p)];
+    pts.push([f(n), n]);
+  }
+  pts.sort((a, b) => a[0] - b[0]);
+  let best = Infinity;
+  for (let [val, n] of pts.slice(0, 5)) {
+    for (let h = 0.02, steps = 0; h > 1e-9 && steps < 4000; ++steps) {
+      const a = Math.abs(n[0]) < 0.9 ? [1, 0, 0] : [0, 1, 0];
+      const u0 = [n[1] * a[2] - n[2] * a[1], n[2] * a[0] - n[0] * a[2], n[0] * a[1] - n[1] * a[0]], un = Math.hypot(...u0);
+      const u = u0.map((x) => x / un), w = [n[1] * u[2] - n[2] * u[1], n[2] * u[0] - n[0] * u[2], n[0] * u[1] - n[1] * u[0]];
+      let moved = false;
+      for (const [p, q] of [[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]]) {
+        const t = n.map((x, k2) => x + h * (p * u[k2] + q * w[k2])), tn = Math.hypot(...t), cand = t.map((x) => x / tn);
+        const v2 = f(cand);
+        if (v2 < val - 1e-15 * (1 + Math.abs(val))) { val = v2; n = cand; moved = true; break; } /* not ulp noise */
+      }
+      if (!moved) h /= 2;
+    }
+    best = Math.min(best, val);
+  }
+  return best;
+};
+/* s is the largest fraction whose ambient stays ≥ min(0, the coefficients' own minimum) in
+ * every channel, within 1e-6 of B = max_ch Σ_l Â_l √((2l+1)/4π) ‖c_l‖ (dynem/engine.h). */
+const B = Math.max(...[0, 1, 2].map((ch) => [[0, 1], [1, 4], [4, 9]].reduce((s, [a0, a1], l) =>
+  s + [Math.PI, 2 * Math.PI / 3, Math.PI / 4][l] * Math.sqrt((2 * l + 1) / (4 * Math.PI)) *
+      Math.hypot(...c.slice(a0, a1).map((ci) => ci[ch])), 0)));
+const own = sphereMin(c), lowest = Math.min(0, own), after = sphereMin(amb);
+const more = sFrac < 1 - 1e-6 ? sphereMin(ambientOf(sFrac + 1e-3)) : NaN;
+console.log(`main light fraction s = ${sFrac.toFixed(6)}: min E of the coefficients ${(own / B).toExponential(2)}, ` +
+            `of the ambient ${(after / B).toExponential(2)}, with s + 1e-3 ${(more / B).toExponential(2)} (of B = ${B.toFixed(3)})`);
+if (!(after >= lowest - 1e-6 * B)) fail('the ambient goes below the allowed minimum');
+if (sFrac < 1 - 1e-6 && !(more < lowest)) fail('s is not the largest admissible fraction');
 const shadeSH9 = (S, n, ch) => {
   const [x, y, z] = n, A = S[ch], B = S[3 + ch];
   return A[0] * x + A[1] * y + A[2] * z + A[3] + B[0] * x * y + B[1] * y * z + B[2] * z * z + B[3] * z * x +
@@ -71,8 +133,8 @@ for (let i = 0; i < 300; ++i) {
   const y = 1 - 2 * (i + 0.5) / 300, r = Math.sqrt(1 - y * y), p = i * Math.PI * (3 - Math.sqrt(5));
   const n = [r * Math.cos(p), y, r * Math.sin(p)];
   for (let ch = 0; ch < 3; ++ch) {
-    const ref = eOverPi(n, ch);
-    peak = Math.max(peak, Math.abs(ref));
+    const ref = eOverPi(n, ch); /* the ambient's; relative to the whole environment's peak */
+    peak = Math.max(peak, Math.abs(eOf(c, n, ch) / Math.PI));
     errU = Math.max(errU, Math.abs(shadeSH9(e.unity_shader, [n[0], n[1], -n[2]], ch) - ref));
     errA = Math.max(errA, Math.abs(arcore(e.arcore_sh, n, ch) - ref));
     errT = Math.max(errT, Math.abs(three(e.webxr_sh, n, ch) / Math.PI - ref));
@@ -85,22 +147,10 @@ for (let ch = 0; ch < 3; ++ch) { /* unity_shader is unity_l2 packed as Unity pac
     errP = Math.max(errP, Math.abs(e.unity_shader[ch][j] - want[0][j]), Math.abs(e.unity_shader[3 + ch][j] - want[1][j]));
   errP = Math.max(errP, Math.abs(e.unity_shader[6][ch] - s[8]));
 }
-console.log(`engine SH vs own evaluation (relative): Unity ${(errU / peak).toExponential(2)}, ARCore ` +
+console.log(`engine ambient SH vs own evaluation of c - s*C*Y(d) (relative): Unity ${(errU / peak).toExponential(2)}, ARCore ` +
             `${(errA / peak).toExponential(2)}, three.js ${(errT / peak).toExponential(2)}`);
 if (!(peak > 0.05) || errU / peak > 1e-5 || errA / peak > 1e-5 || errT / peak > 1e-5 || errP > 1e-5 * peak)
   fail('engine SH outputs differ from the coefficients\' irradiance');
-/* Main light: luminance-weighted band-1 direction (towards the light), colour C/π with
- * C = (c1·d)/√(3/4π) per channel; Unity forward = −d with z negated. */
-const lum = [0.2126, 0.7152, 0.0722];
-const v = [1, 2, 3].map((i) => lum.reduce((s, w, ch) => s + w * c[i][ch], 0)), vn = Math.hypot(...v);
-const d = v.map((x) => x / vn), m = e.main_light;
-const near = (a, b, tol) => a.every((x, i) => Math.abs(x - b[i]) <= tol);
-if (!m || !near(m.direction, d, 1e-5)) fail(`main light direction ${m && m.direction} vs ${d}`);
-const K = [0, 1, 2].map((ch) => (c[1][ch] * d[0] + c[2][ch] * d[1] + c[3][ch] * d[2]) / Math.sqrt(3 / (4 * Math.PI)) / Math.PI);
-if (!near(m.colour, K, 1e-5 * Math.max(...K))) fail(`main light colour ${m.colour} vs ${K}`);
-if (!near(m.unity_forward, [-d[0], -d[1], d[2]], 1e-5)) fail(`unity forward ${m.unity_forward}`);
-/* The synthetic room's brightest source is the ceiling light: it must point up. */
-if (!(d[1] > 0.5)) fail(`main light should point up, got ${d}`);
 /* ARCore colour correction: mean radiance (band 0) as the camera sees it (the recorded
  * correction c_ref = M c_cur + b inverted), G-normalised, gamma-space scales (^(1/2.2)),
  * sRGB-encoded Rec. 709 luminance. */

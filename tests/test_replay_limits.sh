@@ -164,8 +164,9 @@ mk_tum "$tmp/tum-nan" "10.1 0 0 0 nan 0 0 1"
 expect_fail nan-quaternion "groundtruth.txt:3: pose (tx ty tz qx qy qz qw) is not finite" \
   "$bin" replay "$tmp/tum-nan" --out "$tmp/o-tn"
 # 100,000-line lists: association sorts (it was a 2·10^10-step double loop, minutes);
-# --frames 1 loads one frame. The timeout (10 s against well under 1 s) only guards
-# against the quadratic scan coming back.
+# --frames 1 loads one frame. The timeout (60 s against about 1 s on a quiet machine, and
+# 8 s under ASan on a 2-core machine at load 12) only guards against the quadratic scan
+# coming back.
 node -e '
   const fs = require("fs"), d = process.argv[1], n = 100000;
   const t = (i) => (1305031102 + i / 30).toFixed(6);
@@ -173,7 +174,7 @@ node -e '
   fs.writeFileSync(d + "/rgb.txt", lines((i) => `${t(i)} c${i % 4}.png`));
   fs.writeFileSync(d + "/depth.txt", lines((i) => `${t(n - 1 - i)} d${i % 4}.png`));
   fs.writeFileSync(d + "/groundtruth.txt", lines((i) => `${t(i)} 0 0 0 0 0 0 1`));' "$tmp/tum"
-timeout 10 "$bin" replay "$tmp/tum" --out "$tmp/o-tum-big" --depth-scale 1000 --frames 1 >"$tmp/out.log" 2>"$tmp/err.log" ||
+timeout 60 "$bin" replay "$tmp/tum" --out "$tmp/o-tum-big" --depth-scale 1000 --frames 1 >"$tmp/out.log" 2>"$tmp/err.log" ||
   { rc=$?; cat "$tmp/err.log"; fail "100k-line TUM lists: exit $rc"; }
 grep -qF "1 frames, EM origin" "$tmp/out.log" || fail "100k-line TUM lists: expected one frame"
 

@@ -122,12 +122,14 @@ static int checksum_ok(const dynem_session_lighting* l)
     return fnv1a(l, offsetof(dynem_session_lighting, checksum)) == l->checksum;
 }
 
-/* Full projection of an acquirer's EM by a fresh, non-incremental projector. */
+/* Full projection of an acquirer's EM by a fresh, non-incremental projector at the
+ * session's level (the incremental projectors' default, sh.h). */
 static void full_projection(dynem_acquirer* a, float (*coeffs)[3])
 {
     dynem_em_view em;
     assert_int_equal(dynem_acquirer_em(a, &em), DYNEM_OK);
-    dynem_sh_projector_desc pd = {.width = em.width, .height = em.height, .bands = BANDS};
+    dynem_sh_projector_desc pd = {.width = em.width, .height = em.height, .bands = BANDS,
+                                  .level = DYNEM_SH_LEVEL_DEFAULT};
     dynem_sh_projector* p;
     assert_int_equal(dynem_sh_projector_create(&pd, &p), DYNEM_OK);
     assert_int_equal(dynem_sh_projector_project(p, &em, coeffs), DYNEM_OK);

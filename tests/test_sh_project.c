@@ -18,7 +18,7 @@ static dynem_sh_projector* make(int W, int H, int B, int radius, int incremental
 {
     dynem_sh_projector* p = NULL;
     dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .fill_radius = radius, .incremental = incremental,
-                                 .resync_interval = 1 << 30, .resync_drift = 1e300};
+                                 .resync_interval = 1 << 30, .resync_drift = 1e300, .level = 1};
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     return p;
 }
@@ -285,7 +285,8 @@ static void test_incremental_wide_changes_and_resync(void** state)
     uint8_t* known = calloc(W * H, 1);
     for (int i = 0; i < W * H; i += 7) known[i] = 1;
     dynem_sh_projector* p = NULL;
-    dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .incremental = 1, .resync_interval = 5};
+    dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .incremental = 1, .resync_interval = 5,
+                                 .level = 1};
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     dynem_sh_projector* full = make(W, H, B, 0, 0);
     float inc[B * B][3], ref[B * B][3];

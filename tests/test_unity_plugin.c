@@ -7,9 +7,12 @@
  * renderer's own dynem_session_draw of the same frame with the matrices converted to the
  * dynem world (view · S, S · model, S = diag(1, 1, −1, 1)), and the GL state set before the
  * event is the same after; the lit side of the sphere is where the light is in Unity's
- * world (unconverted matrices light the other side). With Vulkan: nothing drawn, one log
- * line naming the renderer. Events before load and unknown ids are ignored, NULL or bad
- * setter arguments refused, and load/unload runs 100 times (ASan checks for leaks). */
+ * world (unconverted matrices light the other side); an all-zero view draws as view = S;
+ * a host cull state (GL_CULL_FACE on, GL_FRONT / GL_BACK / both, GL_CW / GL_CCW) changes no
+ * pixel and is the same after; a CREATE before the asset path, or with a missing file, is
+ * retried by the next. With Vulkan: nothing drawn, one log line naming the renderer.
+ * Events before load and unknown ids are ignored, NULL or bad setter arguments refused,
+ * and load/unload runs 100 times (ASan checks for leaks). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -70,6 +73,8 @@ static struct {
     PFNGLDISABLEPROC Disable;
     PFNGLENABLEPROC Enable;
     PFNGLISENABLEDPROC IsEnabled;
+    PFNGLCULLFACEPROC CullFace;
+    PFNGLFRONTFACEPROC FrontFace;
     PFNGLGETINTEGERVPROC GetIntegerv;
     PFNGLBLENDFUNCPROC BlendFunc;
     PFNGLVIEWPORTPROC Viewport;
@@ -92,7 +97,8 @@ static uint8_t image_a[W * H * 4], image_b[W * H * 4];
 static int load_gl(void)
 {
 #define GL(name) (*(void**)&g.name = (void*)dynem_headless_get_proc("gl" #name, NULL)) != NULL
-    return GL(ClearColor) && GL(Clear) && GL(Disable) && GL(Enable) && GL(IsEnabled) && GL(GetIntegerv) &&
+    return GL(ClearColor) && GL(Clear) && GL(Disable) && GL(Enable) && GL(IsEnabled) && GL(CullFace) && GL(FrontFace) &&
+           GL(GetIntegerv) &&
            GL(BlendFunc) && GL(Viewport) && GL(CreateShader) && GL(ShaderSource) && GL(CompileShader) &&
            GL(CreateProgram) && GL(AttachShader) && GL(LinkProgram) && GL(UseProgram) && GL(DeleteShader) &&
            GL(DeleteProgram) && GL(GenVertexArrays) && GL(BindVertexArray) && GL(DeleteVertexArrays);
@@ -285,7 +291,7 @@ static void event(dynem_unity_event which) { dynem__unity_plugin_event(&plugin, 
 
 /* GL state an engine leaves bound around a plugin event. */
 typedef struct {
-    GLint program, vao, viewport[4], blend_src, blend_dst;
+    GLint program, vao, viewport[4], blend_src, blend_dst, cull_face, front_face;
     GLboolean blend, depth_test, cull;
 } gl_state;
 
@@ -298,6 +304,8 @@ static gl_state read_state(void)
     g.GetIntegerv(GL_VIEWPORT, s.viewport);
     g.GetIntegerv(GL_BLEND_SRC_RGB, &s.blend_src);
     g.GetIntegerv(GL_BLEND_DST_RGB, &s.blend_dst);
+    g.GetIntegerv(GL_CULL_FACE_MODE, &s.cull_face);
+    g.GetIntegerv(GL_FRONT_FACE, &s.front_face);
     s.blend = g.IsEnabled(GL_BLEND);
     s.depth_test = g.IsEnabled(GL_DEPTH_TEST);
     s.cull = g.IsEnabled(GL_CULL_FACE);
@@ -341,6 +349,8 @@ static void test_gles30_draws_the_renderers_pixels(void** state)
     g.Enable(GL_BLEND);
     g.BlendFunc(GL_ONE, GL_ONE_MINUS_SRC_COLOR);
     g.Enable(GL_CULL_FACE);
+    g.CullFace(GL_FRONT);
+    g.FrontFace(GL_CW);
     g.Viewport(3, 4, 50, 40);
     gl_state before = read_state();
     event(DYNEM_UNITY_EVENT_CREATE);
@@ -355,9 +365,12 @@ static void test_gles30_draws_the_renderers_pixels(void** state)
     print_message("object covers %zu of %d pixels\n", object_pixels(image_a), W * H);
     assert_true(object_pixels(image_a) > (size_t)W * H / 20);
 
-    /* the renderer's own draw of the same frame, same state, same FBO */
+    /* the renderer's own draw of the same frame, same FBO, from GL's default cull state */
     g.UseProgram(program);
     g.BindVertexArray(vao);
+    g.Disable(GL_CULL_FACE);
+    g.CullFace(GL_BACK);
+    g.FrontFace(GL_CCW);
     clear_to_magenta();
     dynem_render_frame_desc fd = reference_frame(&d);
     assert_int_equal(dynem_session_draw(g.session, g.renderer, g.asset, &fd), DYNEM_OK);
@@ -499,9 +512,12 @@ static void test_lighting_comes_from_where_it_is_in_unity(void** state)
 }
 
 /* The Unity camera's worldToCameraMatrix times S is the right-handed look-at of the
- * mirrored scene (eye and target with z negated): the conversion the plugin applies is the
- * change of world, not just a sign flip that happens to keep the pixels. A model whose
- * determinant is positive (no importer flip) is refused with the reason. */
+ * mirrored scene (eye and target with z negated): the conversion the test's reference
+ * applies is the change of world, not just a sign flip that happens to keep the pixels.
+ * Through the plugin, an all-zero view is Unity's identity, S in the dynem world: the
+ * pixels are the renderer's with view = S, a sphere placed 4 m in front of a camera at the
+ * Unity origin (the dynem identity instead would put it behind the camera: nothing drawn).
+ * A model whose determinant is positive (no importer flip) is refused with the reason. */
 static void test_conversion_is_the_mirrored_scene(void** state)
 {
     (void)state;
@@ -515,13 +531,127 @@ static void test_conversion_is_the_mirrored_scene(void** state)
     const float* expected = &look[0][0];
     for (int i = 0; i < 16; ++i) assert_float_equal(fd.view[i], expected[i], 1e-5);
 
+    fake->log_count = 0;
     load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
+    assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE);
+    dynem_unity_draw zero_view = d;
+    memset(zero_view.view, 0, sizeof zero_view.view);
+    mat4 placed = GLM_MAT4_IDENTITY_INIT, model;
+    glm_translate(placed, (vec3){0.3f, -1.0f, -4.0f}); /* the sphere's centre at (0.3, 0, −4) */
+    glm_rotate_y(placed, object_yaw, placed);
+    glm_mat4_mul(placed, (vec4*)gltfast_flip, model);
+    memcpy(zero_view.model, model, sizeof zero_view.model);
+    clear_to_magenta();
+    plugin.event_and_data_func()(plugin.event_id(DYNEM_UNITY_EVENT_DRAW), &zero_view);
+    assert_int_equal(fake->log_count, 0);
+    dynem_headless_read_rgba(g.headless, image_a);
+    dynem_render_frame_desc with_s = reference_frame(&zero_view);
+    memcpy(with_s.view, mirror_z, sizeof with_s.view);
+    clear_to_magenta();
+    assert_int_equal(dynem_session_draw(g.session, g.renderer, g.asset, &with_s), DYNEM_OK);
+    dynem_headless_read_rgba(g.headless, image_b);
+    print_message("zero view: object covers %zu of %d pixels\n", object_pixels(image_b), W * H);
+    assert_true(object_pixels(image_b) > (size_t)W * H / 20);
+    assert_memory_equal(image_a, image_b, sizeof image_a);
+    event(DYNEM_UNITY_EVENT_RELEASE);
+
     dynem_unity_draw proper = d;
     mat4 local_to_world;
     object_local_to_world(local_to_world);
     memcpy(proper.model, local_to_world, sizeof proper.model);
     expect_refused(plugin.set_draw(&proper), "model does not mirror");
     expect_refused(plugin.set_draw(&proper), "localToWorldMatrix * Matrix4x4.Scale(new Vector3(-1, 1, 1))");
+    plugin.unload();
+}
+
+static void test_the_hosts_cull_state_changes_nothing(void** state)
+{
+    (void)state;
+    fake->log_count = 0;
+    load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    dynem_unity_draw d = engine_draw();
+    assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
+    assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
+    assert_int_equal(plugin.set_draw(&d), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE);
+    clear_to_magenta();
+    event(DYNEM_UNITY_EVENT_DRAW); /* GL's default cull state */
+    dynem_headless_read_rgba(g.headless, image_b);
+    assert_true(object_pixels(image_b) > (size_t)W * H / 20);
+    static const GLenum host[][2] = {
+        {GL_FRONT, GL_CW}, {GL_BACK, GL_CW}, {GL_BACK, GL_CCW}, {GL_FRONT_AND_BACK, GL_CCW}};
+    for (size_t i = 0; i < sizeof host / sizeof *host; ++i) {
+        clear_to_magenta();
+        g.Enable(GL_CULL_FACE);
+        g.CullFace(host[i][0]);
+        g.FrontFace(host[i][1]);
+        gl_state before = read_state();
+        event(DYNEM_UNITY_EVENT_DRAW);
+        gl_state after = read_state();
+        assert_memory_equal(&before, &after, sizeof before);
+        assert_int_equal(after.cull_face, (GLint)host[i][0]);
+        assert_int_equal(after.front_face, (GLint)host[i][1]);
+        assert_true(after.cull);
+        dynem_headless_read_rgba(g.headless, image_a);
+        assert_memory_equal(image_a, image_b, sizeof image_a);
+    }
+    assert_int_equal(fake->log_count, 0);
+    event(DYNEM_UNITY_EVENT_RELEASE);
+    plugin.unload();
+}
+
+/* A CREATE issued before the asset path was set, or one whose asset failed to load, is
+ * retried by the next CREATE (the renderer kept): then DRAW draws the renderer's pixels. */
+static void test_a_failed_or_early_create_is_retried(void** state)
+{
+    (void)state;
+    dynem_unity_draw d = engine_draw();
+    clear_to_magenta();
+    dynem_render_frame_desc fd = reference_frame(&d);
+    assert_int_equal(dynem_session_draw(g.session, g.renderer, g.asset, &fd), DYNEM_OK);
+    dynem_headless_read_rgba(g.headless, image_b);
+    assert_true(object_pixels(image_b) > (size_t)W * H / 20);
+
+    fake->log_count = 0;
+    load_as(DYNEM_UNITY_RENDERER_OPENGLES30);
+    assert_int_equal(plugin.set_session(g.session), DYNEM_OK);
+    assert_int_equal(plugin.set_draw(&d), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE); /* no path yet */
+    assert_int_equal(fake->log_count, 1);
+    assert_non_null(strstr(fake->log_last, "no asset path set"));
+    assert_int_equal(plugin.set_asset_path("/nonexistent/dynem.glb"), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE); /* a missing file */
+    assert_int_equal(fake->log_count, 2);
+    assert_non_null(strstr(fake->log_last, "CREATE event: asset"));
+    assert_non_null(strstr(fake->log_last, "/nonexistent/dynem.glb"));
+    clear_to_magenta();
+    event(DYNEM_UNITY_EVENT_DRAW);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_true(all_magenta(image_a));
+    assert_int_equal(fake->log_count, 3);
+    assert_non_null(strstr(fake->log_last, "no renderer or asset"));
+
+    assert_int_equal(plugin.set_asset_path(g.asset_path), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE); /* the good path: loaded now */
+    assert_int_equal(fake->log_count, 3);
+    clear_to_magenta();
+    event(DYNEM_UNITY_EVENT_DRAW);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_memory_equal(image_a, image_b, sizeof image_a);
+
+    /* a new path that fails keeps the asset drawn so far, and says so again */
+    assert_int_equal(plugin.set_asset_path("/nonexistent/other.glb"), DYNEM_OK);
+    event(DYNEM_UNITY_EVENT_CREATE);
+    assert_int_equal(fake->log_count, 4);
+    assert_non_null(strstr(fake->log_last, "other.glb"));
+    clear_to_magenta();
+    event(DYNEM_UNITY_EVENT_DRAW);
+    dynem_headless_read_rgba(g.headless, image_a);
+    assert_memory_equal(image_a, image_b, sizeof image_a);
+    assert_int_equal(fake->log_count, 4);
+    event(DYNEM_UNITY_EVENT_RELEASE);
     plugin.unload();
 }
 
@@ -645,6 +775,8 @@ static int unload_after(void** state)
     g.BindVertexArray(0);
     g.Disable(GL_BLEND);
     g.Disable(GL_CULL_FACE);
+    g.CullFace(GL_BACK);
+    g.FrontFace(GL_CCW);
     g.Viewport(0, 0, W, H);
     return 0;
 }
@@ -655,6 +787,8 @@ int main(void)
         cmocka_unit_test_teardown(test_gles30_draws_the_renderers_pixels, unload_after),
         cmocka_unit_test_teardown(test_lighting_comes_from_where_it_is_in_unity, unload_after),
         cmocka_unit_test_teardown(test_conversion_is_the_mirrored_scene, unload_after),
+        cmocka_unit_test_teardown(test_the_hosts_cull_state_changes_nothing, unload_after),
+        cmocka_unit_test_teardown(test_a_failed_or_early_create_is_retried, unload_after),
         cmocka_unit_test_teardown(test_vulkan_draws_nothing_and_says_so_once, unload_after),
         cmocka_unit_test_teardown(test_misuse_is_ignored_or_refused, unload_after),
         cmocka_unit_test_teardown(test_load_unload_100_times, unload_after),

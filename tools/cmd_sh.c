@@ -36,11 +36,11 @@ static void print_coeffs(int bands, const float (*c)[3], const char* window, int
         }
 }
 
-DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|hann|auto] [--json]",
+DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|hann|auto] [--level L] [--json]",
               "print the SH coefficients of a lat-long .hdr/.pfm/.exr (EXR alpha = known mask)")
 {
     const char* path = NULL;
-    long bands = 0;
+    long bands = 0, level = 1; /* --level: the projector's (sh.h); 1 = exact */
     double tolerance = -1;
     dynem_sh_window_kind window = DYNEM_SH_WINDOW_NONE;
     const char* window_name = "none";
@@ -59,6 +59,8 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
         } else if (!strcmp(argv[i], "--window")) {
             if (!(v = dynem_cli_value(argc, argv, &i)) || parse_window(v, &window)) return 2;
             window_name = v;
+        } else if (!strcmp(argv[i], "--level")) {
+            if (!(v = dynem_cli_value(argc, argv, &i)) || dynem_cli_parse_int("--level", v, 1, 4096, &level)) return 2;
         } else if (!strcmp(argv[i], "--json")) {
             json = 1;
         } else if (argv[i][0] == '-' && argv[i][1]) {
@@ -72,7 +74,8 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
         }
     }
     if (!path) {
-        fprintf(stderr, "usage: dynem sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|hann|auto] [--json]\n");
+        fprintf(stderr, "usage: dynem sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|hann|auto] [--level L] "
+                        "[--json]\n");
         return 2;
     }
     if (bands && tolerance >= 0) {
@@ -86,7 +89,8 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
     }
     int project_bands = tolerance >= 0 ? DYNEM_SH_MAX_BANDS : (bands ? (int)bands : 5);
     dynem_sh_projector* p = NULL;
-    dynem_sh_projector_desc d = {.width = img.width, .height = img.height, .bands = project_bands};
+    dynem_sh_projector_desc d = {.width = img.width, .height = img.height, .bands = project_bands,
+                                 .level = (int)level};
     float c[DYNEM_SH_MAX_COEFFS][3];
     int rc = 1;
     double bound = -1;

@@ -172,17 +172,22 @@ static cJSON* engine_lighting_layout(void)
 {
     static const char* const fields[][2] = {
         {"unity_l2", "Unity SphericalHarmonicsL2 sh[channel][9], Unity world (z = -z of dynem's): coefficients of "
-                     "(1, y, z, x, xy, yz, 3z^2-1, xz, x^2-y^2) in E(n)/pi (dynem_sh_to_unity_l2)"},
-        {"unity_shader", "unity_SHAr, SHAg, SHAb, SHBr, SHBg, SHBb, SHC (float4 each): ShadeSH9(n) = E(n)/pi"},
-        {"main_light", "null without band 1; direction: dynem world, unit, towards the light; colour: linear RGB K of "
-                       "a light shaded albedo*K*max(n.l,0) (Unity) = dynem_sh_dominant_light's C / pi (ARCore and "
+                     "(1, y, z, x, xy, yz, 3z^2-1, xz, x^2-y^2) in E_a(n)/pi of the ambient: the first 3 bands "
+                     "without the main light, c_i - s*C*Y_i(d) (dynem/engine.h)"},
+        {"unity_shader", "unity_SHAr, SHAg, SHAb, SHBr, SHBg, SHBb, SHC (float4 each): ShadeSH9(n) = E_a(n)/pi"},
+        {"main_light", "null without band 1; direction: dynem world, unit, towards the light (d); colour: linear RGB "
+                       "K of a light shaded albedo*K*max(n.l,0) (Unity) = s*C/pi, C = dynem_sh_dominant_light's "
+                       "colour, s in [0, 1] the largest fraction leaving the ambient non-negative (ARCore and "
                        "three.js intensity: pi*K); unity_forward: the Unity Light's transform.forward"},
         {"arcore_colour_correction", "LightEstimate.getColorCorrection: RGB scales with G = 1 in gamma space "
-                                     "(linear^(1/2.2)), mean pixel intensity (sRGB-encoded luminance)"},
+                                     "(linear^(1/2.2)), mean pixel intensity (sRGB-encoded luminance), of the "
+                                     "whole environment's band 0 (main light included)"},
         {"arcore_sh", "getEnvironmentalHdrAmbientSphericalHarmonics: 27 floats coefficient-major (c0.rgb, c1.rgb, "
-                      "...), radiance in ARCore's basis, dynem world: hello_ar's factors and shader give E(n)/pi"},
+                      "...), radiance in ARCore's basis, dynem world: hello_ar's factors and shader give E_a(n)/pi "
+                      "(the ambient, as unity_l2)"},
         {"webxr_sh", "XRLightEstimate.sphericalHarmonicsCoefficients: 27 floats coefficient-major, radiance in "
-                     "three.js's SphericalHarmonics3 basis, dynem world: getIrradianceAt(n) gives E(n)"},
+                     "three.js's SphericalHarmonics3 basis, dynem world: getIrradianceAt(n) gives E_a(n) (the "
+                     "ambient, as unity_l2)"},
     };
     cJSON* o = cJSON_CreateObject();
     for (size_t i = 0; i < sizeof fields / sizeof fields[0]; ++i)

@@ -12,7 +12,8 @@
 // Zero-initialise (`new ColourFrame()`) and set struct_size = Marshal.SizeOf, as in C.
 //
 // Lifetimes: Context and Session are SafeHandles (Dispose or the finaliser destroys them);
-// a Session holds a reference on its Context, so the context outlives its sessions.
+// a Session holds a reference on its Context, so the context outlives its sessions, and
+// UnityPlugin.SetSession holds one on its session until it is replaced or detached.
 // Failures throw DynemException with dynem_last_error()'s text, except where a method
 // returns a bool for "no data yet" (Session.TryGetLighting).
 using System;
@@ -197,6 +198,7 @@ namespace Dynem
         public double window_width;
         public int synchronous;
         public int queue_depth;
+        public int sh_level;                     // 0 = DYNEM_SH_LEVEL_DEFAULT (exact), 4 = DYNEM_SH_LEVEL_FAST
     }
 
     [StructLayout(LayoutKind.Sequential)]
@@ -292,6 +294,8 @@ namespace Dynem
         // engine.h
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_engine_lighting_from_sh(int bands, float* radiance, ColourCorrection* correction, ref EngineLighting l);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_pose_from_opengl_camera(float* pose16, float* out16);
+        // sh.h
+        [DllImport(Library, CallingConvention = C)] public static extern Status dynem_sh_to_unity_l2(int bands, float* radiance, float* sh27, float* shader28);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_pose_from_unity_camera(float* localToWorld16, float* out16);
         // unity.h (the render-event functions are for GL.IssuePluginEvent / CommandBuffer)
         [DllImport(Library, CallingConvention = C)] public static extern IntPtr dynem_unity_render_event_func();
@@ -452,6 +456,16 @@ namespace Dynem
                 Native.Check(Native.dynem_pose_from_unity_camera(i, o), "dynem_pose_from_unity_camera");
         }
 
+        // SessionLighting.sh (bands² × RGB radiance) → Unity SphericalHarmonicsL2 [3][9] of the
+        // FULL lighting (main light included): the ambient probe of a scene without a
+        // directional light. engine.unity_sh is the ambient without the main light (engine.h).
+        public static void UnityL2FromSh(int bands, float* radiance, float[] sh27)
+        {
+            if (sh27 == null || sh27.Length != 27) throw new ArgumentException("27 floats ([3][9]) expected");
+            fixed (float* o = sh27)
+                Native.Check(Native.dynem_sh_to_unity_l2(bands, radiance, o, null), "dynem_sh_to_unity_l2");
+        }
+
         // ARCore / ARKit / WebXR camera pose (OpenGL camera axes) → a dynem pose.
         public static void PoseFromOpenGLCamera(float[] glPose, float[] pose)
         {
@@ -468,11 +482,33 @@ namespace Dynem
         public static IntPtr RenderEventAndDataFunc() { return Native.dynem_unity_render_event_and_data_func(); }
         public static int EventId(UnityEvent which) { return Native.dynem_unity_event_id(which); }
 
-        // null detaches (returns once no draw uses the old session).
+        static readonly object sessionLock = new object();
+        static Session current; // the plugin's session, with a reference held on its handle
+
+        // The session whose snapshot lights the plugin's draws; null detaches (returns once no
+        // draw uses the old session). The plugin holds a reference on the session
+        // (DangerousAddRef) until SetSession(null) or another session, so the native session
+        // outlives its use on the render thread even when the Session is disposed or
+        // finalised first. A closed session is refused (ObjectDisposedException).
         public static void SetSession(Session s)
         {
-            Native.Check(Native.dynem_unity_set_session(s == null ? IntPtr.Zero : s.DangerousGetHandle()),
-                         "dynem_unity_set_session");
+            lock (sessionLock) {
+                bool added = false; // s == current too: set again (an unload cleared it), refs unchanged
+                if (s != null) {
+                    if (s.IsClosed || s.IsInvalid)
+                        throw new ObjectDisposedException("Session", "UnityPlugin.SetSession: the session is closed");
+                    s.DangerousAddRef(ref added);
+                }
+                Status st = Native.dynem_unity_set_session(added ? s.DangerousGetHandle() : IntPtr.Zero);
+                if (st != Status.Ok) {
+                    string message = Native.LastError();
+                    if (added) s.DangerousRelease();
+                    throw new DynemException(st, "dynem_unity_set_session", message);
+                }
+                // the plugin no longer draws with the old one (set_session has waited)
+                if (current != null) current.DangerousRelease();
+                current = added ? s : null;
+            }
         }
 
         public static void SetAssetPath(string bakedGlb)

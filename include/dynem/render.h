@@ -28,10 +28,13 @@
  * - GL state: each call saves the state it touches and restores it before returning
  *   (program, VAO, array buffer, active texture and the 2D texture and sampler bindings
  *   of units 0-1, pixel-unpack state and buffer, viewport, scissor box, clear
- *   colour/depth, depth func/mask, colour mask, blend funcs/equations, and the enables
- *   DEPTH_TEST, BLEND, CULL_FACE, SCISSOR_TEST, STENCIL_TEST, POLYGON_OFFSET_FILL,
- *   SAMPLE_ALPHA_TO_COVERAGE, SAMPLE_COVERAGE, RASTERIZER_DISCARD, DITHER; on desktop GL
- *   also FRAMEBUFFER_SRGB, PRIMITIVE_RESTART and the polygon mode).
+ *   colour/depth, depth func/mask, colour mask, blend funcs/equations, cull face and
+ *   front face, and the enables DEPTH_TEST, BLEND, CULL_FACE, SCISSOR_TEST, STENCIL_TEST,
+ *   POLYGON_OFFSET_FILL, SAMPLE_ALPHA_TO_COVERAGE, SAMPLE_COVERAGE, RASTERIZER_DISCARD,
+ *   DITHER; on desktop GL also FRAMEBUFFER_SRGB, PRIMITIVE_RESTART and the polygon mode).
+ *   Frames draw with all those enables off except what they set themselves (depth test;
+ *   blending for the plane), with glCullFace(GL_BACK) and glFrontFace(GL_CCW): no culling,
+ *   whatever the host left (an engine may leave GL_CULL_FACE on with GL_FRONT or GL_CW).
  *   Draws go to the framebuffer bound by the host. GL error flags raised before the call
  *   are consumed (glGetError) and logged at DEBUG level.
  * - Shading (linear, reference colour space): outgoing radiance

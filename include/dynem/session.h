@@ -98,6 +98,11 @@ typedef struct dynem_session_desc {
     int synchronous;                 /* 1 = the work runs inside push_*, on the caller's thread;
                                         0 = on a worker thread the session owns */
     int queue_depth;                 /* worker mode: depth frames queued at most; 0 = 4 */
+    int sh_level;                    /* the SH projector's level (dynem_sh_projector_desc.level,
+                                        sh.h): 0 = DYNEM_SH_LEVEL_DEFAULT (1: the exact
+                                        full-resolution projection); DYNEM_SH_LEVEL_FAST (4) for
+                                        the cheaper coarse update and its error (docs/SH.md); 2^k = cells of 2^k × 2^k texels; outside
+                                        [0, 4096]: INVALID_ARGUMENT */
 } dynem_session_desc;
 
 /* Per-stage times of the last depth frame, indices into lighting.stage_ms: the

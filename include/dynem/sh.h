@@ -6,7 +6,8 @@
  *
  * USE
  *   1. dynem_sh_projector_create(&(dynem_sh_projector_desc){.width = W, .height = H,
- *      .bands = 5, .incremental = 1}, &proj);
+ *      .bands = 5, .incremental = 1}, &proj);   (exact by default; .level =
+ *      DYNEM_SH_LEVEL_FAST for the cheaper coarse update, see "Coarse level")
  *   2. dynem_sh_projector_project(proj, &em, coeffs);   (the whole EM, once; em: a
  *      dynem_em_view, e.g. from dynem_acquirer_em)
  *   3. after each EM change: dynem_sh_projector_update(proj, &em, changed, n, coeffs)
@@ -80,15 +81,60 @@ typedef struct dynem_sh_projector_desc {
     int fill_radius;        /* missing-texel fill radius in px, at most 254 (the fill map
                                stores distances in a byte; larger: INVALID_ARGUMENT);
                                0 = 50; < 0 = no fill */
-    int incremental;        /* nonzero: keep per-texel state so dynem_sh_projector_update()
-                               works (about 31 bytes per texel: used colour, state, fill
-                               map, update list; plus a row copy per full projection); zero:
+    int incremental;        /* nonzero: keep state so dynem_sh_projector_update() works (at
+                               level 1 about 31 bytes per texel: used colour, state, fill
+                               map, update list; plus a row copy per full projection; at a
+                               coarse level much less, see below); zero:
                                dynem_sh_projector_project only (fastest, ~1 byte/texel
                                until a hole needs the fill, then ~6) */
     int resync_interval;    /* incremental: exact re-projection every N updates; 0 = 1000 */
     double resync_drift;    /* incremental: re-project when the rounding-drift bound,
                                relative to the largest coefficient, exceeds this; 0 = 1e-9 */
+    int level;              /* resolution the projection runs at (see "Coarse level" below):
+                               1 = the EM itself (exact: the reference); 2^k = cells of
+                               2^k × 2^k texels. The factor used is the largest power of two
+                               ≤ min(level, 16) that divides both W and H and, with a fill,
+                               keeps 2(2^k − 1) ≤ fill_radius (1 if there is none: exact);
+                               0 = DYNEM_SH_LEVEL_DEFAULT (1: exact); < 0 or > 4096: INVALID_ARGUMENT */
+    int update_budget;      /* coarse level: at most this many cells are rebuilt per update(),
+                               oldest changes first; the others stay pending for the next
+                               updates (the lighting lags on frames that change more: see
+                               docs/SH.md before using it). 0 = all (the result is then the
+                               coarse projection of the current EM); < 0: INVALID_ARGUMENT.
+                               Ignored at level 1 */
 } dynem_sh_projector_desc;
+
+/* Coarse level (desc.level = 2^k > 1, e.g. DYNEM_SH_LEVEL_FAST; opt-in). Cell
+ * (cu, cv) covers the texels [cu·2^k, (cu+1)·2^k) × [cv·2^k, (cv+1)·2^k); the cells are
+ * projected as a (W/2^k) × (H/2^k) EM (a cell's solid angle is exactly the sum of its
+ * texels'; the basis is taken at its centre). What each cell contributes:
+ *  - coverage is exact, at full resolution: a texel is covered when it is a source or
+ *    within fill_radius of one (the metric above), exactly as in the exact path;
+ *  - a cell with a source (all its texels are covered, as 2(2^k − 1) ≤ fill_radius):
+ *    radiance = the solid-angle-weighted mean over its texels of the sources' colours and,
+ *    for its other texels, its fill colour = the weighted mean of its edge sources
+ *    (sources with a 4-neighbour that is not a source; of all its sources if none is);
+ *  - a cell without a source: its covered fraction (by solid angle) times the fill colour
+ *    of the nearest cell with a source (cell grid, same metric, ties to the smallest
+ *    index), which is always within (fill_radius + 2^(k+1) − 2) / 2^k cells;
+ *  - no fill (fill_radius < 0): a cell's radiance is the sum of its sources' solid angle ×
+ *    colour over the cell's solid angle.
+ * So only the colour given to filled texels differs from the exact path (cell-level
+ * instead of each texel's nearest source). update() rebuilds the cells of the changed
+ * texels and of the texels the coverage reaches anew, and hands the cells whose value
+ * changed to an exact incremental projector of the cell grid; its cost follows the number
+ * of changed cells, and the fill repair is 4^k times smaller than the exact path's.
+ * Rebuilding a cell reads its 4^k texels. State: one byte per texel (the coverage
+ * distance map) and about 75 bytes per cell. Stats count cells (filled: cells without a
+ * source but with coverage; invalid: 0 — an invalid texel is simply not a source);
+ * covered_solid_angle is the exact path's. Speed and error against the exact path:
+ * docs/SH.md, bench entries pipeline.sh_update.*. */
+#define DYNEM_SH_LEVEL_DEFAULT 1
+/* The coarse level measured best for the live pipeline (docs/SH.md): 2.1–2.5× faster
+ * updates and 11 MB instead of 60 MB of state at 2000×1000, at 0.05–0.3 % irradiance
+ * error on a median frame and up to 1.1 % on the worst 7-Scenes frame against the exact
+ * path. Not the default: that error is above the 0.1 % the lighting is held to. */
+#define DYNEM_SH_LEVEL_FAST 4
 
 typedef struct dynem_sh_stats {
     uint64_t sources;       /* texels used with their own colour */
@@ -126,7 +172,10 @@ DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const d
  * of removed sources are cleared and re-grown, new sources relax their neighbourhood,
  * the cells of recoloured sources are refreshed): cost O(k + texels whose fill source or
  * colour changes), however the changes are spread over the EM. Re-projects exactly every
- * resync_interval updates or when the drift bound exceeds resync_drift. */
+ * resync_interval updates or when the drift bound exceeds resync_drift. That is level 1;
+ * at a coarse level the same runs on the cells ("Coarse level" above), after the changed
+ * texels' cells are rebuilt; a texel that stops being a source makes the update rebuild
+ * every cell (the coverage map cannot be lowered back in place; rare in acquisition). */
 DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dynem_em_view* em,
                                                  const uint32_t* changed, size_t n, float (*coeffs)[3]);
 

@@ -48,9 +48,13 @@
  *   loader found at run time (libEGL.so.1 eglGetProcAddress when an EGL context is current,
  *   else libGL.so.1 glXGetProcAddressARB); nothing is linked. The GL state the renderer
  *   touches is restored after each event (dynem/render.h).
- * - Events: CREATE = renderer + asset (the asset path set before), DRAW = dynem_session_draw
- *   (nothing drawn without session, asset or draw data), RELEASE = destroy both. Unknown
- *   ids and events before load are ignored. Failures are logged once per kind (no
+ * - Events: CREATE = the renderer (if there is none yet) + the asset from the path set
+ *   last, loaded when no asset is loaded or the path changed since the last load: a CREATE
+ *   issued before dynem_unity_set_asset_path, or one whose load failed (missing file), is
+ *   retried by the next CREATE, and a CREATE after a new path swaps the asset (a failed
+ *   load keeps the one loaded before); a CREATE with the path already loaded does nothing.
+ *   DRAW = dynem_session_draw (nothing drawn without session, asset or draw data),
+ *   RELEASE = destroy both. Unknown ids and events before load are ignored. Failures are logged once per kind (no
  *   per-frame spam) to the logger (default stderr) as "dynem: ..." lines.
  * - UnityPluginUnload: unregisters; GL objects still alive (no RELEASE was issued) are
  *   dropped without GL calls (they can only be released on the render thread), with a
@@ -140,9 +144,12 @@ typedef struct dynem_unity_draw {
 } dynem_unity_draw;
 
 /* The session whose snapshot lights the object; NULL detaches it (returns once no draw
- * uses the old one, which may then be destroyed). The session must outlive its use. */
+ * uses the old one, which may then be destroyed). The session must outlive its use (the
+ * C# UnityPlugin.SetSession holds a reference on its Session until replaced or detached).
+ * Needs no UnityPluginLoad; UnityPluginUnload detaches it. */
 DYNEM_API dynem_status dynem_unity_set_session(dynem_session* session);
-/* The baked .glb/.gltf loaded at the next CREATE (copied). NULL / empty refused. */
+/* The baked .glb/.gltf loaded at the next CREATE (copied; CREATE reloads when it changed).
+ * NULL / empty refused. */
 DYNEM_API dynem_status dynem_unity_set_asset_path(const char* baked_glb);
 /* Copies d (checked: finite, projection not all zero, viewport size ≥ 0, model all zero
  * or det < 0). NULL refused. Converted to dynem's world at each DRAW (FRAMES above). */

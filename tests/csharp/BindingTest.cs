@@ -5,15 +5,19 @@
 //   mono BindingTest.exe layout  LAYOUT                — struct sizes and field offsets only
 //   mono BindingTest.exe session LAYOUT FRAMES OUTPUT  — layout, then the frames through a session
 //
-// LAYOUT (written by the C test from C's sizeof / offsetof):
+// LAYOUT (written by the C test from C's sizeof / offsetof / field types / enum constants):
 //   version <dynem_version()> <dynem_version_string()>
 //   struct <c name> <sizeof>
-//   field <c name> <field> <offsetof> <sizeof>
-// Every line is checked against Marshal.SizeOf / Marshal.OffsetOf of the C# type named
-// after the C one (dynem_colour_frame → Dynem.ColourFrame), and every struct and field of
+//   field <c name> <field> <offsetof> <sizeof> <class> <count>
+//   enum <C# enum> <C# member> <value>
+// class: b uint8/char, i int32, u uint32, l int64, q uint64, f float, d double, p pointer,
+// e enum, s struct; count: array elements (1 for a scalar). Every line is checked against
+// Marshal.SizeOf / Marshal.OffsetOf and the field's type (a fixed buffer's element type and
+// length) of the C# type named after the C one (dynem_colour_frame → Dynem.ColourFrame), and
+// the enum lines against the C# enums' values; every struct, field, enum and enum member of
 // Dynem.cs must appear in it. FRAMES: the C test's records (see Read* below). OUTPUT: the
-// values of the published lighting, the session counters and two engine.h calls, in the
-// order and encoding of the C test's serialise(), which compares the two byte for byte.
+// values of the published lighting, the session counters, two engine.h calls and
+// dynem_sh_to_unity_l2 of the snapshot, in the order and encoding of the C test's serialise(), which compares the two byte for byte.
 // Exit 0 when every check passed; otherwise "FAIL: ..." lines on stderr and exit 1.
 using System;
 using System.Collections.Generic;
@@ -58,6 +62,61 @@ static unsafe class BindingTest
         return Marshal.SizeOf(t);
     }
 
+    // The table's class of a C# field type (see LAYOUT above); '?' for one C has no class for.
+    static char TypeClass(Type t)
+    {
+        if (t.IsEnum) return Enum.GetUnderlyingType(t) == typeof(int) ? 'e' : '?';
+        if (t == typeof(byte)) return 'b';
+        if (t == typeof(int)) return 'i';
+        if (t == typeof(uint)) return 'u';
+        if (t == typeof(long)) return 'l';
+        if (t == typeof(ulong)) return 'q';
+        if (t == typeof(float)) return 'f';
+        if (t == typeof(double)) return 'd';
+        if (t == typeof(IntPtr)) return 'p';
+        return t.IsValueType && !t.IsPrimitive ? 's' : '?';
+    }
+
+    // A field's class and element count as C sees it: a fixed buffer's element type and length.
+    static void FieldClass(FieldInfo f, out char cls, out int count)
+    {
+        var fixedBuffer = (FixedBufferAttribute)Attribute.GetCustomAttribute(f, typeof(FixedBufferAttribute));
+        cls = TypeClass(fixedBuffer != null ? fixedBuffer.ElementType : f.FieldType);
+        count = fixedBuffer != null ? fixedBuffer.Length : 1;
+    }
+
+    static void CheckField(string[] w, Type t, FieldInfo f)
+    {
+        string name = w[1] + "." + w[2];
+        long offset = (long)Marshal.OffsetOf(t, w[2]);
+        Expect(offset == long.Parse(w[3]), name + ": Marshal.OffsetOf " + offset + ", C offsetof " + w[3]);
+        int fieldSize = FieldSize(f);
+        Expect(fieldSize == int.Parse(w[4]), name + ": size " + fieldSize + ", C " + w[4]);
+        char cls;
+        int count;
+        FieldClass(f, out cls, out count);
+        Expect(w.Length == 7 && cls == w[5][0] && count == int.Parse(w[6]),
+               name + ": C# type " + cls + "x" + count + " (" + f.FieldType.Name + "), C " +
+                   (w.Length == 7 ? w[5] + "x" + w[6] : "no class"));
+    }
+
+    static void CheckEnumValue(string[] w, Assembly binding, Dictionary<Type, HashSet<string>> seen)
+    {
+        Type t = binding.GetType("Dynem." + w[1]);
+        if (t == null || !t.IsEnum) {
+            Fail("enum " + w[1] + ": no such enum in Dynem.cs");
+            return;
+        }
+        if (!seen.ContainsKey(t)) seen[t] = new HashSet<string>();
+        if (!Enum.IsDefined(t, w[2])) {
+            Fail("Dynem." + w[1] + "." + w[2] + ": no such member");
+            return;
+        }
+        seen[t].Add(w[2]);
+        int value = (int)Convert.ChangeType(Enum.Parse(t, w[2]), typeof(int));
+        Expect(value == int.Parse(w[3]), "Dynem." + w[1] + "." + w[2] + " = " + value + ", C " + w[3]);
+    }
+
     static void CheckLayout(string path)
     {
         var seen = new Dictionary<Type, HashSet<string>>();
@@ -67,6 +126,10 @@ static unsafe class BindingTest
             if (w[0] == "version") {
                 Expect(Native.dynem_version().ToString() == w[1], "dynem_version() " + Native.dynem_version() + ", C " + w[1]);
                 Expect(Native.VersionString() == w[2], "dynem_version_string() \"" + Native.VersionString() + "\", C " + w[2]);
+                continue;
+            }
+            if (w[0] == "enum") {
+                CheckEnumValue(w, binding, seen);
                 continue;
             }
             Type t = binding.GetType("Dynem." + CSharpName(w[1]));
@@ -86,16 +149,19 @@ static unsafe class BindingTest
                 continue;
             }
             seen[t].Add(w[2]);
-            long offset = (long)Marshal.OffsetOf(t, w[2]);
-            Expect(offset == long.Parse(w[3]), w[1] + "." + w[2] + ": Marshal.OffsetOf " + offset + ", C offsetof " + w[3]);
-            int fieldSize = FieldSize(f);
-            Expect(fieldSize == int.Parse(w[4]), w[1] + "." + w[2] + ": size " + fieldSize + ", C " + w[4]);
+            CheckField(w, t, f);
         }
-        // everything Dynem.cs mirrors is in the table (a struct or field C does not have fails)
+        // everything Dynem.cs mirrors is in the table (a struct, field, enum or enum member
+        // C does not have fails)
         foreach (Type t in binding.GetTypes()) {
-            if (t.Namespace != "Dynem" || !t.IsValueType || t.IsEnum || t.IsNested) continue;
+            if (t.Namespace != "Dynem" || !t.IsValueType || t.IsNested) continue;
             if (!seen.ContainsKey(t)) {
                 Fail("Dynem." + t.Name + " is not in C's layout table");
+                continue;
+            }
+            if (t.IsEnum) {
+                foreach (string member in Enum.GetNames(t))
+                    Expect(seen[t].Contains(member), "Dynem." + t.Name + "." + member + " is not in C's enum table");
                 continue;
             }
             foreach (FieldInfo f in t.GetFields(BindingFlags.Public | BindingFlags.NonPublic | BindingFlags.Instance))
@@ -337,6 +403,33 @@ static unsafe class BindingTest
         UnityPlugin.SetSession(null);
     }
 
+    // UnityPlugin.SetSession holds a reference on the session's handle: a Session disposed
+    // while the plugin has it stays open (not destroyed) until SetSession(another) or
+    // SetSession(null) lets it go; a closed one is refused. (dynem_unity_set_session needs
+    // no UnityPluginLoad: it only stores the pointer.)
+    static void CheckPluginKeepsItsSession(Context ctx, SessionDesc desc)
+    {
+        Session a = Session.Create(ctx, ref desc), b = Session.Create(ctx, ref desc);
+        UnityPlugin.SetSession(a);
+        a.Dispose();
+        Expect(!a.IsClosed, "a Session disposed while the plugin has it was destroyed");
+        UnityPlugin.SetSession(b);
+        Expect(a.IsClosed, "the plugin's previous session was not released by SetSession(another)");
+        UnityPlugin.SetSession(b); // the same one again: one reference still
+        b.Dispose();
+        Expect(!b.IsClosed, "a Session disposed while the plugin has it was destroyed (2nd)");
+        UnityPlugin.SetSession(null);
+        Expect(b.IsClosed, "the plugin's session was not released by SetSession(null)");
+        bool refused = false;
+        try {
+            UnityPlugin.SetSession(a);
+        } catch (ObjectDisposedException) {
+            refused = true;
+        }
+        Expect(refused, "UnityPlugin.SetSession accepted a closed session");
+        UnityPlugin.SetSession(null);
+    }
+
     // After the comparison: set_origin keeps the published lighting, reset withdraws it.
     static void CheckOriginAndReset(Session s)
     {
@@ -358,6 +451,7 @@ static unsafe class BindingTest
             using (Session s = Session.Create(ctx, ref desc)) {
                 CheckRefusals(ctx, s);
                 CheckUnitySetters(s);
+                CheckPluginKeepsItsSession(ctx, desc);
                 var unityCamera = new float[16];
                 for (int i = 0; i < 16; ++i) unityCamera[i] = r.ReadSingle();
                 for (int kind; (kind = r.ReadByte()) != 'E';) {
@@ -380,6 +474,9 @@ static unsafe class BindingTest
                 var pose = new float[16];
                 Engine.PoseFromUnityCamera(unityCamera, pose);
                 fixed (float* p = pose) WriteFloats(w, p, 16);
+                var fullL2 = new float[27];
+                Engine.UnityL2FromSh(l.bands, l.sh, fullL2);
+                fixed (float* p = fullL2) WriteFloats(w, p, 27);
                 for (int i = 0; i <= SessionLighting.StageCount; ++i)
                     WriteString(w, Native.Utf8(Native.dynem_session_stage_name(i)));
                 WriteString(w, Native.StatusString(Status.InvalidArgument));

@@ -9,7 +9,7 @@
 DEFINE_LOG_CATEGORY_STATIC(LogDynem, Log, All);
 
 // Every libdynem function the module calls, resolved by name at startup (nothing is
-// linked at load time, so a missing library is a log line, not a crash).
+// linked at load time, DynemAR.Build.cs: a missing library is a log line, not a crash).
 #define DYNEM_FUNCTIONS(X)                                                                         \
 	X(dynem_last_error) X(dynem_context_create) X(dynem_context_destroy)                           \
 	X(dynem_session_create) X(dynem_session_destroy) X(dynem_session_push_colour)                   \
@@ -24,7 +24,7 @@ struct FDynemApi
 #undef DYNEM_POINTER
 };
 
-IMPLEMENT_MODULE(FDynemModule, Dynem)
+IMPLEMENT_MODULE(FDynemModule, DynemAR)
 
 void FDynemModule::StartupModule()
 {
