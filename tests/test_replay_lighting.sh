@@ -167,6 +167,9 @@ const cc = [Math.pow(seen[0] / seen[1], 1 / 2.2), 1, Math.pow(seen[2] / seen[1],
 console.log(`ARCore colour correction ${e.arcore_colour_correction.map((x) => x.toFixed(4))} vs own ${cc.map((x) => x.toFixed(4))}`);
 if (!(seen[1] > 0) || !near(e.arcore_colour_correction, cc, 1e-5)) fail('ARCore colour correction differs');
 const T = JSON.parse(fs.readFileSync(dir + '/timings.json'));
+for (const s of T.stages) /* p99 beside the median, the percentile of the same samples */
+  if (s.n > 0 && !(Number.isFinite(s.median_ms) && Number.isFinite(s.p99_ms) && s.p99_ms >= s.median_ms))
+    fail(`timings.json stage ${s.stage}: median ${s.median_ms} p99 ${s.p99_ms}`);
 if (!T.stages.some((s) => s.stage === 'sh' && s.n === L.frames.filter((f) => f.accepted).length))
   fail('SH timing rows do not match the accepted frames');
 JS

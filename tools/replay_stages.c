@@ -71,6 +71,15 @@ static double median(samples* s)
     return s->n % 2 ? s->v[s->n / 2] : 0.5 * (s->v[s->n / 2 - 1] + s->v[s->n / 2]);
 }
 
+/* The nearest-rank 99th percentile (the largest sample below 100 frames); after median(),
+ * which sorts. */
+static double p99(const samples* s)
+{
+    if (!s->n) return NAN;
+    int rank = (int)ceil(0.99 * s->n);
+    return s->v[(rank < 1 ? 1 : rank) - 1];
+}
+
 static cJSON* float_array(const float* v, int n)
 {
     cJSON* a = cJSON_CreateArray();
@@ -374,18 +383,18 @@ static int write_timings(replay_stages* rs)
 {
     cJSON* root = cJSON_CreateObject();
     cJSON* rows = cJSON_AddArrayToObject(root, "stages");
-    printf("\n%-42s %12s %6s\n", "process (median per depth frame)", "elapsed ms", "n");
+    printf("\n%-42s %12s %9s %6s\n", "process (per depth frame)", "median ms", "p99 ms", "n");
     for (int r = 0; r < ROW_COUNT; ++r) {
-        double m = median(&rs->rows[r]);
+        double m = median(&rs->rows[r]), p = p99(&rs->rows[r]);
         cJSON* o = cJSON_CreateObject();
         cJSON_AddStringToObject(o, "stage", r < DYNEM_SESSION_STAGE_COUNT ? dynem_session_stage_name(r)
                                             : r == ROW_RENDER ? "render" : "total");
         cJSON_AddStringToObject(o, "label", row_labels[r]);
-        if (rs->rows[r].n) cJSON_AddNumberToObject(o, "median_ms", m);
+        if (rs->rows[r].n) cJSON_AddNumberToObject(o, "median_ms", m), cJSON_AddNumberToObject(o, "p99_ms", p);
         cJSON_AddNumberToObject(o, "n", rs->rows[r].n);
         cJSON_AddItemToArray(rows, o);
-        if (rs->rows[r].n) printf("%-42s %12.3f %6d\n", row_labels[r], m, rs->rows[r].n);
-        else printf("%-42s %12s %6d\n", row_labels[r], "-", 0);
+        if (rs->rows[r].n) printf("%-42s %12.3f %9.3f %6d\n", row_labels[r], m, p, rs->rows[r].n);
+        else printf("%-42s %12s %9s %6d\n", row_labels[r], "-", "-", 0);
     }
     printf("(* only while the EM is recorded: accepted frames)\n");
     cJSON_AddNumberToObject(root, "rendered_frames", rs->rendered);
