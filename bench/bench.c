@@ -4,6 +4,7 @@
 #include "dynem/dynem.h"
 
 #include <cjson/cJSON.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -149,6 +150,21 @@ static int cmp_double(const void* a, const void* b)
 static double median_of_sorted(const double* s, int n)
 {
     return n % 2 ? s[n / 2] : 0.5 * (s[n / 2 - 1] + s[n / 2]);
+}
+
+double dynem_bench_median(double* v, int n)
+{
+    if (n <= 0) return NAN;
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    return median_of_sorted(v, n);
+}
+
+double dynem_bench_quantile(double* v, int n, double q)
+{
+    if (n <= 0) return 0.0;
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    int k = (int)ceil(q * n) - 1;
+    return v[k < 0 ? 0 : k >= n ? n - 1 : k];
 }
 
 static cJSON* machine_info(void)

@@ -38,6 +38,11 @@ void dynem_bench_error(dynem_bench* b, const char* key, double value);
 void dynem_bench_sample(dynem_bench* b, const char* name, double ms);
 /* Error figure for a sibling entry created by dynem_bench_sample(). */
 void dynem_bench_sample_error(dynem_bench* b, const char* name, const char* key, double value);
+/* Median of n values (sorted in place; the mean of the middle two for even n); NAN for
+ * n ≤ 0. */
+double dynem_bench_median(double* v, int n);
+/* Nearest-rank quantile q ∈ [0, 1] of n values (sorted in place); 0 for n ≤ 0. */
+double dynem_bench_quantile(double* v, int n, double q);
 /* Monotonic clock in milliseconds, for the samples above. */
 double dynem_bench_now_ms(void);
 /* The data directory (../shared/data or $DYNEM_DATA_DIR); entries that need it and

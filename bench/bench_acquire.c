@@ -100,12 +100,6 @@ static dynem_status feed(dynem_acquirer* a, const sequence* q, int i)
     return st ? st : dynem_acquirer_submit_depth(a, &d);
 }
 
-static int cmp_double(const void* a, const void* b)
-{
-    const double x = *(const double*)a, y = *(const double*)b;
-    return (x > y) - (x < y);
-}
-
 /* median of the finite values > 0 (the frames that reached a stage); 0 when none */
 static double median_positive(const double* v, int n)
 {
@@ -114,7 +108,7 @@ static double median_positive(const double* v, int n)
     for (int i = 0; s && i < n; ++i)
         if (v[i] > 0 && isfinite(v[i])) s[m++] = v[i];
     double med = 0;
-    if (m) qsort(s, (size_t)m, sizeof *s, cmp_double), med = m % 2 ? s[m / 2] : 0.5 * (s[m / 2 - 1] + s[m / 2]);
+    if (m) med = dynem_bench_median(s, m);
     free(s);
     return med;
 }

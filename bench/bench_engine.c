@@ -124,24 +124,6 @@ static dynem_session* engine_session(const engine_frames* q)
     return s;
 }
 
-static int cmp_ms(const void* a, const void* b)
-{
-    double x = *(const double*)a, y = *(const double*)b;
-    return (x > y) - (x < y);
-}
-
-static double median_ms(double* v, int n)
-{
-    qsort(v, (size_t)n, sizeof *v, cmp_ms);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-static double p99_ms(double* v, int n)
-{
-    qsort(v, (size_t)n, sizeof *v, cmp_ms);
-    return v[(n * 99) / 100];
-}
-
 enum { PUSH_FRAMES = 120, PUSH_WARMUP = 16 }; /* 4 s at the camera's 30 Hz, after 0.5 s */
 #define PUSH_PERIOD_MS (1000.0 / 30.0)
 
@@ -175,7 +157,7 @@ static void paced_pushes(dynem_bench* b, const char* name, int count, int dw, in
     dynem_session_stats st = {.struct_size = sizeof st};
     dynem_session_flush(s);
     dynem_session_stats_get(s, &st);
-    dynem_bench_sample_error(b, name, "p99_ms", p99_ms(ms, PUSH_FRAMES));
+    dynem_bench_sample_error(b, name, "p99_ms", dynem_bench_quantile(ms, PUSH_FRAMES, 0.99));
     dynem_bench_sample_error(b, name, "refused_pushes", refused);
     dynem_bench_sample_error(b, name, "depth_dropped_fraction",
                              st.depth_pushed ? (double)st.depth_dropped / st.depth_pushed : 0);
@@ -416,9 +398,9 @@ DYNEM_BENCH(engine_render_event, "engine.render_event")
         beyond[n] = event_ms - draw_ms, beyond_cpu[n] = event_cpu[n] - draw_cpu;
         dynem_bench_sample(b, "engine.render_event.renderer", draw_ms);
     }
-    dynem_bench_error(b, "beyond_draw_ms", median_ms(beyond, EVENT_REPS));
-    dynem_bench_error(b, "beyond_draw_cpu_ms", median_ms(beyond_cpu, EVENT_REPS));
-    dynem_bench_error(b, "event_cpu_ms", median_ms(event_cpu, EVENT_REPS));
+    dynem_bench_error(b, "beyond_draw_ms", dynem_bench_median(beyond, EVENT_REPS));
+    dynem_bench_error(b, "beyond_draw_cpu_ms", dynem_bench_median(beyond_cpu, EVENT_REPS));
+    dynem_bench_error(b, "event_cpu_ms", dynem_bench_median(event_cpu, EVENT_REPS));
     dynem_bench_error(b, "pixels_differ", pixels_differ(&g, &fd));
     dynem_bench_error(b, "plugin_log_lines", dynem__fake_unity_state()->log_count);
     event_rig_free(&g);

@@ -55,20 +55,6 @@ static double cpu_ms(void)
     return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
-static int cmp_double(const void* a, const void* b)
-{
-    double x = *(const double*)a, y = *(const double*)b;
-    return (x > y) - (x < y);
-}
-
-/* Quantile q of n values (sorted in place), nearest rank. */
-static double quantile(double* v, int n, double q)
-{
-    if (n <= 0) return 0.0;
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    int k = (int)ceil(q * n) - 1;
-    return v[k < 0 ? 0 : k >= n ? n - 1 : k];
-}
 
 /* ---- frame sources ---------------------------------------------------------------- */
 
@@ -285,12 +271,12 @@ static int run_sequence(dynem_bench* b, int seq, source* q)
         res->ran = 1, res->frames = r.n;
         int def = -1;
         for (int k = 0; k < DESIGNS; ++k) {
-            res->median_ms[k] = quantile(r.ms[k], r.n, 0.5), res->p99_ms[k] = quantile(r.ms[k], r.n, 0.99);
-            res->err_median[k] = quantile(r.err[k], r.n, 0.5), res->err_max[k] = quantile(r.err[k], r.n, 1.0);
+            res->median_ms[k] = dynem_bench_quantile(r.ms[k], r.n, 0.5), res->p99_ms[k] = dynem_bench_quantile(r.ms[k], r.n, 0.99);
+            res->err_median[k] = dynem_bench_quantile(r.err[k], r.n, 0.5), res->err_max[k] = dynem_bench_quantile(r.err[k], r.n, 1.0);
             if (design_level[k] == DYNEM_SH_LEVEL_DEFAULT && design_budget[k] == DEFAULT_BUDGET) def = k;
         }
-        res->exact_full_ms = quantile(r.full_ms, r.n, 0.5);
-        res->changed_median = quantile(r.changed, r.n, 0.5);
+        res->exact_full_ms = dynem_bench_quantile(r.full_ms, r.n, 0.5);
+        res->changed_median = dynem_bench_quantile(r.changed, r.n, 0.5);
         char name[96];
         for (int k = 0; k < DESIGNS; ++k) {
             char dn[48];

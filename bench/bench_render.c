@@ -27,18 +27,6 @@
 
 enum { BW = 1280, BH = 720, BENCH_BANDS = 5, REPS = 31 }; /* interleaved repetitions for the ratios */
 
-static int cmp_double(const void* a, const void* b)
-{
-    double x = *(const double*)a, y = *(const double*)b;
-    return (x > y) - (x < y);
-}
-
-static double median(double* v, int n)
-{
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 /* The bench mesh as a scene mesh (owned copies), plus its name. */
 static int bench_mesh(dynem_scene_mesh* m, const char** name)
 {
@@ -179,9 +167,10 @@ DYNEM_BENCH(render_bunny, "render.bunny")
         dynem_bench_sample(b, "render.bunny.bands3", b3_ms[i]);
         dynem_bench_sample(b, "render.bunny.composite", full_ms[i]);
     }
-    double m_sh = median(sh_ms, REPS), m_flat = median(flat_ms, REPS), m_b3 = median(b3_ms, REPS);
+    double m_sh = dynem_bench_median(sh_ms, REPS), m_flat = dynem_bench_median(flat_ms, REPS),
+           m_b3 = dynem_bench_median(b3_ms, REPS);
     dynem_bench_error(b, "flat_ratio", m_sh / m_flat);
-    /* minima (arrays are sorted by median()): less sensitive to other load on the machine */
+    /* minima (arrays are sorted by dynem_bench_median()): less sensitive to other load on the machine */
     dynem_bench_error(b, "flat_ratio_min", sh_ms[0] / flat_ms[0]);
     dynem_bench_sample_error(b, "render.bunny.bands3", "ms_saved_vs_5band_min", sh_ms[0] - b3_ms[0]);
 

@@ -58,27 +58,6 @@ static void add_sample(samples* s, double ms)
     s->v[s->n++] = ms;
 }
 
-static int cmp_double(const void* a, const void* b)
-{
-    double x = *(const double*)a, y = *(const double*)b;
-    return (x > y) - (x < y);
-}
-
-static double median(samples* s)
-{
-    if (!s->n) return NAN;
-    qsort(s->v, (size_t)s->n, sizeof(double), cmp_double);
-    return s->n % 2 ? s->v[s->n / 2] : 0.5 * (s->v[s->n / 2 - 1] + s->v[s->n / 2]);
-}
-
-/* The nearest-rank 99th percentile (the largest sample below 100 frames); after median(),
- * which sorts. */
-static double p99(const samples* s)
-{
-    if (!s->n) return NAN;
-    int rank = (int)ceil(0.99 * s->n);
-    return s->v[(rank < 1 ? 1 : rank) - 1];
-}
 
 static cJSON* float_array(const float* v, int n)
 {
@@ -385,7 +364,8 @@ static int write_timings(replay_stages* rs)
     cJSON* rows = cJSON_AddArrayToObject(root, "stages");
     printf("\n%-42s %12s %9s %6s\n", "process (per depth frame)", "median ms", "p99 ms", "n");
     for (int r = 0; r < ROW_COUNT; ++r) {
-        double m = median(&rs->rows[r]), p = p99(&rs->rows[r]);
+        samples* s = &rs->rows[r]; /* nearest-rank p99: the largest sample below 100 frames */
+        double m = dynem_bench_median(s->v, s->n), p = dynem_bench_quantile(s->v, s->n, 0.99);
         cJSON* o = cJSON_CreateObject();
         cJSON_AddStringToObject(o, "stage", r < DYNEM_SESSION_STAGE_COUNT ? dynem_session_stage_name(r)
                                             : r == ROW_RENDER ? "render" : "total");
