@@ -7,6 +7,7 @@
 #include "dynem/session.h"
 #include "synth.h"
 
+#include <malloc.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -61,6 +62,9 @@ static double forked_peak_mb(int sh_level)
     if (pipe(fd)) return -1;
     pid_t pid = fork();
     if (pid == 0) {
+        /* glibc's default thresholds, whatever an earlier entry set (replay.synthetic pins
+         * larger ones): the figure is a fresh app's */
+        mallopt(M_MMAP_THRESHOLD, 128 * 1024), mallopt(M_TRIM_THRESHOLD, 128 * 1024);
         double mb = session_peak_mb(sh_level);
         ssize_t w = write(fd[1], &mb, sizeof mb);
         _exit(w == (ssize_t)sizeof mb ? 0 : 1);

@@ -36,7 +36,7 @@
 /* The session's choice (plugin/session.c): the default level with this budget. */
 #define DEFAULT_BUDGET 0
 
-enum { BANDS = 5, NORMALS = 2000, DESIGNS = 7, MAX_FRAMES = 128, SEQUENCES = 3 };
+enum { BANDS = 5, NORMALS = DYNEM_BENCH_NORMALS, DESIGNS = 7, MAX_FRAMES = 128, SEQUENCES = 3 };
 /* level, update_budget (cells: about 2^17 fine texels' worth) */
 static const int design_level[DESIGNS] = {1, 2, 4, 8, 2, 4, 8};
 static const int design_budget[DESIGNS] = {0, 0, 0, 0, 32768, 8192, 2048};
@@ -152,25 +152,6 @@ typedef struct result {
 
 static result results[SEQUENCES];
 
-static void fibonacci_normals(float* n)
-{
-    for (int k = 0; k < NORMALS; ++k) {
-        double y = 1 - 2 * (k + 0.5) / NORMALS, r = sqrt(1 - y * y), ph = k * 2.399963229728653;
-        n[3 * k] = (float)(r * sin(ph)), n[3 * k + 1] = (float)y, n[3 * k + 2] = (float)(r * cos(ph));
-    }
-}
-
-/* Relative RMS of E against Eref (NORMALS × 3). */
-static double rel_rms(const float* E, const float* Eref)
-{
-    double num = 0, den = 0;
-    for (int i = 0; i < 3 * NORMALS; ++i) {
-        double d = (double)E[i] - Eref[i];
-        num += d * d, den += (double)Eref[i] * Eref[i];
-    }
-    return den > 0 ? sqrt(num / den) : 0.0;
-}
-
 static size_t heap_bytes(void)
 {
     struct mallinfo2 mi = mallinfo2();
@@ -213,7 +194,7 @@ static void run_frame(run_state* r, const dynem_em_view* em, const uint32_t* cha
         if (r->started[k]) r->ms[k][r->n] = t, timed = 1;
         r->started[k] = 1;
         dynem_sh_irradiance_batch(BANDS, (const float(*)[3])c, NORMALS, normals, E);
-        r->err[k][r->n] = rel_rms(E, Eref);
+        r->err[k][r->n] = dynem_bench_irradiance_rel_rms(E, Eref);
     }
     if (getenv("DYNEM_BENCH_PIPELINE_TRACE")) {
         fprintf(stderr, "frame %d changed %u known %u full %.2f ms:", r->n, nchanged, em->known_count, full_ms);
@@ -249,7 +230,7 @@ static int run_sequence(dynem_bench* b, int seq, source* q)
         ok = r.ms[k] && r.err[k] && dynem_sh_projector_create(&d, &r.p[k]) == DYNEM_OK;
     }
     if (ok) {
-        fibonacci_normals(normals);
+        dynem_bench_fibonacci_normals(normals);
         for (int i = 0; i < q->frames && r.n < MAX_FRAMES; ++i) {
             dynem_colour_frame c;
             dynem_depth_frame d;

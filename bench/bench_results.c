@@ -4,6 +4,24 @@
 #include <math.h>
 #include <string.h>
 
+void dynem_bench_fibonacci_normals(float* n)
+{
+    for (int k = 0; k < DYNEM_BENCH_NORMALS; ++k) {
+        double y = 1 - 2 * (k + 0.5) / DYNEM_BENCH_NORMALS, r = sqrt(1 - y * y), ph = k * 2.399963229728653;
+        n[3 * k] = (float)(r * sin(ph)), n[3 * k + 1] = (float)y, n[3 * k + 2] = (float)(r * cos(ph));
+    }
+}
+
+double dynem_bench_irradiance_rel_rms(const float* E, const float* Eref)
+{
+    double num = 0, den = 0;
+    for (int i = 0; i < 3 * DYNEM_BENCH_NORMALS; ++i) {
+        double d = (double)E[i] - Eref[i];
+        num += d * d, den += (double)Eref[i] * Eref[i];
+    }
+    return den > 0 ? sqrt(num / den) : 0.0;
+}
+
 const char* dynem_bench_results_dir(void)
 {
 #ifdef DYNEM_SOURCE_DIR

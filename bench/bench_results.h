@@ -1,11 +1,20 @@
 /* bench_results.h — what the entries that write bench/results/ files share (sh.sweep,
  * pipeline.sh_update): the directory, the machine's load for the table's header, and the
- * log-log SVG speed-against-error plots (one frame, the points placed by one mapping). */
+ * log-log SVG speed-against-error plots (one frame, the points placed by one mapping);
+ * and the pipeline entries' lighting error figure. */
 #ifndef DYNEM_BENCH_RESULTS_H
 #define DYNEM_BENCH_RESULTS_H
 
 #include <stddef.h>
 #include <stdio.h>
+
+/* The irradiance error figure of the pipeline entries (pipeline.sh_update, pipeline.frame,
+ * replay.synthetic): 2000 unit normals of a Fibonacci sphere (n: 3 × 2000 floats), and
+ * the relative RMS of irradiance E against Eref over them, all three channels
+ * (3 × 2000 values each; 0 when Eref is all zero). */
+enum { DYNEM_BENCH_NORMALS = 2000 };
+void dynem_bench_fibonacci_normals(float* n);
+double dynem_bench_irradiance_rel_rms(const float* E, const float* Eref);
 
 /* bench/results of the source tree (DYNEM_SOURCE_DIR), else relative to the working directory. */
 const char* dynem_bench_results_dir(void);

@@ -110,19 +110,71 @@ static int next_nonzero(const uint8_t* d, int from, int W)
  * equal distance; a term that reaches a row through the wrong side is always strictly
  * longer than the direct one, so the ties are exact too). Rows without a non-source are
  * skipped (their dist is 0 and their labels implicit). */
+/* Incremental projectors keep no states: their sources are the texels at dist 0. */
+static uint8_t reset_dist_row(uint8_t* restrict d, int n)
+{
+    uint8_t any = 0;
+    for (int i = 0; i < n; ++i) {
+        uint8_t x = (uint8_t)((d[i] != 0) * UNREACHED);
+        d[i] = x;
+        any |= x;
+    }
+    return any;
+}
+
+/* lab16 rows to and from absolute labels (labels of texels outside (0, R] are junk both ways). */
+static void decode_row(const dynem_sh_projector* p, int v, int32_t* out)
+{
+    for (int u = 0; u < p->W; ++u) out[u] = (int32_t)dynem__sh_label(p, (uint32_t)((size_t)v * p->W + u));
+}
+
+static void encode_row(dynem_sh_projector* p, int v, const int32_t* in)
+{
+    const uint8_t* d = p->dist + (size_t)v * p->W;
+    for (int u = 0; u < p->W; ++u) {
+        uint32_t g = (uint32_t)((size_t)v * p->W + u);
+        if (d[u] != 0 && d[u] != UNREACHED) p->lab16[g] = dynem__sh_label_code(p, g, (uint32_t)in[u]);
+    }
+}
+
+/* One column step (row `from` into row `to`) on whichever label store the projector has. */
+static void column_step(dynem_sh_projector* p, int from, int to)
+{
+    size_t W = (size_t)p->W;
+    uint8_t* dist = p->dist;
+    if (!p->lab16) {
+        fill_column_step(dist + from * W, p->label + from * W, (int32_t)(from * W), dist + to * W, p->label + to * W,
+                         (int)W, p->radius);
+        return;
+    }
+    int32_t *lf = p->labrow, *lt = p->labrow + W;
+    decode_row(p, from, lf), decode_row(p, to, lt);
+    fill_column_step(dist + from * W, lf, (int32_t)(from * W), dist + to * W, lt, (int)W, p->radius);
+    encode_row(p, to, lt);
+}
+
+/* The fill of the whole EM: dist[g] = 4-connected distance to the nearest source (0 for
+ * sources, UNREACHED beyond R), label[g] = that source's index, ties to the smallest.
+ * Separable and exact for the metric |Δv| + min(|Δu|, W − |Δu|): first the nearest source
+ * within each row (runs between consecutive sources, circular), then min over rows of
+ * |Δv| + row distance by a forward and a backward sweep (each keeps the smaller label on
+ * equal distance; a term that reaches a row through the wrong side is always strictly
+ * longer than the direct one, so the ties are exact too). Rows without a non-source are
+ * skipped (their dist is 0 and their labels implicit). The sources: p->state's, or for an
+ * incremental projector the texels at dist 0. */
 void dynem__sh_fill_full(dynem_sh_projector* p)
 {
     int W = p->W, H = p->H, R = p->radius;
     uint8_t* dist = p->dist;
-    int32_t* label = p->label;
     uint8_t* need = p->rowflag;
     for (int v = 0; v < H; ++v)
-        need[v] = init_dist_row(p->state + (size_t)v * W, W, dist + (size_t)v * W) != 0;
+        need[v] = (p->incremental ? reset_dist_row(dist + (size_t)v * W, W)
+                                  : init_dist_row(p->state + (size_t)v * W, W, dist + (size_t)v * W)) != 0;
     if (R <= 0) return;
     for (int v = 0; v < H; ++v) {
         if (!need[v]) continue;
         uint8_t* d = dist + (size_t)v * W;
-        int32_t* lab = label + (size_t)v * W;
+        int32_t* lab = p->lab16 ? p->labrow : p->label + (size_t)v * W;
         const uint8_t* z = memchr(d, 0, (size_t)W);
         if (!z) continue; /* no source in the row */
         int32_t base = (int32_t)((size_t)v * W);
@@ -141,30 +193,36 @@ void dynem__sh_fill_full(dynem_sh_projector* p)
             pos = (int)(z - d);
             fill_run(d, lab, base, W, s - 1, pos - s, R);
         }
+        if (p->lab16) encode_row(p, v, lab);
     }
     for (int v = 1; v < H; ++v)
-        if (need[v])
-            fill_column_step(dist + (size_t)(v - 1) * W, label + (size_t)(v - 1) * W, (int32_t)((size_t)(v - 1) * W),
-                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
+        if (need[v]) column_step(p, v - 1, v);
     for (int v = H - 2; v >= 0; --v)
-        if (need[v])
-            fill_column_step(dist + (size_t)(v + 1) * W, label + (size_t)(v + 1) * W, (int32_t)((size_t)(v + 1) * W),
-                             dist + (size_t)v * W, label + (size_t)v * W, W, R);
+        if (need[v]) column_step(p, v + 1, v);
 }
 
 dynem_status dynem__sh_ensure_fill_scratch(dynem_sh_projector* p)
 {
     if (p->dist) return DYNEM_OK;
     size_t n = (size_t)p->W * p->H;
+    int small = p->incremental && p->radius > 0 && p->radius <= 127; /* offsets fit int8 */
+    int none = p->incremental && p->radius < 0;                      /* no fill, no labels */
     p->dist = malloc(n);
-    p->label = malloc(n * sizeof *p->label);
+    if (small) {
+        p->lab16 = calloc(n, sizeof *p->lab16);
+        p->labrow = malloc(2 * (size_t)p->W * sizeof *p->labrow);
+    } else if (!none) {
+        p->label = malloc(n * sizeof *p->label);
+    }
     if (p->incremental) { /* the queues of update() */
         p->qa = malloc(n * sizeof *p->qa);
         p->qb = malloc(n * sizeof *p->qb);
+        p->queued = calloc((n + 63) / 64, sizeof *p->queued);
     }
-    if (!p->dist || !p->label || (p->incremental && (!p->qa || !p->qb))) {
-        free(p->dist), free(p->label), free(p->qa), free(p->qb);
-        p->dist = NULL, p->label = NULL, p->qa = p->qb = NULL;
+    int labels_ok = none || (small ? p->lab16 && p->labrow : p->label != NULL);
+    if (!p->dist || !labels_ok || (p->incremental && (!p->qa || !p->qb || !p->queued))) {
+        free(p->dist), free(p->label), free(p->lab16), free(p->labrow), free(p->qa), free(p->qb), free(p->queued);
+        p->dist = NULL, p->label = NULL, p->lab16 = NULL, p->labrow = NULL, p->qa = p->qb = NULL, p->queued = NULL;
         return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_sh_projector: out of memory (fill scratch)");
     }
     return DYNEM_OK;

@@ -36,16 +36,33 @@ struct dynem_sh_projector {
     double wmax;      /* max |roww × trig|, for the drift bound */
     /* fill scratch (W*H each), lazily allocated */
     uint8_t* dist;
-    int32_t* label;
+    int32_t* label;   /* the fill source of each filled texel (absolute index), or NULL when
+                         lab16 holds the labels */
+    uint16_t* lab16;  /* incremental with 0 < radius ≤ 127: the labels as the source's offset
+                         (du, dv: int8 each, du the shortest way round the seam) */
+    int32_t* labrow;  /* 2W with lab16: two rows of absolute labels for the full fill */
     uint32_t *qa, *qb;
-    uint8_t* state;   /* per texel: ST_* */
+    uint64_t* queued; /* incremental: one bit per texel, in the fill repair's queue */
+    uint8_t* state;   /* per texel: ST_* (not kept by incremental projectors: dist says what is
+                         a source, the EM which texels are invalid) */
     uint8_t* row_ok;  /* H */
     uint8_t* rowflag; /* H: fill scratch */
     float* scratch;   /* 3W */
-    /* incremental state */
-    float* used;      /* W*H*3: the colour each texel contributed */
-    uint32_t* list;   /* W*H: texels to refresh in update() */
-    uint32_t* rowcnt; /* H: texels marked ST_LISTED per row */
+    /* incremental state (level 1): the EM is cut into segments of SEG_W texels of one row
+     * (sh_update.c); each keeps its contribution, so update() re-evaluates the segments
+     * whose texels' used colours may have changed instead of tracking every texel's */
+    uint32_t* list;   /* W*H: update() scratch, the sources removed (from the front) and
+                         added (from the back) */
+    int nseg;         /* segments per row: ceil(W / SEG_W) */
+    float* ftrig;     /* nf3 × nseg·SEG_W: column factor f of column u (zero past W and nf) */
+    float* seg_sum;   /* H·nseg × nf × 3: the segment's row sums Σ colour × factor, / SEG_W */
+    uint16_t* seg_box; /* H·nseg × 4: rows and segments (v0, v1, s0, s1) holding the sources of
+                          the segment's filled texels; v0 > v1 when it has none */
+    uint8_t* seg_cnt; /* H·nseg × 3: sources, filled, invalid texels */
+    uint8_t* seg_flag; /* H·nseg: SEG_DIRTY, SEG_RECOLOURED (sh_update.c) */
+    int32_t* seg_prefix; /* (H+1)·(nseg+1): prefix counts of recoloured segments */
+    uint64_t* seg_mask; /* H·nseg × SEG_WORDS: update() scratch, bit j = texel j of the segment
+                           changed */
     uint64_t divm;    /* g / W = (g · divm) >> divk */
     int divk;
     int has_state;
@@ -83,6 +100,36 @@ struct dynem_sh_projector {
     int64_t n_src, n_part; /* cells with a source; other cells with some coverage */
 };
 
+/* g / W by a multiply (exact for g < 2^28, see create) */
+static inline uint32_t dynem__sh_row_of(const dynem_sh_projector* p, uint32_t g)
+{
+    return (uint32_t)(((uint64_t)g * p->divm) >> p->divk);
+}
+
+/* The fill source of texel g (meaningful where 0 < dist ≤ radius), and its store. */
+static inline uint32_t dynem__sh_label(const dynem_sh_projector* p, uint32_t g)
+{
+    if (!p->lab16) return (uint32_t)p->label[g];
+    uint32_t W = (uint32_t)p->W, v = dynem__sh_row_of(p, g), x = p->lab16[g];
+    int u = (int)(g - v * W) + (int8_t)(x & 0xFF);
+    u += u < 0 ? (int)W : u >= (int)W ? -(int)W : 0;
+    return (uint32_t)((int)v + (int8_t)(x >> 8)) * W + (uint32_t)u;
+}
+
+static inline uint16_t dynem__sh_label_code(const dynem_sh_projector* p, uint32_t g, uint32_t L)
+{
+    int W = p->W, v = (int)dynem__sh_row_of(p, g), lv = (int)dynem__sh_row_of(p, L);
+    int du = (int)(L - (uint32_t)lv * (uint32_t)W) - (int)(g - (uint32_t)v * (uint32_t)W);
+    du += 2 * du > W ? -W : 2 * du <= -W ? W : 0; /* the shortest way round the seam */
+    return (uint16_t)((uint8_t)(int8_t)du | (uint16_t)((uint8_t)(int8_t)(lv - v)) << 8);
+}
+
+static inline void dynem__sh_set_label(dynem_sh_projector* p, uint32_t g, uint32_t L)
+{
+    if (p->lab16) p->lab16[g] = dynem__sh_label_code(p, g, L);
+    else p->label[g] = (int32_t)L;
+}
+
 /* Index of cos mφ (m > 0) or sin |m|φ (m < 0) among the column factors. */
 static inline int trig_index(int m) { return m == 0 ? 0 : m > 0 ? 2 * m - 1 : -2 * m; }
 
@@ -99,6 +146,18 @@ static inline void dynem__sh_add_row_sums(const dynem_sh_projector* p, int v, do
             acc[c + m][0] += wl * s[0], acc[c + m][1] += wl * s[1], acc[c + m][2] += wl * s[2];
         }
 }
+
+/* Segment width of the incremental state: 128 texels (64 measured the same speed with
+ * twice the memory, docs/SH.md); a segment's float lane sums (16 terms each) stay finite
+ * up to DYNEM_SH_MAX_RADIANCE. */
+#define SEG_W 128
+#define SEG_SHIFT 7
+#define SEG_WORDS (SEG_W / 64)
+
+/* sh_update.c: the full projection of an incremental level-1 projector (fill map, every
+ * segment's contribution). */
+dynem_status dynem__sh_project_incremental(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                           float (*coeffs)[3]);
 
 /* sh_fill.c: the exact nearest-source map of the whole EM from p->state (dist, label;
  * see there), and its scratch (allocated once; DYNEM_ERROR_OUT_OF_MEMORY otherwise). */

@@ -18,10 +18,9 @@
  *
  * Missing texels: the full projection computes the exact nearest-source map (dist,
  * label) separably (sh_fill.c: row runs, then a forward and a backward column sweep);
- * an incremental projector keeps that map and update() (sh_update.c) repairs it in
- * place (raise the cells of removed sources, lower from new sources and the cleared
- * cells' borders, refresh recoloured sources' cells), so an update costs what actually
- * changed, not the bounding box of the changes. Both give the same map as a BFS from scratch. */
+ * an incremental projector keeps that map and per-segment contributions, and update()
+ * (sh_update.c) repairs the map in place and re-evaluates the segments it dirtied, so an
+ * update costs what actually changed, not the bounding box of the changes. */
 #include "dynem/sh.h"
 #include "internal.h"
 #include "sh_internal.h"
@@ -174,13 +173,6 @@ static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
     dynem__sh_add_row_sums(p, v, S, acc);
 }
 
-static int add_row(const dynem_sh_projector* p, int v, const float* r, double (*acc)[3], int require_valid)
-{
-    if (!deinterleave(r, p->W, p->planes, NULL) && require_valid) return 0;
-    add_planes(p, v, acc);
-    return 1;
-}
-
 /* ---- create / destroy ----------------------------------------------------------------- */
 
 dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out)
@@ -232,14 +224,22 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->row_ok = malloc(H);
     p->rowflag = malloc(H);
     p->scratch = malloc(3 * W * sizeof(float));
-    p->state = malloc(n);
+    if (!p->incremental) p->state = malloc(n); /* incremental: sh_update.c keeps none */
     int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid ||
-              !p->row_ok || !p->scratch || !p->state;
+              !p->row_ok || !p->scratch || (!p->incremental && !p->state);
     if (!bad && p->incremental) {
-        p->used = malloc(3 * n * sizeof(float));
+        p->nseg = (p->W + SEG_W - 1) / SEG_W;
+        size_t segs = H * (size_t)p->nseg;
         p->list = malloc(n * sizeof *p->list);
-        p->rowcnt = calloc(H, sizeof *p->rowcnt);
-        bad = !p->used || !p->list || !p->rowcnt || dynem__sh_ensure_fill_scratch(p) != DYNEM_OK;
+        p->ftrig = calloc((size_t)(p->nf + 2) / 3 * 3 * p->nseg * SEG_W, sizeof(float));
+        p->seg_sum = malloc(segs * (size_t)p->nf * 3 * sizeof(float));
+        p->seg_box = malloc(segs * 4 * sizeof(uint16_t));
+        p->seg_cnt = malloc(segs * 3);
+        p->seg_flag = calloc(segs, 1);
+        p->seg_prefix = malloc((H + 1) * (size_t)(p->nseg + 1) * sizeof(int32_t));
+        p->seg_mask = calloc(segs * SEG_WORDS, sizeof(uint64_t));
+        bad = !p->seg_mask || !p->list || !p->ftrig || !p->seg_sum || !p->seg_box || !p->seg_cnt || !p->seg_flag || !p->seg_prefix ||
+              dynem__sh_ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
         dynem_sh_projector_destroy(p);
@@ -250,9 +250,12 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     int L = 0;
     while ((1u << L) < (unsigned)p->W) L++;
     p->divk = 29 + L, p->divm = ((uint64_t)1 << p->divk) / (uint64_t)p->W + 1;
+    size_t fw = (size_t)p->nseg * SEG_W; /* ftrig's row length */
     for (int u = 0; u < p->W; ++u) {
         double* t = p->trig + (size_t)u * p->nf;
         column_factors(p->nf, p->W, u, t);
+        if (p->ftrig)
+            for (int f = 0; f < p->nf; ++f) p->ftrig[(size_t)f * fw + u] = (float)t[f];
         for (int f = 0; f < p->nf; ++f)
             if (u < p->half) {
                 if (f == 0) p->tcos[u] = (float)t[0];
@@ -278,9 +281,10 @@ void dynem_sh_projector_destroy(dynem_sh_projector* p)
         return;
     }
     free(p->tcos), free(p->tsin), free(p->pm), free(p->planes), free(p->trig), free(p->roww), free(p->solid);
-    free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state), free(p->used);
-    free(p->list), free(p->rowcnt);
-    free(p->dist), free(p->label), free(p->qa), free(p->qb);
+    free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state);
+    free(p->list), free(p->ftrig), free(p->seg_sum), free(p->seg_box), free(p->seg_cnt), free(p->seg_flag);
+    free(p->seg_prefix), free(p->seg_mask);
+    free(p->dist), free(p->label), free(p->lab16), free(p->labrow), free(p->qa), free(p->qb), free(p->queued);
     free(p);
 }
 
@@ -440,6 +444,7 @@ static dynem_status prepare(dynem_sh_projector* p, const float* rgb, const uint8
  * row is in cache); the fill machinery only runs when some row is incomplete. */
 dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3])
 {
+    if (p->incremental) return dynem__sh_project_incremental(p, rgb, known, coeffs);
     size_t W = (size_t)p->W, H = (size_t)p->H;
     if (p->radius >= 0 && known && !p->dist) { /* fail before any work if the fill cannot run */
         for (size_t v = 0; v < H; ++v)
@@ -464,7 +469,6 @@ dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, con
         if (ok) {
             s.sources += W;
             s.covered_solid_angle += p->solid[v] * (double)W;
-            if (p->incremental) memcpy(p->used + 3 * v * W, r, 3 * W * sizeof(float));
         } else {
             row_states_planes(p, known, v); /* while the row is in cache */
         }
@@ -474,14 +478,8 @@ dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, con
     if (!all_ok)
         for (size_t v = 0; v < H; ++v) {
             if (p->row_ok[v]) continue;
-            if (p->incremental) {
-                float* dst = p->used + 3 * v * W;
-                build_row(p, rgb, (int)v, dst, &s);
-                add_row(p, (int)v, dst, acc, 0);
-            } else {
-                patched_planes(p, rgb, (int)v, &s);
-                add_planes(p, (int)v, acc);
-            }
+            patched_planes(p, rgb, (int)v, &s);
+            add_planes(p, (int)v, acc);
         }
     memcpy(p->acc, acc, sizeof acc);
     p->drift_bound = 0.0;

@@ -1,7 +1,6 @@
-/* sh_update.c — incremental SH update: the changed texels' colour deltas go into the
- * accumulators through their row weights and column factors; with a fill radius the
- * nearest-source map is repaired in place (update_with_fill); drift and the resync
- * interval trigger a full projection. */
+/* sh_update.c — the level-1 incremental projector: per-segment contributions (the full
+ * projection of an incremental projector and the re-evaluation of dirty segments), the
+ * in-place repair of the nearest-source fill map, and dynem_sh_projector_update. */
 #include "dynem/sh.h"
 #include "internal.h"
 #include "sh_internal.h"
@@ -25,95 +24,240 @@ static int is_source(const float* rgb, const uint8_t* known, size_t i, int* inva
     return ok;
 }
 
-/* Adds row sums S[f][ch] (Σ over the row's changed texels of Δcolour × factor f) to the
- * accumulators, and clears them. */
-static void flush_row(dynem_sh_projector* p, int v, double (*S)[3])
+/* ---- segments ------------------------------------------------------------------------
+ * Level-1 incremental state: each row is cut into segments of SEG_W texels, and each
+ * segment keeps its contribution (its row sums Σ used colour × column factor, one per
+ * factor and channel), its status counts and the box of segments holding the sources
+ * of its filled texels. An update marks dirty the segments of the changed texels and of
+ * every texel whose fill (dist, label) the repair changed, and of every segment whose box
+ * holds a recoloured source; it then re-evaluates the dirty segments from the EM and the
+ * fill map and adds the differences of their sums. The projector keeps no copy of the
+ * colours: a segment's new sums come from the current EM, its old ones are stored, so
+ * the accumulators always equal the sum of the stored segments (no drift), and the cost
+ * follows the dirty segments, not the texels whose fill source moved or was recoloured. */
+enum { SEG_DIRTY = 1, SEG_RECOLOURED = 2 };
+
+static inline uint32_t row_of(const dynem_sh_projector* p, uint32_t g);
+
+static inline size_t seg_of(const dynem_sh_projector* p, uint32_t g, uint32_t* row)
 {
-    dynem__sh_add_row_sums(p, v, S, p->acc);
-    memset(S, 0, sizeof(double) * 3 * (size_t)p->nf);
+    uint32_t v = row_of(p, g);
+    if (row) *row = v;
+    return (size_t)v * p->nseg + ((g - v * (uint32_t)p->W) >> SEG_SHIFT);
 }
 
-/* Δ of texel g into its row's sums S (S non-NULL), or straight into the accumulators. */
-static void apply_delta(dynem_sh_projector* p, int u, int v, const float* oldc, const float* newc, double (*S)[3])
+static inline void seg_mark(dynem_sh_projector* p, uint32_t g)
 {
-    double d[3] = {(double)newc[0] - oldc[0], (double)newc[1] - oldc[1], (double)newc[2] - oldc[2]};
-    double dm = fmax(fabs(d[0]), fmax(fabs(d[1]), fabs(d[2])));
-    p->drift_bound += DBL_EPSILON * dm * p->wmax;
-    const double* t = p->trig + (size_t)u * p->nf;
-    if (S) {
-        for (int f = 0; f < p->nf; ++f) S[f][0] += d[0] * t[f], S[f][1] += d[1] * t[f], S[f][2] += d[2] * t[f];
-        return;
-    }
-    const double* w = p->roww + (size_t)v * p->B * p->B;
-    for (int l = 0; l < p->B; ++l)
-        for (int m = -l; m <= l; ++m) {
-            int c = l * (l + 1);
-            double wl = w[c + abs(m)] * t[trig_index(m)];
-            p->acc[c + m][0] += wl * d[0], p->acc[c + m][1] += wl * d[1], p->acc[c + m][2] += wl * d[2];
+    uint32_t v;
+    size_t k = seg_of(p, g, &v);
+    p->seg_flag[k] |= SEG_DIRTY;
+    p->rowflag[v] = 1;
+}
+
+/* The used colours of segment s of row v (sources their own, filled texels their
+ * source's, times the weight if any; skipped zero) into c, with the counts and the box of
+ * the filled texels' sources. general: the projector has weights or fill colours (a
+ * coarse level's inner projector); the exact path gets its own copy without them. */
+static inline __attribute__((always_inline)) void seg_gather(dynem_sh_projector* p, const float* rgb,
+                                                             const uint8_t* known, int v, int s, float (*c)[SEG_W],
+                                                             int cnt[3], uint32_t box[4], const int general)
+{
+    const int W = p->W, R = p->radius;
+    const int u0 = s << SEG_SHIFT, n = W - u0 < SEG_W ? W - u0 : SEG_W;
+    const size_t g0 = (size_t)v * W + u0;
+    const uint8_t* dist = p->dist + g0;
+    const float* fsrc = general && p->fill_rgb ? p->fill_rgb : rgb;
+    const float* x0 = rgb + 3 * g0;
+    int src = 0, fill = 0, inv = 0;
+    uint32_t bv0 = 0xFFFF, bv1 = 0, bs0 = 0xFFFF, bs1 = 0, last = UINT32_MAX;
+    int j = 0;
+    while (j < n) {
+        uint64_t d8 = 1;
+        if (j + 8 <= n) memcpy(&d8, dist + j, 8);
+        if (d8 == 0) { /* eight sources (never invalid) */
+            for (int q = j; q < j + 8; ++q) c[0][q] = x0[3 * q], c[1][q] = x0[3 * q + 1], c[2][q] = x0[3 * q + 2];
+            src += 8, j += 8;
+            continue;
         }
-}
-
-/* The colour filled texel g contributes: its source's, times its weight when the
- * projector has weights (the coarse level's covered fraction; wc: room for the product). */
-static inline const float* filled_colour(const dynem_sh_projector* p, const float* rgb, size_t g, float wc[3])
-{
-    const float* c = (p->fill_rgb ? p->fill_rgb : rgb) + 3 * (size_t)p->label[g];
-    if (!p->weight) return c;
-    float w = p->weight[g];
-    wc[0] = c[0] * w, wc[1] = c[1] * w, wc[2] = c[2] * w;
-    return wc;
-}
-
-static void count_status(dynem_sh_stats* s, uint8_t st, double solid, int sign)
-{
-    uint64_t d = sign > 0 ? 1u : (uint64_t)-1; /* unsigned wrap-around subtracts */
-    switch (st & ST_MASK) {
-    case ST_SOURCE: s->sources += d, s->covered_solid_angle += sign * solid; break;
-    case ST_FILLED: s->filled += d, s->covered_solid_angle += sign * solid; break;
-    default: s->skipped += d; break;
+        const int d = dist[j];
+        if (d == 0) {
+            c[0][j] = x0[3 * j], c[1][j] = x0[3 * j + 1], c[2][j] = x0[3 * j + 2], src++;
+        } else {
+            inv += (!known || known[g0 + j]) && !texel_valid(x0 + 3 * j);
+            if (d <= R) {
+                const uint32_t L = dynem__sh_label(p, (uint32_t)(g0 + j));
+                const float* x = fsrc + 3 * (size_t)L;
+                const float w = general && p->weight ? p->weight[g0 + j] : 1.0f;
+                c[0][j] = x[0] * w, c[1][j] = x[1] * w, c[2][j] = x[2] * w, fill++;
+                if (L != last) { /* a run of texels filled from one source: its box once */
+                    last = L;
+                    const uint32_t lv = row_of(p, L), ls = (L - lv * (uint32_t)W) >> SEG_SHIFT;
+                    bv0 = lv < bv0 ? lv : bv0, bv1 = lv > bv1 ? lv : bv1;
+                    bs0 = ls < bs0 ? ls : bs0, bs1 = ls > bs1 ? ls : bs1;
+                }
+            } else {
+                c[0][j] = c[1][j] = c[2][j] = 0.0f;
+            }
+        }
+        j++;
     }
-    if (st & ST_INVALID) s->invalid += d;
+    for (; j < SEG_W; ++j) c[0][j] = c[1][j] = c[2][j] = 0.0f;
+    cnt[0] = src, cnt[1] = fill, cnt[2] = inv;
+    box[0] = bv0, box[1] = bv1, box[2] = bs0, box[3] = bs1;
 }
 
-/* Re-evaluates texel g = (u, v)'s used colour and status from the fill map and applies
- * the change of contribution. */
-static void refresh_texel(dynem_sh_projector* p, const float* rgb, int u, int v, int have_fill, double (*S)[3])
+static void seg_gather_exact(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int v, int s,
+                             float (*c)[SEG_W], int cnt[3], uint32_t box[4])
 {
-    static const float zero[3] = {0, 0, 0};
-    size_t g = (size_t)v * p->W + u, li = g;
-    float wc[3];
-    uint8_t st = p->state[g];
-    if ((st & (ST_MASK | ST_PENDING)) == ST_SOURCE) return; /* an unchanged source: nothing moved */
-    const float* c;
-    uint8_t ns;
-    if ((st & ST_MASK) == ST_SOURCE) {
-        c = rgb + 3 * g, ns = ST_SOURCE;
-    } else if (have_fill && p->dist[li] != UNREACHED && p->dist[li] <= p->radius) {
-        c = filled_colour(p, rgb, li, wc), ns = ST_FILLED;
-    } else {
-        c = zero, ns = ST_SKIPPED;
-    }
-    ns |= st & ST_INVALID;
-    double solid = p->solid[v];
-    if (!(st & ST_PENDING)) count_status(&p->stats, st, solid, -1);
-    count_status(&p->stats, ns, solid, +1);
-    float* old = p->used + 3 * g;
-    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, u, v, old, c, S);
-        old[0] = c[0], old[1] = c[1], old[2] = c[2];
-        p->stats.touched++;
-    }
-    p->state[g] = ns;
+    seg_gather(p, rgb, known, v, s, c, cnt, box, 0);
 }
 
-static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t* known, uint32_t g)
+static void seg_gather_general(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int v, int s,
+                               float (*c)[SEG_W], int cnt[3], uint32_t box[4])
 {
-    uint8_t st = p->state[g];
-    if (st & ST_PENDING) return;
-    count_status(&p->stats, st, p->solid[g / (uint32_t)p->W], -1);
-    int inv;
-    int src = is_source(rgb, known, g, &inv);
-    p->state[g] = (uint8_t)((src ? ST_SOURCE : ST_SKIPPED) | (inv ? ST_INVALID : 0) | ST_PENDING);
+    seg_gather(p, rgb, known, v, s, c, cnt, box, 1);
+}
+
+/* Row sums of one segment's colours c (float lanes of 8 terms, reduced in double, stored
+ * / SEG_W: finite for any source ≤ DYNEM_SH_MAX_RADIANCE); adds new − old into D. */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
+#endif
+static void seg_sums(const float* restrict ftrig, size_t fw, int u0, int nf, const float (*restrict c)[SEG_W],
+                     float* restrict old, double (*restrict D)[3])
+{
+    const int nf3 = (nf + 2) / 3 * 3;
+    for (int f = 0; f < nf3; f += 3) {
+        const float* restrict t0 = ftrig + (size_t)f * fw + u0;
+        const float* restrict t1 = t0 + fw;
+        const float* restrict t2 = t1 + fw;
+        float a[9][8];
+        for (int q = 0; q < 9; ++q)
+            for (int j = 0; j < 8; ++j) a[q][j] = 0.0f;
+        for (int u = 0; u < SEG_W; u += 8)
+            for (int j = 0; j < 8; ++j) {
+                float r = c[0][u + j], g = c[1][u + j], b = c[2][u + j];
+                float x0 = t0[u + j], x1 = t1[u + j], x2 = t2[u + j];
+                a[0][j] += r * x0, a[1][j] += g * x0, a[2][j] += b * x0;
+                a[3][j] += r * x1, a[4][j] += g * x1, a[5][j] += b * x1;
+                a[6][j] += r * x2, a[7][j] += g * x2, a[8][j] += b * x2;
+            }
+        for (int q = 0; q < 9 && f + q / 3 < nf; ++q) {
+            double sum = 0.0;
+            for (int j = 0; j < 8; ++j) sum += a[q][j];
+            float nv = (float)(sum * (1.0 / SEG_W));
+            float* o = old + 3 * (f + q / 3) + q % 3;
+            D[f + q / 3][q % 3] += ((double)nv - (double)*o) * SEG_W;
+            *o = nv;
+        }
+    }
+}
+
+/* Re-evaluates segment s of row v (colours, counts, box, sums) and adds new − old sums
+ * into D and the count changes into dc. */
+static void seg_eval(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int v, int s, double (*D)[3],
+                     int64_t dc[3])
+{
+    float c[3][SEG_W];
+    int cnt[3];
+    uint32_t bx[4];
+    if (p->weight || p->fill_rgb) seg_gather_general(p, rgb, known, v, s, c, cnt, bx);
+    else seg_gather_exact(p, rgb, known, v, s, c, cnt, bx);
+    size_t k = (size_t)v * p->nseg + s;
+    uint8_t* sc = p->seg_cnt + 3 * k;
+    for (int i = 0; i < 3; ++i) dc[i] += cnt[i] - sc[i], sc[i] = (uint8_t)cnt[i];
+    uint16_t* box = p->seg_box + 4 * k;
+    for (int i = 0; i < 4; ++i) box[i] = (uint16_t)bx[i];
+    seg_sums(p->ftrig, (size_t)p->nseg * SEG_W, s << SEG_SHIFT, p->nf, (const float(*)[SEG_W])c,
+             p->seg_sum + k * (size_t)p->nf * 3, D);
+}
+
+/* Re-evaluates the dirty segments row by row, adds their change to the accumulators and
+ * the counters, clears the marks. all: every segment (the full projection). */
+static void seg_flush(dynem_sh_projector* p, const float* rgb, const uint8_t* known, int all)
+{
+    const int H = p->H, nseg = p->nseg, nf = p->nf;
+    double D[2 * DYNEM_SH_MAX_BANDS][3];
+    uint64_t evaluated = 0;
+    for (int v = 0; v < H; ++v) {
+        if (!all && !p->rowflag[v]) continue;
+        p->rowflag[v] = 0;
+        memset(D, 0, sizeof(double) * 3 * (size_t)nf);
+        int64_t dc[3] = {0, 0, 0};
+        uint8_t* fl = p->seg_flag + (size_t)v * nseg;
+        int any = 0;
+        for (int s = 0; s < nseg; ++s) {
+            if (!all && !(fl[s] & SEG_DIRTY)) continue;
+            fl[s] = 0, any = 1;
+            seg_eval(p, rgb, known, v, s, D, dc);
+            evaluated++;
+        }
+        if (!any) continue;
+        double dm = 0.0;
+        for (int f = 0; f < nf; ++f) dm = fmax(dm, fmax(fabs(D[f][0]), fmax(fabs(D[f][1]), fabs(D[f][2]))));
+        p->drift_bound += DBL_EPSILON * dm * p->wmax * nf;
+        dynem__sh_add_row_sums(p, v, D, p->acc);
+        dynem_sh_stats* st = &p->stats;
+        int64_t skipped = -(dc[0] + dc[1]); /* a segment's texel count is fixed */
+        st->sources += (uint64_t)dc[0], st->filled += (uint64_t)dc[1], st->invalid += (uint64_t)dc[2];
+        st->skipped += (uint64_t)skipped;
+        st->covered_solid_angle += p->solid[v] * (double)(dc[0] + dc[1]);
+    }
+    p->stats.touched = evaluated * SEG_W;
+}
+
+/* Marks dirty every segment with filled texels whose source box holds a segment flagged
+ * SEG_RECOLOURED (prefix counts over the segment grid: O(segments)), and clears those flags. */
+static void seg_mark_dependents(dynem_sh_projector* p)
+{
+    const int H = p->H, nseg = p->nseg, P = nseg + 1;
+    int32_t* pre = p->seg_prefix;
+    memset(pre, 0, sizeof(int32_t) * (size_t)P);
+    for (int v = 0; v < H; ++v) {
+        const uint8_t* fl = p->seg_flag + (size_t)v * nseg;
+        int32_t *above = pre + (size_t)v * P, *row = above + P, run = 0;
+        row[0] = 0;
+        for (int s = 0; s < nseg; ++s) run += (fl[s] & SEG_RECOLOURED) != 0, row[s + 1] = above[s + 1] + run;
+    }
+    for (int v = 0; v < H; ++v) {
+        uint8_t* fl = p->seg_flag + (size_t)v * nseg;
+        for (int s = 0; s < nseg; ++s) {
+            size_t k = (size_t)v * nseg + s;
+            fl[s] &= (uint8_t)~SEG_RECOLOURED;
+            if ((fl[s] & SEG_DIRTY) || !p->seg_cnt[3 * k + 1]) continue;
+            const uint16_t* b = p->seg_box + 4 * k;
+            int32_t n = pre[(size_t)(b[1] + 1) * P + b[3] + 1] - pre[(size_t)b[0] * P + b[3] + 1] -
+                        pre[(size_t)(b[1] + 1) * P + b[2]] + pre[(size_t)b[0] * P + b[2]];
+            if (n) fl[s] |= SEG_DIRTY, p->rowflag[v] = 1;
+        }
+    }
+}
+
+dynem_status dynem__sh_project_incremental(dynem_sh_projector* p, const float* rgb, const uint8_t* known,
+                                           float (*coeffs)[3])
+{
+    size_t H = (size_t)p->H, n = (size_t)p->W * H;
+    for (size_t g = 0; g < n; ++g) p->dist[g] = (uint8_t)(((known && !known[g]) || !texel_valid(rgb + 3 * g)) * UNREACHED);
+    dynem__sh_fill_full(p); /* dist 0 = source, UNREACHED = skipped without a fill */
+    dynem_sh_stats s = {0};
+    s.resyncs = p->stats.resyncs;
+    for (size_t v = 0; v < H; ++v) /* every segment starts empty: its evaluation adds all of it */
+        for (int k = 0; k < p->nseg; ++k) {
+            size_t i = v * (size_t)p->nseg + k;
+            int len = p->W - (k << SEG_SHIFT) < SEG_W ? p->W - (k << SEG_SHIFT) : SEG_W;
+            memset(p->seg_sum + i * (size_t)p->nf * 3, 0, sizeof(float) * (size_t)p->nf * 3);
+            memset(p->seg_cnt + 3 * i, 0, 3);
+            s.skipped += (uint64_t)len;
+        }
+    memset(p->seg_flag, 0, H * (size_t)p->nseg);
+    p->stats = s;
+    memset(p->acc, 0, sizeof p->acc);
+    p->drift_bound = 0.0;
+    seg_flush(p, rgb, known, 1);
+    p->stats.touched = 0;
+    p->drift_bound = 0.0;
+    p->has_state = 1;
+    return dynem__sh_write_coeffs(p, (const double (*)[3])p->acc, coeffs, "dynem_sh_projector_project");
 }
 
 /* Incremental fill (radius ≥ 0): dist/label are kept as the global map of the last
@@ -124,57 +268,30 @@ static void mark_changed(dynem_sh_projector* p, const float* rgb, const uint8_t*
  *  2. lower: a layered BFS from the new sources (layer 0) and from the texels bordering
  *     the cleared cells (layer = their distance) relaxes (dist, label) lexicographically.
  *     Every value left untouched is the exact distance to a source that still exists, so
- *     the result is the same fixed point a BFS from scratch reaches;
- *  3. refresh: the changed texels, every texel whose (dist, label) changed, and the cells
- *     of recoloured sources; their Δ goes into per-row sums flushed once per row.
- * Cost O(changes + cells cleared + texels relabelled), independent of the spread of the
- * changes over the EM. */
-enum { ST_LISTED = 16, ST_QUEUED = 32, ST_CELL = 64, ST_WASSRC = 128 };
-
-/* refresh_texel for a marked texel of update_with_fill (st = its row's states): clears
- * the marks, counts the status change into dc (unchanged sources are never marked
- * without ST_PENDING... but may be: they count −1 +1 = 0). */
-static inline void refresh_fill_texel(dynem_sh_projector* p, const float* rgb, int u, int v, uint8_t* st,
-                                      double (*S)[3], int64_t dc[4])
-{
-    static const float zero[3] = {0, 0, 0};
-    size_t g = (size_t)v * p->W + u;
-    float wc[3];
-    uint8_t o = st[u];
-    const float* c;
-    uint8_t ns;
-    if ((o & ST_MASK) == ST_SOURCE) {
-        if (!(o & ST_PENDING)) { /* an unchanged source: nothing moved */
-            st[u] = o & (uint8_t)~(ST_LISTED | ST_WASSRC);
-            return;
-        }
-        c = rgb + 3 * g, ns = ST_SOURCE;
-    } else if (p->dist[g] != UNREACHED) {
-        c = filled_colour(p, rgb, g, wc), ns = ST_FILLED;
-    } else {
-        c = zero, ns = ST_SKIPPED;
-    }
-    ns |= o & ST_INVALID;
-    if (!(o & ST_PENDING)) dc[o & ST_MASK]--, dc[3] -= (o & ST_INVALID) != 0; /* mark_changed did it otherwise */
-    dc[ns & ST_MASK]++, dc[3] += (ns & ST_INVALID) != 0;
-    float* old = p->used + 3 * g;
-    if (old[0] != c[0] || old[1] != c[1] || old[2] != c[2]) {
-        apply_delta(p, u, v, old, c, S);
-        old[0] = c[0], old[1] = c[1], old[2] = c[2];
-        p->stats.touched++;
-    }
-    st[u] = ns;
-}
+ *     the result is the same fixed point a BFS from scratch reaches.
+ * Every texel whose (dist, label) changes marks its segment dirty. Cost O(changes + cells
+ * cleared + texels relabelled), independent of the spread of the changes over the EM. */
 
 static inline uint32_t fill_label(const dynem_sh_projector* p, uint32_t g)
 {
-    return p->dist[g] ? (uint32_t)p->label[g] : g;
+    return p->dist[g] ? dynem__sh_label(p, g) : g;
 }
 
-/* g / W by a multiply (exact for g < 2^28, see create) */
 static inline uint32_t row_of(const dynem_sh_projector* p, uint32_t g)
 {
-    return (uint32_t)(((uint64_t)g * p->divm) >> p->divk);
+    return dynem__sh_row_of(p, g);
+}
+
+/* the fill repair's queue marks, one bit per texel */
+static inline int queued(const dynem_sh_projector* p, uint32_t g)
+{
+    return (int)(p->queued[g >> 6] >> (g & 63)) & 1;
+}
+
+static inline void set_queued(dynem_sh_projector* p, uint32_t g, int on)
+{
+    uint64_t b = (uint64_t)1 << (g & 63);
+    p->queued[g >> 6] = on ? p->queued[g >> 6] | b : p->queued[g >> 6] & ~b;
 }
 
 static inline int neighbours(const dynem_sh_projector* p, uint32_t g, uint32_t nb[4])
@@ -188,29 +305,19 @@ static inline int neighbours(const dynem_sh_projector* p, uint32_t g, uint32_t n
     return n;
 }
 
-/* Marks g for the refresh (ST_LISTED, counted per row: the refresh scans the marked rows
- * in memory order). */
-static inline void list_add(dynem_sh_projector* p, uint32_t g)
+/* The removed sources are p->list[0 .. nrem), the new ones p->qa[0 .. nins) (the first
+ * seeds of the BFS). */
+static void repair_fill(dynem_sh_projector* p, size_t nrem, size_t nins)
 {
-    if (p->state[g] & ST_LISTED) return;
-    p->state[g] |= ST_LISTED;
-    p->rowcnt[row_of(p, g)]++;
-}
-
-static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
-{
-    int W = p->W, H = p->H, R = p->radius;
-    size_t total = (size_t)W * H, ns = 0;
+    int R = p->radius;
+    size_t total = (size_t)p->W * p->H, ns = 0;
     uint8_t* dist = p->dist;
-    int32_t* label = p->label;
     uint32_t nb[4];
-    /* the unique changed texels are p->list[0 .. nu), with ST_LISTED and their old
-     * source flag ST_WASSRC set. 1. raise (all removals before any insertion: a new source
-     * inside a removed cell must not cut the cell's traversal); cleared texels → qb */
+    /* 1. raise (all removals before any insertion: a new source inside a removed cell
+     * must not cut the cell's traversal); cleared texels → qb */
     size_t nc = 0;
-    for (size_t i = 0; i < nu; ++i) {
+    for (size_t i = 0; i < nrem; ++i) {
         uint32_t c = p->list[i];
-        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) == ST_SOURCE) continue;
         size_t q0 = nc;
         dist[c] = UNREACHED;
         p->qb[nc++] = c;
@@ -218,30 +325,38 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
             int nn = neighbours(p, p->qb[k], nb);
             for (int j = 0; j < nn; ++j) {
                 uint32_t y = nb[j];
-                if (dist[y] != UNREACHED && dist[y] != 0 && (uint32_t)label[y] == c) {
+                if (dist[y] != UNREACHED && dist[y] != 0 && dynem__sh_label(p, y) == c) {
                     dist[y] = UNREACHED;
                     p->qb[nc++] = y;
-                    list_add(p, y);
+                    seg_mark(p, y);
                 }
             }
         }
     }
-    for (size_t i = 0; i < nu; ++i) { /* insertions */
-        uint32_t c = p->list[i];
-        if ((p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
+    for (size_t i = 0; i < nins; ++i) { /* insertions: already the first seeds */
+        uint32_t c = p->qa[i];
         dist[c] = 0;
-        if (R > 0) p->qa[ns++] = c, p->state[c] |= ST_QUEUED;
+        if (R > 0) set_queued(p, c, 1);
     }
+    if (R > 0) ns = nins;
     /* seeds around the cleared cells: their reached, non-cleared neighbours */
     for (size_t k = 0; k < nc; ++k) {
         int nn = neighbours(p, p->qb[k], nb);
         for (int j = 0; j < nn; ++j) {
             uint32_t y = nb[j];
-            if (dist[y] < R && !(p->state[y] & ST_QUEUED)) p->qa[ns++] = y, p->state[y] |= ST_QUEUED;
+            if (dist[y] < R && !queued(p, y)) p->qa[ns++] = y, set_queued(p, y, 1);
         }
     }
-    /* 2. lower: seeds sorted by distance (counting sort into qb), then a ring of layers */
-    if (ns) {
+    if (!ns) return;
+    /* 2. lower: a ring of layers from the seeds sorted by distance (counting sort into qb);
+     * without removals every seed is a new source (layer 0) and they are the ring's first
+     * layer as they stand in qa (no sort, qb untouched) */
+    uint32_t* ring = p->qa;
+    size_t head = 0, tail = 0, used = 0, start[257];
+    if (!nc) {
+        for (int d = 0; d < 257; ++d) start[d] = ns; /* no seeds join later layers */
+        tail = ns == total ? 0 : ns, used = ns;
+    } else {
         size_t count[256] = {0};
         for (size_t k = 0; k < ns; ++k) count[dist[p->qa[k]]]++;
         size_t pos = 0;
@@ -249,107 +364,50 @@ static void update_with_fill(dynem_sh_projector* p, const float* rgb, size_t nu)
             size_t c = count[d];
             count[d] = pos, pos += c;
         }
-        size_t start[257];
         memcpy(start, count, sizeof(size_t) * 256);
         start[256] = ns;
         for (size_t k = 0; k < ns; ++k) {
             uint32_t x = p->qa[k];
-            p->state[x] &= (uint8_t)~ST_QUEUED;
+            set_queued(p, x, 0);
             p->qb[count[dist[x]]++] = x;
         }
-        uint32_t* ring = p->qa; /* the seeds now live in qb */
-        size_t head = 0, tail = 0, used = 0;
-        for (int d = 0; d < R; ++d) {
-            for (size_t k = start[d]; k < start[d + 1]; ++k) { /* seeds of layer d join it */
-                uint32_t x = p->qb[k]; /* unless improved (then queued at its new layer) */
-                if (dist[x] != d || (p->state[x] & ST_QUEUED)) continue;
-                p->state[x] |= ST_QUEUED;
-                ring[tail] = x, tail = tail + 1 == total ? 0 : tail + 1, used++;
-            }
-            size_t layer = used;
-            if (!layer) {
-                if (start[d + 1] == ns) break;
-                continue;
-            }
-            for (size_t k = 0; k < layer; ++k) {
-                uint32_t x = ring[head];
-                head = head + 1 == total ? 0 : head + 1, used--;
-                p->state[x] &= (uint8_t)~ST_QUEUED;
-                if (dist[x] != d) continue; /* improved since it was queued: already done */
-                uint32_t L = fill_label(p, x);
-                int nn = neighbours(p, x, nb);
-                for (int j = 0; j < nn; ++j) {
-                    uint32_t y = nb[j];
-                    int dy = dist[y];
-                    if (d + 1 < dy || (d + 1 == dy && L < (uint32_t)label[y])) {
-                        dist[y] = (uint8_t)(d + 1), label[y] = (int32_t)L;
-                        list_add(p, y);
-                        if (d + 1 < R && !(p->state[y] & ST_QUEUED)) {
-                            p->state[y] |= ST_QUEUED;
-                            ring[tail] = y, tail = tail + 1 == total ? 0 : tail + 1, used++;
-                        }
+    }
+    for (int d = 0; d < R; ++d) {
+        for (size_t k = start[d]; k < start[d + 1]; ++k) { /* seeds of layer d join it */
+            uint32_t x = p->qb[k]; /* unless improved (then queued at its new layer) */
+            if (dist[x] != d || queued(p, x)) continue;
+            set_queued(p, x, 1);
+            ring[tail] = x, tail = tail + 1 == total ? 0 : tail + 1, used++;
+        }
+        size_t layer = used;
+        if (!layer) {
+            if (start[d + 1] == ns) break;
+            continue;
+        }
+        for (size_t k = 0; k < layer; ++k) {
+            uint32_t x = ring[head];
+            head = head + 1 == total ? 0 : head + 1, used--;
+            set_queued(p, x, 0);
+            if (dist[x] != d) continue; /* improved since it was queued: already done */
+            uint32_t L = fill_label(p, x);
+            int nn = neighbours(p, x, nb);
+            for (int j = 0; j < nn; ++j) {
+                uint32_t y = nb[j];
+                int dy = dist[y];
+                if (d + 1 < dy || (d + 1 == dy && L < dynem__sh_label(p, y))) {
+                    dist[y] = (uint8_t)(d + 1), dynem__sh_set_label(p, y, L);
+                    seg_mark(p, y);
+                    if (d + 1 < R && !queued(p, y)) {
+                        set_queued(p, y, 1);
+                        ring[tail] = y, tail = tail + 1 == total ? 0 : tail + 1, used++;
                     }
                 }
             }
         }
-        while (used) { /* only seeds of layer ≥ R can remain: nothing to relax */
-            p->state[ring[head]] &= (uint8_t)~ST_QUEUED;
-            head = head + 1 == total ? 0 : head + 1, used--;
-        }
     }
-    /* 3a. cells of recoloured sources (labels are final now) */
-    for (size_t i = 0; i < nu; ++i) {
-        uint32_t c = p->list[i];
-        if (!(p->state[c] & ST_WASSRC) || (p->state[c] & ST_MASK) != ST_SOURCE) continue;
-        const float *o = p->used + 3 * (size_t)c, *n = rgb + 3 * (size_t)c;
-        if (o[0] == n[0] && o[1] == n[1] && o[2] == n[2] && !(p->fill_changed && p->fill_changed[c])) continue;
-        size_t q = 0;
-        p->qa[q++] = c;
-        for (size_t k = 0; k < q; ++k) {
-            uint32_t x = p->qa[k];
-            int nn = neighbours(p, x, nb);
-            for (int j = 0; j < nn; ++j) {
-                uint32_t y = nb[j];
-                if (dist[y] == dist[x] + 1 && dist[y] <= R && (uint32_t)label[y] == c && !(p->state[y] & ST_CELL)) {
-                    p->state[y] |= ST_CELL;
-                    p->qa[q++] = y;
-                    list_add(p, y);
-                }
-            }
-        }
-        for (size_t k = 1; k < q; ++k) p->state[p->qa[k]] &= (uint8_t)~ST_CELL;
-    }
-    /* 3b. refresh, row by row in memory order (the marked texels are scattered: a list in
-     * BFS order would miss the cache on every colour) */
-    double sums[2 * DYNEM_SH_MAX_BANDS][3] = {{0}};
-    int64_t dc[4] = {0};
-    for (int v = 0; v < H; ++v) {
-        uint32_t cnt = p->rowcnt[v];
-        if (!cnt) continue;
-        p->rowcnt[v] = 0;
-        uint8_t* st = p->state + (size_t)v * W;
-        uint64_t before = p->stats.touched;
-        for (int u0 = 0; cnt; u0 += 8) {
-            uint64_t m = 0;
-            if (u0 + 8 <= W) {
-                memcpy(&m, st + u0, 8);
-                m &= 0x1010101010101010ull * (ST_LISTED / 16);
-            } else {
-                for (int j = 0; u0 + j < W; ++j) m |= (uint64_t)(st[u0 + j] & ST_LISTED) << (8 * j);
-            }
-            while (m) {
-                int u = u0 + __builtin_ctzll(m) / 8;
-                m &= m - 1;
-                refresh_fill_texel(p, rgb, u, v, st, sums, dc);
-                cnt--;
-            }
-        }
-        /* status counts of the row: ST_SKIPPED, ST_SOURCE, ST_FILLED, invalid */
-        p->stats.skipped += (uint64_t)dc[0], p->stats.sources += (uint64_t)dc[1], p->stats.filled += (uint64_t)dc[2];
-        p->stats.invalid += (uint64_t)dc[3];
-        p->stats.covered_solid_angle += p->solid[v] * (double)(dc[1] + dc[2]);
-        dc[0] = dc[1] = dc[2] = dc[3] = 0;
-        if (p->stats.touched != before) flush_row(p, v, sums);
+    while (used) { /* only seeds of layer ≥ R can remain: nothing to relax */
+        set_queued(p, ring[head], 0);
+        head = head + 1 == total ? 0 : head + 1, used--;
     }
 }
 
@@ -359,6 +417,58 @@ static double max_abs_acc(const dynem_sh_projector* p)
     for (int i = 0; i < p->B * p->B; ++i)
         for (int ch = 0; ch < 3; ++ch) m = fmax(m, fabs(p->acc[i][ch]));
     return m;
+}
+
+/* The changed texels into their segments' masks (duplicates merge), the segments marked
+ * dirty: random access to one bit per texel, the EM itself is read in order afterwards. */
+static void mark_changed(dynem_sh_projector* p, const uint32_t* changed, size_t n)
+{
+    for (size_t i = 0; i < n; ++i) {
+        uint32_t g = changed[i], v;
+        size_t k = seg_of(p, g, &v);
+        uint32_t j = (g - v * (uint32_t)p->W) & (SEG_W - 1);
+        p->seg_mask[k * SEG_WORDS + (j >> 6)] |= (uint64_t)1 << (j & 63);
+        p->seg_flag[k] |= SEG_DIRTY;
+        p->rowflag[v] = 1;
+    }
+}
+
+/* The changed texels' new states, segment by segment in memory order: the removed sources
+ * go to p->list, the new ones to p->qa (*nins of them); the segments of
+ * sources that stay sources are flagged recoloured (the caller lists texels it wrote: a
+ * source in the list is taken to have a new colour, or at a coarse level's inner
+ * projector a new fill colour). Returns the number of removals; *recoloured: any. */
+static size_t apply_states(dynem_sh_projector* p, const float* rgb, const uint8_t* known, size_t* nins,
+                           int* recoloured)
+{
+    const int H = p->H, nseg = p->nseg;
+    size_t nrem = 0, nin = 0;
+    for (int v = 0; v < H; ++v) {
+        if (!p->rowflag[v]) continue;
+        for (int s = 0; s < nseg; ++s) {
+            size_t k = (size_t)v * nseg + s;
+            if (!(p->seg_flag[k] & SEG_DIRTY)) continue;
+            int rec = 0;
+            for (int w = 0; w < SEG_WORDS; ++w) {
+                uint64_t m = p->seg_mask[k * SEG_WORDS + w];
+                if (!m) continue;
+                p->seg_mask[k * SEG_WORDS + w] = 0;
+                uint32_t g0 = (uint32_t)((size_t)v * p->W + ((size_t)s << SEG_SHIFT) + 64 * (size_t)w);
+                while (m) {
+                    uint32_t g = g0 + (uint32_t)__builtin_ctzll(m);
+                    m &= m - 1;
+                    int inv, src = is_source(rgb, known, g, &inv);
+                    int was = p->dist[g] == 0; /* the fill map is exact up to the last update */
+                    if (was && !src) p->list[nrem++] = g;
+                    else if (!was && src) p->qa[nin++] = g;
+                    rec |= was && src;
+                }
+            }
+            if (rec) p->seg_flag[k] |= SEG_RECOLOURED, *recoloured = 1;
+        }
+    }
+    *nins = nin;
+    return nrem;
 }
 
 dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dynem_em_view* em, const uint32_t* changed,
@@ -388,23 +498,29 @@ dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dynem_em_vie
         return st;
     }
     p->stats.updates_since_resync++;
-    p->stats.touched = 0;
-    if (p->radius >= 0) {
-        size_t nu = 0;
-        for (size_t i = 0; i < n; ++i) {
-            uint32_t g = changed[i];
-            uint8_t st = p->state[g];
-            if (st & ST_PENDING) continue; /* a duplicate */
-            mark_changed(p, rgb, known, g);
-            p->state[g] |= (uint8_t)((st & ST_MASK) == ST_SOURCE ? ST_WASSRC : 0);
-            list_add(p, g);
-            p->list[nu++] = g;
-        }
-        if (nu) update_with_fill(p, rgb, nu);
+    int recoloured = 0;
+    size_t nins;
+    mark_changed(p, changed, n);
+    size_t nrem = apply_states(p, rgb, known, &nins, &recoloured);
+    if (p->radius > 0 && nrem + nins > (size_t)p->W * p->H / 8) {
+        /* so many sources come or go (a first look at a new part of the scene) that the
+         * separable fill of the whole EM and every segment re-evaluated beat the BFS
+         * (demo: 600 k new sources, 32 ms against 12) */
+        for (size_t i = 0; i < nrem; ++i) p->dist[p->list[i]] = UNREACHED;
+        for (size_t i = 0; i < nins; ++i) p->dist[p->qa[i]] = 0;
+        dynem__sh_fill_full(p);
+        seg_flush(p, rgb, known, 1);
     } else {
-        for (size_t i = 0; i < n; ++i) mark_changed(p, rgb, known, changed[i]);
-        for (size_t i = 0; i < n; ++i)
-            refresh_texel(p, rgb, (int)(changed[i] % (uint32_t)p->W), (int)(changed[i] / (uint32_t)p->W), 0, NULL);
+        if (p->radius >= 0) {
+            repair_fill(p, nrem, nins);
+        } else {
+            for (size_t i = 0; i < nrem; ++i) p->dist[p->list[i]] = UNREACHED;
+            for (size_t i = 0; i < nins; ++i) p->dist[p->qa[i]] = 0;
+        }
+        if (p->radius > 0 && recoloured) seg_mark_dependents(p);
+        else if (recoloured)
+            for (size_t k = 0; k < (size_t)p->H * p->nseg; ++k) p->seg_flag[k] &= (uint8_t)~SEG_RECOLOURED;
+        seg_flush(p, rgb, known, 0);
     }
     if (p->drift_bound > p->resync_drift * max_abs_acc(p)) {
         uint64_t resyncs = p->stats.resyncs + 1;

@@ -331,7 +331,7 @@ static void test_incremental_spread_changes_large_unknown(void** state)
         for (int u = 0; u < W; ++u) known[v * W + u] = ((u / 16) + (v / 16)) % 2 == 0;
     for (int v = 0; v < 12; ++v) /* and an unknown polar cap (never learned) beyond the radius */
         for (int u = 0; u < W; ++u) known[v * W + u] = 0;
-    uint32_t* idx = malloc(sizeof(uint32_t) * W * H);
+    uint32_t* idx = malloc(sizeof(uint32_t) * W * H * 2);
     dynem_sh_projector* p = make(W, H, B, R, 1);
     dynem_sh_projector* full = make(W, H, B, R, 0);
     float inc[B * B][3], ref[B * B][3];
@@ -355,6 +355,12 @@ static void test_incremental_spread_changes_large_unknown(void** state)
         if (f % 10 == 9) /* now and then a whole patch is forgotten or learned */
             for (int v = 20; v < 36; ++v)
                 for (int u = 48; u < 64; ++u) known[v * W + u] = (uint8_t)(f % 20 == 9), idx[n++] = (uint32_t)(v * W + u);
+        if (f % 40 == 19) /* and a quarter of the EM (update()'s whole-map path for big changes) */
+            for (int v = 30; v < 62; ++v)
+                for (int u = 70; u < 134; ++u) {
+                    uint32_t h = (uint32_t)(v * W + u % W);
+                    known[h] = (uint8_t)(f % 80 == 19), idx[n++] = h;
+                }
         assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
         assert_int_equal(dynem_sh_projector_project(full, TU_EM(W, H, rgb, known), ref), DYNEM_OK);
         double num = 0, den = 0;
@@ -435,6 +441,51 @@ static void test_fill_tiny_sizes(void** state)
                 dynem_sh_projector_destroy(p);
                 free(rgb), free(known), free(filled), free(idx);
             }
+}
+
+/* Radii on both sides of 127 (incremental projectors keep the fill labels as int8 offsets
+ * up to 127, absolute indices above) with sparse sources, so fills reach the full radius,
+ * across the seam and over many rows: incremental == fresh projection every frame. */
+static void test_incremental_large_radii(void** state)
+{
+    (void)state;
+    enum { W = 300, H = 150, B = 4 };
+    static const int radii[] = {126, 127, 128, 200};
+    for (size_t ri = 0; ri < sizeof radii / sizeof *radii; ++ri) {
+        int R = radii[ri];
+        float* rgb = random_em(W, H, 70 + ri);
+        uint8_t* known = malloc(W * H);
+        uint64_t s = 700 + ri;
+        for (int i = 0; i < W * H; ++i) known[i] = tu_uniform(&s) < 0.002;
+        uint32_t* idx = malloc(sizeof(uint32_t) * W * H);
+        dynem_sh_projector* p = make(W, H, B, R, 1);
+        dynem_sh_projector* full = make(W, H, B, R, 0);
+        float inc[B * B][3], ref[B * B][3];
+        assert_int_equal(dynem_sh_projector_project(p, TU_EM(W, H, rgb, known), inc), DYNEM_OK);
+        for (int f = 0; f < 12; ++f) {
+            size_t n = 0;
+            for (int k = 0; k < 40; ++k) { /* sources come, go and change colour, near the seam too */
+                uint32_t g = (uint32_t)(tu_uniform(&s) * W * H);
+                if (k % 4 == 0) g = (g / W) * W + (uint32_t)(k % 8 == 0 ? 0 : W - 1);
+                known[g] = tu_uniform(&s) < 0.6;
+                rgb[3 * g + 1] = (float)tu_uniform(&s);
+                idx[n++] = g;
+            }
+            assert_int_equal(dynem_sh_projector_update(p, TU_EM(W, H, rgb, known), idx, n, inc), DYNEM_OK);
+            assert_int_equal(dynem_sh_projector_project(full, TU_EM(W, H, rgb, known), ref), DYNEM_OK);
+            for (int i = 0; i < B * B; ++i)
+                for (int c = 0; c < 3; ++c) assert_true(fabs(inc[i][c] - ref[i][c]) <= 1e-5 * fabs(ref[0][0]));
+            dynem_sh_stats a, b;
+            dynem_sh_projector_stats(p, &a), dynem_sh_projector_stats(full, &b);
+            assert_int_equal(a.sources, b.sources);
+            assert_int_equal(a.filled, b.filled);
+            assert_int_equal(a.skipped, b.skipped);
+            assert_true(b.filled > (uint64_t)W * H / 2); /* the fills do reach far */
+        }
+        dynem_sh_projector_destroy(p);
+        dynem_sh_projector_destroy(full);
+        free(rgb), free(known), free(idx);
+    }
 }
 
 static void test_incremental_without_fill(void** state)
@@ -568,6 +619,7 @@ int main(void)
         cmocka_unit_test(test_incremental_wide_changes_and_resync),
         cmocka_unit_test(test_incremental_spread_changes_large_unknown),
         cmocka_unit_test(test_fill_tiny_sizes),
+        cmocka_unit_test(test_incremental_large_radii),
         cmocka_unit_test(test_incremental_without_fill),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_huge_radiance),

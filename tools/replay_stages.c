@@ -110,6 +110,8 @@ int replay_stages_start(replay_stages* rs, dynem_context* ctx, const dynem_acqui
 
 const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs) { return dynem_session_acquirer(rs->pipeline); }
 
+const dynem_session* replay_stages_session(const replay_stages* rs) { return rs->pipeline; }
+
 /* The session's latest lighting: none before the first accepted frame with EM data
  * (the coefficients are then written as zeros); rejected frames keep the previous one. */
 static void fetch_lighting(replay_stages* rs)

@@ -40,6 +40,8 @@ int replay_stages_frame_image(replay_stages* rs, const dynem_colour_frame* colou
                               dynem_frame_stats* st);
 /* The session's acquirer, for its EM and stats (dynem_session_acquirer). */
 const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs);
+/* The session itself, for its read-only calls (dynem_session_lighting_get, _stats_get). */
+const dynem_session* replay_stages_session(const replay_stages* rs);
 /* Milliseconds of the last frame's SH update and render (0 when not run). */
 void replay_stages_last_ms(const replay_stages* rs, double* sh_ms, double* render_ms);
 /* Writes lighting.json, engine-lighting.json, timings.json, the contact sheet; prints the

@@ -100,9 +100,9 @@ typedef struct dynem_session_desc {
     int queue_depth;                 /* worker mode: depth frames queued at most; 0 = 4 */
     int sh_level;                    /* the SH projector's level (dynem_sh_projector_desc.level,
                                         sh.h): 0 = DYNEM_SH_LEVEL_DEFAULT (1: the exact
-                                        full-resolution projection); DYNEM_SH_LEVEL_FAST (4) for
-                                        the cheaper coarse update and its error (docs/SH.md); 2^k = cells of 2^k × 2^k texels; outside
-                                        [0, 4096]: INVALID_ARGUMENT */
+                                        full-resolution projection); DYNEM_SH_LEVEL_FAST (4) or
+                                        2^k: cells of 2^k × 2^k texels, less state at a larger
+                                        error (docs/SH.md); outside [0, 4096]: INVALID_ARGUMENT */
 } dynem_session_desc;
 
 /* Per-stage times of the last depth frame, indices into lighting.stage_ms: the
@@ -153,7 +153,8 @@ typedef struct dynem_session_stats {
 } dynem_session_stats;
 
 /* Creates the session, its acquirer and (worker mode) the worker thread. The projector
- * (about 31 bytes per EM texel) is made at the first accepted frame. */
+ * (about 5 bytes per EM texel at the exact level, sh.h) is made at the first accepted
+ * frame. */
 DYNEM_API dynem_status dynem_session_create(dynem_context* ctx, const dynem_session_desc* desc,
                                             dynem_session** out);
 /* Stops the worker (finishing the frame in progress), drops the queue, frees all. */

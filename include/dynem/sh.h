@@ -82,9 +82,11 @@ typedef struct dynem_sh_projector_desc {
                                stores distances in a byte; larger: INVALID_ARGUMENT);
                                0 = 50; < 0 = no fill */
     int incremental;        /* nonzero: keep state so dynem_sh_projector_update() works (at
-                               level 1 about 31 bytes per texel: used colour, state, fill
-                               map, update list; plus a row copy per full projection; at a
-                               coarse level much less, see below); zero:
+                               level 1 about 4–5 bytes per texel: the fill map, with the
+                               fill sources as 2-byte offsets when fill_radius ≤ 127 (4-byte
+                               indices above), and each 128-texel segment's contribution;
+                               plus the update's queues, in use as far as its largest
+                               change; at a coarse level see below); zero:
                                dynem_sh_projector_project only (fastest, ~1 byte/texel
                                until a hole needs the fill, then ~6) */
     int resync_interval;    /* incremental: exact re-projection every N updates; 0 = 1000 */
@@ -130,10 +132,10 @@ typedef struct dynem_sh_projector_desc {
  * covered_solid_angle is the exact path's. Speed and error against the exact path:
  * docs/SH.md, bench entries pipeline.sh_update.*. */
 #define DYNEM_SH_LEVEL_DEFAULT 1
-/* The coarse level measured best for the live pipeline (docs/SH.md): 2.1–2.5× faster
- * updates and 11 MB instead of 60 MB of state at 2000×1000, at 0.05–0.3 % irradiance
- * error on a median frame and up to 1.1 % on the worst 7-Scenes frame against the exact
- * path. Not the default: that error is above the 0.1 % the lighting is held to. */
+/* The coarse level with the best speed against error in the live pipeline (docs/SH.md,
+ * bench pipeline.sh_update.*). Opt-in: its irradiance error against the exact path is
+ * above the 0.1 % the lighting is held to on real frames, and the exact level 1 is now
+ * about as fast (docs/SH.md). */
 #define DYNEM_SH_LEVEL_FAST 4
 
 typedef struct dynem_sh_stats {
@@ -144,7 +146,8 @@ typedef struct dynem_sh_stats {
     double covered_solid_angle; /* sr that contributed (4π when nothing was skipped) */
     uint64_t updates_since_resync;
     uint64_t resyncs;       /* exact re-projections done by update() so far */
-    uint64_t touched;       /* last update: texels whose used colour changed */
+    uint64_t touched;       /* last update: texels re-evaluated (level 1: the dirty segments'
+                               texels; coarse level: the inner projector's count) */
 } dynem_sh_stats;
 
 DYNEM_API dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out);
@@ -165,17 +168,21 @@ DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const d
 
 /* Incremental update (needs desc.incremental): the caller changed the texels listed in
  * `changed` (n indices v*W+u, duplicates allowed) in the view's colour/known — every other
- * texel must be unchanged since the last project/update call. Removes the old
- * contribution of every texel whose used colour changes (the changed texels and the
- * non-source texels whose fill source moved or changed colour) and adds the new one, in
- * double. The fill map of the last projection is repaired in place, exactly (the cells
- * of removed sources are cleared and re-grown, new sources relax their neighbourhood,
- * the cells of recoloured sources are refreshed): cost O(k + texels whose fill source or
- * colour changes), however the changes are spread over the EM. Re-projects exactly every
- * resync_interval updates or when the drift bound exceeds resync_drift. That is level 1;
- * at a coarse level the same runs on the cells ("Coarse level" above), after the changed
- * texels' cells are rebuilt; a texel that stops being a source makes the update rebuild
- * every cell (the coverage map cannot be lowered back in place; rare in acquisition). */
+ * texel must be unchanged since the last project/update call; a listed source is taken
+ * to have a new colour. The result is the projection of the current EM, as project()
+ * gives it (to float rounding; no drift accumulates). Level 1: the fill map of the last
+ * projection is repaired in place, exactly (the cells of removed sources are cleared and
+ * re-grown, new sources relax their neighbourhood; when sources come or go by more than
+ * an eighth of the EM, the whole map is recomputed instead), and the EM's rows are cut
+ * into segments of 128 texels, each keeping its contribution: the segments holding a
+ * changed texel, a texel whose fill source moved, or a texel filled from a segment with a
+ * recoloured source are re-evaluated from the EM and their difference added in double.
+ * Cost O(k + relabelled texels + 128 × dirty segments), however the changes are spread
+ * over the EM. Re-projects every resync_interval updates or when the rounding bound
+ * exceeds resync_drift. At a coarse level the same runs on the cells ("Coarse level"
+ * above), after the changed texels' cells are rebuilt; a texel that stops being a source
+ * makes the update rebuild every cell (the coverage map cannot be lowered back in place;
+ * rare in acquisition). */
 DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dynem_em_view* em,
                                                  const uint32_t* changed, size_t n, float (*coeffs)[3]);
 
