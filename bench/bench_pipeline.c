@@ -22,8 +22,7 @@
 #include "dynem/acquire.h"
 #include "dynem/dynem.h"
 #include "dynem/sh.h"
-#include "scenes.h"
-#include "synth.h"
+#include "bench_sources.h"
 
 #include <malloc.h>
 #include <math.h>
@@ -56,90 +55,7 @@ static double cpu_ms(void)
 }
 
 
-/* ---- frame sources ---------------------------------------------------------------- */
-
-typedef struct source {
-    int frames, depth_w, depth_h;
-    /* synthetic */
-    dynem__synth* s;
-    dynem__synth_frame f;
-    /* 7-Scenes */
-    char dir[4096];
-    float K[4];
-    dynem__scenes_frame raw;
-    float* points;
-    int have_raw;
-} source;
-
-static int source_synth(source* q, int frames, int view_frames, int w, int h, int cw, int ch)
-{
-    dynem__synth_desc sd = {.seed = 1, .frames = frames, .view_frames = view_frames, .depth_width = w,
-                            .depth_height = h, .colour_width = cw, .colour_height = ch};
-    q->s = dynem__synth_create(&sd);
-    q->frames = frames;
-    if (!q->s) return 0;
-    dynem__synth_sizes(q->s, NULL, &q->depth_w, &q->depth_h, NULL, NULL);
-    return dynem__synth_frame_alloc(q->s, &q->f);
-}
-
 enum { SCENES_FIRST = 150, SCENES_FRAMES = 50 };
-
-static int source_scenes(source* q)
-{
-    if (dynem__scenes_dir(dynem_bench_data_dir(), q->dir, sizeof q->dir) || dynem__scenes_intrinsics(q->dir, q->K))
-        return 0;
-    q->frames = SCENES_FRAMES, q->depth_w = 640, q->depth_h = 480;
-    q->points = malloc(sizeof(float) * 4 * 640 * 480);
-    return q->points != NULL;
-}
-
-static void source_free(source* q)
-{
-    if (q->s) dynem__synth_frame_free(&q->f), dynem__synth_destroy(q->s);
-    if (q->have_raw) dynem__scenes_free(&q->raw);
-    free(q->points);
-}
-
-/* Frame i as the acquirer's colour and depth descs (valid until the next call). */
-static int source_frame(source* q, int i, dynem_colour_frame* c, dynem_depth_frame* d)
-{
-    if (q->s) {
-        dynem__synth_render(q->s, i, &q->f);
-        dynem__synth_colour_desc(q->s, &q->f, c);
-        dynem__synth_depth_desc(&q->f, d);
-        return 1;
-    }
-    if (q->have_raw) dynem__scenes_free(&q->raw), q->have_raw = 0;
-    if (dynem__scenes_load(q->dir, SCENES_FIRST + i, &q->raw) || q->raw.width != 640 || q->raw.height != 480)
-        return 0;
-    q->have_raw = 1;
-    uint32_t n = 0;
-    dynem__scenes_points(&q->raw, q->K, 1, q->points, &n);
-    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_RGBA8, .planes = {q->raw.rgba},
-                              .timestamp = q->raw.timestamp};
-    c->camera = (dynem_camera){.width = q->raw.colour_width, .height = q->raw.colour_height,
-                               .intrinsics = {.fx = q->K[0], .fy = q->K[1], .cx = q->K[2], .cy = q->K[3]}};
-    memcpy(c->camera.pose, q->raw.pose, sizeof q->raw.pose);
-    *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = q->points, .point_count = n,
-                             .timestamp = q->raw.timestamp};
-    d->camera = (dynem_camera){.width = 640, .height = 480,
-                               .intrinsics = {.fx = q->K[0], .fy = q->K[1], .cx = q->K[2], .cy = q->K[3]}};
-    memcpy(d->camera.pose, q->raw.pose, sizeof q->raw.pose);
-    return 1;
-}
-
-static void source_origin(source* q, float origin[3])
-{
-    if (q->s) {
-        dynem__synth_origin(q->s, origin);
-        return;
-    }
-    /* 1 m in front of the first camera, as `dynem replay` */
-    if (dynem__scenes_load(q->dir, SCENES_FIRST, &q->raw) == 0) {
-        for (int r = 0; r < 3; ++r) origin[r] = q->raw.pose[12 + r] + q->raw.pose[8 + r];
-        dynem__scenes_free(&q->raw);
-    }
-}
 
 /* ---- the designs on one sequence ------------------------------------------------------ */
 
@@ -209,12 +125,12 @@ static void run_frame(run_state* r, const dynem_em_view* em, const uint32_t* cha
     if (timed) r->full_ms[r->n] = full_ms, r->changed[r->n] = nchanged, r->n++;
 }
 
-static int run_sequence(dynem_bench* b, int seq, source* q)
+static int run_sequence(dynem_bench* b, int seq, dynem_bench_source* q)
 {
     dynem_context* ctx = NULL;
     dynem_acquirer* acq = NULL;
     dynem_acquirer_desc ad = {.struct_size = sizeof ad, .depth_width = q->depth_w, .depth_height = q->depth_h};
-    source_origin(q, ad.origin);
+    dynem_bench_source_origin(q, ad.origin);
     run_state r = {0};
     float* normals = malloc(sizeof(float) * 3 * NORMALS);
     int ok = normals && dynem_context_create(NULL, &ctx) == DYNEM_OK &&
@@ -234,7 +150,7 @@ static int run_sequence(dynem_bench* b, int seq, source* q)
         for (int i = 0; i < q->frames && r.n < MAX_FRAMES; ++i) {
             dynem_colour_frame c;
             dynem_depth_frame d;
-            if (!source_frame(q, i, &c, &d)) continue;
+            if (!dynem_bench_source_frame(q, i, &c, &d)) continue;
             if (dynem_acquirer_submit_colour(acq, &c) || dynem_acquirer_submit_depth(acq, &d)) continue;
             dynem_frame_stats fs = {.struct_size = sizeof fs};
             dynem_acquirer_last_stats(acq, &fs);
@@ -404,7 +320,7 @@ static void write_table(void)
     write_svg(path);
 }
 
-static void bench_sequence(dynem_bench* b, int seq, source* q, int made)
+static void bench_sequence(dynem_bench* b, int seq, dynem_bench_source* q, int made)
 {
     dynem_bench_set_reps(b, 1, 0);
     if (!made || !run_sequence(b, seq, q)) {
@@ -418,24 +334,24 @@ static void bench_sequence(dynem_bench* b, int seq, source* q, int made)
 
 DYNEM_BENCH(pipeline_sh_update_demo, "pipeline.sh_update.demo")
 {
-    source q = {0};
-    int made = source_synth(&q, 90, 30, 0, 0, 0, 0);
+    dynem_bench_source q = {0};
+    int made = dynem_bench_source_synth(&q, 90, 30, 0, 0, 0, 0);
     bench_sequence(b, 0, &q, made);
-    source_free(&q);
+    dynem_bench_source_free(&q);
 }
 
 DYNEM_BENCH(pipeline_sh_update_room640, "pipeline.sh_update.room640")
 {
-    source q = {0};
-    int made = source_synth(&q, 60, 0, 640, 480, 640, 480);
+    dynem_bench_source q = {0};
+    int made = dynem_bench_source_synth(&q, 60, 0, 640, 480, 640, 480);
     bench_sequence(b, 1, &q, made);
-    source_free(&q);
+    dynem_bench_source_free(&q);
 }
 
 DYNEM_BENCH(pipeline_sh_update_7scenes, "pipeline.sh_update.7scenes")
 {
-    source q = {0};
-    int made = source_scenes(&q);
+    dynem_bench_source q = {0};
+    int made = dynem_bench_source_scenes(&q, SCENES_FIRST, SCENES_FRAMES);
     bench_sequence(b, 2, &q, made);
-    source_free(&q);
+    dynem_bench_source_free(&q);
 }

@@ -29,8 +29,7 @@
 #include "bench.h"
 #include "bench_results.h"
 #include "dynem/session.h"
-#include "scenes.h"
-#include "synth.h"
+#include "bench_sources.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -53,89 +52,6 @@ static long thread_minor_faults(void)
 {
     struct rusage ru;
     return getrusage(RUSAGE_THREAD, &ru) == 0 ? ru.ru_minflt : 0;
-}
-
-/* ---- frame sources: the synthetic sweep or the 7-Scenes frames, one frame at a time ---- */
-
-typedef struct source {
-    int frames, depth_w, depth_h;
-    dynem__synth* s; /* synthetic */
-    dynem__synth_frame f;
-    int have_f;
-    char dir[4096]; /* 7-Scenes */
-    float K[4];
-    dynem__scenes_frame raw;
-    int have_raw;
-    float* points;
-} source;
-
-static int source_synth(source* q, int w, int h)
-{
-    dynem__synth_desc sd = {.seed = 1, .frames = SWEEP_FRAMES, .depth_width = w, .depth_height = h,
-                            .colour_width = w, .colour_height = h};
-    q->frames = SWEEP_FRAMES;
-    if (!(q->s = dynem__synth_create(&sd))) return 0;
-    dynem__synth_sizes(q->s, NULL, &q->depth_w, &q->depth_h, NULL, NULL);
-    return q->have_f = dynem__synth_frame_alloc(q->s, &q->f);
-}
-
-static int source_scenes(source* q)
-{
-    if (dynem__scenes_dir(dynem_bench_data_dir(), q->dir, sizeof q->dir) || dynem__scenes_intrinsics(q->dir, q->K))
-        return 0;
-    q->frames = SCENES_FRAMES, q->depth_w = 640, q->depth_h = 480;
-    return (q->points = malloc(sizeof(float) * 4 * 640 * 480)) != NULL;
-}
-
-static void source_free(source* q)
-{
-    if (q->have_f) dynem__synth_frame_free(&q->f);
-    dynem__synth_destroy(q->s);
-    if (q->have_raw) dynem__scenes_free(&q->raw);
-    free(q->points);
-}
-
-static void pinhole(dynem_camera* cam, int w, int h, const float K[4], const float pose[16])
-{
-    *cam = (dynem_camera){.width = w, .height = h, .intrinsics = {.fx = K[0], .fy = K[1], .cx = K[2], .cy = K[3]}};
-    memcpy(cam->pose, pose, 16 * sizeof *pose);
-}
-
-/* Frame i as colour and depth descs (valid until the next call); 0 when it did not load. */
-static int source_frame(source* q, int i, dynem_colour_frame* c, dynem_depth_frame* d)
-{
-    if (q->s) {
-        dynem__synth_render(q->s, i, &q->f);
-        dynem__synth_colour_desc(q->s, &q->f, c);
-        dynem__synth_depth_desc(&q->f, d);
-        return 1;
-    }
-    if (q->have_raw) dynem__scenes_free(&q->raw), q->have_raw = 0;
-    if (dynem__scenes_load(q->dir, SCENES_FIRST + i, &q->raw)) return 0;
-    q->have_raw = 1;
-    if (q->raw.width != 640 || q->raw.height != 480) return 0;
-    uint32_t n = 0;
-    dynem__scenes_points(&q->raw, q->K, 1, q->points, &n);
-    *c = (dynem_colour_frame){.struct_size = sizeof *c, .format = DYNEM_PIXEL_RGBA8, .planes = {q->raw.rgba},
-                              .timestamp = q->raw.timestamp};
-    pinhole(&c->camera, q->raw.colour_width, q->raw.colour_height, q->K, q->raw.pose);
-    *d = (dynem_depth_frame){.struct_size = sizeof *d, .points = q->points, .point_count = n,
-                             .timestamp = q->raw.timestamp};
-    pinhole(&d->camera, 640, 480, q->K, q->raw.pose);
-    return 1;
-}
-
-static int source_origin(source* q, float origin[3])
-{
-    if (q->s) {
-        dynem__synth_origin(q->s, origin);
-        return 1;
-    }
-    dynem__scenes_frame f; /* 1 m in front of the first camera, as `dynem replay` */
-    if (dynem__scenes_load(q->dir, SCENES_FIRST, &f)) return 0;
-    for (int r = 0; r < 3; ++r) origin[r] = f.pose[12 + r] + f.pose[8 + r];
-    dynem__scenes_free(&f);
-    return 1;
 }
 
 /* ---- one sequence through a session ------------------------------------------------ */
@@ -181,7 +97,7 @@ static int lighting_error(const dynem_session* s, dynem_sh_projector* ref, const
     return 1;
 }
 
-static int run_sequence(source* q, frame_log* l)
+static int run_sequence(dynem_bench_source* q, frame_log* l)
 {
     dynem_context* ctx = NULL;
     dynem_session* s = NULL;
@@ -190,14 +106,14 @@ static int run_sequence(source* q, frame_log* l)
     dynem_session_desc sd = {.struct_size = sizeof sd, .bands = BANDS, .synchronous = 1,
                              .acquirer = {.struct_size = sizeof sd.acquirer, .depth_width = q->depth_w,
                                           .depth_height = q->depth_h}};
-    int ok = buf && log_make(l, q->frames) && source_origin(q, sd.acquirer.origin) &&
+    int ok = buf && log_make(l, q->frames) && dynem_bench_source_origin(q, sd.acquirer.origin) &&
              dynem_context_create(NULL, &ctx) == DYNEM_OK && dynem_session_create(ctx, &sd, &s) == DYNEM_OK;
     float *normals = buf, *E = buf + 3 * DYNEM_BENCH_NORMALS, *Eref = buf + 6 * DYNEM_BENCH_NORMALS;
     if (ok) dynem_bench_fibonacci_normals(normals);
     for (int i = 0; ok && i < q->frames; ++i) {
         dynem_colour_frame c;
         dynem_depth_frame d;
-        if (!source_frame(q, i, &c, &d)) { /* untimed: decoding, rendering, points */
+        if (!dynem_bench_source_frame(q, i, &c, &d)) { /* untimed: decoding, rendering, points */
             l->failures++;
             continue;
         }
@@ -259,7 +175,7 @@ static void report(dynem_bench* b, const char* entry, const frame_log* l, double
     dynem_bench_param(b, "goal_median_ms", goal_ms);
 }
 
-static void bench_sequence(dynem_bench* b, const char* entry, source* q, int made, const char* absent, double goal)
+static void bench_sequence(dynem_bench* b, const char* entry, dynem_bench_source* q, int made, const char* absent, double goal)
 {
     dynem_bench_set_reps(b, 1, 0);
     frame_log l = {0};
@@ -276,27 +192,27 @@ static void bench_sequence(dynem_bench* b, const char* entry, source* q, int mad
         report(b, entry, &l, goal);
     }
     free(l.wall);
-    source_free(q);
+    dynem_bench_source_free(q);
 }
 
 DYNEM_BENCH(pipeline_frame_7scenes, "pipeline.frame.7scenes")
 {
-    source q = {0};
-    int made = source_scenes(&q);
+    dynem_bench_source q = {0};
+    int made = dynem_bench_source_scenes(&q, SCENES_FIRST, SCENES_FRAMES);
     bench_sequence(b, "pipeline.frame.7scenes", &q, made,
                    "skipped: the 7-Scenes frames (../shared/data/rgbd/7scenes) are absent", 5.0);
 }
 
 DYNEM_BENCH(pipeline_frame_synthetic, "pipeline.frame.synthetic")
 {
-    source q = {0};
-    int made = source_synth(&q, 0, 0);
+    dynem_bench_source q = {0};
+    int made = dynem_bench_source_synth(&q, SWEEP_FRAMES, 0, 0, 0, 0, 0);
     bench_sequence(b, "pipeline.frame.synthetic", &q, made, "setup failed (out of memory?)", 2.5);
 }
 
 DYNEM_BENCH(pipeline_frame_640x480, "pipeline.frame.640x480")
 {
-    source q = {0};
-    int made = source_synth(&q, 640, 480);
+    dynem_bench_source q = {0};
+    int made = dynem_bench_source_synth(&q, SWEEP_FRAMES, 0, 640, 480, 640, 480);
     bench_sequence(b, "pipeline.frame.640x480", &q, made, "setup failed (out of memory?)", 5.0);
 }

@@ -537,6 +537,72 @@ dynem_status dynem_acquirer_set_origin(dynem_acquirer* a, const float origin[3])
     return DYNEM_OK;
 }
 
+/* The first texel of em that set_em refuses (−1: none); *why: the reason. */
+static long em_problem(const dynem_em_view* em, const char** why)
+{
+    size_t n = (size_t)em->width * em->height;
+    for (size_t i = 0; i < n; ++i) {
+        if (!em->known[i]) continue;
+        const float* c = em->colour + 3 * i;
+        float d = em->depth[i];
+        if (!(c[0] >= 0.0f && c[0] <= FLT_MAX && c[1] >= 0.0f && c[1] <= FLT_MAX && c[2] >= 0.0f && c[2] <= FLT_MAX))
+            return *why = "colour is negative or not finite", (long)i;
+        if (!(d > 0.0f && d <= FLT_MAX)) return *why = "depth is not finite and > 0", (long)i;
+    }
+    return -1;
+}
+
+dynem_status dynem_acquirer_set_em(dynem_acquirer* a, const dynem_em_view* em)
+{
+    const char* fn = "dynem_acquirer_set_em";
+    if (!a || !em || !em->colour || !em->depth || !em->known)
+        return dynem__fail(a ? a->ctx : NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if (em->width != a->em.width || em->height != a->em.height)
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: the EM is %dx%d, the acquirer's %dx%d", fn,
+                           em->width, em->height, a->em.width, a->em.height);
+    for (int k = 0; k < 3; ++k)
+        if (!isfinite(em->origin[k]) || fabsf(em->origin[k]) > 1e6f)
+            return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: origin is not finite (or beyond 1e6 m)", fn);
+    const char* why = NULL;
+    long bad = em_problem(em, &why);
+    if (bad >= 0)
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: known texel %ld (u %ld, v %ld): %s", fn, bad,
+                           bad % em->width, bad / em->width, why);
+    if (em->colour == a->em.colour) return DYNEM_OK; /* its own view, unchanged (contract) */
+    dynem__em* e = &a->em;
+    size_t n = (size_t)e->width * e->height;
+    uint32_t known = 0;
+    for (size_t i = 0; i < n; ++i) {
+        int k = em->known[i] != 0;
+        e->known[i] = (uint8_t)k, known += (uint32_t)k;
+        e->depth[i] = k ? em->depth[i] : 0.0f;
+        for (int c = 0; c < 3; ++c) e->colour[3 * i + c] = k ? em->colour[3 * i + c] : 0.0f;
+    }
+    memset(e->written, 0, (n + 63) / 64 * sizeof(uint64_t));
+    e->changed_count = 0;
+    e->known_count = known;
+    memcpy(e->origin, em->origin, sizeof e->origin);
+    return DYNEM_OK;
+}
+
+void dynem__acquirer_get_state(const dynem_acquirer* a, dynem__acquirer_state* out)
+{
+    memcpy(out->M, a->M, sizeof out->M);
+    memcpy(out->Minv, a->Minv, sizeof out->Minv);
+    out->frames = a->frames;
+    out->have_prev_device = a->have_prev_device;
+    memcpy(out->prev_device, a->prev_device, sizeof out->prev_device);
+}
+
+void dynem__acquirer_set_state(dynem_acquirer* a, const dynem__acquirer_state* st)
+{
+    set_correction(a, st->M, st->Minv);
+    a->frames = st->frames;
+    for (int i = 0; i < MAX_COLOUR_SLOTS; ++i) a->slots[i].used = false; /* frames of another time */
+    a->have_prev_device = st->have_prev_device != 0;
+    memcpy(a->prev_device, st->prev_device, sizeof a->prev_device);
+}
+
 void dynem_acquirer_reset(dynem_acquirer* a)
 {
     if (!a) return;

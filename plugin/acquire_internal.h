@@ -263,4 +263,19 @@ void dynem__em_forget_changes(dynem__em* em);
  * until the next submit_depth. */
 const uint32_t* dynem__acquirer_changed_texels(const dynem_acquirer* acq, uint32_t* count);
 
+/* What an acquirer state file holds besides the EM (em_file.c: dynem_acquirer_save/_load):
+ * enough that acquisition goes on as if it had never stopped. */
+typedef struct dynem__acquirer_state {
+    float M[16], Minv[16];   /* the colour correction (current → reference) and its inverse,
+                                column-major 4×4 on (r, g, b, 1), bit-exact */
+    uint32_t frames;         /* depth frames submitted so far (stats.index of the next) */
+    int have_prev_device;    /* the last depth frame's device position, for max_pose_jump */
+    float prev_device[3];
+} dynem__acquirer_state;
+
+void dynem__acquirer_get_state(const dynem_acquirer* acq, dynem__acquirer_state* out);
+/* Sets the state (checked by the caller: finite, M invertible with Minv its inverse) and
+ * empties the colour pairing ring (its frames belong to another time). */
+void dynem__acquirer_set_state(dynem_acquirer* acq, const dynem__acquirer_state* st);
+
 #endif

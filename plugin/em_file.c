@@ -217,3 +217,16 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
 }
 
 void dynem_em_free(void* p) { free(p); }
+
+/* Acquirer state files: being written (issue 16, item 4). */
+dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path)
+{
+    (void)acq, (void)path;
+    return dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "dynem_acquirer_save: not implemented yet");
+}
+
+dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path)
+{
+    (void)acq, (void)path;
+    return dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "dynem_acquirer_load: not implemented yet");
+}

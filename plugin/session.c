@@ -18,7 +18,7 @@
 #include <string.h>
 #include <time.h>
 
-typedef enum item_kind { ITEM_COLOUR, ITEM_DEPTH, ITEM_SET_ORIGIN, ITEM_RESET } item_kind;
+typedef enum item_kind { ITEM_COLOUR, ITEM_DEPTH, ITEM_SET_ORIGIN, ITEM_RESET, ITEM_SET_OBJECT } item_kind;
 
 typedef struct item {
     struct item* next;
@@ -28,6 +28,7 @@ typedef struct item {
     dynem_depth_frame depth;
     dynem_depth_image image;
     float origin[3];
+    int move;      /* ITEM_SET_OBJECT: dynem_object_move, or −1 = end the temporary translation */
     uint8_t* data; /* owned copy of the points, image rows or planes */
     size_t capacity;
 } item;
@@ -44,6 +45,14 @@ struct dynem_session {
     int needs_full_projection;
     int have_sh;
     dynem_session_lighting next;
+    /* temporary translation (set_object_position): the translated copy, its SH */
+    int translated;
+    float object_pos[3];
+    dynem_em_buffers tem;            /* allocated at first use (also permanent's scratch) */
+    dynem_sh_projector* tproj;       /* non-incremental: a translation moves every texel */
+    float (*tcoeffs)[3];
+    int have_tsh;
+    double tstamp;                   /* depth timestamp of the copy */
 
     /* lock: queue, free list, counters, worker state */
     pthread_mutex_t lock;
@@ -137,7 +146,8 @@ static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
 {
     dynem_session_lighting* l = &s->next;
     int b = s->d.bands;
-    memcpy(l->sh, s->coeffs, (size_t)b * b * sizeof *s->coeffs);
+    int tr = s->translated && s->have_tsh;
+    memcpy(l->sh, tr ? s->tcoeffs : s->coeffs, (size_t)b * b * sizeof *s->coeffs);
     if (s->d.window != DYNEM_SH_WINDOW_NONE) dynem_sh_window(b, l->sh, s->d.window, s->d.window_width, NULL);
     l->frame_index = fs->index;
     l->timestamp = fs->timestamp;
@@ -146,8 +156,65 @@ static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
         dynem_sh_bands_for_tolerance(b, (const float(*)[3])l->sh, s->d.band_tolerance, &l->shade_bands, NULL);
     dynem_acquirer_correction(s->acq, &l->correction);
     dynem_sh_stats ps;
-    if (dynem_sh_projector_stats(s->projector, &ps) == DYNEM_OK) l->covered_solid_angle = ps.covered_solid_angle;
+    if (dynem_sh_projector_stats(tr ? s->tproj : s->projector, &ps) == DYNEM_OK)
+        l->covered_solid_angle = ps.covered_solid_angle;
     dynem_engine_lighting_from_sh(b, (const float(*)[3])l->sh, &l->correction, &l->engine);
+    dynem_em_view em;
+    dynem_acquirer_em(s->acq, &em);
+    memcpy(l->em_origin, em.origin, sizeof l->em_origin);
+    memcpy(l->lighting_origin, tr ? s->object_pos : em.origin, sizeof l->lighting_origin);
+    l->translated = tr;
+}
+
+/* The translated-copy buffers (at the EM's size), allocated once. */
+static dynem_status ensure_translation_buffers(dynem_session* s, const dynem_em_view* em)
+{
+    if (s->tem.colour) return DYNEM_OK;
+    size_t n = (size_t)em->width * em->height;
+    s->tem = (dynem_em_buffers){.width = em->width, .height = em->height, .colour = malloc(n * 3 * sizeof(float)),
+                                .depth = malloc(n * sizeof(float)), .known = malloc(n)};
+    if (!s->tcoeffs) s->tcoeffs = calloc((size_t)s->d.bands * s->d.bands, sizeof *s->tcoeffs);
+    if (s->tem.colour && s->tem.depth && s->tem.known && s->tcoeffs) return DYNEM_OK;
+    free(s->tem.colour), free(s->tem.depth), free(s->tem.known);
+    s->tem = (dynem_em_buffers){0};
+    return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_set_object_position: out of memory");
+}
+
+/* The acquirer's EM translated to p into s->tem. */
+static dynem_status translate_em(dynem_session* s, const float p[3])
+{
+    dynem_em_view em;
+    dynem_status st = dynem_acquirer_em(s->acq, &em);
+    if (st == DYNEM_OK) st = ensure_translation_buffers(s, &em);
+    if (st != DYNEM_OK) return st;
+    dynem_translate_desc td = {.struct_size = sizeof td, .op = s->d.translate_operator};
+    return dynem_em_translate(&td, &em, p, &s->tem, NULL);
+}
+
+static dynem_em_view translated_view(const dynem_session* s)
+{
+    dynem_em_view v = {.width = s->tem.width, .height = s->tem.height, .colour = s->tem.colour,
+                       .depth = s->tem.depth, .known = s->tem.known, .known_count = s->tem.known_count};
+    memcpy(v.origin, s->tem.origin, sizeof v.origin);
+    return v;
+}
+
+/* The temporary translation's copy and SH made anew (timestamp ts). */
+static dynem_status refresh_translation(dynem_session* s, double ts)
+{
+    dynem_status st = translate_em(s, s->object_pos);
+    if (st != DYNEM_OK) return st;
+    if (!s->tproj) {
+        dynem_sh_projector_desc pd = {.struct_size = sizeof pd, .width = s->tem.width, .height = s->tem.height,
+                                      .bands = s->d.bands, .level = 1};
+        if ((st = dynem_sh_projector_create(&pd, &s->tproj)) != DYNEM_OK) return st;
+    }
+    dynem_em_view v = translated_view(s);
+    s->have_tsh = 0;
+    if (v.known_count == 0) return DYNEM_OK; /* nothing to light with yet */
+    if ((st = dynem_sh_projector_project(s->tproj, &v, s->tcoeffs)) != DYNEM_OK) return st;
+    s->have_tsh = 1, s->tstamp = ts;
+    return DYNEM_OK;
 }
 
 /* After the acquirer processed a depth frame: SH, snapshot, counters. */
@@ -161,8 +228,13 @@ static dynem_status after_depth(dynem_session* s)
         double t0 = now_ms();
         int updated;
         st = update_sh(s, &updated);
+        double period = s->d.translate_period > 0 ? s->d.translate_period : 0.5;
+        if (st == DYNEM_OK && s->translated && (!s->have_tsh || fs.timestamp - s->tstamp >= period)) {
+            st = refresh_translation(s, fs.timestamp);
+            updated = 1;
+        }
         sh_ms = now_ms() - t0;
-        if (updated) derive_lighting(s, &fs);
+        if (updated && (s->have_sh || s->have_tsh)) derive_lighting(s, &fs);
     }
     s->next.stats = fs;
     memcpy(s->next.stage_ms, fs.stage_ms, sizeof fs.stage_ms);
@@ -199,7 +271,52 @@ static void apply_reset(dynem_session* s)
     dynem_acquirer_reset(s->acq);
     s->needs_full_projection = 1;
     s->have_sh = 0;
+    s->translated = 0, s->have_tsh = 0;
     publish(s);
+}
+
+/* Publishes the lighting for the current mode now, if there is any (the stats and stage
+ * times stay the last frame's). */
+static void republish(dynem_session* s)
+{
+    if (!s->have_sh && !(s->translated && s->have_tsh)) return;
+    dynem_frame_stats fs = s->next.stats;
+    derive_lighting(s, &fs);
+    s->next.frame_index = fs.index, s->next.timestamp = fs.timestamp;
+    publish(s);
+}
+
+static dynem_status apply_set_object(dynem_session* s, const float p[3], int move)
+{
+    dynem_status st = DYNEM_OK;
+    if (move < 0) { /* back to the EM's own lighting */
+        s->translated = 0, s->have_tsh = 0;
+        republish(s);
+        return DYNEM_OK;
+    }
+    dynem_em_view em;
+    dynem_acquirer_em(s->acq, &em);
+    if (move == DYNEM_MOVE_PERMANENT) {
+        s->translated = 0, s->have_tsh = 0;
+        if (em.known_count == 0) return apply_set_origin(s, p); /* nothing to carry over */
+        if ((st = translate_em(s, p)) != DYNEM_OK) return st;
+        dynem_em_view v = translated_view(s);
+        if ((st = dynem_acquirer_set_em(s->acq, &v)) != DYNEM_OK) return st;
+        s->needs_full_projection = 1;
+        int updated = 0;
+        s->have_sh = 0;
+        if ((st = update_sh(s, &updated)) != DYNEM_OK) return st;
+        republish(s);
+        return DYNEM_OK;
+    }
+    memcpy(s->object_pos, p, sizeof s->object_pos);
+    s->translated = 1;
+    if ((st = refresh_translation(s, s->next.stats.timestamp)) != DYNEM_OK) {
+        s->translated = 0, s->have_tsh = 0;
+        return st;
+    }
+    republish(s);
+    return DYNEM_OK;
 }
 
 static dynem_status process_item(dynem_session* s, const item* it)
@@ -209,6 +326,7 @@ static dynem_status process_item(dynem_session* s, const item* it)
     case ITEM_DEPTH: return it->is_image ? process_depth_image(s, &it->image) : process_depth(s, &it->depth);
     case ITEM_SET_ORIGIN: return apply_set_origin(s, it->origin);
     case ITEM_RESET: apply_reset(s); return DYNEM_OK;
+    case ITEM_SET_OBJECT: return apply_set_object(s, it->origin, it->move);
     }
     return DYNEM_ERROR_INTERNAL;
 }
@@ -489,6 +607,29 @@ dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3])
     return DYNEM_OK;
 }
 
+dynem_status dynem_session_set_object_position(dynem_session* s, const float position[3], dynem_object_move mode)
+{
+    const char* fn = "dynem_session_set_object_position";
+    if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: session is NULL", fn);
+    if (position && mode != DYNEM_MOVE_TEMPORARY && mode != DYNEM_MOVE_PERMANENT)
+        return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: mode %d is neither TEMPORARY nor PERMANENT", fn,
+                           (int)mode);
+    for (int k = 0; position && k < 3; ++k)
+        if (!(fabsf(position[k]) <= 1e6f))
+            return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "%s: position[%d] = %g is not finite or beyond 1e6 m", fn, k, (double)position[k]);
+    float p[3] = {0, 0, 0};
+    if (position) memcpy(p, position, sizeof p);
+    int move = position ? (int)mode : -1;
+    if (s->d.synchronous) return apply_set_object(s, p, move);
+    item* it = take_item(s, ITEM_SET_OBJECT, 0);
+    if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    memcpy(it->origin, p, sizeof it->origin);
+    it->move = move;
+    enqueue(s, it);
+    return DYNEM_OK;
+}
+
 dynem_status dynem_session_reset(dynem_session* s)
 {
     if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_reset: session is NULL");
@@ -497,6 +638,29 @@ dynem_status dynem_session_reset(dynem_session* s)
     if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_reset: out of memory");
     enqueue(s, it);
     return DYNEM_OK;
+}
+
+dynem_status dynem_session_save(dynem_session* s, const char* path)
+{
+    if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_save: session is NULL");
+    dynem_session_flush(s); /* the worker is idle now: the acquirer is the caller's */
+    return dynem_acquirer_save(s->acq, path);
+}
+
+dynem_status dynem_session_load(dynem_session* s, const char* path)
+{
+    if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_load: session is NULL");
+    dynem_session_flush(s);
+    dynem_status st = dynem_acquirer_load(s->acq, path);
+    if (st != DYNEM_OK) return st;
+    s->translated = 0, s->have_tsh = 0;
+    s->needs_full_projection = 1;
+    s->have_sh = 0;
+    int updated = 0;
+    st = update_sh(s, &updated);
+    if (updated) republish(s);
+    else publish(s); /* an empty EM: no lighting (as after reset) */
+    return st;
 }
 
 dynem_status dynem_session_flush(dynem_session* s)
@@ -595,6 +759,9 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_session_desc* i
     if (d->sh_level < 0 || d->sh_level > 4096)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.sh_level %d outside [0, 4096]", fn,
                            d->sh_level);
+    if ((unsigned)d->translate_operator > DYNEM_TRANSLATE_GARDNER || !(d->translate_period >= 0 && d->translate_period < 1e9))
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.translate_operator %d / translate_period %g invalid",
+                           fn, (int)d->translate_operator, d->translate_period);
     if (d->queue_depth < 1 || d->queue_depth > DYNEM_SESSION_MAX_QUEUE)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.queue_depth %d outside [1, %d]", fn,
                            d->queue_depth, DYNEM_SESSION_MAX_QUEUE);
@@ -654,8 +821,10 @@ void dynem_session_destroy(dynem_session* s)
     free_item_list(s->head);
     free_item_list(s->free_items);
     dynem_sh_projector_destroy(s->projector);
+    dynem_sh_projector_destroy(s->tproj);
     dynem_acquirer_destroy(s->acq);
-    free(s->coeffs);
+    free(s->coeffs), free(s->tcoeffs);
+    free(s->tem.colour), free(s->tem.depth), free(s->tem.known);
     pthread_cond_destroy(&s->idle);
     pthread_cond_destroy(&s->work);
     pthread_mutex_destroy(&s->snap_lock);

@@ -101,7 +101,7 @@ dynem_status dynem__sh_coarse_create(const dynem_sh_projector_desc* d, int B, in
                    : st;
     }
     p->coarse->weight = p->cphi;
-    if (p->fdist) p->coarse->fill_rgb = p->cfill, p->coarse->fill_changed = p->cdirty;
+    if (p->fdist) p->coarse->fill_rgb = p->cfill;
     for (int v = 0; v < p->H; ++v) p->solid[v] = fine_row_solid_angle(p->W, p->H, v);
     for (int cv = 0; cv < p->ch; ++cv) {
         double s = 0.0;
@@ -217,11 +217,10 @@ typedef struct detect {
 
 static void pending_push(dynem_sh_projector* p, uint32_t c);
 
-/* cdirty flags: in the pending ring; coverage grew in this update; in clist; fill colour
- * changed in this update. The inner projector's fill_changed is cdirty itself: it only
- * looks at listed cells, whose other flags are clear by then except PENDING (a cell
- * queued again meanwhile: its fill cell is refreshed for nothing, which is harmless) */
-enum { CELL_PENDING = 1, CELL_GREW = 2, CELL_LISTED = 4, CELL_FILL_CHANGED = 8 };
+/* cdirty flags: in the pending ring; coverage grew in this update; in clist. (A cell whose
+ * fill colour changed is listed like any changed cell: the inner projector takes a listed
+ * source to have new colours, its fill colour included.) */
+enum { CELL_PENDING = 1, CELL_GREW = 2, CELL_LISTED = 4 };
 
 /* Whether source g (row v, column u) has a 4-neighbour that is not a source: the exact
  * fill copies such edge texels into the holes, so they give a cell's fill colour. Read
@@ -318,7 +317,6 @@ static int store_cell(dynem_sh_projector* p, uint32_t c, const cell_value* r)
     if (r->known == p->cknown[c] && r->phi == p->cphi[c] && !memcmp(r->colour, col, sizeof r->colour) &&
         !memcmp(r->fill, fill, sizeof r->fill))
         return 0;
-    if (memcmp(fill, r->fill, sizeof r->fill)) p->cdirty[c] |= CELL_FILL_CHANGED;
     memcpy(fill, r->fill, sizeof r->fill);
     double omega = p->csolid[c / (uint32_t)p->cw];
     p->n_src += (int64_t)r->known - p->cknown[c];
@@ -455,7 +453,6 @@ dynem_status dynem__sh_coarse_update(dynem_sh_projector* p, const dynem_em_view*
     for (size_t j = 0; j < k; ++j) p->cdirty[p->clist[j]] &= (uint8_t)~CELL_LISTED;
     dynem_em_view cv = cell_view(p);
     dynem_status st = dynem_sh_projector_update(p->coarse, &cv, p->clist, k, coeffs);
-    for (size_t j = 0; j < k; ++j) p->cdirty[p->clist[j]] &= (uint8_t)~CELL_FILL_CHANGED;
     p->has_state = p->coarse->has_state;
     return st;
 }

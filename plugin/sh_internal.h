@@ -73,8 +73,6 @@ struct dynem_sh_projector {
                              the coarse level on its inner projector: the covered fraction) */
     const float* fill_rgb; /* W*H*3 or NULL (= the EM's colour): the colour a filled texel
                              takes from its source (the coarse level's edge colour) */
-    const uint8_t* fill_changed; /* W*H with fill_rgb: nonzero = the texel's fill_rgb changed
-                             since the last call (update() then refreshes its fill cell) */
     /* coarse level (sh_coarse.c; factor > 1): only W, H, B, incremental, has_state,
      * solid, divm/divk and the fields below are set; `coarse` projects the cells */
     int factor, shift;    /* factor = 1 << shift */

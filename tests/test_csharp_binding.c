@@ -75,9 +75,11 @@ enum { DW = 112, DH = 86, CW = 160, CH = 120, EM_W = 200, EM_H = 100, BANDS = 3,
                                  V(unity_light_forward) V(main_light_colour) V(arcore_colour_correction)            \
                                      V(arcore_sh) V(webxr_sh))                                                      \
     S(dynem_session_desc, F(struct_size) N(acquirer) F(bands) F(band_tolerance) E(window) F(window_width)           \
-                              F(synchronous) F(queue_depth) F(sh_level))                                            \
+                              F(synchronous) F(queue_depth) F(sh_level) E(translate_operator)                       \
+                                  F(translate_period))                                                              \
     S(dynem_session_lighting, F(struct_size) F(version) F(frame_index) F(timestamp) F(bands) F(shade_bands) V2(sh)  \
-                                  N(correction) F(covered_solid_angle) N(engine) N(stats) V(stage_ms) F(checksum))  \
+                                  N(correction) F(covered_solid_angle) N(engine) N(stats) V(stage_ms)               \
+                                      V(lighting_origin) V(em_origin) F(translated) F(checksum))                    \
     S(dynem_session_stats, F(struct_size) F(colour_pushed) F(depth_pushed) F(depth_processed) F(depth_accepted)    \
                                F(depth_dropped) F(colour_dropped) F(failed) F(queued_depth) E(last_failure)         \
                                    V(last_failure_message))                                                         \
@@ -111,7 +113,9 @@ enum { DW = 112, DH = 86, CW = 160, CH = 120, EM_W = 200, EM_H = 100, BANDS = 3,
     X(ShWindowKind, None, DYNEM_SH_WINDOW_NONE) X(ShWindowKind, Lanczos, DYNEM_SH_WINDOW_LANCZOS)                 \
     X(ShWindowKind, Hann, DYNEM_SH_WINDOW_HANN) X(ShWindowKind, Auto, DYNEM_SH_WINDOW_AUTO)                       \
     X(UnityEvent, Create, DYNEM_UNITY_EVENT_CREATE) X(UnityEvent, Draw, DYNEM_UNITY_EVENT_DRAW)                   \
-    X(UnityEvent, Release, DYNEM_UNITY_EVENT_RELEASE)
+    X(UnityEvent, Release, DYNEM_UNITY_EVENT_RELEASE)                                                             \
+    X(TranslateOperator, Reproject, DYNEM_TRANSLATE_REPROJECT) X(TranslateOperator, Gardner, DYNEM_TRANSLATE_GARDNER) \
+    X(ObjectMove, Temporary, DYNEM_MOVE_TEMPORARY) X(ObjectMove, Permanent, DYNEM_MOVE_PERMANENT)
 
 /* The class of a C number or pointer, as the table writes it: b uint8/char, i int32,
  * u uint32, l int64, q uint64, f float, d double, p pointer; '?' for anything else.

@@ -711,6 +711,114 @@ static void test_set_origin_between_pushes(void** state)
     assert_int_equal(l[0].frame_index, l[1].frame_index);
 }
 
+/* The SH of the acquirer's EM translated to p (an independent translation and a fresh
+ * projection through the public calls). */
+static void translated_projection(const dynem_acquirer* a, const float p[3], float (*coeffs)[3],
+                                  dynem_em_buffers* keep)
+{
+    dynem_em_view em;
+    assert_int_equal(dynem_acquirer_em(a, &em), DYNEM_OK);
+    size_t n = (size_t)em.width * em.height;
+    dynem_em_buffers b = {.width = em.width, .height = em.height, .colour = malloc(n * 12), .depth = malloc(n * 4),
+                          .known = malloc(n)};
+    dynem_translate_desc td = {.struct_size = sizeof td};
+    assert_int_equal(dynem_em_translate(&td, &em, p, &b, NULL), DYNEM_OK);
+    dynem_em_view v = {.width = b.width, .height = b.height, .colour = b.colour, .depth = b.depth, .known = b.known,
+                       .known_count = b.known_count};
+    dynem_sh_projector_desc pd = {.width = em.width, .height = em.height, .bands = BANDS, .level = 1};
+    dynem_sh_projector* pr;
+    assert_int_equal(dynem_sh_projector_create(&pd, &pr), DYNEM_OK);
+    assert_int_equal(dynem_sh_projector_project(pr, &v, coeffs), DYNEM_OK);
+    dynem_sh_projector_destroy(pr);
+    if (keep) *keep = b;
+    else free(b.colour), free(b.depth), free(b.known);
+}
+
+/* set_object_position: a temporary translation lights from a translated copy (made at
+ * once and after every accepted frame with a tiny period), the EM keeps its origin and
+ * its frames; ending it gives the EM's own lighting back; a permanent one replaces the EM
+ * with its translation. Worker and synchronous sessions publish the same bytes. */
+static void test_object_position(void** state)
+{
+    (void)state;
+    dynem_session_lighting last[2];
+    for (int mode = 0; mode < 2; ++mode) {
+        dynem_session_desc d = session_desc(mode == 0, FRAMES);
+        d.translate_period = 1e-9; /* every accepted frame */
+        dynem_session* s = NULL;
+        assert_int_equal(dynem_session_create(context, &d, &s), DYNEM_OK);
+        const float* o = d.acquirer.origin;
+        float p[3] = {o[0] + 0.1f, o[1], o[2] - 0.05f};
+        float want[BANDS * BANDS][3];
+        for (int i = 0; i < 10; ++i) push_frame(s, i);
+        assert_int_equal(dynem_session_set_object_position(s, p, DYNEM_MOVE_TEMPORARY), DYNEM_OK);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        dynem_session_lighting l = lighting_of(s);
+        assert_int_equal(l.translated, 1);
+        assert_memory_equal(l.lighting_origin, p, sizeof p);
+        assert_memory_equal(l.em_origin, o, sizeof l.em_origin);
+        assert_true(checksum_ok(&l));
+        translated_projection(dynem_session_acquirer(s), p, want, NULL);
+        assert_true(max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS) < 1e-6);
+        float here[BANDS * BANDS][3]; /* and it is not the EM's own lighting */
+        full_projection((dynem_acquirer*)dynem_session_acquirer(s), here);
+        assert_true(max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])here, BANDS * BANDS) > 1e-3);
+        for (int i = 10; i < 16; ++i) push_frame(s, i); /* the EM goes on at its origin */
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        l = lighting_of(s);
+        dynem_em_view em;
+        assert_int_equal(dynem_acquirer_em(dynem_session_acquirer(s), &em), DYNEM_OK);
+        assert_memory_equal(em.origin, o, sizeof em.origin);
+        translated_projection(dynem_session_acquirer(s), p, want, NULL);
+        assert_int_equal(l.translated, 1);
+        assert_true(max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS) < 1e-6);
+        assert_int_equal(dynem_session_set_object_position(s, NULL, DYNEM_MOVE_TEMPORARY), DYNEM_OK);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        l = lighting_of(s);
+        full_projection((dynem_acquirer*)dynem_session_acquirer(s), want);
+        assert_int_equal(l.translated, 0);
+        assert_memory_equal(l.lighting_origin, o, sizeof l.lighting_origin);
+        assert_true(max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS) < 1e-5);
+        /* permanent: the EM becomes its translation; acquisition goes on from p */
+        dynem_em_buffers b;
+        translated_projection(dynem_session_acquirer(s), p, want, &b);
+        assert_int_equal(dynem_session_set_object_position(s, p, DYNEM_MOVE_PERMANENT), DYNEM_OK);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        assert_int_equal(dynem_acquirer_em(dynem_session_acquirer(s), &em), DYNEM_OK);
+        assert_memory_equal(em.origin, p, sizeof p);
+        assert_int_equal(em.known_count, b.known_count);
+        assert_memory_equal(em.known, b.known, (size_t)EMW * EMH);
+        assert_memory_equal(em.colour, b.colour, sizeof(float) * 3 * EMW * EMH);
+        free(b.colour), free(b.depth), free(b.known);
+        l = lighting_of(s);
+        assert_int_equal(l.translated, 0);
+        assert_memory_equal(l.lighting_origin, p, sizeof p);
+        assert_true(max_rel_diff((const float(*)[3])l.sh, (const float(*)[3])want, BANDS * BANDS) < 1e-5);
+        for (int i = 16; i < 22; ++i) push_frame(s, i);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        last[mode] = lighting_of(s);
+        dynem_session_stats st = stats_of(s);
+        assert_int_equal(st.failed, 0);
+        dynem_session_destroy(s);
+    }
+    assert_memory_equal(last[0].sh, last[1].sh, sizeof last[0].sh);
+    assert_int_equal(last[0].frame_index, last[1].frame_index);
+    /* bad input: nothing queued, nothing changed */
+    dynem_session* s = session_new(NULL, 1, 0);
+    float nan3[3] = {0, NAN, 0}, ok3[3] = {0, 0, 0};
+    assert_int_equal(dynem_session_set_object_position(s, nan3, DYNEM_MOVE_TEMPORARY), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_session_set_object_position(s, ok3, (dynem_object_move)7), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(dynem_session_set_object_position(NULL, ok3, DYNEM_MOVE_TEMPORARY), DYNEM_ERROR_INVALID_ARGUMENT);
+    dynem_session_lighting l = {.struct_size = sizeof l};
+    assert_int_equal(dynem_session_lighting_get(s, &l), DYNEM_ERROR_NO_DATA);
+    dynem_session_destroy(s);
+    dynem_session_desc bd = session_desc(1, 0);
+    bd.translate_period = -1;
+    assert_int_equal(dynem_session_create(context, &bd, &s), DYNEM_ERROR_INVALID_ARGUMENT);
+    bd.translate_period = 0, bd.translate_operator = (dynem_translate_operator)5;
+    assert_int_equal(dynem_session_create(context, &bd, &s), DYNEM_ERROR_INVALID_ARGUMENT);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -722,6 +830,7 @@ int main(void)
         cmocka_unit_test(test_four_threads),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_set_origin_between_pushes),
+        cmocka_unit_test(test_object_position),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }

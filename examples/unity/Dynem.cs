@@ -199,7 +199,12 @@ namespace Dynem
         public int synchronous;
         public int queue_depth;
         public int sh_level;                     // 0 = DYNEM_SH_LEVEL_DEFAULT (exact), 4 = DYNEM_SH_LEVEL_FAST
+        public TranslateOperator translate_operator; // how SetObjectPosition translates the EM
+        public double translate_period;          // temporary translation: s of depth time between copies; 0 = 0.5
     }
+
+    public enum TranslateOperator : int { Reproject = 0, Gardner }
+    public enum ObjectMove : int { Temporary = 0, Permanent }
 
     [StructLayout(LayoutKind.Sequential)]
     public unsafe struct SessionLighting
@@ -218,6 +223,9 @@ namespace Dynem
         public EngineLighting engine;
         public FrameStats stats;
         public fixed double stage_ms[7];
+        public fixed float lighting_origin[3];  // the point the lighting is for
+        public fixed float em_origin[3];
+        public int translated;                   // 1 while a temporary translation lights the object
         public ulong checksum;
     }
 
@@ -288,6 +296,7 @@ namespace Dynem
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_push_depth_image(Session s, ref DepthImage image);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_set_origin(Session s, float* origin3);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_reset(Session s);
+        [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_set_object_position(Session s, float* position3, ObjectMove mode);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_flush(Session s);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_lighting_get(Session s, ref SessionLighting l);
         [DllImport(Library, CallingConvention = C)] public static extern Status dynem_session_stats_get(Session s, ref SessionStats stats);
@@ -415,6 +424,21 @@ namespace Dynem
             float* o = stackalloc float[3];
             o[0] = x; o[1] = y; o[2] = z;
             Native.Check(Native.dynem_session_set_origin(this, o), "dynem_session_set_origin");
+        }
+
+        // Lights the object at (x, y, z) (world, metres): Temporary keeps the EM where it is,
+        // Permanent moves it there. ClearObjectPosition ends a temporary translation.
+        public void SetObjectPosition(float x, float y, float z, ObjectMove mode)
+        {
+            float* p = stackalloc float[3];
+            p[0] = x; p[1] = y; p[2] = z;
+            Native.Check(Native.dynem_session_set_object_position(this, p, mode), "dynem_session_set_object_position");
+        }
+
+        public void ClearObjectPosition()
+        {
+            Native.Check(Native.dynem_session_set_object_position(this, null, ObjectMove.Temporary),
+                         "dynem_session_set_object_position");
         }
 
         public void Reset() { Native.Check(Native.dynem_session_reset(this), "dynem_session_reset"); }

@@ -276,6 +276,14 @@ DYNEM_API dynem_status dynem_acquirer_changed_texels(const dynem_acquirer* acq, 
 /* Moves the EM origin: the EM is cleared (its depths are relative to the old origin);
  * the correction matrix and reference colour space are kept. */
 DYNEM_API dynem_status dynem_acquirer_set_origin(dynem_acquirer* acq, const float origin[3]);
+/* Replaces the EM with em (the acquirer's size; colour, depth and known all given): its
+ * origin, and for every known texel its colour (finite, ≥ 0) and depth (finite, > 0;
+ * unknown texels are stored as zeros) — e.g. a translated EM (dynem/translate.h) or one
+ * read from a file. The correction, the reference colour space and the frame counter are
+ * kept; the changed list is emptied (an SH projector must project the new EM in full).
+ * Bad input: DYNEM_ERROR_INVALID_ARGUMENT with the texel named, nothing changed. em may
+ * be the acquirer's own view only if unchanged (a no-op then). */
+DYNEM_API dynem_status dynem_acquirer_set_em(dynem_acquirer* acq, const dynem_em_view* em);
 /* Clears EM, colour buffer, correction (back to identity) and frame count. */
 DYNEM_API void dynem_acquirer_reset(dynem_acquirer* acq);
 
@@ -307,6 +315,21 @@ DYNEM_API dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, i
                                          float** out_colour, float** out_depth, uint8_t** out_known,
                                          float origin[3]);
 DYNEM_API void dynem_em_free(void* p);
+
+/* Acquirer state files (plugin/em_file.c): the EM file above (readable by
+ * dynem_em_read_exr) with the state that lets acquisition go on as if it had never
+ * stopped — a format version, the colour correction in both directions (bit-exact), the
+ * frame counter and the last device position. save writes atomically: a temporary file in
+ * the same directory, fsync, rename over path (a crash leaves the old file or the new one,
+ * never a torn one). load checks every field (version, EM size = the acquirer's, channels,
+ * values: known texels with finite colour ≥ 0 and depth > 0, an invertible correction whose
+ * inverse matches, finite origin and device position) and refuses a truncated, corrupt,
+ * mismatched or other-version file with DYNEM_ERROR_FORMAT (DYNEM_ERROR_IO when it cannot
+ * be read) and a message naming the file and the field, leaving the acquirer unchanged;
+ * on success the EM, origin and state are replaced (the pairing ring is emptied; an SH
+ * projector must project the EM in full). */
+DYNEM_API dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path);
+DYNEM_API dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path);
 
 #ifdef __cplusplus
 }

@@ -76,6 +76,7 @@
 #include "dynem/engine.h"
 #include "dynem/render.h"
 #include "dynem/sh.h"
+#include "dynem/translate.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -103,7 +104,22 @@ typedef struct dynem_session_desc {
                                         full-resolution projection); DYNEM_SH_LEVEL_FAST (4) or
                                         2^k: cells of 2^k × 2^k texels, less state at a larger
                                         error (docs/SH.md); outside [0, 4096]: INVALID_ARGUMENT */
+    dynem_translate_operator translate_operator; /* how set_object_position translates the EM
+                                        (dynem/translate.h): 0 = depth reprojection, or
+                                        Gardner et al.'s operator (the baseline) */
+    double translate_period;         /* temporary translation: the translated copy is made anew
+                                        after an accepted frame at least this many seconds (of
+                                        depth timestamps) after the last one; 0 = 0.5 s; < 0 or
+                                        NaN: INVALID_ARGUMENT */
 } dynem_session_desc;
+
+/* How dynem_session_set_object_position moves the lighting (paper §6.2). */
+typedef enum dynem_object_move {
+    DYNEM_MOVE_TEMPORARY = 0, /* the EM keeps its origin and keeps receiving frames there; the
+                                 lighting comes from a translated copy (desc.translate_period) */
+    DYNEM_MOVE_PERMANENT = 1  /* the EM itself is translated to the position and acquisition
+                                 goes on from there (what the new origin cannot see is lost) */
+} dynem_object_move;
 
 /* Per-stage times of the last depth frame, indices into lighting.stage_ms: the
  * acquirer's stages 1–6 (dynem/acquire.h) and the SH update. */
@@ -133,7 +149,12 @@ typedef struct dynem_session_lighting {
     dynem_engine_lighting engine;    /* dynem_engine_lighting_from_sh(bands, sh, &correction):
                                         Unity SH L2, main light, ARCore and WebXR values (dynem/engine.h) */
     dynem_frame_stats stats;         /* the last processed depth frame (may be a rejected one) */
-    double stage_ms[DYNEM_SESSION_STAGE_COUNT]; /* that frame's stage times */
+    double stage_ms[DYNEM_SESSION_STAGE_COUNT]; /* that frame's stage times (SH includes the
+                                        temporary translation when it was made anew) */
+    float lighting_origin[3];        /* world point the lighting is for: the object position of
+                                        a temporary translation, else em_origin */
+    float em_origin[3];              /* the EM's origin */
+    int translated;                  /* 1 while a temporary translation lights the object */
     uint64_t checksum;               /* FNV-1a 64 of the bytes before this field, as written by
                                         the worker (lets a reader check that nothing is torn) */
 } dynem_session_lighting;
@@ -173,6 +194,25 @@ DYNEM_API dynem_status dynem_session_push_depth_image(dynem_session* s, const dy
  * |component| ≤ 1e6 m. */
 DYNEM_API dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3]);
 DYNEM_API dynem_status dynem_session_reset(dynem_session* s);
+/* Producer thread. Queued in order with the frames (worker mode). Lights the object at
+ * `position` (world, finite, each |component| ≤ 1e6 m) by translating the EM there
+ * (desc.translate_operator): DYNEM_MOVE_TEMPORARY keeps the EM and lights from a
+ * translated copy, made now and anew at most every desc.translate_period of depth time
+ * after accepted frames (a translation moves every texel, so the copy's SH is projected in
+ * full each time: ~10 + 10 ms at 2000×1000, docs/TRANSLATE.md); DYNEM_MOVE_PERMANENT
+ * translates the EM itself (dynem_acquirer_set_em) and re-projects its SH. position NULL
+ * ends a temporary translation (the lighting is the EM's again). The snapshot is
+ * published at once when there is lighting. */
+DYNEM_API dynem_status dynem_session_set_object_position(dynem_session* s, const float position[3],
+                                                         dynem_object_move mode);
+/* Producer thread. Waits for the queued work (as flush), then saves the session's EM and
+ * acquisition state (dynem_acquirer_save: atomic) or loads them (dynem_acquirer_load: the
+ * file is checked in full first; on any error the session is unchanged). After a load the
+ * SH are projected in full and the lighting published (a temporary translation ends), so
+ * a session restarted from a file and fed the rest of a recording gives the lighting of
+ * one uninterrupted run. */
+DYNEM_API dynem_status dynem_session_save(dynem_session* s, const char* path);
+DYNEM_API dynem_status dynem_session_load(dynem_session* s, const char* path);
 /* Producer thread. Blocks until the queue is empty and the worker idle. */
 DYNEM_API dynem_status dynem_session_flush(dynem_session* s);
 

@@ -82,9 +82,10 @@ typedef struct dynem_sh_projector_desc {
                                stores distances in a byte; larger: INVALID_ARGUMENT);
                                0 = 50; < 0 = no fill */
     int incremental;        /* nonzero: keep state so dynem_sh_projector_update() works (at
-                               level 1 about 4–5 bytes per texel: the fill map, with the
-                               fill sources as 2-byte offsets when fill_radius ≤ 127 (4-byte
-                               indices above), and each 128-texel segment's contribution;
+                               level 1 about 4–5 bytes per texel at 5 bands: the fill map,
+                               with the fill sources as 2-byte offsets when fill_radius ≤ 127
+                               (4-byte indices above), and each 128-texel segment's
+                               contribution ((2B−1)·3 floats: 2.9 bytes per texel at 16 bands);
                                plus the update's queues, in use as far as its largest
                                change; at a coarse level see below); zero:
                                dynem_sh_projector_project only (fastest, ~1 byte/texel
@@ -170,15 +171,17 @@ DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const d
  * `changed` (n indices v*W+u, duplicates allowed) in the view's colour/known — every other
  * texel must be unchanged since the last project/update call; a listed source is taken
  * to have a new colour. The result is the projection of the current EM, as project()
- * gives it (to float rounding; no drift accumulates). Level 1: the fill map of the last
+ * gives it (to float rounding: only the double additions of the segments' differences
+ * round, and their bound triggers a re-projection, see resync_drift). Level 1: the fill map of the last
  * projection is repaired in place, exactly (the cells of removed sources are cleared and
  * re-grown, new sources relax their neighbourhood; when sources come or go by more than
  * an eighth of the EM, the whole map is recomputed instead), and the EM's rows are cut
  * into segments of 128 texels, each keeping its contribution: the segments holding a
- * changed texel, a texel whose fill source moved, or a texel filled from a segment with a
- * recoloured source are re-evaluated from the EM and their difference added in double.
- * Cost O(k + relabelled texels + 128 × dirty segments), however the changes are spread
- * over the EM. Re-projects every resync_interval updates or when the rounding bound
+ * changed texel or a texel whose fill source moved, and the segments whose box of fill
+ * sources (rows × segments) covers a segment with a recoloured source that borders a
+ * non-source, are re-evaluated from the EM and their difference added in double. Cost
+ * O(k + relabelled texels + 128 × dirty segments + H × segments per row), however the
+ * changes are spread over the EM. Re-projects every resync_interval updates or when the rounding bound
  * exceeds resync_drift. At a coarse level the same runs on the cells ("Coarse level"
  * above), after the changed texels' cells are rebuilt; a texel that stops being a source
  * makes the update rebuild every cell (the coverage map cannot be lowered back in place;
