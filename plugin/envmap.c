@@ -55,28 +55,13 @@
 
 #define PI_F 3.14159265358979f
 
-/* atan2 from Abramowitz & Stegun 4.4.49 (|error| ≤ 2e-8 on [0, 1]) plus octant
- * folding: ~5× faster than libm's and accurate to float precision. */
-static inline float fast_atan2(float y, float x)
-{
-    float ax = fabsf(x), ay = fabsf(y);
-    float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
-    float a = mn / (mx > 0 ? mx : 1.f), s = a * a;
-    float r = a * (1.f + s * (-0.3333314528f + s * (0.1999355085f + s * (-0.1420889944f +
-              s * (0.1065626393f + s * (-0.0752896400f + s * (0.0429096138f + s * (-0.0161657367f +
-              s * 0.0028662257f))))))));
-    r = ay > ax ? 0.5f * PI_F - r : r;
-    r = x < 0 ? PI_F - r : r;
-    return y < 0 ? -r : r;
-}
-
-float dynem__atan2(float y, float x) { return fast_atan2(y, x); }
+float dynem__atan2(float y, float x) { return dynem__fast_atan2(y, x); }
 
 static inline int32_t texel_of(int width, int height, const float d[3])
 {
-    float phi = fast_atan2(d[0], d[2]);
+    float phi = dynem__fast_atan2(d[0], d[2]);
     if (phi < 0) phi += 2 * PI_F;
-    float theta = fast_atan2(sqrtf(d[0] * d[0] + d[2] * d[2]), d[1]);
+    float theta = dynem__fast_atan2(sqrtf(d[0] * d[0] + d[2] * d[2]), d[1]);
     int u = (int)(phi * (width / (2 * PI_F)));
     int v = (int)(theta * (height / PI_F));
     if (u >= width) u -= width;
@@ -133,9 +118,9 @@ static void locate(int n, const float* restrict xyz, const float* restrict depth
         float ux = dx * inv, uy = dy * inv, uz = dz * inv;
         along[i] = Dx * ux + Dy * uy + Dz * uz;
         range[i] = r;
-        float phi = fast_atan2(ux, uz);
+        float phi = dynem__fast_atan2(ux, uz);
         phi = phi < 0 ? phi + 2 * PI_F : phi;
-        float theta = fast_atan2(sqrtf(ux * ux + uz * uz), uy);
+        float theta = dynem__fast_atan2(sqrtf(ux * ux + uz * uz), uy);
         const float uf = phi * su, vf = theta * sv;
         uv[i] = uf, uv[n + i] = vf;
         int u = (int)uf, v = (int)vf;
@@ -624,7 +609,8 @@ __attribute__((noinline)) static void draw_blocks(const update_ctx* x, const dyn
 static inline bool any_of_8(const uint8_t* bytes, int i0, int n, uint64_t mask)
 {
     uint64_t word = 0;
-    memcpy(&word, bytes + i0, (size_t)(n - i0 < 8 ? n - i0 : 8));
+    if (n - i0 >= 8) memcpy(&word, bytes + i0, 8); /* (a copy of a variable length is a call) */
+    else memcpy(&word, bytes + i0, (size_t)(n - i0));
     return (word & mask) != 0;
 }
 
@@ -640,35 +626,37 @@ static inline void drop_links(uint8_t* links, int w, int i)
 
 __attribute__((noinline)) static void erode_clip_borders(dynem__rgbd* im, const uint8_t* clipped)
 {
-    const int w = im->width, h = im->height, n = w * h;
-    for (int i0 = 0; i0 < n; i0 += 8) {
-        if (!any_of_8(clipped, i0, n, ~(uint64_t)0)) continue;
-        for (int i = i0; i < i0 + 8 && i < n; ++i) {
-            if (!clipped[i]) continue;
-            const int x = i % w, y = i / w;
-            const int nb[4] = {x > 0 ? i - 1 : -1, x + 1 < w ? i + 1 : -1, y > 0 ? i - w : -1, y + 1 < h ? i + w : -1};
-            for (int k = 0; k < 4; ++k)
-                if (nb[k] >= 0 && !clipped[nb[k]]) drop_links(im->links, w, i), drop_links(im->links, w, nb[k]);
+    const int w = im->width, h = im->height;
+    for (int y = 0; y < h; ++y) { /* by rows: x and y without a division per clipped pixel */
+        const int r = y * w;
+        for (int x0 = 0; x0 < w; x0 += 8) {
+            if (!any_of_8(clipped, r + x0, r + w, ~(uint64_t)0)) continue;
+            for (int x = x0; x < x0 + 8 && x < w; ++x) {
+                const int i = r + x;
+                if (!clipped[i]) continue;
+                const int nb[4] = {x > 0 ? i - 1 : -1, x + 1 < w ? i + 1 : -1, y > 0 ? i - w : -1, y + 1 < h ? i + w : -1};
+                for (int k = 0; k < 4; ++k)
+                    if (nb[k] >= 0 && !clipped[nb[k]]) drop_links(im->links, w, i), drop_links(im->links, w, nb[k]);
+            }
         }
     }
 }
 
-/* pixel j on the near side of a depth step (recorded in its own byte, or in its left /
- * upper neighbour's) */
-static inline bool near_side(const uint8_t* L, int w, int j)
+/* pixel j = (x, ·) on the near side of a depth step (recorded in its own byte, or in its
+ * left / upper neighbour's) */
+static inline bool near_side(const uint8_t* L, int w, int j, int x)
 {
-    const int x = j % w;
     return (L[j] & (DYNEM__STEP_RIGHT_NEAR | DYNEM__STEP_DOWN_NEAR)) || (x > 0 && (L[j - 1] & DYNEM__STEP_RIGHT_FAR)) ||
            (j >= w && (L[j - w] & DYNEM__STEP_DOWN_FAR));
 }
 
-/* pixel i on the near side of a step: the colour of the pixel `from` across from the
- * step, when linked to i (`linked`: the link bit of the pair's left / upper pixel) and on
- * no near side itself */
-static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, int i, int from, bool linked)
+/* pixel i on the near side of a step: the colour of the pixel `from` (column xf) across
+ * from the step, when linked to i (`linked`: the link bit of the pair's left / upper
+ * pixel) and on no near side itself */
+static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, int i, int from, int xf, bool linked)
 {
     const size_t n = (size_t)im->width * im->height;
-    if (!linked || near_side(im->links, im->width, from)) return;
+    if (!linked || near_side(im->links, im->width, from, xf)) return;
     corrected[i] = corrected[from], corrected[n + i] = corrected[n + from], corrected[2 * n + i] = corrected[2 * n + from];
 }
 
@@ -678,23 +666,27 @@ static inline void take_inside_colour(const dynem__rgbd* im, float* corrected, i
  * "EM splatting"). With steps on two sides, the last in scan order wins. */
 __attribute__((noinline)) static void colour_from_inside(const dynem__rgbd* im, float* corrected)
 {
-    const int w = im->width, h = im->height, n = w * h;
+    const int w = im->width, h = im->height;
     const uint8_t* L = im->links;
     const uint64_t steps = 0x0101010101010101ull * (DYNEM__STEP_RIGHT_NEAR | DYNEM__STEP_RIGHT_FAR |
                                                     DYNEM__STEP_DOWN_NEAR | DYNEM__STEP_DOWN_FAR);
-    for (int i0 = 0; i0 < n; i0 += 8) { /* steps are rare */
-        if (!any_of_8(L, i0, n, steps)) continue;
-        for (int i = i0; i < i0 + 8 && i < n; ++i) {
-            const int x = i % w, y = i / w, l = L[i];
-            /* the near pixel of each step at i, and the one across from the step */
-            if (l & DYNEM__STEP_RIGHT_NEAR)
-                take_inside_colour(im, corrected, i, i - 1, x > 0 && (L[i - 1] & DYNEM__LINK_RIGHT));
-            if (l & DYNEM__STEP_RIGHT_FAR)
-                take_inside_colour(im, corrected, i + 1, i + 2, x + 2 < w && (L[i + 1] & DYNEM__LINK_RIGHT));
-            if (l & DYNEM__STEP_DOWN_NEAR)
-                take_inside_colour(im, corrected, i, i - w, y > 0 && (L[i - w] & DYNEM__LINK_DOWN));
-            if (l & DYNEM__STEP_DOWN_FAR)
-                take_inside_colour(im, corrected, i + w, i + 2 * w, y + 2 < h && (L[i + w] & DYNEM__LINK_DOWN));
+    for (int y = 0; y < h; ++y) { /* by rows: x and y without a division per step */
+        const int r = y * w;
+        for (int x0 = 0; x0 < w; x0 += 8) {
+            if (!any_of_8(L, r + x0, r + w, steps)) continue; /* steps are rare */
+            for (int x = x0; x < x0 + 8 && x < w; ++x) {
+                const int i = r + x, l = L[i];
+                if (!l) continue;
+                /* the near pixel of each step at i, and the one across from the step */
+                if (l & DYNEM__STEP_RIGHT_NEAR)
+                    take_inside_colour(im, corrected, i, i - 1, x - 1, x > 0 && (L[i - 1] & DYNEM__LINK_RIGHT));
+                if (l & DYNEM__STEP_RIGHT_FAR)
+                    take_inside_colour(im, corrected, i + 1, i + 2, x + 2, x + 2 < w && (L[i + 1] & DYNEM__LINK_RIGHT));
+                if (l & DYNEM__STEP_DOWN_NEAR)
+                    take_inside_colour(im, corrected, i, i - w, x, y > 0 && (L[i - w] & DYNEM__LINK_DOWN));
+                if (l & DYNEM__STEP_DOWN_FAR)
+                    take_inside_colour(im, corrected, i + w, i + 2 * w, x, y + 2 < h && (L[i + w] & DYNEM__LINK_DOWN));
+            }
         }
     }
 }

@@ -160,14 +160,19 @@ void dynem__rgbd_prepare_rays(dynem__rgbd* im, const dynem_intrinsics* dk)
     im->rays_valid = true;
 }
 
+DYNEM__VECTOR_LOOP
+static void fill_infinity(float* restrict v, size_t n)
+{
+    for (size_t i = 0; i < n; ++i) v[i] = INFINITY;
+}
+
 /* Coarse z-buffer of the points as the colour camera sees them: a grid of the depth
  * image's size laid over the colour image. */
 static void colour_occlusion_begin(dynem__rgbd* im, const dynem__image* img)
 {
     im->occ_sx = (float)im->width / img->width;
     im->occ_sy = (float)im->height / img->height;
-    size_t n = (size_t)im->width * im->height;
-    for (size_t i = 0; i < n; ++i) im->occ[i] = INFINITY;
+    fill_infinity(im->occ, (size_t)im->width * im->height);
 }
 
 /* The occlusion-grid cell of every pixel's colour-image position, branch-free
@@ -239,6 +244,39 @@ static void nv21_offsets(int n, const float* restrict cu, const float* restrict 
         luma[i] = in ? nv21_luma(x, y, luma_stride) : -1;
         chroma[i] = nv21_chroma(x, y, chroma_stride);
         flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH);
+    }
+}
+
+/* RGBA8: the byte offset of every pixel's nearest sample (−1: none: no depth or outside
+ * the colour image, cell −1, or sample_at's bounds), and its depth flag; branch-free
+ * (vectorised). */
+DYNEM__VECTOR_LOOP
+static void rgba_offsets(int n, const float* restrict cu, const float* restrict cv, const float* restrict depth,
+                         const int32_t* restrict cell, int iw, int ih, int stride, int32_t* restrict offset,
+                         uint8_t* restrict flags)
+{
+    for (int i = 0; i < n; ++i) {
+        const int in = cell[i] >= 0;
+        const float u = in ? cu[i] : 0, v = in ? cv[i] : 0; /* no cast of an out-of-range float */
+        const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
+        offset[i] = in & (x < iw) & (y < ih) ? y * stride + 4 * x : -1;
+        flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH);
+    }
+}
+
+/* RGBA8: the byte offset of the sample of each colour-image position (u, v), or −1 where
+ * sample_at finds none; branch-free (vectorised). */
+DYNEM__VECTOR_LOOP
+static void rgba_sample_offsets(int n, const float* restrict cu, const float* restrict cv, int iw, int ih, int stride,
+                                int32_t* restrict offset)
+{
+    const float umax = iw - 0.5f, vmax = ih - 0.5f;
+    for (int i = 0; i < n; ++i) {
+        float u = cu[i], v = cv[i];
+        const int in = (u >= -0.5f) & (v >= -0.5f) & (u < umax) & (v < vmax); /* NaN fails */
+        u = in ? u : 0, v = in ? v : 0; /* no cast of an out-of-range float */
+        const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
+        offset[i] = in & (x < iw) & (y < ih) ? y * stride + 4 * x : -1;
     }
 }
 
@@ -319,14 +357,18 @@ uint32_t dynem__rgbd_build(dynem__rgbd* im, const float* points, uint32_t count,
         yuv_to_linear((int)n, py, pu, pv, im->rgb);
         return placed;
     }
+    /* RGBA8: where to sample (vectorised), then the visible ones' bytes through the table */
+    int32_t* offset = (int32_t*)im->run_depth; /* scratch: hole filling's, later */
+    rgba_offsets((int)n, im->cam, im->cam + n, im->z, cell, img->width, img->height, img->strides[0], offset,
+                 im->flags);
+    const uint8_t* rgba = img->planes[0];
+    const float* cz = im->cam + 2 * n;
     for (size_t px = 0; px < n; ++px) {
-        if (im->z[px] == 0) continue;
-        im->flags[px] = DYNEM__PX_DEPTH;
-        int32_t k = cell[px];
-        if (k < 0) continue; /* outside the colour image */
-        const float u = im->cam[px], v = im->cam[n + px], z = im->cam[2 * n + px];
-        if (hidden_from_colour(occ_min[k], z)) continue;
-        if (sample_at(img, u, v, &im->rgb[3 * px])) im->flags[px] |= DYNEM__PX_COLOUR;
+        const int32_t o = offset[px];
+        if (o < 0 || hidden_from_colour(occ_min[cell[px]], cz[px])) continue;
+        im->flags[px] |= DYNEM__PX_COLOUR;
+        float* rgb = &im->rgb[3 * px];
+        rgb[0] = lin8_table[rgba[o]], rgb[1] = lin8_table[rgba[o + 1]], rgb[2] = lin8_table[rgba[o + 2]];
     }
     return placed;
 }
@@ -340,7 +382,14 @@ void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, cons
     int32_t* list = im->texel; /* scratch: dynem__em_locate fills it later */
     float* xyz = im->pairs;    /* scratch (3 per listed pixel): the pairs are collected later */
     int count = 0;
-    for (int px = 0; px < n; ++px) list[count] = px, count += (im->flags[px] & DYNEM__PX_FILLED) != 0;
+    int px = 0;
+    for (; px + 8 <= n; px += 8) { /* 8 flags at a time: the filled pixels come in holes */
+        uint64_t word;
+        memcpy(&word, im->flags + px, sizeof word);
+        if (!(word & 0x0101010101010101ull * DYNEM__PX_FILLED)) continue;
+        for (int q = px; q < px + 8; ++q) list[count] = q, count += (im->flags[q] & DYNEM__PX_FILLED) != 0;
+    }
+    for (; px < n; ++px) list[count] = px, count += (im->flags[px] & DYNEM__PX_FILLED) != 0;
     if (!count) return;
     float* depth = xyz + 2 * (size_t)count;
     for (int k = 0; k < count; ++k) {
@@ -351,6 +400,19 @@ void dynem__rgbd_colour_filled(dynem__rgbd* im, const dynem__frame_geom* g, cons
     }
     const lens cl = lens_of(ck);
     project_pixels(&cl, g->depth_to_colour, count, xyz, depth, im->cam, im->cam + n, im->cam + 2 * (size_t)n);
+    if (img->format != DYNEM_PIXEL_NV21) { /* RGBA8: where (vectorised), then the bytes through the table */
+        int32_t* offset = (int32_t*)im->run_depth; /* scratch: hole filling is done */
+        rgba_sample_offsets(count, im->cam, im->cam + n, img->width, img->height, img->strides[0], offset);
+        const uint8_t* rgba = img->planes[0];
+        for (int k = 0; k < count; ++k) {
+            const int32_t o = offset[k];
+            if (o < 0) continue;
+            float* rgb = &im->rgb[3 * (size_t)list[k]];
+            rgb[0] = lin8_table[rgba[o]], rgb[1] = lin8_table[rgba[o + 1]], rgb[2] = lin8_table[rgba[o + 2]];
+            im->flags[list[k]] |= DYNEM__PX_COLOUR;
+        }
+        return;
+    }
     for (int k = 0; k < count; ++k)
         if (sample_at(img, im->cam[k], im->cam[n + k], &im->rgb[3 * (size_t)list[k]]))
             im->flags[list[k]] |= DYNEM__PX_COLOUR;

@@ -5,7 +5,8 @@
  * at distance x_n pixels (diagonal steps count √2); d = Σ w_n d_n / Σ w_n with
  * w_n = 1 − x_n / w, w = image width (NOTES.md's reading of the garbled formula);
  * w_n = 0 where a direction reaches the border first. Pixels no direction reaches stay
- * unknown. With few holes (< 1/16 of the pixels) each hole walks the 8 directions;
+ * unknown. With few holes (< 1/16 of the pixels) each hole walks the 8 directions (in
+ * O(1) a direction through a wide hole, see "walks");
  * otherwise each direction is one sweep over the image (the neighbour one step along the
  * direction is visited first), O(8 · pixels) whatever the hole sizes; the same result up
  * to rounding (the walks divide s·step by w, the sweeps add up steps and multiply by 1/w).
@@ -94,26 +95,24 @@ static inline __attribute__((always_inline)) void run_term(float hole, float dis
 }
 
 /* The column of the nearest source on the right (ri) and on the left (li) of every pixel
- * of one row, as a float (exact), and its depth (rz, lz); none: −1 on the right, INT_MAX on
- * the left, so that the distance ri − x or x − li is negative then. Scalar (each pixel
- * depends on the last), branch-free: where the sources are is noise to a branch predictor. */
-static void row_sources(int W, const uint8_t* flags, const float* z, float* ri, float* rz, float* li, float* lz)
+ * of one row, and its depth (rz, lz); none: −1 on the right, INT32_MAX on the left, so that
+ * the distance ri − x or x − li is negative then (as floats: exact). Scalar (each pixel
+ * depends on the last), with selects: where the sources are is noise to a branch
+ * predictor. Integers out: a conversion to float here put its register's last value on
+ * the chain from pixel to pixel; the loops that read them convert 8–16 at once. */
+static void row_sources(int W, const uint8_t* flags, const float* z, int32_t* ri, float* rz, int32_t* li, float* lz)
 {
     int32_t r = -1, l = INT32_MAX;
-    uint32_t zr = 0, zl = 0; /* the depths' bits, selected with masks */
+    float zr = 0, zl = 0;
     for (int x = W - 1; x >= 0; --x) {
-        uint32_t zb;
-        memcpy(&zb, &z[x], sizeof zb);
-        ri[x] = (float)r, memcpy(&rz[x], &zr, sizeof zr);
-        const int32_t m = -source_bit(flags[x]);
-        r = (x & m) | (r & ~m), zr = (zb & (uint32_t)m) | (zr & ~(uint32_t)m);
+        ri[x] = r, rz[x] = zr;
+        const bool src = source_bit(flags[x]);
+        r = src ? x : r, zr = src ? z[x] : zr;
     }
     for (int x = 0; x < W; ++x) {
-        uint32_t zb;
-        memcpy(&zb, &z[x], sizeof zb);
-        li[x] = (float)l, memcpy(&lz[x], &zl, sizeof zl);
-        const int32_t m = -source_bit(flags[x]);
-        l = (x & m) | (l & ~m), zl = (zb & (uint32_t)m) | (zl & ~(uint32_t)m);
+        li[x] = l, lz[x] = zl;
+        const bool src = source_bit(flags[x]);
+        l = src ? x : l, zl = src ? z[x] : zl;
     }
 }
 
@@ -134,7 +133,7 @@ static void row_masks(int W, const uint8_t* restrict flags, float* restrict src,
 SWEEP_LOOP
 static void sweep_row_up(int W, float inv_w, const float* restrict srcm, const float* restrict holem,
                          const float* restrict z,
-                         const float* restrict hri, const float* restrict hrz, const float* restrict hli,
+                         const int32_t* restrict hri, const float* restrict hrz, const int32_t* restrict hli,
                          const float* restrict hlz, float* restrict d2, float* restrict z2, float* restrict d4,
                          float* restrict z4, float* restrict d7, float* restrict z7, float* restrict num,
                          float* restrict den, float* restrict p4, float* restrict w4, float* restrict p7,
@@ -147,7 +146,7 @@ static void sweep_row_up(int W, float inv_w, const float* restrict srcm, const f
         run_step(&d4[x], &z4[x], src, zx, DIAGONAL_STEP, &r4, &q4);
         run_step(&d7[x], &z7[x], src, zx, DIAGONAL_STEP, &r7, &q7);
         /* d 0 and 1: x_n, a sum of 1s, is exact (negative: none); 0 + the first term = the term */
-        const float xf = (float)x, hrd = hri[x] - xf, hld = xf - hli[x];
+        const float xf = (float)x, hrd = (float)hri[x] - xf, hld = xf - (float)hli[x];
         run_term(hole, hrd, hrz[x], inv_w, &n, &dn);
         run_term(hole, hld, hlz[x], inv_w, &p, &w);
         n += p, dn += w;
@@ -209,7 +208,8 @@ static uint32_t sweep_fill(dynem__rgbd* im)
     float* lines = im->pairs;
     line_runs a = {lines, lines + slots}, b = {lines + 2 * slots, lines + 3 * slots},
               c = {lines + 4 * slots, lines + 5 * slots};
-    float *hri = lines + 6 * slots, *hrz = hri + W, *hli = hrz + W, *hlz = hli + W, *srcm = hlz + W, *holem = srcm + W;
+    int32_t *hri = (int32_t*)(lines + 6 * slots), *hli = hri + 2 * W; /* (scratch floats, int32 of the same size) */
+    float *hrz = lines + 6 * slots + W, *hlz = hrz + 2 * W, *srcm = hlz + W, *holem = srcm + W;
     lines_clear(a.dist, a.depth, slots), lines_clear(b.dist, b.depth, slots), lines_clear(c.dist, c.depth, slots);
     for (int y = H - 1; y >= 0; --y) {
         const size_t r = (size_t)y * W;
@@ -235,17 +235,97 @@ static uint32_t sweep_fill(dynem__rgbd* im)
 
 static const int dirs[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1}, {-1, -1}, {1, -1}, {-1, 1}};
 
-/* The same sums by walking from each hole: cheaper when holes are few and small (sensor
- * dropouts, a screen), but O(holes · w) in the worst case, hence only below a hole share. */
-static void walk(dynem__rgbd* im, size_t i)
+/* ---------------------------------------------------------------- walks
+ * With few holes each hole walks the 8 directions to its nearest source: s steps, x_n =
+ * s · step, w_n = 1 − s·step/w, the sums in direction order. A walk through a wide hole is
+ * as long as the hole is wide (a hole costs the cube of the scale), so walks are plain only
+ * up to WALK_BUDGET steps, which dropouts and small holes stay within: those holes are
+ * filled at once. The holes with a longer walk are left over (marked LEFT_OVER in their
+ * flags) and get their step count per direction (memo) in two passes over them: in reverse
+ * row order for the directions whose next pixel comes later (0, 2, 4, 7), in row order for
+ * the others; a walk that meets a hole left over (counted already in that pass) adds its
+ * count and stops, and walks through the other pixels (within a budget's steps of them, for
+ * the holes filled already). The same nearest source, the same s, hence the same bits as
+ * the plain walks; then they are filled (the weights from a table per step length, the same
+ * division). Memo: int16 per hole and direction (0: no source, the border first; s ≤ 4096). */
+#define NO_SOURCE 0
+#define WALK_BUDGET 16
+#define LEFT_OVER 128 /* a flag bit of no DYNEM__PX_*, during walk_fill only */
+_Static_assert(!(LEFT_OVER & (DYNEM__PX_DEPTH | DYNEM__PX_COLOUR | DYNEM__PX_EXPOSED | DYNEM__PX_FLAT |
+                              DYNEM__PX_RELIABLE | DYNEM__PX_FILLED)),
+               "LEFT_OVER is a free flag bit");
+
+typedef struct walk_ctx {
+    const uint8_t* flags;
+    const float* z;
+    int W, H;
+    const float *w_straight, *w_diagonal; /* [s]: 1 − s·step/W */
+    int16_t* memo;                        /* 8 per pixel, at holes */
+} walk_ctx;
+
+/* Steps from hole (x, y) to its nearest source along direction d, through pixels that are
+ * not sources; the first hole left over met ends the walk with its count (memo). */
+static inline __attribute__((always_inline)) int walk_steps(const walk_ctx* c, int x, int y, int d)
+{
+    const int W = c->W, H = c->H, dx = dirs[d][0], dy = dirs[d][1];
+    int qx = x + dx, qy = y + dy;
+    for (int s = 1; qx >= 0 && qy >= 0 && qx < W && qy < H; ++s, qx += dx, qy += dy) {
+        const size_t q = (size_t)qy * W + qx;
+        const uint8_t f = c->flags[q];
+        if (is_source(f)) return s;
+        if (f & LEFT_OVER) {
+            const int m = c->memo[8 * q + d];
+            return m == NO_SOURCE ? NO_SOURCE : s + m;
+        }
+    }
+    return NO_SOURCE;
+}
+
+/* hole i = (x, y)'s sums from its 8 step counts, in direction order (as the scalar walks
+ * added them), and the fill */
+static inline __attribute__((always_inline)) bool walk_take(const walk_ctx* c, const int s[8], size_t i, float* z,
+                                                            uint8_t* flags, float* fill_num, float* fill_den)
+{
+    const int W = c->W;
+    float num = 0, den = 0;
+#pragma GCC unroll 8
+    for (int d = 0; d < 8; ++d) {
+        if (s[d] == NO_SOURCE) continue;
+        const float w = ((dirs[d][0] && dirs[d][1]) ? c->w_diagonal : c->w_straight)[s[d]];
+        if (w > 0) num += w * c->z[i + (ptrdiff_t)s[d] * (dirs[d][1] * W + dirs[d][0])], den += w;
+    }
+    fill_num[i] = num, fill_den[i] = den;
+    if (!(den > 0)) return false;
+    z[i] = num / den; /* walks see only sources (never a filled pixel): the depth at once */
+    flags[i] = DYNEM__PX_FILLED;
+    return true;
+}
+
+/* the step counts of the holes left over (left[0..count), in row order) in directions
+ * dir[0..3] into the memo, visited so that the pixel one step along each comes first: in
+ * row order, or (reverse) in reverse row order */
+static void walk_memo(const walk_ctx* c, const int32_t* left, uint32_t count, const int dir[4], bool reverse)
+{
+    for (uint32_t k = 0; k < count; ++k) {
+        const int i = left[reverse ? count - 1 - k : k], x = i % c->W, y = i / c->W;
+        int16_t* m = c->memo + 8 * (size_t)i;
+#pragma GCC unroll 4
+        for (int e = 0; e < 4; ++e) m[dir[e]] = (int16_t)walk_steps(c, x, y, dir[e]);
+    }
+}
+
+/* The plain walks of hole i, as they were before the memo: false when one would go past
+ * WALK_BUDGET steps. */
+static inline bool walk_plain(dynem__rgbd* im, size_t i)
 {
     const int W = im->width, H = im->height, x = (int)(i % W), y = (int)(i / W);
     float num = 0, den = 0;
     for (int d = 0; d < 8; ++d) {
         int dx = dirs[d][0], dy = dirs[d][1];
-        float step = (dx && dy) ? 1.41421356f : 1.f;
+        float step = (dx && dy) ? DIAGONAL_STEP : 1.f;
         int qx = x + dx, qy = y + dy;
         for (int s = 1; qx >= 0 && qy >= 0 && qx < W && qy < H; ++s, qx += dx, qy += dy) {
+            if (s > WALK_BUDGET) return false;
             size_t q = (size_t)qy * W + qx;
             if (is_source(im->flags[q])) {
                 float w = 1 - s * step / W;
@@ -255,14 +335,7 @@ static void walk(dynem__rgbd* im, size_t i)
         }
     }
     im->fill_num[i] = num, im->fill_den[i] = den;
-}
-
-DYNEM__VECTOR_LOOP
-static size_t count_holes(const uint8_t* restrict flags, size_t n)
-{
-    size_t holes = 0;
-    for (size_t i = 0; i < n; ++i) holes += !(flags[i] & DYNEM__PX_DEPTH);
-    return holes;
+    return true;
 }
 
 static inline bool take_fill(dynem__rgbd* im, size_t i)
@@ -273,17 +346,49 @@ static inline bool take_fill(dynem__rgbd* im, size_t i)
     return true;
 }
 
+/* Scratch: the memo in pairs (16 of its 24 bytes a pixel), the weight tables in run_dist,
+ * the list of the holes left over in run_depth (fewer than the holes, < n / 16). */
+static uint32_t walk_fill(dynem__rgbd* im)
+{
+    const int W = im->width, H = im->height;
+    const size_t n = (size_t)W * H;
+    int32_t* left = (int32_t*)im->run_depth;
+    uint32_t filled = 0, left_count = 0;
+    for (size_t i = 0; i < n; ++i)
+        if (!(im->flags[i] & DYNEM__PX_DEPTH)) {
+            if (walk_plain(im, i)) filled += take_fill(im, i);
+            else left[left_count++] = (int32_t)i, im->flags[i] |= LEFT_OVER;
+        }
+    if (!left_count) return filled;
+    const int len = (W > H ? W : H) + 1;
+    float* w_straight = im->run_dist; /* 2 len ≤ W H floats for W, H ≥ 3 */
+    for (int s = 0; s < len; ++s) w_straight[s] = 1 - s * 1.f / W, w_straight[len + s] = 1 - s * DIAGONAL_STEP / W;
+    const walk_ctx c = {im->flags, im->z, W, H, w_straight, w_straight + len, (int16_t*)im->pairs};
+    static const int later[4] = {0, 2, 4, 7}, earlier[4] = {1, 3, 5, 6};
+    walk_memo(&c, left, left_count, later, true);
+    walk_memo(&c, left, left_count, earlier, false);
+    for (uint32_t k = 0; k < left_count; ++k) {
+        const int16_t* m = c.memo + 8 * (size_t)left[k];
+        const int s[8] = {m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]};
+        if (!walk_take(&c, s, (size_t)left[k], im->z, im->flags, im->fill_num, im->fill_den))
+            im->flags[left[k]] &= (uint8_t)~LEFT_OVER; /* no source: as it was */
+        else filled++;
+    }
+    return filled;
+}
+
+DYNEM__VECTOR_LOOP
+static size_t count_holes(const uint8_t* restrict flags, size_t n)
+{
+    size_t holes = 0;
+    for (size_t i = 0; i < n; ++i) holes += !(flags[i] & DYNEM__PX_DEPTH);
+    return holes;
+}
+
 uint32_t dynem__fill_holes(dynem__rgbd* im)
 {
     size_t n = (size_t)im->width * im->height, holes = count_holes(im->flags, n);
-    uint32_t filled = 0;
     if (holes == 0) return 0;
-    if (holes * 16 < n) {
-        /* walks see only depth-reliable sources (never a filled pixel), so each hole can
-         * take its depth at once */
-        for (size_t i = 0; i < n; ++i)
-            if (!(im->flags[i] & DYNEM__PX_DEPTH)) walk(im, i), filled += take_fill(im, i);
-        return filled;
-    }
+    if (holes * 16 < n) return walk_fill(im);
     return sweep_fill(im);
 }

@@ -15,6 +15,7 @@
 #include "acquire_internal.h"
 
 #include <stddef.h>
+#include <string.h>
 
 /* Least squares on the fixed 3×3 grid du, dv ∈ {−1, 0, 1}: the design is orthogonal, so
  * a = mean, b = Σ du z / 6, c = Σ dv z / 6 and the residual sum of squares is
@@ -58,34 +59,54 @@ static void take_plane_depth(int n, const uint8_t* restrict flags, const float* 
     }
 }
 
+/* One row's exposure and flatness tests as DYNEM__PX_EXPOSED | DYNEM__PX_FLAT bits
+ * (flat: read on inner rows only), then its labels and counts (reliable, exposed,
+ * coloured); two loops of one element type each, which vectorise (one loop over the
+ * bytes and the floats together did not). */
+DYNEM__VECTOR_LOOP
+static void test_row(int W, const float* restrict rgb, const float* restrict flat, int inner, float lo, float hi,
+                     int32_t* restrict tests)
+{
+    for (int x = 0; x < W; ++x) {
+        const float r = rgb[3 * x], g = rgb[3 * x + 1], b = rgb[3 * x + 2];
+        const int under = (r < lo) & (g < lo) & (b < lo), over = (r > hi) & (g > hi) & (b > hi); /* NaN: neither */
+        const int fl = inner & (x > 0) & (x < W - 1) & (flat[x] > 0);
+        tests[x] = (!under & !over) * DYNEM__PX_EXPOSED | fl * DYNEM__PX_FLAT;
+    }
+}
+
+_Static_assert(DYNEM__PX_DEPTH == 1 && DYNEM__PX_COLOUR == 2 && DYNEM__PX_EXPOSED == 4 && DYNEM__PX_FLAT == 8,
+               "label_row shifts the flag bits to bit 0");
+DYNEM__VECTOR_LOOP
+static void label_row(int W, uint8_t* restrict flags, const int32_t* restrict tests, uint32_t* restrict counts)
+{
+    uint32_t reliable = 0, exposed = 0, coloured = 0;
+    for (int x = 0; x < W; ++x) {
+        const int f0 = flags[x], t = tests[x];
+        const int depth = f0 & 1, colour = depth & (f0 >> 1); /* labels only where there is depth */
+        const int exp = colour & (t >> 2), fl = depth & (t >> 3), rel = exp & fl;
+        flags[x] = (uint8_t)(f0 | exp * DYNEM__PX_EXPOSED | fl * DYNEM__PX_FLAT | rel * DYNEM__PX_RELIABLE);
+        coloured += (uint32_t)colour, exposed += (uint32_t)exp, reliable += (uint32_t)rel;
+    }
+    counts[0] += reliable, counts[1] += exposed, counts[2] += coloured;
+}
+
 uint32_t dynem__label_reliable(dynem__rgbd* im, float lo, float hi, float chi2, float noise_a, float noise_b,
                                uint32_t* exposed_out, uint32_t* coloured_out)
 {
     const int W = im->width, H = im->height;
-    uint32_t reliable = 0, exposed = 0, coloured = 0;
+    uint32_t counts[3] = {0, 0, 0}; /* reliable, exposed, coloured */
     float* flat = im->run_dist; /* scratch: one row of flatness (hole filling reuses it later) */
     float* plane = im->fill_num; /* scratch: the planes' depths (hole filling's sums, later) */
+    int32_t* tests = (int32_t*)im->run_depth; /* scratch: one row of tests (hole filling's, later) */
+    memset(flat, 0, (size_t)W * sizeof *flat); /* read (masked) on every row, written at 1..W−2 of the inner ones */
     for (int y = 0; y < H; ++y) {
-        bool inner_row = y > 0 && y < H - 1;
+        const int inner_row = y > 0 && y < H - 1;
         if (inner_row) flat_row(&im->z[(size_t)y * W], W, chi2, noise_a, noise_b, flat, plane + (size_t)y * W);
-        for (int x = 0; x < W; ++x) {
-            size_t i = (size_t)y * W + x;
-            uint8_t f = im->flags[i];
-            if (!(f & DYNEM__PX_DEPTH)) continue;
-            if (f & DYNEM__PX_COLOUR) {
-                coloured++;
-                const float* c = &im->rgb[3 * i];
-                bool under = c[0] < lo && c[1] < lo && c[2] < lo;
-                bool over = c[0] > hi && c[1] > hi && c[2] > hi;
-                if (!under && !over) f |= DYNEM__PX_EXPOSED, exposed++;
-            }
-            if (inner_row && x > 0 && x < W - 1 && flat[x] > 0) f |= DYNEM__PX_FLAT;
-            if ((f & (DYNEM__PX_COLOUR | DYNEM__PX_EXPOSED | DYNEM__PX_FLAT)) ==
-                (DYNEM__PX_COLOUR | DYNEM__PX_EXPOSED | DYNEM__PX_FLAT))
-                f |= DYNEM__PX_RELIABLE, reliable++;
-            im->flags[i] = f;
-        }
+        test_row(W, im->rgb + 3 * (size_t)y * W, flat, inner_row, lo, hi, tests);
+        label_row(W, im->flags + (size_t)y * W, tests, counts);
     }
+    const uint32_t reliable = counts[0], exposed = counts[1], coloured = counts[2];
     /* after all the tests, which read the measured depths */
     take_plane_depth(W * H, im->flags, plane, im->z, im->xyz, im->xyz + (size_t)W * H);
     *exposed_out = exposed;

@@ -63,20 +63,6 @@
 /* The slow triangles' box limit: envmap.c's SLOW_MAX_TEXELS. */
 #define MAX_TRIANGLE_TEXELS 4096
 
-/* envmap.c's atan2 (Abramowitz & Stegun 4.4.49 + octant folding), copied so that this
- * file's loops inline and vectorise it and land on exactly the acquirer's texels. */
-static inline float em_atan2(float y, float x)
-{
-    float ax = fabsf(x), ay = fabsf(y);
-    float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
-    float a = mn / (mx > 0 ? mx : 1.f), s = a * a;
-    float r = a * (1.f + s * (-0.3333314528f + s * (0.1999355085f + s * (-0.1420889944f +
-              s * (0.1065626393f + s * (-0.0752896400f + s * (0.0429096138f + s * (-0.0161657367f +
-              s * 0.0028662257f))))))));
-    r = ay > ax ? 0.5f * PI_F - r : r;
-    r = x < 0 ? PI_F - r : r;
-    return y < 0 ? -r : r;
-}
 
 static inline int linked(float rel, float za, float zb)
 {
@@ -153,9 +139,9 @@ static void project_texels(int W, int H, float st, float ct, const float t[3], c
             const int u = u0 + i, k = known[u] != 0;
             const float z = depth[u];
             const int moved = k & (z > 0) & (z <= 1e30f) & (rr[i] >= MIN_RANGE);
-            float phi = em_atan2(qx[i], qz[i]); /* atan2 needs no normalised direction */
+            float phi = dynem__fast_atan2(qx[i], qz[i]); /* atan2 needs no normalised direction */
             phi = phi < 0 ? phi + 2 * PI_F : phi;
-            U[u] = phi * su, V[u] = em_atan2(h[i], qy[i]) * sv, R[u] = moved ? rr[i] : 0;
+            U[u] = phi * su, V[u] = dynem__fast_atan2(h[i], qy[i]) * sv, R[u] = moved ? rr[i] : 0;
         }
     }
     *bad_out = bad, *count_out = count;
@@ -445,9 +431,9 @@ static void gardner_row(const job* j, int y)
         out->colour[3 * i] = out->colour[3 * i + 1] = out->colour[3 * i + 2] = 0;
         if (!(s > 0)) continue;
         const float qx = tx + s * dx, qy = ty + s * dy, qz = tz + s * dz;
-        float phi = em_atan2(qx, qz);
+        float phi = dynem__fast_atan2(qx, qz);
         phi = phi < 0 ? phi + 2 * PI_F : phi;
-        const float theta = em_atan2(sqrtf(qx * qx + qz * qz), qy);
+        const float theta = dynem__fast_atan2(sqrtf(qx * qx + qz * qz), qy);
         const float u = phi * (W / (2 * PI_F)), v = theta * (H / PI_F);
         int nu = (int)u, nv = (int)v;
         nu = nu >= W ? nu - W : (nu < 0 ? 0 : nu);

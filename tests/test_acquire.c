@@ -373,6 +373,106 @@ static void test_nv21_and_rgba_sampling(void** state)
     assert_true(fabsf(xr - 0.31f) < 1e-5f && fabsf(yr + 0.22f) < 1e-5f);
 }
 
+/* RGBA8 frames in bulk (frame.c's vectorised offsets and table): every depth pixel's
+ * colour, and every filled pixel's, is the colour image's nearest sample at the pixel's
+ * colour-image position as rgbd_build and rgbd_colour_filled leave it in im->cam (sampled
+ * here one at a time: bounds, rounding, row stride, 4 bytes a pixel, sRGB → linear), or
+ * none where that falls outside; pixels without a sample keep their old rgb. A tilted,
+ * shifted colour camera whose view ends inside the depth camera's (positions past every
+ * edge), an odd colour size with padded rows, a colour per pixel. */
+static void test_rgba_bulk_sampling(void** state)
+{
+    (void)state;
+    enum { W = 40, H = 30, IW = 53, IH = 37, STRIDE = 4 * IW + 12 };
+    const size_t n = (size_t)W * H;
+    static uint8_t rgba[STRIDE * IH];
+    for (int y = 0; y < IH; ++y)
+        for (int x = 0; x < STRIDE; ++x) rgba[y * STRIDE + x] = (uint8_t)(x * 7 + y * 13 + (x % 4) * 61);
+    const dynem__image img = {.format = DYNEM_PIXEL_RGBA8, .width = IW, .height = IH, .planes = {rgba},
+                              .strides = {STRIDE}};
+    const dynem_intrinsics dk = {.fx = 33, .fy = 33, .cx = 19.5f, .cy = 14.5f};
+    const dynem_intrinsics ck = {.fx = 41, .fy = 43, .cx = 25.3f, .cy = 18.1f};
+    float dpose[16], cpose[16];
+    memcpy(dpose, I4, sizeof dpose);
+    CGLM_ALIGN_MAT mat4 r;
+    glm_rotate_make(r, 0.12f, (vec3){0.3f, 1, 0.2f});
+    memcpy(cpose, r, sizeof cpose);
+    cpose[12] = 0.04f, cpose[13] = -0.02f, cpose[14] = 0.01f;
+    dynem__frame_geom g;
+    dynem__frame_geom_make(dpose, cpose, &g);
+    dynem__rgbd im = {.width = W, .height = H};
+    im.xyz = calloc(2 * n, sizeof(float)), im.cam = calloc(3 * n, sizeof(float)), im.occ = calloc(n, sizeof(float));
+    im.z = calloc(n, sizeof(float)), im.rgb = calloc(3 * n, sizeof(float)), im.flags = calloc(n, 1);
+    im.rays = calloc(2 * n, sizeof(float)), im.fill_num = calloc(n, sizeof(float)), im.fill_den = calloc(n, sizeof(float));
+    im.run_depth = calloc(n, sizeof(float)), im.run_dist = calloc(n, sizeof(float)), im.texel = calloc(n, sizeof(int32_t));
+    im.pairs = calloc(6 * n, sizeof(float));
+    assert_true(im.xyz && im.cam && im.occ && im.z && im.rgb && im.flags && im.rays && im.fill_num && im.fill_den &&
+                im.run_depth && im.run_dist && im.texel && im.pairs);
+    static float points[W * H * 4];
+    uint32_t count = 0;
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            if ((x * 5 + y * 3) % 17 == 0) continue; /* holes, filled below */
+            float* p = &points[4 * count++];
+            const float z = 1.5f + 0.01f * x;
+            p[0] = (x - dk.cx) / dk.fx * z, p[1] = (y - dk.cy) / dk.fy * z, p[2] = z, p[3] = 1;
+        }
+    for (size_t i = 0; i < 3 * n; ++i) im.rgb[i] = -7; /* the old values */
+    dynem__rgbd_prepare_rays(&im, &dk);
+    dynem__rgbd_build(&im, points, count, 0.5f, &dk, &g, &img, &ck);
+    int sampled = 0, outside = 0;
+    for (size_t px = 0; px < n; ++px) {
+        assert_int_equal(im.flags[px] & DYNEM__PX_DEPTH, im.z[px] > 0 ? DYNEM__PX_DEPTH : 0);
+        float want[3] = {-7, -7, -7};
+        bool has = false;
+        if (im.z[px] > 0) {
+            const float u = im.cam[px], v = im.cam[n + px];
+            if (u >= -0.5f && v >= -0.5f && u < IW - 0.5f && v < IH - 0.5f) {
+                const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
+                has = x < IW && y < IH;
+                for (int c = 0; has && c < 3; ++c) want[c] = dynem__srgb_to_linear(rgba[y * STRIDE + 4 * x + c] / 255.f);
+            }
+        }
+        assert_int_equal(im.flags[px] & DYNEM__PX_COLOUR, has ? DYNEM__PX_COLOUR : 0);
+        for (int c = 0; c < 3; ++c) assert_true(im.rgb[3 * px + c] == want[c]);
+        sampled += has, outside += im.z[px] > 0 && !has;
+    }
+    assert_true(sampled > (int)n / 2 && outside > (int)n / 20); /* both cases, many times */
+    /* the holes, filled at a depth, sampled at their reconstructed points */
+    int filled = 0;
+    for (size_t px = 0; px < n; ++px)
+        if (!(im.flags[px] & DYNEM__PX_DEPTH)) im.flags[px] = DYNEM__PX_FILLED, im.z[px] = 1.6f, filled++;
+    float* before = malloc(3 * n * sizeof(float));
+    assert_non_null(before);
+    memcpy(before, im.rgb, 3 * n * sizeof(float));
+    dynem__rgbd_colour_filled(&im, &g, &img, &ck);
+    int k = 0, filled_sampled = 0;
+    for (size_t px = 0; px < n; ++px) {
+        if (!(im.flags[px] & DYNEM__PX_FILLED)) {
+            for (int c = 0; c < 3; ++c) assert_true(im.rgb[3 * px + c] == before[3 * px + c]);
+            continue;
+        }
+        const float u = im.cam[k], v = im.cam[n + k]; /* the k-th filled pixel's position */
+        k++;
+        bool has = false;
+        float want[3] = {-7, -7, -7};
+        if (u >= -0.5f && v >= -0.5f && u < IW - 0.5f && v < IH - 0.5f) {
+            const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
+            has = x < IW && y < IH;
+            for (int c = 0; has && c < 3; ++c) want[c] = dynem__srgb_to_linear(rgba[y * STRIDE + 4 * x + c] / 255.f);
+        }
+        assert_int_equal(im.flags[px] & DYNEM__PX_COLOUR, has ? DYNEM__PX_COLOUR : 0);
+        for (int c = 0; c < 3; ++c) assert_true(im.rgb[3 * px + c] == want[c]);
+        filled_sampled += has;
+    }
+    assert_int_equal(k, filled);
+    assert_true(filled > 50 && filled_sampled > filled / 2 && filled_sampled < filled);
+    free(before);
+    void* bufs[] = {im.xyz, im.cam, im.occ, im.z, im.rgb, im.flags, im.rays, im.fill_num, im.fill_den, im.run_depth,
+                    im.run_dist, im.texel, im.pairs};
+    for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; ++i) free(bufs[i]);
+}
+
 /* ------------------------------------------------------------------ colour correction */
 
 static void sums_from(dynem__pair_sums* s, const float (*c)[3], const float (*r)[3], int n)
@@ -1482,6 +1582,7 @@ int main(void)
         cmocka_unit_test(test_flat_pixels_take_plane_depth),
         cmocka_unit_test(test_hole_filling_brute_force),
         cmocka_unit_test(test_nv21_and_rgba_sampling),
+        cmocka_unit_test(test_rgba_bulk_sampling),
         cmocka_unit_test(test_correction_closed_form),
         cmocka_unit_test(test_one_colour_and_degenerate_pairs),
         cmocka_unit_test(test_robust_gains),

@@ -6,7 +6,11 @@
  *  - the weights follow the image size: a scene at 224×172 and at 3× that (672×516, a
  *    Kinect-class size whose pixel centres line up with the small one's) fills a hole
  *    wider than 224 px the same, where a radius fixed at 224 px would not;
- *  - the smallest images (3 × n, n × 3), whose scratch is tightest. */
+ *  - the smallest images (3 × n, n × 3), whose scratch is tightest;
+ *  - the walks (few holes), whose step counts go through the holes met (memo) once a walk
+ *    is longer than its budget, give the very bits of the plain walks they replaced
+ *    (transcribed below) on wide holes, holes at the borders, non-flat pixels inside and
+ *    around them and walks of just the budget and one step more. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -124,6 +128,38 @@ static uint32_t scalar_fill(const dynem__rgbd* im, float* z_out)
         if (!(im->flags[i] & DYNEM__PX_DEPTH) && den[i] > 0) z_out[i] = num[i] / den[i], filled++;
     }
     free(run_dist), free(run_depth), free(num), free(den);
+    return filled;
+}
+
+/* ---------------------------------------------------------------- the plain walks
+ * holes.c's few-holes path before the memo, as it was: each hole walks the 8 directions
+ * to its nearest source, w = 1 − s·step/W, sums in direction order, filled at once. */
+
+static uint32_t plain_walks(const dynem__rgbd* im, float* z_out)
+{
+    const int W = im->width, H = im->height;
+    const size_t n = (size_t)W * H;
+    uint32_t filled = 0;
+    memcpy(z_out, im->z, n * sizeof(float));
+    for (size_t i = 0; i < n; ++i) {
+        if (im->flags[i] & DYNEM__PX_DEPTH) continue;
+        const int x = (int)(i % W), y = (int)(i / W);
+        float num = 0, den = 0;
+        for (int d = 0; d < 8; ++d) {
+            int dx = dirs[d][0], dy = dirs[d][1];
+            float step = (dx && dy) ? 1.41421356f : 1.f;
+            int qx = x + dx, qy = y + dy;
+            for (int s = 1; qx >= 0 && qy >= 0 && qx < W && qy < H; ++s, qx += dx, qy += dy) {
+                size_t q = (size_t)qy * W + qx;
+                if ((im->flags[q] & SOURCE) == SOURCE) {
+                    float w = 1 - s * step / W;
+                    if (w > 0) num += w * im->z[q], den += w;
+                    break;
+                }
+            }
+        }
+        if (den > 0) z_out[i] = num / den, filled++;
+    }
     return filled;
 }
 
@@ -288,6 +324,85 @@ static void test_radius_follows_image_size(void** state)
     image_free(small), image_free(large);
 }
 
+/* Few holes: rect holes (x, y, w, h) on a plane of sources with non-flat pixels at random
+ * (rough, also inside the holes' rims), dropouts; dynem__fill_holes against the plain
+ * walks, bit for bit, and the count. */
+static void check_walks(int W, int H, const int (*rects)[4], int nrects, double dropout, double rough, uint32_t seed)
+{
+    dynem__rgbd* im = image_new(W, H);
+    const size_t n = (size_t)W * H;
+    uint32_t rng = seed;
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+            const size_t i = (size_t)y * W + x;
+            bool hole = rng_next(&rng) < dropout * (1 << 24);
+            for (int k = 0; k < nrects; ++k)
+                hole |= x >= rects[k][0] && x < rects[k][0] + rects[k][2] && y >= rects[k][1] &&
+                        y < rects[k][1] + rects[k][3];
+            const bool r = rng_next(&rng) < rough * (1 << 24);
+            im->flags[i] = hole ? 0 : (uint8_t)(DYNEM__PX_DEPTH | (r ? 0 : DYNEM__PX_FLAT));
+            im->z[i] = hole ? 0 : (float)(1 + 0.7 * x / W + 0.4 * y / H + 1e-3 * (rng_next(&rng) % 11));
+        }
+    assert_true(holes_of(im) * 16 < n); /* the walks' path */
+    float* want = malloc(n * sizeof(float));
+    assert_non_null(want);
+    const uint32_t want_filled = plain_walks(im, want);
+    uint8_t* f0 = malloc(n);
+    assert_non_null(f0);
+    memcpy(f0, im->flags, n);
+    const uint32_t filled = dynem__fill_holes(im);
+    assert_int_equal(filled, want_filled);
+    assert_memory_equal(im->z, want, n * sizeof(float));
+    for (size_t i = 0; i < n; ++i) /* filled where the walks filled, the rest untouched */
+        assert_int_equal(im->flags[i], (f0[i] & DYNEM__PX_DEPTH) || want[i] == 0 ? f0[i] : DYNEM__PX_FILLED);
+    free(f0), free(want);
+    image_free(im);
+}
+
+static void test_walks_bit_identical_to_plain_walks(void** state)
+{
+    (void)state;
+    /* one wide hole (175 × 109 px at 640 × 480, 6.2 % of the pixels: the walks' path),
+     * whose plain walks cost the cube of the scale */
+    static const int wide[][4] = {{200, 150, 175, 109}};
+    check_walks(640, 480, wide, 1, 0, 0.05, 1);
+    /* holes at the borders and corners (walks that reach the border: no source there), a
+     * thin hole across most of a row, dropouts */
+    static const int borders[][4] = {{0, 0, 60, 40}, {590, 440, 50, 40}, {0, 300, 30, 100}, {20, 200, 600, 2}};
+    check_walks(640, 480, borders, 4, 0.005, 0.1, 2);
+    /* walks of exactly the budget (16 steps) and one more: holes 15 and 16 px wide and
+     * high, every pixel beside them a source */
+    static const int budget[][4] = {{10, 10, 15, 15}, {40, 10, 16, 16}, {70, 10, 17, 3}, {10, 40, 3, 17}};
+    check_walks(120, 100, budget, 4, 0, 0, 3);
+    /* dropouts only (no walk over the budget), many non-flat pixels (walks through them) */
+    check_walks(224, 172, NULL, 0, 0.03, 0.3, 4);
+    /* small and odd sizes, a hole across the whole width with sources above only */
+    static const int across[][4] = {{0, 0, 41, 1}};
+    check_walks(41, 23, across, 1, 0.01, 0.1, 5);
+    static const int tall[][4] = {{1, 3, 1, 30}};
+    check_walks(3, 200, tall, 1, 0, 0, 6);
+    /* no source at all (every pixel with depth fails the flatness test): walks past the
+     * budget that find none, and holes that stay as they were */
+    static const int none[][4] = {{20, 20, 10, 10}};
+    check_walks(64, 64, none, 1, 0.01, 1.0, 7);
+}
+
+/* A wide hole against the formula in double as well (the memo path; the plain walks
+ * above are its bit-level reference). */
+static void test_wide_hole_formula(void** state)
+{
+    (void)state;
+    dynem__rgbd* im = image_new(640, 480);
+    kinect_like(im, 9, 0.0);
+    for (size_t i = 0; i < 640 * 480; ++i) /* only a 175 × 109 hole, the rest sources */
+        if (!(im->flags[i] & DYNEM__PX_DEPTH)) im->flags[i] = SOURCE, im->z[i] = 1.7f;
+    for (int y = 150; y < 259; ++y)
+        for (int x = 200; x < 375; ++x) im->flags[(size_t)y * 640 + x] = 0, im->z[(size_t)y * 640 + x] = 0;
+    assert_true(holes_of(im) * 16 < 640 * 480);
+    check_against_formula(im, 2e-6);
+    image_free(im);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -295,6 +410,8 @@ int main(void)
         cmocka_unit_test(test_many_holes_formula),
         cmocka_unit_test(test_few_holes_formula),
         cmocka_unit_test(test_radius_follows_image_size),
+        cmocka_unit_test(test_walks_bit_identical_to_plain_walks),
+        cmocka_unit_test(test_wide_hole_formula),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
