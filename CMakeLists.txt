@@ -172,9 +172,10 @@ list(FILTER DYNEM_TOOL_SOURCES EXCLUDE REGEX ".*/tools/osmesa_[^/]*\\.c$")
 # plugin/ include path), linked to libdynem.so (found through the build RPATH, which
 # CMake sets to build/lib), plus the test-support fixtures (synthetic room, procedural
 # meshes) and what the tools themselves call: cJSON, libpng (tools/png_io.c), cglm,
-# Embree (the bare-loop baseline of bench/bench_bake.c) and the GL stack.
+# Embree (the bare-loop baseline of bench/bench_bake.c), OpenEXRCore (the codec comparison of
+# bench/bench_em_file.c) and the GL stack.
 set(DYNEM_TOOL_LIBRARIES dynem_testsupport dynem PkgConfig::CJSON PkgConfig::PNG PkgConfig::CGLM embree
-  Threads::Threads m)
+  OpenEXR::OpenEXRCore Threads::Threads m)
 add_executable(dynem_cli ${DYNEM_TOOL_SOURCES})
 set_target_properties(dynem_cli PROPERTIES OUTPUT_NAME dynem)
 target_include_directories(dynem_cli PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench)

@@ -1,16 +1,40 @@
-/* em_file.c — EM files: OpenEXR (OpenEXRCore C API), scanline, ZIP compression, float
- * channels R, G, B (linear colour, reference colour space), A (1 = known texel, 0 =
- * unknown) and Z (range from the origin, metres; 0 where unknown), attribute
- * "dynemOrigin" (v3f, world metres). Row 0 = top, as in memory. */
+/* em_file.c — EM files: OpenEXR (OpenEXRCore C API), scanline, float channels R, G, B
+ * (linear colour, reference colour space), A (1 = known texel, 0 = unknown) and Z (range
+ * from the origin, metres; 0 where unknown), attribute "dynemOrigin" (v3f, world metres).
+ * Row 0 = top, as in memory.
+ *
+ * Acquirer state files (dynem_acquirer_save / _load) are the same file plus attributes:
+ *   dynemStateVersion      int, STATE_VERSION
+ *   dynemCorrection        floatvector[16], M (current → reference), column-major 4×4
+ *   dynemCorrectionInverse floatvector[16], its inverse as the acquirer holds it
+ *   dynemFrames            int, the frame counter's uint32 bits
+ *   dynemHavePrevDevice    int, 0 or 1
+ *   dynemPrevDevice        v3f, the last depth frame's device position
+ * Floats go through the file as their bits (float channels and attributes), so a round
+ * trip is bit-exact. Compression: EM files ZIP (as always); state files NONE, chosen by
+ * measurement (bench/bench_em_file.c, bench/results/em_file.md) against the 50 ms goal for
+ * a 2000×1000 save and load: every lossless codec costs 2–10× the time of NONE, far more
+ * than the I/O its smaller file saves (ZIP level 1: a fifth of the bytes, 3–4× the load
+ * and 7× the write time). The reader takes any lossless codec. */
 #include "internal.h"
+#include "acquire_internal.h"
 #include "dynem/acquire.h"
 
+#include <errno.h>
+#include <fcntl.h>
+#include <float.h>
+#include <limits.h>
+#include <math.h>
 #include <openexr.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
+
+enum { STATE_VERSION = 1 };
+#define STATE_COMPRESSION EXR_COMPRESSION_NONE
 
 static _Thread_local char exr_message[512];
 
@@ -28,16 +52,36 @@ static dynem_status exr_fail(dynem_context* ctx, const char* fn, const char* pat
                        exr_message[0] ? exr_message : exr_get_error_code_as_string(rv));
 }
 
-dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dynem_em_view* em)
+/* ---------------------------------------------------------------- writing */
+
+/* Writes through an open descriptor (the state file's temporary), every byte or an error. */
+static int64_t fd_write(exr_const_context_t ctxt, void* userdata, const void* buffer, uint64_t sz, uint64_t offset,
+                        exr_stream_error_func_ptr_t error_cb)
 {
-    const char* fn = "dynem_em_write_exr";
-    if (!path || !em || !em->colour || !em->depth || !em->known)
-        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
-    if (em->width < 1 || em->height < 1 || em->width > 65536 || em->height > 65536)
-        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of range", fn, em->width, em->height);
+    int fd = *(const int*)userdata;
+    const uint8_t* p = buffer;
+    uint64_t done = 0;
+    while (done < sz) {
+        ssize_t w = pwrite(fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) {
+            if (error_cb) error_cb(ctxt, EXR_ERR_WRITE_IO, "write failed: %s", w < 0 ? strerror(errno) : "no space");
+            return -1;
+        }
+        done += (uint64_t)w;
+    }
+    return (int64_t)sz;
+}
+
+/* The EM (and, with st, the acquirer state) as one EXR part: to path, or through fd when
+ * fd ≥ 0 (path then only names the file in messages). */
+static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* path, int fd, const dynem_em_view* em,
+                              const dynem__acquirer_state* st, exr_compression_t compression, int zip_level)
+{
     exr_message[0] = 0;
     exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
     init.error_handler_fn = on_exr_error;
+    if (fd >= 0) init.user_data = &fd, init.write_fn = fd_write;
     exr_context_t f = NULL;
     exr_result_t rv = exr_start_write(&f, path, EXR_WRITE_FILE_DIRECTLY, &init);
     if (rv != EXR_ERR_SUCCESS) return exr_fail(ctx, fn, path, rv);
@@ -47,11 +91,23 @@ dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dyne
     bool enc_init = false;
     int part = 0;
     rv = exr_add_part(f, "em", EXR_STORAGE_SCANLINE, &part);
-    if (!rv) rv = exr_initialize_required_attr_simple(f, part, W, H, EXR_COMPRESSION_ZIP);
+    if (!rv) rv = exr_initialize_required_attr_simple(f, part, W, H, compression);
+    if (!rv && zip_level >= 0) rv = exr_set_zip_compression_level(f, part, zip_level);
     const char* names[] = {"A", "B", "G", "R", "Z"};
     for (int c = 0; c < 5 && !rv; ++c) rv = exr_add_channel(f, part, names[c], EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LINEAR, 1, 1);
     exr_attr_v3f_t o = {.x = em->origin[0], .y = em->origin[1], .z = em->origin[2]};
     if (!rv) rv = exr_attr_set_v3f(f, part, "dynemOrigin", &o);
+    if (st) {
+        exr_attr_v3f_t dev = {.x = st->prev_device[0], .y = st->prev_device[1], .z = st->prev_device[2]};
+        int32_t frames;
+        memcpy(&frames, &st->frames, sizeof frames); /* the uint32's bits */
+        if (!rv) rv = exr_attr_set_int(f, part, "dynemStateVersion", STATE_VERSION);
+        if (!rv) rv = exr_attr_set_float_vector(f, part, "dynemCorrection", 16, st->M);
+        if (!rv) rv = exr_attr_set_float_vector(f, part, "dynemCorrectionInverse", 16, st->Minv);
+        if (!rv) rv = exr_attr_set_int(f, part, "dynemFrames", frames);
+        if (!rv) rv = exr_attr_set_int(f, part, "dynemHavePrevDevice", st->have_prev_device ? 1 : 0);
+        if (!rv) rv = exr_attr_set_v3f(f, part, "dynemPrevDevice", &dev);
+    }
     if (!rv) rv = exr_write_header(f);
     int32_t lpc = 1;
     if (!rv) rv = exr_get_scanlines_per_chunk(f, part, &lpc);
@@ -103,6 +159,82 @@ dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dyne
     return DYNEM_OK;
 }
 
+static bool em_view_ok(const dynem_em_view* em)
+{
+    return em && em->colour && em->depth && em->known;
+}
+
+dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dynem_em_view* em)
+{
+    const char* fn = "dynem_em_write_exr";
+    if (!path || !em_view_ok(em)) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    if (em->width < 1 || em->height < 1 || em->width > 65536 || em->height > 65536)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of range", fn, em->width, em->height);
+    return write_exr(ctx, fn, path, -1, em, NULL, EXR_COMPRESSION_ZIP, -1);
+}
+
+/* ---------------------------------------------------------------- reading */
+
+/* Decodes the five channels of part 0 into the W×H buffers (colour interleaved RGB);
+ * a channel the file lacks leaves its buffer as it was. */
+static exr_result_t decode_em(exr_context_t f, const exr_attr_box2i_t* dw, int32_t lpc, float* colour, float* depth,
+                              float* alpha)
+{
+    const long W = (long)dw->max.x - dw->min.x + 1, H = (long)dw->max.y - dw->min.y + 1;
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
+    bool dec_init = false;
+    for (long y = dw->min.y; y <= dw->max.y && !rv; y += lpc) {
+        exr_chunk_info_t ci;
+        rv = exr_read_scanline_chunk_info(f, 0, (int)y, &ci);
+        if (rv) break;
+        rv = dec_init ? exr_decoding_update(f, 0, &ci, &dec) : exr_decoding_initialize(f, 0, &ci, &dec);
+        if (rv) break;
+        size_t row0 = (size_t)(ci.start_y - dw->min.y) * W;
+        if (ci.start_y < dw->min.y || ci.start_y - dw->min.y + ci.height > H) {
+            rv = EXR_ERR_CORRUPT_CHUNK;
+            break;
+        }
+        for (int c = 0; c < dec.channel_count; ++c) {
+            exr_coding_channel_info_t* ch = &dec.channels[c];
+            uint8_t* base = NULL;
+            int32_t ps = 4, ls = 4 * (int32_t)W;
+            if (ch->channel_name && ch->channel_name[0] && !ch->channel_name[1]) {
+                switch (ch->channel_name[0]) {
+                case 'A': base = (uint8_t*)(alpha + row0); break;
+                case 'R': base = (uint8_t*)(colour + row0 * 3 + 0), ps = 12, ls = 12 * (int32_t)W; break;
+                case 'G': base = (uint8_t*)(colour + row0 * 3 + 1), ps = 12, ls = 12 * (int32_t)W; break;
+                case 'B': base = (uint8_t*)(colour + row0 * 3 + 2), ps = 12, ls = 12 * (int32_t)W; break;
+                case 'Z': base = (uint8_t*)(depth + row0); break;
+                }
+            }
+            ch->decode_to_ptr = base;
+            ch->user_pixel_stride = ps;
+            ch->user_line_stride = ls;
+            ch->user_data_type = EXR_PIXEL_FLOAT;
+            ch->user_bytes_per_element = 4;
+        }
+        if (!dec_init) {
+            rv = exr_decoding_choose_default_routines(f, 0, &dec);
+            dec_init = true;
+            if (rv) break;
+        }
+        rv = exr_decoding_run(f, 0, &dec);
+    }
+    if (dec_init) exr_decoding_destroy(f, &dec);
+    return rv;
+}
+
+/* Each chunk has an 8-byte offset-table entry: a header-only file fails here, before any
+ * W·H allocation. */
+static bool chunks_fit(exr_const_context_t f, const char* path, int32_t* chunks)
+{
+    struct stat file_info;
+    *chunks = 0;
+    return exr_get_chunk_count(f, 0, chunks) == EXR_ERR_SUCCESS && !stat(path, &file_info) && *chunks >= 1 &&
+           (long long)*chunks * 8 <= (long long)file_info.st_size;
+}
+
 dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width, int* height, float** out_colour,
                                float** out_depth, uint8_t** out_known, float origin[3])
 {
@@ -135,11 +267,7 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
         if (p && e->x_sampling == 1 && e->y_sampling == 1) have[p - names] = true;
     }
     int32_t chunks = 0;
-    struct stat file_info;
-    if (!rv) rv = exr_get_chunk_count(f, 0, &chunks);
-    /* Each chunk has an 8-byte offset-table entry: a header-only file fails here, before
-     * the W·H allocations. */
-    if (rv || stat(path, &file_info) || chunks < 1 || (long long)chunks * 8 > (long long)file_info.st_size) {
+    if (!chunks_fit(f, path, &chunks)) {
         exr_finish(&f);
         return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s is truncated (%d chunks)", fn, path, chunks);
     }
@@ -159,46 +287,7 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
         return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
     }
     for (size_t i = 0; i < n; ++i) alpha[i] = 1;
-    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
-    bool dec_init = false;
-    for (long y = dw.min.y; y <= dw.max.y && !rv; y += lpc) {
-        exr_chunk_info_t ci;
-        rv = exr_read_scanline_chunk_info(f, 0, (int)y, &ci);
-        if (rv) break;
-        rv = dec_init ? exr_decoding_update(f, 0, &ci, &dec) : exr_decoding_initialize(f, 0, &ci, &dec);
-        if (rv) break;
-        size_t row0 = (size_t)(ci.start_y - dw.min.y) * W;
-        if (ci.start_y < dw.min.y || ci.start_y - dw.min.y + ci.height > H) {
-            rv = EXR_ERR_CORRUPT_CHUNK;
-            break;
-        }
-        for (int c = 0; c < dec.channel_count; ++c) {
-            exr_coding_channel_info_t* ch = &dec.channels[c];
-            uint8_t* base = NULL;
-            int32_t ps = 4, ls = 4 * (int32_t)W;
-            if (ch->channel_name && ch->channel_name[0] && !ch->channel_name[1]) {
-                switch (ch->channel_name[0]) {
-                case 'A': base = (uint8_t*)(alpha + row0); break;
-                case 'R': base = (uint8_t*)(colour + row0 * 3 + 0), ps = 12, ls = 12 * (int32_t)W; break;
-                case 'G': base = (uint8_t*)(colour + row0 * 3 + 1), ps = 12, ls = 12 * (int32_t)W; break;
-                case 'B': base = (uint8_t*)(colour + row0 * 3 + 2), ps = 12, ls = 12 * (int32_t)W; break;
-                case 'Z': base = (uint8_t*)(depth + row0); break;
-                }
-            }
-            ch->decode_to_ptr = base;
-            ch->user_pixel_stride = ps;
-            ch->user_line_stride = ls;
-            ch->user_data_type = EXR_PIXEL_FLOAT;
-            ch->user_bytes_per_element = 4;
-        }
-        if (!dec_init) {
-            rv = exr_decoding_choose_default_routines(f, 0, &dec);
-            dec_init = true;
-            if (rv) break;
-        }
-        rv = exr_decoding_run(f, 0, &dec);
-    }
-    if (dec_init) exr_decoding_destroy(f, &dec);
+    rv = decode_em(f, &dw, lpc, colour, depth, alpha);
     exr_attr_v3f_t o = {0};
     bool have_origin = exr_attr_get_v3f(f, 0, "dynemOrigin", &o) == EXR_ERR_SUCCESS;
     exr_finish(&f);
@@ -218,15 +307,282 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
 
 void dynem_em_free(void* p) { free(p); }
 
-/* Acquirer state files: being written (issue 16, item 4). */
+/* ---------------------------------------------------------------- acquirer state files */
+
+/* The directory part of path ("." when it has none), into dir. */
+static void parent_dir(const char* path, char* dir, size_t n)
+{
+    const char* slash = strrchr(path, '/');
+    if (!slash) snprintf(dir, n, ".");
+    else if (slash == path) snprintf(dir, n, "/");
+    else snprintf(dir, n, "%.*s", (int)(slash - path), path);
+}
+
+/* Makes a rename in dir durable. Filesystems that cannot fsync a directory (EINVAL)
+ * have nothing to flush. */
+static int fsync_dir(const char* dir)
+{
+    int fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd < 0) return -1;
+    int rc = fsync(fd) && errno != EINVAL ? -1 : 0;
+    close(fd);
+    return rc;
+}
+
 dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path)
 {
-    (void)acq, (void)path;
-    return dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "dynem_acquirer_save: not implemented yet");
+    const char* fn = "dynem_acquirer_save";
+    if (!acq) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: acquirer is NULL", fn);
+    dynem_context* ctx = dynem__acquirer_context(acq);
+    if (!path || !*path) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: path is NULL or empty", fn);
+    size_t len = strlen(path);
+    if (len >= PATH_MAX - 16 || path[len - 1] == '/')
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s is not a file path", fn, path);
+    dynem_em_view em;
+    dynem_acquirer_em(acq, &em);
+    dynem__acquirer_state st;
+    dynem__acquirer_get_state(acq, &st);
+    /* the temporary beside the target, so that rename() replaces it in one step */
+    char tmp[2 * PATH_MAX], dir[PATH_MAX];
+    parent_dir(path, dir, sizeof dir);
+    const char* base = strrchr(path, '/') ? strrchr(path, '/') + 1 : path;
+    snprintf(tmp, sizeof tmp, "%s/.%.200s.XXXXXX", dir, base); /* within NAME_MAX */
+    int fd = mkostemp(tmp, O_CLOEXEC);
+    if (fd < 0)
+        return dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: cannot create a temporary file in %s: %s", fn, path, dir,
+                           strerror(errno));
+    fchmod(fd, 0644); /* mkstemp's 0600 would make a saved session private by accident */
+    dynem_status s = write_exr(ctx, fn, path, fd, &em, &st, STATE_COMPRESSION, -1);
+    if (s == DYNEM_OK && fsync(fd))
+        s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: fsync: %s", fn, path, strerror(errno));
+    if (close(fd) && s == DYNEM_OK) s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: close: %s", fn, path, strerror(errno));
+    if (s == DYNEM_OK && rename(tmp, path))
+        s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: rename: %s", fn, path, strerror(errno));
+    if (s != DYNEM_OK) {
+        unlink(tmp); /* the old file, if any, is untouched */
+        return s;
+    }
+    if (fsync_dir(dir))
+        return dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s is written but its directory could not be synced: %s", fn,
+                           path, strerror(errno));
+    return DYNEM_OK;
+}
+
+/* What a state file holds, read in full before anything is applied. */
+typedef struct state_file {
+    int width, height;
+    float* colour;
+    float* depth;
+    float* alpha;
+    uint8_t* known;
+    float origin[3];
+    dynem__acquirer_state st;
+} state_file;
+
+static void state_file_free(state_file* s)
+{
+    free(s->colour), free(s->depth), free(s->alpha), free(s->known);
+}
+
+typedef struct load_ctx {
+    dynem_context* ctx;
+    const char* path;
+} load_ctx;
+
+#define LOAD_FN "dynem_acquirer_load"
+
+static dynem_status load_fail(const load_ctx* l, const char* field, const char* why)
+{
+    return dynem__fail(l->ctx, DYNEM_ERROR_FORMAT, LOAD_FN ": %s: %s: %s", l->path, field, why);
+}
+
+/* The header: one scanline part of W×H, lossless, exactly the channels A B G R Z (float,
+ * 1×1 sampling), the origin and the state attributes. */
+static dynem_status check_header(const load_ctx* l, exr_context_t f, int W, int H, state_file* out)
+{
+    int parts = 0;
+    exr_storage_t storage;
+    exr_compression_t comp;
+    exr_attr_box2i_t dw;
+    const exr_attr_chlist_t* chl = NULL;
+    if (exr_get_count(f, &parts) || parts != 1) return load_fail(l, "parts", "the file must have exactly one part");
+    if (exr_get_storage(f, 0, &storage) || storage != EXR_STORAGE_SCANLINE)
+        return load_fail(l, "storage", "not scanline");
+    if (exr_get_compression(f, 0, &comp) ||
+        !(comp == EXR_COMPRESSION_NONE || comp == EXR_COMPRESSION_RLE || comp == EXR_COMPRESSION_ZIPS ||
+          comp == EXR_COMPRESSION_ZIP || comp == EXR_COMPRESSION_PIZ))
+        return load_fail(l, "compression", "not a lossless one (NONE, RLE, ZIPS, ZIP, PIZ)");
+    if (exr_get_data_window(f, 0, &dw)) return load_fail(l, "dataWindow", "missing");
+    if (dw.min.x != 0 || dw.min.y != 0 || (long)dw.max.x + 1 != W || (long)dw.max.y + 1 != H) {
+        char why[160];
+        snprintf(why, sizeof why, "(%d, %d)-(%d, %d); the acquirer's EM is %dx%d", dw.min.x, dw.min.y, dw.max.x,
+                 dw.max.y, W, H);
+        return load_fail(l, "dataWindow", why);
+    }
+    if (exr_get_channels(f, 0, &chl) || chl->num_channels != 5)
+        return load_fail(l, "channels", "must be exactly A, B, G, R, Z");
+    const char* names = "ABGRZ"; /* the list is sorted by name */
+    for (int i = 0; i < 5; ++i) {
+        const exr_attr_chlist_entry_t* e = &chl->entries[i];
+        if (e->name.length != 1 || e->name.str[0] != names[i])
+            return load_fail(l, "channels", "must be exactly A, B, G, R, Z");
+        if (e->pixel_type != EXR_PIXEL_FLOAT || e->x_sampling != 1 || e->y_sampling != 1)
+            return load_fail(l, "channels", "every channel must be 32-bit float, sampled 1x1");
+    }
+    int32_t chunks;
+    if (!chunks_fit(f, l->path, &chunks)) return load_fail(l, "offsets", "the file is truncated");
+
+    int32_t version;
+    exr_result_t rv = exr_attr_get_int(f, 0, "dynemStateVersion", &version);
+    if (rv) return load_fail(l, "dynemStateVersion", "missing (an EM file without acquirer state?)");
+    if (version != STATE_VERSION) {
+        char why[96];
+        snprintf(why, sizeof why, "%d; this build reads version %d", version, STATE_VERSION);
+        return load_fail(l, "dynemStateVersion", why);
+    }
+    exr_attr_v3f_t o, dev;
+    if (exr_attr_get_v3f(f, 0, "dynemOrigin", &o)) return load_fail(l, "dynemOrigin", "missing or not a v3f");
+    out->origin[0] = o.x, out->origin[1] = o.y, out->origin[2] = o.z;
+    for (int k = 0; k < 3; ++k)
+        if (!isfinite(out->origin[k]) || fabsf(out->origin[k]) > 1e6f)
+            return load_fail(l, "dynemOrigin", "not finite (or beyond 1e6 m)");
+    const char* vec_names[2] = {"dynemCorrection", "dynemCorrectionInverse"};
+    float* vec_out[2] = {out->st.M, out->st.Minv};
+    for (int v = 0; v < 2; ++v) {
+        int32_t sz = 0;
+        const float* vals = NULL;
+        if (exr_attr_get_float_vector(f, 0, vec_names[v], &sz, &vals) || !vals)
+            return load_fail(l, vec_names[v], "missing or not a float vector");
+        if (sz != 16) return load_fail(l, vec_names[v], "must hold 16 floats (a 4x4 matrix)");
+        memcpy(vec_out[v], vals, 16 * sizeof(float));
+    }
+    int32_t frames, have_prev;
+    if (exr_attr_get_int(f, 0, "dynemFrames", &frames)) return load_fail(l, "dynemFrames", "missing or not an int");
+    memcpy(&out->st.frames, &frames, sizeof frames);
+    if (exr_attr_get_int(f, 0, "dynemHavePrevDevice", &have_prev))
+        return load_fail(l, "dynemHavePrevDevice", "missing or not an int");
+    if (have_prev != 0 && have_prev != 1) return load_fail(l, "dynemHavePrevDevice", "must be 0 or 1");
+    out->st.have_prev_device = have_prev;
+    if (exr_attr_get_v3f(f, 0, "dynemPrevDevice", &dev)) return load_fail(l, "dynemPrevDevice", "missing or not a v3f");
+    out->st.prev_device[0] = dev.x, out->st.prev_device[1] = dev.y, out->st.prev_device[2] = dev.z;
+    for (int k = 0; k < 3; ++k)
+        if (!isfinite(out->st.prev_device[k])) return load_fail(l, "dynemPrevDevice", "not finite");
+    return DYNEM_OK;
+}
+
+/* The correction: finite affine matrices (bottom row 0 0 0 1), M invertible by the
+ * acquirer's own rule, Minv·M = I within 1e-4. */
+static dynem_status check_correction(const load_ctx* l, const dynem__acquirer_state* st)
+{
+    const float* m[2] = {st->M, st->Minv};
+    const char* names[2] = {"dynemCorrection", "dynemCorrectionInverse"};
+    for (int v = 0; v < 2; ++v) {
+        for (int i = 0; i < 16; ++i)
+            if (!isfinite(m[v][i])) return load_fail(l, names[v], "not finite");
+        if (m[v][3] != 0 || m[v][7] != 0 || m[v][11] != 0 || m[v][15] != 1)
+            return load_fail(l, names[v], "not an affine colour matrix (bottom row must be 0 0 0 1)");
+    }
+    float inv[16];
+    if (!dynem__colour_inverse(st->M, inv)) return load_fail(l, "dynemCorrection", "singular (|det M| < 1e-6)");
+    double worst = 0;
+    for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 4; ++r) {
+            double s = 0;
+            for (int k = 0; k < 4; ++k) s += (double)st->Minv[k * 4 + r] * st->M[c * 4 + k];
+            double e = fabs(s - (r == c));
+            if (e > worst) worst = e;
+        }
+    if (!(worst <= 1e-4)) return load_fail(l, "dynemCorrectionInverse", "not the inverse of dynemCorrection (1e-4)");
+    return DYNEM_OK;
+}
+
+/* Texels: A exactly 0 or 1; known ones with finite colour ≥ 0 and finite depth > 0 (what
+ * dynem_acquirer_set_em accepts), unknown ones all zeros (as saved). */
+static dynem_status check_texels(const load_ctx* l, state_file* s)
+{
+    size_t n = (size_t)s->width * s->height;
+    for (size_t i = 0; i < n; ++i) {
+        float a = s->alpha[i];
+        const float* c = s->colour + 3 * i;
+        float d = s->depth[i];
+        const char* field = NULL;
+        const char* why = NULL;
+        if (a == 1.0f) {
+            if (!(c[0] >= 0 && c[0] <= FLT_MAX && c[1] >= 0 && c[1] <= FLT_MAX && c[2] >= 0 && c[2] <= FLT_MAX))
+                field = "R, G, B", why = "negative or not finite at a known texel";
+            else if (!(d > 0 && d <= FLT_MAX))
+                field = "Z", why = "not finite and > 0 at a known texel";
+        } else if (a == 0.0f) {
+            /* bit patterns: a -0.0 is not what save writes either */
+            uint32_t bits[4];
+            memcpy(bits, c, 12), memcpy(bits + 3, &d, 4);
+            if (bits[0] | bits[1] | bits[2] | bits[3]) field = "R, G, B, Z", why = "not zero at an unknown texel";
+        } else {
+            field = "A", why = "not 0 or 1";
+        }
+        if (field) {
+            char msg[160];
+            snprintf(msg, sizeof msg, "%s (texel %zu: u %zu, v %zu)", why, i, i % (size_t)s->width,
+                     i / (size_t)s->width);
+            return load_fail(l, field, msg);
+        }
+        s->known[i] = a == 1.0f;
+    }
+    return DYNEM_OK;
+}
+
+/* Reads and checks the whole file for an EM of W×H into s (freed by the caller). */
+static dynem_status read_state(const load_ctx* l, int W, int H, state_file* s)
+{
+    exr_message[0] = 0;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_error;
+    exr_context_t f = NULL;
+    exr_result_t rv = exr_start_read(&f, l->path, &init);
+    if (rv) return exr_fail(l->ctx, LOAD_FN, l->path, rv);
+    dynem_status st = check_header(l, f, W, H, s);
+    int32_t lpc = 1;
+    if (st == DYNEM_OK && exr_get_scanlines_per_chunk(f, 0, &lpc)) st = load_fail(l, "compression", "no chunk size");
+    size_t n = (size_t)W * H;
+    if (st == DYNEM_OK) {
+        s->width = W, s->height = H;
+        /* not zeroed: the chunks cover every row of every channel (check_header), or the
+         * decode fails and nothing is used */
+        s->colour = malloc(n * 3 * sizeof(float)), s->depth = malloc(n * sizeof(float));
+        s->alpha = malloc(n * sizeof(float)), s->known = malloc(n);
+        if (!s->colour || !s->depth || !s->alpha || !s->known)
+            st = dynem__fail(l->ctx, DYNEM_ERROR_OUT_OF_MEMORY, LOAD_FN ": %s: out of memory", l->path);
+    }
+    if (st == DYNEM_OK) {
+        exr_attr_box2i_t dw;
+        dw.min.x = 0, dw.min.y = 0, dw.max.x = W - 1, dw.max.y = H - 1;
+        rv = decode_em(f, &dw, lpc, s->colour, s->depth, s->alpha);
+        if (rv) st = exr_fail(l->ctx, LOAD_FN, l->path, rv);
+    }
+    exr_finish(&f);
+    if (st == DYNEM_OK) st = check_correction(l, &s->st);
+    if (st == DYNEM_OK) st = check_texels(l, s);
+    return st;
 }
 
 dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path)
 {
-    (void)acq, (void)path;
-    return dynem__fail(NULL, DYNEM_ERROR_UNSUPPORTED, "dynem_acquirer_load: not implemented yet");
+    if (!acq) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, LOAD_FN ": acquirer is NULL");
+    load_ctx l = {dynem__acquirer_context(acq), path};
+    if (!path) return dynem__fail(l.ctx, DYNEM_ERROR_INVALID_ARGUMENT, LOAD_FN ": path is NULL");
+    dynem_em_view cur;
+    dynem_acquirer_em(acq, &cur);
+    state_file s = {0};
+    dynem_status st = read_state(&l, cur.width, cur.height, &s);
+    if (st == DYNEM_OK) {
+        dynem_em_view em = {.width = s.width, .height = s.height, .colour = s.colour, .depth = s.depth,
+                            .known = s.known};
+        memcpy(em.origin, s.origin, sizeof em.origin);
+        /* set_em checks what check_texels did: it cannot refuse now, and changes nothing
+         * if it did */
+        st = dynem_acquirer_set_em(acq, &em);
+        if (st == DYNEM_OK) dynem__acquirer_set_state(acq, &s.st);
+    }
+    state_file_free(&s);
+    return st;
 }

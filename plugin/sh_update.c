@@ -419,18 +419,6 @@ static double max_abs_acc(const dynem_sh_projector* p)
     return m;
 }
 
-/* Whether source g has a 4-neighbour that is not a source: only such a source can be the
- * nearest source of a filled texel (the texel before it on the path is one), so only its
- * new colour can reach other segments. */
-static int fills_others(const dynem_sh_projector* p, uint32_t g)
-{
-    uint32_t nb[4];
-    int n = neighbours(p, g, nb);
-    for (int j = 0; j < n; ++j)
-        if (p->dist[nb[j]] != 0) return 1;
-    return 0;
-}
-
 /* The changed texels into their segments' masks (duplicates merge), the segments marked
  * dirty: random access to one bit per texel, the EM itself is read in order afterwards. */
 static void mark_changed(dynem_sh_projector* p, const uint32_t* changed, size_t n)
@@ -447,9 +435,12 @@ static void mark_changed(dynem_sh_projector* p, const uint32_t* changed, size_t 
 
 /* The changed texels' new states, segment by segment in memory order: the removed sources
  * go to p->list, the new ones to p->qa (*nins of them); the segments of sources that stay
- * sources and border a non-source are flagged recoloured (the caller lists texels it
- * wrote: a listed source is taken to have a new colour, or at a coarse level's inner
- * projector a new fill colour). Returns the number of removals; *recoloured: any. */
+ * sources are flagged recoloured (the caller lists texels it wrote: a listed source is
+ * taken to have a new colour, or at a coarse level's inner projector a new fill colour).
+ * Flagging only the sources that border a non-source (the only possible fill sources)
+ * marks fewer segments on scattered recolours, but its four reads per texel cost more
+ * than they save on real sequences (docs/SH.md). Returns the number of removals;
+ * *recoloured: any. */
 static size_t apply_states(dynem_sh_projector* p, const float* rgb, const uint8_t* known, size_t* nins,
                            int* recoloured)
 {
@@ -473,7 +464,7 @@ static size_t apply_states(dynem_sh_projector* p, const float* rgb, const uint8_
                     int was = p->dist[g] == 0; /* the fill map is exact up to the last update */
                     if (was && !src) p->list[nrem++] = g;
                     else if (!was && src) p->qa[nin++] = g;
-                    else if (was && src && !rec) rec = fills_others(p, g);
+                    rec |= was && src;
                 }
             }
             if (rec) p->seg_flag[k] |= SEG_RECOLOURED, *recoloured = 1;

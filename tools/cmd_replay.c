@@ -2,6 +2,14 @@
  * recorded sequence through the public session ABI (dynem/session.h, synchronous: the
  * frames in order, deterministic; tools/replay_stages.c), like a device would.
  *
+ * A sequence can be run in parts, as an app that restarts would (dynem_session_save /
+ * _load, docs/SESSION.md "Saving and loading"): --first K starts at sequence position K
+ * (0-based; --frames N then counts from there), --load-em F loads an acquirer state file
+ * into the session before the first frame (its EM, origin and colour state replace
+ * --origin's), --save-em F saves one after the last frame (atomically). Running 0..5
+ * with --save-em and then 6..11 with --first 6 --load-em gives the EM of one run over
+ * 0..11, bit for bit (tests/test_replay_persist.sh).
+ *
  * Layouts (detected from the files in SEQ):
  *  - synthetic (`dynem synth`): sequence.json + depth-*.bin + colour-*.nv21;
  *  - Microsoft 7-Scenes: frame-N.color.png (RGB8), frame-N.depth.png (16-bit mm, 0 =
@@ -815,15 +823,16 @@ static int prepare_out_dir(const char* out)
 }
 
 #define REPLAY_USAGE                                                                                    \
-    "replay SEQ --out DIR [--frames N] [--origin X,Y,Z] [--bands N] [--depth-scale U] [--mse-threshold T] " \
+    "replay SEQ --out DIR [--first K] [--frames N] [--origin X,Y,Z] [--load-em F] [--save-em F] [--bands N] " \
+    "[--depth-scale U] [--mse-threshold T] "                                                                \
     "[--splat points|triangles] [--mesh BAKED.glb "                                                         \
     "[--object-at X,Y,Z] [--band-tolerance T] [--gl egl|osmesa]]"
 
 DYNEM_COMMAND(replay, REPLAY_USAGE,
               "run a synthetic / 7-Scenes / TUM sequence: acquisition, SH lighting, optional render")
 {
-    const char *seq = NULL, *out = NULL, *origin_text = NULL;
-    long max_frames = -1, bands = 5;
+    const char *seq = NULL, *out = NULL, *origin_text = NULL, *load_em = NULL, *save_em = NULL;
+    long max_frames = -1, bands = 5, first = 0;
     double depth_scale = 0, mse_threshold = 0;
     dynem_em_splat splat = DYNEM_EM_SPLAT_DEFAULT;
     replay_options ro = {0};
@@ -834,6 +843,13 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         } else if (!strcmp(argv[i], "--frames")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--frames", v, 1, 10000000, &max_frames)) return 2;
+        } else if (!strcmp(argv[i], "--first")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || dynem_cli_parse_int("--first", v, 0, 10000000, &first)) return 2;
+        } else if (!strcmp(argv[i], "--load-em")) {
+            if (!(load_em = dynem_cli_value(argc, argv, &i))) return 2;
+        } else if (!strcmp(argv[i], "--save-em")) {
+            if (!(save_em = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--origin")) {
             if (!(origin_text = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--depth-scale") || !strcmp(argv[i], "--mse-threshold")) {
@@ -913,11 +929,17 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         source_close(&s);
         return 1;
     }
+    if (first >= s.count) {
+        fprintf(stderr, "dynem replay: --first %ld: %s has %d frames (0 to %d)\n", first, seq, s.count, s.count - 1);
+        source_close(&s);
+        return 2;
+    }
     if (prepare_out_dir(out)) {
         source_close(&s);
         return 1;
     }
-    int count = max_frames > 0 && max_frames < s.count ? (int)max_frames : s.count;
+    const int left = s.count - (int)first;
+    const int count = max_frames > 0 && max_frames < left ? (int)max_frames : left;
     dynem_context* ctx = NULL;
     dynem_context_create(NULL, &ctx);
     ro.out_dir = out;
@@ -931,7 +953,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     }
     cJSON *frames = cJSON_CreateArray(), *skipped = cJSON_CreateArray();
     int accepted = 0, started = 0;
-    for (int i = 0; i < count && !rc; ++i) {
+    for (int i = (int)first; i < (int)first + count && !rc; ++i) {
         replay_depth d;
         dynem_colour_frame c;
         if (s.load(&s, i, &d, &c)) {
@@ -947,13 +969,17 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
             if (origin_text) memcpy(desc.origin, origin, sizeof origin);
             else if (s.has_origin) memcpy(desc.origin, s.origin, sizeof origin);
             else for (int k = 0; k < 3; ++k) desc.origin[k] = pose[8 + k] + pose[12 + k]; /* 1 m ahead */
-            if (replay_stages_start(stages, ctx, &desc)) {
+            if (replay_stages_start(stages, ctx, &desc) || (load_em && replay_stages_load_em(stages, load_em))) {
                 rc = 1;
                 break;
             }
             started = 1;
-            printf("dynem replay: %d frames, EM origin (%.3f, %.3f, %.3f)\n", count, desc.origin[0], desc.origin[1],
-                   desc.origin[2]);
+            dynem_em_view em;
+            dynem_acquirer_em(replay_stages_acquirer(stages), &em);
+            char from[32] = "";
+            if (first) snprintf(from, sizeof from, ", from frame %ld", first);
+            printf("dynem replay: %d frames, EM origin (%.3f, %.3f, %.3f)%s%s%s\n", count, em.origin[0], em.origin[1],
+                   em.origin[2], from, load_em ? ", loaded from " : "", load_em ? load_em : "");
         }
         dynem_frame_stats st;
         int r = d.is_image ? replay_stages_frame_image(stages, &c, &d.image, &st)
@@ -974,13 +1000,15 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     }
     if (!rc) rc = write_outputs(ctx, replay_stages_acquirer(stages), out, frames, skipped) ? 1 : 0;
     else cJSON_Delete(frames), cJSON_Delete(skipped);
+    if (!rc && save_em && replay_stages_save_em(stages, save_em)) rc = 1;
     if (replay_stages_close(stages, started && !rc)) rc = 1;
     char skipped_note[48] = "";
     if (skipped_count) snprintf(skipped_note, sizeof skipped_note, ", %d skipped (see the warnings)", skipped_count);
     if (!rc)
         printf("dynem replay: %d/%d frames accepted%s; wrote %s/em.exr, em.png, em-depth.png, frames.json, lighting.json, "
-               "engine-lighting.json, timings.json%s\n",
-               accepted, count, skipped_note, out, ro.mesh ? ", frame-NNNN.png, contact-sheet.png" : "");
+               "engine-lighting.json, timings.json%s%s%s\n",
+               accepted, count, skipped_note, out, ro.mesh ? ", frame-NNNN.png, contact-sheet.png" : "",
+               save_em ? ", " : "", save_em ? save_em : "");
     dynem_context_destroy(ctx);
     source_close(&s);
     return rc;

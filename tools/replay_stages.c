@@ -108,6 +108,20 @@ int replay_stages_start(replay_stages* rs, dynem_context* ctx, const dynem_acqui
     return 0;
 }
 
+int replay_stages_load_em(replay_stages* rs, const char* path)
+{
+    if (dynem_session_load(rs->pipeline, path) == DYNEM_OK) return 0;
+    fprintf(stderr, "dynem replay: --load-em: %s\n", dynem_last_error());
+    return -1;
+}
+
+int replay_stages_save_em(replay_stages* rs, const char* path)
+{
+    if (dynem_session_save(rs->pipeline, path) == DYNEM_OK) return 0;
+    fprintf(stderr, "dynem replay: --save-em: %s\n", dynem_last_error());
+    return -1;
+}
+
 const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs) { return dynem_session_acquirer(rs->pipeline); }
 
 const dynem_session* replay_stages_session(const replay_stages* rs) { return rs->pipeline; }

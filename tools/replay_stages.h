@@ -38,6 +38,11 @@ int replay_stages_frame(replay_stages* rs, const dynem_colour_frame* colour, con
 /* The same with a depth image (dynem_session_push_depth_image) for the depth frame. */
 int replay_stages_frame_image(replay_stages* rs, const dynem_colour_frame* colour, const dynem_depth_image* depth,
                               dynem_frame_stats* st);
+/* Loads an acquirer state file into the session (dynem_session_load; after start, before
+ * the first frame) or saves one (dynem_session_save). 0, or -1 with a message on stderr
+ * (a refused load leaves the session as it was). */
+int replay_stages_load_em(replay_stages* rs, const char* path);
+int replay_stages_save_em(replay_stages* rs, const char* path);
 /* The session's acquirer, for its EM and stats (dynem_session_acquirer). */
 const dynem_acquirer* replay_stages_acquirer(const replay_stages* rs);
 /* The session itself, for its read-only calls (dynem_session_lighting_get, _stats_get). */

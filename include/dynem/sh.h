@@ -178,8 +178,8 @@ DYNEM_API dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const d
  * an eighth of the EM, the whole map is recomputed instead), and the EM's rows are cut
  * into segments of 128 texels, each keeping its contribution: the segments holding a
  * changed texel or a texel whose fill source moved, and the segments whose box of fill
- * sources (rows × segments) covers a segment with a recoloured source that borders a
- * non-source, are re-evaluated from the EM and their difference added in double. Cost
+ * sources (rows × segments) covers a segment with a recoloured (listed) source, are
+ * re-evaluated from the EM and their difference added in double. Cost
  * O(k + relabelled texels + 128 × dirty segments + H × segments per row), however the
  * changes are spread over the EM. Re-projects every resync_interval updates or when the rounding bound
  * exceeds resync_drift. At a coarse level the same runs on the cells ("Coarse level"
