@@ -380,6 +380,17 @@ static void test_nv21_and_rgba_sampling(void** state)
  * none where that falls outside; pixels without a sample keep their old rgb. A tilted,
  * shifted colour camera whose view ends inside the depth camera's (positions past every
  * edge), an odd colour size with padded rows, a colour per pixel. */
+/* The colour a nearest sample at camera position (u, v) reads from an RGBA8 image (sRGB
+ * bytes to linear), written out one pixel at a time; false outside the image. */
+static bool nearest_sample(const uint8_t* rgba, int iw, int ih, int stride, float u, float v, float want[3])
+{
+    if (!(u >= -0.5f && v >= -0.5f && u < iw - 0.5f && v < ih - 0.5f)) return false;
+    const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
+    if (!(x < iw && y < ih)) return false;
+    for (int c = 0; c < 3; ++c) want[c] = dynem__srgb_to_linear(rgba[y * stride + 4 * x + c] / 255.f);
+    return true;
+}
+
 static void test_rgba_bulk_sampling(void** state)
 {
     (void)state;
@@ -424,15 +435,7 @@ static void test_rgba_bulk_sampling(void** state)
     for (size_t px = 0; px < n; ++px) {
         assert_int_equal(im.flags[px] & DYNEM__PX_DEPTH, im.z[px] > 0 ? DYNEM__PX_DEPTH : 0);
         float want[3] = {-7, -7, -7};
-        bool has = false;
-        if (im.z[px] > 0) {
-            const float u = im.cam[px], v = im.cam[n + px];
-            if (u >= -0.5f && v >= -0.5f && u < IW - 0.5f && v < IH - 0.5f) {
-                const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-                has = x < IW && y < IH;
-                for (int c = 0; has && c < 3; ++c) want[c] = dynem__srgb_to_linear(rgba[y * STRIDE + 4 * x + c] / 255.f);
-            }
-        }
+        bool has = im.z[px] > 0 && nearest_sample(rgba, IW, IH, STRIDE, im.cam[px], im.cam[n + px], want);
         assert_int_equal(im.flags[px] & DYNEM__PX_COLOUR, has ? DYNEM__PX_COLOUR : 0);
         for (int c = 0; c < 3; ++c) assert_true(im.rgb[3 * px + c] == want[c]);
         sampled += has, outside += im.z[px] > 0 && !has;
@@ -454,13 +457,8 @@ static void test_rgba_bulk_sampling(void** state)
         }
         const float u = im.cam[k], v = im.cam[n + k]; /* the k-th filled pixel's position */
         k++;
-        bool has = false;
         float want[3] = {-7, -7, -7};
-        if (u >= -0.5f && v >= -0.5f && u < IW - 0.5f && v < IH - 0.5f) {
-            const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-            has = x < IW && y < IH;
-            for (int c = 0; has && c < 3; ++c) want[c] = dynem__srgb_to_linear(rgba[y * STRIDE + 4 * x + c] / 255.f);
-        }
+        bool has = nearest_sample(rgba, IW, IH, STRIDE, u, v, want);
         assert_int_equal(im.flags[px] & DYNEM__PX_COLOUR, has ? DYNEM__PX_COLOUR : 0);
         for (int c = 0; c < 3; ++c) assert_true(im.rgb[3 * px + c] == want[c]);
         filled_sampled += has;

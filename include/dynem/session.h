@@ -199,7 +199,7 @@ DYNEM_API dynem_status dynem_session_reset(dynem_session* s);
  * (desc.translate_operator): DYNEM_MOVE_TEMPORARY keeps the EM and lights from a
  * translated copy, made now and anew at most every desc.translate_period of depth time
  * after accepted frames (a translation moves every texel, so the copy's SH is projected in
- * full each time: ~10 + 10 ms at 2000×1000, docs/TRANSLATE.md); DYNEM_MOVE_PERMANENT
+ * full each time; costs: docs/TRANSLATE.md); DYNEM_MOVE_PERMANENT
  * translates the EM itself (dynem_acquirer_set_em) and re-projects its SH. position NULL
  * ends a temporary translation (the lighting is the EM's again). The snapshot is
  * published at once when there is lighting. */
