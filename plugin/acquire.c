@@ -525,12 +525,18 @@ dynem_status dynem_acquirer_submit_depth(dynem_acquirer* a, const dynem_depth_fr
 
 /* ---------------------------------------------------------------- state */
 
+/* An EM origin: finite, each |component| ≤ 1e6 m. */
+static bool origin_ok(const float o[3])
+{
+    return isfinite(o[0]) && isfinite(o[1]) && isfinite(o[2]) && fabsf(o[0]) <= 1e6f && fabsf(o[1]) <= 1e6f &&
+           fabsf(o[2]) <= 1e6f;
+}
+
 dynem_status dynem_acquirer_set_origin(dynem_acquirer* a, const float origin[3])
 {
     if (!a) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_set_origin: acquirer is NULL");
     if (!origin) return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_set_origin: origin is NULL");
-    if (!isfinite(origin[0]) || !isfinite(origin[1]) || !isfinite(origin[2]) || fabsf(origin[0]) > 1e6f ||
-        fabsf(origin[1]) > 1e6f || fabsf(origin[2]) > 1e6f)
+    if (!origin_ok(origin))
         return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_set_origin: origin is not finite");
     dynem__em_clear(&a->em);
     memcpy(a->em.origin, origin, sizeof a->em.origin);
@@ -560,9 +566,8 @@ dynem_status dynem_acquirer_set_em(dynem_acquirer* a, const dynem_em_view* em)
     if (em->width != a->em.width || em->height != a->em.height)
         return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: the EM is %dx%d, the acquirer's %dx%d", fn,
                            em->width, em->height, a->em.width, a->em.height);
-    for (int k = 0; k < 3; ++k)
-        if (!isfinite(em->origin[k]) || fabsf(em->origin[k]) > 1e6f)
-            return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: origin is not finite (or beyond 1e6 m)", fn);
+    if (!origin_ok(em->origin))
+        return dynem__fail(a->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: origin is not finite (or beyond 1e6 m)", fn);
     const char* why = NULL;
     long bad = em_problem(em, &why);
     if (bad >= 0)

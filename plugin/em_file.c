@@ -75,6 +75,24 @@ static int64_t fd_write(exr_const_context_t ctxt, void* userdata, const void* bu
 
 /* The EM (and, with st, the acquirer state) as one EXR part: to path, or through fd when
  * fd ≥ 0 (path then only names the file in messages). */
+/* Where EXR channel `name` (A, R, G, B or Z) of the rows from row0 lives in memory:
+ * interleaved colour, the depth plane, or `alpha` (already at row0); its strides in bytes.
+ * NULL for any other name (the decoder skips such a channel). */
+static const uint8_t* channel_layout(const char* name, const float* colour, const float* depth, const float* alpha,
+                                     size_t row0, int W, int32_t* pixel_stride, int32_t* line_stride)
+{
+    *pixel_stride = 4, *line_stride = 4 * W;
+    if (!name || !name[0] || name[1]) return NULL;
+    switch (name[0]) {
+    case 'A': return (const uint8_t*)alpha;
+    case 'Z': return (const uint8_t*)(depth + row0);
+    case 'R': case 'G': case 'B':
+        *pixel_stride = 12, *line_stride = 12 * W;
+        return (const uint8_t*)(colour + row0 * 3 + (name[0] == 'R' ? 0 : name[0] == 'G' ? 1 : 2));
+    }
+    return NULL;
+}
+
 static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* path, int fd, const dynem_em_view* em,
                               const dynem__acquirer_state* st, exr_compression_t compression, int zip_level)
 {
@@ -129,15 +147,9 @@ static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* pa
         for (size_t i = 0; i < (size_t)rows * W; ++i) alpha[i] = em->known[row0 + i] ? 1.f : 0.f;
         for (int c = 0; c < enc.channel_count; ++c) {
             exr_coding_channel_info_t* ch = &enc.channels[c];
-            const uint8_t* base;
-            int32_t pixel_stride = 4, line_stride = 4 * W;
-            switch (ch->channel_name[0]) {
-            case 'A': base = (const uint8_t*)alpha; break;
-            case 'R': base = (const uint8_t*)(em->colour + row0 * 3 + 0), pixel_stride = 12, line_stride = 12 * W; break;
-            case 'G': base = (const uint8_t*)(em->colour + row0 * 3 + 1), pixel_stride = 12, line_stride = 12 * W; break;
-            case 'B': base = (const uint8_t*)(em->colour + row0 * 3 + 2), pixel_stride = 12, line_stride = 12 * W; break;
-            default: base = (const uint8_t*)(em->depth + row0); break;
-            }
+            int32_t pixel_stride, line_stride;
+            const uint8_t* base = channel_layout(ch->channel_name, em->colour, em->depth, alpha, row0, W, &pixel_stride,
+                                                 &line_stride);
             ch->encode_from_ptr = base;
             ch->user_pixel_stride = pixel_stride;
             ch->user_line_stride = line_stride;
@@ -197,17 +209,8 @@ static exr_result_t decode_em(exr_context_t f, const exr_attr_box2i_t* dw, int32
         }
         for (int c = 0; c < dec.channel_count; ++c) {
             exr_coding_channel_info_t* ch = &dec.channels[c];
-            uint8_t* base = NULL;
-            int32_t ps = 4, ls = 4 * (int32_t)W;
-            if (ch->channel_name && ch->channel_name[0] && !ch->channel_name[1]) {
-                switch (ch->channel_name[0]) {
-                case 'A': base = (uint8_t*)(alpha + row0); break;
-                case 'R': base = (uint8_t*)(colour + row0 * 3 + 0), ps = 12, ls = 12 * (int32_t)W; break;
-                case 'G': base = (uint8_t*)(colour + row0 * 3 + 1), ps = 12, ls = 12 * (int32_t)W; break;
-                case 'B': base = (uint8_t*)(colour + row0 * 3 + 2), ps = 12, ls = 12 * (int32_t)W; break;
-                case 'Z': base = (uint8_t*)(depth + row0); break;
-                }
-            }
+            int32_t ps, ls;
+            uint8_t* base = (uint8_t*)channel_layout(ch->channel_name, colour, depth, alpha + row0, row0, (int)W, &ps, &ls);
             ch->decode_to_ptr = base;
             ch->user_pixel_stride = ps;
             ch->user_line_stride = ls;

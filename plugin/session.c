@@ -282,7 +282,6 @@ static void republish(dynem_session* s)
     if (!s->have_sh && !(s->translated && s->have_tsh)) return;
     dynem_frame_stats fs = s->next.stats;
     derive_lighting(s, &fs);
-    s->next.frame_index = fs.index, s->next.timestamp = fs.timestamp;
     publish(s);
 }
 
@@ -590,15 +589,21 @@ dynem_status dynem_session_push_depth_image(dynem_session* s, const dynem_depth_
     return DYNEM_OK;
 }
 
+/* A world point the session accepts: finite, each |component| ≤ 1e6 m. */
+static dynem_status check_point(const dynem_session* s, const float p[3], const char* fn, const char* what)
+{
+    for (int k = 0; k < 3; ++k)
+        if (!(fabsf(p[k]) <= 1e6f))
+            return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: %s[%d] = %g is not finite or beyond 1e6 m", fn,
+                               what, k, (double)p[k]);
+    return DYNEM_OK;
+}
+
 dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3])
 {
     dynem_status st = check_session(s, origin, "dynem_session_set_origin", "origin");
+    if (st == DYNEM_OK) st = check_point(s, origin, "dynem_session_set_origin", "origin");
     if (st != DYNEM_OK) return st;
-    for (int k = 0; k < 3; ++k)
-        if (!(fabsf(origin[k]) <= 1e6f))
-            return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT,
-                               "dynem_session_set_origin: origin[%d] = %g is not finite or beyond 1e6 m", k,
-                               (double)origin[k]);
     if (s->d.synchronous) return apply_set_origin(s, origin);
     item* it = take_item(s, ITEM_SET_ORIGIN, 0);
     if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_set_origin: out of memory");
@@ -614,10 +619,8 @@ dynem_status dynem_session_set_object_position(dynem_session* s, const float pos
     if (position && mode != DYNEM_MOVE_TEMPORARY && mode != DYNEM_MOVE_PERMANENT)
         return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: mode %d is neither TEMPORARY nor PERMANENT", fn,
                            (int)mode);
-    for (int k = 0; position && k < 3; ++k)
-        if (!(fabsf(position[k]) <= 1e6f))
-            return dynem__fail(s->ctx, DYNEM_ERROR_INVALID_ARGUMENT,
-                               "%s: position[%d] = %g is not finite or beyond 1e6 m", fn, k, (double)position[k]);
+    dynem_status st = position ? check_point(s, position, fn, "position") : DYNEM_OK;
+    if (st != DYNEM_OK) return st;
     float p[3] = {0, 0, 0};
     if (position) memcpy(p, position, sizeof p);
     int move = position ? (int)mode : -1;

@@ -17,9 +17,9 @@ void dynem__sh_eval_unit(int bands, double x, double y, double z, double* out);
 
 #define UNREACHED 255
 
-/* Per-texel state (dynem_sh_projector.state): the status in ST_MASK, flags above it
- * (sh_update.c adds its own marks from 16 up). */
-enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4, ST_PENDING = 8 };
+/* Per-texel state of a non-incremental projector (dynem_sh_projector.state): the status
+ * in ST_MASK, the invalid flag above it. */
+enum { ST_SKIPPED = 0, ST_SOURCE = 1, ST_FILLED = 2, ST_MASK = 3, ST_INVALID = 4 };
 
 struct dynem_sh_projector {
     int W, H, B, nf, radius, incremental, resync_interval;
@@ -51,8 +51,8 @@ struct dynem_sh_projector {
     /* incremental state (level 1): the EM is cut into segments of SEG_W texels of one row
      * (sh_update.c); each keeps its contribution, so update() re-evaluates the segments
      * whose texels' used colours may have changed instead of tracking every texel's */
-    uint32_t* list;   /* W*H: update() scratch, the sources removed (from the front) and
-                         added (from the back) */
+    uint32_t* list;   /* W*H: update() scratch, the sources removed (the added ones are the
+                         fill repair's first seeds, in qa) */
     int nseg;         /* segments per row: ceil(W / SEG_W) */
     float* ftrig;     /* nf3 × nseg·SEG_W: column factor f of column u (zero past W and nf) */
     float* seg_sum;   /* H·nseg × nf × 3: the segment's row sums Σ colour × factor, / SEG_W */

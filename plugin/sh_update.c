@@ -16,12 +16,10 @@ static int texel_valid(const float* c)
     return c[0] >= 0.0f && c[0] <= FLT_MAX && c[1] >= 0.0f && c[1] <= FLT_MAX && c[2] >= 0.0f && c[2] <= FLT_MAX;
 }
 
-static int is_source(const float* rgb, const uint8_t* known, size_t i, int* invalid)
+/* Known with a finite, non-negative colour (sh.h: a source). */
+static int is_source(const float* rgb, const uint8_t* known, size_t i)
 {
-    if (known && !known[i]) return *invalid = 0, 0;
-    int ok = texel_valid(rgb + 3 * i);
-    *invalid = !ok;
-    return ok;
+    return (!known || known[i]) && texel_valid(rgb + 3 * i);
 }
 
 /* ---- segments ------------------------------------------------------------------------
@@ -237,7 +235,7 @@ dynem_status dynem__sh_project_incremental(dynem_sh_projector* p, const float* r
                                            float (*coeffs)[3])
 {
     size_t H = (size_t)p->H, n = (size_t)p->W * H;
-    for (size_t g = 0; g < n; ++g) p->dist[g] = (uint8_t)(((known && !known[g]) || !texel_valid(rgb + 3 * g)) * UNREACHED);
+    for (size_t g = 0; g < n; ++g) p->dist[g] = (uint8_t)(!is_source(rgb, known, g) * UNREACHED);
     dynem__sh_fill_full(p); /* dist 0 = source, UNREACHED = skipped without a fill */
     dynem_sh_stats s = {0};
     s.resyncs = p->stats.resyncs;
@@ -460,7 +458,7 @@ static size_t apply_states(dynem_sh_projector* p, const float* rgb, const uint8_
                 while (m) {
                     uint32_t g = g0 + (uint32_t)__builtin_ctzll(m);
                     m &= m - 1;
-                    int inv, src = is_source(rgb, known, g, &inv);
+                    int src = is_source(rgb, known, g);
                     int was = p->dist[g] == 0; /* the fill map is exact up to the last update */
                     if (was && !src) p->list[nrem++] = g;
                     else if (!was && src) p->qa[nin++] = g;
