@@ -158,6 +158,9 @@ static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
     dynem_sh_stats ps;
     if (dynem_sh_projector_stats(tr ? s->tproj : s->projector, &ps) == DYNEM_OK)
         l->covered_solid_angle = ps.covered_solid_angle;
+    l->coverage = l->covered_solid_angle / (4.0 * M_PI);
+    static const float identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    memcpy(l->world_to_lighting, identity, sizeof identity);
     dynem_engine_lighting_from_sh(b, (const float(*)[3])l->sh, &l->correction, &l->engine);
     dynem_em_view em;
     dynem_acquirer_em(s->acq, &em);

@@ -62,7 +62,7 @@ enum { DW = 112, DH = 86, CW = 160, CH = 120, EM_W = 200, EM_H = 100, BANDS = 3,
           F(exposure_low) F(exposure_high) F(flatness_chi2) F(depth_noise_a) F(depth_noise_b) F(pair_depth_diff)    \
               F(removal_distance) F(trusted_radius) F(mse_threshold) E(colour_model) F(min_pairs)                   \
                   F(min_exposed_fraction) F(max_colour_dt) F(max_pose_jump) F(colour_buffer) V(origin)              \
-                      E(em_splat))                                                                                  \
+                      E(em_splat) E(mse_gate) F(mse_gate_factor))                                                                                  \
     S(dynem_depth_frame, F(struct_size) F(points) F(point_count) N(camera) F(timestamp))                            \
     S(dynem_colour_frame,                                                                                           \
       F(struct_size) E(format) N(camera) A(planes, 3) V(strides) F(chroma_pixel_stride) F(timestamp))               \
@@ -76,10 +76,10 @@ enum { DW = 112, DH = 86, CW = 160, CH = 120, EM_W = 200, EM_H = 100, BANDS = 3,
                                      V(arcore_sh) V(webxr_sh))                                                      \
     S(dynem_session_desc, F(struct_size) N(acquirer) F(bands) F(band_tolerance) E(window) F(window_width)           \
                               F(synchronous) F(queue_depth) F(sh_level) E(translate_operator)                       \
-                                  F(translate_period))                                                              \
+                                  F(translate_period) V(up) E(unseen))                                                              \
     S(dynem_session_lighting, F(struct_size) F(version) F(frame_index) F(timestamp) F(bands) F(shade_bands) V2(sh)  \
                                   N(correction) F(covered_solid_angle) N(engine) N(stats) V(stage_ms)               \
-                                      V(lighting_origin) V(em_origin) F(translated) F(checksum))                    \
+                                      V(lighting_origin) V(em_origin) F(translated) V(world_to_lighting) F(coverage) E(unseen) F(checksum))                    \
     S(dynem_session_stats, F(struct_size) F(colour_pushed) F(depth_pushed) F(depth_processed) F(depth_accepted)    \
                                F(depth_dropped) F(colour_dropped) F(failed) F(queued_depth) E(last_failure)         \
                                    V(last_failure_message))                                                         \
@@ -115,7 +115,12 @@ enum { DW = 112, DH = 86, CW = 160, CH = 120, EM_W = 200, EM_H = 100, BANDS = 3,
     X(UnityEvent, Create, DYNEM_UNITY_EVENT_CREATE) X(UnityEvent, Draw, DYNEM_UNITY_EVENT_DRAW)                   \
     X(UnityEvent, Release, DYNEM_UNITY_EVENT_RELEASE)                                                             \
     X(TranslateOperator, Reproject, DYNEM_TRANSLATE_REPROJECT) X(TranslateOperator, Gardner, DYNEM_TRANSLATE_GARDNER) \
-    X(ObjectMove, Temporary, DYNEM_MOVE_TEMPORARY) X(ObjectMove, Permanent, DYNEM_MOVE_PERMANENT)
+    X(ObjectMove, Temporary, DYNEM_MOVE_TEMPORARY) X(ObjectMove, Permanent, DYNEM_MOVE_PERMANENT)              \
+    X(MseGate, Default, DYNEM_MSE_GATE_DEFAULT) X(MseGate, Absolute, DYNEM_MSE_GATE_ABSOLUTE)                     \
+    X(MseGate, Relative, DYNEM_MSE_GATE_RELATIVE)                                                                 \
+    X(ShUnseen, Default, DYNEM_SH_UNSEEN_DEFAULT) X(ShUnseen, Zero, DYNEM_SH_UNSEEN_ZERO)                         \
+    X(ShUnseen, Scale, DYNEM_SH_UNSEEN_SCALE) X(ShUnseen, Hemisphere, DYNEM_SH_UNSEEN_HEMISPHERE)                 \
+    X(ShUnseen, Latitude, DYNEM_SH_UNSEEN_LATITUDE)
 
 /* The class of a C number or pointer, as the table writes it: b uint8/char, i int32,
  * u uint32, l int64, q uint64, f float, d double, p pointer; '?' for anything else.

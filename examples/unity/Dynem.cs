@@ -82,6 +82,8 @@ namespace Dynem
 
     public enum ColourModel : int { Default = 0, Linear3x3, Affine, None, Diagonal }
     public enum EmSplat : int { Default = 0, Points, Triangles }
+    public enum MseGate : int { Default = 0, Absolute, Relative }
+    public enum ShUnseen : int { Default = 0, Zero, Scale, Hemisphere, Latitude }
     public enum PixelFormat : int { NV21 = 1, RGBA8, YUV420 }
     public enum DepthFormat : int { UInt16 = 1, Float32, AndroidDepth16 }
     public enum ConfidenceFormat : int { None = 0, UInt8, Levels }
@@ -113,6 +115,8 @@ namespace Dynem
         public int colour_buffer;
         public fixed float origin[3];
         public EmSplat em_splat;
+        public MseGate mse_gate;
+        public float mse_gate_factor;
     }
 
     [StructLayout(LayoutKind.Sequential)]
@@ -188,7 +192,7 @@ namespace Dynem
     // ---- session.h ----------------------------------------------------------------------
 
     [StructLayout(LayoutKind.Sequential)]
-    public struct SessionDesc
+    public unsafe struct SessionDesc
     {
         public uint struct_size;
         public AcquirerDesc acquirer;
@@ -201,6 +205,8 @@ namespace Dynem
         public int sh_level;                     // 0 = DYNEM_SH_LEVEL_DEFAULT (exact), 4 = DYNEM_SH_LEVEL_FAST
         public TranslateOperator translate_operator; // how SetObjectPosition translates the EM
         public double translate_period;          // temporary translation: s of depth time between copies; 0 = 0.5
+        public fixed float up[3];                // world up in the poses' frame; 0,0,0 = +Y
+        public ShUnseen unseen;                  // what lights directions never observed; 0 = default
     }
 
     public enum TranslateOperator : int { Reproject = 0, Gardner }
@@ -226,6 +232,9 @@ namespace Dynem
         public fixed float lighting_origin[3];  // the point the lighting is for
         public fixed float em_origin[3];
         public int translated;                   // 1 while a temporary translation lights the object
+        public fixed float world_to_lighting[9]; // row-major: world direction -> the SH's gravity-aligned frame
+        public double coverage;                  // covered fraction of the sphere
+        public ShUnseen unseen;                  // the policy that lit the unseen directions
         public ulong checksum;
     }
 

@@ -90,6 +90,15 @@ typedef enum dynem_em_splat {
                                    texel centre inside gets the barycentric blend (no gaps) */
 } dynem_em_splat;
 
+/* The colour-correction gate: when a frame's residual after correction says its colour
+ * does not match the EM (wrong pose, wrong pairing, exposure jump), it is rejected. */
+typedef enum dynem_mse_gate {
+    DYNEM_MSE_GATE_DEFAULT = 0,    /* the measured choice (docs/ACQUISITION.md) */
+    DYNEM_MSE_GATE_ABSOLUTE,       /* residual MSE > mse_threshold */
+    DYNEM_MSE_GATE_RELATIVE        /* residual judged against the frame's own noise and the
+                                      accepted frames' residuals (mse_gate_factor) */
+} dynem_mse_gate;
+
 typedef struct dynem_acquirer_desc {
     uint32_t struct_size;          /* 0 or sizeof(dynem_acquirer_desc) */
     int depth_width, depth_height; /* RGB-D image size; 0 = 224 × 172 */
@@ -110,6 +119,8 @@ typedef struct dynem_acquirer_desc {
     int colour_buffer;             /* colour frames kept for pairing; 0 = DYNEM_DEFAULT_COLOUR_BUFFER */
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
     dynem_em_splat em_splat;       /* 0 = TRIANGLES */
+    dynem_mse_gate mse_gate;       /* how a frame's colour residual is judged; 0 = default */
+    float mse_gate_factor;         /* RELATIVE gate's factor; 0 = default (docs/ACQUISITION.md) */
 } dynem_acquirer_desc;
 
 /* Default mse_threshold. It rejects gross mismatches (wrong pose, wrong pairing), not

@@ -111,6 +111,12 @@ typedef struct dynem_session_desc {
                                         after an accepted frame at least this many seconds (of
                                         depth timestamps) after the last one; 0 = 0.5 s; < 0 or
                                         NaN: INVALID_ARGUMENT */
+    float up[3];                     /* the world's up direction in the poses' frame (any length
+                                        > 0; 0,0,0 = +Y). The EM and SH are built in the
+                                        gravity-aligned frame: the world turned by the smallest
+                                        rotation taking up to +Y (lighting.world_to_lighting) */
+    dynem_sh_unseen unseen;          /* what lights directions never observed
+                                        (dynem_sh_projector_desc.unseen); 0 = default */
 } dynem_session_desc;
 
 /* How dynem_session_set_object_position moves the lighting (paper §6.2). */
@@ -155,6 +161,11 @@ typedef struct dynem_session_lighting {
                                         a temporary translation, else em_origin */
     float em_origin[3];              /* the EM's origin */
     int translated;                  /* 1 while a temporary translation lights the object */
+    float world_to_lighting[9];      /* row-major rotation: a world direction → the frame of sh,
+                                        engine and the EM (gravity-aligned, +Y up; identity when
+                                        desc.up is +Y) */
+    double coverage;                 /* covered_solid_angle / 4π */
+    dynem_sh_unseen unseen;          /* the policy that lit the unseen directions */
     uint64_t checksum;               /* FNV-1a 64 of the bytes before this field, as written by
                                         the worker (lets a reader check that nothing is torn) */
 } dynem_session_lighting;

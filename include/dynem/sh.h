@@ -74,6 +74,18 @@ DYNEM_API dynem_status dynem_sh_eval(int bands, const float (*coeffs)[3], const 
 
 typedef struct dynem_sh_projector dynem_sh_projector;
 
+/* What lights the directions no source covers (the skipped texels above): a partly seen
+ * room must not go dark where the scan never looked. Chosen by measurement against full
+ * ground truth on partly scanned rooms (docs/SH.md, bench lighting.coverage_sweep). */
+typedef enum dynem_sh_unseen {
+    DYNEM_SH_UNSEEN_DEFAULT = 0,    /* the measured choice (docs/SH.md) */
+    DYNEM_SH_UNSEEN_ZERO,           /* black: coefficients integrate over the covered part only */
+    DYNEM_SH_UNSEEN_SCALE,          /* the seen mean radiance everywhere unseen */
+    DYNEM_SH_UNSEEN_HEMISPHERE,     /* the seen mean of the same hemisphere (upper / lower, +Y up) */
+    DYNEM_SH_UNSEEN_LATITUDE        /* the seen mean of the same EM row; unseen rows take the
+                                       nearest seen row's */
+} dynem_sh_unseen;
+
 typedef struct dynem_sh_projector_desc {
     uint32_t struct_size;   /* 0 or sizeof(dynem_sh_projector_desc) */
     int width, height;      /* EM size, each in [1, 65536], width*height ≤ 2^28 */
@@ -105,6 +117,7 @@ typedef struct dynem_sh_projector_desc {
                                docs/SH.md before using it). 0 = all (the result is then the
                                coarse projection of the current EM); < 0: INVALID_ARGUMENT.
                                Ignored at level 1 */
+    dynem_sh_unseen unseen; /* what lights the skipped (unseen) directions; 0 = default */
 } dynem_sh_projector_desc;
 
 /* Coarse level (desc.level = 2^k > 1, e.g. DYNEM_SH_LEVEL_FAST; opt-in). Cell
@@ -138,6 +151,7 @@ typedef struct dynem_sh_projector_desc {
  * above the 0.1 % the lighting is held to on real frames, and the exact level 1 is now
  * about as fast (docs/SH.md). */
 #define DYNEM_SH_LEVEL_FAST 4
+
 
 typedef struct dynem_sh_stats {
     uint64_t sources;       /* texels used with their own colour */
