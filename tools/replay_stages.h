@@ -23,6 +23,11 @@ typedef struct replay_options {
     const float* object_at;  /* world point for the bottom centre of the object's bounds;
                                 NULL = bounds centre at the EM origin */
     int sheet_frames;        /* frames on the contact sheet (those showing the object); 0 = 12 */
+    float up[3];             /* the world's up direction in the poses' frame (resolved: never
+                                "auto"); 0,0,0 = +Y. Goes to the session desc; the object
+                                stands upright along it */
+    float object_scale;      /* uniform scale of the asset; 0 = 1 (or from object_size) */
+    float object_yaw_deg;    /* rotation about the up axis, degrees */
 } replay_options;
 
 typedef struct replay_stages replay_stages;
