@@ -189,6 +189,14 @@ file(GLOB DYNEM_CMAKE_PARTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/cmake/parts/*.
 foreach(part ${DYNEM_CMAKE_PARTS})
   include(${part})
 endforeach()
+# `cmake --install` puts the CLI (and its OSMesa twin, which `--gl osmesa` runs from the
+# same directory) in bin/, finding the installed libdynem.so through $ORIGIN/../lib.
+foreach(cli dynem_cli dynem_osmesa)
+  if(TARGET ${cli})
+    set_target_properties(${cli} PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+    install(TARGETS ${cli} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  endif()
+endforeach()
 
 # --- tests ---------------------------------------------------------------------
 enable_testing()

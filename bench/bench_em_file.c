@@ -6,7 +6,10 @@
  * bench_translate.c builds it (set-up, not timed).
  *
  * em.save: median ms of dynem_acquirer_save (temporary file, fsync, rename, directory
- *   fsync) into a directory under $TMPDIR (or /tmp); param file_bytes.
+ *   fsync) into a directory under $TMPDIR (or /tmp); param file_bytes; siblings
+ *   em.save.alternating and em.save.disk_floor (errors: its parts), 7 runs each in
+ *   turn: the same bytes written with plain pwrite, fsync, rename and directory fsync,
+ *   the least any atomic save of them costs on this disk.
  * em.load: median ms of dynem_acquirer_load of that file into a second acquirer (read,
  *   every check, apply); error bit_exact (1 = EM and correction equal the saved ones).
  * em.codecs: the same file written with each lossless OpenEXR compression (NONE, RLE,
@@ -79,6 +82,58 @@ static long file_size(const char* path)
 {
     struct stat st;
     return stat(path, &st) ? -1 : (long)st.st_size;
+}
+
+/* ---- the disk's floor: the bytes of a saved file written as plainly as the disk allows */
+
+typedef struct floor_parts {
+    double write_ms, fsync_ms, rename_ms, dirsync_ms, total_ms;
+    double release_ms; /* the replaced file's last close (its blocks freed): not in total */
+} floor_parts;
+
+/* The bytes of a saved file (buf) written to a temporary in dir with 4 MB pwrites, fsync,
+ * renamed over dir/floor.bin (which exists after the first call, as a state file does
+ * when it is saved again), the directory fsynced: what any atomic save of these bytes
+ * costs on this disk. As dynem_acquirer_save, the replaced file is held open across the
+ * rename and its blocks freed by the last close after it (timed apart: the library does
+ * it on a detached thread). False on an I/O error. */
+static int disk_floor(const char* dir, const uint8_t* buf, size_t n, floor_parts* out)
+{
+    char tmp[320], dst[320];
+    snprintf(tmp, sizeof tmp, "%s/floor.tmp", dir), snprintf(dst, sizeof dst, "%s/floor.bin", dir);
+    const double t0 = dynem_bench_now_ms();
+    int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd < 0) return 0;
+    int ok = 1;
+    for (size_t done = 0; done < n && ok;) {
+        const size_t k = n - done < (4u << 20) ? n - done : (4u << 20);
+        const ssize_t w = pwrite(fd, buf + done, k, (off_t)done);
+        ok = w > 0, done += ok ? (size_t)w : 0;
+    }
+    const double t1 = dynem_bench_now_ms();
+    ok &= fsync(fd) == 0;
+    const double t2 = dynem_bench_now_ms();
+    const int replaced = open(dst, O_PATH | O_NOFOLLOW);
+    ok &= close(fd) == 0 && rename(tmp, dst) == 0;
+    const double t3 = dynem_bench_now_ms();
+    const int d = open(dir, O_RDONLY | O_DIRECTORY);
+    ok &= d >= 0 && fsync(d) == 0;
+    if (d >= 0) close(d);
+    const double t4 = dynem_bench_now_ms();
+    if (replaced >= 0) close(replaced);
+    *out = (floor_parts){t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0, dynem_bench_now_ms() - t4};
+    return ok;
+}
+
+static uint8_t* read_all(const char* path, size_t* n)
+{
+    const long size = file_size(path);
+    FILE* f = size > 0 ? fopen(path, "rb") : NULL;
+    uint8_t* buf = f ? malloc((size_t)size) : NULL;
+    *n = buf && fread(buf, 1, (size_t)size, f) == (size_t)size ? (size_t)size : 0;
+    if (f) fclose(f);
+    if (!*n) free(buf), buf = NULL;
+    return buf;
 }
 
 /* ---- OpenEXRCore: the calls write_codec makes, in one table */
@@ -210,7 +265,9 @@ static int fixture_make(fixture* x)
 
 static void fixture_free(fixture* x)
 {
-    unlink(x->path);
+    char codec_file[320];
+    snprintf(codec_file, sizeof codec_file, "%s/codec.exr", x->dir); /* em.codecs' */
+    unlink(x->path), unlink(codec_file);
     if (x->dir[0]) rmdir(x->dir);
     dynem_acquirer_destroy(x->src);
     dynem_acquirer_destroy(x->dst);
@@ -231,6 +288,34 @@ static fixture* get_fixture(dynem_bench* b)
 __attribute__((destructor)) static void release_fixture(void)
 {
     if (shared_state) fixture_free(&shared);
+}
+
+/* Medians of `reps` saves and floors, alternating (so that the machine's load and the
+ * disk's state hit both alike). */
+static int save_against_floor(fixture* x, int reps, double* save_ms, floor_parts* fl)
+{
+    size_t n;
+    if (dynem_acquirer_save(x->src, x->path) != DYNEM_OK) return 0;
+    uint8_t* buf = read_all(x->path, &n);
+    if (!buf) return 0;
+    double s[16], p[6][16];
+    int ok = disk_floor(x->dir, buf, n, fl); /* floor.bin exists from here on */
+    for (int r = 0; r < reps && ok; ++r) {
+        const double t0 = dynem_bench_now_ms();
+        ok &= dynem_acquirer_save(x->src, x->path) == DYNEM_OK;
+        s[r] = dynem_bench_now_ms() - t0;
+        ok &= disk_floor(x->dir, buf, n, fl);
+        p[0][r] = fl->write_ms, p[1][r] = fl->fsync_ms, p[2][r] = fl->rename_ms, p[3][r] = fl->dirsync_ms;
+        p[4][r] = fl->total_ms, p[5][r] = fl->release_ms;
+    }
+    free(buf);
+    char tmp[320];
+    snprintf(tmp, sizeof tmp, "%s/floor.bin", x->dir), unlink(tmp);
+    if (!ok) return 0;
+    *save_ms = dynem_bench_median(s, reps);
+    *fl = (floor_parts){dynem_bench_median(p[0], reps), dynem_bench_median(p[1], reps), dynem_bench_median(p[2], reps),
+                        dynem_bench_median(p[3], reps), dynem_bench_median(p[4], reps), dynem_bench_median(p[5], reps)};
+    return 1;
 }
 
 static void em_params(dynem_bench* b, const fixture* x)
@@ -256,6 +341,16 @@ DYNEM_BENCH(em_save, "em.save")
         return;
     }
     dynem_bench_param(b, "file_bytes", (double)file_size(x->path));
+    double save_ms;
+    floor_parts fl;
+    if (!save_against_floor(x, 7, &save_ms, &fl)) return;
+    dynem_bench_sample(b, "em.save.alternating", save_ms);
+    dynem_bench_sample(b, "em.save.disk_floor", fl.total_ms);
+    dynem_bench_sample_error(b, "em.save.disk_floor", "write_ms", fl.write_ms);
+    dynem_bench_sample_error(b, "em.save.disk_floor", "fsync_ms", fl.fsync_ms);
+    dynem_bench_sample_error(b, "em.save.disk_floor", "rename_ms", fl.rename_ms);
+    dynem_bench_sample_error(b, "em.save.disk_floor", "dirsync_ms", fl.dirsync_ms);
+    dynem_bench_sample_error(b, "em.save.disk_floor", "release_ms", fl.release_ms);
 }
 
 DYNEM_BENCH(em_load, "em.load")
@@ -287,7 +382,8 @@ typedef struct codec {
     int exact;
 } codec;
 
-static void write_table(const codec* c, int n, long save_bytes, double save_ms, double load_ms)
+static void write_table(const codec* c, int n, long save_bytes, double save_ms, double load_ms, double save_alt_ms,
+                        const floor_parts* fl)
 {
     char dir[1024], path[1100], load[64];
     snprintf(dir, sizeof dir, "%s", dynem_bench_results_dir());
@@ -313,6 +409,16 @@ static void write_table(const codec* c, int n, long save_bytes, double save_ms, 
                "(NONE, %.2f MB; with the temporary's fsync, the rename and the directory's fsync), "
                "dynem_acquirer_load %.1f ms. `em.save` and `em.load` time the same calls as entries of their own.\n",
             CODEC_REPS, save_ms, save_bytes / 1e6, load_ms);
+    fprintf(f, "\nWhere a save's time goes: the same bytes written as plainly as the disk allows (4 MB pwrites, "
+               "fsync, rename over the previous file, directory fsync; no early write-back, which the library "
+               "starts after every 4 MB with sync_file_range; medians of %d, alternating with "
+               "dynem_acquirer_save, which took %.1f ms in those runs): %.1f ms = write %.1f + fsync %.1f + rename "
+               "%.1f + directory fsync %.1f; then the last close of the replaced file, which frees its blocks, "
+               "%.1f ms (inside rename() if the file is not held open; the library closes it on a detached "
+               "thread). A save adds the packing of the rows (colour planes, known → A) and OpenEXRCore's chunk "
+               "table to the floor's work, and takes time off its fsync by writing back while it packs.\n",
+            CODEC_REPS, save_alt_ms, fl->total_ms, fl->write_ms, fl->fsync_ms, fl->rename_ms, fl->dirsync_ms,
+            fl->release_ms);
     fclose(f);
 }
 
@@ -384,5 +490,8 @@ DYNEM_BENCH(em_codecs, "em.codecs")
         snprintf(key, sizeof key, "%s_bit_exact", id[i]), dynem_bench_error(b, key, c[i].exact);
     }
     dynem_bench_param(b, "layout_matches", c[0].bytes == save_bytes);
-    write_table(c, n, save_bytes, dynem_bench_median(ts, CODEC_REPS), dynem_bench_median(tl, CODEC_REPS));
+    double save_alt = NAN;
+    floor_parts fl = {NAN, NAN, NAN, NAN, NAN, NAN};
+    if (!save_against_floor(x, CODEC_REPS, &save_alt, &fl)) fprintf(stderr, "em.codecs: the disk floor failed\n");
+    write_table(c, n, save_bytes, dynem_bench_median(ts, CODEC_REPS), dynem_bench_median(tl, CODEC_REPS), save_alt, &fl);
 }

@@ -127,7 +127,11 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
     DEF(pair_depth_diff, 0.01f);
     DEF(removal_distance, 0.03f);
     DEF(trusted_radius, 0.10f);
+    /* a caller who sets mse_threshold asks for the gate it bounds */
+    if (d->mse_gate == DYNEM_MSE_GATE_DEFAULT)
+        d->mse_gate = d->mse_threshold != 0 ? DYNEM_MSE_GATE_ABSOLUTE : DYNEM_MSE_GATE_RELATIVE;
     DEF(mse_threshold, DYNEM_DEFAULT_MSE_THRESHOLD);
+    DEF(mse_gate_factor, DYNEM_DEFAULT_MSE_GATE_FACTOR);
     DEF(min_pairs, 64);
     DEF(min_exposed_fraction, 0.05f);
     DEF(max_colour_dt, 0.1f);
@@ -157,6 +161,10 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
         bad = "colour_model out of range";
     else if ((unsigned)d->em_splat > DYNEM_EM_SPLAT_TRIANGLES)
         bad = "em_splat out of range";
+    else if ((unsigned)d->mse_gate > DYNEM_MSE_GATE_RELATIVE)
+        bad = "mse_gate out of range";
+    else if (!(d->mse_gate_factor > 0 && isfinite(d->mse_gate_factor)))
+        bad = "mse_gate_factor must be finite and > 0";
     else if (d->min_pairs < 1 || !(d->min_exposed_fraction > 0 && d->min_exposed_fraction <= 1))
         bad = "min_pairs must be >= 1 and min_exposed_fraction in (0, 1]";
     else if (!(d->max_colour_dt > 0 && isfinite(d->max_colour_dt)) || !(d->max_pose_jump > 0 && isfinite(d->max_pose_jump)))
@@ -473,12 +481,19 @@ static void run_stages(dynem_acquirer* a, const dynem_depth_frame* f, const colo
         }
         mse = dynem__pairs_mse(a->im.pairs, a->im.pair_count, M);
         st->mse = (float)mse;
-        if (mse > d->mse_threshold) {
+        bool rejected = d->mse_gate == DYNEM_MSE_GATE_ABSOLUTE
+                            ? mse > d->mse_threshold
+                            : dynem__trimmed_relative_residual(a->im.pairs, a->im.pair_count, M) > d->mse_gate_factor;
+        if (rejected) {
             st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;
         } else if (!dynem__colour_inverse(M, Minv)) {
             st->outcome = DYNEM_FRAME_SINGULAR, accept = false;
         }
     }
+    /* the RELATIVE gate's geometric test, also where too few pairs agree to fit at all */
+    if (accept && d->colour_model != DYNEM_COLOUR_MODEL_NONE && d->mse_gate == DYNEM_MSE_GATE_RELATIVE &&
+        dynem__depths_contradict_em(&a->im, d->min_pairs))
+        st->outcome = DYNEM_FRAME_MSE_REJECTED, accept = false;
     double t5 = now_ms();
     ms[DYNEM_ACQUIRE_STAGE_COLOUR] = t5 - t4;
     if (!accept) return;

@@ -76,6 +76,9 @@ typedef struct dynem__rgbd {
     /* the trusted pairs of this frame (colour.c), 6 floats each: c (this frame), r (EM) */
     float* pairs;
     uint32_t pair_count;
+    /* of the reliable pixels on known EM texels with no clipped channel (the pair candidates,
+     * colour.c): their count and those nearer than the EM's depth (the RELATIVE gate) */
+    uint32_t pair_candidates, pair_nearer;
 } dynem__rgbd;
 
 /* Geometry of one frame. */
@@ -237,6 +240,12 @@ double dynem__pair_mse(const dynem__pair_sums* s, const float M[16]);
  * the matrix and the MSE of it on the pairs. model: a dynem_colour_model. */
 void dynem__solve_correction(const dynem__pair_sums* s, int model, const float prev[16], float out[16],
                              double* mse);
+/* The RELATIVE gate (dynem_mse_gate, acquire.h). Colour: the mean of |M c − r|² /
+ * (|r|² + 3·0.006²) over the 90 % of the pairs where it is smallest. Geometry: true when
+ * at least 4·min_pairs candidates were seen and under 10 % of them agree with the EM's
+ * depth, unless 90 % or more lie in front of it (a new surface, not a wrong pose). */
+double dynem__trimmed_relative_residual(const float* pairs, uint32_t count, const float M[16]);
+bool dynem__depths_contradict_em(const dynem__rgbd* im, int min_pairs);
 /* Inverse of an affine colour matrix; false when singular (|det| < 1e-6). */
 bool dynem__colour_inverse(const float m[16], float inv[16]);
 

@@ -7,7 +7,9 @@
  * with a clipped channel are left out. One in four: the gathers from the EM are the
  * stage's cost, and 3–5k pairs a frame still pin three gains far below their bias
  * (measurements: docs/ACQUISITION.md). The pairs are stored (6 floats each) for the
- * robust passes, which then need no EM access.
+ * robust passes, which then need no EM access. The candidates (reliable, unclipped, on
+ * a known texel) and those of them nearer than the EM's depth are counted on the way: the
+ * RELATIVE gate's geometric test (below).
  *
  * Per-channel gains (the default model): dynem__robust_gains below.
  *
@@ -65,7 +67,7 @@ static void finish_sums(dynem__pair_sums* s, double cc[4][4], double cr[4][3], d
 
 uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_depth_diff, float clip)
 {
-    uint32_t pairs = 0;
+    uint32_t pairs = 0, candidates = 0, nearer = 0;
     float* out = im->pairs;
     const int w = im->width, h = im->height;
     for (int y = 0; y < h; y += 2)
@@ -79,15 +81,19 @@ uint32_t dynem__collect_pairs(dynem__rgbd* im, const dynem__em* em, float max_de
             int32_t t = im->texel[i];
             if (t < 0) continue;
             const float p = em->depth[t]; /* known ⇔ depth > 0: the known plane is one more cache line */
-            if (!(p > 0) || fabsf(p - im->range[i]) > max_depth_diff) continue;
+            if (!(p > 0)) continue;
             const float* c = &im->rgb[3 * i];
             const float* r = &em->colour[3 * (size_t)t];
             if (c[0] > clip || c[1] > clip || c[2] > clip || r[0] > clip || r[1] > clip || r[2] > clip) continue;
+            candidates++;
+            nearer += im->range[i] < p - max_depth_diff;
+            if (fabsf(p - im->range[i]) > max_depth_diff) continue;
             out[0] = c[0], out[1] = c[1], out[2] = c[2], out[3] = r[0], out[4] = r[1], out[5] = r[2];
             out += 6;
             pairs++;
         }
     im->pair_count = pairs;
+    im->pair_candidates = candidates, im->pair_nearer = nearer;
     return pairs;
 }
 
@@ -358,6 +364,69 @@ double dynem__pair_mse(const dynem__pair_sums* s, const float M[16])
             for (int b = 0; b < 4; ++b) e += xa * s->cc[a][b] * M[b * 4 + o];
         }
     return fmax(e, 0) / (3 * s->n);
+}
+
+/* ---------------------------------------------------------------- RELATIVE gate
+ *
+ * Why these two figures (measurements: docs/ACQUISITION.md, "The gate"): the MSE over all
+ * pairs is dominated by the few pairs no correction explains (specular highlights, colour
+ * edges, parallax), whose share grows with the sensor's noise and with the EM's age, so an
+ * absolute bound rejects good real frames, and one rejection leaves the next frames an
+ * older EM and a larger MSE. Each pair's residual relative to its own reference colour
+ * (|M c − r|² / (|r|² + 3 f²), f the quantisation floor of dark channels), averaged over
+ * the 90 % of pairs where it is smallest, is moved neither by the scene's brightness nor by
+ * a few outliers, and it weighs a dark region as much as a bright one, while a mismatch
+ * over a tenth of the pairs or more (another frame's colour, an exposure change over part
+ * of the image, a wrong pose) still shows. A wrong pose often leaves too few pairs to fit
+ * at all: then the depths say it. */
+#define TRIM_KEEP 0.9            /* share of the pairs (smallest residuals) the colour figure keeps */
+#define TRIM_FLOOR2 (3 * RATIO_FLOOR * RATIO_FLOOR)
+#define TRIM_OCTAVE_BINS 8       /* histogram of the relative residual on its float bits: ~9 % bins */
+#define TRIM_MIN_EXP (127 - 40)  /* values below 2^-40 share the first bin, above 2^16 the last */
+#define TRIM_BINS ((127 + 16 - TRIM_MIN_EXP) * TRIM_OCTAVE_BINS)
+#define GEOMETRY_MIN_AGREE 0.1   /* of the candidates, at least this share agree in depth */
+#define GEOMETRY_NEW_SURFACE 0.9 /* this share (or more) in front of the EM: a new surface */
+
+static inline int residual_bin(float v)
+{
+    union { float f; uint32_t u; } b = {v};
+    int k = (int)(b.u >> (23 - 3)) - TRIM_MIN_EXP * TRIM_OCTAVE_BINS; /* exponent and top 3 mantissa bits */
+    return k < 0 ? 0 : (k >= TRIM_BINS ? TRIM_BINS - 1 : k);
+}
+
+double dynem__trimmed_relative_residual(const float* pairs, uint32_t count, const float M[16])
+{
+    if (count == 0) return 0;
+    /* one pass: per bin, the count and the sum; the kept share then ends inside one bin,
+     * taken in proportion (its values differ by < 9 %) */
+    uint32_t n[TRIM_BINS] = {0};
+    double sum[TRIM_BINS] = {0};
+    for (uint32_t k = 0; k < count; ++k) {
+        const float *c = pairs + 6 * (size_t)k, *r = c + 3;
+        float e2 = 0, r2 = 0;
+        for (int o = 0; o < 3; ++o) {
+            float e = M[o] * c[0] + M[4 + o] * c[1] + M[8 + o] * c[2] + M[12 + o] - r[o];
+            e2 += e * e, r2 += r[o] * r[o];
+        }
+        const float rel = e2 / (r2 + TRIM_FLOOR2);
+        const int b = residual_bin(rel);
+        n[b]++, sum[b] += rel;
+    }
+    const double keep = TRIM_KEEP * count;
+    double kept = 0, total = 0;
+    for (int b = 0; b < TRIM_BINS && kept < keep; ++b) {
+        if (!n[b]) continue;
+        const double share = fmin(1.0, (keep - kept) / n[b]);
+        kept += share * n[b], total += share * sum[b];
+    }
+    return total / kept;
+}
+
+bool dynem__depths_contradict_em(const dynem__rgbd* im, int min_pairs)
+{
+    const double n = im->pair_candidates;
+    if (n < 4.0 * min_pairs || n == 0) return false; /* too few to judge: new ground */
+    return im->pair_count < GEOMETRY_MIN_AGREE * n && im->pair_nearer < GEOMETRY_NEW_SURFACE * n;
 }
 
 bool dynem__colour_inverse(const float m[16], float inv[16])

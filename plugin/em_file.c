@@ -10,15 +10,21 @@
  *   dynemFrames            int, the frame counter's uint32 bits
  *   dynemHavePrevDevice    int, 0 or 1
  *   dynemPrevDevice        v3f, the last depth frame's device position
+ *   dynemUp                v3f, optional: the world's up the EM was aligned to (a session's
+ *                          desc.up, unit; absent = +Y; plugin/em_state.h)
  * Floats go through the file as their bits (float channels and attributes), so a round
  * trip is bit-exact. Compression: EM files ZIP (as always); state files NONE, chosen by
  * measurement (bench/bench_em_file.c, bench/results/em_file.md) against the 50 ms goal for
  * a 2000×1000 save and load: every lossless codec costs 2–10× the time of NONE, far more
  * than the I/O its smaller file saves (ZIP level 1: a fifth of the bytes, 3–4× the load
- * and 7× the write time). The reader takes any lossless codec. */
+ * and 7× the write time). The reader takes any lossless codec. A NONE file is written
+ * without the encoder (write_rows_uncompressed packs each row itself) through fd_sink
+ * (4 MB writes whose write-back starts at once); where its save's time goes:
+ * bench/results/em_file.md. */
 #include "internal.h"
 #include "acquire_internal.h"
 #include "dynem/acquire.h"
+#include "em_state.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -54,27 +60,69 @@ static dynem_status exr_fail(dynem_context* ctx, const char* fn, const char* pat
 
 /* ---------------------------------------------------------------- writing */
 
-/* Writes through an open descriptor (the state file's temporary), every byte or an error. */
+/* The state file's temporary: OpenEXRCore's writes gathered into runs of SINK_BYTES, each
+ * written with one pwrite (a NONE file is a thousand 40 kB chunks, and their headers
+ * apart) and its write-back to the disk started at once (sync_file_range), so that the
+ * disk writes while the rest is encoded; the fsync before the rename still makes it all
+ * durable. */
+enum { SINK_BYTES = 4 << 20 };
+typedef struct fd_sink {
+    int fd;
+    uint8_t* buf;
+    size_t len;        /* bytes gathered, from offset */
+    uint64_t offset;
+    int error;         /* errno of a failed write; 0 */
+} fd_sink;
+
+static int sink_flush(fd_sink* s)
+{
+    size_t done = 0;
+    while (done < s->len && !s->error) {
+        ssize_t w = pwrite(s->fd, s->buf + done, s->len - done, (off_t)(s->offset + done));
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) s->error = w < 0 ? errno : ENOSPC;
+        else done += (size_t)w;
+    }
+#if defined(SYNC_FILE_RANGE_WRITE)
+    if (!s->error && s->len) sync_file_range(s->fd, (off_t)s->offset, (off_t)s->len, SYNC_FILE_RANGE_WRITE);
+#endif
+    s->offset += s->len, s->len = 0;
+    return s->error ? -1 : 0;
+}
+
 static int64_t fd_write(exr_const_context_t ctxt, void* userdata, const void* buffer, uint64_t sz, uint64_t offset,
                         exr_stream_error_func_ptr_t error_cb)
 {
-    int fd = *(const int*)userdata;
-    const uint8_t* p = buffer;
-    uint64_t done = 0;
-    while (done < sz) {
-        ssize_t w = pwrite(fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
-        if (w < 0 && errno == EINTR) continue;
-        if (w <= 0) {
-            if (error_cb) error_cb(ctxt, EXR_ERR_WRITE_IO, "write failed: %s", w < 0 ? strerror(errno) : "no space");
-            return -1;
-        }
-        done += (uint64_t)w;
+    fd_sink* s = userdata;
+    if (offset != s->offset + s->len || s->len + sz > SINK_BYTES) { /* not the next byte, or full */
+        if (sink_flush(s)) goto failed;
+        s->offset = offset;
     }
+    if (sz >= SINK_BYTES) { /* larger than a run: straight through */
+        s->len = 0;
+        const uint8_t* p = buffer;
+        for (uint64_t done = 0; done < sz;) {
+            ssize_t w = pwrite(s->fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
+            if (w < 0 && errno == EINTR) continue;
+            if (w <= 0) {
+                s->error = w < 0 ? errno : ENOSPC;
+                goto failed;
+            }
+            done += (uint64_t)w;
+        }
+        s->offset = offset + sz;
+        return (int64_t)sz;
+    }
+    memcpy(s->buf + s->len, buffer, (size_t)sz);
+    s->len += (size_t)sz;
     return (int64_t)sz;
+failed:
+    if (error_cb) error_cb(ctxt, EXR_ERR_WRITE_IO, "write failed: %s", strerror(s->error));
+    return -1;
 }
 
 /* The EM (and, with st, the acquirer state) as one EXR part: to path, or through fd when
- * fd ≥ 0 (path then only names the file in messages). */
+ * sink (path then only names the file in messages). */
 /* Where EXR channel `name` (A, R, G, B or Z) of the rows from row0 lives in memory:
  * interleaved colour, the depth plane, or `alpha` (already at row0); its strides in bytes.
  * NULL for any other name (the decoder skips such a channel). */
@@ -93,13 +141,43 @@ static const uint8_t* channel_layout(const char* name, const float* colour, cons
     return NULL;
 }
 
-static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* path, int fd, const dynem_em_view* em,
-                              const dynem__acquirer_state* st, exr_compression_t compression, int zip_level)
+/* Row y of an uncompressed chunk as the file holds it: the channels in name order (A, B, G,
+ * R, Z), W little-endian floats each. Vectorised. */
+DYNEM__VECTOR_LOOP
+static void pack_row(int W, const float* restrict colour, const float* restrict depth, const uint8_t* restrict known,
+                     float* restrict out)
+{
+    float *a = out, *b = out + W, *g = out + 2 * W, *r = out + 3 * W;
+    for (int i = 0; i < W; ++i) {
+        a[i] = known[i] ? 1.f : 0.f;
+        b[i] = colour[3 * i + 2], g[i] = colour[3 * i + 1], r[i] = colour[3 * i];
+    }
+    memcpy(out + 4 * W, depth, (size_t)W * sizeof(float));
+}
+
+/* NONE: every chunk is one row of packed floats (no encoder: its generic per-sample
+ * packing cost most of a state file's save); row buffer 5 W floats. */
+static exr_result_t write_rows_uncompressed(exr_context_t f, int part, const dynem_em_view* em, float* row)
+{
+    _Static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "EXR floats are little-endian, as in memory");
+    const int W = em->width;
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    for (int y = 0; y < em->height && !rv; ++y) {
+        const size_t o = (size_t)y * W;
+        pack_row(W, em->colour + 3 * o, em->depth + o, em->known + o, row);
+        rv = exr_write_scanline_chunk(f, part, y, row, (uint64_t)W * 5 * sizeof(float));
+    }
+    return rv;
+}
+
+static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* path, fd_sink* sink, const dynem_em_view* em,
+                              const dynem__acquirer_state* st, const float* up, exr_compression_t compression,
+                              int zip_level)
 {
     exr_message[0] = 0;
     exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
     init.error_handler_fn = on_exr_error;
-    if (fd >= 0) init.user_data = &fd, init.write_fn = fd_write;
+    if (sink) init.user_data = sink, init.write_fn = fd_write;
     exr_context_t f = NULL;
     exr_result_t rv = exr_start_write(&f, path, EXR_WRITE_FILE_DIRECTLY, &init);
     if (rv != EXR_ERR_SUCCESS) return exr_fail(ctx, fn, path, rv);
@@ -126,15 +204,23 @@ static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* pa
         if (!rv) rv = exr_attr_set_int(f, part, "dynemHavePrevDevice", st->have_prev_device ? 1 : 0);
         if (!rv) rv = exr_attr_set_v3f(f, part, "dynemPrevDevice", &dev);
     }
+    if (up) {
+        exr_attr_v3f_t u = {.x = up[0], .y = up[1], .z = up[2]};
+        if (!rv) rv = exr_attr_set_v3f(f, part, "dynemUp", &u);
+    }
     if (!rv) rv = exr_write_header(f);
     int32_t lpc = 1;
     if (!rv) rv = exr_get_scanlines_per_chunk(f, part, &lpc);
     if (!rv) {
-        alpha = malloc((size_t)W * lpc * sizeof(float));
+        alpha = malloc((size_t)W * (lpc > 5 ? lpc : 5) * sizeof(float)); /* NONE: one packed row */
         if (!alpha) {
             exr_finish(&f);
             return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
         }
+    }
+    if (compression == EXR_COMPRESSION_NONE) {
+        rv = write_rows_uncompressed(f, part, em, alpha);
+        goto finish;
     }
     for (int y = 0; y < H && !rv; y += lpc) {
         exr_chunk_info_t ci;
@@ -163,6 +249,7 @@ static dynem_status write_exr(dynem_context* ctx, const char* fn, const char* pa
         }
         rv = exr_encoding_run(f, part, &enc);
     }
+finish:
     if (enc_init) exr_encoding_destroy(f, &enc);
     free(alpha);
     exr_result_t fin = exr_finish(&f);
@@ -182,7 +269,7 @@ dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dyne
     if (!path || !em_view_ok(em)) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
     if (em->width < 1 || em->height < 1 || em->width > 65536 || em->height > 65536)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of range", fn, em->width, em->height);
-    return write_exr(ctx, fn, path, -1, em, NULL, EXR_COMPRESSION_ZIP, -1);
+    return write_exr(ctx, fn, path, NULL, em, NULL, NULL, EXR_COMPRESSION_ZIP, -1);
 }
 
 /* ---------------------------------------------------------------- reading */
@@ -332,9 +419,8 @@ static int fsync_dir(const char* dir)
     return rc;
 }
 
-dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path)
+static dynem_status save_state(const dynem_acquirer* acq, const char* path, const float* up, const char* fn)
 {
-    const char* fn = "dynem_acquirer_save";
     if (!acq) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: acquirer is NULL", fn);
     dynem_context* ctx = dynem__acquirer_context(acq);
     if (!path || !*path) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: path is NULL or empty", fn);
@@ -355,10 +441,18 @@ dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path)
         return dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: cannot create a temporary file in %s: %s", fn, path, dir,
                            strerror(errno));
     fchmod(fd, 0644); /* mkstemp's 0600 would make a saved session private by accident */
-    dynem_status s = write_exr(ctx, fn, path, fd, &em, &st, STATE_COMPRESSION, -1);
+    fd_sink sink = {.fd = fd, .buf = malloc(SINK_BYTES)};
+    dynem_status s = sink.buf ? write_exr(ctx, fn, path, &sink, &em, &st, up, STATE_COMPRESSION, -1)
+                              : dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    if (s == DYNEM_OK && sink_flush(&sink))
+        s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: write failed: %s", fn, path, strerror(sink.error));
+    free(sink.buf);
     if (s == DYNEM_OK && fsync(fd))
         s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: fsync: %s", fn, path, strerror(errno));
     if (close(fd) && s == DYNEM_OK) s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: close: %s", fn, path, strerror(errno));
+    /* rename() also frees the replaced file's blocks (10–15 ms for 40 MB on ext4: bench
+     * em.save.disk_floor); deferring that to a thread of ours was measured, and not kept:
+     * a plugin's library must not leave threads running that outlive the call */
     if (s == DYNEM_OK && rename(tmp, path))
         s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s: rename: %s", fn, path, strerror(errno));
     if (s != DYNEM_OK) {
@@ -366,9 +460,19 @@ dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path)
         return s;
     }
     if (fsync_dir(dir))
-        return dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s is written but its directory could not be synced: %s", fn,
-                           path, strerror(errno));
-    return DYNEM_OK;
+        s = dynem__fail(ctx, DYNEM_ERROR_IO, "%s: %s is written but its directory could not be synced: %s", fn, path,
+                        strerror(errno));
+    return s;
+}
+
+dynem_status dynem_acquirer_save(const dynem_acquirer* acq, const char* path)
+{
+    return save_state(acq, path, NULL, "dynem_acquirer_save");
+}
+
+dynem_status dynem__acquirer_save_up(const dynem_acquirer* acq, const char* path, const float up[3])
+{
+    return save_state(acq, path, up, "dynem_session_save");
 }
 
 /* What a state file holds, read in full before anything is applied. */
@@ -379,6 +483,7 @@ typedef struct state_file {
     float* alpha;
     uint8_t* known;
     float origin[3];
+    float up[3]; /* dynemUp, +Y when absent */
     dynem__acquirer_state st;
 } state_file;
 
@@ -397,6 +502,23 @@ typedef struct load_ctx {
 static dynem_status load_fail(const load_ctx* l, const char* field, const char* why)
 {
     return dynem__fail(l->ctx, DYNEM_ERROR_FORMAT, LOAD_FN ": %s: %s: %s", l->path, field, why);
+}
+
+/* The optional "dynemUp": absent = +Y; present, a finite unit vector (as saved). */
+static dynem_status read_up(const load_ctx* l, exr_const_context_t f, float up[3])
+{
+    exr_attr_v3f_t u;
+    if (exr_attr_get_v3f(f, 0, "dynemUp", &u)) {
+        const exr_attribute_t* a = NULL;
+        if (exr_get_attribute_by_name(f, 0, "dynemUp", &a) == EXR_ERR_SUCCESS)
+            return load_fail(l, "dynemUp", "not a v3f");
+        up[0] = 0, up[1] = 1, up[2] = 0;
+        return DYNEM_OK;
+    }
+    double len = sqrt((double)u.x * u.x + (double)u.y * u.y + (double)u.z * u.z);
+    if (!(fabs(len - 1) <= 1e-5)) return load_fail(l, "dynemUp", "not a finite unit vector");
+    up[0] = u.x, up[1] = u.y, up[2] = u.z;
+    return DYNEM_OK;
 }
 
 /* The header: one scanline part of W×H, lossless, exactly the channels A B G R Z (float,
@@ -470,7 +592,7 @@ static dynem_status check_header(const load_ctx* l, exr_context_t f, int W, int 
     out->st.prev_device[0] = dev.x, out->st.prev_device[1] = dev.y, out->st.prev_device[2] = dev.z;
     for (int k = 0; k < 3; ++k)
         if (!isfinite(out->st.prev_device[k])) return load_fail(l, "dynemPrevDevice", "not finite");
-    return DYNEM_OK;
+    return read_up(l, f, out->up);
 }
 
 /* The correction: finite affine matrices (bottom row 0 0 0 1), M invertible by the
@@ -568,7 +690,21 @@ static dynem_status read_state(const load_ctx* l, int W, int H, state_file* s)
     return st;
 }
 
-dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path)
+/* The file's up against the caller's (NULL: not checked). */
+static dynem_status check_up(const load_ctx* l, const float file_up[3], const float* up)
+{
+    if (!up) return DYNEM_OK;
+    for (int k = 0; k < 3; ++k)
+        if (!(fabs((double)file_up[k] - up[k]) <= DYNEM__STATE_UP_TOLERANCE))
+            return dynem__fail(l->ctx, DYNEM_ERROR_INVALID_ARGUMENT,
+                               "dynem_session_load: %s: the file's EM is aligned to up (%.7g, %.7g, %.7g), this "
+                               "session's up is (%.7g, %.7g, %.7g): create the session with the file's up",
+                               l->path, (double)file_up[0], (double)file_up[1], (double)file_up[2], (double)up[0],
+                               (double)up[1], (double)up[2]);
+    return DYNEM_OK;
+}
+
+static dynem_status load_state(dynem_acquirer* acq, const char* path, const float* up)
 {
     if (!acq) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, LOAD_FN ": acquirer is NULL");
     load_ctx l = {dynem__acquirer_context(acq), path};
@@ -577,6 +713,7 @@ dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path)
     dynem_acquirer_em(acq, &cur);
     state_file s = {0};
     dynem_status st = read_state(&l, cur.width, cur.height, &s);
+    if (st == DYNEM_OK) st = check_up(&l, s.up, up);
     if (st == DYNEM_OK) {
         dynem_em_view em = {.width = s.width, .height = s.height, .colour = s.colour, .depth = s.depth,
                             .known = s.known};
@@ -587,5 +724,33 @@ dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path)
         if (st == DYNEM_OK) dynem__acquirer_set_state(acq, &s.st);
     }
     state_file_free(&s);
+    return st;
+}
+
+dynem_status dynem_acquirer_load(dynem_acquirer* acq, const char* path) { return load_state(acq, path, NULL); }
+
+dynem_status dynem__acquirer_load_up(dynem_acquirer* acq, const char* path, const float up[3])
+{
+    return load_state(acq, path, up);
+}
+
+dynem_status dynem__state_file_up(dynem_context* ctx, const char* path, float up[3])
+{
+    const char* fn = "dynem_session_state_up";
+    if (!path || !up) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
+    exr_message[0] = 0;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_error;
+    exr_context_t f = NULL;
+    exr_result_t rv = exr_start_read(&f, path, &init);
+    if (rv) return exr_fail(ctx, fn, path, rv);
+    load_ctx l = {ctx, path};
+    float u[3];
+    int32_t version;
+    dynem_status st = exr_attr_get_int(f, 0, "dynemStateVersion", &version)
+                          ? load_fail(&l, "dynemStateVersion", "missing (an EM file without acquirer state?)")
+                          : read_up(&l, f, u);
+    exr_finish(&f);
+    if (st == DYNEM_OK) memcpy(up, u, sizeof u);
     return st;
 }

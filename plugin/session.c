@@ -8,6 +8,8 @@
  * held while frames are copied or processed, nor while draw renders (it copies the
  * snapshot first). How it fits together: docs/SESSION.md. */
 #include "acquire_internal.h"
+#include "dynem/scene.h"
+#include "em_state.h"
 #include "dynem/session.h"
 
 #include <math.h>
@@ -37,6 +39,11 @@ struct dynem_session {
     dynem_context* ctx;
     dynem_session_desc d;
     int colour_buffer; /* the acquirer's pairing ring size */
+    /* desc.up: world → gravity-aligned (row-major); everything entering in world
+     * coordinates is turned by it, everything reported back by its transpose. Identity
+     * (rotated = 0) leaves every value untouched, bit for bit. */
+    float rot[9];
+    int rotated;
 
     /* owned by the processing thread */
     dynem_acquirer* acq;
@@ -122,7 +129,8 @@ static dynem_status update_sh(dynem_session* s, int* updated)
     if (st != DYNEM_OK || em.known_count == 0) return st;
     if (!s->projector) {
         dynem_sh_projector_desc pd = {.struct_size = sizeof pd, .width = em.width, .height = em.height,
-                                      .bands = s->d.bands, .incremental = 1, .level = s->d.sh_level};
+                                      .bands = s->d.bands, .incremental = 1, .level = s->d.sh_level,
+                                      .unseen = s->d.unseen};
         if ((st = dynem_sh_projector_create(&pd, &s->projector)) != DYNEM_OK) return st;
         s->needs_full_projection = 1;
     }
@@ -141,6 +149,34 @@ static dynem_status update_sh(dynem_session* s, int* updated)
     return st;
 }
 
+/* An aligned-frame point (or direction) in the caller's world: rotᵀ p, in double. */
+static void to_world(const dynem_session* s, const float p[3], float out[3])
+{
+    float q[3];
+    for (int k = 0; k < 3; ++k)
+        q[k] = s->rotated ? (float)((double)s->rot[k] * p[0] + (double)s->rot[3 + k] * p[1] + (double)s->rot[6 + k] * p[2])
+                          : p[k];
+    memcpy(out, q, sizeof q);
+}
+
+/* A world point (or direction) in the aligned frame: rot p, in double. */
+static void to_aligned(const dynem_session* s, const float p[3], float out[3])
+{
+    float q[3];
+    for (int k = 0; k < 3; ++k)
+        q[k] = s->rotated ? (float)((double)s->rot[3 * k] * p[0] + (double)s->rot[3 * k + 1] * p[1] +
+                                    (double)s->rot[3 * k + 2] * p[2])
+                          : p[k];
+    memcpy(out, q, sizeof q);
+}
+
+/* A camera → world pose (column-major) turned into the aligned frame: rot · pose. */
+static void align_pose(const dynem_session* s, float pose[16])
+{
+    if (!s->rotated) return;
+    for (int c = 0; c < 4; ++c) to_aligned(s, pose + 4 * c, pose + 4 * c);
+}
+
 /* The engine-facing fields of `next` from the current coefficients. */
 static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
 {
@@ -157,15 +193,14 @@ static void derive_lighting(dynem_session* s, const dynem_frame_stats* fs)
     dynem_acquirer_correction(s->acq, &l->correction);
     dynem_sh_stats ps;
     if (dynem_sh_projector_stats(tr ? s->tproj : s->projector, &ps) == DYNEM_OK)
-        l->covered_solid_angle = ps.covered_solid_angle;
+        l->covered_solid_angle = ps.covered_solid_angle, l->unseen = ps.unseen;
     l->coverage = l->covered_solid_angle / (4.0 * M_PI);
-    static const float identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-    memcpy(l->world_to_lighting, identity, sizeof identity);
+    memcpy(l->world_to_lighting, s->rot, sizeof s->rot);
     dynem_engine_lighting_from_sh(b, (const float(*)[3])l->sh, &l->correction, &l->engine);
     dynem_em_view em;
     dynem_acquirer_em(s->acq, &em);
-    memcpy(l->em_origin, em.origin, sizeof l->em_origin);
-    memcpy(l->lighting_origin, tr ? s->object_pos : em.origin, sizeof l->lighting_origin);
+    to_world(s, em.origin, l->em_origin);
+    to_world(s, tr ? s->object_pos : em.origin, l->lighting_origin);
     l->translated = tr;
 }
 
@@ -209,7 +244,7 @@ static dynem_status refresh_translation(dynem_session* s, double ts)
     if (st != DYNEM_OK) return st;
     if (!s->tproj) {
         dynem_sh_projector_desc pd = {.struct_size = sizeof pd, .width = s->tem.width, .height = s->tem.height,
-                                      .bands = s->d.bands, .level = 1};
+                                      .bands = s->d.bands, .level = 1, .unseen = s->d.unseen};
         if ((st = dynem_sh_projector_create(&pd, &s->tproj)) != DYNEM_OK) return st;
     }
     dynem_em_view v = translated_view(s);
@@ -534,6 +569,7 @@ dynem_status dynem_session_push_colour(dynem_session* s, const dynem_colour_fram
     if ((st = dynem__read_desc(s->ctx, &c, sizeof c, frame, "dynem_colour_frame")) != DYNEM_OK ||
         (st = check_colour(s, &c)) != DYNEM_OK)
         return st;
+    align_pose(s, c.camera.pose);
     if (s->d.synchronous) {
         count_sync_push(s, 0);
         if ((st = dynem_acquirer_submit_colour(s->acq, &c)) != DYNEM_OK) record_failure(s, st);
@@ -555,6 +591,7 @@ dynem_status dynem_session_push_depth(dynem_session* s, const dynem_depth_frame*
     if ((st = dynem__read_desc(s->ctx, &d, sizeof d, frame, "dynem_depth_frame")) != DYNEM_OK ||
         (st = check_depth(s, &d)) != DYNEM_OK)
         return st;
+    align_pose(s, d.camera.pose);
     if (s->d.synchronous) {
         count_sync_push(s, 1);
         if ((st = process_depth(s, &d)) != DYNEM_OK) record_failure(s, st);
@@ -580,6 +617,7 @@ dynem_status dynem_session_push_depth_image(dynem_session* s, const dynem_depth_
     if ((st = dynem__read_desc(s->ctx, &img, sizeof img, image, "dynem_depth_image")) != DYNEM_OK ||
         (st = check_depth_image(s, &img, &depth_bytes, &confidence_bytes)) != DYNEM_OK)
         return st;
+    align_pose(s, img.camera.pose);
     if (s->d.synchronous) {
         count_sync_push(s, 1);
         if ((st = process_depth_image(s, &img)) != DYNEM_OK) record_failure(s, st);
@@ -607,10 +645,12 @@ dynem_status dynem_session_set_origin(dynem_session* s, const float origin[3])
     dynem_status st = check_session(s, origin, "dynem_session_set_origin", "origin");
     if (st == DYNEM_OK) st = check_point(s, origin, "dynem_session_set_origin", "origin");
     if (st != DYNEM_OK) return st;
-    if (s->d.synchronous) return apply_set_origin(s, origin);
+    float o[3];
+    to_aligned(s, origin, o);
+    if (s->d.synchronous) return apply_set_origin(s, o);
     item* it = take_item(s, ITEM_SET_ORIGIN, 0);
     if (!it) return dynem__fail(s->ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_set_origin: out of memory");
-    memcpy(it->origin, origin, sizeof it->origin);
+    memcpy(it->origin, o, sizeof it->origin);
     enqueue(s, it);
     return DYNEM_OK;
 }
@@ -625,7 +665,7 @@ dynem_status dynem_session_set_object_position(dynem_session* s, const float pos
     dynem_status st = position ? check_point(s, position, fn, "position") : DYNEM_OK;
     if (st != DYNEM_OK) return st;
     float p[3] = {0, 0, 0};
-    if (position) memcpy(p, position, sizeof p);
+    if (position) to_aligned(s, position, p);
     int move = position ? (int)mode : -1;
     if (s->d.synchronous) return apply_set_object(s, p, move);
     item* it = take_item(s, ITEM_SET_OBJECT, 0);
@@ -646,18 +686,32 @@ dynem_status dynem_session_reset(dynem_session* s)
     return DYNEM_OK;
 }
 
+/* desc.up as a unit vector (0,0,0: +Y), what the state file records. */
+static void unit_up(const dynem_session* s, float up[3])
+{
+    const float* u = s->d.up;
+    double len = sqrt((double)u[0] * u[0] + (double)u[1] * u[1] + (double)u[2] * u[2]);
+    for (int k = 0; k < 3; ++k) up[k] = len > 0 ? (float)(u[k] / len) : k == 1;
+}
+
 dynem_status dynem_session_save(dynem_session* s, const char* path)
 {
     if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_save: session is NULL");
     dynem_session_flush(s); /* the worker is idle now: the acquirer is the caller's */
-    return dynem_acquirer_save(s->acq, path);
+    float up[3];
+    unit_up(s, up);
+    return dynem__acquirer_save_up(s->acq, path, up);
 }
+
+dynem_status dynem_session_state_up(const char* path, float up[3]) { return dynem__state_file_up(NULL, path, up); }
 
 dynem_status dynem_session_load(dynem_session* s, const char* path)
 {
     if (!s) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_load: session is NULL");
     dynem_session_flush(s);
-    dynem_status st = dynem_acquirer_load(s->acq, path);
+    float up[3];
+    unit_up(s, up);
+    dynem_status st = dynem__acquirer_load_up(s->acq, path, up);
     if (st != DYNEM_OK) return st;
     s->translated = 0, s->have_tsh = 0;
     s->needs_full_projection = 1;
@@ -734,11 +788,30 @@ dynem_status dynem_session_draw(const dynem_session* s, dynem_renderer* renderer
     dynem_session_lighting l; /* a local copy: the worker may publish while the renderer draws */
     if (!copy_snapshot(s, &l, sizeof l))
         return dynem__fail(s->ctx, DYNEM_ERROR_NO_DATA, "%s: no accepted frame yet, nothing drawn", fn);
+    /* the renderer takes the SH in the caller's world (it turns them into the object's
+     * frame by the model matrix) */
+    float world_sh[DYNEM_SH_MAX_COEFFS][3];
+    if (s->rotated && (st = dynem_session_lighting_world_sh(&l, world_sh)) != DYNEM_OK) return st;
     d.sh_bands = l.bands;
-    d.sh = (const float(*)[3])l.sh;
+    d.sh = (const float(*)[3])(s->rotated ? world_sh : l.sh);
     d.shade_bands = l.shade_bands;
     d.correction = l.correction;
     return dynem_render_asset_draw(renderer, asset, &d);
+}
+
+dynem_status dynem_session_lighting_world_sh(const dynem_session_lighting* l, float (*world_sh)[3])
+{
+    if (!l || !world_sh)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_lighting_world_sh: NULL argument");
+    if (l->bands < 1 || l->bands > DYNEM_SH_MAX_BANDS)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_session_lighting_world_sh: bands %d outside [1, %d]",
+                           l->bands, DYNEM_SH_MAX_BANDS);
+    static const float identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    if (!memcmp(l->world_to_lighting, identity, sizeof identity)) /* +Y: the coefficients, bit for bit */
+        return memcpy(world_sh, l->sh, sizeof(float[3]) * l->bands * l->bands), DYNEM_OK;
+    /* the snapshot's SH are in the gravity-aligned frame: L_world(d) = L_aligned(R d), i.e.
+     * dynem_sh_rotate by Rᵀ, whose column-major array is R's row-major one */
+    return dynem_sh_rotate(l->bands, l->world_to_lighting, (const float(*)[3])l->sh, world_sh);
 }
 
 /* ---------------------------------------------------------------- lifetime */
@@ -765,9 +838,16 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_session_desc* i
     if (d->sh_level < 0 || d->sh_level > 4096)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.sh_level %d outside [0, 4096]", fn,
                            d->sh_level);
+    if ((unsigned)d->unseen > DYNEM_SH_UNSEEN_LATITUDE)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.unseen %d is not a dynem_sh_unseen", fn,
+                           (int)d->unseen);
     if ((unsigned)d->translate_operator > DYNEM_TRANSLATE_GARDNER || !(d->translate_period >= 0 && d->translate_period < 1e9))
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.translate_operator %d / translate_period %g invalid",
                            fn, (int)d->translate_operator, d->translate_period);
+    float rot[9];
+    if (dynem_up_rotation(d->up, rot) != DYNEM_OK)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.up (%g, %g, %g) is not finite or too short (all "
+                           "zero = +Y)", fn, (double)d->up[0], (double)d->up[1], (double)d->up[2]);
     if (d->queue_depth < 1 || d->queue_depth > DYNEM_SESSION_MAX_QUEUE)
         return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: desc.queue_depth %d outside [1, %d]", fn,
                            d->queue_depth, DYNEM_SESSION_MAX_QUEUE);
@@ -786,6 +866,10 @@ dynem_status dynem_session_create(dynem_context* ctx, const dynem_session_desc* 
     if (!s) return dynem__fail(ctx, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_session_create: out of memory");
     s->ctx = ctx;
     s->d = d;
+    dynem_up_rotation(d.up, s->rot); /* checked by resolve_desc */
+    static const float identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    s->rotated = memcmp(s->rot, identity, sizeof identity) != 0;
+    to_aligned(s, d.acquirer.origin, s->d.acquirer.origin);
     s->colour_buffer = d.acquirer.colour_buffer ? d.acquirer.colour_buffer : DYNEM_DEFAULT_COLOUR_BUFFER;
     s->needs_full_projection = 1;
     s->next.struct_size = sizeof s->next;
@@ -795,7 +879,7 @@ dynem_status dynem_session_create(dynem_context* ctx, const dynem_session_desc* 
     pthread_cond_init(&s->work, NULL);
     pthread_cond_init(&s->idle, NULL);
     s->stats.struct_size = sizeof s->stats;
-    if ((st = dynem_acquirer_create(ctx, &d.acquirer, &s->acq)) != DYNEM_OK) {
+    if ((st = dynem_acquirer_create(ctx, &s->d.acquirer, &s->acq)) != DYNEM_OK) {
         dynem_session_destroy(s);
         return st;
     }

@@ -66,7 +66,7 @@ dynem_status dynem__sh_coarse_create(const dynem_sh_projector_desc* d, int B, in
     const char* fn = "dynem_sh_projector_create";
     dynem_sh_projector* p = calloc(1, sizeof *p);
     if (!p) return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
-    p->W = d->width, p->H = d->height, p->B = B, p->incremental = d->incremental != 0;
+    p->W = d->width, p->H = d->height, p->B = B, p->incremental = d->incremental != 0, p->unseen = d->unseen;
     p->radius = d->fill_radius == 0 ? 50 : d->fill_radius;
     p->factor = factor;
     while ((1 << p->shift) < factor) p->shift++;
@@ -76,7 +76,8 @@ dynem_status dynem__sh_coarse_create(const dynem_sh_projector_desc* d, int B, in
     int cr = p->radius < 0 ? -1 : (p->radius + 2 * factor - 2) / factor;
     dynem_sh_projector_desc cd = {.struct_size = sizeof cd, .width = p->cw, .height = p->ch, .bands = B,
                                   .fill_radius = cr, .incremental = d->incremental,
-                                  .resync_interval = d->resync_interval, .resync_drift = d->resync_drift, .level = 1};
+                                  .resync_interval = d->resync_interval, .resync_drift = d->resync_drift, .level = 1,
+                                  .unseen = d->unseen};
     size_t nc = (size_t)p->cw * p->ch;
     p->solid = malloc((size_t)p->H * sizeof *p->solid);
     p->csolid = malloc((size_t)p->ch * sizeof *p->csolid);
@@ -101,6 +102,14 @@ dynem_status dynem__sh_coarse_create(const dynem_sh_projector_desc* d, int B, in
                    : st;
     }
     p->coarse->weight = p->cphi;
+    if (p->coarse->seg_skip) { /* its weights can change alone: per-segment unseen sums */
+        p->coarse->seg_unseen = calloc((size_t)p->ch * p->coarse->nseg * p->coarse->nf, sizeof(float));
+        if (!p->coarse->seg_unseen) {
+            dynem_sh_projector_destroy(p);
+            return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM (coarse level %d)",
+                               fn, d->width, d->height, factor);
+        }
+    }
     if (p->fdist) p->coarse->fill_rgb = p->cfill;
     for (int v = 0; v < p->H; ++v) p->solid[v] = fine_row_solid_angle(p->W, p->H, v);
     for (int cv = 0; cv < p->ch; ++cv) {

@@ -96,7 +96,24 @@ struct dynem_sh_projector {
     size_t fq_cap;
     double covered;       /* Σ cells' solid angle × covered fraction */
     int64_t n_src, n_part; /* cells with a source; other cells with some coverage */
+    /* the unseen policy (sh_unseen.c): the skipped texels' light, added to the
+     * coefficients as they are written, from per-row aggregates of the last projection */
+    dynem_sh_unseen unseen; /* resolved: never DYNEM_SH_UNSEEN_DEFAULT */
+    double* row_seen;     /* H × 3: Σ used colour over the row's covered (source or filled) texels */
+    double* row_unseen;   /* H × nf: Σ column factor f over the row's skipped texels (f = 0: their count) */
+    int32_t* row_near;    /* H: scratch, the nearest rows with a covered texel (LATITUDE) */
+    double* row_colour;   /* H × 3: scratch, the policy's colour of each row's skipped texels */
+    double* row_basis;    /* H × B²: each row's skipped texels' basis sums (sh_unseen.c) */
+    uint8_t* row_changed; /* H: the row's skipped set changed since its row_basis */
+    uint64_t* seg_skip;   /* incremental: H·nseg × SEG_WORDS, its skipped texels (bit j = texel j) */
+    double* trig_prefix;  /* incremental: (W + 1) × nf, Σ over the columns before u of factor f */
+    float* seg_unseen;    /* a coarse level's inner projector: H·nseg × nf, the segment's share
+                             of row_unseen (its weights change alone; NULL otherwise) */
 };
+
+/* The policy DYNEM_SH_UNSEEN_DEFAULT resolves to (measured: docs/SH.md, bench
+ * lighting.coverage_sweep). */
+#define DYNEM__SH_UNSEEN_CHOICE DYNEM_SH_UNSEEN_LATITUDE
 
 /* g / W by a multiply (exact for g < 2^28, see create) */
 static inline uint32_t dynem__sh_row_of(const dynem_sh_projector* p, uint32_t g)
@@ -168,6 +185,29 @@ dynem_status dynem__sh_ensure_fill_scratch(dynem_sh_projector* p);
 dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, const uint8_t* known, float (*coeffs)[3]);
 dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn);
 dynem_status dynem__sh_check_view(const dynem_sh_projector* p, const dynem_em_view* em, const char* fn);
+
+/* sh_unseen.c. unseen_add: the policy's light over the skipped texels added to acc (the
+ * coefficients being written), from row_seen / row_unseen; no-op for ZERO or when nothing
+ * is skipped. unseen_rows_full: the row aggregates of a non-incremental full projection
+ * (row_seen already holds each row's used-colour sum), from p->state. unseen_segment:
+ * segment s of row v was re-evaluated (with these source and filled counts): row v's
+ * row_unseen follows (the update adds each row's
+ * colour-sum change to row_seen: the rows follow their segments without reading the
+ * clean ones). */
+void dynem__sh_unseen_add(dynem_sh_projector* p, double (*acc)[3]);
+void dynem__sh_unseen_rows_full(dynem_sh_projector* p);
+void dynem__sh_unseen_segment(dynem_sh_projector* p, int v, int s, int sources, int filled);
+/* The colour the policy gives the skipped texels of each row (out: H × 3; zero when
+ * nothing is covered), from each row's covered colour sum seen[v] and skipped count
+ * unseen_n[v] (row v has W texels of solid angle solid[v]); near: H ints of scratch. */
+void dynem__sh_unseen_row_colours(dynem_sh_unseen policy, int W, int H, const double* solid,
+                                  const double (*seen)[3], const double* unseen_n, size_t unseen_stride,
+                                  int32_t* near, double (*out)[3]);
+/* Reference projection (double, direct basis evaluation) with an explicit policy: every
+ * skipped texel takes the policy's colour (computed from the texels in double). */
+dynem_status dynem__sh_project_reference_policy(int width, int height, int bands, int fill_radius,
+                                                dynem_sh_unseen unseen, const float* rgb, const uint8_t* known,
+                                                double (*coeffs)[3], dynem_sh_stats* stats);
 
 /* sh_coarse.c: the coarse level. coarse_factor: the factor a desc's level resolves to
  * (1 = exact); coarse_create: the projector for factor > 1 (d validated, B resolved);

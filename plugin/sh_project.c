@@ -159,8 +159,9 @@ static void mirror(const float* restrict planes, int W, int half, float* restric
     }
 }
 
-/* Adds the de-interleaved row in p->planes (row v) to acc. */
-static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
+/* Adds the de-interleaved row in p->planes (row v) to acc; keeps its colour sum for the
+ * unseen policy. */
+static void add_planes(dynem_sh_projector* p, int v, double (*acc)[3])
 {
     double S[2 * DYNEM_SH_MAX_BANDS + 2][3], Sc[DYNEM_SH_MAX_BANDS + 2][3], Ss[DYNEM_SH_MAX_BANDS + 2][3];
     mirror(p->planes, p->W, p->half, p->pm);
@@ -170,6 +171,7 @@ static void add_planes(const dynem_sh_projector* p, int v, double (*acc)[3])
         S[0][ch] = Sc[0][ch];
         for (int m = 1; m < p->B; ++m) S[2 * m - 1][ch] = Sc[m][ch], S[2 * m][ch] = Ss[m - 1][ch];
     }
+    if (p->row_seen) memcpy(p->row_seen + 3 * (size_t)v, S[0], sizeof S[0]);
     dynem__sh_add_row_sums(p, v, S, acc);
 }
 
@@ -200,6 +202,10 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: update_budget %d < 0", fn, d.update_budget);
     if (d.level < 0 || d.level > 4096)
         return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: level %d outside [0, 4096]", fn, d.level);
+    if ((int)d.unseen < DYNEM_SH_UNSEEN_DEFAULT || (int)d.unseen > DYNEM_SH_UNSEEN_LATITUDE)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: unseen %d is not a dynem_sh_unseen", fn,
+                           (int)d.unseen);
+    if (d.unseen == DYNEM_SH_UNSEEN_DEFAULT) d.unseen = DYNEM__SH_UNSEEN_CHOICE;
     int factor = dynem__sh_coarse_factor(d.level, d.incremental, d.width, d.height,
                                          d.fill_radius == 0 ? 50 : d.fill_radius);
     if (factor > 1) return dynem__sh_coarse_create(&d, B, factor, out);
@@ -211,6 +217,7 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->incremental = d.incremental != 0;
     p->resync_interval = d.resync_interval ? d.resync_interval : 1000;
     p->resync_drift = d.resync_drift > 0 ? d.resync_drift : 1e-9;
+    p->unseen = d.unseen;
     size_t W = (size_t)p->W, H = (size_t)p->H, n = W * H;
     p->half = (p->W + 1) / 2;
     p->nc3 = (B + 2) / 3 * 3, p->ns3 = (B - 1 + 2) / 3 * 3;
@@ -225,8 +232,17 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
     p->rowflag = malloc(H);
     p->scratch = malloc(3 * W * sizeof(float));
     if (!p->incremental) p->state = malloc(n); /* incremental: sh_update.c keeps none */
+    int policy = p->unseen != DYNEM_SH_UNSEEN_ZERO;
+    if (policy) {
+        p->row_seen = calloc(3 * H, sizeof(double)), p->row_colour = calloc(3 * H, sizeof(double));
+        p->row_unseen = calloc((size_t)p->nf * H, sizeof(double)), p->row_near = calloc(H, sizeof(int32_t));
+        p->row_basis = malloc((size_t)B * B * H * sizeof(double)), p->row_changed = malloc(H);
+        if (p->row_changed) memset(p->row_changed, 1, H);
+    }
     int bad = !p->tcos || !p->tsin || !p->pm || !p->planes || !p->rowflag || !p->trig || !p->roww || !p->solid ||
-              !p->row_ok || !p->scratch || (!p->incremental && !p->state);
+              !p->row_ok || !p->scratch || (!p->incremental && !p->state) ||
+              (policy && (!p->row_seen || !p->row_colour || !p->row_unseen || !p->row_near || !p->row_basis ||
+                          !p->row_changed));
     if (!bad && p->incremental) {
         p->nseg = (p->W + SEG_W - 1) / SEG_W;
         size_t segs = H * (size_t)p->nseg;
@@ -238,7 +254,11 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
         p->seg_flag = calloc(segs, 1);
         p->seg_prefix = malloc((H + 1) * (size_t)(p->nseg + 1) * sizeof(int32_t));
         p->seg_mask = calloc(segs * SEG_WORDS, sizeof(uint64_t));
-        bad = !p->seg_mask || !p->list || !p->ftrig || !p->seg_sum || !p->seg_box || !p->seg_cnt || !p->seg_flag || !p->seg_prefix ||
+        if (policy) {
+            p->seg_skip = calloc(segs * SEG_WORDS, sizeof(uint64_t));
+            p->trig_prefix = malloc((W + 1) * (size_t)p->nf * sizeof(double));
+        }
+        bad = (policy && (!p->seg_skip || !p->trig_prefix)) || !p->seg_mask || !p->list || !p->ftrig || !p->seg_sum || !p->seg_box || !p->seg_cnt || !p->seg_flag || !p->seg_prefix ||
               dynem__sh_ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
@@ -263,6 +283,13 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
                 else p->tsin[(size_t)(f / 2 - 1) * p->half + u] = (float)t[f];
             }
     }
+    if (p->trig_prefix) {
+        memset(p->trig_prefix, 0, sizeof(double) * (size_t)p->nf);
+        for (int u = 0; u < p->W; ++u)
+            for (int f = 0; f < p->nf; ++f)
+                p->trig_prefix[(size_t)(u + 1) * p->nf + f] =
+                    p->trig_prefix[(size_t)u * p->nf + f] + p->trig[(size_t)u * p->nf + f];
+    }
     for (int v = 0; v < p->H; ++v) {
         double* w = p->roww + (size_t)v * B * B;
         row_weights(B, p->W, p->H, v, w);
@@ -284,6 +311,8 @@ void dynem_sh_projector_destroy(dynem_sh_projector* p)
     free(p->row_ok), free(p->rowflag), free(p->scratch), free(p->state);
     free(p->list), free(p->ftrig), free(p->seg_sum), free(p->seg_box), free(p->seg_cnt), free(p->seg_flag);
     free(p->seg_prefix), free(p->seg_mask);
+    free(p->row_seen), free(p->row_colour), free(p->row_unseen), free(p->row_near), free(p->seg_unseen), free(p->seg_skip), free(p->trig_prefix);
+    free(p->row_basis), free(p->row_changed);
     free(p->dist), free(p->label), free(p->lab16), free(p->labrow), free(p->qa), free(p->qb), free(p->queued);
     free(p);
 }
@@ -350,9 +379,12 @@ static void build_row(dynem_sh_projector* p, const float* rgb, int v, float* out
 /* Writes the float coefficients, or fails with DYNEM_ERROR_OVERFLOW (nothing written, the
  * incremental state dropped) when one is beyond the float range: radiance above
  * DYNEM_SH_MAX_RADIANCE can overflow the float row sums or the float result. */
-dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc)[3], float (*coeffs)[3], const char* fn)
+dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc_in)[3], float (*coeffs)[3], const char* fn)
 {
     int B = p->B;
+    double acc[DYNEM_SH_MAX_COEFFS][3];
+    memcpy(acc, acc_in, sizeof(double) * 3 * (size_t)B * B);
+    dynem__sh_unseen_add(p, acc); /* the unseen directions' light (sh_unseen.c) */
     for (int i = 0; i < B * B; ++i)
         for (int ch = 0; ch < 3; ++ch)
             if (!(fabs(acc[i][ch]) <= FLT_MAX)) {
@@ -481,6 +513,8 @@ dynem_status dynem__sh_project_full(dynem_sh_projector* p, const float* rgb, con
             patched_planes(p, rgb, (int)v, &s);
             add_planes(p, (int)v, acc);
         }
+    /* (a coarse level's partly covered cells are unseen in part without a skipped cell) */
+    if (p->row_unseen && (s.skipped || p->weight)) dynem__sh_unseen_rows_full(p);
     memcpy(p->acc, acc, sizeof acc);
     p->drift_bound = 0.0;
     p->has_state = p->incremental;
@@ -512,23 +546,74 @@ dynem_status dynem_sh_projector_project(dynem_sh_projector* p, const dynem_em_vi
 dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out)
 {
     if (!p || !out) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_sh_projector_stats: NULL argument");
-    if (p->factor > 1) {
-        dynem__sh_coarse_stats(p, out);
-        return DYNEM_OK;
-    }
-    *out = p->stats;
+    if (p->factor > 1) dynem__sh_coarse_stats(p, out);
+    else *out = p->stats;
+    out->unseen = p->unseen;
     return DYNEM_OK;
 }
 
 /* ---- reference ------------------------------------------------------------------------- */
 
-dynem_status dynem_sh_project_reference(int width, int height, int bands, int fill_radius, const float* rgb,
-                                        const uint8_t* known, double (*coeffs)[3], dynem_sh_stats* stats)
+/* Row v's used colours (sources, fill; skipped texels the policy's colour c, or zero
+ * without one) into p->scratch (3W floats); counts into s. */
+static const float* reference_row(dynem_sh_projector* p, const float* rgb, int v, const double* c, dynem_sh_stats* s)
+{
+    size_t W = (size_t)p->W;
+    if (p->row_ok[v]) {
+        s->sources += W;
+        s->covered_solid_angle += p->solid[v] * (double)W;
+        return rgb + 3 * (size_t)v * W;
+    }
+    build_row(p, rgb, v, p->scratch, s);
+    if (c)
+        for (size_t u = 0; u < W; ++u)
+            if ((p->state[(size_t)v * W + u] & ST_MASK) == ST_SKIPPED)
+                for (int ch = 0; ch < 3; ++ch) p->scratch[3 * u + ch] = (float)c[ch];
+    return p->scratch;
+}
+
+/* The policy's colour of each row's skipped texels (H × 3, allocated), from the texels'
+ * used colours in double; NULL when out of memory. */
+static double* reference_colours(dynem_sh_projector* p, const float* rgb, dynem_sh_unseen unseen)
+{
+    size_t W = (size_t)p->W, H = (size_t)p->H;
+    double* seen = calloc(3 * H, sizeof(double));
+    double* skipped = calloc(H, sizeof(double));
+    double* out = calloc(3 * H, sizeof(double));
+    int32_t* near = calloc(H, sizeof(int32_t));
+    if (seen && skipped && out && near) {
+        dynem_sh_stats ignored = {0};
+        for (size_t v = 0; v < H; ++v) {
+            const float* r = reference_row(p, rgb, (int)v, NULL, &ignored);
+            for (size_t u = 0; u < W; ++u) {
+                if (!p->row_ok[v] && (p->state[v * W + u] & ST_MASK) == ST_SKIPPED) skipped[v] += 1.0;
+                else
+                    for (int ch = 0; ch < 3; ++ch) seen[3 * v + ch] += r[3 * u + ch];
+            }
+        }
+        dynem__sh_unseen_row_colours(unseen, p->W, p->H, p->solid, (const double(*)[3])seen, skipped, 1, near,
+                                     (double(*)[3])out);
+    } else {
+        free(out), out = NULL;
+    }
+    free(seen), free(skipped), free(near);
+    return out;
+}
+
+dynem_status dynem__sh_project_reference_policy(int width, int height, int bands, int fill_radius,
+                                                dynem_sh_unseen unseen, const float* rgb, const uint8_t* known,
+                                                double (*coeffs)[3], dynem_sh_stats* stats)
 {
     const char* fn = "dynem_sh_project_reference";
     if (!rgb || !coeffs) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
     dynem_sh_projector* p = NULL;
-    dynem_sh_projector_desc d = {.width = width, .height = height, .bands = bands, .fill_radius = fill_radius};
+    if ((int)unseen < DYNEM_SH_UNSEEN_DEFAULT || (int)unseen > DYNEM_SH_UNSEEN_LATITUDE)
+        return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: unseen %d is not a dynem_sh_unseen", fn,
+                           (int)unseen);
+    if (unseen == DYNEM_SH_UNSEEN_DEFAULT) unseen = DYNEM__SH_UNSEEN_CHOICE;
+    /* the projector only supplies the tables and the fill: its own policy stays unused */
+    dynem_sh_projector_desc d = {.width = width, .height = height, .bands = bands, .fill_radius = fill_radius,
+                                 .unseen = DYNEM_SH_UNSEEN_ZERO};
     if (bands == 0) return dynem__fail(NULL, DYNEM_ERROR_INVALID_ARGUMENT, "%s: bands 0", fn);
     dynem_status st = dynem_sh_projector_create(&d, &p);
     if (st) return st;
@@ -536,20 +621,18 @@ dynem_status dynem_sh_project_reference(int width, int height, int bands, int fi
         dynem_sh_projector_destroy(p);
         return st;
     }
+    double* colour = NULL;
+    if (unseen != DYNEM_SH_UNSEEN_ZERO && !(colour = reference_colours(p, rgb, unseen))) {
+        dynem_sh_projector_destroy(p);
+        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory", fn);
+    }
     int B = p->B;
     size_t W = (size_t)width;
     dynem_sh_stats s = {0};
     double acc[DYNEM_SH_MAX_COEFFS][3] = {{0}};
     double y[DYNEM_SH_MAX_COEFFS];
     for (int v = 0; v < height; ++v) {
-        const float* r = rgb + 3 * (size_t)v * W;
-        if (p->row_ok[v]) {
-            s.sources += W;
-            s.covered_solid_angle += p->solid[v] * (double)W;
-        } else {
-            build_row(p, rgb, v, p->scratch, &s);
-            r = p->scratch;
-        }
+        const float* r = reference_row(p, rgb, v, colour ? colour + 3 * (size_t)v : NULL, &s);
         double row[DYNEM_SH_MAX_COEFFS][3] = {{0}};
         double theta = PI_D * (v + 0.5) / height, dw = p->solid[v];
         for (size_t u = 0; u < W; ++u) {
@@ -563,7 +646,16 @@ dynem_status dynem_sh_project_reference(int width, int height, int bands, int fi
             for (int ch = 0; ch < 3; ++ch) acc[i][ch] += row[i][ch] * dw;
     }
     memcpy(coeffs, acc, (size_t)B * B * sizeof acc[0]);
+    s.unseen = unseen; /* resolved above: never DEFAULT */
     if (stats) *stats = s;
+    free(colour);
     dynem_sh_projector_destroy(p);
     return DYNEM_OK;
+}
+
+dynem_status dynem_sh_project_reference(int width, int height, int bands, int fill_radius, const float* rgb,
+                                        const uint8_t* known, double (*coeffs)[3], dynem_sh_stats* stats)
+{
+    return dynem__sh_project_reference_policy(width, height, bands, fill_radius, DYNEM_SH_UNSEEN_DEFAULT, rgb, known,
+                                              coeffs, stats);
 }

@@ -168,6 +168,7 @@ static void seg_eval(dynem_sh_projector* p, const float* rgb, const uint8_t* kno
     for (int i = 0; i < 4; ++i) box[i] = (uint16_t)bx[i];
     seg_sums(p->ftrig, (size_t)p->nseg * SEG_W, s << SEG_SHIFT, p->nf, (const float(*)[SEG_W])c,
              p->seg_sum + k * (size_t)p->nf * 3, D);
+    if (p->row_unseen) dynem__sh_unseen_segment(p, v, s, cnt[0], cnt[1]);
 }
 
 /* Re-evaluates the dirty segments row by row, adds their change to the accumulators and
@@ -191,6 +192,8 @@ static void seg_flush(dynem_sh_projector* p, const float* rgb, const uint8_t* kn
             evaluated += (uint64_t)(p->W - (s << SEG_SHIFT) < SEG_W ? p->W - (s << SEG_SHIFT) : SEG_W);
         }
         if (!any) continue;
+        if (p->row_seen) /* factor 0: the change of the row's covered colour sum */
+            for (int ch = 0; ch < 3; ++ch) p->row_seen[3 * (size_t)v + ch] += D[0][ch];
         double dm = 0.0;
         for (int f = 0; f < nf; ++f) dm = fmax(dm, fmax(fabs(D[f][0]), fmax(fabs(D[f][1]), fabs(D[f][2]))));
         p->drift_bound += DBL_EPSILON * dm * p->wmax * nf;
@@ -248,6 +251,13 @@ dynem_status dynem__sh_project_incremental(dynem_sh_projector* p, const float* r
             s.skipped += (uint64_t)len;
         }
     memset(p->seg_flag, 0, H * (size_t)p->nseg);
+    if (p->row_unseen) { /* the row aggregates start empty with the segments */
+        if (p->seg_unseen) memset(p->seg_unseen, 0, sizeof(float) * H * (size_t)p->nseg * p->nf);
+        memset(p->seg_skip, 0, sizeof(uint64_t) * H * (size_t)p->nseg * SEG_WORDS);
+        memset(p->row_unseen, 0, sizeof(double) * H * (size_t)p->nf);
+        memset(p->row_seen, 0, sizeof(double) * 3 * H);
+        memset(p->row_changed, 1, H);
+    }
     p->stats = s;
     memset(p->acc, 0, sizeof p->acc);
     p->drift_bound = 0.0;

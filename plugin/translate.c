@@ -6,27 +6,37 @@
  * lands on (⌊φW/2π⌋, ⌊θH/π⌋) with the same atan2 as the acquirer, u wrapping at the seam,
  * v clamped at the poles.
  *
- * Reprojection, in three passes over row bands (one band per thread):
+ * Reprojection, in two passes over row bands (one band per thread):
  *  1. project: each known texel's world point o + depth·d seen from the new origin:
- *     continuous target coordinates (u', v') = (φ'W/2π, θ'H/π) and range r'; the bad-input
- *     checks of the depth ride along (nothing is written to the output before they pass).
- *  2. triangles: the EM's texel centres are a mesh as the acquisition's RGB-D image is
+ *     continuous target coordinates (u', v') = (φ'W/2π, θ'H/π) and range r', and per
+ *     source row the range of v' (which target rows it reaches); the bad-input checks of
+ *     the depth ride along (nothing is written to the output before they pass).
+ *  2. draw, source row by source row, what lands in the band's target rows:
+ *   - triangles: the EM's texel centres are a mesh as the acquisition's RGB-D image is
  *     (envmap.c, DYNEM_EM_SPLAT_TRIANGLES): each 2×2 block of texels (u wrapping) is split
  *     along its (u+1, v)–(u, v+1) diagonal; a triangle whose three corners are known and
  *     pairwise linked — source ranges within the link tolerance (LINK_SLOPE below, envmap.c's
  *     rule in angular terms), so no triangle bridges a depth edge and the background a
- *     translation uncovers stays unknown (data loss, not a smear) — is drawn at its corners' (u', v'): every target
- *     texel centre inside takes the barycentric blend of colour and range, nearest wins.
- *     A triangle over the seam is unwrapped; one that still spans half the map (around a
- *     target pole) or more than MAX_TRIANGLE_TEXELS centres is left to pass 3.
- *  3. points: each moved texel lands on the texel of its new direction and writes it when
+ *     translation uncovers stays unknown (data loss, not a smear) — is drawn at its corners'
+ *     (u', v'): every target texel centre inside takes the barycentric blend of colour and
+ *     range, nearest wins. Blocks go 8 at a time through a vector kernel (envmap.c's
+ *     draw_blocks: one window of candidate centres for the group, tests and blends in
+ *     vectors, the writes scalar); the row's last blocks, the one across the seam and the
+ *     boxes over WINDOW_MAX centres go one by one. A triangle over the seam is unwrapped;
+ *     one that still spans half the map (around a target pole) or more than
+ *     MAX_TRIANGLE_TEXELS centres is left to the points.
+ *   - points: each moved texel lands on the texel of its new direction and writes it when
  *     that texel is still empty or the point is nearer than the stored range by more than
  *     the link tolerance (a nearer surface; on the same surface the triangle's value,
  *     sampled at the texel centre, is the better one). The points keep what no triangle
- *     reaches: lone texels, surface borders, the caps around the poles.
+ *     reaches: lone texels, surface borders, the caps around the poles. A source row's
+ *     points come right after the last triangles that reach the rows they land on, and
+ *     each target row is cleared just before its first write and finished after its last
+ *     (the schedule, build_schedule): the rows are written while they are in cache.
  * Each thread writes only its band of target rows and visits the source rows whose target
  * rows meet it in the same order as one thread does, so every texel sees the same
- * sequence of candidates whatever the thread count: the output is bit-identical.
+ * sequence of candidates (its triangles, then its points) whatever the thread count: the
+ * output is bit-identical.
  *
  * Gardner et al. 2017 (docs/TRANSLATE.md): the scene is a sphere of radius R around the
  * original origin; each target direction from the new origin meets it at one point, whose
@@ -87,12 +97,15 @@ typedef struct job {
     uint32_t* known_in;  /* per source row: known texels */
     uint32_t* known_out; /* per target row: known texels of the result */
     uint32_t* triangle_only; /* per target row: known texels no point landed on */
+    unsigned char* band_mem; /* pass 2: per band, band_scratch_bytes(W) */
+    int32_t* sched;      /* pass 2: the schedule (build_schedule) */
 } job;
 
 typedef struct band {
     job* j;
     int y0, y1;          /* rows [y0, y1) */
     int pass;
+    int index;           /* which of the bands: its scratch */
 } band;
 
 /* ---------------------------------------------------------------- pass 1: project */
@@ -111,19 +124,44 @@ static inline void sqrt_all(float* x, int n)
 
 enum { CHUNK = 256 }; /* texels per chunk of a row: the chunk's arrays stay in L1 */
 
+/* Whether any of known[0 .. n) is set, 8 bytes at a time. */
+static inline int any_known(const uint8_t* known, int n)
+{
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        uint64_t w;
+        memcpy(&w, known + i, 8);
+        if (w) return 1;
+    }
+    for (; i < n; ++i)
+        if (known[i]) return 1;
+    return 0;
+}
+
+/* The moved texels' v' range of a chunk as the bits of non-negative floats, which order
+ * as the floats do (integer min / max reductions vectorise; float ones need
+ * -ffinite-math-only). Unmoved texels: lo_bits INT32_MAX, hi_bits −1. */
+typedef struct v_range { int32_t lo_bits, hi_bits; } v_range;
+
 /* Branch-free (a select keeps unknown texels harmless) so that the loops vectorise;
- * restrict pointers, since the planes could alias. */
+ * restrict pointers, since the planes could alias. Chunks without a known texel only
+ * clear their outputs (U = V = 0, R = 0: not moved). */
 DYNEM__VECTOR_LOOP
 static void project_texels(int W, int H, float st, float ct, const float t[3], const float* restrict sphi,
                            const float* restrict cphi, const float* restrict depth, const uint8_t* restrict known,
                            float* restrict U, float* restrict V, float* restrict R, uint32_t* bad_out,
-                           uint32_t* count_out)
+                           uint32_t* count_out, v_range* range_out)
 {
     const float su = W / (2 * PI_F), sv = H / PI_F, tx = t[0], ty = t[1], tz = t[2];
     uint32_t bad = 0, count = 0;
+    int32_t lo = INT32_MAX, hi = -1;
     float qx[CHUNK], qy[CHUNK], qz[CHUNK], h[CHUNK], rr[CHUNK];
     for (int u0 = 0; u0 < W; u0 += CHUNK) {
         const int n = W - u0 < CHUNK ? W - u0 : CHUNK;
+        if (!any_known(known + u0, n)) {
+            memset(U + u0, 0, n * sizeof *U), memset(V + u0, 0, n * sizeof *V), memset(R + u0, 0, n * sizeof *R);
+            continue;
+        }
         for (int i = 0; i < n; ++i) {
             const int u = u0 + i, k = known[u] != 0;
             const float z = depth[u];
@@ -141,32 +179,36 @@ static void project_texels(int W, int H, float st, float ct, const float t[3], c
             const int moved = k & (z > 0) & (z <= 1e30f) & (rr[i] >= MIN_RANGE);
             float phi = dynem__fast_atan2(qx[i], qz[i]); /* atan2 needs no normalised direction */
             phi = phi < 0 ? phi + 2 * PI_F : phi;
-            U[u] = phi * su, V[u] = dynem__fast_atan2(h[i], qy[i]) * sv, R[u] = moved ? rr[i] : 0;
+            const float vv = dynem__fast_atan2(h[i], qy[i]) * sv; /* +0 .. H, never −0 (h ≥ +0) */
+            U[u] = phi * su, V[u] = vv, R[u] = moved ? rr[i] : 0;
+        }
+        /* (the bits of V and R, both +0 or more: R > 0 iff its bits are; may_alias: read
+         * through another type than they were written with) */
+        typedef int32_t __attribute__((may_alias)) float_bits;
+        const float_bits* vb = (const float_bits*)(V + u0);
+        const float_bits* rb = (const float_bits*)(R + u0);
+        for (int i = 0; i < n; ++i) {
+            const int32_t m = -(int32_t)(rb[i] > 0), bl = (vb[i] & m) | (INT32_MAX & ~m), bh = vb[i] | ~m;
+            lo = bl < lo ? bl : lo, hi = bh > hi ? bh : hi;
         }
     }
-    *bad_out = bad, *count_out = count;
+    *bad_out = bad, *count_out = count, range_out->lo_bits = lo, range_out->hi_bits = hi;
 }
 
 static void project_row(const job* j, int v)
 {
     const size_t o = (size_t)v * j->W;
+    v_range r;
     project_texels(j->W, j->H, j->sth[v], j->cth[v], j->t, j->sphi, j->cphi, j->em->depth + o, j->em->known + o,
-                   j->U + o, j->V + o, j->R + o, &j->bad[v], &j->known_in[v]);
-}
-
-static void row_v_range(const job* j, int v)
-{
-    const size_t o = (size_t)v * j->W;
-    float lo = INFINITY, hi = -INFINITY;
-    for (int u = 0; u < j->W; ++u) {
-        if (!(j->R[o + u] > 0)) continue;
-        const float x = j->V[o + u];
-        lo = x < lo ? x : lo, hi = x > hi ? x : hi;
+                   j->U + o, j->V + o, j->R + o, &j->bad[v], &j->known_in[v], &r);
+    if (r.hi_bits < 0) { /* nothing moved */
+        j->vmin[v] = INFINITY, j->vmax[v] = -INFINITY;
+        return;
     }
-    j->vmin[v] = lo, j->vmax[v] = hi;
+    memcpy(&j->vmin[v], &r.lo_bits, sizeof(float)), memcpy(&j->vmax[v], &r.hi_bits, sizeof(float));
 }
 
-/* ---------------------------------------------------------------- pass 2: triangles */
+/* ---------------------------------------------------------------- pass 2: triangles (scalar) */
 
 /* ⌊x⌋ and ⌈x⌉ for −64 < x < 2^23 without libm (floorf is a call on baseline x86-64):
  * the conversion truncates, which is ⌊⌋ for the non-negative x + 64 */
@@ -288,26 +330,215 @@ static int draw_block(const job* j, int y0, int y1, size_t a, size_t b, size_t c
     return 1;
 }
 
-/* The triangles of source rows v and v + 1 (three corners moved and linked). */
-static void draw_row_pair(const job* j, int v, int y0, int y1)
+/* ---- the 8-wide block kernel (envmap.c's draw_blocks, for the EM's own mesh) */
+
+/* GCC vector extensions: AVX-512 (32 registers) in the x86-64-v4 clone, AVX2 in the v3
+ * one, SSE2 pairs in the default one. */
+typedef float vf8 __attribute__((vector_size(32)));
+typedef int32_t vi8 __attribute__((vector_size(32)));
+typedef uint32_t vu8 __attribute__((vector_size(32)));
+#define WINDOW_MAX 32     /* candidate texel centres a group's window may have */
+#define WINDOW_FALLBACK 4 /* the largest box in a group that would need more */
+#define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
+#define VSEL(m, a, b) ((vf8)(((vi8)(a) & (m)) | ((vi8)(b) & ~(m))))
+#define VMIN(a, b) VSEL((a) < (b), a, b)
+#define VMAX(a, b) VSEL((a) > (b), a, b)
+
+/* The candidates of 8 blocks: candidate k of block j is texel base[j] + offset[k] when bit
+ * 32(j mod 2) + k of inside[j / 2] is set, with colour and range value[k][0..3][j]. */
+_Static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "tri_group.inside: lane j's mask in bytes 4j..4j+3");
+typedef struct tri_group {
+    int32_t base[8];
+    int32_t offset[WINDOW_MAX];
+    uint64_t inside[4];
+    int32_t slow[8];    /* block j's triangles go to draw_triangle (the seam, a big box) */
+    float value[WINDOW_MAX][4][8];
+} tri_group;
+
+/* Per band: the two source rows' colour as planes (r, g, b), the row pair's triangles, a
+ * group. */
+typedef struct band_scratch {
+    float* planes[2][3]; /* slot v & 1: row v */
+    int planar_row[2];   /* which row a slot holds (−1: none) */
+    int32_t* tris;       /* per block of the pair: bit 0 upper, bit 1 lower */
+    tri_group* group;
+} band_scratch;
+
+/* bit 0: upper triangle (a, b, c) moved and linked all round, bit 1: lower (d, b, c);
+ * blocks u = 0 .. n − 1 with b = a + 1 (no wrap). Branch-free: vectorised. */
+DYNEM__VECTOR_LOOP
+static void block_triangles(int n, float k, const float* restrict R0, const float* restrict R1,
+                            const float* restrict z0, const float* restrict z1, int32_t* restrict tris)
+{
+    for (int u = 0; u < n; ++u) {
+        const float za = z0[u], zb = z0[u + 1], zc = z1[u], zd = z1[u + 1];
+        const int bc = (R0[u + 1] > 0) & (R1[u] > 0) & linked(k, zb, zc);
+        const int up = bc & (R0[u] > 0) & linked(k, za, zb) & linked(k, za, zc);
+        const int lo = bc & (R1[u + 1] > 0) & linked(k, zd, zb) & linked(k, zd, zc);
+        tris[u] = up | (lo << 1);
+    }
+}
+
+/* Row v's colour as three planes. */
+DYNEM__VECTOR_LOOP
+static void deinterleave(int n, const float* restrict rgb, float* restrict r, float* restrict g, float* restrict b)
+{
+    for (int i = 0; i < n; ++i) r[i] = rgb[3 * i], g[i] = rgb[3 * i + 1], b[i] = rgb[3 * i + 2];
+}
+
+static const float* const* planar_row(const job* j, band_scratch* s, int v)
+{
+    const int slot = v & 1;
+    if (s->planar_row[slot] != v) {
+        deinterleave(j->W, j->em->colour + (size_t)3 * v * j->W, s->planes[slot][0], s->planes[slot][1],
+                     s->planes[slot][2]);
+        s->planar_row[slot] = v;
+    }
+    return (const float* const*)s->planes[slot];
+}
+
+/* the window of the drawn blocks: their largest box */
+static inline __attribute__((always_inline)) void window_of(const vi8* nx_, const vi8* ny_, const vi8* drawn_, int* mx, int* my)
+{
+    const vi8 nxd = *nx_ & *drawn_, nyd = *ny_ & *drawn_;
+    int32_t x[8], y[8];
+    memcpy(x, &nxd, sizeof x), memcpy(y, &nyd, sizeof y);
+    *mx = 0, *my = 0;
+    for (int i = 0; i < 8; ++i) *mx = x[i] > *mx ? x[i] : *mx, *my = y[i] > *my ? y[i] : *my;
+}
+
+/* 8 blocks (corner a of block i: column u0 + i of row v; b = a + 1, c below a, d below b)
+ * through one window of candidate centres: the boxes, the weights about corner b, the
+ * blend of colour and range at every candidate inside a drawn triangle of target rows
+ * [y0, y1). What a scalar draw_block tests and blends one block at a time. */
+DYNEM__VECTOR_LOOP
+static void group_candidates(const job* j, int v, int u0, int y0, int y1, const float* const P0[3],
+                             const float* const P1[3], const int32_t* tris_, tri_group* out)
+{
+    const int W = j->W;
+    const size_t o0 = (size_t)v * W + u0, o1 = o0 + W;
+    const vf8 half = {0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f}, one = half * 2, eps = half * 0 - 1e-5f;
+    vi8 t;
+    vf8 ua, ub, uc, ud, va, vb, vc, vd;
+    VLOAD(t, tris_);
+    VLOAD(ua, j->U + o0), VLOAD(ub, j->U + o0 + 1), VLOAD(uc, j->U + o1), VLOAD(ud, j->U + o1 + 1);
+    VLOAD(va, j->V + o0), VLOAD(vb, j->V + o0 + 1), VLOAD(vc, j->V + o1), VLOAD(vd, j->V + o1 + 1);
+    const vi8 up = -(t & 1), lo = -((t >> 1) & 1);
+    const vf8 umin = VMIN(VMIN(ua, ub), VMIN(uc, ud)), umax = VMAX(VMAX(ua, ub), VMAX(uc, ud));
+    const vf8 vmin = VMIN(VMIN(va, vb), VMIN(vc, vd)), vmax = VMAX(VMAX(va, vb), VMAX(vc, vd));
+    /* centres k + ½ in [min, max]: k from ⌊min + ½⌋ (u, v ≥ 0), nx of them */
+    const vi8 x0 = __builtin_convertvector(umin + half, vi8), nx = __builtin_convertvector(umax + half, vi8) - x0;
+    const vi8 ya = __builtin_convertvector(vmin + half, vi8), ny = __builtin_convertvector(vmax + half, vi8) - ya;
+    const vu8 nxu = (vu8)nx, nyu = (vu8)ny, cap = nxu * 0 + WINDOW_MAX;
+    vi8 slow = ((umax - umin > half * (float)W) | (vi8)(nxu > cap) | (vi8)(nyu > cap) | (vi8)(nxu * nyu > cap)) &
+               (up | lo);
+    const vf8 eu = ua - ub, ev = va - vb, fu = uc - ub, fv = vc - vb, gu = ud - ub, gv = vd - vb;
+    const vf8 det1 = eu * fv - fu * ev, det2 = gu * fv - fu * gv;
+    const vi8 absmask = (vi8)(half * 0) + 0x7fffffff;
+    const vi8 ok1 = up & ((vf8)((vi8)det1 & absmask) > 1e-12f), ok2 = lo & ((vf8)((vi8)det2 & absmask) > 1e-12f);
+    const vf8 inv1 = one / VSEL(ok1, det1, one), inv2 = one / VSEL(ok2, det2, one);
+    const vf8 k0 = fv * inv1, k1 = -fu * inv1, k2 = -ev * inv1, k3 = eu * inv1;
+    const vf8 k4 = fv * inv2, k5 = -fu * inv2, k6 = -gv * inv2, k7 = gu * inv2;
+    const vf8 pu0 = __builtin_convertvector(x0, vf8) + half - ub, pv0 = __builtin_convertvector(ya, vf8) + half - vb;
+    vf8 A[4], B[4], C[4], D[4];
+    for (int ch = 0; ch < 3; ++ch)
+        VLOAD(A[ch], P0[ch] + u0), VLOAD(B[ch], P0[ch] + u0 + 1), VLOAD(C[ch], P1[ch] + u0), VLOAD(D[ch], P1[ch] + u0 + 1);
+    VLOAD(A[3], j->R + o0), VLOAD(B[3], j->R + o0 + 1), VLOAD(C[3], j->R + o1), VLOAD(D[3], j->R + o1 + 1);
+    vi8 drawn = (up | lo) & ~slow;
+    int mx, my;
+    window_of(&nx, &ny, &drawn, &mx, &my);
+    if (mx * my > WINDOW_MAX) { /* rare: boxes of different shapes */
+        slow |= ((nx > WINDOW_FALLBACK) | (ny > WINDOW_FALLBACK)) & drawn;
+        drawn &= ~slow;
+        window_of(&nx, &ny, &drawn, &mx, &my);
+    }
+    vu8 cand = (vu8)drawn & 0;
+    for (int jy = 0, k = 0; jy < my; ++jy) {
+        const vi8 row = ya + jy, rows_ok = drawn & (ny > jy) & (row >= y0) & (row < y1);
+        const vf8 pv = pv0 + (float)jy;
+        for (int ix = 0; ix < mx; ++ix, ++k) {
+            const vf8 pu = pu0 + (float)ix;
+            const vf8 a1 = k0 * pu + k1 * pv, g1 = k2 * pu + k3 * pv, a2 = k4 * pu + k5 * pv, g2 = k6 * pu + k7 * pv;
+            const vi8 box = rows_ok & (nx > ix);
+            const vi8 in1 = box & ok1 & (a1 >= eps) & (g1 >= eps) & (one - a1 - g1 >= eps);
+            const vi8 in2 = box & ok2 & ~in1 & (a2 >= eps) & (g2 >= eps) & (one - a2 - g2 >= eps);
+            const vf8 wp = VSEL(in2, a2, a1), wc = VSEL(in2, g2, g1), wb = one - wp - wc;
+            cand |= (vu8)(in1 | in2) & (1u << k);
+            for (int ch = 0; ch < 4; ++ch) {
+                const vf8 val = VSEL(in2, D[ch], A[ch]) * wp + B[ch] * wb + C[ch] * wc;
+                memcpy(out->value[k][ch], &val, sizeof val);
+            }
+            out->offset[k] = jy * W + ix;
+        }
+    }
+    const vi8 base = ya * W + x0;
+    memcpy(out->inside, &cand, sizeof cand);
+    memcpy(out->base, &base, sizeof base);
+    memcpy(out->slow, &slow, sizeof slow);
+}
+
+/* A group's candidates, nearest wins (block by block, window order), then its refused
+ * blocks through draw_triangle. */
+static void group_write(const job* j, int v, int u0, int y0, int y1, const int32_t* tris, const tri_group* g)
+{
+    float* restrict depth = j->out->depth;
+    float* restrict colour = j->out->colour;
+    for (int word = 0; word < 4; ++word)
+        for (uint64_t bits = g->inside[word]; bits; bits &= bits - 1) {
+            const int b = __builtin_ctzll(bits), i = 2 * word + (b >> 5), k = b & 31;
+            const float* val = &g->value[k][0][i];
+            const size_t t = (size_t)(g->base[i] + g->offset[k]);
+            if (!(val[24] < depth[t])) continue;
+            depth[t] = val[24];
+            colour[3 * t] = val[0], colour[3 * t + 1] = val[8], colour[3 * t + 2] = val[16];
+        }
+    for (int i = 0; i < 8; ++i) {
+        if (!g->slow[i]) continue;
+        const size_t a = (size_t)v * j->W + u0 + i, b = a + 1, c = a + j->W, d = c + 1;
+        if (tris[i] & 1) draw_triangle(j, y0, y1, a, b, c);
+        if (tris[i] & 2) draw_triangle(j, y0, y1, d, b, c);
+    }
+}
+
+/* One block through the scalar path (the row's last blocks, the one across the seam). */
+static void draw_one_block(const job* j, int v, int u, int y0, int y1)
 {
     const int W = j->W;
     const float* z = j->em->depth;
     const float* R = j->R;
     const float k = j->link_rel;
-    for (int u = 0; u < W; ++u) {
-        const size_t a = (size_t)v * W + u, b = (size_t)v * W + (u + 1 < W ? u + 1 : 0);
-        const size_t c = a + W, d = b + W;
-        if (!(R[b] > 0 && R[c] > 0 && linked(k, z[b], z[c]))) continue; /* both triangles share b–c */
-        const int upper = R[a] > 0 && linked(k, z[a], z[b]) && linked(k, z[a], z[c]);
-        const int lower = R[d] > 0 && linked(k, z[d], z[b]) && linked(k, z[d], z[c]);
-        if (upper && lower && draw_block(j, y0, y1, a, b, c, d)) continue;
-        if (upper) draw_triangle(j, y0, y1, a, b, c);
-        if (lower) draw_triangle(j, y0, y1, d, b, c);
-    }
+    const size_t a = (size_t)v * W + u, b = (size_t)v * W + (u + 1 < W ? u + 1 : 0);
+    const size_t c = a + W, d = b + W;
+    if (!(R[b] > 0 && R[c] > 0 && linked(k, z[b], z[c]))) return; /* both triangles share b–c */
+    const int upper = R[a] > 0 && linked(k, z[a], z[b]) && linked(k, z[a], z[c]);
+    const int lower = R[d] > 0 && linked(k, z[d], z[b]) && linked(k, z[d], z[c]);
+    if (upper && lower && draw_block(j, y0, y1, a, b, c, d)) return;
+    if (upper) draw_triangle(j, y0, y1, a, b, c);
+    if (lower) draw_triangle(j, y0, y1, d, b, c);
 }
 
-/* ---------------------------------------------------------------- pass 3: points */
+/* The triangles of source rows v and v + 1 (three corners moved and linked): blocks 8 at
+ * a time where any of them has a triangle, the rest one by one. */
+static void draw_row_pair(const job* j, band_scratch* s, int v, int y0, int y1)
+{
+    const int W = j->W, n = W - 1;
+    const size_t o0 = (size_t)v * W, o1 = o0 + W;
+    block_triangles(n, j->link_rel, j->R + o0, j->R + o1, j->em->depth + o0, j->em->depth + o1, s->tris);
+    const float* const* P0 = NULL;
+    const float* const* P1 = NULL;
+    int u0 = 0;
+    for (; u0 + 8 <= n; u0 += 8) {
+        uint64_t any[4];
+        memcpy(any, s->tris + u0, sizeof any);
+        if (!(any[0] | any[1] | any[2] | any[3])) continue;
+        if (!P0) P0 = planar_row(j, s, v), P1 = planar_row(j, s, v + 1);
+        group_candidates(j, v, u0, y0, y1, P0, P1, s->tris + u0, s->group);
+        group_write(j, v, u0, y0, y1, s->tris + u0, s->group);
+    }
+    for (; u0 < W; ++u0) draw_one_block(j, v, u0, y0, y1);
+}
+
+/* ---------------------------------------------------------------- pass 2: points */
 
 static inline int landing_row(const job* j, float v)
 {
@@ -323,52 +554,70 @@ static inline size_t landing(const job* j, size_t s)
     return (size_t)v * j->W + u;
 }
 
-static void draw_points(const job* j, int v, int y0, int y1)
+/* The texel each texel of a row lands on (landing(), vectorised). */
+DYNEM__VECTOR_LOOP
+static void landing_texels(int W, int H, const float* restrict U, const float* restrict V, int32_t* restrict t)
+{
+    for (int i = 0; i < W; ++i) {
+        int u = (int)U[i], v = (int)V[i];
+        u = u >= W ? u - W : (u < 0 ? 0 : u);
+        v = v >= H ? H - 1 : (v < 0 ? 0 : v);
+        t[i] = v * W + u;
+    }
+}
+
+/* Source row v's moved texels that land in target rows [y0, y1) (landing in scratch). */
+static void draw_points(const job* j, int32_t* landing_scratch, int v, int y0, int y1)
 {
     const size_t o = (size_t)v * j->W;
+    const int64_t lo = (int64_t)y0 * j->W, hi = (int64_t)y1 * j->W;
+    const float* R = j->R + o;
+    const float* C = j->em->colour + 3 * o;
+    float* depth = j->out->depth;
+    landing_texels(j->W, j->H, j->U + o, j->V + o, landing_scratch);
     for (int u = 0; u < j->W; ++u) {
-        const size_t s = o + u;
-        const float r = j->R[s];
-        if (!(r > 0)) continue;
-        const size_t t = landing(j, s);
-        const int ty = (int)(t / j->W);
-        if (ty < y0 || ty >= y1) continue;
+        const float r = R[u];
+        const int32_t t = landing_scratch[u];
+        if (!(r > 0) || t < lo || t >= hi) continue;
         j->out->known[t] = 2; /* a point landed here (gap_filled counts the others) */
-        const float p = j->out->depth[t];
-        if (p == INFINITY || r < p - (j->link_rel * r + LINK_ABSOLUTE))
-            j->out->depth[t] = INFINITY, write_nearest(j, t, j->em->colour + 3 * s, r);
+        const float p = depth[t];
+        if (p == INFINITY || r < p - (j->link_rel * r + LINK_ABSOLUTE)) {
+            float* dst = j->out->colour + 3 * (size_t)t;
+            depth[t] = r, dst[0] = C[3 * u], dst[1] = C[3 * u + 1], dst[2] = C[3 * u + 2];
+        }
     }
 }
 
 /* ---------------------------------------------------------------- bands */
 
-static void band_clear(const job* j, int y0, int y1)
+static void clear_row(const job* j, int y)
 {
-    const size_t a = (size_t)y0 * j->W, n = (size_t)(y1 - y0) * j->W;
+    const size_t a = (size_t)y * j->W;
     float* restrict depth = j->out->depth + a;
-    for (size_t i = 0; i < n; ++i) depth[i] = INFINITY;
-    memset(j->out->known + a, 0, n);
+    for (int i = 0; i < j->W; ++i) depth[i] = INFINITY;
+    memset(j->out->known + a, 0, (size_t)j->W);
+    memset(j->out->colour + 3 * a, 0, sizeof(float) * 3 * (size_t)j->W);
 }
 
-/* Unknown texels to (0, 0, 0), the known flag to 1, per-row counts. */
-static void band_finish(const job* j, int y0, int y1)
+/* Row texels with depth ∞ to unknown (depth 0, flag 0), the others to flag 1; counts
+ * the known ones and those no point landed on (flag ≠ 2). Branch-free: vectorised. */
+DYNEM__VECTOR_LOOP
+static void finish_row(int n, float* restrict depth, uint8_t* restrict flag, uint32_t* known_out, uint32_t* gap_out)
 {
-    float* restrict depth = j->out->depth;
-    float* restrict colour = j->out->colour;
-    uint8_t* restrict flag = j->out->known;
-    for (int y = y0; y < y1; ++y) {
-        uint32_t known = 0, gap = 0;
-        for (size_t i = (size_t)y * j->W; i < (size_t)(y + 1) * j->W; ++i) {
-            if (depth[i] == INFINITY) {
-                depth[i] = 0, flag[i] = 0;
-                colour[3 * i] = colour[3 * i + 1] = colour[3 * i + 2] = 0;
-                continue;
-            }
-            known++, gap += flag[i] != 2;
-            flag[i] = 1;
-        }
-        j->known_out[y] = known, j->triangle_only[y] = gap;
+    uint32_t known = 0, gap = 0;
+    for (int i = 0; i < n; ++i) {
+        const int k = depth[i] != INFINITY;
+        known += (uint32_t)k, gap += (uint32_t)(k & (flag[i] != 2));
+        depth[i] = k ? depth[i] : 0, flag[i] = (uint8_t)k;
     }
+    *known_out = known, *gap_out = gap;
+}
+
+/* Unknown texels to (0, 0, 0), the known flag to 1, the row's counts. */
+static void finish_target_row(const job* j, int y)
+{
+    const size_t o = (size_t)y * j->W;
+    finish_row(j->W, j->out->depth + o, j->out->known + o, &j->known_out[y], &j->triangle_only[y]);
 }
 
 /* Source rows whose triangles may reach target rows [y0, y1): centres y + ½ ∈ [vmin, vmax]. */
@@ -378,15 +627,100 @@ static int pair_reaches(const job* j, int v, int y0, int y1)
     return hi >= y0 + 0.5f && lo <= y1 - 0.5f;
 }
 
-static void reproject_band(const job* j, int y0, int y1)
+/* ---- the schedule: when each target row is cleared and finished, when each source
+ * row's points are drawn
+ *
+ * Step s draws the triangles of source rows s − 1 and s (none at step 0). A target row is
+ * cleared at the step before its first candidate and finished after its last, so that it
+ * is written while in cache, and a source row's points come at the first step after
+ * every triangle that reaches the rows they land on: each texel still sees its triangles
+ * first (pair order), then its points; the sequence is the same for every band. */
+enum { LIST_CLEAR, LIST_POINTS, LIST_FINISH, LISTS };
+
+/* Target rows whose centres pair p's corners span: [*lo, *hi] (empty: lo > hi). */
+static void pair_rows(const job* j, int p, int* lo, int* hi)
 {
-    band_clear(j, y0, y1);
-    for (int v = 0; v + 1 < j->H; ++v)
-        if (pair_reaches(j, v, y0, y1)) draw_row_pair(j, v, y0, y1);
-    for (int v = 0; v < j->H; ++v) /* the rows the points land on: ⌊v'⌋, clamped as landing() */
-        if (j->vmin[v] <= j->vmax[v] && landing_row(j, j->vmax[v]) >= y0 && landing_row(j, j->vmin[v]) < y1)
-            draw_points(j, v, y0, y1);
-    band_finish(j, y0, y1);
+    const float a = min2f(j->vmin[p], j->vmin[p + 1]), b = max2f(j->vmax[p], j->vmax[p + 1]);
+    *lo = 1, *hi = 0;
+    if (!(a <= b)) return;
+    *lo = ceil_i(a - 0.5f), *hi = floor_i(b - 0.5f); /* 0 ≤ a ≤ b ≤ H */
+    *lo = *lo < 0 ? 0 : *lo, *hi = *hi >= j->H ? j->H - 1 : *hi;
+}
+
+/* Each list as a counting sort of its keys (−1: not listed) by step: list k's entries of
+ * step s are entry[k][start[k][s] .. start[k][s + 1]), in index order. */
+static void sort_by_step(int H, const int32_t* key, int32_t* start, int32_t* entry)
+{
+    memset(start, 0, sizeof(int32_t) * ((size_t)H + 1));
+    for (int i = 0; i < H; ++i)
+        if (key[i] >= 0) start[key[i] + 1]++;
+    for (int s = 0; s < H; ++s) start[s + 1] += start[s];
+    for (int i = 0; i < H; ++i) /* start[s] walks from the beginning of step s to its end, */
+        if (key[i] >= 0) entry[start[key[i]]++] = i;
+    for (int s = H; s > 0; --s) start[s] = start[s - 1]; /* back to the beginnings */
+    start[0] = 0;
+}
+
+/* sched: 3 (H + 1) starts, 3 H entries, then 5 H of keys and working space. */
+static void build_schedule(job* j)
+{
+    const int H = j->H;
+    int32_t* start = j->sched;
+    int32_t* entry = start + LISTS * ((size_t)H + 1);
+    int32_t* key = entry + LISTS * (size_t)H; /* clear, points, finish */
+    int32_t *first = key + LISTS * (size_t)H, *last = first + H;
+    for (int y = 0; y < H; ++y) first[y] = INT32_MAX, last[y] = -1;
+    for (int p = 0; p + 1 < H; ++p) {
+        int lo, hi;
+        pair_rows(j, p, &lo, &hi);
+        for (int y = lo; y <= hi; ++y) first[y] = first[y] < p + 1 ? first[y] : p + 1, last[y] = p + 1;
+    }
+    int32_t *clear = key, *points = key + H, *finish = key + 2 * H;
+    for (int y = 0; y < H; ++y) clear[y] = first[y] == INT32_MAX ? -1 : first[y], finish[y] = last[y];
+    for (int v = 0; v < H; ++v) {
+        points[v] = -1;
+        if (!(j->vmin[v] <= j->vmax[v])) continue; /* nothing moved */
+        const int la = landing_row(j, j->vmin[v]), lb = landing_row(j, j->vmax[v]);
+        int s = 0;
+        for (int y = la; y <= lb; ++y) s = last[y] > s ? last[y] : s;
+        points[v] = s;
+        for (int y = la; y <= lb; ++y) {
+            clear[y] = clear[y] < 0 || s < clear[y] ? s : clear[y];
+            finish[y] = s > finish[y] ? s : finish[y];
+        }
+    }
+    for (int y = 0; y < H; ++y) clear[y] = clear[y] < 0 ? 0 : clear[y], finish[y] = finish[y] < 0 ? 0 : finish[y];
+    for (int k = 0; k < LISTS; ++k) sort_by_step(H, key + k * (size_t)H, start + k * ((size_t)H + 1), entry + k * (size_t)H);
+}
+
+static size_t schedule_ints(int H) { return LISTS * ((size_t)H + 1) + 5 * (size_t)H + LISTS * (size_t)H; }
+
+/* list k's entries of step s */
+static inline const int32_t* listed(const job* j, int k, int s, int* n)
+{
+    const int32_t* start = j->sched + k * ((size_t)j->H + 1);
+    const int32_t* entry = j->sched + LISTS * ((size_t)j->H + 1) + k * (size_t)j->H;
+    *n = start[s + 1] - start[s];
+    return entry + start[s];
+}
+
+static void reproject_band(const job* j, band_scratch* sc, int y0, int y1)
+{
+    for (int s = 0; s < j->H; ++s) {
+        int n;
+        const int32_t* e = listed(j, LIST_CLEAR, s, &n);
+        for (int i = 0; i < n; ++i)
+            if (e[i] >= y0 && e[i] < y1) clear_row(j, e[i]);
+        if (s > 0 && pair_reaches(j, s - 1, y0, y1)) draw_row_pair(j, sc, s - 1, y0, y1);
+        e = listed(j, LIST_POINTS, s, &n);
+        for (int i = 0; i < n; ++i) { /* the rows the points land on: ⌊v'⌋, clamped as landing() */
+            const int v = e[i];
+            if (landing_row(j, j->vmax[v]) >= y0 && landing_row(j, j->vmin[v]) < y1) draw_points(j, sc->tris, v, y0, y1);
+        }
+        e = listed(j, LIST_FINISH, s, &n);
+        for (int i = 0; i < n; ++i)
+            if (e[i] >= y0 && e[i] < y1) finish_target_row(j, e[i]);
+    }
 }
 
 /* ---------------------------------------------------------------- Gardner */
@@ -447,16 +781,33 @@ static void gardner_row(const job* j, int y)
 
 /* ---------------------------------------------------------------- threads */
 
+/* A band's scratch: six rows of floats (two rows' colour planes), W triangle flags, a group. */
+static size_t band_scratch_bytes(int W)
+{
+    const size_t row = ((size_t)W * sizeof(float) + 63) & ~(size_t)63;
+    return 6 * row + row + ((sizeof(tri_group) + 63) & ~(size_t)63);
+}
+
+static band_scratch band_scratch_of(const job* j, int index)
+{
+    const size_t row = ((size_t)j->W * sizeof(float) + 63) & ~(size_t)63;
+    unsigned char* m = j->band_mem + band_scratch_bytes(j->W) * (size_t)index;
+    band_scratch s = {.planar_row = {-1, -1}, .tris = (int32_t*)(m + 6 * row), .group = (tri_group*)(m + 7 * row)};
+    for (int k = 0; k < 6; ++k) s.planes[k / 3][k % 3] = (float*)(m + row * k);
+    return s;
+}
+
 static void* run_band(void* arg)
 {
     const band* b = arg;
     const job* j = b->j;
     if (b->pass == 1) {
-        for (int v = b->y0; v < b->y1; ++v) project_row(j, v), row_v_range(j, v);
+        for (int v = b->y0; v < b->y1; ++v) project_row(j, v);
     } else if (j->d->op == DYNEM_TRANSLATE_GARDNER) {
         for (int y = b->y0; y < b->y1; ++y) gardner_row(j, y);
     } else {
-        reproject_band(j, b->y0, b->y1);
+        band_scratch s = band_scratch_of(j, b->index);
+        reproject_band(j, &s, b->y0, b->y1);
     }
     return NULL;
 }
@@ -468,7 +819,8 @@ static void run_pass(job* j, int n, int pass)
     band b[MAX_THREADS];
     pthread_t th[MAX_THREADS];
     int started[MAX_THREADS] = {0};
-    for (int k = 0; k < n; ++k) b[k] = (band){j, (int)((int64_t)j->H * k / n), (int)((int64_t)j->H * (k + 1) / n), pass};
+    for (int k = 0; k < n; ++k)
+        b[k] = (band){j, (int)((int64_t)j->H * k / n), (int)((int64_t)j->H * (k + 1) / n), pass, k};
     for (int k = 1; k < n; ++k) started[k] = pthread_create(&th[k], NULL, run_band, &b[k]) == 0;
     run_band(&b[0]);
     for (int k = 1; k < n; ++k) {
@@ -627,9 +979,11 @@ static dynem_status translate_run(job* j, int threads, dynem_translate_stats* st
     const int reproject = j->d->op == DYNEM_TRANSLATE_REPROJECT;
     float* dirs = direction_tables(W, H);
     float* scratch = reproject ? malloc(sizeof(float) * (3 * n + 2 * (size_t)H)) : NULL;
+    j->band_mem = reproject ? aligned_alloc(64, band_scratch_bytes(W) * (size_t)threads) : NULL;
     uint32_t* rows = calloc(4 * (size_t)H, sizeof(uint32_t));
+    j->sched = reproject ? malloc(sizeof(int32_t) * schedule_ints(H)) : NULL;
     dynem_status st = DYNEM_OK;
-    if (!dirs || !rows || (reproject && !scratch)) {
+    if (!dirs || !rows || (reproject && (!scratch || !j->band_mem || !j->sched))) {
         st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_em_translate: out of memory");
         goto done;
     }
@@ -645,6 +999,7 @@ static dynem_status translate_run(job* j, int threads, dynem_translate_stats* st
         count_known_rows(j->em, j->known_in);
     }
     if (st != DYNEM_OK) goto done;
+    if (reproject) build_schedule(j);
     run_pass(j, threads, 2);
     uint32_t known = 0;
     for (int v = 0; v < H; ++v) known += j->known_out[v];
@@ -652,7 +1007,7 @@ static dynem_status translate_run(job* j, int threads, dynem_translate_stats* st
     memcpy(j->out->origin, j->new_origin, sizeof j->out->origin);
     if (stats) fill_stats(j, stats);
 done:
-    free(dirs), free(scratch), free(rows);
+    free(dirs), free(scratch), free(rows), free(j->band_mem), free(j->sched);
     return st;
 }
 

@@ -619,6 +619,9 @@ static void test_import_bad_inputs(void** s)
     assert_null(a);
 }
 
+/* Subtests skipped because ../shared/data is absent: main then exits 77 (skipped). */
+static int data_absent;
+
 static char* data_path(const char* name)
 {
     static char buf[1024];
@@ -731,6 +734,7 @@ static void test_truncated_and_corrupt_glb(void** s)
     const char* p = data_path("bunny-draco.glb");
     if (!p) {
         fprintf(stderr, "SKIP: %s absent\n", missing_path("bunny-draco.glb"));
+        data_absent++;
         skip();
     }
     size_t n;
@@ -790,7 +794,7 @@ static void test_real_assets(void** s)
         }
         dynem_asset_free(a);
     }
-    if (absent) skip(); /* the present ones were checked; the test is incomplete */
+    if (absent) data_absent++, skip(); /* the present ones were checked; the test is incomplete */
 }
 
 /* Bunny ears: thin geometry near the top; the tips must see most of the sky. */
@@ -800,6 +804,7 @@ static void test_bunny_ears_no_acne(void** s)
     const char* p = data_path("bunny.glb");
     if (!p) {
         fprintf(stderr, "SKIP: %s absent\n", missing_path("bunny.glb"));
+        data_absent++;
         skip();
     }
     dynem_asset* a = NULL;
@@ -1074,6 +1079,7 @@ static void test_draco_real_assets(void** s)
     char* path = data_path("duck.glb");
     if (!path) {
         fprintf(stderr, "SKIP: %s absent\n", missing_path("duck.glb"));
+        data_absent++;
         skip();
     }
     dynem_asset* a = NULL;
@@ -1265,5 +1271,10 @@ int main(void)
         cmocka_unit_test(test_draco_real_assets),
         cmocka_unit_test(test_draco_gltf_buffers),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    int failed = cmocka_run_group_tests(tests, NULL, NULL);
+    if (failed || !data_absent) return failed;
+    /* cmocka's skip() passes: report the test skipped (ctest SKIP_RETURN_CODE 77) */
+    printf("SKIPPED: %d subtest(s) need %s, absent (set DYNEM_DATA_DIR); the other subtests passed\n", data_absent,
+           "the meshes of ../shared/data/meshes");
+    return 77;
 }

@@ -334,11 +334,14 @@ static int as_android_depth16(const dynem__scenes_frame* f, uint16_t* out)
     return 0;
 }
 
+/* Subtests skipped because ../shared/data is absent: main then exits 77 (skipped). */
+static int data_absent;
+
 static void test_scenes_depth_image_matches_points(void** state)
 {
     (void)state;
     char dir[4096];
-    if (dynem__scenes_dir(DYNEM_DATA_DIR, dir, sizeof dir)) skip();
+    if (dynem__scenes_dir(DYNEM_DATA_DIR, dir, sizeof dir)) data_absent++, skip();
     float K[4];
     assert_int_equal(dynem__scenes_intrinsics(dir, K), 0);
     dynem_context* ctx = context();
@@ -803,5 +806,10 @@ int main(void)
         cmocka_unit_test(test_bad_yuv420),
         cmocka_unit_test(test_session_refusals),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    int failed = cmocka_run_group_tests(tests, NULL, NULL);
+    if (failed || !data_absent) return failed;
+    /* cmocka's skip() passes: report the test skipped (ctest SKIP_RETURN_CODE 77) */
+    printf("SKIPPED: %d subtest(s) need %s, absent (set DYNEM_DATA_DIR); the other subtests passed\n", data_absent,
+           "the 7-Scenes frames of ../shared/data/rgbd");
+    return 77;
 }

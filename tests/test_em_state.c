@@ -272,6 +272,57 @@ static void test_round_trip_and_continuation(void** state)
     dynem_acquirer_destroy(b);
 }
 
+/* A state file larger than the writer's 4 MB runs (1024 × 512: 10.5 MB, so several runs
+ * and their write-back), every float bit pattern the contract allows (random colours and
+ * depths, random known texels), back bit-exact through the loader and through OpenEXRCore's
+ * own decoder (dynem_em_read_exr). */
+static void test_large_round_trip(void** state)
+{
+    (void)state;
+    enum { LW = 1024, LH = 512, LN = LW * LH };
+    float* colour = malloc(sizeof(float) * 3 * LN);
+    float* depth = malloc(sizeof(float) * LN);
+    uint8_t* known = malloc(LN);
+    assert_non_null(colour), assert_non_null(depth), assert_non_null(known);
+    uint32_t x = 12345;
+    for (int i = 0; i < LN; ++i) {
+        x = x * 1664525u + 1013904223u;
+        known[i] = (x >> 28) < 11; /* about 70 % */
+        for (int c = 0; c < 3; ++c) {
+            x = x * 1664525u + 1013904223u;
+            colour[3 * i + c] = known[i] ? (float)(x >> 8) * 0x1p-20f : 0; /* 0 .. 16, all mantissa bits */
+        }
+        x = x * 1664525u + 1013904223u;
+        depth[i] = known[i] ? 0.05f + (float)(x >> 8) * 0x1p-22f : 0;
+    }
+    const dynem_em_view em = {LW, LH, colour, depth, known, {0.25f, 1.5f, -2}, 0};
+    dynem_acquirer* a = acquirer_new(LW, LH);
+    dynem_acquirer* b = acquirer_new(LW, LH);
+    assert_int_equal(dynem_acquirer_set_em(a, &em), DYNEM_OK);
+    const char* path = scratch("large.exr");
+    assert_int_equal(dynem_acquirer_save(a, path), DYNEM_OK);
+    assert_int_equal(dynem_acquirer_load(b, path), DYNEM_OK);
+    assert_same_em(a, b);
+    dynem_em_view v;
+    dynem_acquirer_em(b, &v);
+    assert_memory_equal(v.colour, colour, sizeof(float) * 3 * LN);
+    assert_memory_equal(v.depth, depth, sizeof(float) * LN);
+    int w, h;
+    float *col, *dep, org[3];
+    uint8_t* kn;
+    assert_int_equal(dynem_em_read_exr(context, path, &w, &h, &col, &dep, &kn, org), DYNEM_OK);
+    assert_int_equal(w, LW);
+    assert_int_equal(h, LH);
+    assert_memory_equal(col, colour, sizeof(float) * 3 * LN);
+    assert_memory_equal(dep, depth, sizeof(float) * LN);
+    for (int i = 0; i < LN; ++i) assert_int_equal(kn[i] != 0, known[i]);
+    assert_memory_equal(org, em.origin, sizeof org);
+    dynem_em_free(col), dynem_em_free(dep), dynem_em_free(kn);
+    dynem_acquirer_destroy(a);
+    dynem_acquirer_destroy(b);
+    free(colour), free(depth), free(known);
+}
+
 /* A fresh acquirer (no frame yet: identity, no previous device) round-trips too. */
 static void test_empty_acquirer_round_trip(void** state)
 {
@@ -656,9 +707,10 @@ static void test_atomic_save(void** state)
 
 /* ------------------------------------------------------------------ sessions */
 
-static dynem_session* session_new(void)
+static dynem_session* session_new_up(const float up[3])
 {
     dynem_session_desc d = {.struct_size = sizeof d, .bands = BANDS, .synchronous = 1};
+    if (up) memcpy(d.up, up, sizeof d.up);
     d.acquirer = (dynem_acquirer_desc){.struct_size = sizeof d.acquirer, .depth_width = DW, .depth_height = DH,
                                        .em_width = EMW, .em_height = EMH};
     dynem__synth_origin(synth, d.acquirer.origin);
@@ -666,6 +718,8 @@ static dynem_session* session_new(void)
     assert_int_equal(dynem_session_create(context, &d, &s), DYNEM_OK);
     return s;
 }
+
+static dynem_session* session_new(void) { return session_new_up(NULL); }
 
 static void session_feed(dynem_session* s, int from, int to)
 {
@@ -725,11 +779,60 @@ static void test_session_save_load(void** state)
     dynem_session_destroy(b);
 }
 
+/* The file records the session's up (its EM is in that up's aligned frame): a session
+ * with another up refuses it, unchanged; one with the same up (any length) takes it; a
+ * plain acquirer file counts as +Y. */
+static void test_session_up_recorded(void** state)
+{
+    (void)state;
+    const float down[3] = {0, -1, 0}, down2[3] = {0, -2, 0}, tilted[3] = {1e-5f, -1, 0};
+    dynem_session* a = session_new_up(down);
+    session_feed(a, 0, HALF);
+    const char* path = scratch("session_down.exr");
+    assert_int_equal(dynem_session_save(a, path), DYNEM_OK);
+    float up[3] = {9, 9, 9};
+    assert_int_equal(dynem_session_state_up(path, up), DYNEM_OK);
+    assert_true(up[0] == 0 && up[1] == -1 && up[2] == 0);
+
+    const float* refusing[2] = {NULL, tilted};
+    for (int i = 0; i < 2; ++i) {
+        dynem_session* b = session_new_up(refusing[i]);
+        session_feed(b, 12, 13);
+        uint64_t before = acquirer_hash(dynem_session_acquirer(b));
+        assert_int_equal(dynem_session_load(b, path), DYNEM_ERROR_INVALID_ARGUMENT);
+        const char* msg = dynem_last_error();
+        assert_non_null(strstr(msg, "(0, -1, 0)"));
+        assert_non_null(strstr(msg, i ? "(1e-05, -1, 0)" : "(0, 1, 0)"));
+        assert_true(acquirer_hash(dynem_session_acquirer(b)) == before);
+        dynem_session_destroy(b);
+    }
+    dynem_session* c = session_new_up(down2);
+    assert_int_equal(dynem_session_load(c, path), DYNEM_OK);
+    assert_same_em(dynem_session_acquirer(a), dynem_session_acquirer(c));
+    dynem_session_destroy(c);
+
+    /* without the attribute: +Y */
+    const char* plain = scratch("acquirer_plain.exr");
+    assert_int_equal(dynem_acquirer_save(dynem_session_acquirer(a), plain), DYNEM_OK);
+    assert_int_equal(dynem_session_state_up(plain, up), DYNEM_OK);
+    assert_true(up[0] == 0 && up[1] == 1 && up[2] == 0);
+    assert_int_equal(dynem_session_load(a, plain), DYNEM_ERROR_INVALID_ARGUMENT);
+    dynem_session* d = session_new();
+    assert_int_equal(dynem_session_load(d, plain), DYNEM_OK);
+    dynem_session_destroy(d);
+    /* not a state file: refused, up untouched */
+    up[0] = 7;
+    assert_int_equal(dynem_session_state_up(scratch("absent.exr"), up), DYNEM_ERROR_IO);
+    assert_true(up[0] == 7);
+    dynem_session_destroy(a);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_round_trip_and_continuation),
         cmocka_unit_test(test_empty_acquirer_round_trip),
+        cmocka_unit_test(test_large_round_trip),
         cmocka_unit_test(test_every_truncation),
         cmocka_unit_test(test_corrupt_bytes),
         cmocka_unit_test(test_header_fields_refused),
@@ -738,6 +841,7 @@ int main(void)
         cmocka_unit_test(test_wrong_files_refused),
         cmocka_unit_test(test_atomic_save),
         cmocka_unit_test(test_session_save_load),
+        cmocka_unit_test(test_session_up_recorded),
     };
     return cmocka_run_group_tests_name("acquirer state files", tests, group_setup, group_teardown);
 }

@@ -39,6 +39,9 @@
 #include <stdint.h>
 extern "C" {
 #include <cmocka.h>
+
+/* Subtests skipped because ../shared/data is absent: main then exits 77 (skipped). */
+static int data_absent;
 }
 
 static std::string tmp_path(const char* name)
@@ -93,6 +96,7 @@ static void test_probes_match_stb(void**)
     }
     if (!found) {
         printf("skipped: no probes in %s/probes (../shared/data absent)\n", DYNEM_DATA_DIR);
+        data_absent++;
         skip();
     }
 }
@@ -308,7 +312,10 @@ static void test_bad_input(void**)
     /* truncated real probe */
     std::string probe = std::string(DYNEM_DATA_DIR) + "/probes/pisa.hdr";
     std::vector<unsigned char> b = read_file(probe);
-    if (!b.empty()) {
+    if (b.empty()) {
+        printf("skipped: the truncated-probe check (%s absent)\n", probe.c_str());
+        data_absent++;
+    } else {
         assert_int_equal(dynem_image_decode(b.data(), b.size() - 100, &img), DYNEM_ERROR_FORMAT);
         assert_true(strstr(dynem_last_error(), "truncated") != NULL);
         b[200] ^= 0x7f; /* corrupt a run byte somewhere in the raster */
@@ -451,5 +458,10 @@ int main(void)
         cmocka_unit_test(test_load_refuses_non_regular_and_huge),
         cmocka_unit_test(test_exr_peak_memory),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    int failed = cmocka_run_group_tests(tests, NULL, NULL);
+    if (failed || !data_absent) return failed;
+    /* cmocka's skip() passes: report the test skipped (ctest SKIP_RETURN_CODE 77) */
+    printf("SKIPPED: %d subtest(s) need %s, absent (set DYNEM_DATA_DIR); the other subtests passed\n", data_absent,
+           "the probes of ../shared/data/probes");
+    return 77;
 }

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs into a temporary prefix and builds examples/minimal-host against it twice:
+# Installs into a temporary prefix; the installed CLI (bin/dynem, bin/dynem-osmesa) runs
+# from it. Builds examples/minimal-host against it twice:
 # with CMake's find_package(dynem) and with pkg-config. Both binaries must run. Then
 # builds examples/lighting-from-hdr and runs it on a constant-radiance PFM: the
 # irradiance must be π at every normal.
@@ -7,6 +8,22 @@ set -euo pipefail
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 cmake --install "$DYNEM_BUILD_DIR" --prefix "$tmp/prefix" >/dev/null
+
+# The installed CLI runs from the prefix alone (its RPATH: the installed library, not the
+# build tree's), and --gl osmesa finds the installed dynem-osmesa beside it.
+cli="$tmp/prefix/bin/dynem"
+[ -x "$cli" ] && [ -x "$tmp/prefix/bin/dynem-osmesa" ] || { echo "cmake --install: no bin/dynem and bin/dynem-osmesa"; exit 1; }
+loaded=$(ldd "$cli" | awk '/libdynem\.so/ { print $3 }')
+case $(realpath "$loaded") in "$(realpath "$tmp/prefix")"/lib*) ;;
+  *) echo "installed dynem loads '$loaded', not the installed libdynem.so"; exit 1 ;; esac
+out=$("$cli" version)
+echo "installed CLI: $out"
+grep -q "^dynem 0.1.0$" <<<"$out"
+"$cli" help | grep -q "^  replay " || { echo "installed 'dynem help' lists no replay"; exit 1; }
+"$cli" bake --help | grep -q -- "--rays R" || { echo "installed 'dynem bake --help' lists no --rays"; exit 1; }
+"$tmp/prefix/bin/dynem-osmesa" version | grep -q "^dynem 0.1.0$"
+"$cli" render --procedural sphere --size 32,24 --gl osmesa -o "$tmp/osmesa.png" | grep -q osmesa ||
+  { echo "installed 'dynem render --gl osmesa' did not run dynem-osmesa"; exit 1; }
 example="$DYNEM_SOURCE_DIR/examples/minimal-host"
 san_flags=()
 if [ "${DYNEM_SANITIZE:-0}" = 1 ]; then san_flags=(-DCMAKE_C_FLAGS=-fsanitize=address,undefined); fi

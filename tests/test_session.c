@@ -819,9 +819,43 @@ static void test_object_position(void** state)
     assert_int_equal(dynem_session_create(context, &bd, &s), DYNEM_ERROR_INVALID_ARGUMENT);
 }
 
+/* The snapshot says how much of the sphere was seen and which policy lit the rest; on a
+ * partial scan a policy that lights the unseen part raises the band-0 energy above ZERO's. */
+static void test_snapshot_coverage_and_unseen(void** state)
+{
+    (void)state;
+    static const dynem_sh_unseen pols[] = {DYNEM_SH_UNSEEN_ZERO, DYNEM_SH_UNSEEN_LATITUDE, DYNEM_SH_UNSEEN_DEFAULT};
+    dynem_session_lighting l[3];
+    for (int k = 0; k < 3; ++k) {
+        dynem_session_desc d = session_desc(1, 0);
+        d.unseen = pols[k];
+        dynem_session* s = NULL;
+        assert_int_equal(dynem_session_create(context, &d, &s), DYNEM_OK);
+        for (int i = 0; i < 6; ++i) push_frame(s, i);
+        assert_int_equal(dynem_session_flush(s), DYNEM_OK);
+        l[k] = lighting_of(s);
+        dynem_session_destroy(s);
+        print_message("unseen %s: coverage %.3f, c00 %.4g\n", dynem_sh_unseen_name(l[k].unseen), l[k].coverage,
+                      l[k].sh[0][0]);
+        assert_true(l[k].coverage > 0.02 && l[k].coverage < 0.9); /* a partial scan */
+        assert_true(fabs(l[k].coverage - l[k].covered_solid_angle / (4 * M_PI)) < 1e-12);
+        assert_true(l[k].coverage == l[0].coverage);
+    }
+    assert_int_equal(l[0].unseen, DYNEM_SH_UNSEEN_ZERO);
+    assert_int_equal(l[1].unseen, DYNEM_SH_UNSEEN_LATITUDE);
+    assert_true(l[2].unseen != DYNEM_SH_UNSEEN_DEFAULT && dynem_sh_unseen_name(l[2].unseen)); /* resolved */
+    for (int ch = 0; ch < 3; ++ch) assert_true(l[1].sh[0][ch] > 1.2 * l[0].sh[0][ch]);
+    dynem_session_desc bd = session_desc(1, 0);
+    bd.unseen = (dynem_sh_unseen)5;
+    dynem_session* s = NULL;
+    assert_int_equal(dynem_session_create(context, &bd, &s), DYNEM_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(dynem_last_error(), "unseen"));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_snapshot_coverage_and_unseen),
         cmocka_unit_test(test_sync_and_worker_identical),
         cmocka_unit_test(test_matches_full_projection_sync),
         cmocka_unit_test(test_matches_full_projection_worker),

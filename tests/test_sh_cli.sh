@@ -39,7 +39,7 @@ PY
   "$dynem" sh "$probe" --bands 5 --window hann | grep -q "^ 4   4"
   "$dynem" sh "$probe" >/dev/null
 else
-  echo "note: $probe absent, probe checks skipped"
+  probe_absent=1 # the other checks still run; the test then reports itself skipped
 fi
 
 expect() { # expect CODE CMD...
@@ -91,4 +91,8 @@ PY
 set +e; out=$("$dynem" sh "$tmp/huge.pfm" 2>"$tmp/err"); got=$?; set -e
 [ "$got" = 1 ] || { echo "huge radiance: exit $got, output: $out"; exit 1; }
 grep -q "too large for float coefficients" "$tmp/err" || { echo "huge radiance: $(cat "$tmp/err")"; exit 1; }
+if [ -n "${probe_absent:-}" ]; then
+  echo "SKIPPED: the probe checks need $probe (../shared/data; set DYNEM_DATA_DIR), absent; the other checks passed"
+  exit 77
+fi
 echo "dynem sh ok"

@@ -144,7 +144,7 @@ static dynem_sh_projector* make(int W, int H, int B, int R, int level, int incre
     dynem_sh_projector* p = NULL;
     dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .fill_radius = R, .incremental = incremental,
                                  .level = level, .update_budget = budget, .resync_interval = 1 << 30,
-                                 .resync_drift = 1e300};
+                                 .resync_drift = 1e300, .unseen = DYNEM_SH_UNSEEN_ZERO}; /* the definitions above */
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     return p;
 }
@@ -312,6 +312,9 @@ static double irradiance_rel_rms(int B, const float (*a)[3], const float (*b)[3]
     return sqrt(num / den);
 }
 
+/* Subtests skipped because ../shared/data is absent: main then exits 77 (skipped). */
+static int data_absent;
+
 static void test_probe_with_holes_near_exact(void** state)
 {
     (void)state;
@@ -319,7 +322,11 @@ static void test_probe_with_holes_near_exact(void** state)
     char path[512];
     snprintf(path, sizeof path, "%s/probes/ennis.hdr", DYNEM_DATA_DIR);
     FILE* fp = fopen(path, "rb");
-    if (!fp) skip();
+    if (!fp) {
+        printf("skipped: %s absent\n", path);
+        data_absent++;
+        skip();
+    }
     fclose(fp);
     dynem_image img;
     assert_int_equal(dynem_image_load(path, &img), DYNEM_OK);
@@ -451,7 +458,8 @@ static void test_bad_input(void** state)
 static void session_lighting(dynem_context* ctx, dynem__synth* sy, dynem__synth_frame* fr, int nfr, int level,
                              dynem_session_lighting* l, float (*fresh)[3], int bands)
 {
-    dynem_session_desc d = {.struct_size = sizeof d, .bands = bands, .synchronous = 1, .sh_level = level};
+    dynem_session_desc d = {.struct_size = sizeof d, .bands = bands, .synchronous = 1, .sh_level = level,
+                            .unseen = DYNEM_SH_UNSEEN_ZERO}; /* as make() */
     d.acquirer = (dynem_acquirer_desc){.struct_size = sizeof d.acquirer, .em_width = 512, .em_height = 256};
     dynem__synth_origin(sy, d.acquirer.origin);
     dynem_session* s = NULL;
@@ -622,5 +630,10 @@ int main(void)
         cmocka_unit_test(test_session_level),
         cmocka_unit_test(test_random_changes_match_fresh_and_reference),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    int failed = cmocka_run_group_tests(tests, NULL, NULL);
+    if (failed || !data_absent) return failed;
+    /* cmocka's skip() passes: report the test skipped (ctest SKIP_RETURN_CODE 77) */
+    printf("SKIPPED: %d subtest(s) need %s, absent (set DYNEM_DATA_DIR); the other subtests passed\n", data_absent,
+           "the probes of ../shared/data/probes");
+    return 77;
 }

@@ -12,13 +12,17 @@
 #include <string.h>
 
 #include "dynem/sh.h"
+#include "sh_internal.h"
 #include "sh_test_util.h"
 
+/* These tests check the fill and the projection with skipped texels left black
+ * (DYNEM_SH_UNSEEN_ZERO); the unseen policies are test_sh_unseen.c's. */
 static dynem_sh_projector* make(int W, int H, int B, int radius, int incremental)
 {
     dynem_sh_projector* p = NULL;
     dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .fill_radius = radius, .incremental = incremental,
-                                 .resync_interval = 1 << 30, .resync_drift = 1e300, .level = 1};
+                                 .resync_interval = 1 << 30, .resync_drift = 1e300, .level = 1,
+                                 .unseen = DYNEM_SH_UNSEEN_ZERO};
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     return p;
 }
@@ -122,7 +126,8 @@ static void test_fast_matches_reference_with_fill(void** state)
     assert_true(skipped > 0);
     double ref[B * B][3], ref2[B * B][3];
     dynem_sh_stats rs, fs;
-    assert_int_equal(dynem_sh_project_reference(W, H, B, R, rgb, known, ref, &rs), DYNEM_OK);
+    assert_int_equal(dynem__sh_project_reference_policy(W, H, B, R, DYNEM_SH_UNSEEN_ZERO, rgb, known, ref, &rs),
+                     DYNEM_OK);
     assert_int_equal(dynem_sh_project_reference(W, H, B, -1, filled, NULL, ref2, NULL), DYNEM_OK);
     for (int i = 0; i < B * B; ++i)
         for (int c = 0; c < 3; ++c) assert_true(fabs(ref[i][c] - ref2[i][c]) < 1e-12);
@@ -286,7 +291,7 @@ static void test_incremental_wide_changes_and_resync(void** state)
     for (int i = 0; i < W * H; i += 7) known[i] = 1;
     dynem_sh_projector* p = NULL;
     dynem_sh_projector_desc d = {.width = W, .height = H, .bands = B, .incremental = 1, .resync_interval = 5,
-                                 .level = 1};
+                                 .level = 1, .unseen = DYNEM_SH_UNSEEN_ZERO};
     assert_int_equal(dynem_sh_projector_create(&d, &p), DYNEM_OK);
     dynem_sh_projector* full = make(W, H, B, 0, 0);
     float inc[B * B][3], ref[B * B][3];
@@ -427,7 +432,8 @@ static void test_fill_tiny_sizes(void** state)
                     brute_fill(W, H, R, rgb, known, filled, &skipped);
                     double ref[9][3], bref[9][3];
                     dynem_sh_stats rs, ps;
-                    assert_int_equal(dynem_sh_project_reference(W, H, B, R, rgb, known, ref, &rs), DYNEM_OK);
+                    assert_int_equal(dynem__sh_project_reference_policy(W, H, B, R, DYNEM_SH_UNSEEN_ZERO, rgb, known, ref, &rs),
+                     DYNEM_OK);
                     assert_int_equal(dynem_sh_project_reference(W, H, B, -1, filled, NULL, bref, NULL), DYNEM_OK);
                     for (int i = 0; i < B * B; ++i)
                         for (int c = 0; c < 3; ++c) {

@@ -133,7 +133,9 @@ static int make_session(void)
     dynem__synth_desc sd = {.seed = 3, .frames = 240, .depth_width = DW, .depth_height = DH,
                             .colour_width = 160, .colour_height = 120};
     if (!(g.synth = dynem__synth_create(&sd))) return -1;
-    dynem_session_desc d = {.struct_size = sizeof d, .bands = BANDS, .synchronous = 1};
+    /* unseen directions black: the partial sweep's lighting then has a side to tell the
+     * mirrored conventions apart by (the default fills them with their row's mean) */
+    dynem_session_desc d = {.struct_size = sizeof d, .bands = BANDS, .synchronous = 1, .unseen = DYNEM_SH_UNSEEN_ZERO};
     d.acquirer = (dynem_acquirer_desc){.struct_size = sizeof d.acquirer, .depth_width = DW, .depth_height = DH,
                                        .em_width = 200, .em_height = 100};
     dynem__synth_origin(g.synth, d.acquirer.origin);

@@ -37,6 +37,26 @@ static int on_progress(uint64_t done, uint64_t total, void* user)
     return 0;
 }
 
+DYNEM_COMMAND_OPTIONS(bake,
+    {"-o", "OUT.glb", NULL, "output glTF binary (.glb; required)"},
+    {"--bands", "N", "5", "SH bands of the transfer, 1..8"},
+    {"--rays", "R", "1024", "rays per vertex (the maximum with --adaptive)"},
+    {"--bounces", "B", "0", "interreflection bounces, 0..16"},
+    {"--plane", "RES", "32", "shadow plane quads per side; 0 = no shadow plane"},
+    {"--margin", "M", "0.5", "shadow plane margin around the footprint, times the largest extent"},
+    {"--threads", "T", "all cores", "worker threads"},
+    {"--seed", "S", "0", "ray scramble seed"},
+    {"--albedo", "A|R,G,B", "0.8", "surface albedo for --bounces (times the base colour), in [0, 1]"},
+    {"--adaptive", "TOL", NULL, "stop a vertex once its estimated RMS error / free T00 < TOL (off by default)"},
+    {"--uniform", NULL, NULL, "uniform hemisphere sampling instead of cosine-weighted"},
+    {"--plain", NULL, NULL, "plain Monte Carlo estimator instead of free transfer minus occluded part"},
+    {"--quantize", NULL, NULL, "write the transfer as normalised 16-bit integers (smaller file)"},
+    {"--draco", NULL, NULL, "write Draco-compressed (KHR_draco_mesh_compression)"},
+    {"--draco-bits", "N", "12", "with --draco: quantisation bits of the transfer attributes, 1..30"},
+    {"--draco-position-bits", "N", "14", "with --draco: position bits, 1..30"},
+    {"--draco-normal-bits", "N", "10", "with --draco: normal bits (octahedral), 2..30"},
+    {"--draco-texcoord-bits", "N", "12", "with --draco: texture coordinate and other float attribute bits, 1..30"})
+
 DYNEM_COMMAND(bake,
               "bake IN -o OUT.glb [--bands N] [--rays R] [--bounces B] [--plane RES] [--threads T] [--seed S] "
               "[--albedo R,G,B] [--quantize] [--uniform] [--plain] [--adaptive TOL] [--margin M] [--draco [--draco-bits N] "
@@ -105,8 +125,7 @@ DYNEM_COMMAND(bake,
         } else if (!strcmp(a, "--plain")) {
             d.estimator = DYNEM_BAKE_ESTIMATOR_PLAIN;
         } else if (a[0] == '-') {
-            fprintf(stderr, "dynem bake: unknown option '%s'\n", a);
-            return 2;
+            return dynem_cli_unknown_option("bake", a);
         } else if (!in) {
             in = a;
         } else {

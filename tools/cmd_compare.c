@@ -26,6 +26,11 @@ static int is_blank(const uint8_t* p, int w, int h, double* stddev, int* levels)
     return *levels < 8 || *stddev < 2;
 }
 
+DYNEM_COMMAND_OPTIONS(compare,
+    {"--min-psnr", "DB", NULL, "fail when PSNR(A, B) is below DB"},
+    {"--max-diff", "N", NULL, "fail when any channel differs by more than N (0..255)"},
+    {"--not-blank", NULL, NULL, "fail when A is (almost) one colour"})
+
 DYNEM_COMMAND(compare, "compare A.png [B.png] [--min-psnr DB] [--max-diff N] [--not-blank]",
               "compare two PNG frames (PSNR, max difference) or check one is not blank")
 {
@@ -43,8 +48,7 @@ DYNEM_COMMAND(compare, "compare A.png [B.png] [--min-psnr DB] [--max-diff N] [--
         } else if (!strcmp(argv[i], "--not-blank")) {
             not_blank = 1;
         } else if (argv[i][0] == '-') {
-            fprintf(stderr, "dynem compare: unknown option %s\n", argv[i]);
-            return 2;
+            return dynem_cli_unknown_option("compare", argv[i]);
         } else if (!a_path) a_path = argv[i];
         else if (!b_path) b_path = argv[i];
         else {

@@ -6,6 +6,10 @@
 #include <stdio.h>
 #include <string.h>
 
+DYNEM_COMMAND_OPTIONS(mesh,
+    {"-o", "OUT.glb", NULL, "output glTF binary (required)"},
+    {"--detail", "N", "3", "sphere and cavity: icosphere subdivisions (0 = 3; at most 7, cavity 6)"})
+
 DYNEM_COMMAND(mesh, "mesh sphere|cavity|triangle|box|disc -o OUT.glb [--detail N]",
               "write a procedural test mesh (see tests/support/meshgen.h)")
 {
@@ -16,7 +20,9 @@ DYNEM_COMMAND(mesh, "mesh sphere|cavity|triangle|box|disc -o OUT.glb [--detail N
             if (!(outp = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--detail")) {
             if (dynem_cli_parse_int("--detail", dynem_cli_value(argc, argv, &i), 0, 1024, &detail)) return 2;
-        } else if (!kind && argv[i][0] != '-') {
+        } else if (argv[i][0] == '-') {
+            return dynem_cli_unknown_option("mesh", argv[i]);
+        } else if (!kind) {
             kind = argv[i];
         } else {
             fprintf(stderr, "dynem mesh: unexpected argument '%s'\n", argv[i]);

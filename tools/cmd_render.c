@@ -1,8 +1,10 @@
 /* cmd_render.c — `dynem render`: one test frame of a baked asset (or a procedural one)
  * lit by SH coefficients, composited over a background, written as PNG. */
 #include "cli.h"
+#include "cli_sh_image.h"
 #include "frame_io.h"
 #include "headless.h"
+#include "placement.h"
 #include "render_session.h"
 #include "render_tool.h"
 #include "render_scene.h"
@@ -51,7 +53,8 @@ static int parse_floats(const char* opt, const char* text, float* out, int min_n
 typedef struct render_options {
     const char *input, *procedural, *sh_path, *out, *background;
     float camera[6], eye[3], target[3], correction[12], rotate_y, shadow_opacity;
-    int have_camera, have_eye, have_target, bands, cosine;
+    int have_camera, have_eye, have_target, bands, cosine, have_rotate_y;
+    placement_cli placement; /* --object-scale, --object-size, --object-rotation */
     uint32_t width, height;
 } render_options;
 
@@ -81,7 +84,8 @@ static int parse_options(int argc, char** argv, render_options* o)
         } else if (!strcmp(a, "--size")) {
             VALUE();
             float wh[2];
-            if (parse_floats(a, v, wh, 2, 2, NULL) || !(wh[0] >= 1 && wh[1] >= 1 && wh[0] <= 8192 && wh[1] <= 8192)) {
+            if (parse_floats(a, v, wh, 2, 2, NULL)) return -1; /* it says why: one line per failure */
+            if (!(wh[0] >= 1 && wh[1] >= 1 && wh[0] <= 8192 && wh[1] <= 8192)) {
                 fprintf(stderr, "dynem: --size expects W,H in 1..8192\n");
                 return -1;
             }
@@ -100,13 +104,16 @@ static int parse_options(int argc, char** argv, render_options* o)
             VALUE();
             if (dynem_cli_parse_double(a, v, &d)) return -1;
             o->rotate_y = (float)fmod(d, 360.0); /* the same turn; keeps the float cast in range */
+            o->have_rotate_y = 1;
         } else if (!strcmp(a, "--bands")) {
             long b;
             VALUE();
             if (dynem_cli_parse_int(a, v, 1, 16, &b)) return -1;
             o->bands = (int)b;
+        } else if ((n = placement_cli_option("render", argc, argv, &i, 0, &o->placement))) {
+            if (n < 0) return -1;
         } else if (a[0] == '-') {
-            fprintf(stderr, "dynem render: unknown option %s\n", a);
+            dynem_cli_unknown_option("render", a);
             return -1;
         } else if (!o->input) o->input = a;
         else {
@@ -123,6 +130,11 @@ static int parse_options(int argc, char** argv, render_options* o)
         fprintf(stderr, "dynem render: give BAKED.glb or --procedural sphere|blob\n");
         return -1;
     }
+    if (o->have_rotate_y && o->placement.have_yaw) {
+        fprintf(stderr, "dynem render: --rotate-y and --object-rotation are the same turn: give one\n");
+        return -1;
+    }
+    if (o->placement.have_yaw) o->rotate_y = o->placement.yaw_deg;
     return 0;
 }
 
@@ -170,7 +182,7 @@ static int render_main(const render_options* o)
     dynem_render_session* s = NULL;
 
     if (o->sh_path) {
-        if (dynem_sh_json_read(o->sh_path, &sh_bands, &sh, err, sizeof err)) goto done;
+        if (dynem_cli_sh_read(o->sh_path, &sh_bands, &sh, err, sizeof err)) goto done; /* JSON or an image */
     } else {
         sh_bands = 5;
         sh = malloc(sizeof *sh * 75);
@@ -195,6 +207,13 @@ static int render_main(const render_options* o)
                                     .width = o->width, .height = o->height};
     if (dynem_render_session_open(&sd, &s, err, sizeof err)) goto done;
     dynem_render_asset_info info = dynem_render_session_info(s);
+    /* scale and turn about the asset's origin (tools/placement.h, up = +Y); the default
+     * camera frames the scaled bounds, before the turn */
+    placement_object placed = {.scale = o->placement.scale, .size = o->placement.size, .yaw_deg = o->rotate_y};
+    memcpy(placed.bounds_min, info.bounds_min, sizeof placed.bounds_min);
+    memcpy(placed.bounds_max, info.bounds_max, sizeof placed.bounds_max);
+    const float scale = placement_scale(&placed);
+    for (int k = 0; k < 3; ++k) info.bounds_min[k] *= scale, info.bounds_max[k] *= scale;
     const dynem_render_asset_info* asset = &info;
 
     dynem_render_frame_desc d = {.sh_bands = sh_bands, .sh = (const float(*)[3])sh, .shade_bands = o->bands,
@@ -215,9 +234,11 @@ static int render_main(const render_options* o)
         if (check_view(eye, target)) goto done;
         dynem_scene_look_at(eye, target, d.camera.pose);
     }
-    double a = o->rotate_y * M_PI / 180;
-    d.model[0] = (float)cos(a), d.model[2] = (float)-sin(a), d.model[5] = 1;
-    d.model[8] = (float)sin(a), d.model[10] = (float)cos(a), d.model[15] = 1;
+    placement_model_about_origin(&placed, d.model);
+    if (scale != 1 || o->rotate_y != 0)
+        printf("dynem render: object scaled by %.4g and turned %.4g deg about +Y (about its origin); bounds (%.3f, "
+               "%.3f, %.3f) to (%.3f, %.3f, %.3f) before the turn\n", scale, o->rotate_y, info.bounds_min[0],
+               info.bounds_min[1], info.bounds_min[2], info.bounds_max[0], info.bounds_max[1], info.bounds_max[2]);
     pixels = malloc((size_t)o->width * o->height * 4);
     if (!pixels) goto done;
     if (dynem_render_session_frame(s, &d, pixels, err, sizeof err)) goto done;
@@ -232,6 +253,24 @@ done:
     free(sh), free(background), free(pixels);
     return rc;
 }
+
+DYNEM_COMMAND_OPTIONS(render,
+    {"-o, --out", "OUT.png", NULL, "output PNG (required)"},
+    {"--procedural", "sphere|blob", NULL, "a procedural asset instead of BAKED.glb"},
+    {"--sh", "COEFFS.json|IMAGE", "built-in test lighting", "SH lighting: dynem sh --json output, or a lat-long .hdr/.pfm/.exr projected as dynem sh does"},
+    {"--bands", "N", "all", "shade with at most N bands, 1..16"},
+    {"--size", "W,H", "640,480", "image size, 1..8192"},
+    {"--camera", "fx,fy,cx,cy,W,H", "framing the asset", "pinhole intrinsics and image size"},
+    {"--eye", "x,y,z", "front, above, left of the asset", "camera position, world metres"},
+    {"--target", "x,y,z", "the asset's bounds centre", "point the camera looks at"},
+    {"--rotate-y", "DEG", "0", "turn the asset about +Y, degrees"},
+    {"--object-scale", "S", "1", "scale the asset by S"},
+    {"--object-size", "M", "the asset's own size", "fit the asset's largest extent to M metres"},
+    {"--object-rotation", "DEG", "0", "yaw about the up axis, degrees"},
+    {"--background", "IMG.png", "a grey gradient", "image composited behind the object"},
+    {"--correction", "m0..m8[,b0,b1,b2]", "identity", "colour correction (current -> reference, column-major), applied inverted"},
+    {"--cosine", NULL, NULL, "an asset without transfer: unshadowed cosine shading"},
+    {"--gl", "egl|osmesa", "egl", "headless GL backend (osmesa runs dynem-osmesa)"})
 
 DYNEM_COMMAND(render,
               "render BAKED.glb|--procedural sphere|blob [--sh COEFFS.json] -o OUT.png [--camera fx,fy,cx,cy,W,H] "

@@ -8,7 +8,8 @@
  * into the session before the first frame (its EM, origin and colour state replace
  * --origin's), --save-em F saves one after the last frame (atomically). Running 0..5
  * with --save-em and then 6..11 with --first 6 --load-em gives the EM of one run over
- * 0..11, bit for bit (tests/test_replay_persist.sh).
+ * 0..11, bit for bit (tests/test_replay_persist.sh): without --up, --load-em takes the up
+ * the file records (dynem_session_state_up), not a new estimate.
  *
  * Layouts (detected from the files in SEQ):
  *  - synthetic (`dynem synth`): sequence.json + depth-*.bin + colour-*.nv21;
@@ -21,16 +22,27 @@
  * --depth-scale overrides the depth PNG units per metre (7-Scenes 1000, TUM 5000; 1 to 1e6);
  * --mse-threshold the colour-correction gate (noisier sensors need more; 1e-12 to 1e30).
  * --splat points writes pixels instead of the default triangles (dynem/acquire.h).
+ * --up X,Y,Z gives the world's up direction in the poses' frame (dynem_session_desc.up:
+ * EM and SH are built gravity-aligned); --up auto estimates it from the first 10 frames
+ * (dynem_estimate_up, dynem/scene.h) and prints it with its method. Default: auto for the
+ * real layouts (7-Scenes worlds have +Y roughly down, TUM's +Z up: a convention the files
+ * do not state), +Y for the synthetic one (its own convention); docs/SCENE.md.
  * Real sequences become depth images as a device gives them (DYNEM_DEPTH_UINT16 at the
  * layout's units per metre, the 640×480 depth camera with its K; the session turns every
  * 2nd pixel into the points of a 320×240 RGB-D image, confidence 1: k = 2 in
- * dynem/acquire.h) and NV21 colour frames. Default EM origin: the synthetic sequence's own;
- * for real sequences 1 m in front of the first camera (P₀ · (0, 0, 1)).
+ * dynem/acquire.h) and NV21 colour frames. Placement (tools/placement.h): with --mesh the
+ * object stands on --object-at, on the surface under --place-at-pixel U,V (a first-frame
+ * depth pixel), or on the first frame's dominant horizontal surface, upright along the up
+ * axis, scaled by --object-scale / --object-size and turned by --object-rotation; the EM
+ * origin is then the object's bounds centre. Without an object: the synthetic sequence's
+ * own origin; for real sequences half the first frame's median central depth ahead of its
+ * camera (inside the scanned volume; 1 m ahead when that frame has no central depth).
  * Writes DIR/em.exr (R G B A Z), em.png, em-depth.png and frames.json =
  * {"frames": [{"index", "accepted", "outcome", "points", "placed", "reliable", "filled",
  * "pairs", "mse", "em_pixels_changed"}], "skipped": [...]}, plus (tools/replay_stages.c) lighting.json =
- * {"bands": N, "frames": [{"index", "accepted", "mse", "correction", "coeffs"}]} (SH of
- * the EM, linear, reference colour space, world frame), engine-lighting.json (Unity L2 +
+ * {"bands": N, "up", "world_to_lighting", "frames": [{"index", "accepted", "mse", "correction",
+ * "coeffs"}]} (SH of the EM, linear, reference colour space, in the gravity-aligned frame:
+ * a world direction d is lit at world_to_lighting · d, row-major; em.exr is in that frame too), engine-lighting.json (Unity L2 +
  * dominant light per frame) and timings.json with the per-stage table; with --mesh
  * BAKED.glb also frame-NNNN.png (the object rendered over each camera frame) and
  * contact-sheet.png. One loop iteration per depth frame.
@@ -64,9 +76,11 @@
 #include "frame_io.h"
 #include "headless.h"
 #include "json_depth.h"
+#include "placement.h"
 #include "png_io.h"
 #include "replay_stages.h"
 #include "tum_assoc.h"
+#include "dynem/scene.h"
 #include "dynem/session.h"
 
 #include <cjson/cJSON.h>
@@ -822,21 +836,114 @@ static int prepare_out_dir(const char* out)
     return 0;
 }
 
-#define REPLAY_USAGE                                                                                    \
-    "replay SEQ --out DIR [--first K] [--frames N] [--origin X,Y,Z] [--load-em F] [--save-em F] [--bands N] " \
-    "[--depth-scale U] [--mse-threshold T] "                                                                \
-    "[--splat points|triangles] [--mesh BAKED.glb "                                                         \
-    "[--object-at X,Y,Z] [--band-tolerance T] [--gl egl|osmesa]]"
+/* --up auto: the estimate from the first frames (docs/SCENE.md: how many, and why) */
+#define UP_AUTO_FRAMES 10
+/* --up's default for real layouts (7-Scenes, TUM): 1 = auto, 0 = +Y */
+#define REPLAY_UP_AUTO_DEFAULT 1
+
+/* One loaded depth frame copied out of the source's buffers (they are reused per load). */
+static int keep_depth(const replay_depth* d, dynem_depth_image* im, dynem_depth_frame* pf, void** owned)
+{
+    size_t bytes = d->is_image ? (size_t)d->image.depth_stride * d->image.camera.height
+                               : (size_t)d->points.point_count * 4 * sizeof(float);
+    if (d->is_image && !d->image.depth_stride) /* tight rows */
+        bytes = (size_t)d->image.camera.width * d->image.camera.height * (d->image.format == DYNEM_DEPTH_FLOAT32 ? 4 : 2);
+    if (!(*owned = malloc(bytes ? bytes : 1))) return -1;
+    memcpy(*owned, d->is_image ? d->image.depth : (const void*)d->points.points, bytes);
+    if (d->is_image) *im = d->image, im->depth = *owned, im->confidence = NULL, im->confidence_format = 0;
+    else *pf = d->points, pf->points = *owned;
+    return 0;
+}
+
+/* --up auto: dynem_estimate_up(_points) over the first UP_AUTO_FRAMES loadable frames from
+ * `first`; prints the estimate and its method. 0 (up unchanged when no frame loads: the
+ * run then reports each), or -1 with a message. */
+static int estimate_sequence_up(source* s, int first, int count, float up[3])
+{
+    int n = 0, images = 0, want = count < UP_AUTO_FRAMES ? count : UP_AUTO_FRAMES;
+    dynem_depth_image im[UP_AUTO_FRAMES];
+    dynem_depth_frame pf[UP_AUTO_FRAMES];
+    void* owned[UP_AUTO_FRAMES];
+    for (int i = first; i < first + count && n < want; ++i) {
+        replay_depth d;
+        dynem_colour_frame c;
+        if (s->load(s, i, &d, &c)) continue; /* reported when the run reaches it */
+        if (keep_depth(&d, &im[n], &pf[n], &owned[n])) break;
+        if (!d.is_image && !pf[n].camera.width) /* 0 × 0: the acquirer's size, which the estimate needs */
+            pf[n].camera.width = s->depth_width, pf[n].camera.height = s->depth_height;
+        images += d.is_image;
+        n++;
+    }
+    int rc = -1;
+    dynem_up_estimate e = {.struct_size = sizeof e};
+    if (!n) rc = 0; /* +Y: no frame loads, and the run says why */
+    else if (images != 0 && images != n) fprintf(stderr, "dynem replay: --up auto: mixed depth frames\n");
+    else if ((images ? dynem_estimate_up(NULL, im, n, NULL, &e) : dynem_estimate_up_points(NULL, pf, n, NULL, &e)) !=
+             DYNEM_OK)
+        fprintf(stderr, "dynem replay: --up auto: %s\n", dynem_last_error());
+    else {
+        static const char* names[] = {"default", "camera", "floor", "combined"};
+        double c = e.up[0] * e.camera_up[0] + e.up[1] * e.camera_up[1] + e.up[2] * e.camera_up[2];
+        printf("dynem replay: up (%.4f, %.4f, %.4f) estimated from %d frames by %s (support %.3f; the cameras' mean "
+               "up is %.1f deg from it)\n",
+               e.up[0], e.up[1], e.up[2], n, names[e.method], e.support, acos(c > 1 ? 1 : c) * 180 / M_PI);
+        memcpy(up, e.up, sizeof e.up);
+        rc = 0;
+    }
+    for (int i = 0; i < n; ++i) free(owned[i]);
+    return rc;
+}
+
+/* --up X,Y,Z (finite, not all zero) or auto (*is_auto). 0, or -1 with a message. */
+static int parse_up(const char* text, float up[3], bool* is_auto)
+{
+    char extra;
+    *is_auto = !strcmp(text, "auto");
+    if (*is_auto) return 0;
+    if (sscanf(text, "%f,%f,%f%c", &up[0], &up[1], &up[2], &extra) == 3 && dynem_up_rotation(up, (float[9]){0}) == DYNEM_OK &&
+        (up[0] != 0 || up[1] != 0 || up[2] != 0))
+        return 0;
+    fprintf(stderr, "dynem replay: --up expects X,Y,Z (finite, not all zero) or auto, got '%s'\n", text);
+    return -1;
+}
+
+#define REPLAY_USAGE "replay SEQ --out DIR [options] (dynem replay --help lists them)"
+
+DYNEM_COMMAND_OPTIONS(replay,
+    {"--out", "DIR", NULL, "output directory (required; created)"},
+    {"--first", "K", "0", "start at sequence position K (0-based)"},
+    {"--frames", "N", "all", "replay at most N frames from --first"},
+    {"--origin", "X,Y,Z", "the object's bounds centre, else the sequence's, else half the first frame's median central depth ahead", "EM origin, world metres"},
+    {"--up", "X,Y,Z|auto", "auto (7-Scenes, TUM), 0,1,0 (synthetic), --load-em F's", "the world's up in the poses' frame; auto: estimated from the first 10 frames"},
+    {"--load-em", "F", NULL, "start from a saved acquirer state (its EM, origin and colour state)"},
+    {"--save-em", "F", NULL, "save the acquirer state after the last frame (atomically)"},
+    {"--bands", "N", "5", "SH bands, 1..16"},
+    {"--unseen", "zero|scale|hemisphere|latitude", "latitude", "how directions the scan never saw light the object (docs/SH.md)"},
+    {"--depth-scale", "U", "1000 (7-Scenes), 5000 (TUM)", "depth PNG units per metre, 1..1e6"},
+    {"--mse-threshold", "T", "0.01", "the absolute gate's bound: reject a frame whose residual MSE exceeds T; giving it selects --mse-gate absolute"},
+    {"--mse-gate", "absolute|relative", "relative (absolute with --mse-threshold)", "the colour gate: residual MSE against --mse-threshold, or the scale-free residual and depth test (docs/ACQUISITION.md)"},
+    {"--splat", "points|triangles", "triangles", "how depth pixels are written into the EM"},
+    {"--mesh", "BAKED.glb", NULL, "render this baked asset into frame-NNNN.png and contact-sheet.png"},
+    {"--object-at", "X,Y,Z", "the --place-at-pixel surface, else the first frame's dominant horizontal surface", "with --mesh: the asset's base centre, world metres"},
+    {"--object-scale", "S", "1", "with --mesh: scale the asset by S"},
+    {"--object-size", "M", "the asset's own size", "with --mesh: fit the asset's largest extent to M metres"},
+    {"--object-rotation", "DEG", "0", "with --mesh: yaw about the up axis, degrees"},
+    {"--place-at-pixel", "U,V", "on the dominant horizontal surface in front of the first camera", "with --mesh: stand the asset on the surface hit at this pixel (column,row) of the first depth frame; refused without depth or tilted > 15° from horizontal"},
+    {"--band-tolerance", "T", "off", "with --mesh: shade with the fewest bands within this irradiance error, in (0, 1)"},
+    {"--gl", "egl|osmesa", "egl", "headless GL backend for --mesh (osmesa runs dynem-osmesa)"})
 
 DYNEM_COMMAND(replay, REPLAY_USAGE,
               "run a synthetic / 7-Scenes / TUM sequence: acquisition, SH lighting, optional render")
 {
-    const char *seq = NULL, *out = NULL, *origin_text = NULL, *load_em = NULL, *save_em = NULL;
+    const char *seq = NULL, *out = NULL, *origin_text = NULL, *load_em = NULL, *save_em = NULL, *up_text = NULL;
     long max_frames = -1, bands = 5, first = 0;
     double depth_scale = 0, mse_threshold = 0;
     dynem_em_splat splat = DYNEM_EM_SPLAT_DEFAULT;
+    dynem_mse_gate mse_gate = DYNEM_MSE_GATE_DEFAULT; /* relative; absolute with --mse-threshold */
     replay_options ro = {0};
-    float object_at[3];
+    float object_at[3], object_model[16];
+    placement_cli placement = {0};
+    int placement_arg;
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--out")) {
             if (!(out = dynem_cli_value(argc, argv, &i))) return 2;
@@ -850,6 +957,8 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
             if (!(load_em = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--save-em")) {
             if (!(save_em = dynem_cli_value(argc, argv, &i))) return 2;
+        } else if (!strcmp(argv[i], "--up")) {
+            if (!(up_text = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--origin")) {
             if (!(origin_text = dynem_cli_value(argc, argv, &i))) return 2;
         } else if (!strcmp(argv[i], "--depth-scale") || !strcmp(argv[i], "--mse-threshold")) {
@@ -859,6 +968,15 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
             if (!v || dynem_cli_parse_double_range(argv[i - 1], v, is_scale ? 1 : 1e-12, is_scale ? 1e6 : 1e30,
                                                    is_scale ? &depth_scale : &mse_threshold))
                 return 2;
+        } else if (!strcmp(argv[i], "--mse-gate")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v) return 2;
+            if (!strcmp(v, "absolute")) mse_gate = DYNEM_MSE_GATE_ABSOLUTE;
+            else if (!strcmp(v, "relative")) mse_gate = DYNEM_MSE_GATE_RELATIVE;
+            else {
+                fprintf(stderr, "dynem replay: --mse-gate expects absolute or relative\n");
+                return 2;
+            }
         } else if (!strcmp(argv[i], "--splat")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v) return 2;
@@ -889,8 +1007,17 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
                 fprintf(stderr, "dynem replay: --band-tolerance must be in (0, 1)\n");
                 return 2;
             }
+        } else if (!strcmp(argv[i], "--unseen")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v) return 2;
+            if (dynem_sh_unseen_parse(v, &ro.unseen) != DYNEM_OK) {
+                fprintf(stderr, "dynem replay: --unseen: %s\n", dynem_last_error());
+                return 2;
+            }
         } else if (!strcmp(argv[i], "--gl")) {
             if (!dynem_cli_value(argc, argv, &i)) return 2; /* handled by dynem_headless_select */
+        } else if ((placement_arg = placement_cli_option("replay", argc, argv, &i, 1, &placement))) {
+            if (placement_arg < 0) return 2; /* --object-scale/-size/-rotation, --place-at-pixel */
         } else if (argv[i][0] == '-' || seq) {
             fprintf(stderr, "dynem replay: unexpected argument '%s'\n", argv[i]);
             return 2;
@@ -909,6 +1036,12 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         return 1;
     }
     if (mesh_file) fclose(mesh_file);
+    placement_plan plan = {.cli = &placement, .object_at = ro.object_at, .has_object = ro.mesh != NULL};
+    int placement_rc = placement_plan_prepare(&plan, ro.mesh); /* the asset's bounds */
+    if (placement_rc) return placement_rc;
+    ro.object_model = ro.mesh ? object_model : NULL; /* filled at the first frame */
+    bool up_auto = false;
+    if (up_text && parse_up(up_text, ro.up, &up_auto)) return 2;
     float origin[3];
     if (origin_text) {
         char extra;
@@ -940,6 +1073,19 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     }
     const int left = s.count - (int)first;
     const int count = max_frames > 0 && max_frames < left ? (int)max_frames : left;
+    if (!up_text && load_em) { /* the loaded EM is aligned to the up it was saved with */
+        if (dynem_session_state_up(load_em, ro.up) != DYNEM_OK) {
+            fprintf(stderr, "dynem replay: --load-em: %s\n", dynem_last_error());
+            source_close(&s);
+            return 1;
+        }
+        printf("dynem replay: up (%.4f, %.4f, %.4f) from %s\n", ro.up[0], ro.up[1], ro.up[2], load_em);
+    } else if (!up_text)
+        up_auto = REPLAY_UP_AUTO_DEFAULT && !s.json; /* real layouts: docs/SCENE.md */
+    if (up_auto && estimate_sequence_up(&s, (int)first, count, ro.up)) {
+        source_close(&s);
+        return 1;
+    }
     dynem_context* ctx = NULL;
     dynem_context_create(NULL, &ctx);
     ro.out_dir = out;
@@ -964,22 +1110,34 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
         if (!started) {
             dynem_acquirer_desc desc = {.struct_size = sizeof desc, .depth_width = s.depth_width,
                                         .depth_height = s.depth_height, .mse_threshold = (float)mse_threshold,
-                                        .em_splat = splat};
-            const float* pose = d.is_image ? d.image.camera.pose : d.points.camera.pose;
-            if (origin_text) memcpy(desc.origin, origin, sizeof origin);
-            else if (s.has_origin) memcpy(desc.origin, s.origin, sizeof origin);
-            else for (int k = 0; k < 3; ++k) desc.origin[k] = pose[8 + k] + pose[12 + k]; /* 1 m ahead */
+                                        .em_splat = splat, .mse_gate = mse_gate};
+            /* the object on the first frame's surfaces, the EM origin on it (tools/placement.h) */
+            plan.origin = origin_text ? origin : NULL, plan.sequence_origin = s.has_origin ? s.origin : NULL;
+            memcpy(plan.up, ro.up, sizeof plan.up);
+            char why[320];
+            if (placement_plan_run(&plan, d.is_image ? NULL : &d.points, s.depth_width, s.depth_height,
+                                   d.is_image ? &d.image : NULL, object_model, desc.origin, why, sizeof why)) {
+                fprintf(stderr, "dynem replay: %s\n", why);
+                rc = 2;
+                break;
+            }
             if (replay_stages_start(stages, ctx, &desc) || (load_em && replay_stages_load_em(stages, load_em))) {
                 rc = 1;
                 break;
             }
             started = 1;
-            dynem_em_view em;
-            dynem_acquirer_em(replay_stages_acquirer(stages), &em);
+            /* the EM origin in the world: the snapshot's (a loaded EM is lit at once), else the
+             * one given (the acquirer holds it turned into the aligned frame) */
+            dynem_session_lighting l = {.struct_size = sizeof l};
+            float world_origin[3];
+            if (dynem_session_lighting_get(replay_stages_session(stages), &l) == DYNEM_OK)
+                memcpy(world_origin, l.em_origin, sizeof world_origin);
+            else
+                memcpy(world_origin, desc.origin, sizeof world_origin);
             char from[32] = "";
             if (first) snprintf(from, sizeof from, ", from frame %ld", first);
-            printf("dynem replay: %d frames, EM origin (%.3f, %.3f, %.3f)%s%s%s\n", count, em.origin[0], em.origin[1],
-                   em.origin[2], from, load_em ? ", loaded from " : "", load_em ? load_em : "");
+            printf("dynem replay: %d frames, EM origin (%.3f, %.3f, %.3f)%s%s%s\n", count, world_origin[0],
+                   world_origin[1], world_origin[2], from, load_em ? ", loaded from " : "", load_em ? load_em : "");
         }
         dynem_frame_stats st;
         int r = d.is_image ? replay_stages_frame_image(stages, &c, &d.image, &st)

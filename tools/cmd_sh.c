@@ -1,6 +1,6 @@
 /* cmd_sh.c — `dynem sh IMAGE`: SH radiance coefficients of a lat-long HDR image. */
 #include "cli.h"
-#include "dynem/image.h"
+#include "cli_sh_image.h"
 #include "dynem/sh.h"
 
 #include <math.h>
@@ -36,6 +36,13 @@ static void print_coeffs(int bands, const float (*c)[3], const char* window, int
         }
 }
 
+DYNEM_COMMAND_OPTIONS(sh,
+    {"--bands", "N", "5", "SH bands to project, 1..16"},
+    {"--tolerance", "T", NULL, "instead of --bands: the fewest bands whose irradiance truncation bound (relative RMS) is below T"},
+    {"--window", "none|lanczos|hann|auto", "none", "deringing window applied to the coefficients"},
+    {"--level", "L", "1", "the projector's level: 1 = exact; 2^k = cells of 2^k x 2^k texels (dynem/sh.h)"},
+    {"--json", NULL, NULL, "print {\"bands\", \"window\", \"coeffs\"} (what dynem render --sh reads) instead of a table"})
+
 DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|hann|auto] [--level L] [--json]",
               "print the SH coefficients of a lat-long .hdr/.pfm/.exr (EXR alpha = known mask)")
 {
@@ -64,8 +71,7 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
         } else if (!strcmp(argv[i], "--json")) {
             json = 1;
         } else if (argv[i][0] == '-' && argv[i][1]) {
-            fprintf(stderr, "dynem sh: unknown option '%s'\n", argv[i]);
-            return 2;
+            return dynem_cli_unknown_option("sh", argv[i]);
         } else if (!path) {
             path = argv[i];
         } else {
@@ -82,31 +88,16 @@ DYNEM_COMMAND(sh, "sh IMAGE [--bands N | --tolerance T] [--window none|lanczos|h
         fprintf(stderr, "dynem sh: --bands and --tolerance are exclusive\n");
         return 2;
     }
-    dynem_image img;
-    if (dynem_image_load(path, &img)) {
+    int project_bands = tolerance >= 0 ? DYNEM_SH_MAX_BANDS : (bands ? (int)bands : 5);
+    float c[DYNEM_SH_MAX_COEFFS][3];
+    double bound = -1;
+    int out_bands = project_bands;
+    if (dynem_cli_sh_project_image(path, project_bands, (int)level, c) ||
+        (tolerance >= 0 && dynem_sh_bands_for_tolerance(project_bands, (const float (*)[3])c, tolerance, &out_bands, &bound)) ||
+        dynem_sh_window(out_bands, c, window, 0, NULL)) {
         fprintf(stderr, "dynem sh: %s\n", dynem_last_error());
         return 1;
     }
-    int project_bands = tolerance >= 0 ? DYNEM_SH_MAX_BANDS : (bands ? (int)bands : 5);
-    dynem_sh_projector* p = NULL;
-    dynem_sh_projector_desc d = {.width = img.width, .height = img.height, .bands = project_bands,
-                                 .level = (int)level};
-    float c[DYNEM_SH_MAX_COEFFS][3];
-    int rc = 1;
-    double bound = -1;
-    dynem_em_view em = {.width = img.width, .height = img.height, .colour = img.rgb, .known = img.known};
-    if (dynem_sh_projector_create(&d, &p) || dynem_sh_projector_project(p, &em, c)) goto fail;
-    int out_bands = project_bands;
-    if (tolerance >= 0 && dynem_sh_bands_for_tolerance(project_bands, (const float (*)[3])c, tolerance, &out_bands, &bound))
-        goto fail;
-    if (dynem_sh_window(out_bands, c, window, 0, NULL)) goto fail;
     print_coeffs(out_bands, (const float (*)[3])c, window_name, json, bound);
-    rc = 0;
-    goto done;
-fail:
-    fprintf(stderr, "dynem sh: %s\n", dynem_last_error());
-done:
-    dynem_sh_projector_destroy(p);
-    dynem_image_free(&img);
-    return rc;
+    return 0;
 }

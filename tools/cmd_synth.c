@@ -16,7 +16,13 @@
  *   gt-em.exr            true radiance (scene-linear R, G, B; the camera records
  *                        exposure · white_balance ⊙ radiance) and Z = range from the origin,
  *                        2000 × 1000, seen from the origin
- *   gt-em.png            its preview (sRGB, clipped) */
+ *   gt-em.png            its preview (sRGB, clipped)
+ *
+ * --world-rotation AX,AY,AZ,DEG turns the whole world (every pose and the origin) by DEG
+ * degrees about the axis (right-handed): the same recording in another convention, whose
+ * up is then Q·(0, 1, 0) (sequence.json "world_rotation": [ax, ay, az, deg], the unit
+ * axis; tests/test_up_cli.sh). The ground truth stays in the unturned, +Y-up frame (its
+ * EXR origin is the unturned origin). */
 #include "cli.h"
 #include "png_io.h"
 #include "synth.h"
@@ -80,11 +86,56 @@ int dynem_cli_write_em_png(const char* path, const float* colour, const uint8_t*
     return rc;
 }
 
-DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S] [--view-frames V]",
+/* Q (row-major) from an axis and an angle in degrees (Rodrigues, in double). */
+static void axis_angle(const double axis[3], double deg, double q[9])
+{
+    double c = cos(deg * M_PI / 180), s = sin(deg * M_PI / 180), x = axis[0], y = axis[1], z = axis[2];
+    double m[9] = {c + x * x * (1 - c), x * y * (1 - c) - z * s, x * z * (1 - c) + y * s,
+                   y * x * (1 - c) + z * s, c + y * y * (1 - c), y * z * (1 - c) - x * s,
+                   z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)};
+    memcpy(q, m, sizeof m);
+}
+
+/* p ← Q p for a point or direction. */
+static void turn(const double q[9], float p[3])
+{
+    double v[3] = {p[0], p[1], p[2]};
+    for (int k = 0; k < 3; ++k) p[k] = (float)(q[3 * k] * v[0] + q[3 * k + 1] * v[1] + q[3 * k + 2] * v[2]);
+}
+
+/* A column-major camera → world pose turned: Q · pose. */
+static void turn_pose(const double q[9], float pose[16])
+{
+    for (int c = 0; c < 4; ++c) turn(q, pose + 4 * c);
+}
+
+/* --world-rotation AX,AY,AZ,DEG: the unit axis into axis_deg[0..2], the angle into [3]. */
+static int parse_world_rotation(const char* v, double axis_deg[4])
+{
+    char extra;
+    if (sscanf(v, "%lf,%lf,%lf,%lf%c", &axis_deg[0], &axis_deg[1], &axis_deg[2], &axis_deg[3], &extra) == 4) {
+        double l = sqrt(axis_deg[0] * axis_deg[0] + axis_deg[1] * axis_deg[1] + axis_deg[2] * axis_deg[2]);
+        if (l > 1e-9 && isfinite(l) && fabs(axis_deg[3]) <= 360) {
+            for (int k = 0; k < 3; ++k) axis_deg[k] /= l;
+            return 0;
+        }
+    }
+    fprintf(stderr, "dynem synth: --world-rotation expects AX,AY,AZ,DEG (a non-zero finite axis, |DEG| <= 360), got '%s'\n", v);
+    return -1;
+}
+
+DYNEM_COMMAND_OPTIONS(synth,
+    {"--frames", "N", "240", "frames in the sequence, 1..100000"},
+    {"--view-frames", "V", "0", "of those, the last V: the device steps back and looks at the object site"},
+    {"--seed", "S", "1", "random seed of the room and the trajectory, 0..2^31-1"},
+    {"--world-rotation", "AX,AY,AZ,DEG", "none", "turn the world (poses, origin) by DEG about the axis: up becomes Q*(0,1,0)"})
+
+DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S] [--view-frames V] [--world-rotation AX,AY,AZ,DEG]",
               "write a synthetic RGB-D sequence with ground truth (see tools/cmd_synth.c)")
 {
     const char* out = NULL;
     long frames = 240, seed = 1, view_frames = 0;
+    double rot_axis_deg[4] = {0, 1, 0, 0}, q[9];
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--frames")) {
             const char* v = dynem_cli_value(argc, argv, &i);
@@ -92,18 +143,23 @@ DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S] [--view-frames V]",
         } else if (!strcmp(argv[i], "--view-frames")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--view-frames", v, 0, 100000, &view_frames)) return 2;
+        } else if (!strcmp(argv[i], "--world-rotation")) {
+            const char* v = dynem_cli_value(argc, argv, &i);
+            if (!v || parse_world_rotation(v, rot_axis_deg)) return 2;
         } else if (!strcmp(argv[i], "--seed")) {
             const char* v = dynem_cli_value(argc, argv, &i);
             if (!v || dynem_cli_parse_int("--seed", v, 0, 0x7fffffff, &seed)) return 2;
-        } else if (argv[i][0] == '-' || out) {
-            fprintf(stderr, "dynem synth: unexpected argument '%s'\n", argv[i]);
+        } else if (argv[i][0] == '-') {
+            return dynem_cli_unknown_option("synth", argv[i]);
+        } else if (out) {
+            fprintf(stderr, "dynem synth: more than one OUT_DIR ('%s')\n", argv[i]);
             return 2;
         } else {
             out = argv[i];
         }
     }
     if (!out) {
-        fprintf(stderr, "usage: dynem synth OUT_DIR [--frames N] [--seed S] [--view-frames V]\n");
+        fprintf(stderr, "usage: dynem synth OUT_DIR [--frames N] [--seed S] [--view-frames V] [--world-rotation AX,AY,AZ,DEG]\n");
         return 2;
     }
     if (mkdir(out, 0777) && errno != EEXIST) {
@@ -124,17 +180,25 @@ DYNEM_COMMAND(synth, "synth OUT_DIR [--frames N] [--seed S] [--view-frames V]",
     }
     int dw, dh, cw, ch;
     dynem__synth_sizes(s, NULL, &dw, &dh, &cw, &ch);
-    float origin[3];
+    float origin[3], turned_origin[3];
     dynem__synth_origin(s, origin);
+    axis_angle(rot_axis_deg, rot_axis_deg[3], q);
+    memcpy(turned_origin, origin, sizeof origin);
+    turn(q, turned_origin);
     cJSON* root = cJSON_CreateObject();
     cJSON_AddStringToObject(root, "format", "dynem-synth-1");
     cJSON_AddNumberToObject(root, "seed", (double)seed);
-    cJSON_AddItemToObject(root, "origin", floats(origin, 3));
+    cJSON_AddItemToObject(root, "origin", floats(rot_axis_deg[3] != 0 ? turned_origin : origin, 3));
+    if (rot_axis_deg[3] != 0) {
+        float v[4] = {(float)rot_axis_deg[0], (float)rot_axis_deg[1], (float)rot_axis_deg[2], (float)rot_axis_deg[3]};
+        cJSON_AddItemToObject(root, "world_rotation", floats(v, 4));
+    }
     cJSON* list = cJSON_CreateArray();
     char path[4096], name[64];
     int rc = 0;
     for (int i = 0; i < frames && !rc; ++i) {
         dynem__synth_render(s, i, &f);
+        if (rot_axis_deg[3] != 0) turn_pose(q, f.depth_pose), turn_pose(q, f.colour_pose);
         if (i == 0) {
             cJSON* d = cJSON_AddObjectToObject(root, "depth");
             cJSON_AddNumberToObject(d, "width", dw);

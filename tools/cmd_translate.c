@@ -78,7 +78,7 @@ static int parse(int argc, char** argv, options* o)
             if (!v) return 2;
             *(a[2] == 'o' ? &o->out : &o->truth) = v;
         } else if (a[0] == '-') {
-            return fprintf(stderr, "dynem translate: unknown option %s\n", a), 2;
+            return dynem_cli_unknown_option("translate", a);
         } else if (!o->in) {
             o->in = a;
         } else {
@@ -107,6 +107,15 @@ static int compare(dynem_context* ctx, const char* path, const dynem_em_view* go
     free_em(&t);
     return st != DYNEM_OK;
 }
+
+DYNEM_COMMAND_OPTIONS(translate,
+    {"--to", "X,Y,Z", NULL, "the new origin, world metres (this or --by is required)"},
+    {"--by", "DX,DY,DZ", NULL, "the new origin relative to the EM's"},
+    {"--op", "reproject|gardner", "reproject", "depth reprojection, or Gardner et al.'s operator"},
+    {"--gardner-radius", "M", "1", "Gardner operator: the distance every surface is assumed at, metres"},
+    {"--threads", "N", "1", "worker threads, 1..64"},
+    {"--out", "OUT.exr", NULL, "write the translated EM"},
+    {"--truth", "TRUTH.exr", NULL, "compare with a ground-truth EM: data loss and correlation"})
 
 DYNEM_COMMAND(translate,
               "translate EM.exr --to X,Y,Z | --by DX,DY,DZ [--op reproject|gardner] [--gardner-radius M] "

@@ -1,5 +1,6 @@
 /* dynem.c — the command-line tool's entry point: dispatches to registered commands. */
 #include "cli.h"
+#include "cli_help.h"
 #include "dynem/dynem.h"
 
 #include <errno.h>
@@ -38,6 +39,42 @@ static void print_help(FILE* f)
             dynem_version_string());
     for (int i = 0; i < command_count; ++i)
         fprintf(f, "  %-60s %s\n", commands[i].usage, commands[i].summary);
+    fprintf(f, "\n'dynem help COMMAND' or 'dynem COMMAND --help': its options and their defaults.\n");
+}
+
+static const struct command* find_command(const char* name)
+{
+    for (int i = 0; i < command_count; ++i)
+        if (!strcmp(name, commands[i].name)) return &commands[i];
+    return NULL;
+}
+
+static int unknown_command(const char* name)
+{
+    fprintf(stderr, "dynem: unknown command '%s' (try 'dynem help')\n", name);
+    return 2;
+}
+
+/* dynem help [COMMAND | --markdown] */
+static int help_command(int argc, char** argv)
+{
+    if (argc < 2) {
+        print_help(stdout);
+        return 0;
+    }
+    if (argc > 2) {
+        fprintf(stderr, "dynem help: one COMMAND or --markdown\n");
+        return 2;
+    }
+    if (!strcmp(argv[1], "--markdown")) {
+        dynem_cli_print_markdown_header(stdout);
+        for (int i = 0; i < command_count; ++i) dynem_cli_print_markdown_row(stdout, commands[i].name, commands[i].summary);
+        return 0;
+    }
+    const struct command* c = find_command(argv[1]);
+    if (!c) return unknown_command(argv[1]);
+    dynem_cli_print_command_help(stdout, c->name, c->usage, c->summary);
+    return 0;
 }
 
 int dynem_cli_parse_int(const char* opt, const char* text, long min, long max, long* out)
@@ -97,12 +134,17 @@ DYNEM_COMMAND(version, "version", "print the library version")
 int main(int argc, char** argv)
 {
     qsort(commands, (size_t)command_count, sizeof commands[0], by_name);
-    if (argc < 2 || !strcmp(argv[1], "help") || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
-        print_help(argc < 2 ? stderr : stdout);
-        return argc < 2 ? 2 : 0;
+    if (argc < 2) {
+        print_help(stderr);
+        return 2;
     }
-    for (int i = 0; i < command_count; ++i)
-        if (!strcmp(argv[1], commands[i].name)) return commands[i].fn(argc - 1, argv + 1);
-    fprintf(stderr, "dynem: unknown command '%s' (try 'dynem help')\n", argv[1]);
-    return 2;
+    if (!strcmp(argv[1], "help") || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h"))
+        return help_command(argc - 1, argv + 1);
+    const struct command* c = find_command(argv[1]);
+    if (!c) return unknown_command(argv[1]);
+    if (dynem_cli_wants_help(c->name, argc - 1, argv + 1)) {
+        dynem_cli_print_command_help(stdout, c->name, c->usage, c->summary);
+        return 0;
+    }
+    return c->fn(argc - 1, argv + 1);
 }

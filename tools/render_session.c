@@ -18,10 +18,12 @@ struct dynem_render_session {
     char info[320];
 };
 
+/* Warnings only: an error is also the failing call's dynem_last_error(), which the
+ * caller prints once, with its command's name. */
 static void log_to_stderr(dynem_log_level level, const char* message, void* user)
 {
     (void)user;
-    if (level >= DYNEM_LOG_WARN) fprintf(stderr, "dynem: %s\n", message);
+    if (level == DYNEM_LOG_WARN) fprintf(stderr, "dynem: %s\n", message);
 }
 
 int dynem_render_session_open(const dynem_render_session_desc* d, dynem_render_session** out, char* err,

@@ -1,10 +1,12 @@
 /* replay_stages.c — the pipeline of `dynem replay` through a synchronous dynem_session,
  * rendering and timings (see the header). */
 #include "replay_stages.h"
+#include "dynem/scene.h"
 
 #include "bench.h"
 #include "dynem/render.h"
 #include "frame_io.h"
+#include "placement.h"
 #include "render_session.h"
 
 #include <cjson/cJSON.h>
@@ -43,7 +45,7 @@ struct replay_stages {
     uint8_t* sheet[MAX_SHEET];
     int sheet_count, rendered, frame_w, frame_h;
     float model[16];
-    float centre[3];         /* object-space bounding-box centre */
+    float centre[3];         /* world bounding-box centre of the placed object */
     double last_sh_ms, last_render_ms;
 };
 
@@ -66,21 +68,22 @@ static cJSON* float_array(const float* v, int n)
     return a;
 }
 
-/* Places the asset's bounding-box centre at the EM origin (the lighting is the radiance
- * seen from that point, so that is where it is exact), or its bottom centre at
- * --object-at (standing on a surface near the origin). */
+/* The object's model matrix as given (object_model), or its bounding-box centre at the EM
+ * origin (the lighting is the radiance seen from that point, so that is where it is
+ * exact), or its bottom centre at object_at (standing on a surface near the origin);
+ * scaled, upright along up and turned (tools/placement.h). */
 static void place_at_origin(replay_stages* rs, const float origin[3])
 {
     dynem_render_asset_info info = dynem_render_session_info(rs->session);
-    memset(rs->model, 0, sizeof rs->model);
-    rs->model[0] = rs->model[5] = rs->model[10] = rs->model[15] = 1;
-    for (int k = 0; k < 3; ++k) {
-        rs->centre[k] = 0.5f * (info.bounds_min[k] + info.bounds_max[k]);
-        rs->model[12 + k] = origin[k] - rs->centre[k];
-    }
-    if (rs->o.object_at)
-        for (int k = 0; k < 3; ++k)
-            rs->model[12 + k] = rs->o.object_at[k] - (k == 1 ? info.bounds_min[1] : rs->centre[k]);
+    placement_object o = {.scale = rs->o.object_scale, .yaw_deg = rs->o.object_yaw_deg};
+    memcpy(o.bounds_min, info.bounds_min, sizeof o.bounds_min);
+    memcpy(o.bounds_max, info.bounds_max, sizeof o.bounds_max);
+    memcpy(o.up, rs->o.up, sizeof o.up);
+    if (rs->o.object_model) memcpy(rs->model, rs->o.object_model, sizeof rs->model);
+    else if (rs->o.object_at) placement_model(&o, rs->o.object_at, rs->model);
+    else placement_model_centred(&o, origin, rs->model);
+    float lo[3], hi[3];
+    placement_world_bounds(&o, rs->model, lo, hi, rs->centre);
 }
 
 int replay_stages_open(const replay_options* opts, replay_stages** out)
@@ -100,7 +103,8 @@ int replay_stages_start(replay_stages* rs, dynem_context* ctx, const dynem_acqui
     /* synchronous: each push does the work before returning, in push order, so the run
      * is deterministic and every depth frame's stats can be read after its push */
     dynem_session_desc d = {.struct_size = sizeof d, .acquirer = *acquirer, .bands = rs->bands,
-                            .band_tolerance = rs->o.band_tolerance, .synchronous = 1};
+                            .band_tolerance = rs->o.band_tolerance, .synchronous = 1,
+                            .up = {rs->o.up[0], rs->o.up[1], rs->o.up[2]}, .unseen = rs->o.unseen};
     if (dynem_session_create(ctx, &d, &rs->pipeline) != DYNEM_OK) {
         fprintf(stderr, "dynem replay: %s\n", dynem_last_error());
         return -1;
@@ -209,6 +213,7 @@ static void record_lighting(replay_stages* rs, const dynem_frame_stats* st)
     cJSON_AddNumberToObject(f, "index", st->index);
     cJSON_AddBoolToObject(f, "accepted", st->accepted);
     cJSON_AddNumberToObject(f, "mse", st->mse);
+    cJSON_AddNumberToObject(f, "coverage", l->coverage); /* share of the sphere seen or filled */
     cJSON_AddItemToObject(f, "correction", float_array(affine, 16));
     cJSON* c = cJSON_AddArrayToObject(f, "coeffs");
     for (int i = 0; i < n; ++i) cJSON_AddItemToArray(c, float_array(l->sh[i], 3));
@@ -231,9 +236,7 @@ static int open_session(replay_stages* rs, const dynem_colour_frame* c)
     rs->background = malloc(bytes);
     rs->frame = malloc(bytes);
     if (!rs->background || !rs->frame) return -1;
-    dynem_em_view em;
-    dynem_acquirer_em(replay_stages_acquirer(rs), &em);
-    place_at_origin(rs, em.origin);
+    place_at_origin(rs, rs->lighting.em_origin); /* world (the acquirer's is gravity-aligned) */
     if (rs->o.out_dir)
         printf("dynem replay: rendering %s on %s\n", rs->o.mesh, dynem_render_session_gl_info(rs->session));
     return 0;
@@ -243,8 +246,7 @@ static int open_session(replay_stages* rs, const dynem_colour_frame* c)
 static int object_in_view(const replay_stages* rs, const dynem_colour_frame* c)
 {
     const float* P = c->camera.pose; /* camera-to-world, column-major: columns are the axes */
-    float d[3] = {rs->model[12] + rs->centre[0] - P[12], rs->model[13] + rs->centre[1] - P[13],
-                  rs->model[14] + rs->centre[2] - P[14]};
+    float d[3] = {rs->centre[0] - P[12], rs->centre[1] - P[13], rs->centre[2] - P[14]};
     float x = d[0] * P[0] + d[1] * P[1] + d[2] * P[2], y = d[0] * P[4] + d[1] * P[5] + d[2] * P[6];
     float z = d[0] * P[8] + d[1] * P[9] + d[2] * P[10];
     if (!(z > 0.05f)) return 0;
@@ -297,10 +299,16 @@ static int render(replay_stages* rs, const dynem_frame_stats* st, const dynem_co
     /* The virtual camera is the colour camera's pinhole (its lens distortion is not
      * applied to the virtual object); the lighting and tint are the snapshot's. */
     const dynem_session_lighting* l = &rs->lighting;
+    /* the renderer takes world-frame SH, as dynem_session_draw gives them (desc.up) */
+    float world_sh[DYNEM_SH_MAX_COEFFS][3];
+    if (dynem_session_lighting_world_sh(l, world_sh) != DYNEM_OK) {
+        fprintf(stderr, "dynem replay: render: %s\n", dynem_last_error());
+        return -1;
+    }
     dynem_render_frame_desc d = {.struct_size = sizeof d, .camera = c->camera, .background_rgba8 = rs->background,
                                  .background_width = (uint32_t)c->camera.width,
                                  .background_height = (uint32_t)c->camera.height, .sh_bands = rs->bands,
-                                 .sh = (const float(*)[3])l->sh, .correction = l->correction,
+                                 .sh = (const float(*)[3])world_sh, .correction = l->correction,
                                  .shade_bands = rs->o.band_tolerance > 0 ? l->shade_bands : 0};
     memcpy(d.model, rs->model, sizeof d.model);
     char err[512];
@@ -406,6 +414,16 @@ int replay_stages_close(replay_stages* rs, int write)
     if (write && rs->o.out_dir) {
         cJSON* l = cJSON_CreateObject();
         cJSON_AddNumberToObject(l, "bands", rs->bands);
+        /* coeffs are in the gravity-aligned frame: a world direction d is lit at
+         * world_to_lighting · d (row-major 3×3) */
+        float r[9];
+        dynem_up_rotation(rs->o.up, r); /* checked when the session was made */
+        const float plus_y[3] = {0, 1, 0}, *up = rs->o.up[0] || rs->o.up[1] || rs->o.up[2] ? rs->o.up : plus_y;
+        cJSON_AddItemToObject(l, "up", float_array(up, 3));
+        cJSON_AddItemToObject(l, "world_to_lighting", float_array(r, 9));
+        /* what lit the directions never seen (the policy the session resolved) */
+        const char* unseen = dynem_sh_unseen_name(rs->lighting.unseen ? rs->lighting.unseen : rs->o.unseen);
+        cJSON_AddStringToObject(l, "unseen", unseen ? unseen : "?");
         cJSON_AddItemToObject(l, "frames", rs->lighting_frames);
         rs->lighting_frames = NULL;
         rc |= write_json(rs->o.out_dir, "lighting.json", l);

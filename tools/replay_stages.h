@@ -28,6 +28,10 @@ typedef struct replay_options {
                                 stands upright along it */
     float object_scale;      /* uniform scale of the asset; 0 = 1 (or from object_size) */
     float object_yaw_deg;    /* rotation about the up axis, degrees */
+    const float* object_model; /* the object's model matrix (tools/placement.h: dynem replay
+                                  places it at the first frame), or NULL: from object_at,
+                                  object_scale, object_yaw_deg and up */
+    dynem_sh_unseen unseen;  /* the session's policy for directions never seen; 0 = default */
 } replay_options;
 
 typedef struct replay_stages replay_stages;

@@ -29,9 +29,10 @@
  *   4–5. colour.c     pairs (reliable pixel, known EM texel at the same depth within
  *                     pair_depth_diff, no clipped channel) → colour correction into the
  *                     reference colour space (the first accepted frame); colour_model
- *                     picks per-channel gains (default), 3×3 or affine. MSE above
- *                     mse_threshold: frame rejected, previous matrix kept. Fewer than
- *                     min_pairs pairs: previous matrix used.
+ *                     picks per-channel gains (default), 3×3 or affine. The gate
+ *                     (mse_gate: the residual against the pairs' own colour, and the
+ *                     depths against the EM's) rejects a mismatched frame, previous matrix
+ *                     kept. Fewer than min_pairs pairs: previous matrix used.
  *   6. envmap.c       corrected pixels inside one surface go into the EM (em_splat:
  *                     triangles, default, or points), by the nearer-surface /
  *                     same-surface (±3σ depth noise) / removal (device within
@@ -91,12 +92,22 @@ typedef enum dynem_em_splat {
 } dynem_em_splat;
 
 /* The colour-correction gate: when a frame's residual after correction says its colour
- * does not match the EM (wrong pose, wrong pairing, exposure jump), it is rejected. */
+ * does not match the EM (wrong pose, wrong pairing, exposure jump), it is rejected
+ * (outcome DYNEM_FRAME_MSE_REJECTED, the previous matrix kept). Measurements and the
+ * reasons: docs/ACQUISITION.md, "The MSE gate". Stateless: each frame is judged alone. */
 typedef enum dynem_mse_gate {
-    DYNEM_MSE_GATE_DEFAULT = 0,    /* the measured choice (docs/ACQUISITION.md) */
-    DYNEM_MSE_GATE_ABSOLUTE,       /* residual MSE > mse_threshold */
-    DYNEM_MSE_GATE_RELATIVE        /* residual judged against the frame's own noise and the
-                                      accepted frames' residuals (mse_gate_factor) */
+    DYNEM_MSE_GATE_DEFAULT = 0,    /* = RELATIVE; = ABSOLUTE when mse_threshold is set (non-zero) */
+    DYNEM_MSE_GATE_ABSOLUTE,       /* MSE over all pairs > mse_threshold (linear-RGB units: a
+                                      noisy sensor or a dark scene moves it) */
+    DYNEM_MSE_GATE_RELATIVE        /* scale-free, robust to a few outlying pairs: rejected when
+                                      each pair's |M c − r|² / (|r|² + 3·0.006²), averaged over
+                                      the 90 % of the pairs where it is smallest, exceeds
+                                      mse_gate_factor, or when, of at least
+                                      4·min_pairs candidate pixels (reliable, unclipped, on known
+                                      texels), under 10 % agree with the EM's depth to
+                                      pair_depth_diff (a wrong pose, which often leaves too few
+                                      pairs to fit) unless 90 % or more lie in front of it (a
+                                      new surface, which the EM's rules take) */
 } dynem_mse_gate;
 
 typedef struct dynem_acquirer_desc {
@@ -110,7 +121,8 @@ typedef struct dynem_acquirer_desc {
     float pair_depth_diff;         /* metres; 0 = 0.01 */
     float removal_distance;        /* metres; 0 = 0.03 */
     float trusted_radius;          /* metres; 0 = 0.10 */
-    float mse_threshold;           /* mean squared linear-RGB residual per channel; 0 = DYNEM_DEFAULT_MSE_THRESHOLD */
+    float mse_threshold;           /* ABSOLUTE gate: mean squared linear-RGB residual per channel;
+                                      0 = DYNEM_DEFAULT_MSE_THRESHOLD */
     dynem_colour_model colour_model;
     int min_pairs;                 /* fewer trusted pairs: no estimate, previous matrix; 0 = 64 */
     float min_exposed_fraction;    /* 0 = 0.05 */
@@ -119,14 +131,20 @@ typedef struct dynem_acquirer_desc {
     int colour_buffer;             /* colour frames kept for pairing; 0 = DYNEM_DEFAULT_COLOUR_BUFFER */
     float origin[3];               /* EM origin, world metres (0,0,0 default) */
     dynem_em_splat em_splat;       /* 0 = TRIANGLES */
-    dynem_mse_gate mse_gate;       /* how a frame's colour residual is judged; 0 = default */
-    float mse_gate_factor;         /* RELATIVE gate's factor; 0 = default (docs/ACQUISITION.md) */
+    dynem_mse_gate mse_gate;       /* how a frame's colour residual is judged; 0 = RELATIVE, or
+                                      ABSOLUTE when mse_threshold is set */
+    float mse_gate_factor;         /* RELATIVE gate: bound on the trimmed relative residual
+                                      (a squared relative error: 0.07 ≈ 26 % RMS);
+                                      0 = DYNEM_DEFAULT_MSE_GATE_FACTOR */
 } dynem_acquirer_desc;
 
-/* Default mse_threshold. It rejects gross mismatches (wrong pose, wrong pairing), not
- * subtle tracking errors; noisy sensors (Kinect-class depth) may need a higher value.
- * How it was chosen: docs/ACQUISITION.md. */
+/* Default mse_threshold (ABSOLUTE gate). It rejects gross mismatches (wrong pose, wrong
+ * pairing), not subtle tracking errors; noisy sensors (Kinect-class depth) may need a
+ * higher value. How it was chosen: docs/ACQUISITION.md. */
 #define DYNEM_DEFAULT_MSE_THRESHOLD 1e-2f
+/* Default mse_gate_factor (RELATIVE gate): above the good frames of real (Kinect) and
+ * synthetic sequences, below what a tenth of mismatched pairs gives. docs/ACQUISITION.md. */
+#define DYNEM_DEFAULT_MSE_GATE_FACTOR 0.07f
 /* Default colour_buffer (the pairing ring's size). */
 #define DYNEM_DEFAULT_COLOUR_BUFFER 3
 
@@ -217,7 +235,7 @@ typedef struct dynem_depth_image {
 
 typedef enum dynem_frame_outcome {
     DYNEM_FRAME_ACCEPTED = 0,      /* projected into the EM */
-    DYNEM_FRAME_MSE_REJECTED,      /* correction MSE above the threshold */
+    DYNEM_FRAME_MSE_REJECTED,      /* rejected by the colour gate (mse_gate) */
     DYNEM_FRAME_NO_COLOUR,         /* no colour frame within max_colour_dt */
     DYNEM_FRAME_EMPTY,             /* no usable point */
     DYNEM_FRAME_POSE_JUMP,         /* device moved more than max_pose_jump since the last depth frame */

@@ -112,9 +112,15 @@ typedef struct dynem_session_desc {
                                         depth timestamps) after the last one; 0 = 0.5 s; < 0 or
                                         NaN: INVALID_ARGUMENT */
     float up[3];                     /* the world's up direction in the poses' frame (any length
-                                        > 0; 0,0,0 = +Y). The EM and SH are built in the
-                                        gravity-aligned frame: the world turned by the smallest
-                                        rotation taking up to +Y (lighting.world_to_lighting) */
+                                        > 0; 0,0,0 = +Y; not finite or shorter than 1e-30:
+                                        INVALID_ARGUMENT). The EM and SH are built in the
+                                        gravity-aligned frame: the world turned by R =
+                                        dynem_up_rotation(up) (dynem/scene.h; the smallest
+                                        rotation taking up to +Y, −Y: 180° about X). R turns every
+                                        pose pushed, acquirer.origin, set_origin and
+                                        set_object_position; the snapshot's origins come back in
+                                        the world, draw lights in the world. dynem_estimate_up
+                                        (scene.h) finds up when the convention is unknown. */
     dynem_sh_unseen unseen;          /* what lights directions never observed
                                         (dynem_sh_projector_desc.unseen); 0 = default */
 } dynem_session_desc;
@@ -159,11 +165,14 @@ typedef struct dynem_session_lighting {
                                         temporary translation when it was made anew) */
     float lighting_origin[3];        /* world point the lighting is for: the object position of
                                         a temporary translation, else em_origin */
-    float em_origin[3];              /* the EM's origin */
+    float em_origin[3];              /* the EM's origin (world; Rᵀ of the acquirer's aligned one) */
     int translated;                  /* 1 while a temporary translation lights the object */
-    float world_to_lighting[9];      /* row-major rotation: a world direction → the frame of sh,
-                                        engine and the EM (gravity-aligned, +Y up; identity when
-                                        desc.up is +Y) */
+    float world_to_lighting[9];      /* row-major rotation R (desc.up): a world direction → the
+                                        frame of sh, engine and the EM (gravity-aligned, +Y up;
+                                        identity when desc.up is +Y). A world normal n is lit by
+                                        sh at R n; dynem_sh_rotate(bands, world_to_lighting, sh,
+                                        out) (the array read column-major is Rᵀ) gives world-frame
+                                        coefficients, as draw does */
     double coverage;                 /* covered_solid_angle / 4π */
     dynem_sh_unseen unseen;          /* the policy that lit the unseen directions */
     uint64_t checksum;               /* FNV-1a 64 of the bytes before this field, as written by
@@ -221,9 +230,17 @@ DYNEM_API dynem_status dynem_session_set_object_position(dynem_session* s, const
  * file is checked in full first; on any error the session is unchanged). After a load the
  * SH are projected in full and the lighting published (a temporary translation ends), so
  * a session restarted from a file and fed the rest of a recording gives the lighting of
- * one uninterrupted run. */
+ * one uninterrupted run. The file holds the EM and origin in the gravity-aligned frame
+ * of desc.up and records that up (unit, attribute "dynemUp"; a file without it, as
+ * dynem_acquirer_save writes, counts as +Y): load refuses a file whose up differs from the
+ * session's by more than 1e-6 (DYNEM_ERROR_INVALID_ARGUMENT, both ups in the message, the
+ * session unchanged). */
 DYNEM_API dynem_status dynem_session_save(dynem_session* s, const char* path);
 DYNEM_API dynem_status dynem_session_load(dynem_session* s, const char* path);
+/* Any thread. The up (unit, the caller's world) a state file written by dynem_session_save
+ * records, +Y when it records none: to create the session that loads it. Reads the header
+ * only; not a state file: DYNEM_ERROR_FORMAT or _IO, up untouched. */
+DYNEM_API dynem_status dynem_session_state_up(const char* path, float up[3]);
 /* Producer thread. Blocks until the queue is empty and the worker idle. */
 DYNEM_API dynem_status dynem_session_flush(dynem_session* s);
 
@@ -235,20 +252,29 @@ DYNEM_API dynem_status dynem_session_stats_get(const dynem_session* s, dynem_ses
 /* Name of a stage index ("rgbd", …, "envmap", "sh"); NULL out of range. */
 DYNEM_API const char* dynem_session_stage_name(int stage);
 
+/* Any thread. A snapshot's SH turned into the caller's world (desc.up), as
+ * dynem_session_draw gives them to the renderer: world_sh(d) = sh(world_to_lighting · d),
+ * l->bands bands into world_sh (DYNEM_SH_MAX_COEFFS rows suffice); a copy for +Y.
+ * DYNEM_ERROR_INVALID_ARGUMENT for NULL arguments, bands out of range or a
+ * world_to_lighting that is not a rotation (dynem_sh_rotate's check). */
+DYNEM_API dynem_status dynem_session_lighting_world_sh(const dynem_session_lighting* l, float (*world_sh)[3]);
+
 /* Render thread, with the renderer's GL context current (dynem/render.h). Draws the
  * asset lit by the latest published snapshot: frame's lighting fields (sh_bands, sh,
  * shade_bands, correction) are replaced by the snapshot's (its coefficients, shade_bands
  * and correction); everything else — the pinhole camera or the engine's view and
  * projection matrices, the model matrix, viewport, clear, the optional background, the
  * shadow settings — is the caller's. The snapshot is copied first, so pushes and the
- * worker go on while it draws. DYNEM_ERROR_NO_DATA (nothing drawn) before the first
+ * worker go on while it draws. The snapshot's SH are turned into the caller's world first
+ * (desc.up; nothing to do for +Y), so the model matrix is the world's. DYNEM_ERROR_NO_DATA (nothing drawn) before the first
  * accepted frame and after reset; DYNEM_ERROR_INVALID_ARGUMENT for a NULL s, renderer,
  * asset or frame; the rest of frame is checked by dynem_render_asset_draw. */
 DYNEM_API dynem_status dynem_session_draw(const dynem_session* s, dynem_renderer* renderer,
                                           const dynem_render_asset* asset, const dynem_render_frame_desc* frame);
 
 /* Producer thread, in synchronous mode or in worker mode after flush (no work queued):
- * the session's acquirer, for its read-only calls (dynem_acquirer_em, _last_stats,
+ * the session's acquirer (working in the gravity-aligned frame of desc.up: its EM, origin
+ * and poses are R times the world's), for its read-only calls (dynem_acquirer_em, _last_stats,
  * _correction; dynem/acquire.h), e.g. to save the EM (dynem_em_write_exr) or to read the
  * stats of a frame processed before the first lighting was published. Never submit to
  * it, reset or destroy it. NULL when s is NULL. */

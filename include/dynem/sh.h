@@ -40,11 +40,18 @@
  * non-source texel takes the colour of the nearest source in the 4-connected image grid
  * (distance |Δv| + min(|Δu|, W−|Δu|): columns wrap across the seam, rows do not wrap over
  * the poles) when that distance is ≤ fill_radius (default 50 px); ties go to the smallest
- * texel index v*W+u. Texels with no source within the radius are *skipped*: they
- * contribute zero radiance (the coefficients integrate over the covered part of the
- * sphere only, they are NOT renormalised to 4π). `dynem_sh_stats.covered_solid_angle`
- * reports the solid angle that did contribute, so a caller who prefers "mean of the
- * seen part" can scale by 4π / covered_solid_angle.
+ * texel index v*W+u. Texels with no source within the radius are *skipped*: directions
+ * the scan never saw. desc.unseen (dynem_sh_unseen) says what lights them; the default,
+ * LATITUDE, gives each skipped texel the mean colour of the covered (source or filled)
+ * texels of its own EM row — a room's radiance varies far more with elevation (floor,
+ * walls, ceiling) than round the horizon — and a row with none the nearest covered row's.
+ * ZERO leaves them black (the coefficients integrate over the covered part only). The
+ * result is exactly the projection of the EM with every skipped texel painted in its
+ * policy colour. `dynem_sh_stats.covered_solid_angle` reports the solid angle covered by
+ * sources and fill (its share of 4π is the session snapshot's `coverage`), `unseen` the
+ * policy applied. Measured trade-off (docs/SH.md, bench lighting.coverage_sweep): at 40 %
+ * coverage LATITUDE's irradiance error is about a third of ZERO's; at full coverage
+ * every policy is ZERO.
  */
 #ifndef DYNEM_SH_H
 #define DYNEM_SH_H
@@ -76,15 +83,25 @@ typedef struct dynem_sh_projector dynem_sh_projector;
 
 /* What lights the directions no source covers (the skipped texels above): a partly seen
  * room must not go dark where the scan never looked. Chosen by measurement against full
- * ground truth on partly scanned rooms (docs/SH.md, bench lighting.coverage_sweep). */
+ * ground truth on partly scanned rooms (docs/SH.md, bench lighting.coverage_sweep). The
+ * means are over the covered texels, solid-angle weighted; with nothing covered every
+ * policy gives zero. Hemispheres: rows with 2v + 1 ≤ H are the upper one; one never
+ * seen takes the mean of everything seen. */
 typedef enum dynem_sh_unseen {
-    DYNEM_SH_UNSEEN_DEFAULT = 0,    /* the measured choice (docs/SH.md) */
+    DYNEM_SH_UNSEEN_DEFAULT = 0,    /* the measured choice: LATITUDE (docs/SH.md) */
     DYNEM_SH_UNSEEN_ZERO,           /* black: coefficients integrate over the covered part only */
     DYNEM_SH_UNSEEN_SCALE,          /* the seen mean radiance everywhere unseen */
     DYNEM_SH_UNSEEN_HEMISPHERE,     /* the seen mean of the same hemisphere (upper / lower, +Y up) */
     DYNEM_SH_UNSEEN_LATITUDE        /* the seen mean of the same EM row; unseen rows take the
-                                       nearest seen row's */
+                                       nearest seen row's (the two rows' mean when a row
+                                       above and one below are as near) */
 } dynem_sh_unseen;
+
+/* The policy's name for CLIs and files: "default", "zero", "scale", "hemisphere",
+ * "latitude" (NULL when u is none of them); parse: the inverse (DYNEM_ERROR_INVALID_ARGUMENT
+ * for another name, *out unchanged). */
+DYNEM_API const char* dynem_sh_unseen_name(dynem_sh_unseen u);
+DYNEM_API dynem_status dynem_sh_unseen_parse(const char* name, dynem_sh_unseen* out);
 
 typedef struct dynem_sh_projector_desc {
     uint32_t struct_size;   /* 0 or sizeof(dynem_sh_projector_desc) */
@@ -136,7 +153,8 @@ typedef struct dynem_sh_projector_desc {
  *  - no fill (fill_radius < 0): a cell's radiance is the sum of its sources' solid angle ×
  *    colour over the cell's solid angle.
  * So only the colour given to filled texels differs from the exact path (cell-level
- * instead of each texel's nearest source). update() rebuilds the cells of the changed
+ * instead of each texel's nearest source). The unseen policy runs on the cells, a cell's
+ * uncovered fraction counting as unseen (its means: the cells' weighted colours). update() rebuilds the cells of the changed
  * texels and of the texels the coverage reaches anew, and hands the cells whose value
  * changed to an exact incremental projector of the cell grid; its cost follows the number
  * of changed cells, and the fill repair is 4^k times smaller than the exact path's.
@@ -163,6 +181,7 @@ typedef struct dynem_sh_stats {
     uint64_t resyncs;       /* exact re-projections done by update() so far */
     uint64_t touched;       /* last update: texels re-evaluated (level 1: the dirty segments'
                                texels; coarse level: the inner projector's count) */
+    dynem_sh_unseen unseen; /* the policy that lit the skipped texels (never DEFAULT) */
 } dynem_sh_stats;
 
 DYNEM_API dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dynem_sh_projector** out);
@@ -207,8 +226,9 @@ DYNEM_API dynem_status dynem_sh_projector_update(dynem_sh_projector* p, const dy
 DYNEM_API dynem_status dynem_sh_projector_stats(const dynem_sh_projector* p, dynem_sh_stats* out);
 
 /* Reference projection in double by direct per-texel basis evaluation (slow; for tests and
- * the bench's error figures). Same missing-texel rules; fill_radius as in the desc (0 = 50,
- * < 0 = none). coeffs: bands² RGB triples of double. stats may be NULL. */
+ * the bench's error figures). Same missing-texel rules, the default unseen policy (each
+ * skipped texel painted with its colour); fill_radius as in the desc (0 = 50, < 0 =
+ * none). coeffs: bands² RGB triples of double. stats may be NULL. */
 DYNEM_API dynem_status dynem_sh_project_reference(int width, int height, int bands, int fill_radius, const float* rgb,
                                                   const uint8_t* known, double (*coeffs)[3], dynem_sh_stats* stats);
 
