@@ -49,6 +49,7 @@
  *    and depth replaced (the old surface is gone, averaging would keep half of it);
  *  - otherwise skipped. */
 #include "acquire_internal.h"
+#include "vec8.h"
 
 #include <math.h>
 #include <string.h>
@@ -376,18 +377,7 @@ static void draw_triangle(const update_ctx* x, const dynem__rgbd* im, const floa
  * and their weights, affine in the offset p − b: upper w_a = K0·pu + K1·pv,
  * w_c = K2·pu + K3·pv; lower w_d = K4·pu + K5·pv, w_c = K6·pu + K7·pv (w_b = 1 − the
  * others). Refused ("slow"): a box over WINDOW_MAX centres, the seam, the bottom row.
- * GCC vector extensions, since the auto-vectoriser gives up on the candidates: AVX-512VL
- * (32 vector registers) in the x86-64-v4 clone, AVX2 in the v3 one, SSE2 pairs in the
- * default one. */
-typedef float vf8 __attribute__((vector_size(32)));
-typedef int32_t vi8 __attribute__((vector_size(32)));
-typedef uint32_t vu8 __attribute__((vector_size(32)));
-#define WINDOW_MAX 32     /* candidate texel centres a group's window may have */
-#define WINDOW_FALLBACK 4 /* the largest box in a group that would need more */
-#define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
-#define VSEL(m, a, b) ((vf8)(((vi8)(a) & (m)) | ((vi8)(b) & ~(m))))
-#define VMIN(a, b) VSEL((a) < (b), a, b)
-#define VMAX(a, b) VSEL((a) > (b), a, b)
+ * Vector extensions (vec8.h), since the auto-vectoriser gives up on the candidates. */
 
 /* bit j set where lane j is set (lanes all-ones or zero) */
 static inline __attribute__((always_inline)) uint32_t lane_bits(const vi8* mask)

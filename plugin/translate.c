@@ -9,7 +9,8 @@
  * Reprojection, in two passes over row bands (one band per thread):
  *  1. project: each known texel's world point o + depth·d seen from the new origin:
  *     continuous target coordinates (u', v') = (φ'W/2π, θ'H/π) and range r', and per
- *     source row the range of v' (which target rows it reaches); the bad-input checks of
+ *     source row the range of v' (which target rows it reaches) and which of its spans of
+ *     SPAN texels hold a known texel (pass 2 skips the others); the bad-input checks of
  *     the depth ride along (nothing is written to the output before they pass).
  *  2. draw, source row by source row, what lands in the band's target rows:
  *   - triangles: the EM's texel centres are a mesh as the acquisition's RGB-D image is
@@ -46,6 +47,7 @@
 #include "dynem/translate.h"
 
 #include "acquire_internal.h"
+#include "vec8.h"
 
 #include <math.h>
 #include <pthread.h>
@@ -97,6 +99,8 @@ typedef struct job {
     uint32_t* known_in;  /* per source row: known texels */
     uint32_t* known_out; /* per target row: known texels of the result */
     uint32_t* triangle_only; /* per target row: known texels no point landed on */
+    uint8_t* live;       /* pass 1: per source row, per span of SPAN texels: any known */
+    int spans;           /* spans per row */
     unsigned char* band_mem; /* pass 2: per band, band_scratch_bytes(W) */
     int32_t* sched;      /* pass 2: the schedule (build_schedule) */
 } job;
@@ -136,6 +140,32 @@ static inline int any_known(const uint8_t* known, int n)
     for (; i < n; ++i)
         if (known[i]) return 1;
     return 0;
+}
+
+/* A row in spans of SPAN texels, each flagged live when it has a known texel: pass 2
+ * skips the others (no moved texel, so no point and no triangle corner), which are 43 %
+ * of a typical EM's texels at 64 (39 % in empty 256-texel chunks). */
+enum { SPAN = 64 };
+
+static void flag_spans(const uint8_t* known, int W, uint8_t* live)
+{
+    for (int u0 = 0, k = 0; u0 < W; u0 += SPAN, ++k) live[k] = (uint8_t)any_known(known + u0, W - u0 < SPAN ? W - u0 : SPAN);
+}
+
+/* The next run of live spans of a row from texel *u on, clipped to [0, n): [*a, *b);
+ * false when none is left. */
+static int next_live_run(const uint8_t* live, int n, int* u, int* a, int* b)
+{
+    if (*u >= n) return 0;
+    int k = *u / SPAN;
+    const int spans = (n + SPAN - 1) / SPAN;
+    while (k < spans && !live[k]) ++k;
+    if (k >= spans) return 0;
+    *a = k * SPAN > *u ? k * SPAN : *u;
+    while (k < spans && live[k]) ++k;
+    *b = k * SPAN < n ? k * SPAN : n;
+    *u = *b;
+    return 1;
 }
 
 /* The moved texels' v' range of a chunk as the bits of non-negative floats, which order
@@ -201,6 +231,7 @@ static void project_row(const job* j, int v)
     v_range r;
     project_texels(j->W, j->H, j->sth[v], j->cth[v], j->t, j->sphi, j->cphi, j->em->depth + o, j->em->known + o,
                    j->U + o, j->V + o, j->R + o, &j->bad[v], &j->known_in[v], &r);
+    flag_spans(j->em->known + o, j->W, j->live + (size_t)v * j->spans);
     if (r.hi_bits < 0) { /* nothing moved */
         j->vmin[v] = INFINITY, j->vmax[v] = -INFINITY;
         return;
@@ -332,17 +363,6 @@ static int draw_block(const job* j, int y0, int y1, size_t a, size_t b, size_t c
 
 /* ---- the 8-wide block kernel (envmap.c's draw_blocks, for the EM's own mesh) */
 
-/* GCC vector extensions: AVX-512 (32 registers) in the x86-64-v4 clone, AVX2 in the v3
- * one, SSE2 pairs in the default one. */
-typedef float vf8 __attribute__((vector_size(32)));
-typedef int32_t vi8 __attribute__((vector_size(32)));
-typedef uint32_t vu8 __attribute__((vector_size(32)));
-#define WINDOW_MAX 32     /* candidate texel centres a group's window may have */
-#define WINDOW_FALLBACK 4 /* the largest box in a group that would need more */
-#define VLOAD(dst, src) memcpy(&(dst), (src), sizeof(dst))
-#define VSEL(m, a, b) ((vf8)(((vi8)(a) & (m)) | ((vi8)(b) & ~(m))))
-#define VMIN(a, b) VSEL((a) < (b), a, b)
-#define VMAX(a, b) VSEL((a) > (b), a, b)
 
 /* The candidates of 8 blocks: candidate k of block j is texel base[j] + offset[k] when bit
  * 32(j mod 2) + k of inside[j / 2] is set, with colour and range value[k][0..3][j]. */
@@ -389,9 +409,17 @@ static void deinterleave(int n, const float* restrict rgb, float* restrict r, fl
 static const float* const* planar_row(const job* j, band_scratch* s, int v)
 {
     const int slot = v & 1;
-    if (s->planar_row[slot] != v) {
-        deinterleave(j->W, j->em->colour + (size_t)3 * v * j->W, s->planes[slot][0], s->planes[slot][1],
-                     s->planes[slot][2]);
+    if (s->planar_row[slot] != v) { /* live spans converted, the others zero (never a drawn corner) */
+        const uint8_t* live = j->live + (size_t)v * j->spans;
+        const float* rgb = j->em->colour + (size_t)3 * v * j->W;
+        float *const *p = s->planes[slot];
+        int u = 0, a, b, done = 0;
+        while (next_live_run(live, j->W, &u, &a, &b)) {
+            for (int ch = 0; ch < 3; ++ch) memset(p[ch] + done, 0, sizeof(float) * (size_t)(a - done));
+            deinterleave(b - a, rgb + 3 * (size_t)a, p[0] + a, p[1] + a, p[2] + a);
+            done = b;
+        }
+        for (int ch = 0; ch < 3; ++ch) memset(p[ch] + done, 0, sizeof(float) * (size_t)(j->W - done));
         s->planar_row[slot] = v;
     }
     return (const float* const*)s->planes[slot];
@@ -523,7 +551,16 @@ static void draw_row_pair(const job* j, band_scratch* s, int v, int y0, int y1)
 {
     const int W = j->W, n = W - 1;
     const size_t o0 = (size_t)v * W, o1 = o0 + W;
-    block_triangles(n, j->link_rel, j->R + o0, j->R + o1, j->em->depth + o0, j->em->depth + o1, s->tris);
+    /* a block needs its corner c (row v + 1, column u) moved: where row v + 1's span is
+     * not live, no block of the span has a triangle */
+    int u = 0, a, b, done = 0;
+    while (next_live_run(j->live + (size_t)(v + 1) * j->spans, n, &u, &a, &b)) {
+        memset(s->tris + done, 0, sizeof(int32_t) * (size_t)(a - done));
+        block_triangles(b - a, j->link_rel, j->R + o0 + a, j->R + o1 + a, j->em->depth + o0 + a, j->em->depth + o1 + a,
+                        s->tris + a);
+        done = b;
+    }
+    memset(s->tris + done, 0, sizeof(int32_t) * (size_t)(n - done));
     const float* const* P0 = NULL;
     const float* const* P1 = NULL;
     int u0 = 0;
@@ -556,13 +593,32 @@ static inline size_t landing(const job* j, size_t s)
 
 /* The texel each texel of a row lands on (landing(), vectorised). */
 DYNEM__VECTOR_LOOP
-static void landing_texels(int W, int H, const float* restrict U, const float* restrict V, int32_t* restrict t)
+static void landing_texels(int n, int W, int H, const float* restrict U, const float* restrict V, int32_t* restrict t)
 {
-    for (int i = 0; i < W; ++i) {
+    for (int i = 0; i < n; ++i) {
         int u = (int)U[i], v = (int)V[i];
         u = u >= W ? u - W : (u < 0 ? 0 : u);
         v = v >= H ? H - 1 : (v < 0 ? 0 : v);
         t[i] = v * W + u;
+    }
+}
+
+/* Texels [a, b) of a source row (moved range R, colour C, landing texels t) that land in
+ * target texels [lo, hi). */
+static void points_of(const job* j, const float* R, const float* C, const int32_t* landing_scratch, int a, int b,
+                      int64_t lo, int64_t hi)
+{
+    float* depth = j->out->depth;
+    for (int u = a; u < b; ++u) {
+        const float r = R[u];
+        const int32_t t = landing_scratch[u];
+        if (!(r > 0) || t < lo || t >= hi) continue;
+        j->out->known[t] = 2; /* a point landed here (gap_filled counts the others) */
+        const float p = depth[t];
+        if (p == INFINITY || r < p - (j->link_rel * r + LINK_ABSOLUTE)) {
+            float* dst = j->out->colour + 3 * (size_t)t;
+            depth[t] = r, dst[0] = C[3 * u], dst[1] = C[3 * u + 1], dst[2] = C[3 * u + 2];
+        }
     }
 }
 
@@ -573,18 +629,11 @@ static void draw_points(const job* j, int32_t* landing_scratch, int v, int y0, i
     const int64_t lo = (int64_t)y0 * j->W, hi = (int64_t)y1 * j->W;
     const float* R = j->R + o;
     const float* C = j->em->colour + 3 * o;
-    float* depth = j->out->depth;
-    landing_texels(j->W, j->H, j->U + o, j->V + o, landing_scratch);
-    for (int u = 0; u < j->W; ++u) {
-        const float r = R[u];
-        const int32_t t = landing_scratch[u];
-        if (!(r > 0) || t < lo || t >= hi) continue;
-        j->out->known[t] = 2; /* a point landed here (gap_filled counts the others) */
-        const float p = depth[t];
-        if (p == INFINITY || r < p - (j->link_rel * r + LINK_ABSOLUTE)) {
-            float* dst = j->out->colour + 3 * (size_t)t;
-            depth[t] = r, dst[0] = C[3 * u], dst[1] = C[3 * u + 1], dst[2] = C[3 * u + 2];
-        }
+    const uint8_t* live = j->live + (size_t)v * j->spans;
+    int u0 = 0, a, b;
+    while (next_live_run(live, j->W, &u0, &a, &b)) {
+        landing_texels(b - a, j->W, j->H, j->U + o + a, j->V + o + a, landing_scratch + a);
+        points_of(j, R, C, landing_scratch, a, b, lo, hi);
     }
 }
 
@@ -704,9 +753,24 @@ static inline const int32_t* listed(const job* j, int k, int s, int* n)
     return entry + start[s];
 }
 
+/* Source row v's projection, depth and colour towards the cache, a step before the
+ * row pair that reads them: one new row per step comes from memory, and the kernel's
+ * loads otherwise wait for it. */
+static void prefetch_row(const job* j, int v)
+{
+    if (v >= j->H) return;
+    const size_t o = (size_t)v * j->W;
+    const char* p[5] = {(const char*)(j->U + o), (const char*)(j->V + o), (const char*)(j->R + o),
+                        (const char*)(j->em->depth + o), (const char*)(j->em->colour + 3 * o)};
+    const size_t n[5] = {4 * (size_t)j->W, 4 * (size_t)j->W, 4 * (size_t)j->W, 4 * (size_t)j->W, 12 * (size_t)j->W};
+    for (int k = 0; k < 5; ++k)
+        for (size_t b = 0; b < n[k]; b += 64) __builtin_prefetch(p[k] + b, 0, 2);
+}
+
 static void reproject_band(const job* j, band_scratch* sc, int y0, int y1)
 {
     for (int s = 0; s < j->H; ++s) {
+        if (pair_reaches(j, s < j->H - 1 ? s : s - 1, y0, y1)) prefetch_row(j, s + 1);
         int n;
         const int32_t* e = listed(j, LIST_CLEAR, s, &n);
         for (int i = 0; i < n; ++i)
@@ -982,8 +1046,10 @@ static dynem_status translate_run(job* j, int threads, dynem_translate_stats* st
     j->band_mem = reproject ? aligned_alloc(64, band_scratch_bytes(W) * (size_t)threads) : NULL;
     uint32_t* rows = calloc(4 * (size_t)H, sizeof(uint32_t));
     j->sched = reproject ? malloc(sizeof(int32_t) * schedule_ints(H)) : NULL;
+    j->spans = (W + SPAN - 1) / SPAN;
+    j->live = reproject ? malloc((size_t)j->spans * H) : NULL;
     dynem_status st = DYNEM_OK;
-    if (!dirs || !rows || (reproject && (!scratch || !j->band_mem || !j->sched))) {
+    if (!dirs || !rows || (reproject && (!scratch || !j->band_mem || !j->sched || !j->live))) {
         st = dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "dynem_em_translate: out of memory");
         goto done;
     }
@@ -1007,7 +1073,7 @@ static dynem_status translate_run(job* j, int threads, dynem_translate_stats* st
     memcpy(j->out->origin, j->new_origin, sizeof j->out->origin);
     if (stats) fill_stats(j, stats);
 done:
-    free(dirs), free(scratch), free(rows), free(j->band_mem), free(j->sched);
+    free(dirs), free(scratch), free(rows), free(j->band_mem), free(j->sched), free(j->live);
     return st;
 }
 
