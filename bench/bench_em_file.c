@@ -94,9 +94,9 @@ typedef struct floor_parts {
 /* The bytes of a saved file (buf) written to a temporary in dir with 4 MB pwrites, fsync,
  * renamed over dir/floor.bin (which exists after the first call, as a state file does
  * when it is saved again), the directory fsynced: what any atomic save of these bytes
- * costs on this disk. As dynem_acquirer_save, the replaced file is held open across the
- * rename and its blocks freed by the last close after it (timed apart: the library does
- * it on a detached thread). False on an I/O error. */
+ * costs on this disk. The replaced file is held open across the rename so that freeing
+ * its blocks, which dynem_acquirer_save's rename() does, is timed apart (the last close).
+ * False on an I/O error. */
 static int disk_floor(const char* dir, const uint8_t* buf, size_t n, floor_parts* out)
 {
     char tmp[320], dst[320];
@@ -414,8 +414,7 @@ static void write_table(const codec* c, int n, long save_bytes, double save_ms, 
                "starts after every 4 MB with sync_file_range; medians of %d, alternating with "
                "dynem_acquirer_save, which took %.1f ms in those runs): %.1f ms = write %.1f + fsync %.1f + rename "
                "%.1f + directory fsync %.1f; then the last close of the replaced file, which frees its blocks, "
-               "%.1f ms (inside rename() if the file is not held open; the library closes it on a detached "
-               "thread). A save adds the packing of the rows (colour planes, known → A) and OpenEXRCore's chunk "
+               "%.1f ms (timed apart by holding it open; in dynem_acquirer_save its rename() does it). A save adds the packing of the rows (colour planes, known → A) and OpenEXRCore's chunk "
                "table to the floor's work, and takes time off its fsync by writing back while it packs.\n",
             CODEC_REPS, save_alt_ms, fl->total_ms, fl->write_ms, fl->fsync_ms, fl->rename_ms, fl->dirsync_ms,
             fl->release_ms);

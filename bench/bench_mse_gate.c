@@ -43,17 +43,6 @@ typedef struct gate_counts {
     int bad[DYNEM__BAD_COUNT], bad_rejected[DYNEM__BAD_COUNT];
 } gate_counts;
 
-static int feed(dynem_acquirer* a, dynem__gate_seq* q, int i, dynem__bad_kind kind, dynem_frame_stats* st)
-{
-    dynem_colour_frame c;
-    dynem_depth_frame d;
-    *st = (dynem_frame_stats){.struct_size = sizeof *st};
-    if (dynem__gate_seq_frame(q, i, kind, &c, &d) || dynem_acquirer_submit_colour(a, &c) ||
-        dynem_acquirer_submit_depth(a, &d))
-        return -1;
-    return dynem_acquirer_last_stats(a, st);
-}
-
 /* One origin, one gate: the good run and every bad twin. -1 on failure. */
 static int run_origin(dynem_context* ctx, dynem__gate_seq* q, const float origin[3], dynem_mse_gate gate,
                       gate_counts* n)
@@ -68,10 +57,12 @@ static int run_origin(dynem_context* ctx, dynem__gate_seq* q, const float origin
         dynem_em_view em;
         for (int k = 1; i > 0 && !rc && k < DYNEM__BAD_COUNT; ++k) {
             dynem_acquirer_reset(twin); /* an empty colour ring: the bad frame pairs with its own colour */
-            if (dynem_acquirer_em(a, &em) || dynem_acquirer_set_em(twin, &em) || feed(twin, q, i, k, &st)) rc = -1;
+            if (dynem_acquirer_em(a, &em) || dynem_acquirer_set_em(twin, &em) ||
+                dynem__gate_seq_feed(twin, q, i, k, &st))
+                rc = -1;
             n->bad[k]++, n->bad_rejected[k] += !st.accepted;
         }
-        if (!rc && feed(a, q, i, DYNEM__BAD_NONE, &st)) rc = -1;
+        if (!rc && dynem__gate_seq_feed(a, q, i, DYNEM__BAD_NONE, &st)) rc = -1;
         n->good++, n->good_accepted += st.accepted;
     }
     dynem_acquirer_destroy(a);

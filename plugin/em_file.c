@@ -58,6 +58,17 @@ static dynem_status exr_fail(dynem_context* ctx, const char* fn, const char* pat
                        exr_message[0] ? exr_message : exr_get_error_code_as_string(rv));
 }
 
+/* An OpenEXRCore read context on path, its errors collected for exr_fail. */
+static dynem_status open_for_read(dynem_context* ctx, const char* fn, const char* path, exr_context_t* f)
+{
+    exr_message[0] = 0;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_error;
+    *f = NULL;
+    exr_result_t rv = exr_start_read(f, path, &init);
+    return rv ? exr_fail(ctx, fn, path, rv) : DYNEM_OK;
+}
+
 /* ---------------------------------------------------------------- writing */
 
 /* The state file's temporary: OpenEXRCore's writes gathered into runs of SINK_BYTES, each
@@ -330,12 +341,10 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
 {
     const char* fn = "dynem_em_read_exr";
     if (!path || !width || !height) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
-    exr_message[0] = 0;
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.error_handler_fn = on_exr_error;
-    exr_context_t f = NULL;
-    exr_result_t rv = exr_start_read(&f, path, &init);
-    if (rv) return exr_fail(ctx, fn, path, rv);
+    exr_context_t f;
+    dynem_status opened = open_for_read(ctx, fn, path, &f);
+    if (opened != DYNEM_OK) return opened;
+    exr_result_t rv;
     exr_attr_box2i_t dw;
     exr_storage_t storage;
     const exr_attr_chlist_t* chl = NULL;
@@ -659,12 +668,10 @@ static dynem_status check_texels(const load_ctx* l, state_file* s)
 /* Reads and checks the whole file for an EM of W×H into s (freed by the caller). */
 static dynem_status read_state(const load_ctx* l, int W, int H, state_file* s)
 {
-    exr_message[0] = 0;
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.error_handler_fn = on_exr_error;
-    exr_context_t f = NULL;
-    exr_result_t rv = exr_start_read(&f, l->path, &init);
-    if (rv) return exr_fail(l->ctx, LOAD_FN, l->path, rv);
+    exr_context_t f;
+    dynem_status opened = open_for_read(l->ctx, LOAD_FN, l->path, &f);
+    if (opened != DYNEM_OK) return opened;
+    exr_result_t rv;
     dynem_status st = check_header(l, f, W, H, s);
     int32_t lpc = 1;
     if (st == DYNEM_OK && exr_get_scanlines_per_chunk(f, 0, &lpc)) st = load_fail(l, "compression", "no chunk size");
@@ -738,12 +745,9 @@ dynem_status dynem__state_file_up(dynem_context* ctx, const char* path, float up
 {
     const char* fn = "dynem_session_state_up";
     if (!path || !up) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
-    exr_message[0] = 0;
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.error_handler_fn = on_exr_error;
-    exr_context_t f = NULL;
-    exr_result_t rv = exr_start_read(&f, path, &init);
-    if (rv) return exr_fail(ctx, fn, path, rv);
+    exr_context_t f;
+    dynem_status opened = open_for_read(ctx, fn, path, &f);
+    if (opened != DYNEM_OK) return opened;
     load_ctx l = {ctx, path};
     float u[3];
     int32_t version;

@@ -159,17 +159,6 @@ static void test_desc_rules(void **state)
 
 /* ---------------------------------------------------------------- sequences */
 
-static int feed(dynem_acquirer* a, dynem__gate_seq* q, int i, dynem__bad_kind kind, dynem_frame_stats* st)
-{
-    dynem_colour_frame c;
-    dynem_depth_frame d;
-    *st = (dynem_frame_stats){.struct_size = sizeof *st};
-    if (dynem__gate_seq_frame(q, i, kind, &c, &d) || dynem_acquirer_submit_colour(a, &c) ||
-        dynem_acquirer_submit_depth(a, &d))
-        return -1;
-    return dynem_acquirer_last_stats(a, st);
-}
-
 static dynem_acquirer* make(dynem_context* ctx, const dynem__gate_seq* q, const float origin[3], dynem_mse_gate gate,
                             float threshold)
 {
@@ -199,10 +188,10 @@ static void run(dynem_acquirer* a, dynem_acquirer* twin, dynem__gate_seq* q, int
             dynem_acquirer_reset(twin);
             assert_int_equal(dynem_acquirer_em(a, &em), DYNEM_OK);
             assert_int_equal(dynem_acquirer_set_em(twin, &em), DYNEM_OK);
-            assert_int_equal(feed(twin, q, i, k, &st), DYNEM_OK);
+            assert_int_equal(dynem__gate_seq_feed(twin, q, i, k, &st), DYNEM_OK);
             r->bad[k]++, r->rejected[k] += !st.accepted;
         }
-        assert_int_equal(feed(a, q, i, DYNEM__BAD_NONE, &st), DYNEM_OK);
+        assert_int_equal(dynem__gate_seq_feed(a, q, i, DYNEM__BAD_NONE, &st), DYNEM_OK);
         r->good++, r->good_accepted += st.accepted;
     }
 }
@@ -245,8 +234,8 @@ static void test_absolute_unchanged(void **state)
     for (int i = 0; i < q.frames; ++i) {
         dynem_frame_stats sa, sb;
         const dynem__bad_kind kind = i % 3 == 2 ? DYNEM__BAD_POSE_20 : DYNEM__BAD_NONE;
-        assert_int_equal(feed(a, &q, i, kind, &sa), DYNEM_OK);
-        assert_int_equal(feed(b, &q, i, kind, &sb), DYNEM_OK);
+        assert_int_equal(dynem__gate_seq_feed(a, &q, i, kind, &sa), DYNEM_OK);
+        assert_int_equal(dynem__gate_seq_feed(b, &q, i, kind, &sb), DYNEM_OK);
         assert_int_equal(sa.accepted, sb.accepted);
         assert_true(sa.mse == sb.mse && sa.pairs == sb.pairs);
         if (sa.mse >= 0) assert_int_equal(sa.accepted, sa.mse <= threshold);

@@ -180,3 +180,14 @@ int dynem__gate_seq_frame(dynem__gate_seq* q, int i, dynem__bad_kind kind, dynem
     }
     return 0;
 }
+
+int dynem__gate_seq_feed(dynem_acquirer* a, dynem__gate_seq* q, int i, dynem__bad_kind kind, dynem_frame_stats* st)
+{
+    dynem_colour_frame c;
+    dynem_depth_frame d;
+    *st = (dynem_frame_stats){.struct_size = sizeof *st};
+    if (dynem__gate_seq_frame(q, i, kind, &c, &d) || dynem_acquirer_submit_colour(a, &c) ||
+        dynem_acquirer_submit_depth(a, &d))
+        return -1;
+    return dynem_acquirer_last_stats(a, st);
+}

@@ -69,6 +69,9 @@ int dynem__gate_seq_scenes(dynem__gate_seq* q, const char* dir, int first, int f
 /* Frame i, good or with the injected fault. 0, or -1 on failure. */
 int dynem__gate_seq_frame(dynem__gate_seq* q, int i, dynem__bad_kind kind, dynem_colour_frame* c,
                           dynem_depth_frame* d);
+/* Frame i (good or with the fault) submitted to an acquirer, colour then depth; its stats
+ * in *st. 0 (DYNEM_OK), or nonzero when the frame could not be made or was refused. */
+int dynem__gate_seq_feed(dynem_acquirer* a, dynem__gate_seq* q, int i, dynem__bad_kind kind, dynem_frame_stats* st);
 void dynem__gate_seq_free(dynem__gate_seq* q);
 
 /* pose · [R | t]: R a rotation by angle (radians) about a unit axis, t a shift of
