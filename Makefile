@@ -2,7 +2,7 @@
 JOBS ?= $(shell nproc)
 BUILD_TYPE ?= RelWithDebInfo
 
-.PHONY: all deps build build-asan build-tsan build-runtime test test-release test-asan test-tsan test-runtime demo bench clean
+.PHONY: all deps build build-asan build-clang build-tsan build-runtime test test-release test-asan test-clang test-tsan test-runtime demo bench clean
 
 all: build
 
@@ -20,6 +20,16 @@ build-asan: deps
 test-release: build
 	@echo "== tests (release tree: build/) =="
 	@ctest --test-dir build --output-on-failure --no-tests=error -j $(JOBS)
+
+# clang tree (Debian's clang-14, the compiler family of the Android NDK and Xcode): the
+# same release build and the whole suite, so neither compiler's build can rot unseen.
+build-clang: deps
+	@CC=clang-14 CXX=clang++-14 cmake -S . -B build-clang -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+	@cmake --build build-clang -j $(JOBS) -- --no-print-directory -s
+
+test-clang: build-clang
+	@echo "== tests (clang-14 release tree: build-clang/) =="
+	@ctest --test-dir build-clang --output-on-failure --no-tests=error -j $(JOBS)
 
 test-asan: build-asan
 	@echo "== tests (ASan+UBSan tree: build-asan/) =="
@@ -51,7 +61,7 @@ test-runtime: build-runtime
 	@scripts/check-runtime-lib build-runtime
 
 # Every tree must pass; ctest's summary line of the last ctest tree precedes the runtime check.
-test: test-release test-asan test-tsan test-runtime
+test: test-release test-clang test-asan test-tsan test-runtime
 
 demo: build
 	@scripts/demo

@@ -259,7 +259,7 @@ static void rgba_offsets(int n, const float* restrict cu, const float* restrict 
         const int in = cell[i] >= 0;
         const float u = in ? cu[i] : 0, v = in ? cv[i] : 0; /* no cast of an out-of-range float */
         const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-        offset[i] = in & (x < iw) & (y < ih) ? y * stride + 4 * x : -1;
+        offset[i] = (in & (x < iw) & (y < ih)) ? y * stride + 4 * x : -1;
         flags[i] = (uint8_t)((depth[i] > 0) * DYNEM__PX_DEPTH);
     }
 }
@@ -276,7 +276,7 @@ static void rgba_sample_offsets(int n, const float* restrict cu, const float* re
         const int in = (u >= -0.5f) & (v >= -0.5f) & (u < umax) & (v < vmax); /* NaN fails */
         u = in ? u : 0, v = in ? v : 0; /* no cast of an out-of-range float */
         const int x = (int)(u + 0.5f), y = (int)(v + 0.5f);
-        offset[i] = in & (x < iw) & (y < ih) ? y * stride + 4 * x : -1;
+        offset[i] = (in & (x < iw) & (y < ih)) ? y * stride + 4 * x : -1;
     }
 }
 

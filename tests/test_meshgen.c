@@ -21,7 +21,8 @@ static void test_unknown_kind_is_refused_with_a_message(void** state)
     (void)state;
     char logged[256] = "";
     dynem_context* ctx = NULL;
-    assert_int_equal(dynem_context_create(&(dynem_context_desc){.logger = {keep_last_error, logged}}, &ctx), DYNEM_OK);
+    dynem_context_desc cd = {.logger = {.func = keep_last_error, .user_data = logged}};
+    assert_int_equal(dynem_context_create(&cd, &ctx), DYNEM_OK);
     dynem_asset* a = NULL;
     assert_int_equal(dynem__meshgen(ctx, "teapot", 0, &a), DYNEM_ERROR_INVALID_ARGUMENT);
     assert_null(a);
