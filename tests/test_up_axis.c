@@ -89,6 +89,22 @@ static void mul_t(const double q[9], const double v[3], double out[3])
     for (int k = 0; k < 3; ++k) out[k] = q[k] * v[0] + q[3 + k] * v[1] + q[6 + k] * v[2];
 }
 
+/* A random world turn q, the world's up in it (upf = q·(0,1,0)), R = dynem_up_rotation(upf)
+ * and A = R·q: the turn about +Y that the gravity-aligned frame keeps. */
+static void turned_world(uint32_t* seed, double q[9], float upf[3], double R[9], double A[9])
+{
+    double y[3] = {0, 1, 0}, up[3];
+    random_rotation(seed, q);
+    mul(q, y, up);
+    float Rf[9];
+    for (int k = 0; k < 3; ++k) upf[k] = (float)up[k];
+    assert_int_equal(dynem_up_rotation(upf, Rf), DYNEM_OK);
+    for (int i = 0; i < 9; ++i) R[i] = Rf[i], A[i] = 0;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+            for (int k = 0; k < 3; ++k) A[3 * i + j] += R[3 * i + k] * q[3 * k + j];
+}
+
 static void turn_pose(const double q[9], float pose[16])
 {
     for (int c = 0; c < 4; ++c) {
@@ -329,15 +345,9 @@ static void test_synth_turned_matches(void** state)
     dominant_dir(&ref, dref);
     uint32_t seed = 2024;
     for (int t = 0; t < 3; ++t) {
-        double q[9], R[9], A[9] = {0}, y[3] = {0, 1, 0}, up[3];
-        random_rotation(&seed, q);
-        mul(q, y, up);
-        float Rf[9], upf[3] = {(float)up[0], (float)up[1], (float)up[2]};
-        assert_int_equal(dynem_up_rotation(upf, Rf), DYNEM_OK);
-        for (int i = 0; i < 9; ++i) R[i] = Rf[i];
-        for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j)
-                for (int k = 0; k < 3; ++k) A[3 * i + j] += R[3 * i + k] * q[3 * k + j];
+        double q[9], R[9], A[9];
+        float upf[3];
+        turned_world(&seed, q, upf, R, A);
         run_result got, aligned;
         run_synth(q, 1, &got);
         run_synth(A, 0, &aligned);
@@ -405,15 +415,9 @@ static void test_synth_turned_origin_and_object(void** state)
     const char* names[3] = {"set_origin", "object, temporary", "object, permanent"};
     uint32_t seed = 77;
     for (int t = 0; t < 2; ++t) {
-        double q[9], R[9], A[9] = {0}, y[3] = {0, 1, 0}, up[3];
-        random_rotation(&seed, q);
-        mul(q, y, up);
-        float Rf[9], upf[3] = {(float)up[0], (float)up[1], (float)up[2]};
-        assert_int_equal(dynem_up_rotation(upf, Rf), DYNEM_OK);
-        for (int i = 0; i < 9; ++i) R[i] = Rf[i];
-        for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j)
-                for (int k = 0; k < 3; ++k) A[3 * i + j] += R[3 * i + k] * q[3 * k + j];
+        double q[9], R[9], A[9];
+        float upf[3];
+        turned_world(&seed, q, upf, R, A);
         for (int w = 0; w < 3; ++w) {
             run_result ref, got, aligned;
             run_synth_midway(NULL, 0, whats[w], at, &ref);
