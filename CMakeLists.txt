@@ -41,12 +41,29 @@ if(DYNEM_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
   add_link_options(-fsanitize=thread)
 endif()
+# libFuzzer tree (make fuzz, clang only): everything instrumented for coverage, ASan and
+# UBSan; the fuzz targets of cmake/parts/fuzz.cmake then link libFuzzer's main.
+option(DYNEM_FUZZ "Build the fuzz targets with libFuzzer + ASan + UBSan (clang)" OFF)
+if(DYNEM_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DYNEM_FUZZ=ON needs clang (CC=clang-14 CXX=clang++-14)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined,float-cast-overflow
+                      -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined,float-cast-overflow)
+endif()
 # OFF = the runtime library an app ships: acquisition, SH, renderer, glTF import (Draco
 # decode) and session, without Embree, the glTF writer or the Draco encoder; the bake
 # entry points of dynem/bake.h return DYNEM_ERROR_UNSUPPORTED (plugin/bake_stubs.c).
 # Only the library, its install rules and the test-support library are defined then:
 # the CLI, the bench and the tests need the baker (make test-runtime checks this build).
-option(DYNEM_WITH_BAKE "Build the offline baker (Embree transfer, glTF writer, Draco encoder)" ON)
+# Platform defaults (cmake/platform.cmake, docs/PLATFORMS.md): bake OFF on Android and iOS,
+# static on iOS (Unity's DllImport("__Internal")).
+include(${CMAKE_SOURCE_DIR}/cmake/platform.cmake)
+dynem_platform_defaults()
+option(DYNEM_WITH_BAKE "Build the offline baker (Embree transfer, glTF writer, Draco encoder)" ${DYNEM_DEFAULT_WITH_BAKE})
+# OFF = libdynem.a with the same public ABI (tests/test_static_build.sh, make test-static).
+option(BUILD_SHARED_LIBS "Build libdynem as a shared library (OFF: a static libdynem.a)" ${DYNEM_DEFAULT_SHARED_LIBS})
 
 include(GNUInstallDirs)
 find_package(PkgConfig REQUIRED)
@@ -94,11 +111,14 @@ target_include_directories(dynem_objects
 # stb are headers only; OpenEXRCore reads/writes EXR (em_file.c, image_io.c); Draco
 # decodes in the importer (and encodes in the writer); Threads for the session worker
 # and the bake. No libpng: the library writes no PNG (tools/png_io.c does).
-target_link_libraries(dynem_objects PRIVATE
-  PkgConfig::CGLM OpenEXR::OpenEXRCore draco::draco nlohmann_json::nlohmann_json Threads::Threads m)
+# DYNEM_LINKED_LIBRARIES: those with code to link (a static libdynem.a carries them as its
+# link-only interface; dynemConfig.cmake finds them, dynem.pc lists them in Libs.private).
+set(DYNEM_LINKED_LIBRARIES OpenEXR::OpenEXRCore draco::draco Threads::Threads m)
 if(DYNEM_WITH_BAKE)
-  target_link_libraries(dynem_objects PRIVATE embree)
+  list(APPEND DYNEM_LINKED_LIBRARIES embree)
 endif()
+target_link_libraries(dynem_objects PRIVATE
+  PkgConfig::CGLM nlohmann_json::nlohmann_json ${DYNEM_LINKED_LIBRARIES})
 target_compile_definitions(dynem_objects PRIVATE DYNEM_BUILDING_LIBRARY=1)
 # Per-stage compile options of the library's own sources (cmake/library/*.cmake), in
 # every build, the runtime one included.
@@ -107,19 +127,30 @@ foreach(part ${DYNEM_LIBRARY_PARTS})
   include(${part})
 endforeach()
 
-add_library(dynem SHARED $<TARGET_OBJECTS:dynem_objects>)
-target_link_libraries(dynem PRIVATE dynem_objects)
+if(BUILD_SHARED_LIBS)
+  add_library(dynem SHARED $<TARGET_OBJECTS:dynem_objects>)
+  target_link_libraries(dynem PRIVATE dynem_objects)
+else()
+  # The same objects, Unity entry points included; no link to dynem_objects (it is not
+  # installed): the dependencies go into the exported interface instead. C++ inside
+  # (tinygltf, Draco): consumers link with the C++ runtime.
+  add_library(dynem STATIC $<TARGET_OBJECTS:dynem_objects>)
+  target_link_libraries(dynem PRIVATE ${DYNEM_LINKED_LIBRARIES})
+  set_target_properties(dynem PROPERTIES LINKER_LANGUAGE CXX)
+endif()
 target_include_directories(dynem INTERFACE
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 set_target_properties(dynem PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
   LINK_DEPENDS ${CMAKE_SOURCE_DIR}/plugin/dynem.map)
 # --as-needed: NEEDED lists only what the objects use, on any toolchain (Debian's GCC
 # drops its implicit --as-needed under -fsanitize).
-target_link_options(dynem PRIVATE -Wl,--version-script=${CMAKE_SOURCE_DIR}/plugin/dynem.map -Wl,--no-undefined
-  -Wl,--as-needed)
+if(BUILD_SHARED_LIBS)
+  target_link_options(dynem PRIVATE -Wl,--version-script=${CMAKE_SOURCE_DIR}/plugin/dynem.map -Wl,--no-undefined
+    -Wl,--as-needed)
+endif()
 
 # Static twin: the tests link the same objects, internals included (the CLI and the
-# bench link libdynem.so).
+# bench link dynem: libdynem.so, or libdynem.a in a BUILD_SHARED_LIBS=OFF tree).
 add_library(dynem_static STATIC $<TARGET_OBJECTS:dynem_objects>)
 target_link_libraries(dynem_static PUBLIC dynem_objects)
 
@@ -138,16 +169,28 @@ target_include_directories(dynem_testsupport PRIVATE ${STB_INCLUDE_DIR}) # scene
 # --- install -------------------------------------------------------------------
 install(TARGETS dynem EXPORT dynemTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY include/dynem DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT dynemTargets NAMESPACE dynem:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
 include(CMakePackageConfigHelpers)
+set(DYNEM_STATIC ON) # for dynemConfig.cmake: find the dependencies of libdynem.a
+if(BUILD_SHARED_LIBS)
+  set(DYNEM_STATIC OFF)
+endif()
 configure_package_config_file(cmake/dynemConfig.cmake.in ${CMAKE_BINARY_DIR}/dynemConfig.cmake
   INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
 write_basic_package_version_file(${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
   COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_BINARY_DIR}/dynemConfig.cmake ${CMAKE_BINARY_DIR}/dynemConfigVersion.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/dynem)
+# Libs.private: what `pkg-config --static --libs dynem` adds for libdynem.a (the C++
+# runtime too: tinygltf and Draco are C++).
+set(DYNEM_PC_LIBS_PRIVATE "-lOpenEXRCore -ldraco")
+if(DYNEM_WITH_BAKE)
+  string(APPEND DYNEM_PC_LIBS_PRIVATE " -lembree3")
+endif()
+string(APPEND DYNEM_PC_LIBS_PRIVATE " -lstdc++ -lm -pthread")
 configure_file(cmake/dynem.pc.in ${CMAKE_BINARY_DIR}/dynem.pc @ONLY)
 install(FILES ${CMAKE_BINARY_DIR}/dynem.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
@@ -158,8 +201,7 @@ if(NOT DYNEM_WITH_BAKE)
 endif()
 # What only the CLI and the tests use: GL stacks for headless rendering, PNG files,
 # JSON, the test framework.
-pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
-pkg_check_modules(GLES REQUIRED IMPORTED_TARGET glesv2)
+dynem_platform_gl() # dynem_platform::egl, ::gles (Linux: PkgConfig::EGL, ::GLES too)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
@@ -179,7 +221,7 @@ set(DYNEM_TOOL_LIBRARIES dynem_testsupport dynem PkgConfig::CJSON PkgConfig::PNG
 add_executable(dynem_cli ${DYNEM_TOOL_SOURCES})
 set_target_properties(dynem_cli PROPERTIES OUTPUT_NAME dynem)
 target_include_directories(dynem_cli PRIVATE ${CMAKE_SOURCE_DIR}/tools ${CMAKE_SOURCE_DIR}/bench)
-target_link_libraries(dynem_cli PRIVATE ${DYNEM_TOOL_LIBRARIES} PkgConfig::EGL PkgConfig::GLES)
+target_link_libraries(dynem_cli PRIVATE ${DYNEM_TOOL_LIBRARIES} dynem_platform::egl dynem_platform::gles)
 target_compile_definitions(dynem_cli PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
   DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
@@ -209,12 +251,27 @@ set(DYNEM_TEST_ENV
   "LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
   "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
   "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:suppressions=${CMAKE_SOURCE_DIR}/tests/tsan.supp")
+# test_cross_arch compares a cross build's EM, SH and transfer with the x86-64 GCC
+# release tree's (build/, which writes the reference when it runs the same test). Not by
+# default in the native trees: a build whose acquisition does not fuse multiply-adds
+# (the sanitizer trees run the baseline, not the FMA clones) differs by ~1e-4 (docs/ARM64.md).
+set(DYNEM_CROSS_ARCH_REF_FILE "" CACHE FILEPATH
+  "test_cross_arch's reference results (empty: build/cross_arch.txt in a cross build, none otherwise)")
+set(cross_arch_ref "${DYNEM_CROSS_ARCH_REF_FILE}")
+if(NOT cross_arch_ref AND CMAKE_CROSSCOMPILING)
+  set(cross_arch_ref "${CMAKE_SOURCE_DIR}/build/cross_arch.txt")
+endif()
+list(APPEND DYNEM_TEST_ENV "DYNEM_CROSS_ARCH_REF=${cross_arch_ref}")
+if(CMAKE_CROSSCOMPILING AND CMAKE_CROSSCOMPILING_EMULATOR)
+  include(${CMAKE_SOURCE_DIR}/cmake/toolchains/cross-test-env.cmake) # tests run emulated
+endif()
 file(GLOB DYNEM_C_TESTS CONFIGURE_DEPENDS tests/test_*.c tests/test_*.cpp)
 foreach(src ${DYNEM_C_TESTS})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/plugin ${CMAKE_SOURCE_DIR}/tests)
   target_link_libraries(${name} PRIVATE dynem_testsupport dynem_static PkgConfig::CMOCKA PkgConfig::CJSON)
+  target_compile_options(${name} PRIVATE ${DYNEM_TEST_COMPILE_OPTIONS}) # a toolchain's (cmake/toolchains/)
   target_compile_definitions(${name} PRIVATE DYNEM_DATA_DIR="${DYNEM_DATA_DIR}"
     DYNEM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DYNEM_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
   add_test(NAME ${name} COMMAND ${name})
@@ -231,3 +288,9 @@ foreach(src ${DYNEM_SH_TESTS})
   add_test(NAME ${name} COMMAND bash ${src})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "${DYNEM_TEST_ENV}" SKIP_RETURN_CODE 77)
 endforeach()
+# Their subject is libdynem.so (its exports, dlopen from Unity and Mono, the installed
+# shared library): not run in a static tree, where tests/test_static_build.sh checks
+# libdynem.a's exports, install and statically linked hosts instead.
+if(NOT BUILD_SHARED_LIBS)
+  set_tests_properties(test_exports test_install test_unity_plugin test_csharp_binding PROPERTIES DISABLED TRUE)
+endif()

@@ -171,8 +171,9 @@ static dynem_status resolve_desc(dynem_context* ctx, const dynem_acquirer_desc* 
         bad = "max_colour_dt and max_pose_jump must be finite and > 0";
     else if (d->colour_buffer < 1 || d->colour_buffer > MAX_COLOUR_SLOTS)
         bad = "colour_buffer must be in [1, 16]";
-    else if (!isfinite(d->origin[0]) || !isfinite(d->origin[1]) || !isfinite(d->origin[2]))
-        bad = "origin must be finite";
+    else if (!(fabsf(d->origin[0]) <= DYNEM_MAX_ORIGIN && fabsf(d->origin[1]) <= DYNEM_MAX_ORIGIN &&
+               fabsf(d->origin[2]) <= DYNEM_MAX_ORIGIN))
+        bad = "origin must be finite, each |component| <= DYNEM_MAX_ORIGIN (1e6 m)";
     if (bad) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "dynem_acquirer_create: %s", bad);
     return DYNEM_OK;
 }

@@ -11,22 +11,12 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-/* For the branch-free per-pixel loops (vectorised; cmake/parts/acquire.cmake gives
- * these files -fno-math-errno -fno-trapping-math -ffp-contract=fast): O3, and on x86-64
- * AVX-512 and AVX2 clones picked at load time (as the SH kernels, which have AVX2 only;
- * not under ASan or TSan, whose instrumentation and ifuncs do not mix). The AVX-512 clone
- * gives the triangle kernel 32 vector registers (docs/ACQUISITION.md has the timings),
- * and wider loops elsewhere. A build for AVX2 or
- * more (-march=native, -march=x86-64-v3) takes its own target instead: clones below the
- * build's target are of no use, and GCC 12 crashes (internal compiler error) on the
- * triangle kernel's v3 clone under -march=native on an AVX-512 machine. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__) && !defined(__AVX2__)
-#define DYNEM__VECTOR_LOOP __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"), optimize("O3")))
-#elif defined(__GNUC__) && !defined(__clang__)
-#define DYNEM__VECTOR_LOOP __attribute__((optimize("O3")))
-#else
-#define DYNEM__VECTOR_LOOP
-#endif
+/* For the branch-free per-pixel loops (vectorised; cmake/library/acquire.cmake gives
+ * these files -fno-math-errno -fno-trapping-math -ffp-contract=fast): DYNEM__VECTOR_LOOP
+ * (fastpath.h): O3, and on x86-64 AVX-512 and AVX2 clones picked at load time. The AVX-512
+ * clone gives the triangle kernel 32 vector registers (docs/ACQUISITION.md has the
+ * timings), and wider loops elsewhere. */
+#include "fastpath.h"
 
 /* RGB-D pixel flags */
 enum {

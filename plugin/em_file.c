@@ -278,8 +278,11 @@ dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dyne
 {
     const char* fn = "dynem_em_write_exr";
     if (!path || !em_view_ok(em)) return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: NULL argument", fn);
-    if (em->width < 1 || em->height < 1 || em->width > 65536 || em->height > 65536)
-        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of range", fn, em->width, em->height);
+    /* the reader's limits: never a file it refuses, nor rows of a view larger than any EM */
+    if (em->width < 1 || em->height < 1 || em->width > DYNEM_EM_MAX_SIDE || em->height > DYNEM_EM_MAX_SIDE ||
+        (uint64_t)em->width * (uint64_t)em->height > DYNEM_EM_MAX_TEXELS)
+        return dynem__fail(ctx, DYNEM_ERROR_INVALID_ARGUMENT, "%s: size %dx%d out of range (%d per side, 2^28 texels)",
+                           fn, em->width, em->height, DYNEM_EM_MAX_SIDE);
     return write_exr(ctx, fn, path, NULL, em, NULL, NULL, EXR_COMPRESSION_ZIP, -1);
 }
 
@@ -326,14 +329,37 @@ static exr_result_t decode_em(exr_context_t f, const exr_attr_box2i_t* dw, int32
     return rv;
 }
 
-/* Each chunk has an 8-byte offset-table entry: a header-only file fails here, before any
- * W·H allocation. */
+/* A scanline file's chunks each lie in the file and, together, fit in it (a legal file's
+ * chunks never overlap): a small crafted header that promises a W·H EM its bytes cannot
+ * hold fails here, before the reader allocates (and fills) 21 bytes per texel; only real
+ * compressed data, by its codec's own ratio, can still expand. Other storage passes:
+ * the callers refuse it by name. */
+static bool chunk_data_fits(exr_const_context_t f, uint64_t file_size)
+{
+    exr_storage_t storage;
+    exr_attr_box2i_t dw;
+    int32_t lpc = 0;
+    if (exr_get_storage(f, 0, &storage) || storage != EXR_STORAGE_SCANLINE) return true;
+    if (exr_get_data_window(f, 0, &dw) || exr_get_scanlines_per_chunk(f, 0, &lpc) || lpc < 1) return false;
+    uint64_t total = 0;
+    for (int64_t y = dw.min.y; y <= dw.max.y; y += lpc) {
+        exr_chunk_info_t ci;
+        if (exr_read_scanline_chunk_info(f, 0, (int)y, &ci)) return false;
+        total += ci.packed_size;
+        if (total > file_size) return false;
+    }
+    return true;
+}
+
+/* Each chunk has an 8-byte offset-table entry and its data: a header-only or truncated
+ * file fails here, before any W·H allocation. */
 static bool chunks_fit(exr_const_context_t f, const char* path, int32_t* chunks)
 {
     struct stat file_info;
     *chunks = 0;
     return exr_get_chunk_count(f, 0, chunks) == EXR_ERR_SUCCESS && !stat(path, &file_info) && *chunks >= 1 &&
-           (long long)*chunks * 8 <= (long long)file_info.st_size;
+           (long long)*chunks * 8 <= (long long)file_info.st_size &&
+           chunk_data_fits(f, (uint64_t)file_info.st_size);
 }
 
 dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width, int* height, float** out_colour,
@@ -370,7 +396,8 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
         exr_finish(&f);
         return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s is truncated (%d chunks)", fn, path, chunks);
     }
-    if (storage != EXR_STORAGE_SCANLINE || W < 1 || H < 1 || W > 65536 || H > 65536 || W * H > (1L << 28) ||
+    if (storage != EXR_STORAGE_SCANLINE || W < 1 || H < 1 || W > 65536 || H > 65536 ||
+        (uint64_t)W * (uint64_t)H > dynem__image_max_pixels ||
         !have[1] || !have[2] || !have[3] || !have[4]) {
         exr_finish(&f);
         return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s is not a dynem EM file (scanline, channels R G B Z)", fn, path);

@@ -1,6 +1,13 @@
 /* gltf_import.cpp — glTF/GLB (through tinygltf, Draco included) and .drc files flattened
  * into the asset's arrays (dynem/asset.h): node transforms applied, every accessor read
- * bounds-checked in 64-bit arithmetic against its buffer view and buffer. */
+ * bounds-checked in 64-bit arithmetic against its buffer view and buffer.
+ * Byte order and alignment: glTF buffers and the GLB header and chunk headers are
+ * little-endian (glTF 2.0 spec, "Binary Data Storage", "GLB File Format"); they are read
+ * byte by byte into host values (le16 / le32 below), on any host. A hostile file may put
+ * an accessor at an offset or stride that is no multiple of its component size (the spec
+ * forbids it; nothing here relies on it): no buffer byte is read through a wider
+ * pointer, so such a file reads as its bytes say and traps on no CPU
+ * (tests/test_byte_order.c, under UBSan's alignment check). */
 #include "gltf_internal.hpp"
 
 #include <draco/compression/decode.h>
@@ -94,6 +101,13 @@ int component_size(int type)
     }
 }
 
+/* Little-endian 16 / 32-bit values at any address (the compiler makes them one load). */
+static uint16_t le16(const uint8_t* p) { return (uint16_t)(p[0] | p[1] << 8); }
+static uint32_t le32(const uint8_t* p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
 double AccessorView::get(uint64_t i, int c) const
 {
     if (!base) return 0.0;
@@ -105,19 +119,18 @@ double AccessorView::get(uint64_t i, int c) const
     }
     case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return normalized ? p[0] / 255.0 : p[0];
     case TINYGLTF_COMPONENT_TYPE_SHORT: {
-        int16_t v; std::memcpy(&v, p, 2);
+        uint16_t u = le16(p);
+        int16_t v; std::memcpy(&v, &u, 2);
         return normalized ? std::max(v / 32767.0, -1.0) : v;
     }
     case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
-        uint16_t v; std::memcpy(&v, p, 2);
+        uint16_t v = le16(p);
         return normalized ? v / 65535.0 : v;
     }
-    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
-        uint32_t v; std::memcpy(&v, p, 4);
-        return v;
-    }
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: return le32(p);
     default: {
-        float v; std::memcpy(&v, p, 4);
+        uint32_t u = le32(p);
+        float v; std::memcpy(&v, &u, 4);
         return v;
     }
     }
@@ -500,11 +513,8 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
     size_t bin_size = 0;
     if (is_glb(data, size)) {
         if (size < 20) fail(DYNEM_ERROR_FORMAT, "GLB shorter than its header");
-        uint32_t version, length, json_len, json_type;
-        std::memcpy(&version, data + 4, 4);
-        std::memcpy(&length, data + 8, 4);
-        std::memcpy(&json_len, data + 12, 4);
-        std::memcpy(&json_type, data + 16, 4);
+        const uint32_t version = le32(data + 4), length = le32(data + 8), json_len = le32(data + 12),
+                       json_type = le32(data + 16);
         if (version != 2) fail(DYNEM_ERROR_UNSUPPORTED, "GLB version " + std::to_string(version) + " (need 2)");
         if (length > size) fail(DYNEM_ERROR_FORMAT, "GLB truncated: header says " + std::to_string(length) +
                                                         " bytes, file has " + std::to_string(size));
@@ -513,9 +523,7 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
         doc = parse_json_bounded(data + 20, json_len, "GLB JSON chunk");
         uint64_t next = 20 + (uint64_t)json_len;
         if (next + 8 <= length) {
-            uint32_t blen, btype;
-            std::memcpy(&blen, data + next, 4);
-            std::memcpy(&btype, data + next + 4, 4);
+            const uint32_t blen = le32(data + next), btype = le32(data + next + 4);
             if (btype == 0x004E4942u && next + 8 + blen <= length) bin = data + next + 8, bin_size = blen;
         }
     } else {
@@ -540,6 +548,9 @@ void import_gltf(AssetImpl* a, Builder& b, const uint8_t* data, size_t size, con
                   : loader.LoadASCIIFromString(&m, &err, &warn, reinterpret_cast<const char*>(data), (unsigned)size, dir.path);
     if (!ok) {
         while (!err.empty() && err.back() == '\n') err.pop_back();
+        /* tinygltf turns its own exceptions into text: an allocation that failed in it is
+         * still out of memory, not a malformed file */
+        if (err.find("bad_alloc") != std::string::npos) throw std::bad_alloc();
         fail(DYNEM_ERROR_FORMAT, "glTF load failed: " + (err.empty() ? std::string("unknown error") : err));
     }
     if (!warn.empty()) dynem__logf(nullptr, DYNEM_LOG_WARN, "glTF: %s", warn.c_str());
@@ -593,6 +604,12 @@ void import_drc(AssetImpl* a, Builder& b, const uint8_t* data, size_t size)
     if (!pa || pa->num_components() < 3) fail(DYNEM_ERROR_FORMAT, "Draco mesh without 3D positions");
     const draco::PointAttribute* na = mesh.GetNamedAttribute(draco::GeometryAttribute::NORMAL);
     const draco::PointAttribute* ta = mesh.GetNamedAttribute(draco::GeometryAttribute::TEX_COORD);
+    /* Draco converts a bool attribute by loading its bytes as bool: any byte but 0/1 is
+     * undefined behaviour (UBSan, tests/fuzz/fuzz_gltf.c); glTF has no bool type anyway. */
+    for (const draco::PointAttribute* at : {pa, na, ta})
+        if (at && (at->data_type() == draco::DT_BOOL || at->data_type() == draco::DT_INVALID))
+            fail(DYNEM_ERROR_FORMAT, "Draco attribute '" + std::string(at->TypeToString(at->attribute_type())) +
+                                         "' has no numeric type (bool or invalid)");
     uint32_t n = mesh.num_points();
     uint32_t v0 = b.reserve_vertices(n);
     a->positions.resize(3 * (size_t)n);
@@ -609,10 +626,19 @@ void import_drc(AssetImpl* a, Builder& b, const uint8_t* data, size_t size)
     prim.base_color_factor[0] = prim.base_color_factor[1] = prim.base_color_factor[2] = prim.base_color_factor[3] = 1;
     prim.base_color_image = -1;
     prim.first_index = 0;
+    if (mesh.num_faces() > UINT32_MAX / 3) fail(DYNEM_ERROR_OVERFLOW, "Draco mesh with too many faces");
     prim.index_count = mesh.num_faces() * 3;
     a->indices.resize(prim.index_count);
+    /* Draco's sequential decoder does not check face indices against the point count
+     * (found by tests/fuzz/fuzz_gltf.c): a wild one would be read past every array. */
     for (uint32_t f = 0; f < mesh.num_faces(); ++f)
-        for (int k = 0; k < 3; ++k) a->indices[3 * (size_t)f + k] = mesh.face(draco::FaceIndex(f))[k].value();
+        for (int k = 0; k < 3; ++k) {
+            uint32_t v = mesh.face(draco::FaceIndex(f))[k].value();
+            if (v >= n)
+                fail(DYNEM_ERROR_FORMAT, "Draco face " + std::to_string(f) + ": index " + std::to_string(v) +
+                                             " >= point count " + std::to_string(n));
+            a->indices[3 * (size_t)f + k] = v;
+        }
     a->pub.report.draco_primitives++;
     b.finish_primitive(prim, v0, n, na != nullptr);
 }
@@ -719,7 +745,9 @@ dynem_status dynem_asset_load(dynem_context* ctx, const char* path, const dynem_
         if (dir.real.empty()) fail(DYNEM_ERROR_IO, "cannot resolve the directory of '" + p + "': " + std::strerror(errno));
     });
     if (st) return st;
-    const std::string label = std::string(fn) + ": '" + path + "'";
+    std::string label; /* built inside guarded too: no exception may cross the C boundary */
+    st = guarded(ctx, fn, [&] { label = std::string(fn) + ": '" + path + "'"; });
+    if (st) return st;
     return load_common(ctx, bytes.data(), bytes.size(), dir, o, out, label.c_str());
 }
 

@@ -2,8 +2,13 @@
  * the source's JSON instead of using tinygltf's writer: the output must keep the original
  * content (unknown extensions, extras, Draco-compressed primitives) as it was, and
  * tinygltf's model drops what it does not know and holds decoded Draco data. So the
- * document is kept as JSON and extended, and the buffers are merged into one BIN chunk. */
+ * document is kept as JSON and extended, and the buffers are merged into one BIN chunk.
+ * Byte order: glTF buffers and GLB headers are little-endian; the writer copies host
+ * floats and integers as they are in memory, so it builds only for little-endian hosts
+ * (every target dynem supports: x86-64, arm64; the baker runs on desktops). */
 #include "gltf_internal.hpp"
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the glb writer stores host-order values: little-endian only");
 
 #include <algorithm>
 #include <cerrno>

@@ -29,22 +29,13 @@ static inline __attribute__((always_inline)) int source_bit(int f)
     return (f & (DYNEM__PX_DEPTH | DYNEM__PX_FLAT)) == (DYNEM__PX_DEPTH | DYNEM__PX_FLAT);
 }
 
-/* The sweeps' loops: vectorised (DYNEM__VECTOR_LOOP's clones and conditions) but without
+/* The sweeps' loops: vectorised (DYNEM__VECTOR_LOOP's clones, fastpath.h) but without
  * fused multiply-adds, so that a weight 1 − x_n/w and a sum Σ w_n d_n round as in the
  * scalar code on the baseline x86-64 (which has no FMA): the filled depths, hence the EM,
- * are the same bits in every clone and build. (GCC 12 drops -fno-trapping-math for a
- * function whose optimize attribute names fp-contract, and then will not if-convert the
- * selects: hence it is named again.) */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && \
-    !defined(__SANITIZE_THREAD__) && !defined(__AVX2__)
-#define SWEEP_LOOP                                                                                      \
-    __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"),                       \
-                   optimize("O3", "fp-contract=off", "no-trapping-math")))
-#elif defined(__GNUC__) && !defined(__clang__)
-#define SWEEP_LOOP __attribute__((optimize("O3", "fp-contract=off", "no-trapping-math")))
-#else
-#define SWEEP_LOOP
-#endif
+ * are the same bits in every clone and build. (clang: cmake/library/fastpath.cmake
+ * compiles this file -ffp-contract=off, since a function cannot undo a command line's
+ * -ffp-contract=fast there.) */
+#define SWEEP_LOOP DYNEM__CLONES_V4 DYNEM__O3_CONTRACT_OFF
 
 #define DIAGONAL_STEP 1.41421356f
 
@@ -185,7 +176,9 @@ static int sweep_row_down(int W, float inv_w, const float* restrict srcm, const 
         n += p7[x], dn += w7[x];
         const int take = (hole > 0) & (dn > 0);
         z[x] = take ? n / (take ? dn : 1.f) : zx;
-        flags[x] = (uint8_t)(take ? DYNEM__PX_FILLED : flags[x]);
+        /* a byte select as masks: clang 14's cost model refuses the loop with the select */
+        const uint8_t keep = (uint8_t)(take - 1); /* 0 where filled, all ones elsewhere */
+        flags[x] = (uint8_t)((flags[x] & keep) | (DYNEM__PX_FILLED & ~keep));
         filled += take;
     }
     return filled;

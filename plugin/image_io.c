@@ -23,13 +23,15 @@
 #define MIN_EXPOSURE 1e-30
 #define MAX_EXPOSURE 1e30
 
+uint64_t dynem__image_max_pixels = MAX_PIXELS;
+
 static dynem_status check_size(long w, long h, const char* what)
 {
     if (w < 1 || h < 1)
         return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "%s: zero or negative image size %ldx%ld", what, w, h);
-    if (w > MAX_SIDE || h > MAX_SIDE || (uint64_t)w * (uint64_t)h > MAX_PIXELS)
-        return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "%s: image size %ldx%ld exceeds the limit (65536 per side, 2^28 pixels)",
-                           what, w, h);
+    if (w > MAX_SIDE || h > MAX_SIDE || (uint64_t)w * (uint64_t)h > dynem__image_max_pixels)
+        return dynem__fail(NULL, DYNEM_ERROR_FORMAT, "%s: image size %ldx%ld exceeds the limit (65536 per side, %llu pixels)",
+                           what, w, h, (unsigned long long)dynem__image_max_pixels);
     return DYNEM_OK;
 }
 

@@ -51,4 +51,9 @@ double dynem__rotation_error(const float* m, int stride, double* det);
 struct dynem_bake_result;
 const char* dynem__bake_result_problem(const struct dynem_bake_result* r);
 
+/* The pixel limit of the image and EM readers (image_io.c, em_file.c; 2^28 as documented).
+ * Only the fuzz targets lower it, once before the first decode, so a crafted header
+ * that promises gigabytes is refused through the same check instead of filling them. */
+extern uint64_t dynem__image_max_pixels;
+
 #endif

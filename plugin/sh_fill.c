@@ -4,14 +4,13 @@
 #include "dynem/sh.h"
 #include "internal.h"
 #include "sh_internal.h"
+#include "fastpath.h"
 
 #include <stdlib.h>
 #include <string.h>
 
 /* dist row: 0 for sources, UNREACHED otherwise; returns nonzero if any non-source. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((optimize("O3")))
-#endif
+DYNEM__O3
 static uint8_t init_dist_row(const uint8_t* restrict st, int n, uint8_t* restrict d)
 {
     uint8_t any = 0;
@@ -49,9 +48,7 @@ static void fill_run(uint8_t* d, int32_t* lab, int32_t base, int W, int a, int l
  * sources are skipped). */
 typedef uint32_t dynem__v8u __attribute__((vector_size(32)));
 typedef uint8_t dynem__v8b __attribute__((vector_size(8)));
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
-#endif
+DYNEM__CLONES_V3 DYNEM__O3
 static void fill_column_step(const uint8_t* restrict df, const int32_t* restrict lf, int32_t from_base,
                              uint8_t* restrict dt, int32_t* restrict lt, int W, int R)
 {

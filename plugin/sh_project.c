@@ -24,6 +24,7 @@
 #include "dynem/sh.h"
 #include "internal.h"
 #include "sh_internal.h"
+#include "fastpath.h"
 
 #include <float.h>
 #include <math.h>
@@ -80,11 +81,10 @@ static void column_factors(int nf, int W, int u, double* out)
 /* S[f][ch] = Σ_u plane_ch[u] · factor_f(u): three factors at a time (9 float8
  * accumulators + 3 data + 1 factor vector fit the 16 AVX registers), float within
  * 128-texel blocks, double across blocks. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
-#endif
+DYNEM__CLONES_V3 DYNEM__O3_CONTRACT_FAST
 static void row_sums(const float* restrict planes, const float* restrict trig, int W, int nf3, double (*restrict S)[3])
 {
+    DYNEM__CONTRACT_FAST_HERE
     /* here W is the plane length: the R, G, B planes are consecutive, W floats each */
     const float* restrict R = planes;
     const float* restrict G = planes + W;
@@ -122,11 +122,10 @@ static void row_sums(const float* restrict planes, const float* restrict trig, i
     }
 }
 
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
-#endif
+DYNEM__CLONES_V3 DYNEM__O3_CONTRACT_FAST
 static int deinterleave(const float* restrict r, int W, float* restrict planes, const float* next)
 {
+    DYNEM__CONTRACT_FAST_HERE
     int ok = 1; /* every value finite and >= 0 (NaN fails both tests) */
     for (int u0 = 0; u0 < W; u0 += 64) {
         /* spread the next row's prefetches over this row (a burst would stall) */
@@ -145,9 +144,7 @@ static int deinterleave(const float* restrict r, int W, float* restrict planes, 
 /* cos mφ is even and sin mφ odd under u ↔ W−1−u (φ ↔ 2π − φ): sums and differences of
  * mirrored columns halve the multiply-adds. An odd W's middle column (φ = π) is its own
  * mirror: P = x, M = 0. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3")))
-#endif
+DYNEM__CLONES_V3 DYNEM__O3
 static void mirror(const float* restrict planes, int W, int half, float* restrict pm)
 {
     for (int ch = 0; ch < 3; ++ch) {
@@ -262,8 +259,9 @@ dynem_status dynem_sh_projector_create(const dynem_sh_projector_desc* desc, dyne
               dynem__sh_ensure_fill_scratch(p) != DYNEM_OK;
     }
     if (bad) {
+        const int W = p->W, H = p->H; /* read before p is freed */
         dynem_sh_projector_destroy(p);
-        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM", fn, p->W, p->H);
+        return dynem__fail(NULL, DYNEM_ERROR_OUT_OF_MEMORY, "%s: out of memory for a %dx%d EM", fn, W, H);
     }
     /* W ≤ 2^L, k = 29 + L, m = ⌊2^k / W⌋ + 1 = (2^k + e) / W with 0 < e ≤ W: for g < 2^28,
      * g·e < 2^(28+L) < 2^k, so ⌊g·m / 2^k⌋ = ⌊g / W⌋, and g·m < 2^58 */
@@ -401,9 +399,7 @@ dynem_status dynem__sh_write_coeffs(dynem_sh_projector* p, const double (*acc_in
 }
 
 /* States of row v from the de-interleaved planes (contiguous: vectorises). */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((optimize("O3")))
-#endif
+DYNEM__O3
 static void row_states_planes(dynem_sh_projector* p, const uint8_t* known, size_t v)
 {
     size_t W = (size_t)p->W;

@@ -14,6 +14,7 @@
 #include "dynem/sh.h"
 #include "internal.h"
 #include "sh_internal.h"
+#include "fastpath.h"
 
 #include <string.h>
 
@@ -123,11 +124,10 @@ void dynem__sh_unseen_add(dynem_sh_projector* p, double (*acc)[3])
 
 /* Σ x[i] · t[i] over n terms: float lanes of 8 within blocks of 128, double across (the
  * projection's own rounding scheme, vectorised). */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
-#endif
+DYNEM__CLONES_V3 DYNEM__O3_CONTRACT_FAST
 static double dot(const float* restrict x, const float* restrict t, int n)
 {
+    DYNEM__CONTRACT_FAST_HERE
     double sum = 0.0;
     for (int i0 = 0; i0 < n; i0 += 128) {
         int end = i0 + 128 < n ? i0 + 128 : n, i = i0;

@@ -4,6 +4,7 @@
 #include "dynem/sh.h"
 #include "internal.h"
 #include "sh_internal.h"
+#include "fastpath.h"
 
 #include <float.h>
 #include <math.h>
@@ -118,12 +119,11 @@ static void seg_gather_general(dynem_sh_projector* p, const float* rgb, const ui
 
 /* Row sums of one segment's colours c (float lanes of 8 terms, reduced in double, stored
  * / SEG_W: finite for any source ≤ DYNEM_SH_MAX_RADIANCE); adds new − old into D. */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("arch=x86-64-v3", "default"), optimize("O3", "fp-contract=fast")))
-#endif
+DYNEM__CLONES_V3 DYNEM__O3_CONTRACT_FAST
 static void seg_sums(const float* restrict ftrig, size_t fw, int u0, int nf, const float (*restrict c)[SEG_W],
                      float* restrict old, double (*restrict D)[3])
 {
+    DYNEM__CONTRACT_FAST_HERE
     const int nf3 = (nf + 2) / 3 * 3;
     for (int f = 0; f < nf3; f += 3) {
         const float* restrict t0 = ftrig + (size_t)f * fw + u0;

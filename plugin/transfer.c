@@ -23,6 +23,7 @@
 #include "dynem/sh.h"
 #include "internal.h"
 #include "transfer_internal.h"
+#include "fastpath.h"
 
 #include <embree3/rtcore.h>
 #include <math.h>
@@ -148,9 +149,7 @@ static void onb(const double n[3], double t[3], double b[3])
  * (8 lanes in the AVX2 clone); no FMA, the same float operations in the same order on
  * every path, so the rays do not depend on the CPU. */
 #define DIRECTION_BLOCK 16
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-__attribute__((target_clones("avx2", "default"), optimize("O3")))
-#endif
+DYNEM__CLONES_AVX2 DYNEM__O3
 static void directions_block(const float nf[3], const float tf[3], const float bf[3], uint32_t s1, uint32_t s2, int uniform,
                              uint32_t first, uint32_t count, float (*restrict dirs)[3], float* restrict weight)
 {
@@ -376,7 +375,11 @@ static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RT
                                 uint32_t** tris_out, uint32_t** src_out, uint32_t* count_out)
 {
     RTCDevice dev = rtcNewDevice(NULL);
-    if (!dev) return dynem__fail(ctx, DYNEM_ERROR_INTERNAL, "dynem_bake: rtcNewDevice failed (%d)", (int)rtcGetDeviceError(NULL));
+    if (!dev) {
+        enum RTCError e = rtcGetDeviceError(NULL);
+        return dynem__fail(ctx, e == RTC_ERROR_OUT_OF_MEMORY ? DYNEM_ERROR_OUT_OF_MEMORY : DYNEM_ERROR_INTERNAL,
+                           "dynem_bake: rtcNewDevice failed (%d)", (int)e);
+    }
     rtcSetDeviceErrorFunction(dev, embree_error, ctx);
     uint32_t good = 0;
     for (uint32_t i = 0; i + 2 < asset->index_count; i += 3) good += (uint32_t)triangle_ok(asset->positions, asset->indices + i);
@@ -416,13 +419,23 @@ static dynem_status build_scene(dynem_context* ctx, const dynem_asset* asset, RT
             memcpy(tris + 3 * (size_t)w, asset->indices + i, 12);
             src[w++] = i / 3;
         }
-    *tris_out = tris;
-    *src_out = src;
-    *count_out = good;
     rtcCommitGeometry(geom);
     rtcAttachGeometry(scene, geom);
     rtcReleaseGeometry(geom);
     rtcCommitScene(scene);
+    /* an allocation that failed inside Embree (no scene, a BVH build out of memory) is a
+     * device error, not a crash: tracing that scene would give wrong transfer */
+    enum RTCError e = rtcGetDeviceError(dev);
+    if (!scene || e != RTC_ERROR_NONE) {
+        free(tris), free(src);
+        if (scene) rtcReleaseScene(scene);
+        rtcReleaseDevice(dev);
+        return dynem__fail(ctx, !scene || e == RTC_ERROR_OUT_OF_MEMORY ? DYNEM_ERROR_OUT_OF_MEMORY : DYNEM_ERROR_INTERNAL,
+                           "dynem_bake: Embree scene build failed (error %d)", (int)e);
+    }
+    *tris_out = tris;
+    *src_out = src;
+    *count_out = good;
     *out_dev = dev;
     *out_scene = scene;
     return DYNEM_OK;

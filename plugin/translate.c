@@ -387,7 +387,7 @@ typedef struct band_scratch {
 /* bit 0: upper triangle (a, b, c) moved and linked all round, bit 1: lower (d, b, c);
  * blocks u = 0 .. n − 1 with b = a + 1 (no wrap). Branch-free: vectorised. */
 DYNEM__VECTOR_LOOP
-static void block_triangles(int n, float k, const float* restrict R0, const float* restrict R1,
+static void mesh_block_triangles(int n, float k, const float* restrict R0, const float* restrict R1,
                             const float* restrict z0, const float* restrict z1, int32_t* restrict tris)
 {
     for (int u = 0; u < n; ++u) {
@@ -401,7 +401,7 @@ static void block_triangles(int n, float k, const float* restrict R0, const floa
 
 /* Row v's colour as three planes. */
 DYNEM__VECTOR_LOOP
-static void deinterleave(int n, const float* restrict rgb, float* restrict r, float* restrict g, float* restrict b)
+static void deinterleave_rgb(int n, const float* restrict rgb, float* restrict r, float* restrict g, float* restrict b)
 {
     for (int i = 0; i < n; ++i) r[i] = rgb[3 * i], g[i] = rgb[3 * i + 1], b[i] = rgb[3 * i + 2];
 }
@@ -416,7 +416,7 @@ static const float* const* planar_row(const job* j, band_scratch* s, int v)
         int u = 0, a, b, done = 0;
         while (next_live_run(live, j->W, &u, &a, &b)) {
             for (int ch = 0; ch < 3; ++ch) memset(p[ch] + done, 0, sizeof(float) * (size_t)(a - done));
-            deinterleave(b - a, rgb + 3 * (size_t)a, p[0] + a, p[1] + a, p[2] + a);
+            deinterleave_rgb(b - a, rgb + 3 * (size_t)a, p[0] + a, p[1] + a, p[2] + a);
             done = b;
         }
         for (int ch = 0; ch < 3; ++ch) memset(p[ch] + done, 0, sizeof(float) * (size_t)(j->W - done));
@@ -556,7 +556,7 @@ static void draw_row_pair(const job* j, band_scratch* s, int v, int y0, int y1)
     int u = 0, a, b, done = 0;
     while (next_live_run(j->live + (size_t)(v + 1) * j->spans, n, &u, &a, &b)) {
         memset(s->tris + done, 0, sizeof(int32_t) * (size_t)(a - done));
-        block_triangles(b - a, j->link_rel, j->R + o0 + a, j->R + o1 + a, j->em->depth + o0 + a, j->em->depth + o1 + a,
+        mesh_block_triangles(b - a, j->link_rel, j->R + o0 + a, j->R + o1 + a, j->em->depth + o0 + a, j->em->depth + o1 + a,
                         s->tris + a);
         done = b;
     }

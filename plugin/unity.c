@@ -228,10 +228,12 @@ static void* open_symbol(void* library, const char* name)
 }
 
 /* The platform GL loader, looked up at run time: EGL when an EGL context is current
- * (Android, Linux EGL), else desktop GLX. */
+ * (Android, Linux EGL), else desktop GLX. Android's EGL has no soname version
+ * (libEGL.so); Linux ships the versioned libEGL.so.1 (the bare name only with -dev). */
 static int resolve_gl_loader(void)
 {
     void* egl = dlopen("libEGL.so.1", RTLD_NOW | RTLD_LOCAL);
+    if (!egl) egl = dlopen("libEGL.so", RTLD_NOW | RTLD_LOCAL);
     current_context_fn egl_current = NULL;
     proc_address_fn egl_proc = NULL;
     void* sym = open_symbol(egl, "eglGetCurrentContext");

@@ -132,4 +132,10 @@ done
 if "$bin" compare "$tmp/probe.pfm.png" "$tmp/builtin.png" --max-diff 8 >/dev/null; then
   fail "the image's lighting renders like the built-in test lighting: the image was not used"
 fi
+# a coefficient finite in double but beyond float range would light with Inf (fuzz_sh_json)
+printf '{"bands": 1, "coeffs": [[1e39, 0, 0]]}' >"$tmp/huge.json"
+if "$bin" render --procedural sphere --size 16,12 --sh "$tmp/huge.json" -o "$tmp/huge.png" >"$tmp/log" 2>&1; then
+  fail "render --sh accepted a coefficient of 1e39"
+fi
+grep -qF "coeffs[0][0] is not a finite number in float range" "$tmp/log" || fail "1e39 coefficient message: $(cat "$tmp/log")"
 echo "ok: render --sh IMAGE = render --sh (dynem sh IMAGE --json)"

@@ -43,7 +43,7 @@ own=$(nm --defined-only "$lib" 2>/dev/null | awk 'NF == 3 {print $3}' |
 [ "$(printf '%s\n' "$own" | grep -c '^dynem__')" -gt 0 ] ||
   { echo "$lib has no symbol table with its internals (stripped?): cannot check the CLI"; exit 1; }
 for exe in dynem dynem-osmesa; do
-  bin="$DYNEM_BIN/$exe"
+  bin="$DYNEM_BUILD_DIR/bin/$exe" # the binary itself (an emulated tree's DYNEM_BIN holds wrappers)
   [ -x "$bin" ] || { fail "missing $bin"; continue; }
   readelf -d "$bin" | grep -q 'NEEDED.*\[libdynem\.so\.0\]' ||
     fail "$exe does not load libdynem.so.0 (NEEDED: $(readelf -d "$bin" | sed -n 's/.*NEEDED.*\[\(.*\)\]/\1/p' | tr '\n' ' '))"

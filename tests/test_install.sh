@@ -5,6 +5,10 @@
 # builds examples/lighting-from-hdr and runs it on a constant-radiance PFM: the
 # irradiance must be π at every normal.
 set -euo pipefail
+if [ -n "${DYNEM_EMULATOR:-}" ]; then
+  echo "skipped: emulated cross build (the examples would be built for the host against target libraries)"
+  exit 77
+fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 cmake --install "$DYNEM_BUILD_DIR" --prefix "$tmp/prefix" >/dev/null

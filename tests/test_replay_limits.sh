@@ -204,6 +204,12 @@ mutate huge-pose 'j.frames[1].depth_pose[3] = 1e300'
 replay_ok huge-pose "$tmp/huge-pose" "$tmp/o-hp"
 said "frame 1 skipped: sequence.json: frames[1].depth_pose[3] is not a finite number" huge-pose
 [ "$(skipped "$tmp/o-hp")" = "[1]" ] || fail "huge pose: frame 1 should be listed as skipped"
+# a FIFO named as a frame file is refused at once, not waited on (a blocking open would hang)
+mutate fifo 'j.frames[1].depth_file = "pipe"'
+mkfifo "$tmp/fifo/pipe"
+timeout 120 "$bin" replay "$tmp/fifo" --out "$tmp/o-fifo" >"$tmp/out.log" 2>"$tmp/err.log" ||
+  { cat "$tmp/err.log"; fail "fifo: exit $? (124: blocked on the FIFO)"; }
+said "frame 1 skipped: $tmp/fifo/pipe is not a regular file" fifo
 rm -rf "$tmp/deep" && cp -r "$tmp/seq" "$tmp/deep"
 node -e 'const fs = require("fs"), p = process.argv[1], n = 100000;
          fs.writeFileSync(p, fs.readFileSync(p, "utf8").replace(/}\s*$/, `, "extras": ${"[".repeat(n)}${"]".repeat(n)}}`));' \

@@ -88,6 +88,7 @@
 #include <dirent.h>
 #include <stdbool.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
@@ -141,7 +142,11 @@ struct source {
 /* The whole file, NUL-terminated; NULL with the reason in why (why may be NULL). */
 static char* read_file(const char* path, size_t* size, char* why, size_t why_size)
 {
-    FILE* f = fopen(path, "rb");
+    /* non-blocking open: a FIFO the sequence names is refused at fstat instead of blocking
+     * the run (regular files read as usual) */
+    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    FILE* f = fd >= 0 ? fdopen(fd, "rb") : NULL;
+    if (fd >= 0 && !f) close(fd);
     struct stat st;
     if (!f || fstat(fileno(f), &st)) {
         dynem_tool_fail(why, why_size, "cannot open %s: %s", path, strerror(errno));
@@ -763,6 +768,19 @@ static void source_close(source* s)
     free(s->points), free(s->depth16), free(s->nv21);
 }
 
+/* The layout SEQ (s->dir) holds, detected from its files, opened. 0, -1 (none found) or
+ * -2 (a bad file; a message was printed). */
+static int source_open(source* s)
+{
+    return exists(s->dir, "sequence.json")                               ? open_synth(s)
+           : exists(s->dir, "rgb.txt") && exists(s->dir, "depth.txt") ? open_tum(s)
+                                                                        : open_7scenes(s);
+}
+
+/* tests/fuzz/fuzz_sequence.c includes this file with DYNEM_REPLAY_SOURCES_ONLY defined to
+ * reach the static readers above (source_open, s.load, source_close) without the command. */
+#ifndef DYNEM_REPLAY_SOURCES_ONLY
+
 /* ------------------------------------------------------------- the loop */
 
 static cJSON* stats_json(const dynem_frame_stats* st)
@@ -1054,9 +1072,7 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     source s = {0};
     snprintf(s.dir, sizeof s.dir, "%s", seq);
     s.depth_scale = (float)depth_scale;
-    int rc = exists(seq, "sequence.json") ? open_synth(&s)
-             : exists(seq, "rgb.txt") && exists(seq, "depth.txt") ? open_tum(&s)
-                                                                   : open_7scenes(&s);
+    int rc = source_open(&s);
     if (rc || s.count == 0) {
         if (rc != -2) fprintf(stderr, "dynem replay: %s: no synthetic, 7-Scenes or TUM sequence found\n", seq);
         source_close(&s);
@@ -1171,3 +1187,4 @@ DYNEM_COMMAND(replay, REPLAY_USAGE,
     source_close(&s);
     return rc;
 }
+#endif /* DYNEM_REPLAY_SOURCES_ONLY */

@@ -8,6 +8,7 @@
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -109,8 +110,10 @@ int dynem_sh_json_read(const char* path, int* bands, float** coeffs, char* err, 
             }
             for (int ch = 0; ch < 3; ++ch) {
                 const cJSON* v = cJSON_GetArrayItem(triple, ch);
-                if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
-                    rc = dynem_tool_fail(err, err_size, "%s: coeffs[%d][%d] is not a finite number", path, k, ch);
+                /* beyond FLT_MAX the float cast below would be Inf: refused like Inf itself */
+                if (!cJSON_IsNumber(v) || !(fabs(v->valuedouble) <= FLT_MAX)) {
+                    rc = dynem_tool_fail(err, err_size, "%s: coeffs[%d][%d] is not a finite number in float range",
+                                         path, k, ch);
                     break;
                 }
                 c[3 * k + ch] = (float)v->valuedouble;

@@ -1,5 +1,5 @@
 # Acquisition stages (plugin/frame.c, camera.c, envmap.c, ...): their per-pixel loops are written
-# branch-free so the compiler vectorises them (functions marked optimize("O3")). sqrtf
+# branch-free so the compiler vectorises them (functions marked DYNEM__VECTOR_LOOP, fastpath.h). sqrtf
 # only vectorises without errno (-fno-math-errno; the function attribute cannot set it)
 # and selects of FP results only if-convert without -ftrapping-math (no FP traps used);
 # no code here reads errno after maths. -ffp-contract=fast (GCC's default outside ISO C

@@ -62,6 +62,21 @@
  * - Conventions (docs/ARCHITECTURE.md): poses map sensor → world, column-major float[16];
  *   sensor frames OpenCV-style (x right, y down, z forward); pixel centres at integer
  *   coordinates (OpenCV); world +Y up; EM equirect with row 0 = up, column 0 at +Z.
+ *
+ * LIMITS (checked before anything is allocated or read; above them
+ * DYNEM_ERROR_INVALID_ARGUMENT with a message, nothing changed)
+ * - RGB-D image (desc depth_width × depth_height): 3 … 4096 per side (~100 bytes per
+ *   pixel of scratch: 1.7 GB at the largest). EM: 4 … 32768 × 2 … 16384 and at most
+ *   DYNEM_EM_MAX_TEXELS (dynem.h) texels, ~21 bytes each (5.6 GB at the largest); origin
+ *   finite with each |component| ≤ DYNEM_MAX_ORIGIN. colour_buffer ≤ 16.
+ * - Colour frames: 2 … 16384 pixels per side (a ring slot holds the copy: 1.5 bytes per
+ *   pixel for NV21 / YUV420, 4 for RGBA, allocated at the first frame of that size).
+ *   Depth frames: point_count ≤ 2^26, camera 0 × 0 or the desc's size. Depth images: k
+ *   times the desc's size, k ≤ 16 (≤ 65536 per side), strides ≥ the row. Poses: each
+ *   |translation| ≤ 1e6 m; intrinsics ≤ 1e6; distortion ≤ 1e3.
+ * - EM files (dynem_em_write_exr / _read_exr, state files): ≤ DYNEM_EM_MAX_SIDE per side
+ *   and DYNEM_EM_MAX_TEXELS texels, written and read (a larger header: DYNEM_ERROR_FORMAT);
+ *   a state file's EM must be the acquirer's size.
  */
 #ifndef DYNEM_ACQUIRE_H
 #define DYNEM_ACQUIRE_H
@@ -339,7 +354,10 @@ DYNEM_API dynem_status dynem_colour_frame_to_rgba8(const dynem_colour_frame* fra
  * A (1 = known) and Z (depth, metres); attribute "dynemOrigin" (v3f). */
 DYNEM_API dynem_status dynem_em_write_exr(dynem_context* ctx, const char* path, const dynem_em_view* em);
 /* Reads such a file; *out_colour (W·H·3), *out_depth (W·H), *out_known (W·H) are malloc'ed
- * (free with dynem_em_free); any output pointer may be NULL; origin may be NULL. */
+ * (free with dynem_em_free); any output pointer may be NULL; origin may be NULL. At most
+ * 65536 per side and 2^28 texels (21 bytes each while reading); a file whose chunks do not
+ * all lie within it is refused (DYNEM_ERROR_FORMAT, "truncated") before anything W·H-sized
+ * is allocated. */
 DYNEM_API dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width, int* height,
                                          float** out_colour, float** out_depth, uint8_t** out_known,
                                          float origin[3]);

@@ -60,6 +60,10 @@
  * - Indices must be UNSIGNED_BYTE/SHORT/INT (not normalized) and < the vertex count.
  * - extras.dynem_transfer of a baked file: bands an integer 1 … DYNEM_BAKE_MAX_BANDS,
  *   colour_channels 1 or 3, quantization_scale a finite number > 0.
+ * - Memory: an allocation failure anywhere in the import is DYNEM_ERROR_OUT_OF_MEMORY,
+ *   except inside tinygltf's JSON parsing, where nlohmann::json (3.11) can let
+ *   std::bad_alloc reach a noexcept frame, and the C++ runtime calls std::terminate
+ *   (tests/test_api_misuse_alloc.c counts those points: 1 in ~100 tried).
  */
 #ifndef DYNEM_ASSET_H
 #define DYNEM_ASSET_H

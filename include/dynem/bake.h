@@ -62,6 +62,12 @@
  * instead of returning an unshadowed result: centre the asset near the origin. The
  * shadow plane's and the rays' extents come from the positions, not from the asset's
  * bounds fields. A result never holds a NaN or infinite value.
+ *
+ * LIMITS: vertex_count ≤ 2^30 (above: DYNEM_ERROR_OVERFLOW before any allocation; the
+ * result holds bands² floats per vertex, 256 bytes at 8 bands), bands ≤
+ * DYNEM_BAKE_MAX_BANDS, coordinates above; written files: dynem/asset.h's LIMITS. An
+ * allocation that fails inside Embree's BVH build is reported by Embree as an unknown
+ * error: DYNEM_ERROR_INTERNAL (an out-of-memory Embree names: DYNEM_ERROR_OUT_OF_MEMORY).
  */
 #ifndef DYNEM_BAKE_H
 #define DYNEM_BAKE_H

@@ -145,6 +145,16 @@ typedef struct dynem_em_view {
     uint32_t known_count;
 } dynem_em_view;
 
+/* Limits of every EM (acquirer, SH projector, translation, EM files): at most
+ * DYNEM_EM_MAX_SIDE texels per side and DYNEM_EM_MAX_TEXELS in all (2^28: an acquirer of
+ * that size holds about 5 GB). Larger sizes are refused with DYNEM_ERROR_INVALID_ARGUMENT
+ * (DYNEM_ERROR_FORMAT for a file's header) before anything is allocated or read. */
+#define DYNEM_EM_MAX_SIDE 65536
+#define DYNEM_EM_MAX_TEXELS (1u << 28)
+/* Largest |component| of an EM origin or object position, metres (float keeps ~6 cm at
+ * 1e6 m); beyond it, or not finite: DYNEM_ERROR_INVALID_ARGUMENT. */
+#define DYNEM_MAX_ORIGIN 1e6f
+
 /* Library version, DYNEM_VERSION packing; and as "major.minor.patch". */
 DYNEM_API uint32_t dynem_version(void);
 DYNEM_API const char* dynem_version_string(void);

@@ -57,6 +57,10 @@
  *   the centre of the top-left pixel. dynem_render_projection() gives the GL matrix;
  *   the image appears upright in the viewport (top row at the top of the viewport).
  *   Engine cameras pass their own view and projection matrices instead (frame desc).
+ *
+ * LIMITS: meshes at most 2^26 vertices and 2^28 indices (DYNEM_ERROR_OVERFLOW before any
+ * GL buffer is made); assets through dynem_render_asset_load: dynem/asset.h's LIMITS; mesh
+ * transfer ≤ DYNEM_RENDER_MAX_MESH_BANDS bands, plane ≤ DYNEM_RENDER_MAX_PLANE_BANDS.
  */
 #ifndef DYNEM_RENDER_H
 #define DYNEM_RENDER_H

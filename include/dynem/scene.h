@@ -44,6 +44,9 @@
  * - Deterministic (no randomness), single-threaded, memory O(normals) (at most about
  *   40 × 30 per frame).
  * - The result is a unit vector in the poses' world frame.
+ *
+ * LIMITS: at most DYNEM_UP_MAX_FRAMES frames per call; each frame's own limits are the
+ * acquirer's (dynem/acquire.h: point_count ≤ 2^26, pose and intrinsics ranges).
  */
 #ifndef DYNEM_SCENE_H
 #define DYNEM_SCENE_H

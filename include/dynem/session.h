@@ -68,6 +68,15 @@
  *   DYNEM_ERROR_NO_DATA until the next accepted frame.
  * - destroy while the worker is busy: the frame in progress is finished, queued frames
  *   are dropped, the thread is joined.
+ *
+ * LIMITS: the acquirer's (dynem/acquire.h) for frames, the EM and origins; bands ≤
+ *   DYNEM_SH_MAX_BANDS; queue_depth ≤ DYNEM_SESSION_MAX_QUEUE; positions ≤ DYNEM_MAX_ORIGIN.
+ *   Worker-mode copies are allocated per push, sized to the frame (a 16384² RGBA frame is
+ *   1 GiB), and reused: a push that cannot get its copy fails with
+ *   DYNEM_ERROR_OUT_OF_MEMORY and queues nothing. In synchronous mode an out-of-memory in
+ *   the SH stage (after the acquirer took the frame) returns DYNEM_ERROR_OUT_OF_MEMORY with
+ *   the frame in the EM: the SH are re-projected in full at the next accepted frame; do not
+ *   push that frame again.
  */
 #ifndef DYNEM_SESSION_H
 #define DYNEM_SESSION_H

@@ -52,6 +52,11 @@
  * policy applied. Measured trade-off (docs/SH.md, bench lighting.coverage_sweep): at 40 %
  * coverage LATITUDE's irradiance error is about a third of ZERO's; at full coverage
  * every policy is ZERO.
+ *
+ * LIMITS: EMs ≤ DYNEM_EM_MAX_SIDE per side and DYNEM_EM_MAX_TEXELS texels (dynem.h),
+ * bands ≤ DYNEM_SH_MAX_BANDS, texel values ≤ DYNEM_SH_MAX_RADIANCE; above:
+ * DYNEM_ERROR_INVALID_ARGUMENT (sizes, before any allocation) or DYNEM_ERROR_OVERFLOW
+ * (values).
  */
 #ifndef DYNEM_SH_H
 #define DYNEM_SH_H

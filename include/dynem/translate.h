@@ -32,6 +32,8 @@
  *   or |component| > 1e6 origins, a negative, zero, NaN or infinite depth of a known
  *   texel, an unknown operator, threads outside 0..64, gardner_radius < 0):
  *   DYNEM_ERROR_INVALID_ARGUMENT with a message, the output untouched.
+ * - LIMITS: width, height ≥ 2 and at most DYNEM_EM_MAX_TEXELS texels (dynem.h); origins
+ *   ≤ DYNEM_MAX_ORIGIN; above: DYNEM_ERROR_INVALID_ARGUMENT before the scratch is allocated.
  */
 #ifndef DYNEM_TRANSLATE_H
 #define DYNEM_TRANSLATE_H
