@@ -116,7 +116,7 @@ fuzz: build-fuzz
 # tests (acquisition, SH, session, EM/image/glTF readers and their fuzz replays);
 # `make test-arm64 ARM64_CTEST_ARGS=` runs everything (docs/ARM64.md: what fails and why).
 ARM64_TOOLCHAIN = cmake/toolchains/aarch64-linux-gnu
-ARM64_TESTS ?= test_cross_arch|test_acquire|test_acquire_replay|test_exports|test_sh_cli|test_holes|test_em_state|test_frame_io|test_image_io|test_byte_order|test_core|test_sh_basis|test_sh_ops|test_sh_unseen|test_sh_coarse|test_sh_project|test_session|test_translate|fuzz_replay_.*
+ARM64_TESTS ?= test_cross_arch|test_api_misuse|test_acquire|test_acquire_replay|test_exports|test_sh_cli|test_holes|test_em_state|test_frame_io|test_image_io|test_byte_order|test_core|test_sh_basis|test_sh_ops|test_sh_unseen|test_sh_coarse|test_sh_project|test_session|test_translate|fuzz_replay_.*
 ARM64_CTEST_ARGS ?= -R '^($(ARM64_TESTS))$$'
 deps-arm64:
 	@scripts/install-deps --arm64

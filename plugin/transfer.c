@@ -232,7 +232,10 @@ static double trace_rays(bake_job* job, struct RTCIntersectContext* ctx, const f
     const int plain = job->desc.estimator == DYNEM_BAKE_ESTIMATOR_PLAIN;
     const int uniform = job->desc.sampling == DYNEM_BAKE_SAMPLING_UNIFORM;
     const int coeffs = job->coeffs;
+    /* zeroed: the lanes a packet leaves invalid (the last packet's tail, skipped rays)
+     * still hold a legal ray (tnear 0 ≤ tfar); Embree's arm64 build asserts on every lane */
     struct RTCRay16 ray __attribute__((aligned(64)));
+    memset(&ray, 0, sizeof ray);
     int valid[16] __attribute__((aligned(64)));
     float dirs[16][3], weight[16];
     int skip[16];

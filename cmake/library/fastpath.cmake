@@ -9,6 +9,11 @@
 #   DYNEM__CONTRACT_FAST_HERE turns it on per function;
 if(CMAKE_C_COMPILER_ID MATCHES "Clang")
   target_compile_options(dynem_objects PRIVATE $<$<COMPILE_LANGUAGE:C>:-ffp-contract=off>)
+  # and every C target defined after this (test support, tests, CLI): the synthetic
+  # scenes and the tests' plain references must round as under GCC, or on aarch64 (FMA
+  # in the baseline) they fuse where the library does not (test_holes' walks, the
+  # cross-architecture test's synthetic frames)
+  add_compile_options($<$<COMPILE_LANGUAGE:C>:-ffp-contract=off>)
   set(DYNEM_HOT_LOOP_SOURCES acquire.c camera.c colour.c em_file.c envmap.c frame.c holes.c reliability.c
     sh_fill.c sh_project.c sh_unseen.c sh_update.c transfer.c translate.c)
   foreach(src ${DYNEM_HOT_LOOP_SOURCES})

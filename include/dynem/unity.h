@@ -58,7 +58,8 @@
  *   per-frame spam) to the logger (default stderr) as "dynem: ..." lines.
  * - UnityPluginUnload: unregisters; GL objects still alive (no RELEASE was issued) are
  *   dropped without GL calls (they can only be released on the render thread), with a
- *   log line. *
+ *   log line.
+ *
  * LIMITS: the baked asset is read with dynem/asset.h's LIMITS; the session's are
  * dynem/session.h's.
  */
