@@ -396,7 +396,7 @@ dynem_status dynem_em_read_exr(dynem_context* ctx, const char* path, int* width,
         exr_finish(&f);
         return dynem__fail(ctx, DYNEM_ERROR_FORMAT, "%s: %s is truncated (%d chunks)", fn, path, chunks);
     }
-    if (storage != EXR_STORAGE_SCANLINE || W < 1 || H < 1 || W > 65536 || H > 65536 ||
+    if (storage != EXR_STORAGE_SCANLINE || W < 1 || H < 1 || W > DYNEM_EM_MAX_SIDE || H > DYNEM_EM_MAX_SIDE ||
         (uint64_t)W * (uint64_t)H > dynem__image_max_pixels ||
         !have[1] || !have[2] || !have[3] || !have[4]) {
         exr_finish(&f);
